@@ -249,3 +249,90 @@ impl C3d {
             .unwrap_or_default()
     }
 }
+
+/// What `markerspace inspect --json` prints and the page's trial panel shows.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Processor type.
+    pub processor: Processor,
+    /// Point storage.
+    pub storage: Storage,
+    /// Frame rate (Hz).
+    pub point_rate: f64,
+    /// First frame number.
+    pub first_frame: u32,
+    /// Last frame number.
+    pub last_frame: u32,
+    /// Number of frames.
+    pub frames: usize,
+    /// Duration (s): frames / rate.
+    pub duration_s: f64,
+    /// Point labels in file order, trimmed.
+    pub labels: Vec<String>,
+    /// Valid frames per point, in label order.
+    pub valid_frames: Vec<usize>,
+    /// POINT:UNITS.
+    pub units: String,
+    /// POINT:SCALE.
+    pub scale: f32,
+    /// POINT:X_SCREEN, Y_SCREEN.
+    pub x_screen: Option<String>,
+    /// See `x_screen`.
+    pub y_screen: Option<String>,
+    /// Analog sample rate (Hz); 0 without analog channels.
+    pub analog_rate: f64,
+    /// Analog labels.
+    pub analog_labels: Vec<String>,
+    /// Force platforms.
+    pub force_platforms: ForcePlatformSummary,
+    /// Events, by time.
+    pub events: Vec<Event>,
+    /// Subject.
+    pub subject: Subject,
+    /// Warnings from reading.
+    pub warnings: Vec<String>,
+}
+
+/// Count and types of the force platforms.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ForcePlatformSummary {
+    /// Number of platforms described.
+    pub count: usize,
+    /// FORCE_PLATFORM:TYPE of each.
+    pub types: Vec<i64>,
+}
+
+impl C3d {
+    /// A summary of the file for people and the UI.
+    pub fn summary(&self) -> Summary {
+        let p = &self.points;
+        Summary {
+            processor: self.processor,
+            storage: p.storage,
+            point_rate: p.rate,
+            first_frame: p.first_frame,
+            last_frame: p.last_frame(),
+            frames: p.frames,
+            duration_s: p.frames as f64 / p.rate,
+            labels: p.labels.clone(),
+            valid_frames: (0..p.count()).map(|i| p.valid_frames(i)).collect(),
+            units: p.units.clone(),
+            scale: p.scale,
+            x_screen: p.x_screen.clone(),
+            y_screen: p.y_screen.clone(),
+            analog_rate: if self.analog.count() > 0 {
+                self.analog.rate
+            } else {
+                0.0
+            },
+            analog_labels: self.analog.labels.clone(),
+            force_platforms: ForcePlatformSummary {
+                count: self.force_platforms.len(),
+                types: self.force_platforms.iter().map(|f| f.kind).collect(),
+            },
+            events: self.events.clone(),
+            subject: self.subject.clone(),
+            warnings: self.warnings.clone(),
+        }
+    }
+}

@@ -101,8 +101,9 @@ impl Parameter {
         }
         let len = self.dims[0];
         if len == 0 {
-            let count: usize = self.dims[1..].iter().product();
-            return vec![String::new(); count];
+            // Zero-length strings: nothing is stored, so nothing is returned (a count taken
+            // from the other dimensions could be astronomically large in a hostile file).
+            return Vec::new();
         }
         bytes.chunks(len).map(trim_c3d).collect()
     }

@@ -89,7 +89,17 @@ fn trial_field(params: &Parameters, name: &str) -> Option<u64> {
 /// Read a C3D file from its bytes.
 pub fn read(bytes: &[u8]) -> Result<C3d, C3dError> {
     let len = bytes.len();
+    let key_ok = bytes.get(1) == Some(&0x50);
+    let not_c3d = || {
+        C3dError::NotC3d(format!(
+            "byte 2 is 0x{:02x}, not the C3D key 0x50",
+            bytes.get(1).copied().unwrap_or(0)
+        ))
+    };
     if len < BLOCK {
+        if !key_ok {
+            return Err(not_c3d());
+        }
         return Err(truncated("the 512-byte header", 0, BLOCK, len));
     }
     let param_block = usize::from(bytes[0]);
@@ -100,6 +110,9 @@ pub fn read(bytes: &[u8]) -> Result<C3d, C3dError> {
     }
     let param_start = (param_block - 1) * BLOCK;
     if param_start + 4 > len {
+        if !key_ok {
+            return Err(not_c3d());
+        }
         return Err(truncated(
             &format!("the parameter section (block {param_block})"),
             param_start,
@@ -108,6 +121,9 @@ pub fn read(bytes: &[u8]) -> Result<C3d, C3dError> {
         ));
     }
     let processor = Processor::from_code(bytes[param_start + 3]).ok_or_else(|| {
+        if !key_ok {
+            return not_c3d();
+        }
         C3dError::NotC3d(format!(
             "the processor byte at offset {} is {} (expected 84 Intel, 85 DEC or 86 MIPS)",
             param_start + 3,
@@ -115,7 +131,7 @@ pub fn read(bytes: &[u8]) -> Result<C3d, C3dError> {
         ))
     })?;
     let mut warnings = Vec::new();
-    if bytes[1] != 0x50 {
+    if !key_ok {
         warnings.push(format!(
             "header byte 2 is 0x{:02x}, not the C3D key 0x50",
             bytes[1]
@@ -206,12 +222,39 @@ pub fn read(bytes: &[u8]) -> Result<C3d, C3dError> {
         }
     }
 
+    // --- Labels ------------------------------------------------------------------------
+    let mut labels = params.strings_continued("POINT", "LABELS");
+    if labels.len() < used {
+        return Err(param_err(
+            "POINT:LABELS",
+            format!(
+                "POINT:USED says {used} points but POINT:LABELS (with LABELS2…) holds only {} labels",
+                labels.len()
+            ),
+        ));
+    }
+    labels.truncate(used);
+
     // --- Analog block description ------------------------------------------------------
     let channels = if params.has_group("ANALOG") {
         uint_param(&params, "ANALOG", "USED").unwrap_or(0) as usize
     } else {
         0
     };
+    // Both counts are 16-bit words in a valid file; a larger value (a float parameter in a
+    // hostile file) must not size anything.
+    if used > 65535 {
+        return Err(param_err(
+            "POINT:USED",
+            format!("is {used}; at most 65535 points fit a C3D file"),
+        ));
+    }
+    if channels > 65535 {
+        return Err(param_err(
+            "ANALOG:USED",
+            format!("is {channels}; at most 65535 channels fit a C3D file"),
+        ));
+    }
     let analog_rate_param = float_param(&params, "ANALOG", "RATE");
     let samples_per_frame = if let Some(from_header) =
         usize::from(header.analog_per_frame).checked_div(channels)
@@ -313,18 +356,6 @@ pub fn read(bytes: &[u8]) -> Result<C3d, C3dError> {
     }
     let data = &bytes[data_start..data_start + data_bytes];
 
-    // --- Labels ------------------------------------------------------------------------
-    let mut labels = params.strings_continued("POINT", "LABELS");
-    if labels.len() < used {
-        return Err(param_err(
-            "POINT:LABELS",
-            format!(
-                "POINT:USED says {used} points but POINT:LABELS (with LABELS2…) holds only {} labels",
-                labels.len()
-            ),
-        ));
-    }
-    labels.truncate(used);
     let mut descriptions = params.strings_continued("POINT", "DESCRIPTIONS");
     descriptions.resize(used, String::new());
     let units = params
@@ -498,7 +529,7 @@ fn push_residual_word(w: i32, abs_scale: f32, residual: &mut Vec<f32>, cameras: 
 }
 
 fn frame_of(time: f64, rate: f64) -> i64 {
-    (time * rate).round() as i64 + 1
+    ((time * rate).round() as i64).saturating_add(1)
 }
 
 fn read_events(

@@ -1,0 +1,146 @@
+//! The `markerspace` binary: `info`, `inspect` (text and JSON) and `markers` (CSV).
+
+mod common;
+
+use serde_json::Value;
+use std::process::Command;
+
+fn markerspace(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_markerspace"))
+        .args(args)
+        .output()
+        .expect("run markerspace")
+}
+
+fn shared(name: &str) -> String {
+    common::shared_dir()
+        .join("c3d")
+        .join(name)
+        .to_string_lossy()
+        .into_owned()
+}
+
+#[test]
+fn inspect_json_has_the_documented_fields() {
+    let out = markerspace(&["inspect", &shared("pig_gait.c3d"), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["point_rate"], 100.0);
+    assert_eq!(j["first_frame"], 148);
+    assert_eq!(j["last_frame"], 462);
+    assert_eq!(j["frames"], 315);
+    assert_eq!(j["labels"].as_array().unwrap().len(), 193);
+    assert_eq!(j["labels"][0], "RFHD");
+    assert_eq!(j["units"], "mm");
+    assert_eq!(j["processor"], "intel");
+    assert_eq!(j["analog_rate"], 1000.0);
+    assert_eq!(j["analog_labels"][0], "Fx1");
+    assert_eq!(j["force_platforms"]["count"], 2);
+    assert_eq!(j["force_platforms"]["types"], serde_json::json!([2, 2]));
+    assert_eq!(j["events"].as_array().unwrap().len(), 12);
+    assert_eq!(j["events"][0]["label"], "Foot Strike");
+    assert_eq!(j["events"][0]["context"], "Right");
+    assert_eq!(j["subject"]["mass_kg"], 47.5);
+    assert!((j["subject"]["height_m"].as_f64().unwrap() - 1.505).abs() < 1e-9);
+
+    let dec = markerspace(&["inspect", &shared("eb015vi.c3d"), "--json"]);
+    let j: Value = serde_json::from_slice(&dec.stdout).unwrap();
+    assert_eq!(j["processor"], "dec");
+    assert_eq!(
+        j["labels"].as_array().unwrap().len(),
+        26,
+        "labels cut at POINT:USED"
+    );
+    let mips = markerspace(&["inspect", &shared("s02_sgi_real.c3d"), "--json"]);
+    let j: Value = serde_json::from_slice(&mips.stdout).unwrap();
+    assert_eq!(j["processor"], "mips");
+}
+
+#[test]
+fn inspect_text_names_what_a_person_needs() {
+    let out = markerspace(&["inspect", &shared("pig_gait.c3d")]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("193 at 100 Hz, frames 148–462 (315 frames"),
+        "{text}"
+    );
+    assert!(text.contains("LFHD  (30 invalid frames)"), "{text}");
+    assert!(text.contains("subject: BELT_C, 47.5 kg, 1.505 m"), "{text}");
+}
+
+#[test]
+fn markers_csv_is_in_millimetres_with_empty_cells_for_invalid_samples() {
+    let dir = std::env::temp_dir().join(format!("markerspace-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // pitch_obp stores metres: the CSV must be in millimetres.
+    let csv = dir.join("pitch.csv");
+    let out = markerspace(&[
+        "markers",
+        &shared("pitch_obp.c3d"),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<&str> = text.lines().collect();
+    assert_eq!(rows.len(), 1 + 592);
+    let header: Vec<&str> = rows[0].split(',').collect();
+    assert_eq!(&header[..5], &["frame", "time", "C7_x", "C7_y", "C7_z"]);
+    assert_eq!(header.len(), 2 + 3 * 48);
+    let reference: Value = serde_json::from_slice(
+        &std::fs::read(common::shared_dir().join("c3d/reference/pitch_obp.json")).unwrap(),
+    )
+    .unwrap();
+    let want = reference["frames"][0]["xyz"][0].as_array().unwrap();
+    let first: Vec<&str> = rows[1].split(',').collect();
+    assert_eq!(first[0], "1");
+    assert_eq!(first[1], "0");
+    for k in 0..3 {
+        let got: f64 = first[2 + k].parse().unwrap();
+        let w = want[k].as_f64().unwrap() * 1000.0;
+        assert!((got - w).abs() < 1e-3, "C7 axis {k}: {got} vs {w} mm");
+    }
+
+    // pig_gait: LFHD is missing for 30 frames, which must be empty cells.
+    let csv = dir.join("gait.csv");
+    assert!(markerspace(&[
+        "markers",
+        &shared("pig_gait.c3d"),
+        "--csv",
+        csv.to_str().unwrap()
+    ])
+    .status
+    .success());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "LFHD_x").unwrap();
+    let empty = lines.filter(|l| l.split(',').nth(col) == Some("")).count();
+    assert_eq!(empty, 30);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_files_fail_with_a_message_not_a_panic() {
+    let dir = std::env::temp_dir().join(format!("markerspace-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = std::fs::read(shared("eb015pi.c3d")).unwrap();
+    let truncated = dir.join("truncated.c3d");
+    std::fs::write(&truncated, &good[..3000]).unwrap();
+    let out = markerspace(&["inspect", truncated.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("the file ends at byte 3000"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let out = markerspace(&["inspect", dir.join("missing.c3d").to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read"));
+    std::fs::remove_dir_all(&dir).ok();
+}
