@@ -44,6 +44,10 @@ fn inspect_json_has_the_documented_fields() {
     assert_eq!(j["events"].as_array().unwrap().len(), 12);
     assert_eq!(j["events"][0]["label"], "Foot Strike");
     assert_eq!(j["events"][0]["context"], "Right");
+    assert_eq!(
+        j["event_contexts"],
+        serde_json::json!(["General", "Left", "Right"])
+    );
     assert_eq!(j["subject"]["mass_kg"], 47.5);
     assert!((j["subject"]["height_m"].as_f64().unwrap() - 1.505).abs() < 1e-9);
 

@@ -287,6 +287,8 @@ pub struct Summary {
     pub force_platforms: ForcePlatformSummary,
     /// Events, by time.
     pub events: Vec<Event>,
+    /// EVENT_CONTEXT:LABELS (the contexts events may use: `Left`, `Right`, `General`).
+    pub event_contexts: Vec<String>,
     /// Subject.
     pub subject: Subject,
     /// Warnings from reading.
@@ -331,6 +333,12 @@ impl C3d {
                 types: self.force_platforms.iter().map(|f| f.kind).collect(),
             },
             events: self.events.clone(),
+            event_contexts: self
+                .parameters
+                .strings_continued("EVENT_CONTEXT", "LABELS")
+                .into_iter()
+                .filter(|s| !s.is_empty())
+                .collect(),
             subject: self.subject.clone(),
             warnings: self.warnings.clone(),
         }

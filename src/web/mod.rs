@@ -14,3 +14,11 @@ pub fn core_info() -> Result<JsValue, JsError> {
 pub fn core_version() -> String {
     crate::VERSION.to_string()
 }
+
+/// Read a C3D file's bytes and return its summary (`c3d::Summary` as a JS object), or throw
+/// an error whose message says what is wrong with the file.
+#[wasm_bindgen(js_name = inspectC3d)]
+pub fn inspect_c3d(bytes: &[u8]) -> Result<JsValue, JsError> {
+    let c3d = crate::c3d::read(bytes).map_err(|e| JsError::new(&e.to_string()))?;
+    serde_wasm_bindgen::to_value(&c3d.summary()).map_err(|e| JsError::new(&e.to_string()))
+}
