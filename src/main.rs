@@ -2,8 +2,10 @@
 
 #[cfg(not(target_arch = "wasm32"))]
 mod cli {
-    use clap::{Parser, Subcommand};
+    use clap::{Args, Parser, Subcommand, ValueEnum};
     use markerspace::c3d;
+    use markerspace::export::LengthUnit;
+    use markerspace::signal::{self, axes::Axis, mapping, ConditionSpec, FilterSpec};
     use std::path::{Path, PathBuf};
     use std::process::ExitCode;
 
@@ -31,18 +33,89 @@ mod cli {
         Inspect {
             /// The C3D file.
             file: PathBuf,
-            /// Print JSON instead of text.
+            /// Print JSON instead of text (with the conditioning report: gaps, mapping, up_axis).
             #[arg(long)]
             json: bool,
+            #[command(flatten)]
+            condition: ConditionArgs,
         },
-        /// Export marker trajectories as CSV (millimetres; empty cells where invalid).
+        /// Export marker trajectories as CSV (empty cells where invalid). Without --filter and
+        /// --fill-gaps the samples are exported as stored.
         Markers {
             /// The C3D file.
             file: PathBuf,
             /// Where to write the CSV.
             #[arg(long, value_name = "OUT.csv")]
             csv: PathBuf,
+            /// Coordinate unit of the CSV.
+            #[arg(long, value_enum, default_value = "mm")]
+            units: Units,
+            /// Add a `<label>_state` column (measured / filled) per marker.
+            #[arg(long)]
+            with_state: bool,
+            #[command(flatten)]
+            condition: ConditionArgs,
         },
+    }
+
+    #[derive(Clone, Copy, ValueEnum)]
+    enum Units {
+        Mm,
+        M,
+    }
+
+    #[derive(Args)]
+    struct ConditionArgs {
+        /// Low-pass cut-off (Hz) of the zero-lag Butterworth filter (default for `inspect`: 15).
+        #[arg(long, value_name = "HZ")]
+        filter: Option<f64>,
+        /// Zero-lag filter order (even): 4 = a 2nd-order design run forward and backward.
+        #[arg(long, value_name = "N", default_value_t = 4)]
+        order: usize,
+        /// Apply Winter's cut-off correction (−3 dB stays at the cut-off after two passes).
+        #[arg(long)]
+        winter: bool,
+        /// Fill gaps up to this many frames with a cubic spline (default: 10 at 120 Hz, scaled).
+        #[arg(long, value_name = "FRAMES")]
+        fill_gaps: Option<usize>,
+        /// The lab's up axis (+X … -Z), overriding Y_SCREEN and the data.
+        #[arg(long, value_name = "AXIS", allow_hyphen_values = true)]
+        up: Option<String>,
+    }
+
+    impl ConditionArgs {
+        /// The spec, with the filter on by default (`inspect`) or only when asked (`markers`).
+        fn spec(&self, filter_by_default: bool) -> Result<ConditionSpec, String> {
+            let up = match &self.up {
+                Some(s) => Some(
+                    Axis::parse(s)
+                        .ok_or_else(|| format!("--up {s}: expected +X, -X, +Y, -Y, +Z or -Z"))?,
+                ),
+                None => None,
+            };
+            let filter = match (self.filter, filter_by_default) {
+                (Some(hz), _) => Some(FilterSpec {
+                    cutoff_hz: hz,
+                    order: self.order,
+                    winter_correction: self.winter,
+                }),
+                (None, true) => Some(FilterSpec {
+                    order: self.order,
+                    winter_correction: self.winter,
+                    ..FilterSpec::default()
+                }),
+                (None, false) => None,
+            };
+            Ok(ConditionSpec {
+                filter,
+                max_gap_frames: self.fill_gaps,
+                up,
+            })
+        }
+
+        fn conditions(&self) -> bool {
+            self.filter.is_some() || self.fill_gaps.is_some()
+        }
     }
 
     fn read_c3d(path: &Path) -> Result<c3d::C3d, String> {
@@ -122,6 +195,97 @@ mod cli {
         out
     }
 
+    fn to_json<T: serde::Serialize>(v: &T) -> Result<serde_json::Value, String> {
+        serde_json::to_value(v).map_err(|e| e.to_string())
+    }
+
+    fn inspect(file: &Path, json: bool, condition: &ConditionArgs) -> Result<(), String> {
+        let c = read_c3d(file)?;
+        let spec = condition.spec(true)?;
+        let (_, report) =
+            signal::condition(&c, &spec).map_err(|e| format!("{}: {e}", file.display()))?;
+        let map = mapping::map_labels(
+            &c.points.labels,
+            &c.subject.label_prefixes,
+            mapping::PLUG_IN_GAIT,
+            &Default::default(),
+        );
+        if json {
+            let mut v = to_json(&c.summary())?;
+            let gaps: Vec<_> = report
+                .markers
+                .iter()
+                .filter(|m| !(m.filled.is_empty() && m.gaps.is_empty() && m.dropped.is_empty()))
+                .collect();
+            v["gaps"] = to_json(&gaps)?;
+            v["no_data"] = to_json(&report.no_data)?;
+            v["filter"] = to_json(&report.filter)?;
+            v["mapping"] = to_json(&map)?;
+            v["up_axis"] = to_json(&report.up_axis)?;
+            v["conditioning_warnings"] = to_json(&report.warnings)?;
+            let s = serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?;
+            println!("{s}");
+        } else {
+            print!("{}", inspect_text(&c));
+            let up = &report.up_axis;
+            println!("up axis: {} (from {})", up.axis, up.source);
+            let missing = if map.missing.is_empty() {
+                String::new()
+            } else {
+                format!("; missing {}", map.missing.join(" "))
+            };
+            println!(
+                "Plug-in Gait markers: {} of {} mapped{missing}",
+                map.mapped.len(),
+                mapping::PLUG_IN_GAIT.len()
+            );
+            for w in &report.warnings {
+                println!("conditioning: {w}");
+            }
+        }
+        Ok(())
+    }
+
+    fn markers(
+        file: &Path,
+        csv: &Path,
+        units: Units,
+        with_state: bool,
+        condition: &ConditionArgs,
+    ) -> Result<(), String> {
+        let c = read_c3d(file)?;
+        let f = std::fs::File::create(csv)
+            .map_err(|e| format!("cannot create {}: {e}", csv.display()))?;
+        let mut w = std::io::BufWriter::new(f);
+        let unit = match units {
+            Units::Mm => LengthUnit::Mm,
+            Units::M => LengthUnit::M,
+        };
+        let written = if condition.conditions() || with_state || matches!(units, Units::M) {
+            let spec = condition.spec(false)?;
+            let (t, report) =
+                signal::condition(&c, &spec).map_err(|e| format!("{}: {e}", file.display()))?;
+            for warning in &report.warnings {
+                eprintln!("warning: {warning}");
+            }
+            markerspace::export::write_trajectories_csv(&t, unit, with_state, &mut w)
+                .and_then(|()| std::io::Write::flush(&mut w))
+                .map_err(|e| e.to_string())
+        } else {
+            markerspace::export::write_markers_csv(&c.points, &mut w)
+                .and_then(|()| std::io::Write::flush(&mut w).map_err(Into::into))
+                .map_err(|e| e.to_string())
+        };
+        written.map_err(|e| format!("{}: {e}", csv.display()))?;
+        eprintln!(
+            "wrote {} frames of {} markers to {}",
+            c.points.frames,
+            c.points.count(),
+            csv.display()
+        );
+        Ok(())
+    }
+
     fn run(cli: Cli) -> Result<(), String> {
         match cli.command {
             Command::Info { json } => {
@@ -134,31 +298,18 @@ mod cli {
                     println!("{} {} ({}, {build})", info.name, info.version, info.arch);
                 }
             }
-            Command::Inspect { file, json } => {
-                let c = read_c3d(&file)?;
-                if json {
-                    let s =
-                        serde_json::to_string_pretty(&c.summary()).map_err(|e| e.to_string())?;
-                    println!("{s}");
-                } else {
-                    print!("{}", inspect_text(&c));
-                }
-            }
-            Command::Markers { file, csv } => {
-                let c = read_c3d(&file)?;
-                let f = std::fs::File::create(&csv)
-                    .map_err(|e| format!("cannot create {}: {e}", csv.display()))?;
-                let mut w = std::io::BufWriter::new(f);
-                markerspace::export::write_markers_csv(&c.points, &mut w)
-                    .and_then(|()| std::io::Write::flush(&mut w).map_err(Into::into))
-                    .map_err(|e| format!("{}: {e}", csv.display()))?;
-                eprintln!(
-                    "wrote {} frames of {} markers to {}",
-                    c.points.frames,
-                    c.points.count(),
-                    csv.display()
-                );
-            }
+            Command::Inspect {
+                file,
+                json,
+                condition,
+            } => inspect(&file, json, &condition)?,
+            Command::Markers {
+                file,
+                csv,
+                units,
+                with_state,
+                condition,
+            } => markers(&file, &csv, units, with_state, &condition)?,
         }
         Ok(())
     }

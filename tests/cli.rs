@@ -148,3 +148,145 @@ fn bad_files_fail_with_a_message_not_a_panic() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn inspect_json_carries_the_conditioning_report() {
+    let out = markerspace(&["inspect", &shared("pig_gait.c3d"), "--json"]);
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["up_axis"]["axis"], "+Z");
+    assert_eq!(j["up_axis"]["source"], "screen");
+    assert_eq!(j["up_axis"]["data"], "+Z");
+    let lfhd = j["gaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["label"] == "LFHD")
+        .unwrap();
+    assert_eq!(
+        lfhd["gaps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|g| g["len"].as_u64().unwrap())
+            .sum::<u64>(),
+        30
+    );
+    let mapped = j["mapping"]["mapped"].as_array().unwrap();
+    assert!(mapped
+        .iter()
+        .any(|m| m["model"] == "LASI" && m["label"] == "LASI"));
+    assert_eq!(j["filter"]["cutoff_hz"], 15.0);
+    assert_eq!(j["filter"]["design_order"], 2);
+    // Subject prefixes are stripped for mapping.
+    let out = markerspace(&["inspect", &shared("gait_pig_dec.c3d"), "--json"]);
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mapped = j["mapping"]["mapped"].as_array().unwrap();
+    assert!(
+        mapped
+            .iter()
+            .any(|m| m["model"] == "RKNE" && m["label"] == "A22:RKNE"),
+        "{mapped:?}"
+    );
+    // A user override of the up axis.
+    let out = markerspace(&["inspect", &shared("pig_gait.c3d"), "--json", "--up", "-Y"]);
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["up_axis"]["axis"], "-Y");
+    assert_eq!(j["up_axis"]["source"], "user");
+    let bad = markerspace(&["inspect", &shared("pig_gait.c3d"), "--up", "W"]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--up W"));
+}
+
+#[test]
+fn markers_filters_fills_and_converts_on_request() {
+    let dir = std::env::temp_dir().join(format!("markerspace-cond-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("f.csv");
+    let out = markerspace(&[
+        "markers",
+        &shared("pig_gait.c3d"),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--filter",
+        "6",
+        "--fill-gaps",
+        "40",
+        "--units",
+        "m",
+        "--with-state",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(&header[2..6], &["RFHD_x", "RFHD_y", "RFHD_z", "RFHD_state"]);
+    let col = header.iter().position(|h| *h == "LFHD_state").unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    // LFHD's 30 missing frames open the trial: no spline can fill them.
+    assert_eq!(rows.iter().filter(|r| r[col].is_empty()).count(), 30);
+    let z: f64 = rows[0][4].parse().unwrap();
+    assert!((1.0..2.0).contains(&z), "metres: RFHD z = {z}");
+    // Interior gaps are filled and flagged as the report says.
+    let args = ["--fill-gaps", "40"];
+    let out = markerspace(
+        &[
+            &["inspect", &shared("upper_limb_box.c3d"), "--json"][..],
+            &args,
+        ]
+        .concat(),
+    );
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let with_fill = j["gaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| !g["filled"].as_array().unwrap().is_empty())
+        .expect("a filled gap");
+    let label = with_fill["label"].as_str().unwrap();
+    let expected: u64 = with_fill["filled"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| g["len"].as_u64().unwrap())
+        .sum();
+    let out = markerspace(
+        &[
+            &[
+                "markers",
+                &shared("upper_limb_box.c3d"),
+                "--csv",
+                csv.to_str().unwrap(),
+                "--with-state",
+            ][..],
+            &args,
+        ]
+        .concat(),
+    );
+    assert!(out.status.success());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == format!("{label}_state"))
+        .unwrap();
+    let filled = lines
+        .filter(|l| l.split(',').nth(col) == Some("filled"))
+        .count() as u64;
+    assert_eq!(filled, expected, "{label}");
+
+    let bad = markerspace(&[
+        "markers",
+        &shared("eb015pi.c3d"),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--filter",
+        "30",
+    ]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("filter cut-off 30 Hz"));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,3 +1,438 @@
-//! Marker conditioning: validity and gap filling, zero-lag Butterworth filtering, derivatives,
-//! C²-continuous interpolation between frames, label mapping and lab axes
-//! (`../shared/design/METHOD.md` §1, §6).
+//! Marker conditioning (`METHOD.md` §1, §6): validity and gap filling, zero-lag Butterworth
+//! filtering of each contiguous valid run, velocities and accelerations, C²-continuous
+//! interpolation between frames, label mapping and the lab's up axis. Output in metres.
+
+pub mod axes;
+pub mod butterworth;
+pub mod derivatives;
+pub mod gaps;
+pub mod mapping;
+
+use crate::c3d::{C3d, C3dError};
+use axes::{decide_up, up_from_data, Axis, UpAxis};
+use butterworth::{winter_corrected_cutoff, Butterworth};
+use gaps::Gap;
+use serde::Serialize;
+
+/// Standard gravity (m/s²).
+pub const GRAVITY: f64 = 9.80665;
+
+/// What can go wrong conditioning markers.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SignalError {
+    /// A parameter is out of range (names it).
+    #[error("{0}")]
+    Parameter(String),
+    /// A signal is too short for the filter's padding.
+    #[error("{samples} samples are too few: the filter needs at least {needed}")]
+    TooShort {
+        /// Samples given.
+        samples: usize,
+        /// Samples needed.
+        needed: usize,
+    },
+    /// The file's data cannot be used.
+    #[error(transparent)]
+    C3d(#[from] C3dError),
+}
+
+/// The low-pass filter applied to marker trajectories.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FilterSpec {
+    /// Cut-off (Hz): the −3 dB point of the zero-lag filter when `winter_correction` is on,
+    /// otherwise the design cut-off of each pass.
+    pub cutoff_hz: f64,
+    /// Order of the zero-lag filter (even): the design order is half of it, run forward and
+    /// backward. The biomechanics default "4th-order Butterworth" is 4.
+    pub order: usize,
+    /// Raise the design cut-off so that the two passes keep −3 dB at `cutoff_hz` (Winter).
+    pub winter_correction: bool,
+}
+
+impl Default for FilterSpec {
+    /// 4th-order zero-lag Butterworth at 15 Hz (2nd-order design, forward and backward).
+    fn default() -> Self {
+        Self {
+            cutoff_hz: 15.0,
+            order: 4,
+            winter_correction: false,
+        }
+    }
+}
+
+/// How to condition a trial.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConditionSpec {
+    /// The filter, or `None` for none.
+    pub filter: Option<FilterSpec>,
+    /// Longest gap (frames) filled by the spline; `None`: 10 frames at 120 Hz, scaled by rate.
+    pub max_gap_frames: Option<usize>,
+    /// The up axis, when the user sets it.
+    pub up: Option<Axis>,
+}
+
+impl Default for ConditionSpec {
+    fn default() -> Self {
+        Self {
+            filter: Some(FilterSpec::default()),
+            max_gap_frames: None,
+            up: None,
+        }
+    }
+}
+
+/// State of a conditioned sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SampleState {
+    /// Measured (and filtered).
+    Measured,
+    /// Filled by the gap spline (then filtered).
+    Filled,
+    /// No usable sample.
+    Missing,
+}
+
+/// The filter as applied.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FilterUsed {
+    /// Requested cut-off (Hz).
+    pub cutoff_hz: f64,
+    /// Cut-off of each pass (Hz): equal to `cutoff_hz` unless Winter's correction is on.
+    pub design_cutoff_hz: f64,
+    /// Order of each pass.
+    pub design_order: usize,
+    /// Passes (2: forward and backward).
+    pub passes: usize,
+    /// Shortest run the filter can pad (samples).
+    pub min_run: usize,
+}
+
+/// What conditioning did to one marker.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MarkerReport {
+    /// The C3D label.
+    pub label: String,
+    /// Frames with a usable sample after conditioning.
+    pub valid_frames: usize,
+    /// Gaps filled by the spline.
+    pub filled: Vec<Gap>,
+    /// Gaps left (too long, or at the start or end).
+    pub gaps: Vec<Gap>,
+    /// Valid runs too short to filter or differentiate, dropped rather than guessed.
+    pub dropped: Vec<Gap>,
+}
+
+/// The conditioning report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConditioningReport {
+    /// Longest gap filled (frames).
+    pub max_gap_frames: usize,
+    /// The filter, if any.
+    pub filter: Option<FilterUsed>,
+    /// Per marker, in file order.
+    pub markers: Vec<MarkerReport>,
+    /// Labels with no valid frame at all.
+    pub no_data: Vec<String>,
+    /// The up axis and the evidence for it.
+    pub up_axis: UpAxis,
+    /// Warnings naming the marker or parameter concerned.
+    pub warnings: Vec<String>,
+}
+
+/// Conditioned marker trajectories in metres and seconds, frame-major (`frame * n + point`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectories {
+    /// C3D labels, in file order.
+    pub labels: Vec<String>,
+    /// Frame rate (Hz).
+    pub rate: f64,
+    /// Number of the first frame.
+    pub first_frame: u32,
+    /// Number of frames.
+    pub frames: usize,
+    /// Positions (m).
+    pub pos: Vec<[f64; 3]>,
+    /// Velocities (m/s).
+    pub vel: Vec<[f64; 3]>,
+    /// Accelerations (m/s²).
+    pub acc: Vec<[f64; 3]>,
+    /// Sample states.
+    pub state: Vec<SampleState>,
+    /// Unit vector of the lab's up axis.
+    pub up: [f64; 3],
+    /// Gravity in the lab (m/s², along −up).
+    pub gravity: [f64; 3],
+}
+
+impl Trajectories {
+    /// Number of points.
+    pub fn count(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Whether `point` has a usable sample at `frame`.
+    pub fn is_valid(&self, frame: usize, point: usize) -> bool {
+        frame < self.frames
+            && point < self.count()
+            && self.state[frame * self.count() + point] != SampleState::Missing
+    }
+
+    /// Position, velocity and acceleration of `point` at time `t` (s from the first frame),
+    /// interpolated C²-continuously (quintic Hermite) between the two frames around `t`;
+    /// `None` where either is missing or `t` is outside the trial.
+    #[allow(clippy::needless_range_loop)] // one axis index across position, velocity, acceleration
+    pub fn sample(&self, point: usize, t: f64) -> Option<[[f64; 3]; 3]> {
+        let h = 1.0 / self.rate;
+        let u = t * self.rate;
+        if u.is_nan()
+            || u < 0.0
+            || u > (self.frames.saturating_sub(1)) as f64
+            || point >= self.count()
+        {
+            return None;
+        }
+        let f0 = (u.floor() as usize).min(self.frames.saturating_sub(2));
+        let s = u - f0 as f64;
+        if self.frames == 1 {
+            let i = point;
+            return self
+                .is_valid(0, point)
+                .then(|| [self.pos[i], self.vel[i], self.acc[i]]);
+        }
+        if !self.is_valid(f0, point) || !self.is_valid(f0 + 1, point) {
+            // Exactly on a valid frame next to a missing one.
+            let f = u.round() as usize;
+            if (u - f as f64).abs() < 1e-9 && self.is_valid(f, point) {
+                let i = f * self.count() + point;
+                return Some([self.pos[i], self.vel[i], self.acc[i]]);
+            }
+            return None;
+        }
+        let (i, j) = (f0 * self.count() + point, (f0 + 1) * self.count() + point);
+        let mut out = [[0.0; 3]; 3];
+        for a in 0..3 {
+            let (p, v, acc) = derivatives::quintic_hermite(
+                self.pos[i][a],
+                self.vel[i][a],
+                self.acc[i][a],
+                self.pos[j][a],
+                self.vel[j][a],
+                self.acc[j][a],
+                h,
+                s,
+            );
+            out[0][a] = p;
+            out[1][a] = v;
+            out[2][a] = acc;
+        }
+        Some(out)
+    }
+}
+
+fn gap(first_frame: u32, (start, len): (usize, usize)) -> Gap {
+    Gap {
+        start,
+        frame: first_frame.saturating_add(start as u32),
+        len,
+    }
+}
+
+/// Condition every point of a trial: validity, gap filling, zero-lag filtering per valid
+/// run, derivatives, up axis. Errors name the parameter (rate, cut-off, order, units).
+pub fn condition(
+    c3d: &C3d,
+    spec: &ConditionSpec,
+) -> Result<(Trajectories, ConditioningReport), SignalError> {
+    let p = &c3d.points;
+    let rate = p.rate;
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(SignalError::Parameter(format!(
+            "POINT:RATE is {rate} Hz: conditioning needs a positive frame rate"
+        )));
+    }
+    let to_m = p.unit_to_metres()?;
+    let max_gap = spec
+        .max_gap_frames
+        .unwrap_or_else(|| ((10.0 * rate / 120.0).round() as usize).max(1));
+    let filter = match &spec.filter {
+        None => None,
+        Some(f) => {
+            if f.order < 2 || f.order % 2 != 0 || f.order > 32 {
+                return Err(SignalError::Parameter(format!(
+                    "filter order {}: the zero-lag order must be even, from 2 to 32 (4 = a 2nd-order design run forward and backward)",
+                    f.order
+                )));
+            }
+            let design_order = f.order / 2;
+            let nyquist = rate / 2.0;
+            if !(f.cutoff_hz.is_finite() && f.cutoff_hz > 0.0 && f.cutoff_hz < nyquist) {
+                return Err(SignalError::Parameter(format!(
+                    "filter cut-off {} Hz: must be above 0 and below the Nyquist frequency, {nyquist} Hz at {rate} Hz",
+                    f.cutoff_hz
+                )));
+            }
+            let design_cutoff = if f.winter_correction {
+                winter_corrected_cutoff(f.cutoff_hz, design_order, 2)
+            } else {
+                f.cutoff_hz
+            };
+            if design_cutoff >= nyquist {
+                return Err(SignalError::Parameter(format!(
+                    "filter cut-off {} Hz: with Winter's correction each pass needs {design_cutoff:.2} Hz, at or above the Nyquist frequency ({nyquist} Hz)",
+                    f.cutoff_hz
+                )));
+            }
+            let bw = Butterworth::low_pass(design_order, design_cutoff, rate)?;
+            let used = FilterUsed {
+                cutoff_hz: f.cutoff_hz,
+                design_cutoff_hz: design_cutoff,
+                design_order,
+                passes: 2,
+                min_run: bw.padlen() + 1,
+            };
+            Some((bw, used))
+        }
+    };
+    let n = p.count();
+    let frames = p.frames;
+    let h = 1.0 / rate;
+    let mut pos = vec![[0.0; 3]; n * frames];
+    let mut vel = vec![[0.0; 3]; n * frames];
+    let mut acc = vec![[0.0; 3]; n * frames];
+    let mut state = vec![SampleState::Missing; n * frames];
+    let mut markers = Vec::with_capacity(n);
+    let mut no_data = Vec::new();
+    let mut warnings = Vec::new();
+    let mut short_runs = Vec::new();
+    // Per-marker scratch, reused.
+    let mut xyz = vec![[0.0f64; 3]; frames];
+    let mut valid = vec![false; frames];
+    let mut measured = vec![false; frames];
+    let (mut col, mut out, mut work) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut dv, mut da) = (Vec::new(), Vec::new());
+    for pt in 0..n {
+        for f in 0..frames {
+            let i = f * n + pt;
+            let ok = gaps::is_valid(p.xyz[i], p.residual[i]);
+            valid[f] = ok;
+            measured[f] = ok;
+            xyz[f] = p.xyz[i].map(|v| f64::from(v) * to_m);
+        }
+        let label = p.labels[pt].clone();
+        if !valid.iter().any(|&v| v) {
+            no_data.push(label.clone());
+            markers.push(MarkerReport {
+                label,
+                valid_frames: 0,
+                filled: vec![],
+                gaps: vec![],
+                dropped: vec![],
+            });
+            continue;
+        }
+        let (filled, left) = gaps::fill_gaps(&mut xyz, &mut valid, max_gap);
+        let mut dropped = Vec::new();
+        for (start, len) in gaps::valid_runs(&valid) {
+            let min_run = filter.as_ref().map_or(4, |(_, u)| u.min_run.max(4));
+            if len < min_run {
+                dropped.push(gap(p.first_frame, (start, len)));
+                continue;
+            }
+            for a in 0..3 {
+                col.clear();
+                col.extend(xyz[start..start + len].iter().map(|x| x[a]));
+                out.resize(len, 0.0);
+                match &filter {
+                    Some((bw, _)) => bw.filtfilt_into(&col, &mut out, &mut work)?,
+                    None => out.copy_from_slice(&col),
+                }
+                dv.resize(len, 0.0);
+                da.resize(len, 0.0);
+                derivatives::central_differences(&out, h, &mut dv, &mut da);
+                for k in 0..len {
+                    let i = (start + k) * n + pt;
+                    pos[i][a] = out[k];
+                    vel[i][a] = dv[k];
+                    acc[i][a] = da[k];
+                }
+            }
+            for f in start..start + len {
+                state[f * n + pt] = if measured[f] {
+                    SampleState::Measured
+                } else {
+                    SampleState::Filled
+                };
+            }
+        }
+        if !dropped.is_empty() {
+            short_runs.push(format!(
+                "{label} ({} from frame {})",
+                dropped.len(),
+                dropped[0].frame
+            ));
+        }
+        let valid_frames = (0..frames)
+            .filter(|&f| state[f * n + pt] != SampleState::Missing)
+            .count();
+        markers.push(MarkerReport {
+            label,
+            valid_frames,
+            filled: filled.into_iter().map(|g| gap(p.first_frame, g)).collect(),
+            gaps: left.into_iter().map(|g| gap(p.first_frame, g)).collect(),
+            dropped,
+        });
+    }
+    if !short_runs.is_empty() {
+        let min_run = filter.as_ref().map_or(4, |(_, u)| u.min_run.max(4));
+        warnings.push(format!(
+            "valid runs shorter than {min_run} frames cannot be filtered and are left out, in {} marker(s): marker {}",
+            short_runs.len(),
+            short_runs.join(", marker ")
+        ));
+    }
+    match no_data.len() {
+        0 => {}
+        1 => warnings.push(format!("marker {} has no valid frame", no_data[0])),
+        k => warnings.push(format!(
+            "{k} markers have no valid frame: marker {}",
+            no_data.join(", marker ")
+        )),
+    }
+    let data_up = up_from_data(
+        &p.labels,
+        &c3d.subject.label_prefixes,
+        frames,
+        rate,
+        |f, pt| {
+            let i = f * n + pt;
+            (state[i] != SampleState::Missing).then(|| pos[i])
+        },
+    );
+    let up_axis = decide_up(spec.up, p.y_screen.as_deref(), data_up);
+    if let Some(w) = &up_axis.warning {
+        warnings.push(w.clone());
+    }
+    let up_vec = Axis::parse(&up_axis.axis).map_or([0.0, 0.0, 1.0], Axis::vector);
+    let report = ConditioningReport {
+        max_gap_frames: max_gap,
+        filter: filter.map(|(_, u)| u),
+        markers,
+        no_data,
+        up_axis,
+        warnings,
+    };
+    let traj = Trajectories {
+        labels: p.labels.clone(),
+        rate,
+        first_frame: p.first_frame,
+        frames,
+        pos,
+        vel,
+        acc,
+        state,
+        up: up_vec,
+        gravity: up_vec.map(|u| -GRAVITY * u),
+    };
+    Ok((traj, report))
+}

@@ -1,0 +1,234 @@
+//! Digital Butterworth low-pass design and zero-lag (forward–backward) filtering, computed
+//! the way SciPy does (`scipy.signal.butter(N, fc, fs=fs)` and `scipy.signal.filtfilt(b, a, x)`
+//! with odd padding of 3·max(len(a), len(b)) samples and steady-state initial conditions), so
+//! results match SciPy to rounding (`tests/butterworth_reference.rs`).
+
+use super::SignalError;
+
+/// A designed filter in transfer-function form, `a[0] = 1`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Butterworth {
+    /// Numerator coefficients (N + 1).
+    pub b: Vec<f64>,
+    /// Denominator coefficients (N + 1).
+    pub a: Vec<f64>,
+    /// Steady-state initial conditions for a unit step (`scipy.signal.lfilter_zi`).
+    zi: Vec<f64>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Complex {
+    re: f64,
+    im: f64,
+}
+
+impl Complex {
+    fn mul(self, o: Complex) -> Complex {
+        Complex {
+            re: self.re * o.re - self.im * o.im,
+            im: self.re * o.im + self.im * o.re,
+        }
+    }
+    fn div(self, o: Complex) -> Complex {
+        let d = o.re * o.re + o.im * o.im;
+        Complex {
+            re: (self.re * o.re + self.im * o.im) / d,
+            im: (self.im * o.re - self.re * o.im) / d,
+        }
+    }
+}
+
+/// Coefficients of ∏ (x − rᵢ), highest power first (`numpy.poly`).
+fn poly(roots: &[Complex]) -> Vec<Complex> {
+    let mut c = vec![Complex { re: 1.0, im: 0.0 }];
+    for r in roots {
+        let mut next = c.clone();
+        next.push(Complex { re: 0.0, im: 0.0 });
+        for (k, ck) in c.iter().enumerate() {
+            let t = ck.mul(*r);
+            next[k + 1].re -= t.re;
+            next[k + 1].im -= t.im;
+        }
+        c = next;
+    }
+    c
+}
+
+impl Butterworth {
+    /// Design an order-`order` low-pass at `cutoff_hz` for `rate_hz` samples per second:
+    /// analog prototype poles, frequency pre-warping and the bilinear transform, as
+    /// `scipy.signal.butter` (zpk → tf) does.
+    pub fn low_pass(order: usize, cutoff_hz: f64, rate_hz: f64) -> Result<Self, SignalError> {
+        if !(1..=16).contains(&order) {
+            return Err(SignalError::Parameter(format!(
+                "filter order {order}: the design order must be between 1 and 16"
+            )));
+        }
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(SignalError::Parameter(format!(
+                "sample rate {rate_hz} Hz: must be positive"
+            )));
+        }
+        let nyquist = rate_hz / 2.0;
+        if !(cutoff_hz.is_finite() && cutoff_hz > 0.0 && cutoff_hz < nyquist) {
+            return Err(SignalError::Parameter(format!(
+                "cut-off {cutoff_hz} Hz: must be above 0 and below the Nyquist frequency ({nyquist} Hz at {rate_hz} Hz)"
+            )));
+        }
+        // SciPy normalises to Nyquist and designs at fs = 2.
+        let wn = cutoff_hz / nyquist;
+        let fs = 2.0;
+        let warped = 2.0 * fs * (std::f64::consts::PI * wn / fs).tan();
+        let n = order as f64;
+        // buttap: p = −exp(iπm/(2N)), m = −N+1, −N+3, …, N−1; then lp2lp: p·ω, k = ωᴺ.
+        let poles: Vec<Complex> = (0..order)
+            .map(|k| {
+                let m = -(order as f64) + 1.0 + 2.0 * k as f64;
+                let th = std::f64::consts::PI * m / (2.0 * n);
+                Complex {
+                    re: -th.cos() * warped,
+                    im: -th.sin() * warped,
+                }
+            })
+            .collect();
+        let k_analog = warped.powi(order as i32);
+        // bilinear_zpk with fs2 = 2·fs.
+        let fs2 = 2.0 * fs;
+        let mut denom = Complex { re: 1.0, im: 0.0 };
+        let pz: Vec<Complex> = poles
+            .iter()
+            .map(|&p| {
+                let num = Complex {
+                    re: fs2 + p.re,
+                    im: p.im,
+                };
+                let den = Complex {
+                    re: fs2 - p.re,
+                    im: -p.im,
+                };
+                denom = denom.mul(den);
+                num.div(den)
+            })
+            .collect();
+        let k = k_analog * Complex { re: 1.0, im: 0.0 }.div(denom).re;
+        let zeros = vec![Complex { re: -1.0, im: 0.0 }; order];
+        let b: Vec<f64> = poly(&zeros).iter().map(|c| c.re * k).collect();
+        let a: Vec<f64> = poly(&pz).iter().map(|c| c.re).collect();
+        let zi = lfilter_zi(&b, &a);
+        Ok(Self { b, a, zi })
+    }
+
+    /// Samples of odd padding on each side (SciPy's default `3·max(len(a), len(b))`).
+    pub fn padlen(&self) -> usize {
+        3 * self.a.len().max(self.b.len())
+    }
+
+    /// Direct form II transposed filter over `x` in place, starting from state `z`.
+    fn lfilter_in_place(&self, x: &mut [f64], z: &mut [f64]) {
+        let (b, a) = (&self.b, &self.a);
+        let n = z.len();
+        for v in x.iter_mut() {
+            let xi = *v;
+            let y = b[0] * xi + z[0];
+            for i in 0..n {
+                let next = if i + 1 < n { z[i + 1] } else { 0.0 };
+                z[i] = b[i + 1] * xi + next - a[i + 1] * y;
+            }
+            *v = y;
+        }
+    }
+
+    /// Zero-lag filtering of `x` (`scipy.signal.filtfilt(b, a, x)`), using `work` as scratch
+    /// (resized, reused across calls). `x` must be longer than [`Butterworth::padlen`].
+    pub fn filtfilt_into(
+        &self,
+        x: &[f64],
+        out: &mut [f64],
+        work: &mut Vec<f64>,
+    ) -> Result<(), SignalError> {
+        let pad = self.padlen();
+        let n = x.len();
+        if n <= pad {
+            return Err(SignalError::TooShort {
+                samples: n,
+                needed: pad + 1,
+            });
+        }
+        work.clear();
+        work.reserve(n + 2 * pad);
+        // Odd extension: 2·x[0] − x[pad..1], x, 2·x[n−1] − x[n−2..n−pad−1].
+        work.extend((1..=pad).rev().map(|i| 2.0 * x[0] - x[i]));
+        work.extend_from_slice(x);
+        work.extend((1..=pad).map(|i| 2.0 * x[n - 1] - x[n - 1 - i]));
+        let mut z: Vec<f64> = self.zi.iter().map(|v| v * work[0]).collect();
+        self.lfilter_in_place(work, &mut z);
+        work.reverse();
+        for (zi, s) in z.iter_mut().zip(&self.zi) {
+            *zi = s * work[0];
+        }
+        self.lfilter_in_place(work, &mut z);
+        work.reverse();
+        out.copy_from_slice(&work[pad..pad + n]);
+        Ok(())
+    }
+
+    /// Zero-lag filtering into a new vector.
+    pub fn filtfilt(&self, x: &[f64]) -> Result<Vec<f64>, SignalError> {
+        let mut out = vec![0.0; x.len()];
+        let mut work = Vec::new();
+        self.filtfilt_into(x, &mut out, &mut work)?;
+        Ok(out)
+    }
+}
+
+/// Steady-state state of the transposed direct form for a unit step: solve
+/// (I − Aᵀ) zi = b[1..] − a[1..]·b[0] with A the companion matrix of `a`
+/// (`scipy.signal.lfilter_zi`), by Gaussian elimination with partial pivoting.
+#[allow(clippy::needless_range_loop)] // Gaussian elimination reads best with indices.
+fn lfilter_zi(b: &[f64], a: &[f64]) -> Vec<f64> {
+    let n = a.len() - 1;
+    if n == 0 {
+        return Vec::new();
+    }
+    // companion(a): first row −a[1..]/a[0], ones on the sub-diagonal. M = I − companionᵀ.
+    let mut m = vec![vec![0.0; n + 1]; n];
+    for (i, row) in m.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().take(n).enumerate() {
+            let comp_t = if j == 0 {
+                -a[i + 1] / a[0]
+            } else if i + 1 == j {
+                1.0
+            } else {
+                0.0
+            };
+            *v = f64::from(u8::from(i == j)) - comp_t;
+        }
+        row[n] = b[i + 1] - a[i + 1] * b[0];
+    }
+    for col in 0..n {
+        let pivot = (col..n)
+            .max_by(|&r, &s| m[r][col].abs().total_cmp(&m[s][col].abs()))
+            .unwrap_or(col);
+        m.swap(col, pivot);
+        for r in col + 1..n {
+            let f = m[r][col] / m[col][col];
+            for c in col..=n {
+                m[r][c] -= f * m[col][c];
+            }
+        }
+    }
+    let mut zi = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|c| m[r][c] * zi[c]).sum();
+        zi[r] = (m[r][n] - s) / m[r][r];
+    }
+    zi
+}
+
+/// Winter's correction: the design cut-off that keeps the −3 dB point at `cutoff_hz` after
+/// `passes` passes of an order-`order` Butterworth (Winter, *Biomechanics and Motor Control of
+/// Human Movement*, 4th ed., 2009, §3.4.4.3): f_design = f_c / (2^(1/passes) − 1)^(1/(2·order)).
+pub fn winter_corrected_cutoff(cutoff_hz: f64, order: usize, passes: usize) -> f64 {
+    let c = (2f64.powf(1.0 / passes as f64) - 1.0).powf(1.0 / (2.0 * order as f64));
+    cutoff_hz / c
+}

@@ -1,0 +1,289 @@
+//! Mapping C3D labels to model marker names: subject prefixes stripped, case and punctuation
+//! ignored, an alias table for Plug-in Gait, the seed paper's names and common variants, and
+//! user overrides that win.
+
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The model's marker names: the Plug-in Gait full-body set (the paper's 22 markers map onto
+/// it: acromion → SHO, hand → WRA, knuckle → FIN, MT5 → TOE, calcaneus → HEE, thigh → THI,
+/// tibia → TIB, forearm → FRM, upper arm → UPA).
+pub const PLUG_IN_GAIT: &[&str] = &[
+    "LFHD", "RFHD", "LBHD", "RBHD", "C7", "T10", "CLAV", "STRN", "RBAK", "LSHO", "LUPA", "LELB",
+    "LFRM", "LWRA", "LWRB", "LFIN", "RSHO", "RUPA", "RELB", "RFRM", "RWRA", "RWRB", "RFIN", "LASI",
+    "RASI", "LPSI", "RPSI", "SACR", "LTHI", "LKNE", "LTIB", "LANK", "LHEE", "LTOE", "RTHI", "RKNE",
+    "RTIB", "RANK", "RHEE", "RTOE",
+];
+
+/// Sided markers: the Plug-in Gait suffix and the other names it goes by (normalised:
+/// upper case, letters and digits only). Each may be written with the side before or after,
+/// as a letter (L/R) or a word (LEFT/RIGHT), e.g. `LASI`, `ASIS_L`, `L.ASIS`, `LeftASIS`.
+const SIDED: &[(&str, &[&str])] = &[
+    ("FHD", &["FHD", "FRONTHEAD", "HEADFRONT"]),
+    ("BHD", &["BHD", "BACKHEAD", "HEADBACK"]),
+    ("SHO", &["SHO", "SHOULDER", "ACROMION", "ACR"]),
+    ("UPA", &["UPA", "UPPERARM", "ARM"]),
+    ("ELB", &["ELB", "ELBOW", "LEL", "ELBL"]),
+    ("FRM", &["FRM", "FOREARM"]),
+    ("WRA", &["WRA", "HAND", "WRR", "RSTY"]),
+    ("WRB", &["WRB", "WRU", "USTY"]),
+    ("FIN", &["FIN", "KNUCKLE", "MCP2", "MH2"]),
+    ("ASI", &["ASI", "ASIS"]),
+    ("PSI", &["PSI", "PSIS"]),
+    ("THI", &["THI", "THIGH"]),
+    ("KNE", &["KNE", "KNEE", "LKN", "KNEL", "LFE", "LFC"]),
+    ("TIB", &["TIB", "TIBIA", "SHANK"]),
+    ("ANK", &["ANK", "ANKLE", "ANKL", "LMAL", "LM"]),
+    ("HEE", &["HEE", "HEEL", "CAL", "CALCANEUS"]),
+    ("TOE", &["TOE", "MT5", "MT2", "TOES", "MH5"]),
+];
+
+/// Unsided markers and their other names.
+const UNSIDED: &[(&str, &[&str])] = &[
+    ("C7", &["C7", "CV7", "VC7", "C7SPINALPROCESS"]),
+    ("T10", &["T10", "TH10", "T10SPINALPROCESS"]),
+    ("CLAV", &["CLAV", "IJ", "JN", "CLAVICLE"]),
+    ("STRN", &["STRN", "XIPH", "PX", "STERNUM"]),
+    ("SACR", &["SACR", "SACRUM", "SAC"]),
+    ("RBAK", &["RBAK", "BACK"]),
+];
+
+/// Upper case, letters and digits only.
+pub fn normalise(label: &str) -> String {
+    label
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric())
+        .map(|c| c.to_ascii_uppercase())
+        .collect()
+}
+
+/// A label without its subject prefix: everything up to the last ':' (Vicon's
+/// `Subject:LASI`), or a listed SUBJECTS:LABEL_PREFIXES prefix.
+pub fn strip_prefix<'a>(label: &'a str, prefixes: &[String]) -> &'a str {
+    for p in prefixes {
+        if !p.is_empty() {
+            if let Some(rest) = label.strip_prefix(p.as_str()) {
+                return rest;
+            }
+        }
+    }
+    match label.rfind(':') {
+        Some(i) => &label[i + 1..],
+        None => label,
+    }
+}
+
+/// The alias table: normalised alias → model marker name.
+pub fn alias_table() -> BTreeMap<String, &'static str> {
+    let mut t = BTreeMap::new();
+    for &name in PLUG_IN_GAIT {
+        t.insert(name.to_string(), name);
+    }
+    for &(suffix, aliases) in SIDED {
+        for (side, word) in [("L", "LEFT"), ("R", "RIGHT")] {
+            let Some(&name) = PLUG_IN_GAIT.iter().find(|n| {
+                n.len() == suffix.len() + 1 && n.starts_with(side) && n.ends_with(suffix)
+            }) else {
+                continue;
+            };
+            for a in aliases.iter() {
+                for form in [
+                    format!("{side}{a}"),
+                    format!("{a}{side}"),
+                    format!("{word}{a}"),
+                    format!("{a}{word}"),
+                    format!("P{word}{a}"),
+                ] {
+                    t.entry(form).or_insert(name);
+                }
+            }
+        }
+    }
+    for &(name, aliases) in UNSIDED {
+        for a in aliases.iter() {
+            t.entry(a.to_string()).or_insert(name);
+            t.entry(format!("P{a}")).or_insert(name);
+        }
+    }
+    t
+}
+
+/// One mapped marker.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Mapped {
+    /// The model marker name.
+    pub model: String,
+    /// The C3D label as stored.
+    pub label: String,
+    /// Index of the point in the file.
+    pub index: usize,
+    /// How it was matched: `exact`, `alias` or `override`.
+    pub how: &'static str,
+}
+
+/// The mapping report.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Mapping {
+    /// Model markers found in the file.
+    pub mapped: Vec<Mapped>,
+    /// C3D labels that map to no model marker.
+    pub unmapped: Vec<String>,
+    /// Model markers with no label in the file.
+    pub missing: Vec<String>,
+    /// Problems: overrides naming absent labels, labels claimed twice.
+    pub warnings: Vec<String>,
+}
+
+impl Mapping {
+    /// The point index of a model marker, if mapped.
+    pub fn index_of(&self, model: &str) -> Option<usize> {
+        self.mapped
+            .iter()
+            .find(|m| m.model == model)
+            .map(|m| m.index)
+    }
+}
+
+/// Map `labels` onto `model_markers`. `overrides` maps model marker → C3D label (as stored,
+/// or without its prefix) and wins over everything else.
+pub fn map_labels(
+    labels: &[String],
+    prefixes: &[String],
+    model_markers: &[&str],
+    overrides: &BTreeMap<String, String>,
+) -> Mapping {
+    let table = alias_table();
+    let mut out = Mapping::default();
+    let mut taken = vec![false; labels.len()];
+    let stripped: Vec<String> = labels
+        .iter()
+        .map(|l| strip_prefix(l, prefixes).trim().to_string())
+        .collect();
+    for (model, wanted) in overrides {
+        if !model_markers.iter().any(|m| m == model) {
+            out.warnings.push(format!(
+                "override for '{model}': the model has no such marker"
+            ));
+            continue;
+        }
+        match (0..labels.len()).find(|&i| labels[i] == *wanted || stripped[i] == *wanted) {
+            Some(i) => {
+                taken[i] = true;
+                out.mapped.push(Mapped {
+                    model: model.clone(),
+                    label: labels[i].clone(),
+                    index: i,
+                    how: "override",
+                });
+            }
+            None => out.warnings.push(format!(
+                "override {model} = '{wanted}': the file has no such label"
+            )),
+        }
+    }
+    for &model in model_markers {
+        if out.mapped.iter().any(|m| m.model == model) {
+            continue;
+        }
+        let key = normalise(model);
+        let exact = (0..labels.len()).find(|&i| !taken[i] && normalise(&stripped[i]) == key);
+        let found = exact.map(|i| (i, "exact")).or_else(|| {
+            (0..labels.len())
+                .find(|&i| !taken[i] && table.get(&normalise(&stripped[i])) == Some(&model))
+                .map(|i| (i, "alias"))
+        });
+        match found {
+            Some((i, how)) => {
+                taken[i] = true;
+                out.mapped.push(Mapped {
+                    model: model.to_string(),
+                    label: labels[i].clone(),
+                    index: i,
+                    how,
+                });
+                let others: Vec<&str> = (0..labels.len())
+                    .filter(|&j| !taken[j] && table.get(&normalise(&stripped[j])) == Some(&model))
+                    .map(|j| labels[j].as_str())
+                    .collect();
+                if !others.is_empty() {
+                    out.warnings.push(format!(
+                        "{model}: '{}' is used; {} would also match",
+                        labels[i],
+                        others.join(", ")
+                    ));
+                }
+            }
+            None => out.missing.push(model.to_string()),
+        }
+    }
+    out.unmapped = (0..labels.len())
+        .filter(|&i| !taken[i])
+        .map(|i| labels[i].clone())
+        .collect();
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn labels(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn prefixes_case_aliases_and_overrides() {
+        let l = labels(&[
+            "A22:lasi",
+            "Subject:RASI",
+            "ASISl",
+            "R.ASIS",
+            "pLeftASI",
+            "LSHO",
+            "RAcromion",
+            "LKnuckle",
+            "RMT5",
+            "Junk",
+        ]);
+        let m = map_labels(
+            &l,
+            &[],
+            &["LASI", "RASI", "LSHO", "RSHO", "LFIN", "RTOE", "C7"],
+            &BTreeMap::new(),
+        );
+        let get = |n: &str| {
+            m.mapped
+                .iter()
+                .find(|x| x.model == n)
+                .map(|x| (x.label.as_str(), x.how))
+        };
+        assert_eq!(get("LASI"), Some(("A22:lasi", "exact")));
+        assert_eq!(get("RASI"), Some(("Subject:RASI", "exact")));
+        assert_eq!(get("RSHO"), Some(("RAcromion", "alias")));
+        assert_eq!(get("LFIN"), Some(("LKnuckle", "alias")));
+        assert_eq!(get("RTOE"), Some(("RMT5", "alias")));
+        assert_eq!(m.missing, vec!["C7"]);
+        assert!(m.unmapped.contains(&"Junk".to_string()));
+        assert!(
+            m.warnings.iter().any(|w| w.contains("ASISl")),
+            "{:?}",
+            m.warnings
+        );
+        let mut o = BTreeMap::new();
+        o.insert("LASI".to_string(), "ASISl".to_string());
+        o.insert("C7".to_string(), "nothere".to_string());
+        let m = map_labels(&l, &[], &["LASI", "C7"], &o);
+        assert_eq!(m.mapped[0].label, "ASISl");
+        assert_eq!(m.mapped[0].how, "override");
+        assert!(m.warnings.iter().any(|w| w.contains("nothere")));
+    }
+
+    #[test]
+    fn subject_prefixes_from_the_file_are_stripped() {
+        assert_eq!(
+            strip_prefix("70_2365LASI", &["70_2365".to_string()]),
+            "LASI"
+        );
+        assert_eq!(strip_prefix("Daphnee:ASISr", &[]), "ASISr");
+    }
+}

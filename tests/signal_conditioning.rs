@@ -1,0 +1,240 @@
+//! Conditioning end to end: every shared file, the up axis, gaps, derivatives of a known
+//! trajectory, C² interpolation, and bad input named in warnings or errors.
+
+mod common;
+
+use markerspace::c3d::{self, Analog, C3d, Points, Storage};
+use markerspace::signal::{condition, ConditionSpec, SampleState};
+
+#[test]
+fn every_shared_file_conditions_with_plus_z_up() {
+    // All 25 labs record with Z up: POINT:Y_SCREEN is +Z in 24 files and pitch_obp (no screen
+    // axes) has its head and pelvis markers above its feet along +Z.
+    let mut confirmed_by_data = 0;
+    for (stem, bytes) in common::shared_c3d_files() {
+        let c = c3d::read(&bytes).unwrap();
+        let (t, r) =
+            condition(&c, &ConditionSpec::default()).unwrap_or_else(|e| panic!("{stem}: {e}"));
+        assert_eq!(r.up_axis.axis, "+Z", "{stem}: {:?}", r.up_axis);
+        assert_eq!(t.gravity, [0.0, 0.0, -9.80665], "{stem}");
+        if let Some(d) = &r.up_axis.data {
+            assert_eq!(d, "+Z", "{stem}: the data points to {d}");
+            confirmed_by_data += 1;
+        }
+        if stem == "pitch_obp" {
+            assert_eq!(r.up_axis.source, "data");
+        }
+        assert_eq!(r.markers.len(), c.points.count());
+        for m in &r.markers {
+            assert!(m.valid_frames <= c.points.frames);
+        }
+    }
+    assert!(
+        confirmed_by_data >= 15,
+        "the data confirmed the up axis in only {confirmed_by_data} files"
+    );
+}
+
+#[test]
+fn long_gaps_stay_gaps_and_are_reported() {
+    let bytes = std::fs::read(common::shared_dir().join("c3d/pig_gait.c3d")).unwrap();
+    let c = c3d::read(&bytes).unwrap();
+    let (t, r) = condition(&c, &ConditionSpec::default()).unwrap();
+    assert_eq!(
+        r.max_gap_frames, 8,
+        "10 frames at 120 Hz scale to 8 at 100 Hz"
+    );
+    let lfhd = r.markers.iter().find(|m| m.label == "LFHD").unwrap();
+    assert_eq!(
+        lfhd.gaps.iter().map(|g| g.len).sum::<usize>(),
+        30,
+        "{lfhd:?}"
+    );
+    assert!(lfhd.filled.is_empty());
+    let i = c.points.index_of("LFHD").unwrap();
+    let missing = (0..t.frames).filter(|&f| !t.is_valid(f, i)).count();
+    assert_eq!(missing, 30);
+}
+
+fn capture(
+    rate: f64,
+    frames: usize,
+    f: impl Fn(usize, f64) -> Option<[f32; 3]>,
+    labels: &[&str],
+) -> C3d {
+    let n = labels.len();
+    let mut xyz = Vec::new();
+    let mut residual = Vec::new();
+    for k in 0..frames {
+        for p in 0..n {
+            match f(p, k as f64 / rate) {
+                Some(x) => {
+                    xyz.push(x);
+                    residual.push(0.5);
+                }
+                None => {
+                    xyz.push([0.0; 3]);
+                    residual.push(-1.0);
+                }
+            }
+        }
+    }
+    let points = Points {
+        labels: labels.iter().map(|s| s.to_string()).collect(),
+        descriptions: vec![String::new(); n],
+        units: "mm".into(),
+        scale: -1.0,
+        storage: Storage::Float,
+        rate,
+        first_frame: 1,
+        frames,
+        cameras: vec![0; xyz.len()],
+        xyz,
+        residual,
+        x_screen: None,
+        y_screen: Some("+Z".into()),
+    };
+    let analog = Analog {
+        labels: vec![],
+        descriptions: vec![],
+        units: vec![],
+        rate,
+        samples_per_frame: 0,
+        values: vec![],
+    };
+    C3d::new(points, analog)
+}
+
+#[test]
+fn velocity_and_acceleration_of_a_2_hz_sine_at_120_hz() {
+    let w = 2.0 * std::f64::consts::PI * 2.0;
+    let amp = 100.0; // mm
+    let c = capture(
+        120.0,
+        600,
+        |_, t| Some([(amp * (w * t).sin()) as f32, 0.0, 1000.0]),
+        &["M"],
+    );
+    let (t, _) = condition(&c, &ConditionSpec::default()).unwrap();
+    let (mut ev, mut ea) = (0.0f64, 0.0f64);
+    for f in 60..540 {
+        let s = f as f64 / 120.0;
+        ev = ev.max((t.vel[f][0] - amp / 1000.0 * w * (w * s).cos()).abs());
+        ea = ea.max((t.acc[f][0] + amp / 1000.0 * w * w * (w * s).sin()).abs());
+    }
+    let (v_amp, a_amp) = (amp / 1000.0 * w, amp / 1000.0 * w * w);
+    // What is left is the filter's own attenuation at 2 Hz (0.03 %) and f32 storage.
+    assert!(
+        ev / v_amp < 5e-4,
+        "velocity error {:.3} %",
+        100.0 * ev / v_amp
+    );
+    assert!(
+        ea / a_amp < 5e-4,
+        "acceleration error {:.3} %",
+        100.0 * ea / a_amp
+    );
+}
+
+#[test]
+fn interpolation_between_frames_is_c2_continuous() {
+    let bytes = std::fs::read(common::shared_dir().join("c3d/pig_gait.c3d")).unwrap();
+    let c = c3d::read(&bytes).unwrap();
+    let (t, _) = condition(&c, &ConditionSpec::default()).unwrap();
+    let p = c.points.index_of("LASI").unwrap();
+    let eps = 1e-7;
+    for f in 50..60 {
+        let tk = f as f64 / t.rate;
+        let a = t.sample(p, tk - eps).unwrap();
+        let b = t.sample(p, tk + eps).unwrap();
+        let at = t.sample(p, tk).unwrap();
+        let i = f * t.count() + p;
+        for k in 0..3 {
+            assert!(
+                (a[2][k] - b[2][k]).abs() < 1e-3,
+                "acceleration jumps at frame {f}"
+            );
+            assert!((at[0][k] - t.pos[i][k]).abs() < 1e-12);
+            assert!((at[2][k] - t.acc[i][k]).abs() < 1e-6);
+        }
+        // Mid-interval the interpolated velocity is consistent with the positions around it.
+        let m = t.sample(p, tk + 0.5 / t.rate).unwrap();
+        let j = (f + 1) * t.count() + p;
+        let secant = (t.pos[j][0] - t.pos[i][0]) * t.rate;
+        assert!(
+            (m[1][0] - secant).abs() < 0.02,
+            "frame {f}: {} vs {secant}",
+            m[1][0]
+        );
+    }
+    assert!(t.sample(p, -0.1).is_none());
+    assert!(t.sample(p, 1e6).is_none());
+}
+
+#[test]
+fn markers_without_data_short_runs_and_zero_rates_are_named() {
+    let c = capture(
+        120.0,
+        240,
+        |p, t| match p {
+            0 => Some([1.0, 2.0, 900.0 + (t as f32)]),
+            1 => None,
+            _ => ((t * 120.0).round() as usize % 100 < 5).then_some([5.0, 5.0, 5.0]),
+        },
+        &["GOOD", "EMPTY", "FLICKER"],
+    );
+    let (t, r) = condition(&c, &ConditionSpec::default()).unwrap();
+    assert_eq!(r.no_data, vec!["EMPTY"]);
+    assert!(
+        r.warnings
+            .iter()
+            .any(|w| w.contains("marker EMPTY has no valid frame")),
+        "{:?}",
+        r.warnings
+    );
+    assert!(
+        r.warnings
+            .iter()
+            .any(|w| w.contains("shorter than 10 frames")
+                && w.contains("marker FLICKER (3 from frame 1)")),
+        "{:?}",
+        r.warnings
+    );
+    let flicker = &r.markers[2];
+    assert_eq!(flicker.dropped.len(), 3);
+    assert!((0..t.frames).all(|f| t.state[f * 3 + 2] == SampleState::Missing));
+    assert!((0..t.frames).all(|f| t.state[f * 3] == SampleState::Measured));
+    // All zeros are invalid: "FLICKER"'s samples are not, an all-zero sample is.
+    let zero = capture(120.0, 50, |_, _| Some([0.0, 0.0, 0.0]), &["Z"]);
+    let (_, r) = condition(&zero, &ConditionSpec::default()).unwrap();
+    assert_eq!(r.no_data, vec!["Z"]);
+
+    let mut bad = capture(120.0, 50, |_, _| Some([1.0, 1.0, 1.0]), &["A"]);
+    bad.points.rate = 0.0;
+    let e = condition(&bad, &ConditionSpec::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("POINT:RATE is 0 Hz"), "{e}");
+}
+
+#[test]
+fn short_gaps_are_filled_and_flagged() {
+    let c = capture(
+        120.0,
+        200,
+        |_, t| {
+            let f = (t * 120.0).round() as usize;
+            (!(100..106).contains(&f)).then(|| [(200.0 * t.sin()) as f32, 0.0, 1000.0])
+        },
+        &["M"],
+    );
+    let (t, r) = condition(&c, &ConditionSpec::default()).unwrap();
+    assert_eq!(r.markers[0].filled.len(), 1);
+    assert_eq!(r.markers[0].filled[0].len, 6);
+    assert_eq!(r.markers[0].filled[0].frame, 101);
+    assert!((100..106).all(|f| t.state[f] == SampleState::Filled));
+    for f in 100..106 {
+        let truth = 0.2 * (f as f64 / 120.0).sin();
+        assert!((t.pos[f][0] - truth).abs() < 1e-4, "frame {f}");
+    }
+}
