@@ -36,6 +36,10 @@ mod cli {
             /// Print JSON instead of text (with the conditioning report: gaps, mapping, up_axis).
             #[arg(long)]
             json: bool,
+            /// Map a model marker to a C3D label, overriding the automatic mapping
+            /// (repeatable), e.g. `--map LASI=L_ASIS`.
+            #[arg(long = "map", value_name = "MARKER=LABEL")]
+            map: Vec<String>,
             #[command(flatten)]
             condition: ConditionArgs,
         },
@@ -199,7 +203,19 @@ mod cli {
         serde_json::to_value(v).map_err(|e| e.to_string())
     }
 
-    fn inspect(file: &Path, json: bool, condition: &ConditionArgs) -> Result<(), String> {
+    fn inspect(
+        file: &Path,
+        json: bool,
+        map: &[String],
+        condition: &ConditionArgs,
+    ) -> Result<(), String> {
+        let mut overrides = std::collections::BTreeMap::new();
+        for m in map {
+            let (marker, label) = m
+                .split_once('=')
+                .ok_or_else(|| format!("--map {m}: expected MARKER=LABEL"))?;
+            overrides.insert(marker.trim().to_string(), label.trim().to_string());
+        }
         let c = read_c3d(file)?;
         let spec = condition.spec(true)?;
         let (_, report) =
@@ -208,7 +224,7 @@ mod cli {
             &c.points.labels,
             &c.subject.label_prefixes,
             mapping::PLUG_IN_GAIT,
-            &Default::default(),
+            &overrides,
         );
         if json {
             let mut v = to_json(&c.summary())?;
@@ -301,8 +317,9 @@ mod cli {
             Command::Inspect {
                 file,
                 json,
+                map,
                 condition,
-            } => inspect(&file, json, &condition)?,
+            } => inspect(&file, json, &map, &condition)?,
             Command::Markers {
                 file,
                 csv,

@@ -290,3 +290,30 @@ fn markers_filters_fills_and_converts_on_request() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("filter cut-off 30 Hz"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn mapping_overrides_win() {
+    let out = markerspace(&[
+        "inspect",
+        &shared("pig_gait.c3d"),
+        "--json",
+        "--map",
+        "SACR=T10",
+        "--map",
+        "LASI=nothere",
+    ]);
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mapped = j["mapping"]["mapped"].as_array().unwrap();
+    assert!(mapped
+        .iter()
+        .any(|m| m["model"] == "SACR" && m["label"] == "T10" && m["how"] == "override"));
+    let warnings = j["mapping"]["warnings"].as_array().unwrap();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("nothere")),
+        "{warnings:?}"
+    );
+    let bad = markerspace(&["inspect", &shared("pig_gait.c3d"), "--map", "LASI"]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("expected MARKER=LABEL"));
+}
