@@ -6,6 +6,7 @@ mod cli {
     use markerspace::c3d;
     use markerspace::export::LengthUnit;
     use markerspace::signal::{self, axes::Axis, mapping, ConditionSpec, FilterSpec};
+    use markerspace::{dynamics, model};
     use std::path::{Path, PathBuf};
     use std::process::ExitCode;
 
@@ -60,6 +61,98 @@ mod cli {
             #[command(flatten)]
             condition: ConditionArgs,
         },
+        /// Build the model (generic, scaled to mass and height) and write it as MJCF and/or JSON.
+        Model {
+            #[command(flatten)]
+            model: ModelArgs,
+            /// Write the model as MJCF.
+            #[arg(long, value_name = "OUT.xml")]
+            mjcf: Option<PathBuf>,
+            /// Write the model description as JSON.
+            #[arg(long, value_name = "OUT.json")]
+            json: Option<PathBuf>,
+        },
+        /// Evaluate the dynamics at given states: writes, per state, the mass matrix, the bias
+        /// forces b + g and the marker (site) positions, and the model as MJCF for comparison.
+        Dynamics {
+            #[command(flatten)]
+            model: ModelArgs,
+            /// Where to write the model as MJCF (the states use its qpos/qvel order).
+            #[arg(long, value_name = "OUT.xml")]
+            mjcf: PathBuf,
+            /// JSON list of states: `[{"qpos": [...], "qvel": [...]}, ...]`.
+            #[arg(long, value_name = "STATES.json")]
+            states: PathBuf,
+            /// Where to write the results.
+            #[arg(long, value_name = "RESULT.json")]
+            out: PathBuf,
+        },
+    }
+
+    #[derive(Args)]
+    struct ModelArgs {
+        /// Skeleton variant.
+        #[arg(long, value_enum, default_value = "default")]
+        variant: VariantArg,
+        /// Body mass (kg).
+        #[arg(long, value_name = "KG", default_value_t = 75.0)]
+        mass: f64,
+        /// Height (m).
+        #[arg(long, value_name = "M", default_value_t = 1.75)]
+        height: f64,
+        /// Anthropometric table (de Leva 1996).
+        #[arg(long, value_enum, default_value = "male")]
+        sex: SexArg,
+        /// Load this model description (JSON) instead of generating one.
+        #[arg(long, value_name = "MODEL.json")]
+        description: Option<PathBuf>,
+    }
+
+    #[derive(Clone, Copy, ValueEnum)]
+    enum VariantArg {
+        Default,
+        Paper,
+    }
+
+    #[derive(Clone, Copy, ValueEnum)]
+    enum SexArg {
+        Male,
+        Female,
+    }
+
+    impl ModelArgs {
+        fn build(&self) -> Result<model::Model, String> {
+            let desc = match &self.description {
+                Some(p) => {
+                    let text = std::fs::read_to_string(p)
+                        .map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+                    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?
+                }
+                None => {
+                    if !(self.mass.is_finite() && (1.0..=500.0).contains(&self.mass)) {
+                        return Err(format!("--mass {}: expected 1 to 500 kg", self.mass));
+                    }
+                    if !(self.height.is_finite() && (0.3..=2.8).contains(&self.height)) {
+                        return Err(format!("--height {}: expected 0.3 to 2.8 m", self.height));
+                    }
+                    let variant = match self.variant {
+                        VariantArg::Default => model::default::Variant::Default,
+                        VariantArg::Paper => model::default::Variant::Paper,
+                    };
+                    let sex = match self.sex {
+                        SexArg::Male => model::deleva::Sex::Male,
+                        SexArg::Female => model::deleva::Sex::Female,
+                    };
+                    let subject = model::default::Subject {
+                        mass_kg: self.mass,
+                        height_m: self.height,
+                        sex,
+                    };
+                    model::default::generic(variant, &subject)
+                }
+            };
+            model::Model::build(&desc).map_err(|e| e.to_string())
+        }
     }
 
     #[derive(Clone, Copy, ValueEnum)]
@@ -302,6 +395,65 @@ mod cli {
         Ok(())
     }
 
+    const GRAVITY: [f64; 3] = [0.0, 0.0, -markerspace::signal::GRAVITY];
+
+    fn write_file(path: &Path, text: &str) -> Result<(), String> {
+        std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+    }
+
+    #[derive(serde::Deserialize)]
+    struct State {
+        qpos: Vec<f64>,
+        qvel: Vec<f64>,
+    }
+
+    fn dynamics_at_states(
+        m: &model::Model,
+        mjcf: &Path,
+        states: &Path,
+        out: &Path,
+    ) -> Result<(), String> {
+        write_file(mjcf, &model::mjcf::to_mjcf(m, GRAVITY))?;
+        let text = std::fs::read_to_string(states)
+            .map_err(|e| format!("cannot read {}: {e}", states.display()))?;
+        let states: Vec<State> =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", states.display()))?;
+        let mut data = dynamics::Data::new(m);
+        let mut results = Vec::with_capacity(states.len());
+        for (i, s) in states.iter().enumerate() {
+            if s.qpos.len() != m.nq || s.qvel.len() != m.nv {
+                return Err(format!(
+                    "state {i}: {} qpos and {} qvel given, the model has nq {} and nv {}",
+                    s.qpos.len(),
+                    s.qvel.len(),
+                    m.nq,
+                    m.nv
+                ));
+            }
+            data.qpos.copy_from_slice(&s.qpos);
+            data.qvel.copy_from_slice(&s.qvel);
+            dynamics::kinematics(m, &mut data);
+            dynamics::velocities(m, &mut data);
+            dynamics::bias_forces(m, &mut data);
+            dynamics::crba(m, &mut data);
+            let nv = m.nv;
+            let mass: Vec<&[f64]> = data.mass_matrix.chunks(nv).collect();
+            let sites: serde_json::Map<String, serde_json::Value> = m
+                .marker_name
+                .iter()
+                .zip(&data.marker_pos)
+                .map(|(n, p)| (n.clone(), serde_json::json!([p.x, p.y, p.z])))
+                .collect();
+            results.push(serde_json::json!({
+                "mass_matrix": mass,
+                "bias": data.bias,
+                "sites": sites,
+            }));
+        }
+        let s = serde_json::to_string(&results).map_err(|e| e.to_string())?;
+        write_file(out, &s)
+    }
+
     fn run(cli: Cli) -> Result<(), String> {
         match cli.command {
             Command::Info { json } => {
@@ -327,7 +479,34 @@ mod cli {
                 with_state,
                 condition,
             } => markers(&file, &csv, units, with_state, &condition)?,
+            Command::Model { model, mjcf, json } => {
+                let m = model.build()?;
+                if let Some(p) = mjcf {
+                    write_file(&p, &model::mjcf::to_mjcf(&m, GRAVITY))?;
+                }
+                if let Some(p) = json {
+                    let s =
+                        serde_json::to_string_pretty(&m.description).map_err(|e| e.to_string())?;
+                    write_file(&p, &s)?;
+                }
+                eprintln!(
+                    "model {}: {} bodies, nq {}, nv {}, {} markers, {:.2} kg",
+                    m.name,
+                    m.nbody,
+                    m.nq,
+                    m.nv,
+                    m.marker_name.len(),
+                    m.total_mass()
+                );
+            }
+            Command::Dynamics {
+                model,
+                mjcf,
+                states,
+                out,
+            } => dynamics_at_states(&model.build()?, &mjcf, &states, &out)?,
         }
+
         Ok(())
     }
 

@@ -1,3 +1,443 @@
-//! The immutable, subject-scaled skeleton: bodies, joints, ranges of motion, de Leva inertial
-//! parameters, markers and the marker priority hierarchy; built from a serde description and
-//! exported to MJCF (`METHOD.md` §3–§5).
+//! The immutable skeleton: bodies, joints, ranges of motion, inertial parameters and markers,
+//! built from a serde description (`ModelDescription`, JSON) so that a user can supply another
+//! skeleton without code changes; `default.rs` builds the project's full-body model and the
+//! seed paper's variant; `mjcf.rs` exports any model to MuJoCo's MJCF.
+//!
+//! Conventions (`METHOD.md` §3): generalised coordinates in MuJoCo's layout. A free joint has
+//! qpos `[x y z qw qx qy qz]` (world position, world-from-body quaternion) and qvel
+//! `[vx vy vz` (world) `ωx ωy ωz]` (body); a ball joint qpos `[qw qx qy qz]` (parent-from-child)
+//! and qvel ω in the child frame; a hinge one angle (rad). Every joint sits at its child body's
+//! origin, and body frames are parallel to their parent's when all joints are at zero.
+
+pub mod default;
+pub mod deleva;
+pub mod mjcf;
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A joint, as described.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum JointDesc {
+    /// Six degrees of freedom (the root).
+    Free {
+        /// Joint name.
+        name: String,
+    },
+    /// Three rotational degrees of freedom.
+    Ball {
+        /// Joint name.
+        name: String,
+        /// Names of the three reported angles (an X–Z–Y… decomposition, see `coordinates`).
+        #[serde(default)]
+        coordinates: Vec<String>,
+        /// Range of motion of each reported angle (rad), in `coordinates` order.
+        #[serde(default)]
+        ranges: Vec<[f64; 2]>,
+    },
+    /// One rotational degree of freedom about `axis` (child frame, unit length).
+    Hinge {
+        /// Joint (and coordinate) name.
+        name: String,
+        /// Rotation axis in the child frame.
+        axis: [f64; 3],
+        /// Range of motion (rad).
+        range: [f64; 2],
+    },
+}
+
+impl JointDesc {
+    /// Joint name.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Free { name } | Self::Ball { name, .. } | Self::Hinge { name, .. } => name,
+        }
+    }
+}
+
+/// A body, as described: the joint to its parent sits at `pos` in the parent's frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BodyDesc {
+    /// Body name.
+    pub name: String,
+    /// Parent body name; `None` for the root (which must come first and have a free joint).
+    pub parent: Option<String>,
+    /// The joint to the parent.
+    pub joint: JointDesc,
+    /// Joint centre in the parent frame (m); for the root, its initial world position.
+    pub pos: [f64; 3],
+    /// The root's initial orientation (world-from-body quaternion `[w, x, y, z]`); ignored
+    /// for other bodies, whose frames are parallel to their parent's at zero.
+    #[serde(default)]
+    pub quat: Option<[f64; 4]>,
+    /// Mass (kg), > 0.
+    pub mass: f64,
+    /// Centre of mass in the body frame (m).
+    pub com: [f64; 3],
+    /// Inertia about the centre of mass in body axes (kg·m²): `[Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`.
+    pub inertia: [f64; 6],
+}
+
+/// A marker fixed to a body.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MarkerDesc {
+    /// Marker name (Plug-in Gait names for the default model).
+    pub name: String,
+    /// Body it is attached to.
+    pub body: String,
+    /// Position in the body frame (m).
+    pub pos: [f64; 3],
+}
+
+/// A whole model, as described (and as read from / written to JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelDescription {
+    /// Model name.
+    pub name: String,
+    /// Bodies, parents before children, the root first.
+    pub bodies: Vec<BodyDesc>,
+    /// Markers.
+    pub markers: Vec<MarkerDesc>,
+}
+
+/// What is wrong with a model description.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("model: {0}")]
+pub struct ModelError(pub String);
+
+/// Joint kinds of the built model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointKind {
+    /// 7 qpos, 6 qvel.
+    Free,
+    /// 4 qpos, 3 qvel.
+    Ball,
+    /// 1 qpos, 1 qvel.
+    Hinge,
+}
+
+impl JointKind {
+    /// (nq, nv).
+    pub fn sizes(self) -> (usize, usize) {
+        match self {
+            Self::Free => (7, 6),
+            Self::Ball => (4, 3),
+            Self::Hinge => (1, 1),
+        }
+    }
+}
+
+/// The built, immutable model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// Model name.
+    pub name: String,
+    /// Number of bodies (the world is not a body).
+    pub nbody: usize,
+    /// Number of position coordinates.
+    pub nq: usize,
+    /// Number of velocity coordinates (degrees of freedom).
+    pub nv: usize,
+    /// Body names.
+    pub body_name: Vec<String>,
+    /// Parent body index, `None` for the root.
+    pub body_parent: Vec<Option<usize>>,
+    /// Joint of each body.
+    pub joint_kind: Vec<JointKind>,
+    /// Joint names.
+    pub joint_name: Vec<String>,
+    /// Joint position in the parent frame.
+    pub body_pos: Vec<Vector3<f64>>,
+    /// Hinge axis (child frame; zero for other joints).
+    pub joint_axis: Vec<Vector3<f64>>,
+    /// First qpos index of each body's joint.
+    pub qpos_adr: Vec<usize>,
+    /// First qvel index of each body's joint.
+    pub dof_adr: Vec<usize>,
+    /// Body of each degree of freedom.
+    pub dof_body: Vec<usize>,
+    /// Previous degree of freedom on the path to the root (`None` at the root's first).
+    pub dof_parent: Vec<Option<usize>>,
+    /// Body masses.
+    pub body_mass: Vec<f64>,
+    /// Centres of mass (body frame).
+    pub body_com: Vec<Vector3<f64>>,
+    /// Inertia about the centre of mass (body axes).
+    pub body_inertia: Vec<Matrix3<f64>>,
+    /// Hinge ranges (rad), `None` for free and ball joints.
+    pub joint_range: Vec<Option<[f64; 2]>>,
+    /// Ball joints' reported coordinate names and ranges.
+    pub ball_coordinates: Vec<Vec<(String, [f64; 2])>>,
+    /// Marker names.
+    pub marker_name: Vec<String>,
+    /// Marker bodies.
+    pub marker_body: Vec<usize>,
+    /// Marker positions in their body frame.
+    pub marker_pos: Vec<Vector3<f64>>,
+    /// The description it was built from.
+    pub description: ModelDescription,
+}
+
+fn finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl Model {
+    /// Build and validate a model from its description. Bodies are numbered depth-first from
+    /// the root (children in description order), as MuJoCo numbers an MJCF file, so that
+    /// qpos and qvel have the layout of the exported `model.xml`.
+    pub fn build(d: &ModelDescription) -> Result<Model, ModelError> {
+        let err = |m: String| Err(ModelError(m));
+        if d.bodies.is_empty() {
+            return err("no bodies".into());
+        }
+        if d.bodies.len() > 1000 {
+            return err(format!(
+                "{} bodies: at most 1000 are supported",
+                d.bodies.len()
+            ));
+        }
+        let d = &depth_first(d);
+
+        let n = d.bodies.len();
+        let mut m = Model {
+            name: d.name.clone(),
+            nbody: n,
+            nq: 0,
+            nv: 0,
+            body_name: Vec::with_capacity(n),
+            body_parent: Vec::with_capacity(n),
+            joint_kind: Vec::with_capacity(n),
+            joint_name: Vec::with_capacity(n),
+            body_pos: Vec::with_capacity(n),
+            joint_axis: Vec::with_capacity(n),
+            qpos_adr: Vec::with_capacity(n),
+            dof_adr: Vec::with_capacity(n),
+            dof_body: Vec::new(),
+            dof_parent: Vec::new(),
+            body_mass: Vec::with_capacity(n),
+            body_com: Vec::with_capacity(n),
+            body_inertia: Vec::with_capacity(n),
+            joint_range: Vec::with_capacity(n),
+            ball_coordinates: Vec::with_capacity(n),
+            marker_name: Vec::new(),
+            marker_body: Vec::new(),
+            marker_pos: Vec::new(),
+            description: d.clone(),
+        };
+        for (i, b) in d.bodies.iter().enumerate() {
+            if m.body_name.contains(&b.name) {
+                return err(format!("body '{}' appears twice", b.name));
+            }
+            let parent = match (&b.parent, i) {
+                (None, 0) => None,
+                (None, _) => {
+                    return err(format!(
+                        "body '{}' has no parent; only the first body (the root) may",
+                        b.name
+                    ))
+                }
+                (Some(p), 0) => {
+                    return err(format!("the root body '{}' has a parent '{p}'", b.name))
+                }
+                (Some(p), _) => match m.body_name.iter().position(|n| n == p) {
+                    Some(k) => Some(k),
+                    None => {
+                        return err(format!(
+                            "body '{}': parent '{p}' is not defined before it",
+                            b.name
+                        ))
+                    }
+                },
+            };
+            let (kind, axis, range, coords) = match &b.joint {
+                JointDesc::Free { .. } => (JointKind::Free, Vector3::zeros(), None, vec![]),
+                JointDesc::Ball {
+                    coordinates,
+                    ranges,
+                    ..
+                } => {
+                    let c = coordinates
+                        .iter()
+                        .enumerate()
+                        .map(|(k, c)| {
+                            (
+                                c.clone(),
+                                ranges
+                                    .get(k)
+                                    .copied()
+                                    .unwrap_or([-std::f64::consts::PI, std::f64::consts::PI]),
+                            )
+                        })
+                        .collect();
+                    (JointKind::Ball, Vector3::zeros(), None, c)
+                }
+                JointDesc::Hinge { axis, range, .. } => {
+                    let a = Vector3::from(*axis);
+                    if !finite(axis) || a.norm() < 1e-9 {
+                        return err(format!(
+                            "joint '{}': the hinge axis must be a non-zero vector",
+                            b.joint.name()
+                        ));
+                    }
+                    if !finite(range) || range[0] > range[1] {
+                        return err(format!(
+                            "joint '{}': range {range:?} must be [min, max]",
+                            b.joint.name()
+                        ));
+                    }
+                    (JointKind::Hinge, a.normalize(), Some(*range), vec![])
+                }
+            };
+            if (i == 0) != (kind == JointKind::Free) {
+                return err(format!(
+                    "body '{}': the root, and only the root, has a free joint",
+                    b.name
+                ));
+            }
+            if !(b.mass.is_finite() && b.mass > 0.0) {
+                return err(format!(
+                    "body '{}': mass {} kg must be positive",
+                    b.name, b.mass
+                ));
+            }
+            if !finite(&b.pos) || !finite(&b.com) || !finite(&b.inertia) {
+                return err(format!(
+                    "body '{}': position, centre of mass and inertia must be finite",
+                    b.name
+                ));
+            }
+            let [ixx, iyy, izz, ixy, ixz, iyz] = b.inertia;
+            let inertia = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
+            let eig = inertia.symmetric_eigenvalues();
+            let (a, bb, c) = (eig[0], eig[1], eig[2]);
+            if a <= 0.0
+                || bb <= 0.0
+                || c <= 0.0
+                || a + bb < c * (1.0 - 1e-9)
+                || a + c < bb * (1.0 - 1e-9)
+                || bb + c < a * (1.0 - 1e-9)
+            {
+                return err(format!(
+                    "body '{}': the inertia is not physical (principal moments {eig:?})",
+                    b.name
+                ));
+            }
+            let (nq, nv) = kind.sizes();
+            m.qpos_adr.push(m.nq);
+            m.dof_adr.push(m.nv);
+            for k in 0..nv {
+                m.dof_body.push(i);
+                let prev = if k > 0 {
+                    Some(m.nv + k - 1)
+                } else {
+                    parent.map(|p| m.dof_adr[p] + m.joint_kind[p].sizes().1 - 1)
+                };
+                m.dof_parent.push(prev);
+            }
+            m.nq += nq;
+            m.nv += nv;
+            m.body_name.push(b.name.clone());
+            m.body_parent.push(parent);
+            m.joint_kind.push(kind);
+            m.joint_name.push(b.joint.name().to_string());
+            m.body_pos.push(Vector3::from(b.pos));
+            m.joint_axis.push(axis);
+            m.body_mass.push(b.mass);
+            m.body_com.push(Vector3::from(b.com));
+            m.body_inertia.push(inertia);
+            m.joint_range.push(range);
+            m.ball_coordinates.push(coords);
+        }
+        for mk in &d.markers {
+            let Some(body) = m.body_name.iter().position(|n| *n == mk.body) else {
+                return err(format!("marker '{}': no body '{}'", mk.name, mk.body));
+            };
+            if m.marker_name.contains(&mk.name) {
+                return err(format!("marker '{}' appears twice", mk.name));
+            }
+            if !finite(&mk.pos) {
+                return err(format!("marker '{}': position must be finite", mk.name));
+            }
+            m.marker_name.push(mk.name.clone());
+            m.marker_body.push(body);
+            m.marker_pos.push(Vector3::from(mk.pos));
+        }
+        Ok(m)
+    }
+
+    /// The neutral configuration: identity quaternions, zero angles, the root at its described
+    /// position.
+    pub fn neutral_qpos(&self) -> Vec<f64> {
+        let mut q = vec![0.0; self.nq];
+        for b in 0..self.nbody {
+            let a = self.qpos_adr[b];
+            match self.joint_kind[b] {
+                JointKind::Free => {
+                    q[a..a + 3].copy_from_slice(self.body_pos[b].as_slice());
+                    let r = self.description.bodies[b]
+                        .quat
+                        .unwrap_or([1.0, 0.0, 0.0, 0.0]);
+                    let n = r.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    for k in 0..4 {
+                        q[a + 3 + k] = if n > 0.0 {
+                            r[k] / n
+                        } else {
+                            f64::from(u8::from(k == 0))
+                        };
+                    }
+                }
+
+                JointKind::Ball => q[a] = 1.0,
+                JointKind::Hinge => {}
+            }
+        }
+        q
+    }
+
+    /// Index of a body by name.
+    pub fn body(&self, name: &str) -> Option<usize> {
+        self.body_name.iter().position(|n| n == name)
+    }
+
+    /// Index of a marker by name.
+    pub fn marker(&self, name: &str) -> Option<usize> {
+        self.marker_name.iter().position(|n| n == name)
+    }
+
+    /// Total mass (kg).
+    pub fn total_mass(&self) -> f64 {
+        self.body_mass.iter().sum()
+    }
+}
+
+/// The description with its bodies in depth-first order from the root (children in their
+/// order of appearance). Bodies whose parent is unknown keep their place at the end, so that
+/// `Model::build` reports them.
+fn depth_first(d: &ModelDescription) -> ModelDescription {
+    let n = d.bodies.len();
+    let mut order = Vec::with_capacity(n);
+    let mut placed = vec![false; n];
+    fn visit(d: &ModelDescription, i: usize, order: &mut Vec<usize>, placed: &mut [bool]) {
+        if placed[i] {
+            return;
+        }
+        placed[i] = true;
+        order.push(i);
+        for (c, b) in d.bodies.iter().enumerate() {
+            if b.parent.as_deref() == Some(d.bodies[i].name.as_str()) && c != i {
+                visit(d, c, order, placed);
+            }
+        }
+    }
+    visit(d, 0, &mut order, &mut placed);
+    order.extend((0..n).filter(|&i| !placed[i]));
+
+    ModelDescription {
+        name: d.name.clone(),
+        bodies: order.into_iter().map(|i| d.bodies[i].clone()).collect(),
+        markers: d.markers.clone(),
+    }
+}

@@ -1,0 +1,470 @@
+//! The project's full-body model (`METHOD.md` §4) and the seed paper's variant, generated for
+//! a body mass, a height and a sex (segment lengths scaled from de Leva's reference subjects;
+//! scaling to a static trial replaces them with measured lengths).
+//!
+//! Body frames follow ISB (Wu 2002, 2005) in the neutral pose: X anterior, Y superior, Z to
+//! the subject's right; every body frame is parallel to the pelvis frame when all joints are
+//! at zero, which is standing upright with the arms hanging and the palms facing forward.
+//! Hinge axes, positive directions:
+//! - knee: −Z (flexion); ankle: +Z (dorsiflexion); MTP: +Z (toe extension);
+//! - subtalar: the Inman axis, anterior-superior-medial, 42° above the foot's long axis and
+//!   23° medial (inversion positive);
+//! - elbow: +Z (flexion); forearm: +Y right, −Y left (pronation); wrist: +Z (flexion), then
+//!   +X right, −X left (ulnar deviation);
+//! - shoulder girdle: clavicle −X right, +X left (elevation), scapula +Y right, −Y left
+//!   (protraction).
+//!
+//! Ball joints (lumbar, neck, hips, shoulders) report angles by an X–Z–Y… decomposition named
+//! after OpenSim's Rajagopal (2016) coordinates (see `reconstruct`). Ranges of motion are the
+//! AAOS normal values (Greene & Heckman, *The Clinical Measurement of Joint Motion*, 1994),
+//! widened by 10° where sport motion exceeds them.
+
+use super::deleva::{table, Segment, Sex};
+use super::{BodyDesc, JointDesc, MarkerDesc, ModelDescription};
+
+/// Which skeleton.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Variant {
+    /// With the shoulder girdle (2 hinges per side) and a head on a neck ball joint.
+    Default,
+    /// The seed paper's: no shoulder girdle, no neck (32 joint DOFs plus the free pelvis).
+    Paper,
+}
+
+/// What the generic model is built for.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Subject {
+    /// Body mass (kg).
+    pub mass_kg: f64,
+    /// Height (m).
+    pub height_m: f64,
+    /// Anthropometric table.
+    pub sex: Sex,
+}
+
+impl Default for Subject {
+    fn default() -> Self {
+        Subject {
+            mass_kg: 75.0,
+            height_m: 1.75,
+            sex: Sex::Male,
+        }
+    }
+}
+
+const D: f64 = std::f64::consts::PI / 180.0;
+
+/// Inertia `[Ixx, Iyy, Izz, 0, 0, 0]` of a segment of `mass` and `length` (long axis Y).
+fn inertia(s: &Segment, mass: f64, length: f64) -> [f64; 6] {
+    let [rs, rt, rl] = s.radii;
+    let i = |r: f64| mass * (r * length).powi(2);
+    [i(rs), i(rl), i(rt), 0.0, 0.0, 0.0]
+}
+
+struct Builder {
+    bodies: Vec<BodyDesc>,
+    markers: Vec<MarkerDesc>,
+}
+
+impl Builder {
+    #[allow(clippy::too_many_arguments)]
+    fn body(
+        &mut self,
+        name: &str,
+        parent: &str,
+        joint: JointDesc,
+        pos: [f64; 3],
+        mass: f64,
+        com: [f64; 3],
+        inertia: [f64; 6],
+    ) {
+        self.bodies.push(BodyDesc {
+            name: name.into(),
+            parent: Some(parent.into()),
+            joint,
+            pos,
+            quat: None,
+            mass,
+            com,
+            inertia,
+        });
+    }
+    fn marker(&mut self, name: &str, body: &str, pos: [f64; 3]) {
+        self.markers.push(MarkerDesc {
+            name: name.into(),
+            body: body.into(),
+            pos,
+        });
+    }
+}
+
+fn hinge(name: &str, axis: [f64; 3], lo: f64, hi: f64) -> JointDesc {
+    JointDesc::Hinge {
+        name: name.into(),
+        axis,
+        range: [lo * D, hi * D],
+    }
+}
+
+fn ball(name: &str, coords: [&str; 3], ranges: [[f64; 2]; 3]) -> JointDesc {
+    JointDesc::Ball {
+        name: name.into(),
+        coordinates: coords.iter().map(|s| s.to_string()).collect(),
+        ranges: ranges.iter().map(|r| [r[0] * D, r[1] * D]).collect(),
+    }
+}
+
+/// Build the description of the generic model for `subject`.
+pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
+    let t = table(subject.sex);
+    let s = subject.height_m / t.stature;
+    let bm = subject.mass_kg;
+    let l = |seg: &Segment| seg.length * s;
+    let mut b = Builder {
+        bodies: Vec::new(),
+        markers: Vec::new(),
+    };
+
+    // Pelvis: origin midway between the hip joint centres; lower trunk mass.
+    let lpt = l(&t.lower_trunk);
+    let pelvis_mass = t.lower_trunk.mass * bm;
+    b.bodies.push(BodyDesc {
+        name: "pelvis".into(),
+        parent: None,
+        joint: JointDesc::Free {
+            name: "pelvis".into(),
+        },
+        pos: [0.0, 0.0, (l(&t.thigh) + l(&t.shank) + 0.06 * s).max(0.1)],
+        // Y (superior) up in a Z-up world: +90° about X.
+        quat: Some([
+            std::f64::consts::FRAC_1_SQRT_2,
+            std::f64::consts::FRAC_1_SQRT_2,
+            0.0,
+            0.0,
+        ]),
+        mass: pelvis_mass,
+        com: [0.0, (1.0 - t.lower_trunk.com) * lpt, 0.0],
+        inertia: inertia(&t.lower_trunk, pelvis_mass, lpt),
+    });
+    b.marker("LASI", "pelvis", [0.055 * s, 0.075 * s, -0.125 * s]);
+    b.marker("RASI", "pelvis", [0.055 * s, 0.075 * s, 0.125 * s]);
+    b.marker("LPSI", "pelvis", [-0.105 * s, 0.09 * s, -0.045 * s]);
+    b.marker("RPSI", "pelvis", [-0.105 * s, 0.09 * s, 0.045 * s]);
+    b.marker("SACR", "pelvis", [-0.115 * s, 0.09 * s, 0.0]);
+
+    // Torso: upper and middle trunk (and the shoulder girdle's mass in the paper variant).
+    let (upt, mpt) = (l(&t.upper_trunk), l(&t.middle_trunk));
+    let with_girdle = variant == Variant::Default;
+    let girdle_mass = 0.005 * bm; // per side: clavicle 0.15 %, scapula 0.35 % of body mass
+    let (mu, mm) = (t.upper_trunk.mass * bm, t.middle_trunk.mass * bm);
+    let head_mass = t.head.mass * bm;
+    let with_head = variant == Variant::Default;
+    let cu = mpt + (1.0 - t.upper_trunk.com) * upt;
+    let cm = (1.0 - t.middle_trunk.com) * mpt;
+    let mut torso_mass = mu + mm - if with_girdle { 2.0 * girdle_mass } else { 0.0 };
+    let mut torso_com_y = (mu * cu + mm * cm) / (mu + mm);
+    let iu = inertia(&t.upper_trunk, mu, upt);
+    let im = inertia(&t.middle_trunk, mm, mpt);
+    let parallel = |m: f64, dy: f64| m * dy * dy;
+    let mut ti = [
+        iu[0] + im[0] + parallel(mu, cu - torso_com_y) + parallel(mm, cm - torso_com_y),
+        iu[1] + im[1],
+        iu[2] + im[2] + parallel(mu, cu - torso_com_y) + parallel(mm, cm - torso_com_y),
+        0.0,
+        0.0,
+        0.0,
+    ];
+    let neck = [-0.02 * s, upt + mpt + 0.03 * s, 0.0];
+    let head_len = l(&t.head);
+    let head_com_y = 0.05 * s + (1.0 - t.head.com) * head_len;
+    if !with_head {
+        // The head rides on the torso: add its mass at its centre of mass.
+        let hy = neck[1] + head_com_y;
+        let total = torso_mass + head_mass;
+        let new_y = (torso_mass * torso_com_y + head_mass * hy) / total;
+        let ih = inertia(&t.head, head_mass, head_len);
+        ti[0] +=
+            ih[0] + parallel(torso_mass, torso_com_y - new_y) + parallel(head_mass, hy - new_y);
+        ti[1] += ih[1];
+        ti[2] +=
+            ih[2] + parallel(torso_mass, torso_com_y - new_y) + parallel(head_mass, hy - new_y);
+        torso_mass = total;
+        torso_com_y = new_y;
+    }
+    b.body(
+        "torso",
+        "pelvis",
+        ball(
+            "lumbar",
+            ["lumbar_bending", "lumbar_extension", "lumbar_rotation"],
+            [[-30.0, 30.0], [-40.0, 30.0], [-45.0, 45.0]],
+        ),
+        [-0.03 * s, lpt * 0.8, 0.0],
+        torso_mass,
+        [0.0, torso_com_y, 0.0],
+        ti,
+    );
+    let top = upt + mpt;
+    b.marker("C7", "torso", [-0.09 * s, top + 0.04 * s, 0.0]);
+    b.marker("T10", "torso", [-0.12 * s, mpt + 0.02 * s, 0.0]);
+    b.marker("CLAV", "torso", [0.07 * s, top - 0.01 * s, 0.0]);
+    b.marker("STRN", "torso", [0.12 * s, mpt, 0.0]);
+    b.marker("RBAK", "torso", [-0.12 * s, top - 0.08 * s, 0.08 * s]);
+    let head_parent = if with_head {
+        b.body(
+            "head",
+            "torso",
+            ball(
+                "neck",
+                ["neck_bending", "neck_flexion", "neck_rotation"],
+                [[-45.0, 45.0], [-60.0, 70.0], [-80.0, 80.0]],
+            ),
+            neck,
+            head_mass,
+            [0.02 * s, head_com_y, 0.0],
+            inertia(&t.head, head_mass, head_len),
+        );
+        ("head", [0.0; 3])
+    } else {
+        ("torso", neck)
+    };
+    let hp = head_parent.1;
+    for (name, x, y, z) in [
+        ("LFHD", 0.09, 0.17, -0.06),
+        ("RFHD", 0.09, 0.17, 0.06),
+        ("LBHD", -0.08, 0.15, -0.06),
+        ("RBHD", -0.08, 0.15, 0.06),
+    ] {
+        b.marker(
+            name,
+            head_parent.0,
+            [hp[0] + x * s, hp[1] + y * s, hp[2] + z * s],
+        );
+    }
+
+    for (side, z) in [("l", -1.0), ("r", 1.0)] {
+        let up = |n: &str| format!("{}{n}", side.to_uppercase());
+        let name = |n: &str| format!("{n}_{side}");
+        // Shoulder girdle or not: where the humerus hangs from.
+        let sc = [0.03 * s, top - 0.02 * s, z * 0.025 * s];
+        let gh_from_sc = [-0.035 * s, -0.01 * s, z * 0.17 * s];
+        let arm_parent = if with_girdle {
+            let cm = 0.0015 * bm;
+            let small = |m: f64, r: f64| [m * r * r, m * r * r, m * r * r, 0.0, 0.0, 0.0];
+            b.body(
+                &name("clavicle"),
+                "torso",
+                hinge(&name("shoulder_elev"), [-z, 0.0, 0.0], -15.0, 45.0),
+                sc,
+                cm,
+                [0.0, 0.0, z * 0.07 * s],
+                small(cm, 0.05 * s),
+            );
+            let sm = 0.0035 * bm;
+            b.body(
+                &name("scapula"),
+                &name("clavicle"),
+                hinge(&name("shoulder_prot"), [0.0, z, 0.0], -30.0, 35.0),
+                [0.0; 3],
+                sm,
+                [-0.05 * s, -0.03 * s, z * 0.12 * s],
+                small(sm, 0.06 * s),
+            );
+            b.marker(
+                &up("SHO"),
+                &name("scapula"),
+                [gh_from_sc[0], gh_from_sc[1] + 0.04 * s, gh_from_sc[2]],
+            );
+            (name("scapula"), gh_from_sc)
+        } else {
+            let gh = [
+                sc[0] + gh_from_sc[0],
+                sc[1] + gh_from_sc[1],
+                sc[2] + gh_from_sc[2],
+            ];
+            b.marker(&up("SHO"), "torso", [gh[0], gh[1] + 0.04 * s, gh[2]]);
+            ("torso".to_string(), gh)
+        };
+        let (ua, fa, hd) = (l(&t.upper_arm), l(&t.forearm), l(&t.hand));
+        let m_ua = t.upper_arm.mass * bm;
+        b.body(
+            &name("humerus"),
+            &arm_parent.0,
+            ball(
+                &name("shoulder"),
+                [&name("arm_add"), &name("arm_flex"), &name("arm_rot")],
+                [[-30.0, 180.0], [-60.0, 180.0], [-90.0, 90.0]],
+            ),
+            arm_parent.1,
+            m_ua,
+            [0.0, -t.upper_arm.com * ua, 0.0],
+            inertia(&t.upper_arm, m_ua, ua),
+        );
+        b.marker(
+            &up("UPA"),
+            &name("humerus"),
+            [-0.02 * s, -0.55 * ua, z * 0.045 * s],
+        );
+        b.marker(&up("ELB"), &name("humerus"), [0.0, -ua, z * 0.035 * s]);
+        let m_fa = t.forearm.mass * bm;
+        b.body(
+            &name("ulna"),
+            &name("humerus"),
+            hinge(&name("elbow_flex"), [0.0, 0.0, 1.0], 0.0, 150.0),
+            [0.0, -ua, 0.0],
+            0.5 * m_fa,
+            [0.0, -t.forearm.com * fa, 0.0],
+            inertia(&t.forearm, 0.5 * m_fa, fa),
+        );
+        b.body(
+            &name("radius"),
+            &name("ulna"),
+            hinge(&name("pro_sup"), [0.0, z, 0.0], -90.0, 90.0),
+            [0.0; 3],
+            0.5 * m_fa,
+            [0.0, -t.forearm.com * fa, 0.0],
+            inertia(&t.forearm, 0.5 * m_fa, fa),
+        );
+        b.marker(&up("FRM"), &name("radius"), [-0.025 * s, -0.55 * fa, 0.0]);
+        b.marker(&up("WRA"), &name("radius"), [0.0, -fa, z * 0.03 * s]);
+        b.marker(&up("WRB"), &name("radius"), [0.0, -fa, -z * 0.03 * s]);
+        let m_h = t.hand.mass * bm;
+        let tiny = 0.001 * m_h;
+        b.body(
+            &name("wrist"),
+            &name("radius"),
+            hinge(&name("wrist_flex"), [0.0, 0.0, 1.0], -80.0, 80.0),
+            [0.0, -fa, 0.0],
+            tiny,
+            [0.0; 3],
+            [tiny * 1e-4, tiny * 1e-4, tiny * 1e-4, 0.0, 0.0, 0.0],
+        );
+        b.body(
+            &name("hand"),
+            &name("wrist"),
+            hinge(&name("wrist_dev"), [z, 0.0, 0.0], -25.0, 40.0),
+            [0.0; 3],
+            m_h - tiny,
+            [0.0, -t.hand.com * hd, 0.0],
+            inertia(&t.hand, m_h - tiny, hd),
+        );
+        b.marker(&up("FIN"), &name("hand"), [0.0, -0.9 * hd, z * 0.01 * s]);
+
+        let (th, sh, ft) = (l(&t.thigh), l(&t.shank), l(&t.foot));
+        let m_th = t.thigh.mass * bm;
+        b.body(
+            &name("femur"),
+            "pelvis",
+            ball(
+                &name("hip"),
+                [
+                    &name("hip_adduction"),
+                    &name("hip_flexion"),
+                    &name("hip_rotation"),
+                ],
+                [[-45.0, 40.0], [-30.0, 130.0], [-45.0, 45.0]],
+            ),
+            [0.0, 0.0, z * 0.085 * s],
+            m_th,
+            [0.0, -t.thigh.com * th, 0.0],
+            inertia(&t.thigh, m_th, th),
+        );
+        b.marker(&up("THI"), &name("femur"), [0.0, -0.55 * th, z * 0.08 * s]);
+        b.marker(&up("KNE"), &name("femur"), [0.0, -th, z * 0.05 * s]);
+        let m_sh = t.shank.mass * bm;
+        b.body(
+            &name("tibia"),
+            &name("femur"),
+            hinge(&name("knee_angle"), [0.0, 0.0, -1.0], -10.0, 150.0),
+            [0.0, -th, 0.0],
+            m_sh,
+            [0.0, -t.shank.com * sh, 0.0],
+            inertia(&t.shank, m_sh, sh),
+        );
+        b.marker(&up("TIB"), &name("tibia"), [0.0, -0.6 * sh, z * 0.06 * s]);
+        b.marker(&up("ANK"), &name("tibia"), [0.0, -sh, z * 0.035 * s]);
+        let m_ft = t.foot.mass * bm;
+        let foot_i = inertia(&t.foot, m_ft, ft);
+        // The foot's long axis is X: swap the long-axis and antero-posterior moments.
+        let foot_inertia = |m: f64| {
+            let k = m / m_ft;
+            [foot_i[1] * k, foot_i[0] * k, foot_i[2] * k, 0.0, 0.0, 0.0]
+        };
+        b.body(
+            &name("talus"),
+            &name("tibia"),
+            hinge(&name("ankle_angle"), [0.0, 0.0, 1.0], -50.0, 30.0),
+            [0.0, -sh, 0.0],
+            0.1 * m_ft,
+            [0.0, -0.02 * s, 0.0],
+            foot_inertia(0.1 * m_ft),
+        );
+        let (c42, s42, c23, s23) = (
+            (42.0 * D).cos(),
+            (42.0 * D).sin(),
+            (23.0 * D).cos(),
+            (23.0 * D).sin(),
+        );
+        b.body(
+            &name("calcaneus"),
+            &name("talus"),
+            hinge(
+                &name("subtalar_angle"),
+                [c42 * c23, s42, -z * c42 * s23],
+                -25.0,
+                35.0,
+            ),
+            [-0.01 * s, -0.04 * s, 0.0],
+            0.8 * m_ft,
+            [(t.foot.com - 0.25) * ft, -0.01 * s, 0.0],
+            foot_inertia(0.8 * m_ft),
+        );
+        b.marker(&up("HEE"), &name("calcaneus"), [-0.06 * s, -0.005 * s, 0.0]);
+        b.marker(&up("TOE"), &name("calcaneus"), [0.6 * ft, -0.015 * s, 0.0]);
+        b.body(
+            &name("toes"),
+            &name("calcaneus"),
+            hinge(&name("mtp_angle"), [0.0, 0.0, 1.0], -40.0, 80.0),
+            [0.7 * ft, -0.02 * s, 0.0],
+            0.1 * m_ft,
+            [0.04 * s, 0.0, 0.0],
+            foot_inertia(0.1 * m_ft),
+        );
+    }
+    ModelDescription {
+        name: match variant {
+            Variant::Default => "markerspace-default".into(),
+            Variant::Paper => "markerspace-paper".into(),
+        },
+        bodies: b.bodies,
+        markers: b.markers,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Model;
+
+    #[test]
+    fn both_variants_build_with_the_documented_degrees_of_freedom() {
+        let subject = Subject::default();
+        let d = Model::build(&generic(Variant::Default, &subject)).unwrap();
+        let p = Model::build(&generic(Variant::Paper, &subject)).unwrap();
+        // Paper: free pelvis (6) + lumbar 3 + per side (shoulder 3, elbow 1, pro/sup 1, wrist 2,
+        // hip 3, knee 1, ankle 1, subtalar 1, MTP 1 = 14) × 2 = 6 + 31.
+        assert_eq!(p.nv, 6 + 3 + 28);
+        // Default adds the shoulder girdle (2 per side) and the neck (3).
+        assert_eq!(d.nv, p.nv + 4 + 3);
+        assert!((d.total_mass() - 75.0).abs() < 0.2, "{}", d.total_mass());
+        assert!((p.total_mass() - 75.0).abs() < 0.2, "{}", p.total_mass());
+        for name in crate::signal::mapping::PLUG_IN_GAIT {
+            assert!(d.marker(name).is_some(), "{name} missing");
+            assert!(
+                p.marker(name).is_some(),
+                "{name} missing in the paper variant"
+            );
+        }
+    }
+}
