@@ -49,7 +49,18 @@ if [ ${#missing[@]} -gt 0 ]; then
   "${sudo[@]}" apt-get update -qq
   DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq "${missing[@]}"
 fi
+# 5. Python packages for the cross-checks (MuJoCo), in target/pyenv, from PyPI.
+py_sum=$(sha256sum tests/requirements.txt | awk '{ print $1 }')
+py_stamp=target/pyenv/.markerspace-requirements.sha256
+if [ ! -f "$py_stamp" ] || [ "$(cat "$py_stamp")" != "$py_sum" ]; then
+  say "installing Python test packages into target/pyenv (tests/requirements.txt)"
+  mkdir -p target
+  python3 -m venv target/pyenv
+  target/pyenv/bin/pip install -q --disable-pip-version-check -r tests/requirements.txt
+  echo "$py_sum" > "$py_stamp"
+fi
 for bin in /usr/bin/chromium /usr/bin/chromedriver; do
+
   [ -x "$bin" ] || { echo "setup: $bin is missing after install" >&2; exit 1; }
 done
 say "ready (wasm-bindgen $want, $(/usr/bin/chromium --version 2>/dev/null | head -1))"

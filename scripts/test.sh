@@ -20,7 +20,11 @@ cargo clippy --lib --tests --target wasm32-unknown-unknown -- -D warnings
 step "cargo test (native)"
 cargo test
 
+step "dynamics against MuJoCo (mass matrix, bias forces, marker sites)"
+target/pyenv/bin/python tests/mujoco/check_dynamics.py target/debug/markerspace
+
 step "wasm tests in Node (wasm-bindgen-test-runner)"
+
 cargo test --target wasm32-unknown-unknown --test wasm
 step "wasm tests in headless Chromium (chromedriver)"
 WASM_BINDGEN_USE_BROWSER=1 CHROMEDRIVER=/usr/bin/chromedriver \

@@ -22,3 +22,68 @@ pub fn inspect_c3d(bytes: &[u8]) -> Result<JsValue, JsError> {
     let c3d = crate::c3d::read(bytes).map_err(|e| JsError::new(&e.to_string()))?;
     serde_wasm_bindgen::to_value(&c3d.summary()).map_err(|e| JsError::new(&e.to_string()))
 }
+
+/// A model and its workspace for timing the dynamics from JavaScript (the benchmark in
+/// `scripts/bench-dynamics-wasm.cjs`).
+#[wasm_bindgen]
+pub struct DynamicsBench {
+    model: crate::model::Model,
+    data: crate::dynamics::Data,
+    qacc: Vec<f64>,
+}
+
+#[wasm_bindgen]
+impl DynamicsBench {
+    /// The default (`"default"`) or paper (`"paper"`) model of a 75 kg, 1.75 m subject.
+    #[wasm_bindgen(constructor)]
+    pub fn new(variant: &str) -> Result<DynamicsBench, JsError> {
+        use crate::model::default::{generic, Subject, Variant};
+        let v = match variant {
+            "paper" => Variant::Paper,
+            _ => Variant::Default,
+        };
+        let model = crate::model::Model::build(&generic(v, &Subject::default()))
+            .map_err(|e| JsError::new(&e.to_string()))?;
+        let mut data = crate::dynamics::Data::new(&model);
+        for (k, x) in data.qvel.iter_mut().enumerate() {
+            *x = ((k * 7 % 5) as f64 - 2.0) * 0.3;
+        }
+        let qacc = vec![0.1; model.nv];
+        Ok(DynamicsBench { model, data, qacc })
+    }
+
+    /// Degrees of freedom.
+    pub fn nv(&self) -> usize {
+        self.model.nv
+    }
+
+    /// Run `algorithm` (`rnea`, `crba`, `crba_ltdl`, `jacobians`, `forward`) `n` times.
+    pub fn run(&mut self, algorithm: &str, n: u32) {
+        use crate::dynamics as dy;
+        let (m, d) = (&self.model, &mut self.data);
+        for _ in 0..n {
+            match algorithm {
+                "rnea" => {
+                    dy::kinematics(m, d);
+                    dy::velocities(m, d);
+                    dy::rnea(m, d, Some(&self.qacc), true);
+                }
+                "crba" => {
+                    dy::kinematics(m, d);
+                    dy::crba(m, d);
+                }
+                "crba_ltdl" => {
+                    dy::kinematics(m, d);
+                    dy::crba(m, d);
+                    dy::factor_ltdl(m, d);
+                }
+                "jacobians" => {
+                    dy::kinematics(m, d);
+                    dy::velocities(m, d);
+                    dy::marker_jacobians(m, d);
+                }
+                _ => dy::forward_dynamics(m, d),
+            }
+        }
+    }
+}

@@ -1,0 +1,209 @@
+//! Rigid-body algorithms: finite-difference checks of the marker Jacobians and bias
+//! accelerations, inverse vs forward dynamics, the sparse LTDL solve against a dense one,
+//! energy conservation of an unactuated free-floating fall, and no allocation in the
+//! algorithms. (Agreement with MuJoCo is checked by `tests/mujoco/check_dynamics.py`.)
+
+use markerspace::dynamics::{self, Data};
+use markerspace::model::default::{generic, Subject, Variant};
+use markerspace::model::{JointKind, Model};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+struct Counting;
+static COUNT: AtomicUsize = AtomicUsize::new(0);
+static ON: AtomicBool = AtomicBool::new(false);
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if ON.load(Ordering::Relaxed) {
+            COUNT.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+}
+#[global_allocator]
+static A: Counting = Counting;
+
+fn model(v: Variant) -> Model {
+    Model::build(&generic(v, &Subject::default())).unwrap()
+}
+
+/// A deterministic pseudo-random state.
+fn random_state(m: &Model, d: &mut Data, seed: u64) {
+    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut r = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    for b in 0..m.nbody {
+        let a = m.qpos_adr[b];
+        let quat = |d: &mut Data, at: usize, r: &mut dyn FnMut() -> f64| {
+            let q = [r(), r(), r(), r()];
+            let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+            for (k, x) in q.iter().enumerate() {
+                d.qpos[at + k] = x / n;
+            }
+        };
+        match m.joint_kind[b] {
+            JointKind::Free => {
+                for k in 0..3 {
+                    d.qpos[a + k] = r();
+                }
+                quat(d, a + 3, &mut r);
+            }
+            JointKind::Ball => quat(d, a, &mut r),
+            JointKind::Hinge => d.qpos[a] = 1.5 * r(),
+        }
+    }
+    for k in 0..m.nv {
+        d.qvel[k] = 2.0 * r();
+    }
+}
+
+#[test]
+fn marker_jacobians_and_bias_accelerations_match_finite_differences() {
+    for v in [Variant::Default, Variant::Paper] {
+        let m = model(v);
+        let mut d = Data::new(&m);
+        random_state(&m, &mut d, 7);
+        dynamics::kinematics(&m, &mut d);
+        dynamics::velocities(&m, &mut d);
+        dynamics::marker_jacobians(&m, &mut d);
+        let (q0, v0) = (d.qpos.clone(), d.qvel.clone());
+        let (jac, bias, x0) = (
+            d.marker_jac.clone(),
+            d.marker_bias.clone(),
+            d.marker_pos.clone(),
+        );
+        let nv = m.nv;
+        let h = 1e-6;
+        let mut q = vec![0.0; m.nq];
+        let mut worst_j: f64 = 0.0;
+        for k in 0..nv {
+            let mut e = vec![0.0; nv];
+            e[k] = 1.0;
+            dynamics::integrate_positions(&m, &q0, &e, h, &mut q);
+            d.qpos.copy_from_slice(&q);
+            dynamics::kinematics(&m, &mut d);
+            let plus = d.marker_pos.clone();
+            dynamics::integrate_positions(&m, &q0, &e, -h, &mut q);
+            d.qpos.copy_from_slice(&q);
+            dynamics::kinematics(&m, &mut d);
+            for mk in 0..m.marker_name.len() {
+                for a in 0..3 {
+                    let fd = (plus[mk][a] - d.marker_pos[mk][a]) / (2.0 * h);
+                    worst_j = worst_j.max((fd - jac[3 * nv * mk + a * nv + k]).abs());
+                }
+            }
+        }
+        assert!(
+            worst_j < 1e-7,
+            "{v:?}: Jacobian vs finite differences {worst_j:e}"
+        );
+        // J̇q̇: the marker acceleration along q(t) = q0 ⊕ v0 t (q̈ = 0), by central differences
+        // of positions: x(t) ≈ x0 + J v0 t + ½ J̇q̇ t².
+        let h = 1e-4;
+        let mut at = |t: f64| {
+            dynamics::integrate_positions(&m, &q0, &v0, t, &mut q);
+            d.qpos.copy_from_slice(&q);
+            dynamics::kinematics(&m, &mut d);
+            d.marker_pos.clone()
+        };
+        let (p, n) = (at(h), at(-h));
+        let mut worst_b: f64 = 0.0;
+        for mk in 0..m.marker_name.len() {
+            let fd = (p[mk] + n[mk] - 2.0 * x0[mk]) / (h * h);
+            worst_b = worst_b.max((fd - bias[mk]).amax());
+        }
+        // q0 ⊕ v0·t keeps every qvel constant (body-frame ω for quaternions): q̈ = 0 exactly.
+        assert!(
+            worst_b < 2e-4,
+            "{v:?}: bias acceleration vs finite differences {worst_b:e} m/s²"
+        );
+    }
+}
+
+#[test]
+fn inverse_dynamics_inverts_forward_dynamics_and_ltdl_solves_like_dense() {
+    let m = model(Variant::Default);
+    let mut d = Data::new(&m);
+    random_state(&m, &mut d, 11);
+    for k in 0..m.nv {
+        d.tau[k] = ((k * 37 % 11) as f64 - 5.0) * 3.0;
+    }
+    dynamics::forward_dynamics(&m, &mut d);
+    let qacc = d.qacc.clone();
+    dynamics::rnea(&m, &mut d, Some(&qacc), true);
+    let worst = (0..m.nv)
+        .map(|k| (d.qfrc_inverse[k] - d.tau[k]).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 1e-8,
+        "RNEA(forward dynamics) differs from τ by {worst:e}"
+    );
+    // Dense check: A · qacc = τ − b.
+    let nv = m.nv;
+    for i in 0..nv {
+        let s: f64 = (0..nv).map(|j| d.mass_matrix[i * nv + j] * qacc[j]).sum();
+        assert!((s - (d.tau[i] - d.bias[i])).abs() < 1e-8);
+    }
+}
+
+#[test]
+fn an_unactuated_free_floating_fall_conserves_energy() {
+    let m = model(Variant::Default);
+    let mut d = Data::new(&m);
+    random_state(&m, &mut d, 3);
+    for v in d.qvel.iter_mut() {
+        *v *= 0.5;
+    }
+    let energy = |d: &mut Data| {
+        dynamics::kinematics(&m, d);
+        dynamics::crba(&m, d);
+        let (k, p) = dynamics::energy(&m, d);
+        k + p
+    };
+    let e0 = energy(&mut d);
+    let (dt, steps) = (1e-3, 2000);
+    let mut scale = 0.0f64;
+    for _ in 0..steps {
+        dynamics::step_rk4(&m, &mut d, dt);
+        dynamics::kinematics(&m, &mut d);
+        dynamics::crba(&m, &mut d);
+        let (k, _) = dynamics::energy(&m, &d);
+        scale = scale.max(k);
+    }
+    let e1 = energy(&mut d);
+    let drift = (e1 - e0).abs() / scale.max(e0.abs());
+    assert!(drift < 1e-6, "relative energy drift {drift:e} over 2 s");
+}
+
+#[test]
+fn the_algorithms_allocate_nothing() {
+    let m = model(Variant::Default);
+    let mut d = Data::new(&m);
+    random_state(&m, &mut d, 5);
+    COUNT.store(0, Ordering::Relaxed);
+    ON.store(true, Ordering::Relaxed);
+    for _ in 0..3 {
+        dynamics::kinematics(&m, &mut d);
+        dynamics::velocities(&m, &mut d);
+        dynamics::bias_forces(&m, &mut d);
+        dynamics::crba(&m, &mut d);
+        dynamics::factor_ltdl(&m, &mut d);
+        dynamics::marker_jacobians(&m, &mut d);
+        dynamics::forward_dynamics(&m, &mut d);
+        dynamics::step_semi_implicit(&m, &mut d, 1e-3);
+        dynamics::step_rk4(&m, &mut d, 1e-3);
+    }
+    ON.store(false, Ordering::Relaxed);
+    assert_eq!(
+        COUNT.load(Ordering::Relaxed),
+        0,
+        "allocations inside the algorithms"
+    );
+}
