@@ -94,18 +94,21 @@ mod cli {
         /// Skeleton variant.
         #[arg(long, value_enum, default_value = "default")]
         variant: VariantArg,
-        /// Body mass (kg).
-        #[arg(long, value_name = "KG", default_value_t = 75.0)]
-        mass: f64,
-        /// Height (m).
-        #[arg(long, value_name = "M", default_value_t = 1.75)]
-        height: f64,
+        /// Body mass (kg; default 75, or the static trial's).
+        #[arg(long, value_name = "KG")]
+        mass: Option<f64>,
+        /// Height (m; default 1.75, or the static trial's, or measured from its markers).
+        #[arg(long, value_name = "M")]
+        height: Option<f64>,
         /// Anthropometric table (de Leva 1996).
         #[arg(long, value_enum, default_value = "male")]
         sex: SexArg,
         /// Load this model description (JSON) instead of generating one.
         #[arg(long, value_name = "MODEL.json")]
         description: Option<PathBuf>,
+        /// Scale to the subject of this static trial (all its frames) and place the markers.
+        #[arg(long = "static", value_name = "STATIC.c3d")]
+        static_trial: Option<PathBuf>,
     }
 
     #[derive(Clone, Copy, ValueEnum)]
@@ -121,6 +124,57 @@ mod cli {
     }
 
     impl ModelArgs {
+        fn variant(&self) -> model::default::Variant {
+            match self.variant {
+                VariantArg::Default => model::default::Variant::Default,
+                VariantArg::Paper => model::default::Variant::Paper,
+            }
+        }
+
+        fn sex(&self) -> model::deleva::Sex {
+            match self.sex {
+                SexArg::Male => model::deleva::Sex::Male,
+                SexArg::Female => model::deleva::Sex::Female,
+            }
+        }
+
+        /// Scale to the static trial given with --static; `mass`/`height` are used only when
+        /// given on the command line (`explicit`), else the file's.
+        fn scale(
+            &self,
+            explicit: (Option<f64>, Option<f64>),
+        ) -> Result<Option<model::scale::Scaled>, String> {
+            let Some(path) = &self.static_trial else {
+                return Ok(None);
+            };
+            let c = read_c3d(path)?;
+            let (traj, _) = signal::condition(&c, &ConditionSpec::default())
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            let opts = model::scale::ScaleOptions {
+                variant: self.variant(),
+                mass_kg: explicit.0,
+                height_m: explicit.1,
+                sex: self.sex(),
+            };
+            model::scale::scale_to_static(&c, &traj, 0..traj.frames, &opts)
+                .map(Some)
+                .map_err(|e| format!("{}: {e}", path.display()))
+        }
+
+        /// The model: scaled to --static when given (printing the fit if `report`), else
+        /// loaded from --description or generated.
+        fn model(&self, report: bool) -> Result<model::Model, String> {
+            match self.scale((self.mass, self.height))? {
+                Some(scaled) => {
+                    if report {
+                        print_fit(&scaled);
+                    }
+                    model::Model::build(&scaled.description).map_err(|e| e.to_string())
+                }
+                None => self.build(),
+            }
+        }
+
         fn build(&self) -> Result<model::Model, String> {
             let desc = match &self.description {
                 Some(p) => {
@@ -129,11 +183,12 @@ mod cli {
                     serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?
                 }
                 None => {
-                    if !(self.mass.is_finite() && (1.0..=500.0).contains(&self.mass)) {
-                        return Err(format!("--mass {}: expected 1 to 500 kg", self.mass));
+                    let (mass, height) = (self.mass.unwrap_or(75.0), self.height.unwrap_or(1.75));
+                    if !(mass.is_finite() && (1.0..=500.0).contains(&mass)) {
+                        return Err(format!("--mass {mass}: expected 1 to 500 kg"));
                     }
-                    if !(self.height.is_finite() && (0.3..=2.8).contains(&self.height)) {
-                        return Err(format!("--height {}: expected 0.3 to 2.8 m", self.height));
+                    if !(height.is_finite() && (0.3..=2.8).contains(&height)) {
+                        return Err(format!("--height {height}: expected 0.3 to 2.8 m"));
                     }
                     let variant = match self.variant {
                         VariantArg::Default => model::default::Variant::Default,
@@ -144,8 +199,8 @@ mod cli {
                         SexArg::Female => model::deleva::Sex::Female,
                     };
                     let subject = model::default::Subject {
-                        mass_kg: self.mass,
-                        height_m: self.height,
+                        mass_kg: mass,
+                        height_m: height,
                         sex,
                     };
                     model::default::generic(variant, &subject)
@@ -395,6 +450,41 @@ mod cli {
         Ok(())
     }
 
+    fn print_fit(s: &model::scale::Scaled) {
+        eprintln!(
+            "scaled to {:.1} kg ({}), {:.3} m ({}): thigh {:.3} m, shank {:.3} m, upper arm {:.3} m, forearm {:.3} m",
+            s.mass_kg,
+            s.mass_source,
+            s.height_m,
+            s.height_source,
+            s.dimensions.thigh,
+            s.dimensions.shank,
+            s.dimensions.upper_arm,
+            s.dimensions.forearm
+        );
+        eprintln!(
+            "static fit: RMS {:.2} mm, max {:.2} mm over {} placed markers",
+            s.rms_mm,
+            s.max_mm,
+            s.markers.len()
+        );
+        for m in &s.markers {
+            eprintln!(
+                "  {:5} ({:10}) RMS {:5.2} mm, max {:5.2} mm, moved {:5.1} mm from the generic model",
+                m.name, m.label, m.rms_mm, m.max_mm, m.moved_mm
+            );
+        }
+        if !s.unplaced.is_empty() {
+            eprintln!(
+                "not in the trial (generic positions kept): {}",
+                s.unplaced.join(" ")
+            );
+        }
+        for w in &s.warnings {
+            eprintln!("warning: {w}");
+        }
+    }
+
     const GRAVITY: [f64; 3] = [0.0, 0.0, -markerspace::signal::GRAVITY];
 
     fn write_file(path: &Path, text: &str) -> Result<(), String> {
@@ -480,7 +570,7 @@ mod cli {
                 condition,
             } => markers(&file, &csv, units, with_state, &condition)?,
             Command::Model { model, mjcf, json } => {
-                let m = model.build()?;
+                let m = model.model(true)?;
                 if let Some(p) = mjcf {
                     write_file(&p, &model::mjcf::to_mjcf(&m, GRAVITY))?;
                 }
@@ -504,7 +594,7 @@ mod cli {
                 mjcf,
                 states,
                 out,
-            } => dynamics_at_states(&model.build()?, &mjcf, &states, &out)?,
+            } => dynamics_at_states(&model.model(false)?, &mjcf, &states, &out)?,
         }
 
         Ok(())

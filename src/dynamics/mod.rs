@@ -10,6 +10,8 @@
 //! [`crba`] → [`factor_ltdl`] / [`solve_ltdl`] → [`forward_dynamics`]; [`marker_jacobians`]
 //! gives each marker's 3 × nv Jacobian and bias acceleration J̇q̇.
 
+pub mod ik;
+
 use crate::model::{JointKind, Model};
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 

@@ -115,10 +115,72 @@ fn ball(name: &str, coords: [&str; 3], ranges: [[f64; 2]; 3]) -> JointDesc {
     }
 }
 
-/// Build the description of the generic model for `subject`.
+/// Segment dimensions (m): what scaling measures. Both sides share one value (the mean).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Dimensions {
+    /// Hip to knee joint centre.
+    pub thigh: f64,
+    /// Knee to ankle joint centre.
+    pub shank: f64,
+    /// Heel to toe tip.
+    pub foot: f64,
+    /// Shoulder to elbow joint centre.
+    pub upper_arm: f64,
+    /// Elbow to wrist joint centre.
+    pub forearm: f64,
+    /// Wrist joint centre to the 2nd/3rd metacarpal heads.
+    pub hand: f64,
+    /// Head (vertex to mid-gonion).
+    pub head: f64,
+    /// Lumbar joint above the mid hip joint centres.
+    pub lumbar_height: f64,
+    /// Lumbar joint to the sternoclavicular joints.
+    pub trunk: f64,
+    /// Half the distance between the hip joint centres.
+    pub hip_half_width: f64,
+    /// Sternoclavicular to glenohumeral joint centre, laterally.
+    pub shoulder_half_width: f64,
+    /// Overall size relative to de Leva's reference subject (for marker offsets).
+    pub scale: f64,
+}
+
+impl Dimensions {
+    /// de Leva's mean segment lengths scaled to `height_m`.
+    pub fn from_height(sex: Sex, height_m: f64) -> Dimensions {
+        let t = table(sex);
+        let s = height_m / t.stature;
+        Dimensions {
+            thigh: t.thigh.length * s,
+            shank: t.shank.length * s,
+            foot: t.foot.length * s,
+            upper_arm: t.upper_arm.length * s,
+            forearm: t.forearm.length * s,
+            hand: t.hand.length * s,
+            head: t.head.length * s,
+            lumbar_height: 0.8 * t.lower_trunk.length * s,
+            trunk: (t.upper_trunk.length + t.middle_trunk.length) * s,
+            hip_half_width: 0.085 * s,
+            shoulder_half_width: 0.17 * s,
+            scale: s,
+        }
+    }
+}
+
+/// Build the description of the generic model for `subject`, segment lengths scaled from
+/// de Leva's reference subject by height.
 pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
+    build(
+        variant,
+        subject,
+        &Dimensions::from_height(subject.sex, subject.height_m),
+    )
+}
+
+/// Build the model description for `subject` with the given segment dimensions: masses from
+/// de Leva's fractions of body mass, inertias from his radii of gyration times these lengths.
+pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDescription {
     let t = table(subject.sex);
-    let s = subject.height_m / t.stature;
+    let s = dims.scale;
     let bm = subject.mass_kg;
     let l = |seg: &Segment| seg.length * s;
     let mut b = Builder {
@@ -127,7 +189,7 @@ pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
     };
 
     // Pelvis: origin midway between the hip joint centres; lower trunk mass.
-    let lpt = l(&t.lower_trunk);
+    let lpt = dims.lumbar_height / 0.8;
     let pelvis_mass = t.lower_trunk.mass * bm;
     b.bodies.push(BodyDesc {
         name: "pelvis".into(),
@@ -135,7 +197,7 @@ pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
         joint: JointDesc::Free {
             name: "pelvis".into(),
         },
-        pos: [0.0, 0.0, (l(&t.thigh) + l(&t.shank) + 0.06 * s).max(0.1)],
+        pos: [0.0, 0.0, (dims.thigh + dims.shank + 0.06 * s).max(0.1)],
         // Y (superior) up in a Z-up world: +90° about X.
         quat: Some([
             std::f64::consts::FRAC_1_SQRT_2,
@@ -154,7 +216,8 @@ pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
     b.marker("SACR", "pelvis", [-0.115 * s, 0.09 * s, 0.0]);
 
     // Torso: upper and middle trunk (and the shoulder girdle's mass in the paper variant).
-    let (upt, mpt) = (l(&t.upper_trunk), l(&t.middle_trunk));
+    let k_trunk = dims.trunk / (l(&t.upper_trunk) + l(&t.middle_trunk));
+    let (upt, mpt) = (l(&t.upper_trunk) * k_trunk, l(&t.middle_trunk) * k_trunk);
     let with_girdle = variant == Variant::Default;
     let girdle_mass = 0.005 * bm; // per side: clavicle 0.15 %, scapula 0.35 % of body mass
     let (mu, mm) = (t.upper_trunk.mass * bm, t.middle_trunk.mass * bm);
@@ -176,7 +239,7 @@ pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
         0.0,
     ];
     let neck = [-0.02 * s, upt + mpt + 0.03 * s, 0.0];
-    let head_len = l(&t.head);
+    let head_len = dims.head;
     let head_com_y = 0.05 * s + (1.0 - t.head.com) * head_len;
     if !with_head {
         // The head rides on the torso: add its mass at its centre of mass.
@@ -200,7 +263,7 @@ pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
             ["lumbar_bending", "lumbar_extension", "lumbar_rotation"],
             [[-30.0, 30.0], [-40.0, 30.0], [-45.0, 45.0]],
         ),
-        [-0.03 * s, lpt * 0.8, 0.0],
+        [-0.03 * s, dims.lumbar_height, 0.0],
         torso_mass,
         [0.0, torso_com_y, 0.0],
         ti,
@@ -248,7 +311,7 @@ pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
         let name = |n: &str| format!("{n}_{side}");
         // Shoulder girdle or not: where the humerus hangs from.
         let sc = [0.03 * s, top - 0.02 * s, z * 0.025 * s];
-        let gh_from_sc = [-0.035 * s, -0.01 * s, z * 0.17 * s];
+        let gh_from_sc = [-0.035 * s, -0.01 * s, z * dims.shoulder_half_width];
         let arm_parent = if with_girdle {
             let cm = 0.0015 * bm;
             let small = |m: f64, r: f64| [m * r * r, m * r * r, m * r * r, 0.0, 0.0, 0.0];
@@ -286,7 +349,7 @@ pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
             b.marker(&up("SHO"), "torso", [gh[0], gh[1] + 0.04 * s, gh[2]]);
             ("torso".to_string(), gh)
         };
-        let (ua, fa, hd) = (l(&t.upper_arm), l(&t.forearm), l(&t.hand));
+        let (ua, fa, hd) = (dims.upper_arm, dims.forearm, dims.hand);
         let m_ua = t.upper_arm.mass * bm;
         b.body(
             &name("humerus"),
@@ -351,7 +414,7 @@ pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
         );
         b.marker(&up("FIN"), &name("hand"), [0.0, -0.9 * hd, z * 0.01 * s]);
 
-        let (th, sh, ft) = (l(&t.thigh), l(&t.shank), l(&t.foot));
+        let (th, sh, ft) = (dims.thigh, dims.shank, dims.foot);
         let m_th = t.thigh.mass * bm;
         b.body(
             &name("femur"),
@@ -365,7 +428,7 @@ pub fn generic(variant: Variant, subject: &Subject) -> ModelDescription {
                 ],
                 [[-45.0, 40.0], [-30.0, 130.0], [-45.0, 45.0]],
             ),
-            [0.0, 0.0, z * 0.085 * s],
+            [0.0, 0.0, z * dims.hip_half_width],
             m_th,
             [0.0, -t.thigh.com * th, 0.0],
             inertia(&t.thigh, m_th, th),

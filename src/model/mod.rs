@@ -12,6 +12,7 @@
 pub mod default;
 pub mod deleva;
 pub mod mjcf;
+pub mod scale;
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};

@@ -20,6 +20,8 @@ cases = [
     ("paper", ["--variant", "paper"]),
     ("default scaled", ["--variant", "default", "--mass", "52", "--height", "1.58", "--sex", "female"]),
     ("paper scaled", ["--variant", "paper", "--mass", "98", "--height", "1.93"]),
+    ("default static", ["--variant", "default", "--static", str(Path(__file__).resolve().parents[2].parent / "shared/c3d/pig_static.c3d")]),
+    ("paper static", ["--variant", "paper", "--static", str(Path(__file__).resolve().parents[2].parent / "shared/c3d/cp_static.c3d")]),
 ]
 rng = np.random.default_rng(20261213)
 failures = []

@@ -1,0 +1,464 @@
+//! Scaling the generic model to a subject from a static trial (or the first second of a
+//! dynamic one): joint centres from markers (the hip by Harrington et al. 2007's regression),
+//! segment lengths between them, body mass and height from the file or the user, a static
+//! pose solve, then every model marker placed at its measured position in its segment's
+//! frame, and the fit's residuals reported.
+
+use super::default::{build, Dimensions, Subject, Variant};
+use super::deleva::Sex;
+use super::{Model, ModelDescription};
+use crate::c3d::C3d;
+use crate::dynamics::ik::{solve_pose, Target};
+use crate::dynamics::{kinematics, Data};
+use crate::signal::mapping::{map_labels, Mapping};
+use crate::signal::Trajectories;
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+type V3 = Vector3<f64>;
+
+/// What the user says about the subject (values from the file are used where these are
+/// `None`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScaleOptions {
+    /// Skeleton variant.
+    pub variant: Variant,
+    /// Body mass (kg).
+    pub mass_kg: Option<f64>,
+    /// Height (m).
+    pub height_m: Option<f64>,
+    /// Anthropometric table.
+    pub sex: Sex,
+}
+
+/// The static fit of one marker.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MarkerFit {
+    /// Model marker name.
+    pub name: String,
+    /// The C3D label it was placed on.
+    pub label: String,
+    /// How far placement moved it from the generic model's position (mm).
+    pub moved_mm: f64,
+    /// RMS distance over the static frames after placement, each frame solved on its own (mm).
+    pub rms_mm: f64,
+    /// Largest distance over the static frames (mm).
+    pub max_mm: f64,
+}
+
+/// A scaled model and how it was obtained.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Scaled {
+    /// The scaled model, markers placed.
+    #[serde(skip)]
+    pub description: ModelDescription,
+    /// Segment dimensions used.
+    pub dimensions: Dimensions,
+    /// Body mass (kg).
+    pub mass_kg: f64,
+    /// Where the mass came from: `user`, `file` or `default`.
+    pub mass_source: &'static str,
+    /// Height (m).
+    pub height_m: f64,
+    /// Where the height came from: `user`, `file`, `markers` or `default`.
+    pub height_source: &'static str,
+    /// The static pose (qpos) the markers were placed in.
+    pub static_qpos: Vec<f64>,
+    /// Per-marker fit, model marker order (placed markers only).
+    pub markers: Vec<MarkerFit>,
+    /// RMS over all placed markers and static frames (mm).
+    pub rms_mm: f64,
+    /// Largest marker distance over the static frames (mm).
+    pub max_mm: f64,
+    /// Model markers without data (kept at their generic positions).
+    pub unplaced: Vec<String>,
+    /// The label mapping used.
+    pub mapping: Mapping,
+    /// What was assumed.
+    pub warnings: Vec<String>,
+}
+
+/// Why scaling failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("scaling: {0}")]
+pub struct ScaleError(pub String);
+
+/// Mean valid position of each mapped model marker over frames `range` of `traj`.
+fn mean_positions(
+    traj: &Trajectories,
+    mapping: &Mapping,
+    range: std::ops::Range<usize>,
+) -> BTreeMap<String, V3> {
+    let mut out = BTreeMap::new();
+    for m in &mapping.mapped {
+        let mut sum = V3::zeros();
+        let mut n = 0usize;
+        for f in range.clone() {
+            if traj.is_valid(f, m.index) {
+                sum += V3::from(traj.pos[f * traj.count() + m.index]);
+                n += 1;
+            }
+        }
+        if n > 0 {
+            out.insert(m.model.clone(), sum / n as f64);
+        }
+    }
+    out
+}
+
+fn processing_mm(c3d: &C3d, name: &str) -> Option<f64> {
+    c3d.parameters
+        .get("PROCESSING", name)
+        .and_then(|p| p.floats().first().copied())
+        .filter(|v| v.is_finite() && *v > 1.0 && *v < 500.0)
+        .map(|v| v / 1000.0)
+}
+
+/// Scale the default (or paper) model to the subject seen in frames `range` of `traj` (a
+/// static trial, or the first second of a motion trial).
+pub fn scale_to_static(
+    c3d: &C3d,
+    traj: &Trajectories,
+    range: std::ops::Range<usize>,
+    opts: &ScaleOptions,
+) -> Result<Scaled, ScaleError> {
+    let mut warnings = Vec::new();
+    let generic_model = Model::build(&super::default::generic(opts.variant, &Subject::default()))
+        .map_err(|e| ScaleError(e.to_string()))?;
+    let names: Vec<&str> = generic_model
+        .marker_name
+        .iter()
+        .map(String::as_str)
+        .collect();
+    let mapping = map_labels(
+        &traj.labels,
+        &c3d.subject.label_prefixes,
+        &names,
+        &BTreeMap::new(),
+    );
+    let range = range.start.min(traj.frames)..range.end.min(traj.frames);
+    let pos = mean_positions(traj, &mapping, range.clone());
+    let get = |n: &str| pos.get(n).copied();
+    let (Some(lasi), Some(rasi)) = (get("LASI"), get("RASI")) else {
+        return Err(ScaleError(
+            "the pelvis markers LASI and RASI are needed for scaling and were not found".into(),
+        ));
+    };
+    let back = match (get("LPSI"), get("RPSI"), get("SACR")) {
+        (Some(l), Some(r), _) => (l + r) / 2.0,
+        (_, _, Some(s)) => s,
+        _ => {
+            return Err(ScaleError(
+                "LPSI and RPSI, or SACR, are needed to orient the pelvis".into(),
+            ))
+        }
+    };
+    // Pelvis frame (ISB): z right, x anterior, y superior.
+    let mid_asis = (lasi + rasi) / 2.0;
+    let z = (rasi - lasi).normalize();
+    let x0 = mid_asis - back;
+    let x = (x0 - z * x0.dot(&z)).normalize();
+    let y = z.cross(&x);
+    let up = V3::from(traj.up);
+    if y.dot(&up) < 0.5 {
+        warnings.push(format!(
+            "the pelvis is tilted {:.0}° from the lab's up axis in the static pose",
+            y.dot(&up).clamp(-1.0, 1.0).acos().to_degrees()
+        ));
+    }
+    let pw = (rasi - lasi).norm() * 1000.0;
+    let pd = x0.norm() * 1000.0;
+    let hjc = |side: f64| {
+        mid_asis
+            + (x * (-0.24 * pd - 9.9) + y * (-0.30 * pw - 10.9) + z * (side * (0.33 * pw + 7.3)))
+                / 1000.0
+    };
+    let (hjc_l, hjc_r) = (hjc(-1.0), hjc(1.0));
+    let mid_hjc = (hjc_l + hjc_r) / 2.0;
+
+    // Mass and height.
+    let (mass_kg, mass_source) = match (opts.mass_kg, c3d.subject.mass_kg) {
+        (Some(m), _) => (m, "user"),
+        (None, Some(m)) => (m, "file"),
+        _ => {
+            warnings.push(
+                "no body mass given or in the file: 75 kg is assumed (joint torques scale with it)"
+                    .into(),
+            );
+            (75.0, "default")
+        }
+    };
+    let marker_radius = processing_mm(c3d, "MarkerDiameter").map_or(0.007, |d| d / 2.0);
+    let head_top = ["LFHD", "RFHD", "LBHD", "RBHD"]
+        .iter()
+        .filter_map(|n| get(n))
+        .map(|p| p.dot(&up))
+        .fold(f64::NAN, f64::max);
+    let floor = ["LHEE", "RHEE", "LTOE", "RTOE"]
+        .iter()
+        .filter_map(|n| get(n))
+        .map(|p| p.dot(&up))
+        .fold(f64::NAN, f64::min);
+    let (height_m, height_source) = match (opts.height_m, c3d.subject.height_m) {
+        (Some(h), _) => (h, "user"),
+        (None, Some(h)) => (h, "file"),
+        _ if head_top.is_finite() && floor.is_finite() => {
+            // Head markers sit about 8 cm below the vertex; heel and toe markers a marker
+            // radius above the floor.
+            ((head_top - floor) + 0.08 + marker_radius, "markers")
+        }
+        _ => {
+            warnings.push("no height given, in the file, or measurable from head and foot markers: 1.75 m is assumed".into());
+            (1.75, "default")
+        }
+    };
+    if !(0.5..2.6).contains(&height_m) || !(5.0..400.0).contains(&mass_kg) {
+        return Err(ScaleError(format!(
+            "height {height_m:.2} m and mass {mass_kg:.1} kg are not plausible for a person"
+        )));
+    }
+    let mut dims = Dimensions::from_height(opts.sex, height_m);
+    let s = dims.scale;
+
+    // Joint centres from markers, both sides.
+    let lateral = |side: f64| z * side;
+    let width = |name: &str, default: f64| processing_mm(c3d, name).unwrap_or(default);
+    let mut centres: Vec<(&'static str, V3)> = vec![("femur_l", hjc_l), ("femur_r", hjc_r)];
+    let mut lengths: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    for (side, sd, hjc) in [(-1.0, "L", hjc_l), (1.0, "R", hjc_r)] {
+        let lo = if side < 0.0 { "l" } else { "r" };
+        let body = |b: &str| -> &'static str {
+            match (b, lo) {
+                ("tibia", "l") => "tibia_l",
+                ("tibia", _) => "tibia_r",
+                ("talus", "l") => "talus_l",
+                ("talus", _) => "talus_r",
+                ("humerus", "l") => "humerus_l",
+                ("humerus", _) => "humerus_r",
+                ("ulna", "l") => "ulna_l",
+                ("ulna", _) => "ulna_r",
+                ("wrist", "l") => "wrist_l",
+                _ => "wrist_r",
+            }
+        };
+        let m = |n: &str| get(&format!("{sd}{n}"));
+        let kjc = m("KNE").map(|k| {
+            k - lateral(side) * (width(&format!("{sd}KneeWidth"), 0.10 * s) / 2.0 + marker_radius)
+        });
+        let ajc = m("ANK").map(|a| {
+            a - lateral(side) * (width(&format!("{sd}AnkleWidth"), 0.07 * s) / 2.0 + marker_radius)
+        });
+        let sjc = m("SHO").map(|p| p - up * (0.04 * s + marker_radius));
+        let ejc = m("ELB").map(|e| {
+            e - lateral(side) * (width(&format!("{sd}ElbowWidth"), 0.07 * s) / 2.0 + marker_radius)
+        });
+        let wjc = match (m("WRA"), m("WRB")) {
+            (Some(a), Some(b)) => Some((a + b) / 2.0),
+            _ => None,
+        };
+        let mut push = |k: &'static str, a: Option<V3>, b: Option<V3>| {
+            if let (Some(a), Some(b)) = (a, b) {
+                lengths.entry(k).or_default().push((a - b).norm());
+            }
+        };
+        push("thigh", Some(hjc), kjc);
+        push("shank", kjc, ajc);
+        push("upper_arm", sjc, ejc);
+        push("forearm", ejc, wjc);
+        push("hand", wjc, m("FIN"));
+        if let (Some(h), Some(t)) = (m("HEE"), m("TOE")) {
+            lengths
+                .entry("foot")
+                .or_default()
+                .push((((h - t).norm()) - 0.06 * s).max(0.05) / 0.6);
+        }
+        for (b, c) in [
+            ("tibia", kjc),
+            ("talus", ajc),
+            ("humerus", sjc),
+            ("ulna", ejc),
+            ("wrist", wjc),
+        ] {
+            if let Some(c) = c {
+                centres.push((body(b), c));
+            }
+        }
+    }
+    let mean = |k: &str| {
+        lengths
+            .get(k)
+            .map(|v| v.iter().sum::<f64>() / v.len() as f64)
+    };
+    let measured: Vec<(&str, f64)> = ["thigh", "shank", "foot", "upper_arm", "forearm", "hand"]
+        .into_iter()
+        .filter_map(|k| mean(k).map(|v| (k, v)))
+        .collect();
+    for (k, v) in &measured {
+        let default = match *k {
+            "thigh" => &mut dims.thigh,
+            "shank" => &mut dims.shank,
+            "foot" => &mut dims.foot,
+            "upper_arm" => &mut dims.upper_arm,
+            "forearm" => &mut dims.forearm,
+            _ => &mut dims.hand,
+        };
+        if (0.4..2.5).contains(&(v / *default)) {
+            *default = *v;
+        } else {
+            warnings.push(format!("the measured {k} length {:.3} m is implausible next to {:.3} m from the height; the latter is used", v, *default));
+        }
+    }
+    dims.hip_half_width = (hjc_r - hjc_l).norm() / 2.0;
+    if let (Some(clav), Some(l), Some(r)) = (
+        get("CLAV"),
+        centres.iter().find(|c| c.0 == "humerus_l"),
+        centres.iter().find(|c| c.0 == "humerus_r"),
+    ) {
+        let trunk = (clav - mid_hjc).dot(&y) - dims.lumbar_height + 0.01 * s;
+        if (0.2..0.8).contains(&trunk) {
+            dims.trunk = trunk;
+        }
+        let half = (r.1 - l.1).norm() / 2.0 - 0.025 * s;
+        if (0.08..0.3).contains(&half) {
+            dims.shoulder_half_width = half;
+        }
+    }
+    for k in ["thigh", "shank", "upper_arm", "forearm"] {
+        if mean(k).is_none() {
+            warnings.push(format!(
+                "the {k} length could not be measured (markers missing): scaled from the height"
+            ));
+        }
+    }
+
+    // The scaled model with generic marker positions, and its joint centres as extra targets.
+    let subject = Subject {
+        mass_kg,
+        height_m,
+        sex: opts.sex,
+    };
+    let mut desc = build(opts.variant, &subject, &dims);
+    let n_markers = desc.markers.len();
+    for (body, _) in &centres {
+        desc.markers.push(super::MarkerDesc {
+            name: format!("joint centre {body}"),
+            body: (*body).into(),
+            pos: [0.0; 3],
+        });
+    }
+    let model = Model::build(&desc).map_err(|e| ScaleError(e.to_string()))?;
+    let mut data = Data::new(&model);
+    data.gravity = V3::from(traj.gravity);
+    // Root pose from the pelvis frame: no facing direction is assumed.
+    let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    let q = UnitQuaternion::from_rotation_matrix(&rot);
+    data.qpos[0..3].copy_from_slice(mid_hjc.as_slice());
+    data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+    let mut targets: Vec<Target> = Vec::new();
+    for (i, name) in model.marker_name.iter().enumerate().take(n_markers) {
+        if let Some(p) = get(name) {
+            targets.push(Target {
+                marker: i,
+                position: p,
+                weight: 1.0,
+            });
+        }
+    }
+    for (k, (_, c)) in centres.iter().enumerate() {
+        targets.push(Target {
+            marker: n_markers + k,
+            position: *c,
+            weight: 10.0,
+        });
+    }
+    solve_pose(&model, &mut data, &targets, 200, 1e-6);
+    let static_qpos = data.qpos.clone();
+    kinematics(&model, &mut data);
+
+    // Place the markers.
+    let mut moved = BTreeMap::new();
+    let mut placed = desc.clone();
+    placed.markers.truncate(n_markers);
+    let mut unplaced = Vec::new();
+    for (i, mk) in placed.markers.iter_mut().enumerate() {
+        match get(&mk.name) {
+            Some(p) => {
+                let b = model.marker_body[i];
+                let local = data.xrot[b].transpose() * (p - data.xpos[b]);
+                moved.insert(mk.name.clone(), (local - V3::from(mk.pos)).norm());
+                mk.pos = [local.x, local.y, local.z];
+            }
+            None => unplaced.push(mk.name.clone()),
+        }
+    }
+
+    // Residuals: solve each static frame (up to 60, evenly spaced) with the placed markers.
+    let placed_model = Model::build(&placed).map_err(|e| ScaleError(e.to_string()))?;
+    let mut pd = Data::new(&placed_model);
+    pd.qpos.copy_from_slice(&static_qpos);
+    let frames: Vec<usize> = {
+        let n = range.len().max(1);
+        let step = n.div_ceil(60).max(1);
+        (range.start..range.end).step_by(step).collect()
+    };
+    let mut sq: BTreeMap<String, (f64, f64, usize)> = BTreeMap::new();
+    for &f in &frames {
+        let mut t = Vec::new();
+        for m in &mapping.mapped {
+            if let (Some(i), true) = (placed_model.marker(&m.model), traj.is_valid(f, m.index)) {
+                t.push(Target {
+                    marker: i,
+                    position: V3::from(traj.pos[f * traj.count() + m.index]),
+                    weight: 1.0,
+                });
+            }
+        }
+        let sol = solve_pose(&placed_model, &mut pd, &t, 30, 1e-6);
+        for (tg, d) in t.iter().zip(&sol.distances) {
+            let e = sq
+                .entry(placed_model.marker_name[tg.marker].clone())
+                .or_insert((0.0, 0.0, 0));
+            e.0 += d * d;
+            e.1 = e.1.max(*d);
+            e.2 += 1;
+        }
+    }
+    let mut markers = Vec::new();
+    let (mut all_sq, mut all_n, mut all_max) = (0.0, 0usize, 0.0f64);
+    for name in &placed_model.marker_name {
+        if let Some((s2, mx, n)) = sq.get(name) {
+            let label = mapping
+                .mapped
+                .iter()
+                .find(|m| &m.model == name)
+                .map(|m| m.label.clone())
+                .unwrap_or_default();
+            markers.push(MarkerFit {
+                name: name.clone(),
+                label,
+                moved_mm: moved.get(name).copied().unwrap_or(0.0) * 1000.0,
+                rms_mm: (s2 / *n as f64).sqrt() * 1000.0,
+                max_mm: mx * 1000.0,
+            });
+            all_sq += s2;
+            all_n += n;
+            all_max = all_max.max(*mx);
+        }
+    }
+    Ok(Scaled {
+        description: placed,
+        dimensions: dims,
+        mass_kg,
+        mass_source,
+        height_m,
+        height_source,
+        static_qpos,
+        markers,
+        rms_mm: (all_sq / all_n.max(1) as f64).sqrt() * 1000.0,
+        max_mm: all_max * 1000.0,
+        unplaced,
+        mapping,
+        warnings,
+    })
+}

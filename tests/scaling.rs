@@ -1,0 +1,137 @@
+//! Scaling to the shared static trials: joint centres, segment lengths, mass and height from
+//! the file, the user or the markers, the static fit's residuals (OpenSim's best practice asks
+//! RMS < 1 cm, max < 2 cm), and independence from the direction the subject faces.
+
+mod common;
+
+use markerspace::c3d;
+use markerspace::model::default::Variant;
+use markerspace::model::deleva::Sex;
+use markerspace::model::scale::{scale_to_static, ScaleOptions};
+use markerspace::signal::{condition, ConditionSpec};
+
+fn load(name: &str) -> (c3d::C3d, markerspace::signal::Trajectories) {
+    let bytes = std::fs::read(common::shared_dir().join("c3d").join(name)).unwrap();
+    let c = c3d::read(&bytes).unwrap();
+    let (t, _) = condition(&c, &ConditionSpec::default()).unwrap();
+    (c, t)
+}
+
+fn opts(variant: Variant) -> ScaleOptions {
+    ScaleOptions {
+        variant,
+        mass_kg: None,
+        height_m: None,
+        sex: Sex::Male,
+    }
+}
+
+#[test]
+fn the_shared_static_trials_scale_with_millimetre_residuals() {
+    for (file, mass, height) in [
+        ("pig_static.c3d", 47.5, 1.505),
+        ("cp_static.c3d", 41.5, 1.61),
+    ] {
+        let (c, t) = load(file);
+        for variant in [Variant::Default, Variant::Paper] {
+            let s = scale_to_static(&c, &t, 0..t.frames, &opts(variant)).unwrap();
+            assert_eq!((s.mass_source, s.height_source), ("file", "file"), "{file}");
+            assert!(
+                (s.mass_kg - mass).abs() < 1e-6 && (s.height_m - height).abs() < 1e-3,
+                "{file}"
+            );
+            assert!(
+                s.markers.len() >= 35,
+                "{file}: {} markers placed",
+                s.markers.len()
+            );
+            assert!(
+                s.rms_mm < 5.0 && s.max_mm < 10.0,
+                "{file} {variant:?}: static fit RMS {:.2} mm, max {:.2} mm",
+                s.rms_mm,
+                s.max_mm
+            );
+            let d = &s.dimensions;
+            for (name, len, lo, hi) in [
+                ("thigh", d.thigh, 0.20, 0.30),
+                ("shank", d.shank, 0.20, 0.30),
+                ("upper arm", d.upper_arm, 0.14, 0.20),
+                ("forearm", d.forearm, 0.12, 0.19),
+            ] {
+                let r = len / s.height_m;
+                assert!(
+                    (lo..hi).contains(&r),
+                    "{file}: {name} is {r:.3} of the height"
+                );
+            }
+            let model = markerspace::model::Model::build(&s.description).unwrap();
+            assert!((model.total_mass() - mass).abs() < 0.1);
+        }
+    }
+}
+
+#[test]
+fn the_facing_direction_does_not_matter() {
+    let (c, t) = load("pig_static.c3d");
+    let a = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default)).unwrap();
+    // The same trial with the subject turned by 130° about the vertical (+Z) and moved.
+    let mut turned = t.clone();
+    let (s, co) = (130f64.to_radians().sin(), 130f64.to_radians().cos());
+    for p in turned.pos.iter_mut() {
+        *p = [co * p[0] - s * p[1] + 1.3, s * p[0] + co * p[1] - 0.4, p[2]];
+    }
+    let b = scale_to_static(&c, &turned, 0..t.frames, &opts(Variant::Default)).unwrap();
+    assert!(
+        (a.rms_mm - b.rms_mm).abs() < 0.05,
+        "{} vs {} mm",
+        a.rms_mm,
+        b.rms_mm
+    );
+    assert!((a.dimensions.thigh - b.dimensions.thigh).abs() < 1e-9);
+    for (x, y) in a.markers.iter().zip(&b.markers) {
+        assert!(
+            (x.max_mm - y.max_mm).abs() < 0.2,
+            "{}: {} vs {} mm",
+            x.name,
+            x.max_mm,
+            y.max_mm
+        );
+    }
+}
+
+#[test]
+fn mass_and_height_come_from_the_user_or_the_markers() {
+    let (mut c, t) = load("pig_static.c3d");
+    let o = ScaleOptions {
+        mass_kg: Some(50.0),
+        ..opts(Variant::Default)
+    };
+    let s = scale_to_static(&c, &t, 0..t.frames, &o).unwrap();
+    assert_eq!(
+        (s.mass_kg, s.mass_source, s.height_source),
+        (50.0, "user", "file")
+    );
+    c.subject.height_m = None;
+    c.subject.mass_kg = None;
+    let s = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default)).unwrap();
+    assert_eq!(s.height_source, "markers");
+    assert!(
+        (s.height_m - 1.505).abs() < 0.06,
+        "height from markers {:.3} m",
+        s.height_m
+    );
+    assert_eq!(s.mass_source, "default");
+    assert!(s.warnings.iter().any(|w| w.contains("75 kg is assumed")));
+}
+
+#[test]
+fn missing_pelvis_markers_are_a_clear_error() {
+    let (c, mut t) = load("pig_static.c3d");
+    let i = c.points.index_of("LASI").unwrap();
+    let n = t.count();
+    for f in 0..t.frames {
+        t.state[f * n + i] = markerspace::signal::SampleState::Missing;
+    }
+    let e = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default)).unwrap_err();
+    assert!(e.to_string().contains("LASI and RASI"), "{e}");
+}
