@@ -16,6 +16,7 @@ pub mod model;
 pub mod reconstruct;
 pub mod render;
 pub mod signal;
+pub mod synth;
 #[cfg(target_arch = "wasm32")]
 pub mod web;
 

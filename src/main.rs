@@ -61,6 +61,31 @@ mod cli {
             #[command(flatten)]
             condition: ConditionArgs,
         },
+        /// Synthesise a capture with ground truth: the default model through a scripted motion,
+        /// Plug-in Gait markers at 120 Hz written as C3D.
+        Synth {
+            /// The motion.
+            #[arg(long, value_enum, default_value = "throw")]
+            motion: MotionArg,
+            /// Where to write the trial.
+            #[arg(long, value_name = "TRIAL.c3d")]
+            out: PathBuf,
+            /// Where to write a static trial of the same subject.
+            #[arg(long, value_name = "STATIC.c3d")]
+            static_out: Option<PathBuf>,
+            /// Where to write the truth (q, q̇, q̈, inverse-dynamics torques per frame).
+            #[arg(long, value_name = "TRUTH.json")]
+            truth: Option<PathBuf>,
+            /// Marker noise (mm, Gaussian, per coordinate).
+            #[arg(long, value_name = "σ", default_value_t = 0.0)]
+            noise_mm: f64,
+            /// Number of gaps (3–8 frames, random markers).
+            #[arg(long, value_name = "N", default_value_t = 0)]
+            gaps: usize,
+            /// Random seed.
+            #[arg(long, value_name = "S", default_value_t = 1)]
+            seed: u64,
+        },
         /// Build the model (generic, scaled to mass and height) and write it as MJCF and/or JSON.
         Model {
             #[command(flatten)]
@@ -109,6 +134,13 @@ mod cli {
         /// Scale to the subject of this static trial (all its frames) and place the markers.
         #[arg(long = "static", value_name = "STATIC.c3d")]
         static_trial: Option<PathBuf>,
+    }
+
+    #[derive(Clone, Copy, ValueEnum)]
+    enum MotionArg {
+        Throw,
+        Gait,
+        Reach,
     }
 
     #[derive(Clone, Copy, ValueEnum)]
@@ -569,6 +601,51 @@ mod cli {
                 with_state,
                 condition,
             } => markers(&file, &csv, units, with_state, &condition)?,
+            Command::Synth {
+                motion,
+                out,
+                static_out,
+                truth,
+                noise_mm,
+                gaps,
+                seed,
+            } => {
+                let spec = markerspace::synth::SynthSpec {
+                    motion: match motion {
+                        MotionArg::Throw => markerspace::synth::Motion::Throw,
+                        MotionArg::Gait => markerspace::synth::Motion::Gait,
+                        MotionArg::Reach => markerspace::synth::Motion::Reach,
+                    },
+                    noise_mm,
+                    gaps,
+                    seed,
+                    ..Default::default()
+                };
+                let s = markerspace::synth::synthesize(&spec)?;
+                let write_c3d = |c: &c3d::C3d, p: &Path| -> Result<(), String> {
+                    let bytes = c3d::write(c).map_err(|e| e.to_string())?;
+                    std::fs::write(p, bytes)
+                        .map_err(|e| format!("cannot write {}: {e}", p.display()))
+                };
+                write_c3d(&s.trial, &out)?;
+                if let Some(p) = static_out {
+                    write_c3d(&s.static_trial, &p)?;
+                }
+                if let Some(p) = truth {
+                    write_file(
+                        &p,
+                        &serde_json::to_string(&s.truth).map_err(|e| e.to_string())?,
+                    )?;
+                }
+                eprintln!(
+                    "wrote {} frames of {} markers ({:.1} s at {} Hz) to {}",
+                    s.trial.points.frames,
+                    s.trial.points.count(),
+                    s.trial.points.frames as f64 / s.trial.points.rate,
+                    s.trial.points.rate,
+                    out.display()
+                );
+            }
             Command::Model { model, mjcf, json } => {
                 let m = model.model(true)?;
                 if let Some(p) = mjcf {

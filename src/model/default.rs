@@ -14,13 +14,15 @@
 //! - shoulder girdle: clavicle −X right, +X left (elevation), scapula +Y right, −Y left
 //!   (protraction).
 //!
-//! Ball joints (lumbar, neck, hips, shoulders) report angles by an X–Z–Y… decomposition named
-//! after OpenSim's Rajagopal (2016) coordinates (see `reconstruct`). Ranges of motion are the
+//! Ball joints (lumbar, neck, hips, shoulders) report three angles by OpenSim's intrinsic
+//! Z–X–Y decomposition (flexion, then ad/abduction, then axial rotation; the X and Y axes
+//! mirrored on the left so that a positive angle means the same movement on both sides),
+//! named after the Rajagopal (2016) model's coordinates. Ranges of motion are the
 //! AAOS normal values (Greene & Heckman, *The Clinical Measurement of Joint Motion*, 1994),
 //! widened by 10° where sport motion exceeds them.
 
 use super::deleva::{table, Segment, Sex};
-use super::{BodyDesc, JointDesc, MarkerDesc, ModelDescription};
+use super::{BallCoordinate, BodyDesc, JointDesc, MarkerDesc, ModelDescription};
 
 /// Which skeleton.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -107,11 +109,21 @@ fn hinge(name: &str, axis: [f64; 3], lo: f64, hi: f64) -> JointDesc {
     }
 }
 
-fn ball(name: &str, coords: [&str; 3], ranges: [[f64; 2]; 3]) -> JointDesc {
+/// A ball joint reporting flexion (about Z), then ad/abduction (about X, mirrored on the left)
+/// and axial rotation (about Y, mirrored on the left): OpenSim's Z–X–Y order. Ranges in degrees.
+fn ball(name: &str, side: f64, coords: [(&str, f64, f64); 3]) -> JointDesc {
+    let axes = [[0.0, 0.0, 1.0], [side, 0.0, 0.0], [0.0, side, 0.0]];
     JointDesc::Ball {
         name: name.into(),
-        coordinates: coords.iter().map(|s| s.to_string()).collect(),
-        ranges: ranges.iter().map(|r| [r[0] * D, r[1] * D]).collect(),
+        coordinates: coords
+            .iter()
+            .zip(axes)
+            .map(|(&(n, lo, hi), axis)| BallCoordinate {
+                name: n.into(),
+                axis,
+                range: [lo * D, hi * D],
+            })
+            .collect(),
     }
 }
 
@@ -260,8 +272,12 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
         "pelvis",
         ball(
             "lumbar",
-            ["lumbar_bending", "lumbar_extension", "lumbar_rotation"],
-            [[-30.0, 30.0], [-40.0, 30.0], [-45.0, 45.0]],
+            1.0,
+            [
+                ("lumbar_extension", -40.0, 30.0),
+                ("lumbar_bending", -30.0, 30.0),
+                ("lumbar_rotation", -45.0, 45.0),
+            ],
         ),
         [-0.03 * s, dims.lumbar_height, 0.0],
         torso_mass,
@@ -280,8 +296,12 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             "torso",
             ball(
                 "neck",
-                ["neck_bending", "neck_flexion", "neck_rotation"],
-                [[-45.0, 45.0], [-60.0, 70.0], [-80.0, 80.0]],
+                1.0,
+                [
+                    ("neck_flexion", -60.0, 70.0),
+                    ("neck_bending", -45.0, 45.0),
+                    ("neck_rotation", -80.0, 80.0),
+                ],
             ),
             neck,
             head_mass,
@@ -356,8 +376,12 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             &arm_parent.0,
             ball(
                 &name("shoulder"),
-                [&name("arm_add"), &name("arm_flex"), &name("arm_rot")],
-                [[-30.0, 180.0], [-60.0, 180.0], [-90.0, 90.0]],
+                z,
+                [
+                    (&name("arm_flex"), -90.0, 180.0),
+                    (&name("arm_add"), -180.0, 45.0),
+                    (&name("arm_rot"), -180.0, 120.0),
+                ],
             ),
             arm_parent.1,
             m_ua,
@@ -421,12 +445,12 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             "pelvis",
             ball(
                 &name("hip"),
+                z,
                 [
-                    &name("hip_adduction"),
-                    &name("hip_flexion"),
-                    &name("hip_rotation"),
+                    (&name("hip_flexion"), -30.0, 130.0),
+                    (&name("hip_adduction"), -45.0, 40.0),
+                    (&name("hip_rotation"), -45.0, 45.0),
                 ],
-                [[-45.0, 40.0], [-30.0, 130.0], [-45.0, 45.0]],
             ),
             [0.0, 0.0, z * dims.hip_half_width],
             m_th,

@@ -30,12 +30,11 @@ pub enum JointDesc {
     Ball {
         /// Joint name.
         name: String,
-        /// Names of the three reported angles (an X–Z–Y… decomposition, see `coordinates`).
+        /// The three reported angles: rotations about these child-frame axes in this order
+        /// (intrinsic, R = R₁(θ₁) R₂(θ₂) R₃(θ₃)); each axis ± a coordinate axis, all three
+        /// different. Empty: no reported angles.
         #[serde(default)]
-        coordinates: Vec<String>,
-        /// Range of motion of each reported angle (rad), in `coordinates` order.
-        #[serde(default)]
-        ranges: Vec<[f64; 2]>,
+        coordinates: Vec<BallCoordinate>,
     },
     /// One rotational degree of freedom about `axis` (child frame, unit length).
     Hinge {
@@ -55,6 +54,17 @@ impl JointDesc {
             Self::Free { name } | Self::Ball { name, .. } | Self::Hinge { name, .. } => name,
         }
     }
+}
+
+/// One reported angle of a ball joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BallCoordinate {
+    /// Coordinate name (OpenSim style, e.g. `hip_flexion_r`).
+    pub name: String,
+    /// Rotation axis (child frame): ±X, ±Y or ±Z.
+    pub axis: [f64; 3],
+    /// Range of motion (rad).
+    pub range: [f64; 2],
 }
 
 /// A body, as described: the joint to its parent sits at `pos` in the parent's frame.
@@ -169,8 +179,8 @@ pub struct Model {
     pub body_inertia: Vec<Matrix3<f64>>,
     /// Hinge ranges (rad), `None` for free and ball joints.
     pub joint_range: Vec<Option<[f64; 2]>>,
-    /// Ball joints' reported coordinate names and ranges.
-    pub ball_coordinates: Vec<Vec<(String, [f64; 2])>>,
+    /// Ball joints' reported angles (empty for other joints).
+    pub ball_coordinates: Vec<Vec<BallCoordinate>>,
     /// Marker names.
     pub marker_name: Vec<String>,
     /// Marker bodies.
@@ -255,25 +265,23 @@ impl Model {
             };
             let (kind, axis, range, coords) = match &b.joint {
                 JointDesc::Free { .. } => (JointKind::Free, Vector3::zeros(), None, vec![]),
-                JointDesc::Ball {
-                    coordinates,
-                    ranges,
-                    ..
-                } => {
-                    let c = coordinates
-                        .iter()
-                        .enumerate()
-                        .map(|(k, c)| {
-                            (
-                                c.clone(),
-                                ranges
-                                    .get(k)
-                                    .copied()
-                                    .unwrap_or([-std::f64::consts::PI, std::f64::consts::PI]),
-                            )
-                        })
-                        .collect();
-                    (JointKind::Ball, Vector3::zeros(), None, c)
+                JointDesc::Ball { coordinates, .. } => {
+                    if !coordinates.is_empty() {
+                        let idx: Vec<Option<usize>> =
+                            coordinates.iter().map(|c| axis_index(&c.axis)).collect();
+                        let distinct = idx.len() == 3
+                            && idx.iter().all(Option::is_some)
+                            && idx[0] != idx[1]
+                            && idx[1] != idx[2]
+                            && idx[0] != idx[2];
+                        if !distinct {
+                            return err(format!(
+                                "joint '{}': a ball joint reports three angles about ±X, ±Y, ±Z, each axis once",
+                                b.joint.name()
+                            ));
+                        }
+                    }
+                    (JointKind::Ball, Vector3::zeros(), None, coordinates.clone())
                 }
                 JointDesc::Hinge { axis, range, .. } => {
                     let a = Vector3::from(*axis);
@@ -440,5 +448,92 @@ fn depth_first(d: &ModelDescription) -> ModelDescription {
         name: d.name.clone(),
         bodies: order.into_iter().map(|i| d.bodies[i].clone()).collect(),
         markers: d.markers.clone(),
+    }
+}
+
+/// Which coordinate axis ±e_k a unit axis is, if it is one.
+fn axis_index(a: &[f64; 3]) -> Option<usize> {
+    let k = (0..3).max_by(|&i, &j| a[i].abs().total_cmp(&a[j].abs()))?;
+    let others: f64 = (0..3).filter(|&i| i != k).map(|i| a[i].abs()).sum();
+    ((a[k].abs() - 1.0).abs() < 1e-9 && others < 1e-9).then_some(k)
+}
+
+/// The parent-from-child rotation of a ball joint from its three reported angles (rad):
+/// R = R₁(θ₁) R₂(θ₂) R₃(θ₃), as a quaternion `[w, x, y, z]`.
+pub fn ball_quat(coords: &[BallCoordinate], angles: [f64; 3]) -> [f64; 4] {
+    let mut q = nalgebra::UnitQuaternion::identity();
+    for (c, a) in coords.iter().zip(angles) {
+        let axis = nalgebra::Unit::new_normalize(Vector3::from(c.axis));
+        q *= nalgebra::UnitQuaternion::from_axis_angle(&axis, a);
+    }
+    let c = q.into_inner().coords;
+    [c.w, c.x, c.y, c.z]
+}
+
+/// The three reported angles (rad) of a ball joint's quaternion `[w, x, y, z]`: the
+/// intrinsic Tait–Bryan decomposition about its coordinate axes (signs included).
+pub fn ball_angles(coords: &[BallCoordinate], q: [f64; 4]) -> [f64; 3] {
+    let uq = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q[0], q[1], q[2], q[3],
+    ));
+    let r = uq.to_rotation_matrix().into_inner();
+    let idx: Vec<usize> = coords
+        .iter()
+        .map(|c| axis_index(&c.axis).unwrap_or(0))
+        .collect();
+    let sign: Vec<f64> = coords
+        .iter()
+        .zip(&idx)
+        .map(|(c, &k)| c.axis[k].signum())
+        .collect();
+    let (i, j, k) = (idx[0], idx[1], idx[2]);
+    // Parity of (i, j, k): +1 for cyclic orders.
+    let eps = if (i + 1) % 3 == j { 1.0 } else { -1.0 };
+    let b = (eps * r[(i, k)]).clamp(-1.0, 1.0).asin();
+    let a = (-eps * r[(j, k)]).atan2(r[(k, k)]);
+    let c = (-eps * r[(i, j)]).atan2(r[(i, i)]);
+    [a * sign[0], b * sign[1], c * sign[2]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ball_angles_invert_ball_quat_for_every_axis_order_and_sign() {
+        let orders = [
+            [2, 0, 1],
+            [0, 1, 2],
+            [1, 2, 0],
+            [2, 1, 0],
+            [0, 2, 1],
+            [1, 0, 2],
+        ];
+        for order in orders {
+            for signs in [[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0]] {
+                let coords: Vec<BallCoordinate> = order
+                    .iter()
+                    .zip(signs)
+                    .map(|(&k, s)| {
+                        let mut axis = [0.0; 3];
+                        axis[k] = s;
+                        BallCoordinate {
+                            name: String::new(),
+                            axis,
+                            range: [-3.0, 3.0],
+                        }
+                    })
+                    .collect();
+                for angles in [[0.3, -0.7, 1.1], [-2.0, 0.2, -0.4], [1.0, 1.3, 2.9]] {
+                    let back = ball_angles(&coords, ball_quat(&coords, angles));
+                    for k in 0..3 {
+                        assert!(
+                            (back[k] - angles[k]).abs() < 1e-12,
+                            "{order:?} {signs:?} {angles:?} -> {back:?}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }
