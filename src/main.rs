@@ -86,6 +86,38 @@ mod cli {
             #[arg(long, value_name = "S", default_value_t = 1)]
             seed: u64,
         },
+        /// Reconstruct a trial's motion dynamics by marker-space control of the scaled model.
+        Reconstruct {
+            /// The trial.
+            trial: PathBuf,
+            /// A static trial to scale the model to (else the trial's first second).
+            #[arg(long = "static", value_name = "STATIC.c3d")]
+            static_trial: Option<PathBuf>,
+            /// Body mass (kg), overriding the files'.
+            #[arg(long, value_name = "KG")]
+            mass: Option<f64>,
+            /// Height (m), overriding the files'.
+            #[arg(long, value_name = "M")]
+            height: Option<f64>,
+            /// Skeleton variant.
+            #[arg(long, value_enum, default_value = "default")]
+            variant: VariantArg,
+            /// Anthropometric table.
+            #[arg(long, value_enum, default_value = "male")]
+            sex: SexArg,
+            /// Marker levels as JSON: `{"levels": [["LASI", …], …]}`.
+            #[arg(long, value_name = "FILE.json")]
+            hierarchy: Option<PathBuf>,
+            /// Control steps per frame (default: the fastest marker moves ≤ 10 mm per step).
+            #[arg(long, value_name = "N")]
+            substeps: Option<usize>,
+            /// Marker stiffness kp (1/s²) for every level (critically damped).
+            #[arg(long, value_name = "KP")]
+            kp: Option<f64>,
+            /// Output folder.
+            #[arg(long, value_name = "DIR", default_value = "reconstruction")]
+            out: PathBuf,
+        },
         /// Build the model (generic, scaled to mass and height) and write it as MJCF and/or JSON.
         Model {
             #[command(flatten)]
@@ -644,6 +676,73 @@ mod cli {
                     s.trial.points.frames as f64 / s.trial.points.rate,
                     s.trial.points.rate,
                     out.display()
+                );
+            }
+            Command::Reconstruct {
+                trial,
+                static_trial,
+                mass,
+                height,
+                variant,
+                sex,
+                hierarchy,
+                substeps,
+                kp,
+                out,
+            } => {
+                let c = read_c3d(&trial)?;
+                let st = match &static_trial {
+                    Some(p) => Some(read_c3d(p)?),
+                    None => None,
+                };
+                let mut settings = markerspace::reconstruct::Settings {
+                    variant: match variant {
+                        VariantArg::Default => model::default::Variant::Default,
+                        VariantArg::Paper => model::default::Variant::Paper,
+                    },
+                    sex: match sex {
+                        SexArg::Male => model::deleva::Sex::Male,
+                        SexArg::Female => model::deleva::Sex::Female,
+                    },
+                    mass_kg: mass,
+                    height_m: height,
+                    substeps,
+                    ..Default::default()
+                };
+                if let Some(kp) = kp {
+                    if !(kp.is_finite() && kp > 0.0 && kp < 1e6) {
+                        return Err(format!(
+                            "--kp {kp}: expected a positive stiffness below 1e6"
+                        ));
+                    }
+                    settings.control.levels = vec![markerspace::control::Gains::critical(kp)];
+                }
+                if let Some(h) = &hierarchy {
+                    let text = std::fs::read_to_string(h)
+                        .map_err(|e| format!("cannot read {}: {e}", h.display()))?;
+                    settings.hierarchy = Some(
+                        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", h.display()))?,
+                    );
+                }
+                let start = std::time::Instant::now();
+                let r = markerspace::reconstruct::reconstruct(
+                    &c,
+                    st.as_ref(),
+                    &settings,
+                    &mut |_, _| true,
+                    &|| start.elapsed().as_secs_f64(),
+                )
+                .map_err(|e| format!("{}: {e}", trial.display()))?;
+                std::fs::create_dir_all(&out)
+                    .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+                write_file(
+                    &out.join("summary.json"),
+                    &serde_json::to_string_pretty(&r.summary).map_err(|e| e.to_string())?,
+                )?;
+                let s = &r.summary;
+                eprintln!(
+                    "{} frames ({:.2} s) in {:.2} s: {:.1}× real time, {} substeps; marker RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
+                    s.frames, s.duration_s, s.wall_s, s.realtime_factor, s.substeps, s.rms_mm, s.max_mm, s.frames_over_20mm
                 );
             }
             Command::Model { model, mjcf, json } => {

@@ -1,2 +1,221 @@
-//! The prioritised operational-space marker controller (`METHOD.md` §2): task inertia with a
-//! singularity-robust inverse, dynamically consistent null spaces, posture and damping.
+//! The prioritised operational-space marker controller (`METHOD.md` §2): per level, the task
+//! inertia Λ = (J̃ A⁻¹ J̃ᵀ)⁺ with a singularity-robust inverse, dynamically consistent null
+//! spaces applied recursively, bias-acceleration (J̇q̇) compensation, then a posture and
+//! damping task in the remaining null space.
+
+pub mod hierarchy;
+
+use crate::dynamics::{self, Data};
+use crate::model::{JointKind, Model};
+use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Gains of one level: F* = ẍ_d + kv (ẋ_d − ẋ) + kp (x_d − x).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Gains {
+    /// Stiffness (1/s²).
+    pub kp: f64,
+    /// Damping (1/s).
+    pub kv: f64,
+}
+
+impl Gains {
+    /// Critically damped: kv = 2√kp.
+    pub fn critical(kp: f64) -> Gains {
+        Gains {
+            kp,
+            kv: 2.0 * kp.sqrt(),
+        }
+    }
+}
+
+/// Controller settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlSettings {
+    /// Gains per marker level (the last is reused for deeper levels).
+    pub levels: Vec<Gains>,
+    /// Posture task gains (toward the reference pose, in the null space of all markers).
+    pub posture: Gains,
+    /// Eigenvalues of J̃A⁻¹J̃ᵀ below this fraction of the first level's largest are dropped
+    /// (the singularity-robust inverse).
+    pub singular_threshold: f64,
+}
+
+impl Default for ControlSettings {
+    fn default() -> Self {
+        ControlSettings {
+            levels: vec![
+                Gains::critical(900.0),
+                Gains::critical(900.0),
+                Gains::critical(900.0),
+            ],
+            posture: Gains::critical(25.0),
+            singular_threshold: 1e-4,
+        }
+    }
+}
+
+/// One marker target at a control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerTarget {
+    /// Model marker index.
+    pub marker: usize,
+    /// Desired position, velocity, acceleration (world).
+    pub x: [[f64; 3]; 3],
+}
+
+/// Scratch for the controller, sized for the model.
+#[derive(Debug, Clone)]
+pub struct ControlData {
+    null: DMatrix<f64>,
+    gamma: DVector<f64>,
+    /// Joint torques Γ of the last step (the root's six are its residual wrench).
+    pub torque: Vec<f64>,
+    /// Rank kept per level at the last step.
+    pub rank: Vec<usize>,
+}
+
+impl ControlData {
+    /// Workspace for `model`.
+    pub fn new(model: &Model) -> ControlData {
+        ControlData {
+            null: DMatrix::identity(model.nv, model.nv),
+            gamma: DVector::zeros(model.nv),
+            torque: vec![0.0; model.nv],
+            rank: Vec::new(),
+        }
+    }
+}
+
+/// q ⊖ q_ref as a velocity-space vector (quaternion differences as rotation vectors in the
+/// child frame).
+pub fn configuration_difference(model: &Model, q: &[f64], q_ref: &[f64], out: &mut [f64]) {
+    let quat = |v: &[f64]| {
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[0], v[1], v[2], v[3]))
+    };
+    for b in 0..model.nbody {
+        let (a, d) = (model.qpos_adr[b], model.dof_adr[b]);
+        match model.joint_kind[b] {
+            JointKind::Free => {
+                for k in 0..3 {
+                    out[d + k] = q[a + k] - q_ref[a + k];
+                }
+                let w: Vector3<f64> =
+                    (quat(&q_ref[a + 3..a + 7]).inverse() * quat(&q[a + 3..a + 7])).scaled_axis();
+                out[d + 3..d + 6].copy_from_slice(w.as_slice());
+            }
+            JointKind::Ball => {
+                let w: Vector3<f64> =
+                    (quat(&q_ref[a..a + 4]).inverse() * quat(&q[a..a + 4])).scaled_axis();
+                out[d..d + 3].copy_from_slice(w.as_slice());
+            }
+            JointKind::Hinge => out[d] = q[a] - q_ref[a],
+        }
+    }
+}
+
+/// The marker-space control law for one step: Γ = Σ_levels J̃ᵀ F + N_pᵀ A (posture), from
+/// the state in `data` (kinematics, velocities, bias forces, mass matrix and its factor, and
+/// marker Jacobians must be current). `levels[i]` lists the targets of level i; `q_ref` is
+/// the posture reference. Writes Γ to `cd.torque`.
+#[allow(clippy::needless_range_loop)] // matrix code reads best with indices
+pub fn marker_space_step(
+    model: &Model,
+    data: &Data,
+    cd: &mut ControlData,
+    settings: &ControlSettings,
+    levels: &[Vec<MarkerTarget>],
+    q_ref: &[f64],
+) {
+    let n = model.nv;
+    cd.null.fill_with_identity();
+    cd.gamma.fill(0.0);
+    cd.rank.clear();
+    let solve = |v: &mut [f64]| dynamics::solve_ltdl(model, data, v);
+    let mut col = vec![0.0; n];
+    let mut scale: Option<f64> = None;
+    for (li, targets) in levels.iter().enumerate() {
+        if targets.is_empty() {
+            cd.rank.push(0);
+            continue;
+        }
+        let g = settings.levels[li.min(settings.levels.len() - 1)];
+        let m = 3 * targets.len();
+        // J (m × n), the task's desired acceleration minus J̇q̇.
+        let mut j = DMatrix::<f64>::zeros(m, n);
+        let mut rhs = DVector::<f64>::zeros(m);
+        for (t, tg) in targets.iter().enumerate() {
+            let base = 3 * n * tg.marker;
+            for a in 0..3 {
+                let row = &data.marker_jac[base + a * n..base + (a + 1) * n];
+                for k in 0..n {
+                    j[(3 * t + a, k)] = row[k];
+                }
+                let xdot: f64 = (0..n).map(|k| row[k] * data.qvel[k]).sum();
+                let f_star = tg.x[2][a]
+                    + g.kv * (tg.x[1][a] - xdot)
+                    + g.kp * (tg.x[0][a] - data.marker_pos[tg.marker][a]);
+                rhs[3 * t + a] = f_star - data.marker_bias[tg.marker][a];
+            }
+        }
+        // − J A⁻¹ (Γ_p − b − g)
+        for k in 0..n {
+            col[k] = cd.gamma[k] - data.bias[k];
+        }
+        solve(&mut col);
+        let c = DVector::from_column_slice(&col);
+        rhs -= &j * &c;
+        let jt = &j * &cd.null; // J̃ = J N_p
+                                // Y = A⁻¹ J̃ᵀ (n × m).
+        let mut y = jt.transpose();
+        for r in 0..m {
+            for k in 0..n {
+                col[k] = y[(k, r)];
+            }
+            solve(&mut col);
+            for k in 0..n {
+                y[(k, r)] = col[k];
+            }
+        }
+        let mm = &jt * &y;
+        let eig = nalgebra::SymmetricEigen::new(mm);
+        // Thresholds are relative to the first level's largest eigenvalue: a lower level whose
+        // task lies entirely in the range of the levels above has only rounding noise left.
+        let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
+        let reference = *scale.get_or_insert(largest);
+        let cutoff = reference * settings.singular_threshold;
+        let mut lambda = DMatrix::<f64>::zeros(m, m);
+        let mut rank = 0;
+        for (i, &ev) in eig.eigenvalues.iter().enumerate() {
+            if ev > cutoff && ev > 0.0 {
+                rank += 1;
+                let u = eig.eigenvectors.column(i);
+                lambda += (u * u.transpose()) / ev;
+            }
+        }
+        cd.rank.push(rank);
+        let f = &lambda * &rhs;
+        cd.gamma += jt.transpose() * &f;
+        // N ← N (I − J̄ J̃), J̄ = Y Λ.
+        let jbar = &y * &lambda;
+        let update = &cd.null * (&jbar * &jt);
+        cd.null -= update;
+    }
+    // Posture and damping: Γ += N_pᵀ A (−kp (q ⊖ q_ref) − kv q̇).
+    let mut dq = vec![0.0; n];
+    configuration_difference(model, &data.qpos, q_ref, &mut dq);
+    let p = settings.posture;
+    let want: Vec<f64> = (0..n)
+        .map(|k| -p.kp * dq[k] - p.kv * data.qvel[k])
+        .collect();
+    let a_want = DVector::from_iterator(
+        n,
+        (0..n).map(|i| {
+            (0..n)
+                .map(|k| data.mass_matrix[i * n + k] * want[k])
+                .sum::<f64>()
+        }),
+    );
+    cd.gamma += cd.null.transpose() * a_want;
+    cd.torque.copy_from_slice(cd.gamma.as_slice());
+}

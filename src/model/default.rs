@@ -57,6 +57,10 @@ impl Default for Subject {
 
 const D: f64 = std::f64::consts::PI / 180.0;
 
+/// Radius of a 14 mm marker: the lateral joint markers sit half a joint width plus this from
+/// the joint centre, as Plug-in Gait assumes (and scaling inverts).
+pub const MARKER_RADIUS: f64 = 0.007;
+
 /// Inertia `[Ixx, Iyy, Izz, 0, 0, 0]` of a segment of `mass` and `length` (long axis Y).
 fn inertia(s: &Segment, mass: f64, length: f64) -> [f64; 6] {
     let [rs, rt, rl] = s.radii;
@@ -221,11 +225,21 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
         com: [0.0, (1.0 - t.lower_trunk.com) * lpt, 0.0],
         inertia: inertia(&t.lower_trunk, pelvis_mass, lpt),
     });
-    b.marker("LASI", "pelvis", [0.055 * s, 0.075 * s, -0.125 * s]);
-    b.marker("RASI", "pelvis", [0.055 * s, 0.075 * s, 0.125 * s]);
-    b.marker("LPSI", "pelvis", [-0.105 * s, 0.09 * s, -0.045 * s]);
-    b.marker("RPSI", "pelvis", [-0.105 * s, 0.09 * s, 0.045 * s]);
-    b.marker("SACR", "pelvis", [-0.115 * s, 0.09 * s, 0.0]);
+    // Pelvis markers placed so that Harrington's hip regression (which scaling uses) gives
+    // back this model's hip joint centres: PW = (hip half width − 7.3 mm) / 0.33 between the
+    // ASIS, 0.30·PW + 10.9 mm above and 0.24·PD + 9.9 mm in front of the hip centres.
+    let pw = (dims.hip_half_width * 1000.0 - 7.3) / 0.33;
+    let pd = 160.0 * s;
+    let (ax, ay, az) = (
+        (0.24 * pd + 9.9) / 1000.0,
+        (0.30 * pw + 10.9) / 1000.0,
+        pw / 2000.0,
+    );
+    b.marker("LASI", "pelvis", [ax, ay, -az]);
+    b.marker("RASI", "pelvis", [ax, ay, az]);
+    b.marker("LPSI", "pelvis", [ax - pd / 1000.0, ay, -0.045 * s]);
+    b.marker("RPSI", "pelvis", [ax - pd / 1000.0, ay, 0.045 * s]);
+    b.marker("SACR", "pelvis", [ax - pd / 1000.0 - 0.01 * s, ay, 0.0]);
 
     // Torso: upper and middle trunk (and the shoulder girdle's mass in the paper variant).
     let k_trunk = dims.trunk / (l(&t.upper_trunk) + l(&t.middle_trunk));
@@ -357,7 +371,11 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             b.marker(
                 &up("SHO"),
                 &name("scapula"),
-                [gh_from_sc[0], gh_from_sc[1] + 0.04 * s, gh_from_sc[2]],
+                [
+                    gh_from_sc[0],
+                    gh_from_sc[1] + 0.04 * s + MARKER_RADIUS,
+                    gh_from_sc[2],
+                ],
             );
             (name("scapula"), gh_from_sc)
         } else {
@@ -366,7 +384,11 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
                 sc[1] + gh_from_sc[1],
                 sc[2] + gh_from_sc[2],
             ];
-            b.marker(&up("SHO"), "torso", [gh[0], gh[1] + 0.04 * s, gh[2]]);
+            b.marker(
+                &up("SHO"),
+                "torso",
+                [gh[0], gh[1] + 0.04 * s + MARKER_RADIUS, gh[2]],
+            );
             ("torso".to_string(), gh)
         };
         let (ua, fa, hd) = (dims.upper_arm, dims.forearm, dims.hand);
@@ -393,7 +415,11 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             &name("humerus"),
             [-0.02 * s, -0.55 * ua, z * 0.045 * s],
         );
-        b.marker(&up("ELB"), &name("humerus"), [0.0, -ua, z * 0.035 * s]);
+        b.marker(
+            &up("ELB"),
+            &name("humerus"),
+            [0.0, -ua, z * (0.035 * s + MARKER_RADIUS)],
+        );
         let m_fa = t.forearm.mass * bm;
         b.body(
             &name("ulna"),
@@ -417,25 +443,28 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
         b.marker(&up("WRA"), &name("radius"), [0.0, -fa, z * 0.03 * s]);
         b.marker(&up("WRB"), &name("radius"), [0.0, -fa, -z * 0.03 * s]);
         let m_h = t.hand.mass * bm;
-        let tiny = 0.001 * m_h;
+        // The hand's mass is shared by the two bodies of the wrist's two hinges (both at the
+        // hand's centre of mass): a near-massless intermediate body would make A(q) badly
+        // conditioned.
         b.body(
             &name("wrist"),
             &name("radius"),
             hinge(&name("wrist_flex"), [0.0, 0.0, 1.0], -80.0, 80.0),
             [0.0, -fa, 0.0],
-            tiny,
-            [0.0; 3],
-            [tiny * 1e-4, tiny * 1e-4, tiny * 1e-4, 0.0, 0.0, 0.0],
+            0.5 * m_h,
+            [0.0, -t.hand.com * hd, 0.0],
+            inertia(&t.hand, 0.5 * m_h, hd),
         );
         b.body(
             &name("hand"),
             &name("wrist"),
             hinge(&name("wrist_dev"), [z, 0.0, 0.0], -25.0, 40.0),
             [0.0; 3],
-            m_h - tiny,
+            0.5 * m_h,
             [0.0, -t.hand.com * hd, 0.0],
-            inertia(&t.hand, m_h - tiny, hd),
+            inertia(&t.hand, 0.5 * m_h, hd),
         );
+
         b.marker(&up("FIN"), &name("hand"), [0.0, -0.9 * hd, z * 0.01 * s]);
 
         let (th, sh, ft) = (dims.thigh, dims.shank, dims.foot);
@@ -458,7 +487,11 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             inertia(&t.thigh, m_th, th),
         );
         b.marker(&up("THI"), &name("femur"), [0.0, -0.55 * th, z * 0.08 * s]);
-        b.marker(&up("KNE"), &name("femur"), [0.0, -th, z * 0.05 * s]);
+        b.marker(
+            &up("KNE"),
+            &name("femur"),
+            [0.0, -th, z * (0.05 * s + MARKER_RADIUS)],
+        );
         let m_sh = t.shank.mass * bm;
         b.body(
             &name("tibia"),
@@ -470,7 +503,11 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             inertia(&t.shank, m_sh, sh),
         );
         b.marker(&up("TIB"), &name("tibia"), [0.0, -0.6 * sh, z * 0.06 * s]);
-        b.marker(&up("ANK"), &name("tibia"), [0.0, -sh, z * 0.035 * s]);
+        b.marker(
+            &up("ANK"),
+            &name("tibia"),
+            [0.0, -sh, z * (0.035 * s + MARKER_RADIUS)],
+        );
         let m_ft = t.foot.mass * bm;
         let foot_i = inertia(&t.foot, m_ft, ft);
         // The foot's long axis is X: swap the long-axis and antero-posterior moments.

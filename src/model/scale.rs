@@ -155,11 +155,10 @@ pub fn scale_to_static(
         }
     };
     // Pelvis frame (ISB): z right, x anterior, y superior.
+    let (x, y, z) = pelvis_axes(lasi, rasi, back);
     let mid_asis = (lasi + rasi) / 2.0;
-    let z = (rasi - lasi).normalize();
     let x0 = mid_asis - back;
-    let x = (x0 - z * x0.dot(&z)).normalize();
-    let y = z.cross(&x);
+
     let up = V3::from(traj.up);
     if y.dot(&up) < 0.5 {
         warnings.push(format!(
@@ -243,16 +242,47 @@ pub fn scale_to_static(
             }
         };
         let m = |n: &str| get(&format!("{sd}{n}"));
+        // The medial shift is perpendicular to the segment's long axis (from the proximal
+        // joint centre to the marker), in the plane of that axis and the pelvis' lateral axis.
+        let medial = |proximal: Option<V3>, marker: V3, offset: f64| -> V3 {
+            let l = lateral(side);
+            let dir = match proximal {
+                Some(p) if (marker - p).norm() > 1e-3 => {
+                    let a = (marker - p).normalize();
+                    let perp = l - a * l.dot(&a);
+                    if perp.norm() > 0.2 {
+                        perp.normalize()
+                    } else {
+                        l
+                    }
+                }
+                _ => l,
+            };
+            marker - dir * offset
+        };
         let kjc = m("KNE").map(|k| {
-            k - lateral(side) * (width(&format!("{sd}KneeWidth"), 0.10 * s) / 2.0 + marker_radius)
+            medial(
+                Some(hjc),
+                k,
+                width(&format!("{sd}KneeWidth"), 0.10 * s) / 2.0 + marker_radius,
+            )
         });
         let ajc = m("ANK").map(|a| {
-            a - lateral(side) * (width(&format!("{sd}AnkleWidth"), 0.07 * s) / 2.0 + marker_radius)
+            medial(
+                kjc,
+                a,
+                width(&format!("{sd}AnkleWidth"), 0.07 * s) / 2.0 + marker_radius,
+            )
         });
         let sjc = m("SHO").map(|p| p - up * (0.04 * s + marker_radius));
         let ejc = m("ELB").map(|e| {
-            e - lateral(side) * (width(&format!("{sd}ElbowWidth"), 0.07 * s) / 2.0 + marker_radius)
+            medial(
+                sjc,
+                e,
+                width(&format!("{sd}ElbowWidth"), 0.07 * s) / 2.0 + marker_radius,
+            )
         });
+
         let wjc = match (m("WRA"), m("WRB")) {
             (Some(a), Some(b)) => Some((a + b) / 2.0),
             _ => None,
@@ -461,4 +491,32 @@ pub fn scale_to_static(
         mapping,
         warnings,
     })
+}
+
+/// The pelvis axes (ISB: x anterior, y superior, z right) from the ASIS markers and the mean
+/// of the PSIS markers (or SACR).
+pub fn pelvis_axes(lasi: V3, rasi: V3, back: V3) -> (V3, V3, V3) {
+    let z = (rasi - lasi).normalize();
+    let x0 = (lasi + rasi) / 2.0 - back;
+    let x = (x0 - z * x0.dot(&z)).normalize();
+    (x, z.cross(&x), z)
+}
+
+/// The root's pose (mid hip joint centres, world-from-pelvis rotation) from pelvis markers,
+/// by the same hip regression scaling uses; `None` without LASI, RASI and LPSI/RPSI or SACR.
+pub fn root_pose_from_pelvis(
+    get: impl Fn(&str) -> Option<V3>,
+) -> Option<(V3, UnitQuaternion<f64>)> {
+    let (lasi, rasi) = (get("LASI")?, get("RASI")?);
+    let back = match (get("LPSI"), get("RPSI"), get("SACR")) {
+        (Some(l), Some(r), _) => (l + r) / 2.0,
+        (_, _, Some(s)) => s,
+        _ => return None,
+    };
+    let (x, y, z) = pelvis_axes(lasi, rasi, back);
+    let pw = (rasi - lasi).norm() * 1000.0;
+    let pd = ((lasi + rasi) / 2.0 - back).norm() * 1000.0;
+    let mid = (lasi + rasi) / 2.0 + (x * (-0.24 * pd - 9.9) + y * (-0.30 * pw - 10.9)) / 1000.0;
+    let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Some((mid, UnitQuaternion::from_rotation_matrix(&rot)))
 }

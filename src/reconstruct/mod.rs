@@ -1,2 +1,593 @@
-//! The reconstruction pipeline: initial static solve, control steps with interpolated desired
-//! marker trajectories, forward-dynamics integration, divergence detection and per-run results.
+//! The reconstruction pipeline: condition the trial, scale the model (static trial, or the
+//! trial's first second), map labels, assign marker levels, solve the initial pose, then for
+//! every control step interpolate the desired marker trajectories, compute the prioritised
+//! marker-space torques and integrate the forward dynamics; detect divergence; report per
+//! frame q, q̇, q̈, Γ, model markers and errors, and a summary.
+
+use crate::c3d::C3d;
+use crate::control::hierarchy::{assign_levels, Hierarchy};
+use crate::control::{marker_space_step, ControlData, ControlSettings, MarkerTarget};
+use crate::dynamics::ik::{solve_pose, Target};
+use crate::dynamics::{self, Data};
+use crate::model::default::Variant;
+use crate::model::deleva::Sex;
+use crate::model::scale::{root_pose_from_pelvis, scale_to_static, ScaleOptions, Scaled};
+use crate::model::Model;
+use crate::signal::mapping::map_labels;
+use crate::signal::{condition, ConditionSpec, Trajectories};
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Everything a reconstruction can be told.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// Skeleton variant.
+    pub variant: Variant,
+    /// Body mass (kg), overriding the files'.
+    pub mass_kg: Option<f64>,
+    /// Height (m), overriding the files'.
+    pub height_m: Option<f64>,
+    /// Anthropometric table.
+    pub sex: Sex,
+    /// Marker conditioning.
+    pub condition: ConditionSpec,
+    /// Control gains and thresholds.
+    pub control: ControlSettings,
+    /// A user hierarchy (marker names per level); `None`: the automatic one.
+    pub hierarchy: Option<Hierarchy>,
+    /// Control steps per frame; `None`: chosen so the fastest marker moves at most
+    /// `max_step_mm` per step.
+    pub substeps: Option<usize>,
+    /// See `substeps`.
+    pub max_step_mm: f64,
+    /// A marker error (m) that, held for `divergence_frames` frames, stops the run.
+    pub divergence_error_m: f64,
+    /// See `divergence_error_m`.
+    pub divergence_frames: usize,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            variant: Variant::Default,
+            mass_kg: None,
+            height_m: None,
+            sex: Sex::Male,
+            condition: ConditionSpec::default(),
+            control: ControlSettings::default(),
+            hierarchy: None,
+            substeps: None,
+            max_step_mm: 10.0,
+            divergence_error_m: 0.15,
+            divergence_frames: 12,
+        }
+    }
+}
+
+/// Why a reconstruction stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReconstructError {
+    /// Bad input or settings.
+    #[error("{0}")]
+    Input(String),
+    /// The simulation diverged.
+    #[error("the reconstruction diverged at frame {frame} ({time:.3} s): {reason}; worst markers: {worst}")]
+    Diverged {
+        /// File frame number.
+        frame: u32,
+        /// Time (s).
+        time: f64,
+        /// What happened.
+        reason: String,
+        /// The worst markers and their errors.
+        worst: String,
+    },
+    /// Cancelled by the progress callback.
+    #[error("cancelled at frame {0}")]
+    Cancelled(u32),
+}
+
+/// Per-marker statistics.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MarkerStats {
+    /// Priority level (1 = highest).
+    pub level: usize,
+    /// The C3D label tracked.
+    pub label: String,
+    /// RMS error over valid frames (mm).
+    pub rms_mm: f64,
+    /// Largest error (mm).
+    pub max_mm: f64,
+    /// Frames with a measured (or filled) sample.
+    pub valid_frames: usize,
+}
+
+/// The run's summary (`summary.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Frames.
+    pub frames: usize,
+    /// Trial duration (s).
+    pub duration_s: f64,
+    /// Wall-clock time of conditioning, scaling and simulation (s; 0 where no clock exists).
+    pub wall_s: f64,
+    /// duration / wall.
+    pub realtime_factor: f64,
+    /// RMS over all tracked markers and valid frames (mm).
+    pub rms_mm: f64,
+    /// Largest error (mm).
+    pub max_mm: f64,
+    /// Frames where some tracked marker is more than 20 mm off.
+    pub frames_over_20mm: usize,
+    /// … more than 40 mm.
+    pub frames_over_40mm: usize,
+    /// Control steps per frame.
+    pub substeps: usize,
+    /// Per marker.
+    pub markers: BTreeMap<String, MarkerStats>,
+    /// Scaling: mass (kg) and its source, height (m) and its source, static fit RMS (mm).
+    pub mass_kg: f64,
+    /// See `mass_kg`.
+    pub height_m: f64,
+    /// Where the scaling came from: `static` or `trial`.
+    pub scaled_from: &'static str,
+    /// Static fit RMS (mm).
+    pub static_fit_rms_mm: f64,
+    /// Model variant.
+    pub variant: Variant,
+    /// Warnings from conditioning, scaling and mapping.
+    pub warnings: Vec<String>,
+}
+
+/// A reconstruction.
+#[derive(Debug, Clone)]
+pub struct Reconstruction {
+    /// The scaled model.
+    pub model: Model,
+    /// Frame rate (Hz) and first frame number.
+    pub rate: f64,
+    /// First frame number.
+    pub first_frame: u32,
+    /// Times (s from the first frame).
+    pub time: Vec<f64>,
+    /// qpos per frame.
+    pub qpos: Vec<Vec<f64>>,
+    /// qvel per frame.
+    pub qvel: Vec<Vec<f64>>,
+    /// qacc per frame.
+    pub qacc: Vec<Vec<f64>>,
+    /// Γ per frame (the root's six: residual forces then moments).
+    pub torque: Vec<Vec<f64>>,
+    /// Model marker positions per frame (m), model marker order.
+    pub marker_pos: Vec<Vec<[f64; 3]>>,
+    /// Tracked markers: (model marker index, trajectory index, level).
+    pub tracked: Vec<(usize, usize, usize)>,
+    /// Errors per frame per tracked marker (m; NaN where not measured).
+    pub errors: Vec<Vec<f64>>,
+    /// The conditioned trial.
+    pub trajectories: Trajectories,
+    /// Scaling result.
+    pub scaled: Scaled,
+    /// Summary.
+    pub summary: Summary,
+}
+
+/// Reconstruct `trial` (scaled to `static_trial` when given). `progress(frames_done, total)`
+/// is called every frame; returning `false` cancels. `clock()` returns seconds (for the
+/// real-time factor; pass `|| 0.0` where none exists).
+pub fn reconstruct(
+    trial: &C3d,
+    static_trial: Option<&C3d>,
+    settings: &Settings,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+    clock: &dyn Fn() -> f64,
+) -> Result<Reconstruction, ReconstructError> {
+    let t0 = clock();
+    let input = |e: String| ReconstructError::Input(e);
+    let (traj, report) = condition(trial, &settings.condition).map_err(|e| input(e.to_string()))?;
+    let mut warnings = report.warnings.clone();
+    let opts = ScaleOptions {
+        variant: settings.variant,
+        mass_kg: settings.mass_kg,
+        height_m: settings.height_m,
+        sex: settings.sex,
+    };
+    let (scaled, scaled_from) = match static_trial {
+        Some(st) => {
+            let (straj, _) = condition(st, &ConditionSpec::default())
+                .map_err(|e| input(format!("static trial: {e}")))?;
+            (
+                scale_to_static(st, &straj, 0..straj.frames, &opts)
+                    .map_err(|e| input(format!("static trial: {e}")))?,
+                "static",
+            )
+        }
+        None => {
+            let second = (traj.rate.round() as usize).max(1);
+            (
+                scale_to_static(trial, &traj, 0..second.min(traj.frames), &opts)
+                    .map_err(|e| input(e.to_string()))?,
+                "trial",
+            )
+        }
+    };
+    warnings.extend(scaled.warnings.iter().cloned());
+    let model = Model::build(&scaled.description).map_err(|e| input(e.to_string()))?;
+    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+    let mapping = map_labels(
+        &traj.labels,
+        &trial.subject.label_prefixes,
+        &names,
+        &BTreeMap::new(),
+    );
+    warnings.extend(mapping.warnings.iter().cloned());
+    let tracked_markers: Vec<(usize, usize)> = mapping
+        .mapped
+        .iter()
+        .filter_map(|m| model.marker(&m.model).map(|i| (i, m.index)))
+        .collect();
+    if tracked_markers.len() < 3 {
+        return Err(input(format!(
+            "only {} of the model's markers are in the trial: at least 3 are needed",
+            tracked_markers.len()
+        )));
+    }
+    // Levels.
+    let marker_ids: Vec<usize> = tracked_markers.iter().map(|t| t.0).collect();
+    let levels: Vec<Vec<usize>> = match &settings.hierarchy {
+        Some(h) => {
+            let mut out = Vec::new();
+            for lvl in &h.levels {
+                let mut l = Vec::new();
+                for name in lvl {
+                    match model.marker(name) {
+                        Some(i) if marker_ids.contains(&i) => l.push(i),
+                        Some(_) => {
+                            warnings.push(format!("hierarchy: marker {name} is not in the trial"))
+                        }
+                        None => {
+                            return Err(input(format!(
+                                "hierarchy: the model has no marker '{name}'"
+                            )))
+                        }
+                    }
+                }
+                out.push(l);
+            }
+            out
+        }
+        None => assign_levels(&model, &marker_ids),
+    };
+    let level_of = |m: usize| levels.iter().position(|l| l.contains(&m));
+    let tracked: Vec<(usize, usize, usize)> = tracked_markers
+        .iter()
+        .filter_map(|&(m, p)| level_of(m).map(|l| (m, p, l)))
+        .collect();
+
+    // Substeps: the fastest marker moves at most max_step_mm per step.
+    let n_pts = traj.count();
+    let vmax = (0..traj.frames)
+        .flat_map(|f| tracked.iter().map(move |&(_, p, _)| f * n_pts + p))
+        .filter(|&i| traj.state[i] != crate::signal::SampleState::Missing)
+        .map(|i| Vector3::from(traj.vel[i]).norm())
+        .fold(0.0f64, f64::max);
+    let substeps = settings
+        .substeps
+        .unwrap_or_else(|| ((vmax / traj.rate) / (settings.max_step_mm / 1000.0)).ceil() as usize)
+        .clamp(1, 64);
+    let dt = 1.0 / (traj.rate * substeps as f64);
+
+    // Initial pose: root from the pelvis markers, then a converged pose solve at frames 0, 1.
+    let mut data = Data::new(&model);
+    data.gravity = Vector3::from(traj.gravity);
+    let frame_targets = |f: usize| -> Vec<Target> {
+        tracked
+            .iter()
+            .filter(|&&(_, p, _)| traj.is_valid(f, p))
+            .map(|&(m, p, _)| Target {
+                marker: m,
+                position: Vector3::from(traj.pos[f * n_pts + p]),
+                weight: 1.0,
+            })
+            .collect()
+    };
+    data.qpos.copy_from_slice(&scaled.static_qpos);
+    let first = (0..traj.frames)
+        .find(|&f| frame_targets(f).len() >= 3)
+        .ok_or_else(|| input("no frame has three tracked markers".into()))?;
+    if first > 0 {
+        warnings.push(format!("the reconstruction starts at frame {} (earlier frames have fewer than three tracked markers)", traj.first_frame + first as u32));
+    }
+    let pelvis_at = |f: usize| {
+        root_pose_from_pelvis(|n| {
+            let m = mapping.mapped.iter().find(|x| x.model == n)?;
+            traj.is_valid(f, m.index)
+                .then(|| Vector3::from(traj.pos[f * n_pts + m.index]))
+        })
+    };
+    if let Some((p, q)) = pelvis_at(first) {
+        data.qpos[0..3].copy_from_slice(p.as_slice());
+        data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+    }
+    solve_pose(&model, &mut data, &frame_targets(first), 200, 1e-6);
+    let q0 = data.qpos.clone();
+    let mut q1 = q0.clone();
+    if first + 1 < traj.frames {
+        solve_pose(&model, &mut data, &frame_targets(first + 1), 100, 1e-6);
+        q1.copy_from_slice(&data.qpos);
+    }
+    let mut v0 = vec![0.0; model.nv];
+    crate::control::configuration_difference(&model, &q1, &q0, &mut v0);
+    v0.iter_mut().for_each(|v| *v *= traj.rate);
+    data.qpos.copy_from_slice(&q0);
+    data.qvel.copy_from_slice(&v0);
+    let q_ref = q0.clone();
+
+    let mut cd = ControlData::new(&model);
+    let nlev = levels.len();
+    let mut targets: Vec<Vec<MarkerTarget>> = vec![Vec::new(); nlev];
+    let frames = traj.frames;
+    let mut out = Recorder::new(frames);
+    let mut over = 0usize;
+    let mut qtmp = vec![0.0; model.nq];
+    for f in first..frames {
+        for s in 0..substeps {
+            let t = (f as f64 + s as f64 / substeps as f64) / traj.rate;
+            for l in targets.iter_mut() {
+                l.clear();
+            }
+            for &(m, p, l) in &tracked {
+                if let Some(x) = traj.sample(p, t) {
+                    targets[l].push(MarkerTarget { marker: m, x });
+                }
+            }
+            dynamics::kinematics(&model, &mut data);
+            dynamics::velocities(&model, &mut data);
+            dynamics::bias_forces(&model, &mut data);
+            dynamics::crba(&model, &mut data);
+            dynamics::factor_ltdl(&model, &mut data);
+            dynamics::marker_jacobians(&model, &mut data);
+            if s == 0 {
+                out.record(&model, &data, &cd, &tracked, &traj, f);
+                let worst = out.errors[f]
+                    .iter()
+                    .copied()
+                    .filter(|e| e.is_finite())
+                    .fold(0.0, f64::max);
+                over = if worst > settings.divergence_error_m {
+                    over + 1
+                } else {
+                    0
+                };
+                let bad_state = data.qpos.iter().chain(&data.qvel).any(|v| !v.is_finite())
+                    || data.qvel.iter().any(|v| v.abs() > 1e3);
+                if bad_state || over > settings.divergence_frames {
+                    let reason = if bad_state {
+                        "the state became non-finite or its velocities exploded".to_string()
+                    } else {
+                        format!(
+                            "marker errors above {:.0} mm for {} frames",
+                            settings.divergence_error_m * 1000.0,
+                            over
+                        )
+                    };
+                    return Err(diverged(
+                        &model,
+                        &tracked,
+                        &out.errors[f],
+                        traj.first_frame + f as u32,
+                        t,
+                        reason,
+                    ));
+                }
+                if !progress(f + 1 - first, frames - first) {
+                    return Err(ReconstructError::Cancelled(traj.first_frame + f as u32));
+                }
+                if f + 1 == frames {
+                    break;
+                }
+            }
+            marker_space_step(&model, &data, &mut cd, &settings.control, &targets, &q_ref);
+            for k in 0..model.nv {
+                data.qacc[k] = cd.torque[k] - data.bias[k];
+            }
+            let mut acc = std::mem::take(&mut data.qacc);
+            dynamics::solve_ltdl(&model, &data, &mut acc);
+            data.qacc = acc;
+            if s == 0 {
+                out.qacc[f] = data.qacc.clone();
+                out.torque[f] = cd.torque.clone();
+            }
+            for k in 0..model.nv {
+                data.qvel[k] += data.qacc[k] * dt;
+            }
+            qtmp.copy_from_slice(&data.qpos);
+            dynamics::integrate_positions(&model, &qtmp, &data.qvel, dt, &mut data.qpos);
+        }
+    }
+    // The last frame's acceleration and torque: those of the step before it.
+    if frames >= 2 {
+        out.qacc[frames - 1] = out.qacc[frames - 2].clone();
+        out.torque[frames - 1] = out.torque[frames - 2].clone();
+    }
+    let wall = clock() - t0;
+    let summary = summarise(
+        &model,
+        &tracked,
+        &out,
+        &traj,
+        first,
+        substeps,
+        wall,
+        &scaled,
+        scaled_from,
+        settings.variant,
+        warnings,
+    );
+    Ok(Reconstruction {
+        model,
+        rate: traj.rate,
+        first_frame: traj.first_frame,
+        time: (0..frames).map(|f| f as f64 / traj.rate).collect(),
+        qpos: out.qpos,
+        qvel: out.qvel,
+        qacc: out.qacc,
+        torque: out.torque,
+        marker_pos: out.marker_pos,
+        tracked,
+        errors: out.errors,
+        trajectories: traj,
+        scaled,
+        summary,
+    })
+}
+
+struct Recorder {
+    qpos: Vec<Vec<f64>>,
+    qvel: Vec<Vec<f64>>,
+    qacc: Vec<Vec<f64>>,
+    torque: Vec<Vec<f64>>,
+    marker_pos: Vec<Vec<[f64; 3]>>,
+    errors: Vec<Vec<f64>>,
+}
+
+impl Recorder {
+    fn new(frames: usize) -> Recorder {
+        Recorder {
+            qpos: vec![Vec::new(); frames],
+            qvel: vec![Vec::new(); frames],
+            qacc: vec![Vec::new(); frames],
+            torque: vec![Vec::new(); frames],
+            marker_pos: vec![Vec::new(); frames],
+            errors: vec![Vec::new(); frames],
+        }
+    }
+
+    fn record(
+        &mut self,
+        model: &Model,
+        data: &Data,
+        cd: &ControlData,
+        tracked: &[(usize, usize, usize)],
+        traj: &Trajectories,
+        f: usize,
+    ) {
+        self.qpos[f] = data.qpos.clone();
+        self.qvel[f] = data.qvel.clone();
+        self.qacc[f] = vec![0.0; model.nv];
+        self.torque[f] = cd.torque.clone();
+        self.marker_pos[f] = data.marker_pos.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let n = traj.count();
+        self.errors[f] = tracked
+            .iter()
+            .map(|&(m, p, _)| {
+                if traj.is_valid(f, p) {
+                    (data.marker_pos[m] - Vector3::from(traj.pos[f * n + p])).norm()
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect();
+    }
+}
+
+fn diverged(
+    model: &Model,
+    tracked: &[(usize, usize, usize)],
+    errors: &[f64],
+    frame: u32,
+    time: f64,
+    reason: String,
+) -> ReconstructError {
+    let mut worst: Vec<(f64, &str)> = tracked
+        .iter()
+        .zip(errors)
+        .filter(|(_, e)| e.is_finite())
+        .map(|(&(m, _, _), &e)| (e, model.marker_name[m].as_str()))
+        .collect();
+    worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let worst = worst
+        .iter()
+        .take(3)
+        .map(|(e, n)| format!("{n} {:.0} mm", e * 1000.0))
+        .collect::<Vec<_>>()
+        .join(", ");
+    ReconstructError::Diverged {
+        frame,
+        time,
+        reason,
+        worst,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarise(
+    model: &Model,
+    tracked: &[(usize, usize, usize)],
+    out: &Recorder,
+    traj: &Trajectories,
+    first: usize,
+    substeps: usize,
+    wall: f64,
+    scaled: &Scaled,
+    scaled_from: &'static str,
+    variant: Variant,
+    warnings: Vec<String>,
+) -> Summary {
+    let mut markers = BTreeMap::new();
+    let (mut sq, mut n, mut max) = (0.0, 0usize, 0.0f64);
+    for (k, &(m, p, l)) in tracked.iter().enumerate() {
+        let errs: Vec<f64> = (first..traj.frames)
+            .map(|f| out.errors[f][k])
+            .filter(|e| e.is_finite())
+            .collect();
+        let s2: f64 = errs.iter().map(|e| e * e).sum();
+        let mx = errs.iter().copied().fold(0.0, f64::max);
+        sq += s2;
+        n += errs.len();
+        max = max.max(mx);
+        markers.insert(
+            model.marker_name[m].clone(),
+            MarkerStats {
+                level: l + 1,
+                label: traj.labels[p].clone(),
+                rms_mm: if errs.is_empty() {
+                    f64::NAN
+                } else {
+                    (s2 / errs.len() as f64).sqrt() * 1000.0
+                },
+                max_mm: mx * 1000.0,
+                valid_frames: errs.len(),
+            },
+        );
+    }
+    let over = |mm: f64| {
+        (first..traj.frames)
+            .filter(|&f| {
+                out.errors[f]
+                    .iter()
+                    .any(|&e| e.is_finite() && e > mm / 1000.0)
+            })
+            .count()
+    };
+    let duration = traj.frames as f64 / traj.rate;
+    Summary {
+        frames: traj.frames,
+        duration_s: duration,
+        wall_s: wall,
+        realtime_factor: if wall > 0.0 { duration / wall } else { 0.0 },
+        rms_mm: (sq / n.max(1) as f64).sqrt() * 1000.0,
+        max_mm: max * 1000.0,
+        frames_over_20mm: over(20.0),
+        frames_over_40mm: over(40.0),
+        substeps,
+        markers,
+        mass_kg: scaled.mass_kg,
+        height_m: scaled.height_m,
+        scaled_from,
+        static_fit_rms_mm: scaled.rms_mm,
+        variant,
+        warnings,
+    }
+}
