@@ -23,7 +23,11 @@ cargo test
 step "dynamics against MuJoCo (mass matrix, bias forces, marker sites)"
 target/pyenv/bin/python tests/mujoco/check_dynamics.py target/debug/markerspace
 
+step "reconstruction files load in OpenSim (.mot, .sto, .trc)"
+target/pyenv/bin/python tests/opensim/check_files.py target/debug/markerspace
+
 step "wasm tests in Node (wasm-bindgen-test-runner)"
+
 
 cargo test --target wasm32-unknown-unknown --test wasm
 step "wasm tests in headless Chromium (chromedriver)"

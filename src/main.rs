@@ -114,6 +114,13 @@ mod cli {
             /// Marker stiffness kp (1/s²) for every level (critically damped).
             #[arg(long, value_name = "KP")]
             kp: Option<f64>,
+            /// Singularity-robust inverse: drop task directions below this fraction of the
+            /// first level's largest eigenvalue of J̃A⁻¹J̃ᵀ.
+            #[arg(long, value_name = "EPS")]
+            singular_threshold: Option<f64>,
+            /// Hold hinges inside their ranges of motion with a top-priority task (experimental).
+            #[arg(long)]
+            joint_limits: bool,
             /// Output folder.
             #[arg(long, value_name = "DIR", default_value = "reconstruction")]
             out: PathBuf,
@@ -549,6 +556,29 @@ mod cli {
         }
     }
 
+    /// The reconstruction's files besides `summary.json`.
+    fn write_outputs(
+        r: &markerspace::reconstruct::Reconstruction,
+        dir: &Path,
+    ) -> Result<(), String> {
+        use markerspace::export;
+        let write_with =
+            |name: &str, f: &dyn Fn(&mut Vec<u8>) -> std::io::Result<()>| -> Result<(), String> {
+                let mut buf = Vec::new();
+                f(&mut buf).map_err(|e| e.to_string())?;
+                std::fs::write(dir.join(name), buf)
+                    .map_err(|e| format!("cannot write {}: {e}", dir.join(name).display()))
+            };
+        write_with("qpos.csv", &|b| export::write_qpos_csv(r, b))?;
+        write_with("joint_angles.mot", &|b| export::write_mot(r, b))?;
+        write_with("joint_torques.sto", &|b| export::write_sto(r, b))?;
+        write_with("markers.trc", &|b| export::write_trc(r, "markers.trc", b))?;
+        write_file(
+            &dir.join("model.xml"),
+            &model::mjcf::to_mjcf(&r.model, r.trajectories.gravity),
+        )
+    }
+
     const GRAVITY: [f64; 3] = [0.0, 0.0, -markerspace::signal::GRAVITY];
 
     fn write_file(path: &Path, text: &str) -> Result<(), String> {
@@ -688,6 +718,8 @@ mod cli {
                 hierarchy,
                 substeps,
                 kp,
+                singular_threshold,
+                joint_limits,
                 out,
             } => {
                 let c = read_c3d(&trial)?;
@@ -717,6 +749,17 @@ mod cli {
                     }
                     settings.control.levels = vec![markerspace::control::Gains::critical(kp)];
                 }
+                if joint_limits {
+                    settings.control.limit_margin = Some(0.05);
+                }
+                if let Some(eps) = singular_threshold {
+                    if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
+                        return Err(format!(
+                            "--singular-threshold {eps}: expected between 0 and 1"
+                        ));
+                    }
+                    settings.control.singular_threshold = eps;
+                }
                 if let Some(h) = &hierarchy {
                     let text = std::fs::read_to_string(h)
                         .map_err(|e| format!("cannot read {}: {e}", h.display()))?;
@@ -739,6 +782,8 @@ mod cli {
                     &out.join("summary.json"),
                     &serde_json::to_string_pretty(&r.summary).map_err(|e| e.to_string())?,
                 )?;
+                write_outputs(&r, &out)?;
+
                 let s = &r.summary;
                 eprintln!(
                     "{} frames ({:.2} s) in {:.2} s: {:.1}× real time, {} substeps; marker RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",

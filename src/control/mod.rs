@@ -36,6 +36,11 @@ pub struct ControlSettings {
     pub levels: Vec<Gains>,
     /// Posture task gains (toward the reference pose, in the null space of all markers).
     pub posture: Gains,
+    /// Joint limits: a hinge within this margin (rad) of a limit and moving toward it gets a
+    /// top-priority task that stops it at the margin; `None` turns the task off.
+    pub limit_margin: Option<f64>,
+    /// Gains of the joint-limit task.
+    pub limit_gains: Gains,
     /// Eigenvalues of J̃A⁻¹J̃ᵀ below this fraction of the first level's largest are dropped
     /// (the singularity-robust inverse).
     pub singular_threshold: f64,
@@ -44,13 +49,14 @@ pub struct ControlSettings {
 impl Default for ControlSettings {
     fn default() -> Self {
         ControlSettings {
-            levels: vec![
-                Gains::critical(900.0),
-                Gains::critical(900.0),
-                Gains::critical(900.0),
-            ],
+            // kp = 2500 /s² (ω = 50 rad/s), critically damped: see docs/decisions.md.
+            levels: vec![Gains::critical(2500.0)],
             posture: Gains::critical(25.0),
-            singular_threshold: 1e-4,
+            singular_threshold: 1e-2,
+            // Off by default: on the shared gait trials the hard limit task makes the
+            // reconstruction unstable (see docs/decisions.md); `--joint-limits` turns it on.
+            limit_margin: None,
+            limit_gains: Gains::critical(400.0),
         }
     }
 }
@@ -71,8 +77,10 @@ pub struct ControlData {
     gamma: DVector<f64>,
     /// Joint torques Γ of the last step (the root's six are its residual wrench).
     pub torque: Vec<f64>,
-    /// Rank kept per level at the last step.
+    /// Rank kept per task at the last step (the joint-limit task first when active).
     pub rank: Vec<usize>,
+    /// Hinges held at a limit at the last step.
+    pub limits_active: usize,
 }
 
 impl ControlData {
@@ -83,6 +91,7 @@ impl ControlData {
             gamma: DVector::zeros(model.nv),
             torque: vec![0.0; model.nv],
             rank: Vec::new(),
+            limits_active: 0,
         }
     }
 }
@@ -134,14 +143,26 @@ pub fn marker_space_step(
     let solve = |v: &mut [f64]| dynamics::solve_ltdl(model, data, v);
     let mut col = vec![0.0; n];
     let mut scale: Option<f64> = None;
+    // Tasks in priority order: joint limits (hinges near a limit and moving toward it),
+    // then the marker levels. Each is (J, F* − J̇q̇).
+    let mut tasks: Vec<(DMatrix<f64>, DVector<f64>, bool)> = Vec::with_capacity(levels.len() + 1);
+    let limits = joint_limit_rows(model, data, settings);
+    if !limits.is_empty() {
+        let mut j = DMatrix::<f64>::zeros(limits.len(), n);
+        let mut rhs = DVector::<f64>::zeros(limits.len());
+        for (r, &(dof, acc)) in limits.iter().enumerate() {
+            j[(r, dof)] = 1.0;
+            rhs[r] = acc;
+        }
+        tasks.push((j, rhs, true));
+    }
+    cd.limits_active = limits.len();
     for (li, targets) in levels.iter().enumerate() {
         if targets.is_empty() {
-            cd.rank.push(0);
             continue;
         }
         let g = settings.levels[li.min(settings.levels.len() - 1)];
         let m = 3 * targets.len();
-        // J (m × n), the task's desired acceleration minus J̇q̇.
         let mut j = DMatrix::<f64>::zeros(m, n);
         let mut rhs = DVector::<f64>::zeros(m);
         for (t, tg) in targets.iter().enumerate() {
@@ -158,6 +179,10 @@ pub fn marker_space_step(
                 rhs[3 * t + a] = f_star - data.marker_bias[tg.marker][a];
             }
         }
+        tasks.push((j, rhs, false));
+    }
+    for (j, mut rhs, is_limit) in tasks {
+        let m = j.nrows();
         // − J A⁻¹ (Γ_p − b − g)
         for k in 0..n {
             col[k] = cd.gamma[k] - data.bias[k];
@@ -182,15 +207,23 @@ pub fn marker_space_step(
         // Thresholds are relative to the first level's largest eigenvalue: a lower level whose
         // task lies entirely in the range of the levels above has only rounding noise left.
         let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
-        let reference = *scale.get_or_insert(largest);
-        let cutoff = reference * settings.singular_threshold;
+        let cutoff = if is_limit {
+            // Unit rows on distinct hinges: well conditioned, invert exactly.
+            largest * 1e-12
+        } else {
+            *scale.get_or_insert(largest) * settings.singular_threshold
+        };
         let mut lambda = DMatrix::<f64>::zeros(m, m);
         let mut rank = 0;
+        // Damped inverse: 1/σ for σ ≫ δ, σ/δ² → 0 for σ ≪ δ, smooth in between, so a
+        // direction fades out as it nears a singularity instead of switching off.
         for (i, &ev) in eig.eigenvalues.iter().enumerate() {
-            if ev > cutoff && ev > 0.0 {
-                rank += 1;
+            if ev > 0.0 {
+                if ev > cutoff {
+                    rank += 1;
+                }
                 let u = eig.eigenvectors.column(i);
-                lambda += (u * u.transpose()) / ev;
+                lambda += (u * u.transpose()) * (ev / (ev * ev + cutoff * cutoff));
             }
         }
         cd.rank.push(rank);
@@ -218,4 +251,27 @@ pub fn marker_space_step(
     );
     cd.gamma += cd.null.transpose() * a_want;
     cd.torque.copy_from_slice(cd.gamma.as_slice());
+}
+
+/// Hinges beyond `limit_margin` inside their range and moving further out: (dof, desired
+/// acceleration back to the margin).
+fn joint_limit_rows(model: &Model, data: &Data, settings: &ControlSettings) -> Vec<(usize, f64)> {
+    let mut rows = Vec::new();
+    let g = settings.limit_gains;
+    let Some(margin) = settings.limit_margin else {
+        return rows;
+    };
+    for b in 0..model.nbody {
+        if let (JointKind::Hinge, Some([lo, hi])) = (model.joint_kind[b], model.joint_range[b]) {
+            let (q, d) = (data.qpos[model.qpos_adr[b]], model.dof_adr[b]);
+            let v = data.qvel[d];
+            let (lo_m, hi_m) = (lo + margin, hi - margin);
+            if q < lo_m && v < 0.0 {
+                rows.push((d, g.kp * (lo_m - q) - g.kv * v));
+            } else if q > hi_m && v > 0.0 {
+                rows.push((d, g.kp * (hi_m - q) - g.kv * v));
+            }
+        }
+    }
+    rows
 }

@@ -204,9 +204,11 @@ pub fn reconstruct(
             )
         }
         None => {
-            let second = (traj.rate.round() as usize).max(1);
+            // Without a static trial the subject may already be moving: average only the
+            // first 50 ms (at least one frame), where the pose is still one pose.
+            let frames = ((0.05 * traj.rate).round() as usize).max(1);
             (
-                scale_to_static(trial, &traj, 0..second.min(traj.frames), &opts)
+                scale_to_static(trial, &traj, 0..frames.min(traj.frames), &opts)
                     .map_err(|e| input(e.to_string()))?,
                 "trial",
             )
