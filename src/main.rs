@@ -785,6 +785,12 @@ mod cli {
                 write_outputs(&r, &out)?;
 
                 let s = &r.summary;
+                let c = &s.step_cost;
+                eprintln!(
+                    "per control step: kinematics + bias {:.1} µs, CRBA + LTDL {:.1} µs, marker Jacobians {:.1} µs, control law {:.1} µs, integration {:.1} µs",
+                    c.kinematics_us, c.crba_factor_us, c.jacobians_us, c.control_us, c.integration_us
+                );
+
                 eprintln!(
                     "{} frames ({:.2} s) in {:.2} s: {:.1}× real time, {} substeps; marker RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
                     s.frames, s.duration_s, s.wall_s, s.realtime_factor, s.substeps, s.rms_mm, s.max_mm, s.frames_over_20mm

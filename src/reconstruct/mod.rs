@@ -138,6 +138,8 @@ pub struct Summary {
     pub variant: Variant,
     /// Warnings from conditioning, scaling and mapping.
     pub warnings: Vec<String>,
+    /// Mean cost of one control step by stage.
+    pub step_cost: StepCost,
 }
 
 /// A reconstruction.
@@ -333,6 +335,7 @@ pub fn reconstruct(
     let mut out = Recorder::new(frames);
     let mut over = 0usize;
     let mut qtmp = vec![0.0; model.nq];
+    let mut cost = StepCost::default();
     for f in first..frames {
         for s in 0..substeps {
             let t = (f as f64 + s as f64 / substeps as f64) / traj.rate;
@@ -344,12 +347,19 @@ pub fn reconstruct(
                     targets[l].push(MarkerTarget { marker: m, x });
                 }
             }
+            let c0 = clock();
             dynamics::kinematics(&model, &mut data);
             dynamics::velocities(&model, &mut data);
             dynamics::bias_forces(&model, &mut data);
+            let c1 = clock();
             dynamics::crba(&model, &mut data);
             dynamics::factor_ltdl(&model, &mut data);
+            let c2 = clock();
             dynamics::marker_jacobians(&model, &mut data);
+            let c3 = clock();
+            cost.kinematics_us += c1 - c0;
+            cost.crba_factor_us += c2 - c1;
+            cost.jacobians_us += c3 - c2;
             if s == 0 {
                 out.record(&model, &data, &cd, &tracked, &traj, f);
                 let worst = out.errors[f]
@@ -390,7 +400,11 @@ pub fn reconstruct(
                     break;
                 }
             }
+            let c4 = clock();
             marker_space_step(&model, &data, &mut cd, &settings.control, &targets, &q_ref);
+            let c5 = clock();
+            cost.control_us += c5 - c4;
+            cost.steps += 1;
             for k in 0..model.nv {
                 data.qacc[k] = cd.torque[k] - data.bias[k];
             }
@@ -406,6 +420,7 @@ pub fn reconstruct(
             }
             qtmp.copy_from_slice(&data.qpos);
             dynamics::integrate_positions(&model, &qtmp, &data.qvel, dt, &mut data.qpos);
+            cost.integration_us += clock() - c5;
         }
     }
     // The last frame's acceleration and torque: those of the step before it.
@@ -414,6 +429,7 @@ pub fn reconstruct(
         out.torque[frames - 1] = out.torque[frames - 2].clone();
     }
     let wall = clock() - t0;
+    cost.finish();
     let summary = summarise(
         &model,
         &tracked,
@@ -426,6 +442,7 @@ pub fn reconstruct(
         scaled_from,
         settings.variant,
         warnings,
+        cost,
     );
     Ok(Reconstruction {
         model,
@@ -536,6 +553,7 @@ fn summarise(
     scaled_from: &'static str,
     variant: Variant,
     warnings: Vec<String>,
+    step_cost: StepCost,
 ) -> Summary {
     let mut markers = BTreeMap::new();
     let (mut sq, mut n, mut max) = (0.0, 0usize, 0.0f64);
@@ -591,5 +609,35 @@ fn summarise(
         static_fit_rms_mm: scaled.rms_mm,
         variant,
         warnings,
+        step_cost,
+    }
+}
+
+/// Mean cost of one control step (µs) by stage, from the run's clock.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StepCost {
+    /// Control steps taken.
+    pub steps: usize,
+    /// Forward kinematics, velocities and bias forces.
+    pub kinematics_us: f64,
+    /// CRBA and the LTDL factorisation.
+    pub crba_factor_us: f64,
+    /// Marker Jacobians and J̇q̇.
+    pub jacobians_us: f64,
+    /// The prioritised control law (task projections).
+    pub control_us: f64,
+    /// Forward-dynamics solve and integration.
+    pub integration_us: f64,
+}
+
+impl StepCost {
+    /// Seconds summed over the steps → microseconds per step.
+    fn finish(&mut self) {
+        let k = 1e6 / self.steps.max(1) as f64;
+        self.kinematics_us *= k;
+        self.crba_factor_us *= k;
+        self.jacobians_us *= k;
+        self.control_us *= k;
+        self.integration_us *= k;
     }
 }
