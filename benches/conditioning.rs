@@ -1,7 +1,7 @@
 //! Conditioning speed: a synthetic 10 s, 40-marker, 120 Hz trial with gaps (validity, gap
 //! filling, 15 Hz zero-lag filter, derivatives, up axis). `cargo bench --bench conditioning`.
 
-use markerspace::c3d::{Analog, C3d, Points, Storage};
+use markerspace::c3d::{Analog, C3d, Points};
 use markerspace::signal::{condition, ConditionSpec};
 use std::time::Instant;
 
@@ -24,30 +24,10 @@ fn main() {
             residual.push(if gap { -1.0 } else { 0.8 });
         }
     }
-    let points = Points {
-        labels: (0..markers).map(|m| format!("M{m:02}")).collect(),
-        descriptions: vec![String::new(); markers],
-        units: "mm".into(),
-        scale: -1.0,
-        storage: Storage::Float,
-        rate,
-        first_frame: 1,
-        frames,
-        cameras: vec![0; xyz.len()],
-        xyz,
-        residual,
-        x_screen: Some("+X".into()),
-        y_screen: Some("+Z".into()),
-    };
-    let analog = Analog {
-        labels: vec![],
-        descriptions: vec![],
-        units: vec![],
-        rate,
-        samples_per_frame: 0,
-        values: vec![],
-    };
-    let c3d = C3d::new(points, analog);
+    let labels = (0..markers).map(|m| format!("M{m:02}")).collect();
+    let mut points = Points::from_samples(labels, "mm", rate, frames, xyz, residual);
+    points.y_screen = Some("+Z".into());
+    let c3d = C3d::new(points, Analog::none(rate));
     let spec = ConditionSpec::default();
     let _ = condition(&c3d, &spec).expect("conditions");
     let mut times: Vec<f64> = (0..50)

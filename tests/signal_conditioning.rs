@@ -3,7 +3,7 @@
 
 mod common;
 
-use markerspace::c3d::{self, Analog, C3d, Points, Storage};
+use markerspace::c3d::{self, Analog, C3d, Points};
 use markerspace::signal::{condition, ConditionSpec, SampleState};
 
 #[test]
@@ -79,30 +79,10 @@ fn capture(
             }
         }
     }
-    let points = Points {
-        labels: labels.iter().map(|s| s.to_string()).collect(),
-        descriptions: vec![String::new(); n],
-        units: "mm".into(),
-        scale: -1.0,
-        storage: Storage::Float,
-        rate,
-        first_frame: 1,
-        frames,
-        cameras: vec![0; xyz.len()],
-        xyz,
-        residual,
-        x_screen: None,
-        y_screen: Some("+Z".into()),
-    };
-    let analog = Analog {
-        labels: vec![],
-        descriptions: vec![],
-        units: vec![],
-        rate,
-        samples_per_frame: 0,
-        values: vec![],
-    };
-    C3d::new(points, analog)
+    let labels = labels.iter().map(|s| s.to_string()).collect();
+    let mut points = Points::from_samples(labels, "mm", rate, frames, xyz, residual);
+    points.y_screen = Some("+Z".into());
+    C3d::new(points, Analog::none(rate))
 }
 
 #[test]

@@ -94,6 +94,34 @@ pub struct Points {
 }
 
 impl Points {
+    /// Float-stored points in `units`, frame-major samples (`frames · labels.len()` each):
+    /// negative residuals mark invalid samples; no descriptions, cameras or screen axes.
+    pub fn from_samples(
+        labels: Vec<String>,
+        units: &str,
+        rate: f64,
+        frames: usize,
+        xyz: Vec<[f32; 3]>,
+        residual: Vec<f32>,
+    ) -> Points {
+        let n = labels.len();
+        Points {
+            descriptions: vec![String::new(); n],
+            labels,
+            units: units.into(),
+            scale: -1.0,
+            storage: Storage::Float,
+            rate,
+            first_frame: 1,
+            frames,
+            cameras: vec![0; xyz.len()],
+            xyz,
+            residual,
+            x_screen: None,
+            y_screen: None,
+        }
+    }
+
     /// Number of points.
     pub fn count(&self) -> usize {
         self.labels.len()
@@ -168,6 +196,18 @@ pub struct Analog {
 }
 
 impl Analog {
+    /// No analog channels (the rate is the point rate).
+    pub fn none(rate: f64) -> Analog {
+        Analog {
+            labels: Vec::new(),
+            descriptions: Vec::new(),
+            units: Vec::new(),
+            rate,
+            samples_per_frame: 0,
+            values: Vec::new(),
+        }
+    }
+
     /// Number of channels.
     pub fn count(&self) -> usize {
         self.labels.len()

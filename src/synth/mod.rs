@@ -8,7 +8,7 @@
 //! continuous); q̇ and q̈ are central differences of the exact q(t) at 0.1 ms (body-frame
 //! angular velocity for quaternion joints), accurate to ~1e-6 of their range.
 
-use crate::c3d::{Analog, C3d, Points, Storage};
+use crate::c3d::{Analog, C3d, Points};
 use crate::dynamics::{self, Data};
 use crate::model::default::{generic, Subject, Variant};
 use crate::model::deleva::Sex;
@@ -472,30 +472,11 @@ fn capture(
             xyz[f * n + marker] = [0.0; 3];
         }
     }
-    let points = Points {
-        labels: labels.to_vec(),
-        descriptions: vec![String::new(); n],
-        units: "mm".into(),
-        scale: -0.1,
-        storage: Storage::Float,
-        rate,
-        first_frame: 1,
-        frames,
-        cameras: vec![0; xyz.len()],
-        xyz,
-        residual,
-        x_screen: Some("+X".into()),
-        y_screen: Some("+Z".into()),
-    };
-    let analog = Analog {
-        labels: vec![],
-        descriptions: vec![],
-        units: vec![],
-        rate,
-        samples_per_frame: 0,
-        values: vec![],
-    };
-    C3d::new(points, analog)
+    let mut points = Points::from_samples(labels.to_vec(), "mm", rate, frames, xyz, residual);
+    points.scale = -0.1;
+    points.x_screen = Some("+X".into());
+    points.y_screen = Some("+Z".into());
+    C3d::new(points, Analog::none(rate))
 }
 
 /// Synthesise a trial, its static trial and the truth.
