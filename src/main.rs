@@ -90,40 +90,27 @@ mod cli {
         Reconstruct {
             /// The trial.
             trial: PathBuf,
-            /// A static trial to scale the model to (else the trial's first second).
-            #[arg(long = "static", value_name = "STATIC.c3d")]
-            static_trial: Option<PathBuf>,
-            /// Body mass (kg), overriding the files'.
-            #[arg(long, value_name = "KG")]
-            mass: Option<f64>,
-            /// Height (m), overriding the files'.
-            #[arg(long, value_name = "M")]
-            height: Option<f64>,
-            /// Skeleton variant.
-            #[arg(long, value_enum, default_value = "default")]
-            variant: VariantArg,
-            /// Anthropometric table.
-            #[arg(long, value_enum, default_value = "male")]
-            sex: SexArg,
-            /// Marker levels as JSON: `{"levels": [["LASI", …], …]}`.
-            #[arg(long, value_name = "FILE.json")]
-            hierarchy: Option<PathBuf>,
-            /// Control steps per frame (default: the fastest marker moves ≤ 10 mm per step).
-            #[arg(long, value_name = "N")]
-            substeps: Option<usize>,
-            /// Marker stiffness kp (1/s²) for every level (critically damped).
-            #[arg(long, value_name = "KP")]
-            kp: Option<f64>,
-            /// Singularity-robust inverse: drop task directions below this fraction of the
-            /// first level's largest eigenvalue of J̃A⁻¹J̃ᵀ.
-            #[arg(long, value_name = "EPS")]
-            singular_threshold: Option<f64>,
-            /// Hold hinges inside their ranges of motion with a top-priority task (experimental).
-            #[arg(long)]
-            joint_limits: bool,
+            #[command(flatten)]
+            run: RunArgs,
             /// Output folder.
             #[arg(long, value_name = "DIR", default_value = "reconstruction")]
             out: PathBuf,
+        },
+        /// Reconstruct many trials in parallel: each FILE.c3d, or every .c3d in each folder
+        /// (trials named *static*/*cal* are taken as static trials for the others in their
+        /// folder). One failure does not stop the others; a table follows.
+        Batch {
+            /// Trials or folders.
+            #[arg(required = true)]
+            inputs: Vec<PathBuf>,
+            #[command(flatten)]
+            run: RunArgs,
+            /// Output folder (one subfolder per trial).
+            #[arg(long, value_name = "DIR", default_value = "batch")]
+            out: PathBuf,
+            /// Worker threads (default: all cores).
+            #[arg(long, value_name = "N")]
+            threads: Option<usize>,
         },
         /// Build the model (generic, scaled to mass and height) and write it as MJCF and/or JSON.
         Model {
@@ -151,6 +138,41 @@ mod cli {
             #[arg(long, value_name = "RESULT.json")]
             out: PathBuf,
         },
+    }
+
+    #[derive(Args)]
+    struct RunArgs {
+        /// A static trial to scale the model to (else the trial's first 50 ms).
+        #[arg(long = "static", value_name = "STATIC.c3d")]
+        static_trial: Option<PathBuf>,
+        /// Body mass (kg), overriding the files'.
+        #[arg(long, value_name = "KG")]
+        mass: Option<f64>,
+        /// Height (m), overriding the files'.
+        #[arg(long, value_name = "M")]
+        height: Option<f64>,
+        /// Skeleton variant.
+        #[arg(long, value_enum, default_value = "default")]
+        variant: VariantArg,
+        /// Anthropometric table.
+        #[arg(long, value_enum, default_value = "male")]
+        sex: SexArg,
+        /// Marker levels as JSON: `{"levels": [["LASI", …], …]}`.
+        #[arg(long, value_name = "FILE.json")]
+        hierarchy: Option<PathBuf>,
+        /// Control steps per frame (default: the fastest marker moves ≤ 10 mm per step).
+        #[arg(long, value_name = "N")]
+        substeps: Option<usize>,
+        /// Marker stiffness kp (1/s²) for every level (critically damped).
+        #[arg(long, value_name = "KP")]
+        kp: Option<f64>,
+        /// Singularity-robust inverse: damp task directions below this fraction of the
+        /// first level's largest eigenvalue of J̃A⁻¹J̃ᵀ.
+        #[arg(long, value_name = "EPS")]
+        singular_threshold: Option<f64>,
+        /// Hold hinges inside their ranges of motion with a top-priority task (experimental).
+        #[arg(long)]
+        joint_limits: bool,
     }
 
     #[derive(Args)]
@@ -556,6 +578,186 @@ mod cli {
         }
     }
 
+    impl RunArgs {
+        fn settings(&self) -> Result<markerspace::reconstruct::Settings, String> {
+            let mut settings = markerspace::reconstruct::Settings {
+                variant: match self.variant {
+                    VariantArg::Default => model::default::Variant::Default,
+                    VariantArg::Paper => model::default::Variant::Paper,
+                },
+                sex: match self.sex {
+                    SexArg::Male => model::deleva::Sex::Male,
+                    SexArg::Female => model::deleva::Sex::Female,
+                },
+                mass_kg: self.mass,
+                height_m: self.height,
+                substeps: self.substeps,
+                ..Default::default()
+            };
+            if let Some(kp) = self.kp {
+                if !(kp.is_finite() && kp > 0.0 && kp < 1e6) {
+                    return Err(format!(
+                        "--kp {kp}: expected a positive stiffness below 1e6"
+                    ));
+                }
+                settings.control.levels = vec![markerspace::control::Gains::critical(kp)];
+            }
+            if self.joint_limits {
+                settings.control.limit_margin = Some(0.05);
+            }
+            if let Some(eps) = self.singular_threshold {
+                if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
+                    return Err(format!(
+                        "--singular-threshold {eps}: expected between 0 and 1"
+                    ));
+                }
+                settings.control.singular_threshold = eps;
+            }
+            if let Some(h) = &self.hierarchy {
+                let text = std::fs::read_to_string(h)
+                    .map_err(|e| format!("cannot read {}: {e}", h.display()))?;
+                settings.hierarchy =
+                    Some(serde_json::from_str(&text).map_err(|e| format!("{}: {e}", h.display()))?);
+            }
+            if let Some(m) = self.mass {
+                if !(m.is_finite() && (1.0..=500.0).contains(&m)) {
+                    return Err(format!("--mass {m}: expected 1 to 500 kg"));
+                }
+            }
+            if let Some(h) = self.height {
+                if !(h.is_finite() && (0.3..=2.8).contains(&h)) {
+                    return Err(format!("--height {h}: expected 0.3 to 2.8 m"));
+                }
+            }
+            Ok(settings)
+        }
+    }
+
+    /// Reconstruct one trial into `out`; returns its summary.
+    fn reconstruct_one(
+        trial: &Path,
+        static_trial: Option<&c3d::C3d>,
+        settings: &markerspace::reconstruct::Settings,
+        out: &Path,
+        bar: Option<&indicatif::ProgressBar>,
+    ) -> Result<markerspace::reconstruct::Summary, String> {
+        let c = read_c3d(trial)?;
+        let start = std::time::Instant::now();
+        let r = markerspace::reconstruct::reconstruct(
+            &c,
+            static_trial,
+            settings,
+            &mut |done, total| {
+                if let Some(b) = bar {
+                    b.set_length(total as u64);
+                    b.set_position(done as u64);
+                }
+                true
+            },
+            &|| start.elapsed().as_secs_f64(),
+        )
+        .map_err(|e| format!("{}: {e}", trial.display()))?;
+        std::fs::create_dir_all(out)
+            .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+        write_file(
+            &out.join("summary.json"),
+            &serde_json::to_string_pretty(&r.summary).map_err(|e| e.to_string())?,
+        )?;
+        write_outputs(&r, out)?;
+        Ok(r.summary)
+    }
+
+    fn is_static_name(p: &Path) -> bool {
+        let n = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_lowercase())
+            .unwrap_or_default();
+        n.contains("static") || n.contains("cal")
+    }
+
+    fn batch(
+        inputs: &[PathBuf],
+        run: &RunArgs,
+        out: &Path,
+        threads: Option<usize>,
+    ) -> Result<(), String> {
+        use rayon::prelude::*;
+        let settings = run.settings()?;
+        // (trial, its static trial)
+        let mut jobs: Vec<(PathBuf, Option<PathBuf>)> = Vec::new();
+        for input in inputs {
+            if input.is_dir() {
+                let mut files: Vec<PathBuf> = std::fs::read_dir(input)
+                    .map_err(|e| format!("cannot read {}: {e}", input.display()))?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("c3d")))
+                    .collect();
+                files.sort();
+                let statics: Vec<&PathBuf> = files.iter().filter(|p| is_static_name(p)).collect();
+                let fallback = run
+                    .static_trial
+                    .clone()
+                    .or_else(|| statics.first().map(|p| (*p).clone()));
+                for f in files.iter().filter(|p| !is_static_name(p)) {
+                    jobs.push((f.clone(), fallback.clone()));
+                }
+            } else {
+                jobs.push((input.clone(), run.static_trial.clone()));
+            }
+        }
+        if jobs.is_empty() {
+            return Err("no trials found".into());
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.unwrap_or(0))
+            .build()
+            .map_err(|e| e.to_string())?;
+        let results: Vec<(PathBuf, Result<markerspace::reconstruct::Summary, String>)> = pool
+            .install(|| {
+                jobs.par_iter()
+                    .map(|(trial, st)| {
+                        let stem = trial
+                            .file_stem()
+                            .map(|s| s.to_string_lossy().into_owned())
+                            .unwrap_or_default();
+                        let res = (|| {
+                            let st = match st {
+                                Some(p) => Some(read_c3d(p)?),
+                                None => None,
+                            };
+                            reconstruct_one(trial, st.as_ref(), &settings, &out.join(&stem), None)
+                        })();
+                        (trial.clone(), res)
+                    })
+                    .collect()
+            });
+        println!(
+            "{:30} {:>7} {:>9} {:>9} {:>9}  status",
+            "trial", "frames", "RMS mm", "max mm", "× real"
+        );
+        let mut failed = 0;
+        for (trial, r) in &results {
+            let name = trial
+                .file_name()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            match r {
+                Ok(s) => println!(
+                    "{name:30} {:>7} {:>9.2} {:>9.2} {:>9.1}  ok",
+                    s.frames, s.rms_mm, s.max_mm, s.realtime_factor
+                ),
+                Err(e) => {
+                    failed += 1;
+                    println!("{name:30} {:>7} {:>9} {:>9} {:>9}  {e}", "-", "-", "-", "-");
+                }
+            }
+        }
+        if failed == results.len() {
+            return Err(format!("all {failed} trials failed"));
+        }
+        Ok(())
+    }
+
     /// The reconstruction's files besides `summary.json`.
     fn write_outputs(
         r: &markerspace::reconstruct::Reconstruction,
@@ -708,94 +910,40 @@ mod cli {
                     out.display()
                 );
             }
-            Command::Reconstruct {
-                trial,
-                static_trial,
-                mass,
-                height,
-                variant,
-                sex,
-                hierarchy,
-                substeps,
-                kp,
-                singular_threshold,
-                joint_limits,
-                out,
-            } => {
-                let c = read_c3d(&trial)?;
-                let st = match &static_trial {
+            Command::Reconstruct { trial, run, out } => {
+                let settings = run.settings()?;
+                let st = match &run.static_trial {
                     Some(p) => Some(read_c3d(p)?),
                     None => None,
                 };
-                let mut settings = markerspace::reconstruct::Settings {
-                    variant: match variant {
-                        VariantArg::Default => model::default::Variant::Default,
-                        VariantArg::Paper => model::default::Variant::Paper,
-                    },
-                    sex: match sex {
-                        SexArg::Male => model::deleva::Sex::Male,
-                        SexArg::Female => model::deleva::Sex::Female,
-                    },
-                    mass_kg: mass,
-                    height_m: height,
-                    substeps,
-                    ..Default::default()
-                };
-                if let Some(kp) = kp {
-                    if !(kp.is_finite() && kp > 0.0 && kp < 1e6) {
-                        return Err(format!(
-                            "--kp {kp}: expected a positive stiffness below 1e6"
-                        ));
-                    }
-                    settings.control.levels = vec![markerspace::control::Gains::critical(kp)];
+                let bar = indicatif::ProgressBar::new(0);
+                if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+                    bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
                 }
-                if joint_limits {
-                    settings.control.limit_margin = Some(0.05);
-                }
-                if let Some(eps) = singular_threshold {
-                    if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
-                        return Err(format!(
-                            "--singular-threshold {eps}: expected between 0 and 1"
-                        ));
-                    }
-                    settings.control.singular_threshold = eps;
-                }
-                if let Some(h) = &hierarchy {
-                    let text = std::fs::read_to_string(h)
-                        .map_err(|e| format!("cannot read {}: {e}", h.display()))?;
-                    settings.hierarchy = Some(
-                        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", h.display()))?,
-                    );
-                }
-                let start = std::time::Instant::now();
-                let r = markerspace::reconstruct::reconstruct(
-                    &c,
-                    st.as_ref(),
-                    &settings,
-                    &mut |_, _| true,
-                    &|| start.elapsed().as_secs_f64(),
-                )
-                .map_err(|e| format!("{}: {e}", trial.display()))?;
-                std::fs::create_dir_all(&out)
-                    .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-                write_file(
-                    &out.join("summary.json"),
-                    &serde_json::to_string_pretty(&r.summary).map_err(|e| e.to_string())?,
-                )?;
-                write_outputs(&r, &out)?;
-
-                let s = &r.summary;
+                bar.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{bar:40} {pos}/{len} frames, {per_sec}, ETA {eta}",
+                    )
+                    .map_err(|e| e.to_string())?,
+                );
+                let s = reconstruct_one(&trial, st.as_ref(), &settings, &out, Some(&bar))?;
+                bar.finish_and_clear();
                 let c = &s.step_cost;
                 eprintln!(
                     "per control step: kinematics + bias {:.1} µs, CRBA + LTDL {:.1} µs, marker Jacobians {:.1} µs, control law {:.1} µs, integration {:.1} µs",
                     c.kinematics_us, c.crba_factor_us, c.jacobians_us, c.control_us, c.integration_us
                 );
-
                 eprintln!(
                     "{} frames ({:.2} s) in {:.2} s: {:.1}× real time, {} substeps; marker RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
                     s.frames, s.duration_s, s.wall_s, s.realtime_factor, s.substeps, s.rms_mm, s.max_mm, s.frames_over_20mm
                 );
             }
+            Command::Batch {
+                inputs,
+                run,
+                out,
+                threads,
+            } => batch(&inputs, &run, &out, threads)?,
             Command::Model { model, mjcf, json } => {
                 let m = model.model(true)?;
                 if let Some(p) = mjcf {

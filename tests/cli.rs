@@ -317,3 +317,103 @@ fn mapping_overrides_win() {
     let bad = markerspace(&["inspect", &shared("pig_gait.c3d"), "--map", "LASI"]);
     assert!(String::from_utf8_lossy(&bad.stderr).contains("expected MARKER=LABEL"));
 }
+
+#[test]
+fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
+    let dir = std::env::temp_dir().join(format!("markerspace-rec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |n: &str| dir.join(n).to_string_lossy().into_owned();
+    let synth = markerspace(&[
+        "synth",
+        "--motion",
+        "reach",
+        "--out",
+        &p("reach.c3d"),
+        "--static-out",
+        &p("reach_static.c3d"),
+        "--noise-mm",
+        "0.5",
+    ]);
+    assert!(
+        synth.status.success(),
+        "{}",
+        String::from_utf8_lossy(&synth.stderr)
+    );
+    // The trial's labels are exactly the model's marker names; --mass without --height.
+    let out = markerspace(&[
+        "reconstruct",
+        &p("reach.c3d"),
+        "--mass",
+        "68",
+        "--substeps",
+        "2",
+        "--out",
+        &p("one"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "summary.json",
+        "qpos.csv",
+        "joint_angles.mot",
+        "joint_torques.sto",
+        "markers.trc",
+        "model.xml",
+    ] {
+        assert!(dir.join("one").join(f).is_file(), "{f} missing");
+    }
+    let summary: Value =
+        serde_json::from_slice(&std::fs::read(dir.join("one/summary.json")).unwrap()).unwrap();
+    for key in [
+        "frames",
+        "duration_s",
+        "wall_s",
+        "realtime_factor",
+        "rms_mm",
+        "max_mm",
+        "frames_over_20mm",
+        "frames_over_40mm",
+        "markers",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(summary["mass_kg"], 68.0);
+    assert!(summary["markers"]["LASI"]["level"].as_u64().is_some());
+    let qpos = std::fs::read_to_string(dir.join("one/qpos.csv")).unwrap();
+    assert!(
+        qpos.starts_with("time,pelvis_0,pelvis_1,pelvis_2,pelvis_3"),
+        "{}",
+        &qpos[..60]
+    );
+    // Batch: the folder's static trial is used; a damaged file fails alone.
+    std::fs::write(dir.join("broken.c3d"), b"not a c3d file at all").unwrap();
+    let out = markerspace(&[
+        "batch",
+        &dir.to_string_lossy(),
+        "--substeps",
+        "2",
+        "--out",
+        &p("batch"),
+        "--threads",
+        "2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("reach.c3d") && table.contains(" ok"),
+        "{table}"
+    );
+    assert!(
+        table.contains("broken.c3d") && table.contains("not a C3D file"),
+        "{table}"
+    );
+    assert!(dir.join("batch/reach/summary.json").is_file());
+    std::fs::remove_dir_all(&dir).ok();
+}
