@@ -79,7 +79,7 @@ pub struct ControlData {
     pub torque: Vec<f64>,
     /// Rank kept per task at the last step (the joint-limit task first when active).
     pub rank: Vec<usize>,
-    /// Hinges held at a limit at the last step.
+    /// Hinges held at the last step: at a limit, or not observed by any tracked marker.
     pub limits_active: usize,
 }
 
@@ -146,7 +146,25 @@ pub fn marker_space_step(
     // Tasks in priority order: joint limits (hinges near a limit and moving toward it),
     // then the marker levels. Each is (J, F* − J̇q̇).
     let mut tasks: Vec<(DMatrix<f64>, DVector<f64>, bool)> = Vec::with_capacity(levels.len() + 1);
-    let limits = joint_limit_rows(model, data, settings);
+    let mut limits = joint_limit_rows(model, data, settings);
+    // Hinges no tracked marker observes (e.g. the toes without toe markers) would drift: hold
+    // them at the reference pose with the same top-priority mechanism.
+    let mut dq_ref = vec![0.0; n];
+    configuration_difference(model, &data.qpos, q_ref, &mut dq_ref);
+    for b in 0..model.nbody {
+        if model.joint_kind[b] != JointKind::Hinge {
+            continue;
+        }
+        let d = model.dof_adr[b];
+        let observed = levels.iter().flatten().any(|t| {
+            let base = 3 * n * t.marker;
+            (0..3).any(|a| data.marker_jac[base + a * n + d] != 0.0)
+        });
+        if !observed && !limits.iter().any(|&(k, _)| k == d) {
+            let g = settings.limit_gains;
+            limits.push((d, -g.kp * dq_ref[d] - g.kv * data.qvel[d]));
+        }
+    }
     if !limits.is_empty() {
         let mut j = DMatrix::<f64>::zeros(limits.len(), n);
         let mut rhs = DVector::<f64>::zeros(limits.len());
