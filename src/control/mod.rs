@@ -197,6 +197,7 @@ pub fn marker_space_step(
                 rhs[3 * t + a] = f_star - data.marker_bias[tg.marker][a];
             }
         }
+        let (j, rhs) = compress_rows(model, data, targets, j, rhs);
         tasks.push((j, rhs, false));
     }
     for (j, mut rhs, is_limit) in tasks {
@@ -231,19 +232,23 @@ pub fn marker_space_step(
         } else {
             *scale.get_or_insert(largest) * settings.singular_threshold
         };
-        let mut lambda = DMatrix::<f64>::zeros(m, m);
         let mut rank = 0;
         // Damped inverse: 1/σ for σ ≫ δ, σ/δ² → 0 for σ ≪ δ, smooth in between, so a
         // direction fades out as it nears a singularity instead of switching off.
+        // Λ = U diag(w) Uᵀ, as one product.
+        let mut uw = eig.eigenvectors.clone();
         for (i, &ev) in eig.eigenvalues.iter().enumerate() {
-            if ev > 0.0 {
-                if ev > cutoff {
-                    rank += 1;
-                }
-                let u = eig.eigenvectors.column(i);
-                lambda += (u * u.transpose()) * (ev / (ev * ev + cutoff * cutoff));
+            let w = if ev > 0.0 {
+                ev / (ev * ev + cutoff * cutoff)
+            } else {
+                0.0
+            };
+            if ev > cutoff {
+                rank += 1;
             }
+            uw.column_mut(i).scale_mut(w);
         }
+        let lambda = &uw * eig.eigenvectors.transpose();
         cd.rank.push(rank);
         let f = &lambda * &rhs;
         cd.gamma += jt.transpose() * &f;
@@ -292,4 +297,82 @@ fn joint_limit_rows(model: &Model, data: &Data, settings: &ControlSettings) -> V
         }
     }
     rows
+}
+
+/// The rows of markers on one rigid body span at most its six spatial velocity components:
+/// J_b = G S_b with G (3k × 6) the markers' lever arms. With G = Q R (thin QR), the task
+/// (Qᵀ J_b, Qᵀ rhs_b) has the same J̃ᵀΛJ̃ and J̃ᵀΛ·rhs as the 3k-row one (Q has orthonormal
+/// columns, so (Q X Qᵀ)⁺ = Q X⁺ Qᵀ), in at most six rows: the eigen-decomposition and the
+/// products shrink with it.
+fn compress_rows(
+    model: &Model,
+    data: &Data,
+    targets: &[MarkerTarget],
+    j: DMatrix<f64>,
+    rhs: DVector<f64>,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let n = j.ncols();
+    let mut bodies: Vec<usize> = targets
+        .iter()
+        .map(|t| model.marker_body[t.marker])
+        .collect();
+    bodies.sort_unstable();
+    bodies.dedup();
+    if bodies.len() == targets.len() {
+        return (j, rhs); // one marker per body: nothing to compress
+    }
+    let mut out_rows: Vec<(Vec<f64>, f64)> = Vec::with_capacity(rhs.len());
+    for b in bodies {
+        let idx: Vec<usize> = (0..targets.len())
+            .filter(|&t| model.marker_body[targets[t].marker] == b)
+            .collect();
+        if idx.len() == 1 {
+            for a in 0..3 {
+                let r = 3 * idx[0] + a;
+                out_rows.push((j.row(r).iter().copied().collect(), rhs[r]));
+            }
+            continue;
+        }
+        let k = idx.len();
+        let mut g = DMatrix::<f64>::zeros(3 * k, 6);
+        for (ii, &t) in idx.iter().enumerate() {
+            let d = data.marker_pos[targets[t].marker] - data.origin;
+            // v_marker = v_o + ω × d = v_o − [d]× ω.
+            let skew = [[0.0, -d.z, d.y], [d.z, 0.0, -d.x], [-d.y, d.x, 0.0]];
+            for a in 0..3 {
+                for c in 0..3 {
+                    g[(3 * ii + a, c)] = -skew[a][c];
+                }
+                g[(3 * ii + a, 3 + a)] = 1.0;
+            }
+        }
+        let q = g.qr().q();
+        for c in 0..q.ncols() {
+            let mut row = vec![0.0; n];
+            let mut r = 0.0;
+            for (ii, &t) in idx.iter().enumerate() {
+                for a in 0..3 {
+                    let w = q[(3 * ii + a, c)];
+                    if w != 0.0 {
+                        let src = 3 * t + a;
+                        for (x, v) in row.iter_mut().zip(j.row(src).iter()) {
+                            *x += w * v;
+                        }
+                        r += w * rhs[src];
+                    }
+                }
+            }
+            out_rows.push((row, r));
+        }
+    }
+    let m = out_rows.len();
+    let mut jc = DMatrix::<f64>::zeros(m, n);
+    let mut rc = DVector::<f64>::zeros(m);
+    for (i, (row, r)) in out_rows.into_iter().enumerate() {
+        for k in 0..n {
+            jc[(i, k)] = row[k];
+        }
+        rc[i] = r;
+    }
+    (jc, rc)
 }
