@@ -62,6 +62,28 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
     for (name, e) in &rmse {
         println!("  {name}: {e:.2}°");
     }
+    // Joint torques against the truth's inverse dynamics, relative to each DOF's peak.
+    let m = &r.model;
+    for joint in [
+        "elbow_flex_l",
+        "knee_angle_r",
+        "knee_angle_l",
+        "ankle_angle_r",
+    ] {
+        let b = (0..m.nbody).find(|&b| m.joint_name[b] == joint).unwrap();
+        let d = m.dof_adr[b];
+        let n = r.torque.len();
+        let peak = s.truth.tau.iter().map(|t| t[d].abs()).fold(0.0, f64::max);
+        let rmse = ((0..n)
+            .map(|f| (r.torque[f][d] - s.truth.tau[f][d]).powi(2))
+            .sum::<f64>()
+            / n as f64)
+            .sqrt();
+        println!(
+            "  {joint} torque: RMSE {rmse:.2} N·m = {:.1} % of the peak {peak:.1} N·m",
+            100.0 * rmse / peak
+        );
+    }
     for joint in [
         "elbow_flex_l",
         "knee_angle_r",
