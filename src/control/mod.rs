@@ -222,6 +222,14 @@ pub fn marker_space_step(
             }
         }
         let mm = &jt * &y;
+        // A level whose task lies entirely in the range of the levels above has only rounding
+        // noise left (trace ~1e-26 of the first level's scale): it can act on nothing.
+        if let Some(sc) = scale {
+            if !is_limit && mm.trace() < 1e-9 * sc * settings.singular_threshold {
+                cd.rank.push(0);
+                continue;
+            }
+        }
         let eig = nalgebra::SymmetricEigen::new(mm);
         // Thresholds are relative to the first level's largest eigenvalue: a lower level whose
         // task lies entirely in the range of the levels above has only rounding noise left.
@@ -346,8 +354,17 @@ fn compress_rows(
                 g[(3 * ii + a, 3 + a)] = 1.0;
             }
         }
-        let q = g.qr().q();
+        let qr = g.qr();
+        let (q, r) = (qr.q(), qr.r());
+        let scale = (0..r.nrows())
+            .map(|i| r[(i, i)].abs())
+            .fold(0.0f64, f64::max);
         for c in 0..q.ncols() {
+            // Two markers leave the rotation about their common line unobserved: its row is
+            // zero up to rounding and is dropped.
+            if r[(c, c)].abs() < 1e-9 * scale {
+                continue;
+            }
             let mut row = vec![0.0; n];
             let mut r = 0.0;
             for (ii, &t) in idx.iter().enumerate() {
