@@ -266,11 +266,9 @@ pub fn marker_space_step(
         cd.null -= update;
     }
     // Posture and damping: Γ += N_pᵀ A (−kp (q ⊖ q_ref) − kv q̇).
-    let mut dq = vec![0.0; n];
-    configuration_difference(model, &data.qpos, q_ref, &mut dq);
     let p = settings.posture;
     let want: Vec<f64> = (0..n)
-        .map(|k| -p.kp * dq[k] - p.kv * data.qvel[k])
+        .map(|k| -p.kp * dq_ref[k] - p.kv * data.qvel[k])
         .collect();
     let a_want = DVector::from_iterator(
         n,

@@ -145,19 +145,13 @@ pub fn scale_to_static(
             "the pelvis markers LASI and RASI are needed for scaling and were not found".into(),
         ));
     };
-    let back = match (get("LPSI"), get("RPSI"), get("SACR")) {
-        (Some(l), Some(r), _) => (l + r) / 2.0,
-        (_, _, Some(s)) => s,
-        _ => {
-            return Err(ScaleError(
-                "LPSI and RPSI, or SACR, are needed to orient the pelvis".into(),
-            ))
-        }
+    let Some(back) = pelvis_back(&get) else {
+        return Err(ScaleError(
+            "LPSI and RPSI, or SACR, are needed to orient the pelvis".into(),
+        ));
     };
     // Pelvis frame (ISB): z right, x anterior, y superior.
     let (x, y, z) = pelvis_axes(lasi, rasi, back);
-    let mid_asis = (lasi + rasi) / 2.0;
-    let x0 = mid_asis - back;
 
     let up = V3::from(traj.up);
     if y.dot(&up) < 0.5 {
@@ -166,14 +160,7 @@ pub fn scale_to_static(
             y.dot(&up).clamp(-1.0, 1.0).acos().to_degrees()
         ));
     }
-    let pw = (rasi - lasi).norm() * 1000.0;
-    let pd = x0.norm() * 1000.0;
-    let hjc = |side: f64| {
-        mid_asis
-            + (x * (-0.24 * pd - 9.9) + y * (-0.30 * pw - 10.9) + z * (side * (0.33 * pw + 7.3)))
-                / 1000.0
-    };
-    let (hjc_l, hjc_r) = (hjc(-1.0), hjc(1.0));
+    let (hjc_l, hjc_r) = hip_joint_centres(lasi, rasi, back);
     let mid_hjc = (hjc_l + hjc_r) / 2.0;
 
     // Mass and height.
@@ -493,6 +480,31 @@ pub fn scale_to_static(
     })
 }
 
+/// The back of the pelvis: the mean of LPSI and RPSI, or SACR.
+fn pelvis_back(get: &impl Fn(&str) -> Option<V3>) -> Option<V3> {
+    match (get("LPSI"), get("RPSI"), get("SACR")) {
+        (Some(l), Some(r), _) => Some((l + r) / 2.0),
+        (_, _, Some(s)) => Some(s),
+        _ => None,
+    }
+}
+
+/// Left and right hip joint centres by Harrington et al. (2007): in the pelvis frame from the
+/// mid-ASIS (mm), x = −0.24 PD − 9.9, y = −0.30 PW − 10.9, z = ±(0.33 PW + 7.3), with PW the
+/// ASIS distance and PD the mid-ASIS to mid-PSIS distance.
+pub fn hip_joint_centres(lasi: V3, rasi: V3, back: V3) -> (V3, V3) {
+    let (x, y, z) = pelvis_axes(lasi, rasi, back);
+    let mid_asis = (lasi + rasi) / 2.0;
+    let pw = (rasi - lasi).norm() * 1000.0;
+    let pd = (mid_asis - back).norm() * 1000.0;
+    let hjc = |side: f64| {
+        mid_asis
+            + (x * (-0.24 * pd - 9.9) + y * (-0.30 * pw - 10.9) + z * (side * (0.33 * pw + 7.3)))
+                / 1000.0
+    };
+    (hjc(-1.0), hjc(1.0))
+}
+
 /// The pelvis axes (ISB: x anterior, y superior, z right) from the ASIS markers and the mean
 /// of the PSIS markers (or SACR).
 pub fn pelvis_axes(lasi: V3, rasi: V3, back: V3) -> (V3, V3, V3) {
@@ -508,15 +520,10 @@ pub fn root_pose_from_pelvis(
     get: impl Fn(&str) -> Option<V3>,
 ) -> Option<(V3, UnitQuaternion<f64>)> {
     let (lasi, rasi) = (get("LASI")?, get("RASI")?);
-    let back = match (get("LPSI"), get("RPSI"), get("SACR")) {
-        (Some(l), Some(r), _) => (l + r) / 2.0,
-        (_, _, Some(s)) => s,
-        _ => return None,
-    };
+    let back = pelvis_back(&get)?;
     let (x, y, z) = pelvis_axes(lasi, rasi, back);
-    let pw = (rasi - lasi).norm() * 1000.0;
-    let pd = ((lasi + rasi) / 2.0 - back).norm() * 1000.0;
-    let mid = (lasi + rasi) / 2.0 + (x * (-0.24 * pd - 9.9) + y * (-0.30 * pw - 10.9)) / 1000.0;
+    let (l, r) = hip_joint_centres(lasi, rasi, back);
+    let mid = (l + r) / 2.0;
     let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
     Some((mid, UnitQuaternion::from_rotation_matrix(&rot)))
 }
