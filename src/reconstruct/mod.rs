@@ -122,7 +122,8 @@ pub struct Summary {
     pub frames_over_20mm: usize,
     /// … more than 40 mm.
     pub frames_over_40mm: usize,
-    /// Control steps per frame.
+    /// Control steps per frame: the most any frame took (frames take as many as their
+    /// fastest marker needs).
     pub substeps: usize,
     /// Per marker.
     pub markers: BTreeMap<String, MarkerStats>,
@@ -178,6 +179,7 @@ pub struct Reconstruction {
 /// Reconstruct `trial` (scaled to `static_trial` when given). `progress(frames_done, total)`
 /// is called every frame; returning `false` cancels. `clock()` returns seconds (for the
 /// real-time factor; pass `|| 0.0` where none exists).
+#[allow(clippy::needless_range_loop)] // frames index several per-frame arrays
 pub fn reconstruct(
     trial: &C3d,
     static_trial: Option<&C3d>,
@@ -269,18 +271,31 @@ pub fn reconstruct(
         .filter_map(|&(m, p)| level_of(m).map(|l| (m, p, l)))
         .collect();
 
-    // Substeps: the fastest marker moves at most max_step_mm per step.
+    // Substeps per frame: in each frame interval the fastest tracked marker moves at most
+    // max_step_mm per step (so slow phases take one step per frame and a fast throw's
+    // release takes many); `settings.substeps` fixes the count instead.
     let n_pts = traj.count();
-    let vmax = (0..traj.frames)
-        .flat_map(|f| tracked.iter().map(move |&(_, p, _)| f * n_pts + p))
-        .filter(|&i| traj.state[i] != crate::signal::SampleState::Missing)
-        .map(|i| Vector3::from(traj.vel[i]).norm())
-        .fold(0.0f64, f64::max);
-    let substeps = settings
-        .substeps
-        .unwrap_or_else(|| ((vmax / traj.rate) / (settings.max_step_mm / 1000.0)).ceil() as usize)
-        .clamp(1, 64);
-    let dt = 1.0 / (traj.rate * substeps as f64);
+    let speed = |f: usize| {
+        tracked
+            .iter()
+            .map(|&(_, p, _)| f * n_pts + p)
+            .filter(|&i| traj.state[i] != crate::signal::SampleState::Missing)
+            .map(|i| Vector3::from(traj.vel[i]).norm())
+            .fold(0.0f64, f64::max)
+    };
+    let frame_speed: Vec<f64> = (0..traj.frames).map(speed).collect();
+    let substeps_of: Vec<usize> = (0..traj.frames)
+        .map(|f| {
+            let v = frame_speed[f].max(frame_speed[(f + 1).min(traj.frames - 1)]);
+            settings
+                .substeps
+                .unwrap_or_else(|| {
+                    ((v / traj.rate) / (settings.max_step_mm / 1000.0)).ceil() as usize
+                })
+                .clamp(1, 64)
+        })
+        .collect();
+    let substeps = substeps_of.iter().copied().max().unwrap_or(1);
 
     // Initial pose: root from the pelvis markers, then a converged pose solve at frames 0, 1.
     let mut data = Data::new(&model);
@@ -337,7 +352,10 @@ pub fn reconstruct(
     let mut qtmp = vec![0.0; model.nq];
     let mut cost = StepCost::default();
     for f in first..frames {
-        for s in 0..substeps {
+        let mut substeps = substeps_of[f];
+        let mut dt = 1.0 / (traj.rate * substeps as f64);
+        let mut s = 0;
+        while s < substeps {
             let t = (f as f64 + s as f64 / substeps as f64) / traj.rate;
             for l in targets.iter_mut() {
                 l.clear();
@@ -367,6 +385,13 @@ pub fn reconstruct(
                     .copied()
                     .filter(|e| e.is_finite())
                     .fold(0.0, f64::max);
+                // A marker far from its target (a jump, a mislabelled marker) makes the
+                // controller push hard: take steps as small as the error, as for speed.
+                let by_error = ((worst / (settings.max_step_mm / 1000.0)).ceil() as usize).min(64);
+                if settings.substeps.is_none() && by_error > substeps {
+                    substeps = by_error;
+                    dt = 1.0 / (traj.rate * substeps as f64);
+                }
                 over = if worst > settings.divergence_error_m {
                     over + 1
                 } else {
@@ -384,10 +409,17 @@ pub fn reconstruct(
                             over
                         )
                     };
+                    // When the state blew up, this frame's errors say nothing: name the
+                    // markers that were worst at the frame before.
+                    let errs = if bad_state && f > first {
+                        &out.errors[f - 1]
+                    } else {
+                        &out.errors[f]
+                    };
                     return Err(diverged(
                         &model,
                         &tracked,
-                        &out.errors[f],
+                        errs,
                         traj.first_frame + f as u32,
                         t,
                         reason,
@@ -405,12 +437,7 @@ pub fn reconstruct(
             let c5 = clock();
             cost.control_us += c5 - c4;
             cost.steps += 1;
-            for k in 0..model.nv {
-                data.qacc[k] = cd.torque[k] - data.bias[k];
-            }
-            let mut acc = std::mem::take(&mut data.qacc);
-            dynamics::solve_ltdl(&model, &data, &mut acc);
-            data.qacc = acc;
+            data.qacc.copy_from_slice(&cd.qacc);
             if s == 0 {
                 out.qacc[f] = data.qacc.clone();
                 out.torque[f] = cd.torque.clone();
@@ -421,6 +448,7 @@ pub fn reconstruct(
             qtmp.copy_from_slice(&data.qpos);
             dynamics::integrate_positions(&model, &qtmp, &data.qvel, dt, &mut data.qpos);
             cost.integration_us += clock() - c5;
+            s += 1;
         }
     }
     // The last frame's acceleration and torque: those of the step before it.

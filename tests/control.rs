@@ -1,0 +1,288 @@
+//! The prioritised marker-space control law: the fast u-space form against the reference
+//! written out with n × n projectors and eigen-decompositions, strict priority (a lower level
+//! never changes what a higher level's markers do), the accelerations it reports, the
+//! posture task staying in the null space, and no allocation per step.
+
+use markerspace::control::dense::{marker_space_step_dense, DenseControlData};
+use markerspace::control::hierarchy::assign_levels;
+use markerspace::control::{marker_space_step, ControlData, ControlSettings, MarkerTarget};
+use markerspace::dynamics::{self, Data};
+use markerspace::model::default::{generic, Subject, Variant};
+use markerspace::model::{JointKind, Model};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static COUNT: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Per thread: the other tests run in parallel and allocate.
+    static ON: Cell<bool> = const { Cell::new(false) };
+}
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if ON.with(|o| o.get()) {
+            COUNT.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+}
+#[global_allocator]
+static A: Counting = Counting;
+
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}
+
+/// A model at a moderately bent random pose with random velocities, all quantities current.
+fn setup(v: Variant, seed: u64) -> (Model, Data, Vec<f64>) {
+    let m = Model::build(&generic(v, &Subject::default())).unwrap();
+    let mut d = Data::new(&m);
+    let mut r = Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
+    for b in 0..m.nbody {
+        let a = m.qpos_adr[b];
+        match m.joint_kind[b] {
+            JointKind::Free => {
+                d.qpos[a..a + 3].copy_from_slice(&[r.next(), r.next(), 1.0]);
+                let h = 0.3 * r.next();
+                d.qpos[a + 3..a + 7].copy_from_slice(&[h.cos(), 0.0, 0.0, h.sin()]);
+            }
+            JointKind::Ball => {
+                let w = [r.next() * 0.2, r.next() * 0.2, r.next() * 0.2];
+                let n = (1.0 + w.iter().map(|x| x * x).sum::<f64>()).sqrt();
+                d.qpos[a..a + 4].copy_from_slice(&[1.0 / n, w[0] / n, w[1] / n, w[2] / n]);
+            }
+            JointKind::Hinge => d.qpos[a] = 0.3 * r.next(),
+        }
+    }
+    for k in 0..m.nv {
+        d.qvel[k] = r.next();
+    }
+    let q_ref = d.qpos.clone();
+    // Move the state away from the reference so the posture task acts.
+    for k in 7..m.nq {
+        d.qpos[k] += 0.01 * r.next();
+    }
+    for b in 0..m.nbody {
+        if m.joint_kind[b] == JointKind::Ball {
+            let a = m.qpos_adr[b];
+            let n = d.qpos[a..a + 4].iter().map(|x| x * x).sum::<f64>().sqrt();
+            d.qpos[a..a + 4].iter_mut().for_each(|x| *x /= n);
+        }
+    }
+    refresh(&m, &mut d);
+    (m, d, q_ref)
+}
+
+fn refresh(m: &Model, d: &mut Data) {
+    dynamics::kinematics(m, d);
+    dynamics::velocities(m, d);
+    dynamics::bias_forces(m, d);
+    dynamics::crba(m, d);
+    dynamics::factor_ltdl(m, d);
+    dynamics::marker_jacobians(m, d);
+}
+
+/// Targets a few cm from every marker, with random desired velocities and accelerations.
+fn targets(d: &Data, levels: &[Vec<usize>], seed: u64) -> Vec<Vec<MarkerTarget>> {
+    let mut r = Rng(seed | 1);
+    levels
+        .iter()
+        .map(|l| {
+            l.iter()
+                .map(|&mk| {
+                    let p = d.marker_pos[mk];
+                    let mut x = [[0.0; 3]; 3];
+                    for a in 0..3 {
+                        x[0][a] = p[a] + 0.02 * r.next();
+                        x[1][a] = 0.5 * r.next();
+                        x[2][a] = 5.0 * r.next();
+                    }
+                    MarkerTarget { marker: mk, x }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// J q̈ + J̇q̇ for marker `mk`.
+fn marker_acc(m: &Model, d: &Data, qacc: &[f64], mk: usize) -> [f64; 3] {
+    let n = m.nv;
+    let mut out = [0.0; 3];
+    for (a, o) in out.iter_mut().enumerate() {
+        let row = &d.marker_jac[3 * n * mk + a * n..3 * n * mk + (a + 1) * n];
+        *o = row.iter().zip(qacc).map(|(j, q)| j * q).sum::<f64>() + d.marker_bias[mk][a];
+    }
+    out
+}
+
+fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    let num = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let den = b.iter().map(|y| y * y).sum::<f64>().sqrt().max(1e-12);
+    num / den
+}
+
+fn run_fast(
+    m: &Model,
+    d: &Data,
+    s: &ControlSettings,
+    t: &[Vec<MarkerTarget>],
+    q_ref: &[f64],
+) -> ControlData {
+    let mut cd = ControlData::new(m);
+    marker_space_step(m, d, &mut cd, s, t, q_ref);
+    cd
+}
+
+#[test]
+fn the_fast_law_matches_the_dense_reference() {
+    for v in [Variant::Default, Variant::Paper] {
+        for seed in 1..4 {
+            let (m, d, q_ref) = setup(v, seed);
+            let all: Vec<usize> = (0..m.marker_name.len()).collect();
+            let hierarchy = assign_levels(&m, &all);
+            // The same law; the fast one drops rows whose remainder is below 1e-4 of the
+            // cutoff (see `prioritised_level`), which the tolerances bound. (With that drop
+            // off, both agree to 1e-13.)
+            for (levels, tol) in [(vec![all.clone()], 1e-4), (hierarchy, 2e-3)] {
+                let t = targets(&d, &levels, seed);
+                let s = ControlSettings::default();
+                let fast = run_fast(&m, &d, &s, &t, &q_ref);
+                let mut dense = DenseControlData::new(&m);
+                marker_space_step_dense(&m, &d, &mut dense, &s, &t, &q_ref);
+                let e = rel_diff(&fast.torque, &dense.torque);
+                assert!(
+                    e < tol,
+                    "{v:?} seed {seed}, {} levels: torques differ by {e:.2e} (relative)",
+                    levels.len()
+                );
+                assert_eq!(fast.rank, dense.rank, "ranks kept per level");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_reported_accelerations_are_those_the_torques_produce() {
+    let (m, d, q_ref) = setup(Variant::Default, 7);
+    let all: Vec<usize> = (0..m.marker_name.len()).collect();
+    let t = targets(&d, &assign_levels(&m, &all), 7);
+    let cd = run_fast(&m, &d, &ControlSettings::default(), &t, &q_ref);
+    let n = m.nv;
+    let a_qacc: Vec<f64> = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|k| d.mass_matrix[i * n + k] * cd.qacc[k])
+                .sum::<f64>()
+                + d.bias[i]
+        })
+        .collect();
+    let e = rel_diff(&a_qacc, &cd.torque);
+    assert!(e < 1e-10, "A q̈ + b + g differs from Γ by {e:.2e}");
+}
+
+#[test]
+fn lower_levels_and_posture_do_not_disturb_higher_levels() {
+    // With a negligible damping threshold the projections are exact: what level 1's markers
+    // do cannot depend on level 2 or on the posture task.
+    for seed in [3, 11] {
+        let (m, d, q_ref) = setup(Variant::Default, seed);
+        let all: Vec<usize> = (0..m.marker_name.len()).collect();
+        let levels = assign_levels(&m, &all);
+        let t = targets(&d, &levels, seed);
+        let s = ControlSettings {
+            singular_threshold: 1e-9,
+            ..Default::default()
+        };
+        let full = run_fast(&m, &d, &s, &t, &q_ref);
+        let top = run_fast(&m, &d, &s, &t[..1], &q_ref);
+        let stiff = ControlSettings {
+            posture: markerspace::control::Gains::critical(900.0),
+            ..s.clone()
+        };
+        let other_posture = run_fast(&m, &d, &stiff, &t, &q_ref);
+        for tg in &t[0] {
+            let want = marker_acc(&m, &d, &top.qacc, tg.marker);
+            for (what, cd) in [("level 2", &full), ("the posture gains", &other_posture)] {
+                let got = marker_acc(&m, &d, &cd.qacc, tg.marker);
+                let e = rel_diff(&got, &want);
+                assert!(
+                    e < 1e-6,
+                    "seed {seed}: {what} changed {}'s acceleration by {e:.2e}",
+                    m.marker_name[tg.marker]
+                );
+            }
+        }
+        // And the levels do act: the full run differs from level 1 alone.
+        assert!(rel_diff(&full.torque, &top.torque) > 1e-3);
+    }
+}
+
+#[test]
+fn a_full_rank_level_follows_its_desired_accelerations() {
+    // The pelvis markers alone (twelve rows, six DOFs): adding 1 m/s² upward to every
+    // marker's desired acceleration — a rigid translation, inside the level's range — must
+    // add exactly that to each marker's acceleration (to the damping λ²/(λ² + c²), c = 1e-6
+    // of the reference here).
+    let (m, d, q_ref) = setup(Variant::Default, 5);
+    let pelvis: Vec<usize> = ["LASI", "RASI", "LPSI", "RPSI"]
+        .iter()
+        .map(|n| m.marker(n).unwrap())
+        .collect();
+    let t = targets(&d, &[pelvis], 5);
+    let s = ControlSettings {
+        singular_threshold: 1e-6,
+        ..Default::default()
+    };
+    let cd = run_fast(&m, &d, &s, &t, &q_ref);
+    let mut shifted = t.clone();
+    for tg in shifted[0].iter_mut() {
+        tg.x[2][2] += 1.0;
+    }
+    let cd2 = run_fast(&m, &d, &s, &shifted, &q_ref);
+    for tg in &t[0] {
+        let a1 = marker_acc(&m, &d, &cd.qacc, tg.marker);
+        let a2 = marker_acc(&m, &d, &cd2.qacc, tg.marker);
+        let moved = [a2[0] - a1[0], a2[1] - a1[1], a2[2] - a1[2]];
+        assert!(
+            moved[0].abs() < 1e-6 && moved[1].abs() < 1e-6 && (moved[2] - 1.0).abs() < 1e-6,
+            "{} moved by {moved:?}",
+            m.marker_name[tg.marker]
+        );
+    }
+}
+
+#[test]
+fn the_step_allocates_nothing() {
+    let (m, d, q_ref) = setup(Variant::Default, 2);
+    let all: Vec<usize> = (0..m.marker_name.len()).collect();
+    let t = targets(&d, &assign_levels(&m, &all), 2);
+    let s = ControlSettings::default();
+    let mut cd = ControlData::new(&m);
+    marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
+    COUNT.store(0, Ordering::Relaxed);
+    ON.with(|o| o.set(true));
+    for _ in 0..3 {
+        marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
+    }
+    ON.with(|o| o.set(false));
+    assert_eq!(
+        COUNT.load(Ordering::Relaxed),
+        0,
+        "allocations in the control step"
+    );
+}
