@@ -85,6 +85,21 @@ mod cli {
             /// Random seed.
             #[arg(long, value_name = "S", default_value_t = 1)]
             seed: u64,
+            /// Trial length (s); longer than the motion repeats it, returning to the first
+            /// pose in 1 s between repetitions.
+            #[arg(long, value_name = "SECONDS")]
+            duration: Option<f64>,
+        },
+        /// Benchmark: reconstruct the synthetic throw (default and paper models) on one thread
+        /// and print real-time factors and the per-step cost breakdown, then one control
+        /// step of the fast law against the dense reference.
+        Bench {
+            /// Length of the synthetic throw (s).
+            #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
+            duration: f64,
+            /// Print JSON instead of text.
+            #[arg(long)]
+            json: bool,
         },
         /// Reconstruct a trial's motion dynamics by marker-space control of the scaled model.
         Reconstruct {
@@ -160,14 +175,19 @@ mod cli {
         /// Marker levels as JSON: `{"levels": [["LASI", …], …]}`.
         #[arg(long, value_name = "FILE.json")]
         hierarchy: Option<PathBuf>,
-        /// Control steps per frame (default: the fastest marker moves ≤ 10 mm per step).
+        /// Control steps per frame, fixed (default: per frame, enough that its fastest marker
+        /// moves at most --max-step-mm per step).
         #[arg(long, value_name = "N")]
         substeps: Option<usize>,
+        /// Largest marker travel per control step (mm), when --substeps is not given.
+        #[arg(long, value_name = "MM", default_value_t = 10.0)]
+        max_step_mm: f64,
         /// Marker stiffness kp (1/s²) for every level (critically damped).
         #[arg(long, value_name = "KP")]
         kp: Option<f64>,
-        /// Singularity-robust inverse: damp task directions below this fraction of the
-        /// first level's largest eigenvalue of J̃A⁻¹J̃ᵀ.
+        /// Singularity-robust inverse: damp task directions whose eigenvalue of J̃A⁻¹J̃ᵀ is
+        /// below this fraction of the first level's reference (its largest per-body mean
+        /// diagonal: the inverse effective mass of its most mobile markers).
         #[arg(long, value_name = "EPS")]
         singular_threshold: Option<f64>,
         /// Hold hinges inside their ranges of motion with a top-priority task (experimental).
@@ -592,8 +612,15 @@ mod cli {
                 mass_kg: self.mass,
                 height_m: self.height,
                 substeps: self.substeps,
+                max_step_mm: self.max_step_mm,
                 ..Default::default()
             };
+            if !(self.max_step_mm.is_finite() && (0.1..=1000.0).contains(&self.max_step_mm)) {
+                return Err(format!(
+                    "--max-step-mm {}: expected 0.1 to 1000",
+                    self.max_step_mm
+                ));
+            }
             if let Some(kp) = self.kp {
                 if !(kp.is_finite() && kp > 0.0 && kp < 1e6) {
                     return Err(format!(
@@ -873,6 +900,7 @@ mod cli {
                 noise_mm,
                 gaps,
                 seed,
+                duration,
             } => {
                 let spec = markerspace::synth::SynthSpec {
                     motion: match motion {
@@ -883,6 +911,7 @@ mod cli {
                     noise_mm,
                     gaps,
                     seed,
+                    duration_s: duration,
                     ..Default::default()
                 };
                 let s = markerspace::synth::synthesize(&spec)?;
@@ -910,6 +939,7 @@ mod cli {
                     out.display()
                 );
             }
+            Command::Bench { duration, json } => super::bench_throw(duration, json)?,
             Command::Reconstruct { trial, run, out } => {
                 let settings = run.settings()?;
                 let st = match &run.static_trial {
@@ -994,3 +1024,138 @@ fn main() -> std::process::ExitCode {
 /// The CLI is native only; the wasm build of this target does nothing.
 #[cfg(target_arch = "wasm32")]
 fn main() {}
+
+/// `markerspace bench`.
+#[cfg(not(target_arch = "wasm32"))]
+fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
+    use markerspace::model::default::Variant;
+    let t0 = std::time::Instant::now();
+    let clock = move || t0.elapsed().as_secs_f64();
+    let mut rows = Vec::new();
+    for v in [Variant::Default, Variant::Paper] {
+        let s = markerspace::reconstruct::benchmark_throw(duration, v, &clock)
+            .map_err(|e| e.to_string())?;
+        rows.push((v, s));
+    }
+    let (fast_us, dense_us) = control_step_costs();
+    if json {
+        let out: Vec<serde_json::Value> = rows
+            .iter()
+            .map(|(v, s)| {
+                serde_json::json!({
+                    "variant": v,
+                    "duration_s": s.duration_s,
+                    "wall_s": s.wall_s,
+                    "realtime_factor": s.realtime_factor,
+                    "rms_mm": s.rms_mm,
+                    "max_mm": s.max_mm,
+                    "step_cost": s.step_cost,
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "throw": out,
+                "control_step_us": { "fast": fast_us, "dense_reference": dense_us },
+            })
+        );
+        return Ok(());
+    }
+    println!(
+        "Synthetic throw, {duration} s at 120 Hz, 40 markers, one thread (conditioning + scaling + simulation):"
+    );
+    println!("model    DOF  wall s  real time  steps  µs/step: kin  CRBA+LTDL  Jac  control  integ  | RMS mm  max mm");
+    for (v, s) in &rows {
+        let c = &s.step_cost;
+        let dof = markerspace::model::Model::build(&markerspace::model::default::generic(
+            *v,
+            &markerspace::model::default::Subject::default(),
+        ))
+        .map(|m| m.nv)
+        .unwrap_or(0);
+        println!(
+            "{:8} {:3} {:7.3} {:8.1}×  {:5}  {:12.1} {:10.1} {:4.1} {:8.1} {:6.1}  | {:6.2} {:7.2}",
+            format!("{v:?}").to_lowercase(),
+            dof,
+            s.wall_s,
+            s.realtime_factor,
+            c.steps,
+            c.kinematics_us,
+            c.crba_factor_us,
+            c.jacobians_us,
+            c.control_us,
+            c.integration_us,
+            s.rms_mm,
+            s.max_mm
+        );
+    }
+    println!(
+        "One control step, default model, automatic hierarchy: fast law {fast_us:.1} µs, dense reference (n×n projectors, eigen-decompositions) {dense_us:.1} µs: {:.1}× faster",
+        dense_us / fast_us
+    );
+    Ok(())
+}
+
+/// One control step of the fast law and of the dense reference at the neutral pose of the default
+/// model with every marker in the automatic hierarchy (µs, best of 5 runs).
+#[cfg(not(target_arch = "wasm32"))]
+fn control_step_costs() -> (f64, f64) {
+    use markerspace::control::dense::{marker_space_step_dense, DenseControlData};
+    use markerspace::control::{hierarchy::assign_levels, marker_space_step, ControlData};
+    use markerspace::control::{ControlSettings, MarkerTarget};
+    use markerspace::dynamics::{self, Data};
+    use markerspace::model::default::{generic, Subject, Variant};
+    let Ok(m) = markerspace::model::Model::build(&generic(Variant::Default, &Subject::default()))
+    else {
+        return (f64::NAN, f64::NAN);
+    };
+    let mut d = Data::new(&m);
+    d.qpos[2] = 1.0;
+    for (k, w) in d.qvel.iter_mut().enumerate() {
+        *w = 0.3 * ((k as f64) * 0.9).cos();
+    }
+    let q_ref = d.qpos.clone();
+    dynamics::kinematics(&m, &mut d);
+    dynamics::velocities(&m, &mut d);
+    dynamics::bias_forces(&m, &mut d);
+    dynamics::crba(&m, &mut d);
+    dynamics::factor_ltdl(&m, &mut d);
+    dynamics::marker_jacobians(&m, &mut d);
+    let all: Vec<usize> = (0..m.marker_name.len()).collect();
+    let targets: Vec<Vec<MarkerTarget>> = assign_levels(&m, &all)
+        .iter()
+        .map(|l| {
+            l.iter()
+                .map(|&mk| {
+                    let p = d.marker_pos[mk];
+                    MarkerTarget {
+                        marker: mk,
+                        x: [[p.x + 0.005, p.y, p.z], [0.1, 0.0, 0.0], [0.0, 0.0, 1.0]],
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let s = ControlSettings::default();
+    let time = |iters: usize, f: &mut dyn FnMut()| {
+        let mut best = f64::MAX;
+        for _ in 0..5 {
+            let t = std::time::Instant::now();
+            for _ in 0..iters {
+                f();
+            }
+            best = best.min(t.elapsed().as_secs_f64() / iters as f64 * 1e6);
+        }
+        best
+    };
+    let mut cd = ControlData::new(&m);
+    let fast = time(500, &mut || {
+        marker_space_step(&m, &d, &mut cd, &s, std::hint::black_box(&targets), &q_ref)
+    });
+    let mut dd = DenseControlData::new(&m);
+    let dense = time(50, &mut || {
+        marker_space_step_dense(&m, &d, &mut dd, &s, std::hint::black_box(&targets), &q_ref)
+    });
+    (fast, dense)
+}

@@ -417,3 +417,29 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
     assert!(dir.join("batch/reach/summary.json").is_file());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn bench_prints_real_time_factors_and_the_step_breakdown() {
+    let out = markerspace(&["bench", "--duration", "1", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    for row in j["throw"].as_array().unwrap() {
+        assert!(row["realtime_factor"].as_f64().unwrap() > 0.0);
+        assert!(row["wall_s"].as_f64().unwrap() > 0.0);
+        for k in [
+            "kinematics_us",
+            "crba_factor_us",
+            "jacobians_us",
+            "control_us",
+            "integration_us",
+        ] {
+            assert!(row["step_cost"][k].as_f64().unwrap() > 0.0, "{k}");
+        }
+    }
+    assert!(j["control_step_us"]["fast"].as_f64().unwrap() > 0.0);
+    assert!(j["control_step_us"]["dense_reference"].as_f64().unwrap() > 0.0);
+}

@@ -138,3 +138,47 @@ fn the_truth_is_dynamically_consistent() {
         .fold(0.0, f64::max);
     assert!(err < 2e-3, "q̇ does not integrate to q: {err:e}");
 }
+
+#[test]
+fn a_longer_throw_repeats_the_motion_and_returns_between_repetitions() {
+    let s = synthesize(&SynthSpec {
+        motion: Motion::Throw,
+        duration_s: Some(10.0),
+        ..SynthSpec::default()
+    })
+    .unwrap();
+    let p = &s.trial.points;
+    assert_eq!(p.frames, 1201);
+    // Each repetition's release at the same phase: the script's 1.7 s plus a 3.5 s cycle.
+    let i = p.index_of("LFIN").unwrap();
+    let speed = |f: usize| {
+        let (a, b) = (p.get(f - 1, i).unwrap(), p.get(f + 1, i).unwrap());
+        (0..3)
+            .map(|k| (f64::from(b[k]) - f64::from(a[k])).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            / 1000.0
+            * p.rate
+            / 2.0
+    };
+    for rep in 0..3 {
+        let (lo, hi) = (
+            (rep as f64 * 3.5 + 1.5) * 120.0,
+            (rep as f64 * 3.5 + 1.9) * 120.0,
+        );
+        let peak = (lo as usize..hi as usize).map(speed).fold(0.0, f64::max);
+        assert!(
+            (15.0..=20.5).contains(&peak),
+            "repetition {rep}: peak {peak:.1} m/s"
+        );
+    }
+    // Smooth everywhere: no marker jumps more than a release's travel between frames.
+    for f in 1..p.frames - 1 {
+        assert!(speed(f) < 21.0, "frame {f}: {:.1} m/s", speed(f));
+    }
+    assert!(synthesize(&SynthSpec {
+        duration_s: Some(f64::NAN),
+        ..SynthSpec::default()
+    })
+    .is_err());
+}

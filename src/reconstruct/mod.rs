@@ -669,3 +669,33 @@ impl StepCost {
         self.integration_us *= k;
     }
 }
+
+/// The benchmark of the issue tracker's real-time target: the synthetic left-handed throw of
+/// `duration_s` seconds (1 mm noise, 3 gaps, seed 1, full Plug-in Gait set) with its static
+/// trial, reconstructed with default settings on one thread. Synthesis is not timed; the
+/// summary's `wall_s` and `realtime_factor` cover conditioning, scaling and simulation.
+pub fn benchmark_throw(
+    duration_s: f64,
+    variant: Variant,
+    clock: &dyn Fn() -> f64,
+) -> Result<Summary, ReconstructError> {
+    let s = crate::synth::synthesize(&crate::synth::SynthSpec {
+        noise_mm: 1.0,
+        gaps: 3,
+        duration_s: Some(duration_s),
+        ..Default::default()
+    })
+    .map_err(ReconstructError::Input)?;
+    let settings = Settings {
+        variant,
+        ..Settings::default()
+    };
+    let r = reconstruct(
+        &s.trial,
+        Some(&s.static_trial),
+        &settings,
+        &mut |_, _| true,
+        clock,
+    )?;
+    Ok(r.summary)
+}

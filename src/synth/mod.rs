@@ -42,6 +42,10 @@ pub struct SynthSpec {
     pub seed: u64,
     /// Frame rate (Hz).
     pub rate: f64,
+    /// Trial length (s); `None`: the motion's own (throw 2.5 s, gait 2.2 s, reach 2.0 s).
+    /// Longer trials repeat the motion, returning to its first pose in 1 s between
+    /// repetitions (a pitcher stepping back to the mound).
+    pub duration_s: Option<f64>,
 }
 
 impl Default for SynthSpec {
@@ -52,6 +56,7 @@ impl Default for SynthSpec {
             gaps: 0,
             seed: 1,
             rate: 120.0,
+            duration_s: None,
         }
     }
 }
@@ -479,6 +484,32 @@ fn capture(
     C3d::new(points, Analog::none(rate))
 }
 
+/// The script repeated to `duration` (s): after each repetition every channel returns to its
+/// first key in 1 s, then the keys repeat. A duration within the script cuts it short.
+fn repeated(script: Script, duration: f64) -> Script {
+    const RECOVERY: f64 = 1.0;
+    let cycle = script.duration + RECOVERY;
+    let mut times = script.times.clone();
+    let mut channels = script.channels.clone();
+    let mut start = 0.0;
+    while start + script.duration < duration {
+        start += cycle;
+        // The next repetition's keys; its first is the recovery's end.
+        for (i, &t) in script.times.iter().enumerate() {
+            times.push(start + t);
+            for (c, (_, v)) in channels.iter_mut().enumerate() {
+                v.push(script.channels[c].1[i]);
+            }
+        }
+    }
+    Script {
+        times,
+        channels,
+        duration,
+        subject: script.subject,
+    }
+}
+
 /// Synthesise a trial, its static trial and the truth.
 pub fn synthesize(spec: &SynthSpec) -> Result<Synthetic, String> {
     if !(spec.rate.is_finite() && (10.0..=2000.0).contains(&spec.rate)) {
@@ -491,6 +522,11 @@ pub fn synthesize(spec: &SynthSpec) -> Result<Synthetic, String> {
         Motion::Throw => throw_script(),
         Motion::Gait => gait_script(),
         Motion::Reach => reach_script(),
+    };
+    let script = match spec.duration_s {
+        None => script,
+        Some(d) if d.is_finite() && (0.1..=600.0).contains(&d) => repeated(script, d),
+        Some(d) => return Err(format!("duration {d} s: expected 0.1 to 600")),
     };
     let description = generic(Variant::Default, &script.subject);
     let model = Model::build(&description).map_err(|e| e.to_string())?;

@@ -87,3 +87,27 @@ impl DynamicsBench {
         }
     }
 }
+
+/// The real-time benchmark in the browser build: [`crate::reconstruct::benchmark_throw`]
+/// timed with `performance.now()`; returns the run's summary as a JS object.
+#[wasm_bindgen(js_name = benchThrow)]
+pub fn bench_throw(duration_s: f64, variant: &str) -> Result<JsValue, JsError> {
+    use crate::model::default::Variant;
+    let v = match variant {
+        "paper" => Variant::Paper,
+        _ => Variant::Default,
+    };
+    let clock = || {
+        js_sys::Reflect::get(&js_sys::global(), &JsValue::from_str("performance"))
+            .ok()
+            .and_then(|p| {
+                let now = js_sys::Reflect::get(&p, &JsValue::from_str("now")).ok()?;
+                let f: js_sys::Function = now.dyn_into().ok()?;
+                f.call0(&p).ok()?.as_f64()
+            })
+            .map_or(0.0, |ms| ms / 1000.0)
+    };
+    let s = crate::reconstruct::benchmark_throw(duration_s, v, &clock)
+        .map_err(|e| JsError::new(&e.to_string()))?;
+    serde_wasm_bindgen::to_value(&s).map_err(|e| JsError::new(&e.to_string()))
+}
