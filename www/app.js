@@ -1,15 +1,38 @@
-// The page: starts the compute worker, shows what the core reports, detects the graphics
-// backend the 3D view will use (WebGPU, else WebGL2).
+// The page: files in (button or drop), a compute worker that reads, conditions, scales and
+// reconstructs, and the results: summary, per-marker table, plots with one time cursor,
+// playback, exports, saved bundles. Heavy work never runs on this thread.
+import uPlot from './vendor/uPlot.esm.js';
+import { unzip, zipFiles } from './zip.js';
+import { isBundle, readBundle } from './bundle.js';
 
 const $ = (id) => document.querySelector(`[data-testid="${id}"]`);
+const SETTINGS_KEY = 'markerspace.settings.v1';
 
+const state = {
+  worker: null,
+  workerReady: null,
+  nextId: 1,
+  pending: new Map(), // id → { resolve, reject, onProgress }
+  c3d: [], // [{ name, bytes, info }]
+  trialIndex: -1,
+  staticIndex: -1,
+  results: null,
+  frame: 0,
+  playing: false,
+  running: null, // { id, started }
+  plots: {},
+};
+
+// ---------------------------------------------------------------- errors
 function showError(message) {
-  const banner = $('error');
-  banner.textContent = message;
-  banner.hidden = false;
+  $('error-text').textContent = message;
+  $('error').hidden = false;
 }
+function clearError() { $('error').hidden = true; }
+$('error-close').addEventListener('click', clearError);
 
-function startWorker() {
+// ---------------------------------------------------------------- worker
+function spawnWorker() {
   let worker;
   try {
     worker = new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
@@ -18,16 +41,32 @@ function startWorker() {
     $('core-version').textContent = 'unavailable';
     return;
   }
-  worker.onmessage = (event) => {
-    const msg = event.data;
-    if (msg.type === 'ready') {
-      const { version, arch, release } = msg.info;
-      $('core-version').textContent = `${version} (${arch}, ${release ? 'release' : 'debug'})`;
-      $('core-where').textContent = msg.scope === 'DedicatedWorkerGlobalScope' ? 'Web Worker' : msg.scope;
-    } else if (msg.type === 'error') {
-      showError(`The compute core reported an error: ${msg.message}`);
-    }
-  };
+  state.worker = worker;
+  state.workerReady = new Promise((resolve) => {
+    worker.onmessage = (event) => {
+      const msg = event.data;
+      if (msg.type === 'ready') {
+        const { version, arch, release } = msg.info;
+        $('core-version').textContent = `${version} (${arch}, ${release ? 'release' : 'debug'})`;
+        $('core-where').textContent = msg.scope === 'DedicatedWorkerGlobalScope' ? 'Web Worker' : msg.scope;
+        resolve();
+        return;
+      }
+      const p = state.pending.get(msg.id ?? 'demo');
+      if (msg.type === 'progress') { p?.onProgress?.(msg); return; }
+      if (!p) {
+        if (msg.type === 'error') showError(`The compute core reported an error: ${msg.message}`);
+        return;
+      }
+      state.pending.delete(msg.id ?? 'demo');
+      if (msg.type === 'error') {
+        p.reject(new Error(msg.message));
+        if (msg.fatal) restartWorker();
+      } else {
+        p.resolve(msg);
+      }
+    };
+  });
   worker.onerror = (event) => {
     event.preventDefault();
     showError(`The compute core failed to load (${event.message || 'worker error'}). Reload the page; if it persists, the build in www/pkg may be missing.`);
@@ -36,6 +75,499 @@ function startWorker() {
   worker.postMessage({ type: 'hello' });
 }
 
+function restartWorker() {
+  state.worker?.terminate();
+  for (const p of state.pending.values()) p.reject(new Error('cancelled'));
+  state.pending.clear();
+  spawnWorker();
+}
+
+async function call(msg, { onProgress, transfer = [] } = {}) {
+  await state.workerReady;
+  const id = msg.type === 'demo' ? 'demo' : state.nextId++;
+  return new Promise((resolve, reject) => {
+    state.pending.set(id, { resolve, reject, onProgress });
+    state.worker.postMessage({ ...msg, id }, transfer);
+  });
+}
+
+// ---------------------------------------------------------------- settings
+function loadSettings() {
+  let saved = {};
+  try { saved = JSON.parse(localStorage.getItem(SETTINGS_KEY) || '{}'); } catch { saved = {}; }
+  for (const el of document.querySelectorAll('[data-setting]')) {
+    const v = saved[el.dataset.setting];
+    if (v !== undefined && v !== null) el.value = String(v);
+  }
+}
+function saveSettings() {
+  const out = {};
+  for (const el of document.querySelectorAll('[data-setting]')) if (el.value !== '') out[el.dataset.setting] = el.value;
+  localStorage.setItem(SETTINGS_KEY, JSON.stringify(out));
+}
+function currentSettings() {
+  const s = {};
+  for (const el of document.querySelectorAll('[data-setting]')) {
+    if (el.value === '') continue;
+    const key = el.dataset.setting;
+    s[key] = el.type === 'number' ? Number(el.value) : el.value;
+  }
+  return s;
+}
+for (const el of document.querySelectorAll('[data-setting]')) el.addEventListener('change', saveSettings);
+$('reset-settings').addEventListener('click', () => {
+  localStorage.removeItem(SETTINGS_KEY);
+  for (const el of document.querySelectorAll('[data-setting]')) el.value = el.tagName === 'SELECT' ? el.options[0].value : '';
+});
+
+// ---------------------------------------------------------------- files in
+async function readFile(f) { return new Uint8Array(await f.arrayBuffer()); }
+
+async function handleFiles(list) {
+  const files = [...list];
+  if (files.length === 0) return;
+  clearError();
+  try {
+    const entries = [];
+    for (const f of files) entries.push({ name: f.webkitRelativePath || f.name, bytes: await readFile(f) });
+    const zips = entries.filter((e) => /\.zip$/i.test(e.name));
+    if (zips.length) {
+      const inner = await unzip(zips[0].bytes.buffer);
+      return showBundle(inner, zips[0].name.replace(/\.zip$/i, ''));
+    }
+    if (isBundle(entries.map((e) => e.name))) {
+      const obj = Object.fromEntries(entries.map((e) => [e.name, e.bytes]));
+      return showBundle(obj, 'saved reconstruction');
+    }
+    const c3ds = entries.filter((e) => !/\.(json|trc|mot|sto|csv|xml)$/i.test(e.name));
+    if (c3ds.length === 0) throw new Error('none of these files is a C3D trial or a complete reconstruction bundle (summary.json, markers.trc, joint_angles.mot, joint_torques.sto)');
+    await openC3ds(c3ds);
+    await runReconstruction();
+  } catch (err) {
+    showError(err.message);
+  }
+}
+
+async function openC3ds(entries) {
+  const opened = [];
+  for (const e of entries.slice(0, 2)) {
+    try {
+      const r = await call({ type: 'open', name: e.name, bytes: e.bytes.slice().buffer });
+      opened.push({ name: e.name, bytes: e.bytes, info: r.info });
+    } catch (err) {
+      throw new Error(`${e.name}: ${err.message}`);
+    }
+  }
+  if (entries.length > 2) showError(`Only two C3D files are used at a time (a trial and its static trial); ignored: ${entries.slice(2).map((e) => e.name).join(', ')}`);
+  state.c3d = opened;
+  // Which is static: the one that looks static (little motion, or named so); else the one
+  // that moves less.
+  if (opened.length === 2) {
+    const [a, b] = opened;
+    const sa = a.info.looks_static, sb = b.info.looks_static;
+    let st = 1;
+    if (sa && !sb) st = 0;
+    else if (sa === sb) st = a.info.motion_m_per_s < b.info.motion_m_per_s ? 0 : 1;
+    state.staticIndex = st;
+    state.trialIndex = 1 - st;
+  } else {
+    state.trialIndex = 0;
+    state.staticIndex = -1;
+    if (opened[0].info.looks_static) {
+      showError(`${opened[0].name} looks like a static trial (markers move ${(opened[0].info.motion_m_per_s * 1000).toFixed(0)} mm/s): open the motion trial together with it.`);
+    }
+  }
+  showTrial();
+}
+
+function showTrial() {
+  const t = state.c3d[state.trialIndex];
+  if (!t) return;
+  const st = state.c3d[state.staticIndex];
+  const i = t.info;
+  const s = i.summary;
+  $('trial-name').textContent = `trial: ${t.name}${st ? ` (+ static ${st.name})` : ''}`;
+  const facts = [
+    ['rate', `${s.point_rate} Hz, ${s.frames} frames (${s.duration_s.toFixed(2)} s)`],
+    ['markers', `${i.mapped.length} mapped, ${i.missing.length} of the model's missing${i.missing.length ? `: ${i.missing.slice(0, 8).join(' ')}${i.missing.length > 8 ? ' …' : ''}` : ''}`],
+    ['gaps', `${i.gaps_filled} filled, ${i.gaps_left} left`],
+    ['up axis', `${i.up_axis.axis} (${i.up_axis.source})`],
+    ['subject', `${i.mass_kg ? `${i.mass_kg.toFixed(1)} kg` : 'mass not in file'}, ${i.height_m ? `${i.height_m.toFixed(2)} m` : 'height not in file'}`],
+  ];
+  if (i.warnings.length) facts.push(['warnings', i.warnings.slice(0, 3).join('; ')]);
+  const dl = $('trial-facts');
+  dl.replaceChildren();
+  for (const [k, v] of facts) {
+    const dt = document.createElement('dt'); dt.textContent = k;
+    const dd = document.createElement('dd'); dd.textContent = v;
+    dl.append(dt, dd);
+  }
+  $('static-name').textContent = st ? `static: ${st.name}` : 'no static trial (scaled to the first 50 ms)';
+  $('swap').hidden = state.c3d.length !== 2;
+  document.getElementById('mass').placeholder = i.mass_kg ? `${i.mass_kg.toFixed(1)} (file)` : 'from file';
+  document.getElementById('height').placeholder = i.height_m ? `${i.height_m.toFixed(2)} (file)` : 'from file';
+  $('run').disabled = false;
+}
+
+$('swap').addEventListener('click', () => {
+  [state.trialIndex, state.staticIndex] = [state.staticIndex, state.trialIndex];
+  showTrial();
+});
+$('file-input').addEventListener('change', (e) => { handleFiles(e.target.files); e.target.value = ''; });
+document.addEventListener('dragover', (e) => { e.preventDefault(); document.body.classList.add('dropping'); });
+document.addEventListener('dragleave', (e) => { if (!e.relatedTarget) document.body.classList.remove('dropping'); });
+document.addEventListener('drop', (e) => {
+  e.preventDefault();
+  document.body.classList.remove('dropping');
+  handleFiles(e.dataTransfer.files);
+});
+
+// ---------------------------------------------------------------- running
+function setRunning(on) {
+  $('run').disabled = on || state.trialIndex < 0;
+  $('cancel').hidden = !on;
+  $('demo').disabled = on;
+}
+
+async function runReconstruction() {
+  const t = state.c3d[state.trialIndex];
+  if (!t || state.running) return;
+  const st = state.c3d[state.staticIndex];
+  clearError();
+  setRunning(true);
+  const started = performance.now();
+  state.running = { started };
+  $('progress').value = 0;
+  $('progress-text').textContent = 'starting…';
+  try {
+    const msg = await call(
+      { type: 'run', trial: t.bytes.slice().buffer, static: st ? st.bytes.slice().buffer : null, settings: currentSettings() },
+      {
+        onProgress: ({ done, total, elapsed }) => {
+          $('progress').value = total ? done / total : 0;
+          const rate = t.info.summary.point_rate;
+          const rt = elapsed > 0 ? done / rate / elapsed : 0;
+          const eta = done > 0 ? (elapsed * (total - done)) / done : NaN;
+          $('progress-text').textContent = `${done}/${total} frames · ${rt.toFixed(1)}× real time · ETA ${Number.isFinite(eta) ? eta.toFixed(1) : '…'} s`;
+        },
+      },
+    );
+    const wall = (performance.now() - started) / 1000;
+    const res = msg.results;
+    res.name = t.name.replace(/\.c3d$/i, '');
+    res.pageSeconds = wall;
+    showResults(res);
+    $('progress').value = 1;
+    $('progress-text').textContent = `done: ${res.summary.realtime_factor.toFixed(1)}× real time in the core, ${wall.toFixed(2)} s from start to results`;
+  } catch (err) {
+    if (err.message === 'cancelled') {
+      $('progress-text').textContent = 'cancelled';
+    } else {
+      $('progress-text').textContent = 'failed';
+      showError(`${t.name}: ${err.message}`);
+    }
+  } finally {
+    state.running = null;
+    setRunning(false);
+  }
+}
+
+$('run').addEventListener('click', runReconstruction);
+$('cancel').addEventListener('click', () => {
+  // A reconstruction is one synchronous call in the worker: stopping the worker is the only
+  // way to stop it at once. Loaded files and earlier results stay on this page.
+  restartWorker();
+  $('progress-text').textContent = 'cancelled';
+});
+
+async function runDemo(seconds = 2.5) {
+  if (state.running) return;
+  clearError();
+  try {
+    const d = await call({ type: 'demo', seconds });
+    await openC3ds([
+      { name: 'demo_throw.c3d', bytes: new Uint8Array(d.trial) },
+      { name: 'demo_throw_static.c3d', bytes: new Uint8Array(d.static) },
+    ]);
+    await runReconstruction();
+  } catch (err) {
+    showError(`demo: ${err.message}`);
+  }
+}
+$('demo').addEventListener('click', () => runDemo());
+
+// ---------------------------------------------------------------- results
+function showBundle(files, name) {
+  const res = readBundle(files);
+  res.name = name;
+  showResults(res);
+  $('trial-name').textContent = `saved reconstruction: ${name}`;
+  $('progress-text').textContent = 'opened a saved reconstruction (not recomputed)';
+}
+
+const fmt = (x, d = 1) => (Number.isFinite(x) ? x.toFixed(d) : '—');
+const errClass = (mm) => (mm < 10 ? 'e0' : mm < 20 ? 'e1' : mm < 40 ? 'e2' : 'e3');
+const errMark = ['●', '▲', '◆', '✖'];
+
+let sortKey = 'max_mm';
+let sortDesc = true;
+
+function showResults(res) {
+  state.results = res;
+  const s = res.summary;
+  $('summary-rms-mm').textContent = fmt(s.rms_mm, 2);
+  $('summary-max-mm').textContent = fmt(s.max_mm, 1);
+  $('summary-over').textContent = `${s.frames_over_20mm} / ${s.frames_over_40mm}`;
+  $('summary-speed').textContent = s.realtime_factor ? `${s.realtime_factor.toFixed(1)}× real time` : '';
+  fillTable();
+  fillPickers();
+  $('scrub').max = String(res.frames - 1);
+  setFrame(0);
+  fillExports();
+  drawPlots();
+}
+
+function fillTable() {
+  const s = state.results.summary;
+  const rows = Object.entries(s.markers).map(([name, m]) => ({ name, ...m }));
+  rows.sort((a, b) => {
+    const x = a[sortKey], y = b[sortKey];
+    const c = typeof x === 'string' ? x.localeCompare(y) : x - y;
+    return sortDesc ? -c : c;
+  });
+  const body = $('marker-table').querySelector('tbody');
+  body.replaceChildren();
+  for (const r of rows) {
+    const tr = document.createElement('tr');
+    const cls = errClass(r.max_mm);
+    tr.className = cls;
+    tr.dataset.marker = r.name;
+    tr.tabIndex = 0;
+    tr.title = `${r.name} (C3D label ${r.label}): RMS ${fmt(r.rms_mm, 2)} mm, max ${fmt(r.max_mm, 1)} mm over ${r.valid_frames} frames`;
+    const cells = [r.name, r.level, fmt(r.rms_mm), `${errMark[Number(cls[1])]} ${fmt(r.max_mm)}`, r.valid_frames];
+    for (const c of cells) {
+      const td = document.createElement('td');
+      td.textContent = String(c);
+      tr.append(td);
+    }
+    const pick = () => { $('marker-pick').value = r.name; drawPlots(); };
+    tr.addEventListener('click', pick);
+    tr.addEventListener('keydown', (e) => { if (e.key === 'Enter') pick(); });
+    body.append(tr);
+  }
+  for (const th of $('marker-table').querySelectorAll('th button')) {
+    th.setAttribute('aria-sort', th.dataset.sort === sortKey ? (sortDesc ? 'descending' : 'ascending') : 'none');
+  }
+}
+for (const b of document.querySelectorAll('[data-sort]')) {
+  b.addEventListener('click', () => {
+    if (sortKey === b.dataset.sort) sortDesc = !sortDesc;
+    else { sortKey = b.dataset.sort; sortDesc = sortKey !== 'name'; }
+    if (state.results) fillTable();
+  });
+}
+
+function fillSelect(sel, names, chosen) {
+  sel.replaceChildren();
+  for (const n of names) {
+    const o = document.createElement('option');
+    o.value = n; o.textContent = n; o.selected = chosen.includes(n);
+    sel.append(o);
+  }
+}
+
+function fillPickers() {
+  const r = state.results;
+  const worst = Object.entries(r.summary.markers).sort((a, b) => b[1].max_mm - a[1].max_mm)[0]?.[0];
+  fillSelect($('marker-pick'), r.markerNames, [worst ?? r.markerNames[0]]);
+  const defaults = ['hip_flexion_l', 'hip_flexion_r', 'knee_angle_l', 'knee_angle_r', 'elbow_flex_l', 'elbow_flex_r'];
+  fillSelect($('angle-pick'), r.angleNames, defaults.filter((n) => r.angleNames.includes(n)));
+  const tdef = ['knee_angle_l_moment', 'knee_angle_r_moment', 'elbow_flex_l_moment', 'elbow_flex_r_moment'];
+  fillSelect($('torque-pick'), r.torqueNames, tdef.filter((n) => r.torqueNames.includes(n)));
+}
+for (const id of ['marker-pick', 'angle-pick', 'torque-pick']) $(id).addEventListener('change', () => drawPlots());
+
+// ---------------------------------------------------------------- plots
+const COLOURS = ['#1f77b4', '#d95f02', '#1b9e77', '#7570b3', '#e7298a', '#66a61e', '#a6761d', '#666666'];
+
+function makePlot(el, title, names, columns, unit, colours = names.map((_, i) => COLOURS[i % COLOURS.length])) {
+  const rect = el.getBoundingClientRect();
+  const width = Math.max(200, rect.width - 4);
+  // Leave room for the legend (one line per two or three series).
+  const height = Math.max(110, rect.height - 30 - 12 * Math.ceil(names.length / 3));
+  const series = [{ label: 't (s)' }];
+  names.forEach((n, i) => series.push({
+    label: n,
+    stroke: colours[i],
+    width: 1.25,
+    dash: n.endsWith('model') ? [6, 3] : undefined,
+    spanGaps: false,
+  }));
+  const opts = {
+    title, width, height, series,
+    scales: { x: { time: false } },
+    axes: [{ label: 's', size: 30 }, { label: unit, size: 50 }],
+    legend: { live: false, markers: { width: 1 } },
+    cursor: { sync: { key: 'markerspace-time' } },
+    hooks: {
+      draw: [(u) => drawCursor(u)],
+    },
+    plugins: [clickToSeek()],
+  };
+  el.replaceChildren();
+  return new uPlot(opts, columns, el);
+}
+
+function drawCursor(u) {
+  const r = state.results;
+  if (!r) return;
+  const t = r.time[state.frame];
+  const x = u.valToPos(t, 'x', true);
+  const { ctx } = u;
+  ctx.save();
+  ctx.strokeStyle = getComputedStyle(document.body).getPropertyValue('--accent') || '#1f5fbf';
+  ctx.lineWidth = 1.5 * devicePixelRatio;
+  ctx.beginPath();
+  ctx.moveTo(x, u.bbox.top);
+  ctx.lineTo(x, u.bbox.top + u.bbox.height);
+  ctx.stroke();
+  ctx.restore();
+}
+
+function clickToSeek() {
+  return {
+    hooks: {
+      init: (u) => {
+        u.over.addEventListener('click', () => {
+          const idx = u.cursor.idx;
+          if (idx !== null && idx !== undefined) setFrame(idx);
+        });
+      },
+    },
+  };
+}
+
+function column(arr, stride, k, frames, scale = 1) {
+  const out = new Float64Array(frames);
+  for (let f = 0; f < frames; f++) {
+    const v = arr[f * stride + k];
+    out[f] = Number.isFinite(v) ? v * scale : NaN;
+  }
+  return Array.from(out, (v) => (Number.isNaN(v) ? null : v));
+}
+
+function drawPlots() {
+  const r = state.results;
+  if (!r) return;
+  for (const p of Object.values(state.plots)) p.destroy();
+  state.plots = {};
+  const time = Array.from(r.time);
+  const m = r.markerNames.length;
+  const mk = Math.max(0, r.markerNames.indexOf($('marker-pick').value));
+  const name = r.markerNames[mk];
+  const mcols = [];
+  const mnames = [];
+  for (const [a, axis] of ['x', 'y', 'z'].entries()) {
+    mcols.push(column(r.measured, m * 3, mk * 3 + a, r.frames, 1000));
+    mnames.push(`${axis} measured`);
+    mcols.push(column(r.model, m * 3, mk * 3 + a, r.frames, 1000));
+    mnames.push(`${axis} model`);
+  }
+  // Pairs share a colour: measured solid, model dashed.
+  state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm',
+    mnames.map((_, i) => COLOURS[Math.floor(i / 2)]));
+  state.plots.error = makePlot($('plot-error'), `${name}: error`, ['error'], [time, column(r.errors, m, mk, r.frames)], 'mm');
+  const sel = (id) => [...$(id).selectedOptions].map((o) => o.value);
+  const an = sel('angle-pick');
+  state.plots.angles = makePlot($('plot-angles'), 'joint angles', an, [time, ...an.map((n) => column(r.angles, r.angleNames.length, r.angleNames.indexOf(n), r.frames))], 'deg');
+  const tn = sel('torque-pick');
+  state.plots.torques = makePlot($('plot-torques'), 'joint torques', tn, [time, ...tn.map((n) => column(r.torques, r.torqueNames.length, r.torqueNames.indexOf(n), r.frames))], 'N·m');
+}
+
+let resizeTimer = 0;
+window.addEventListener('resize', () => { clearTimeout(resizeTimer); resizeTimer = setTimeout(drawPlots, 150); });
+
+// ---------------------------------------------------------------- time cursor, playback
+function setFrame(f) {
+  const r = state.results;
+  if (!r) return;
+  state.frame = Math.max(0, Math.min(r.frames - 1, Math.round(f)));
+  $('scrub').value = String(state.frame);
+  $('time').textContent = `${r.time[state.frame].toFixed(3)} s · frame ${state.frame}`;
+  for (const p of Object.values(state.plots)) p.redraw(false, false);
+}
+
+let lastTick = 0;
+let playTime = 0;
+function tick(now) {
+  if (!state.playing || !state.results) return;
+  const r = state.results;
+  const dt = (now - lastTick) / 1000;
+  lastTick = now;
+  playTime += dt * Number($('speed').value);
+  let f = playTime * r.rate;
+  if (f > r.frames - 1) {
+    if ($('loop').checked) { playTime = 0; f = 0; } else { setPlaying(false); f = r.frames - 1; }
+  }
+  setFrame(f);
+  requestAnimationFrame(tick);
+}
+function setPlaying(on) {
+  state.playing = on && !!state.results;
+  $('play').textContent = state.playing ? '⏸' : '▶';
+  if (state.playing) {
+    playTime = state.results.time[state.frame];
+    lastTick = performance.now();
+    requestAnimationFrame(tick);
+  }
+}
+$('play').addEventListener('click', () => setPlaying(!state.playing));
+$('step-back').addEventListener('click', () => { setPlaying(false); setFrame(state.frame - 1); });
+$('step-fwd').addEventListener('click', () => { setPlaying(false); setFrame(state.frame + 1); });
+$('scrub').addEventListener('input', (e) => { setFrame(Number(e.target.value)); if (state.playing) playTime = state.results.time[state.frame]; });
+document.addEventListener('keydown', (e) => {
+  if (e.target.closest('input, select, textarea') && e.target.type !== 'range') return;
+  if (!state.results) return;
+  const last = state.results.frames - 1;
+  const keys = { ' ': () => setPlaying(!state.playing), ArrowLeft: () => setFrame(state.frame - 1), ArrowRight: () => setFrame(state.frame + 1), Home: () => setFrame(0), End: () => setFrame(last) };
+  const k = keys[e.key];
+  if (k) { e.preventDefault(); if (e.key !== ' ') setPlaying(false); k(); }
+});
+
+// ---------------------------------------------------------------- exports
+function download(name, content, type = 'text/plain') {
+  const blob = content instanceof Blob ? content : new Blob([content], { type });
+  const url = URL.createObjectURL(blob);
+  const a = document.createElement('a');
+  a.href = url; a.download = name;
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 10_000);
+}
+
+function fillExports() {
+  const r = state.results;
+  const menu = $('export-menu');
+  menu.replaceChildren();
+  const files = r.files;
+  const all = document.createElement('button');
+  all.type = 'button';
+  all.dataset.testid = 'export-zip';
+  all.textContent = `All (${r.name}_reconstruction.zip)`;
+  all.addEventListener('click', () => download(`${r.name}_reconstruction.zip`, zipFiles(files)));
+  menu.append(all);
+  for (const n of Object.keys(files)) {
+    const b = document.createElement('button');
+    b.type = 'button';
+    b.textContent = `${r.name}_${n}`;
+    b.dataset.file = n;
+    b.addEventListener('click', () => download(`${r.name}_${n}`, files[n]));
+    menu.append(b);
+  }
+}
+
+// ---------------------------------------------------------------- graphics backend
 async function detectGraphics() {
   if (navigator.gpu) {
     try {
@@ -50,5 +582,10 @@ async function detectGraphics() {
   return 'none (neither WebGPU nor WebGL2 is available: the 3D view cannot draw)';
 }
 
-startWorker();
+// ---------------------------------------------------------------- start
+loadSettings();
+spawnWorker();
 detectGraphics().then((name) => { $('graphics').textContent = name; });
+// With no file, the page opens on the built-in demo (unless the URL says ?nodemo).
+if (!new URLSearchParams(location.search).has('nodemo')) runDemo();
+window.markerspace = { state, runDemo, setFrame };

@@ -1,13 +1,52 @@
-// The compute worker: loads the wasm core and answers the page. Reconstruction (conditioning,
-// scaling, control) runs here so that the main thread stays free for playback and the UI.
-// Protocol (postMessage): page → worker { type: 'hello' }; worker → page
-// { type: 'ready', info, scope } or { type: 'error', message }.
-import init, { coreInfo } from './pkg/markerspace.js';
+// The compute worker: loads the wasm core and runs everything heavy — reading C3D files,
+// conditioning, scaling and the controller — so that the page stays responsive.
+//
+// Protocol (postMessage), page → worker:
+//   { type: 'hello' }
+//   { type: 'open', id, name, bytes }                → { type: 'opened', id, name, info }
+//   { type: 'demo', seconds }                         → { type: 'demo', trial, static }
+//   { type: 'run', id, trial, static, settings }      → { type: 'progress', id, done, total, elapsed }…
+//                                                       then { type: 'results', id, results }
+// Any failure: { type: 'error', id, message, fatal }; `fatal` (a Rust panic) means the page
+// should replace this worker. Cancelling a run is done by the page terminating the worker.
+import init, {
+  coreInfo, demoTrial, installPanicHook, lastPanic, openC3d, reconstruct,
+} from './pkg/markerspace.js';
 
-const ready = init();
+const ready = init().then(() => installPanicHook());
 
-function fail(err) {
-  self.postMessage({ type: 'error', message: String(err && err.message ? err.message : err) });
+function post(msg, transfer = []) { self.postMessage(msg, transfer); }
+
+function describe(err) {
+  // A Rust panic surfaces as a WebAssembly RuntimeError ("unreachable"); the hook kept why.
+  if (err instanceof WebAssembly.RuntimeError) {
+    const why = lastPanic();
+    return { message: `internal error in the compute core: ${why || err.message}`, fatal: true };
+  }
+  return { message: String(err && err.message ? err.message : err), fatal: false };
+}
+
+function collect(r) {
+  const arrays = {
+    time: r.time(),
+    measured: r.measured(),
+    model: r.model(),
+    errors: r.errors(),
+    angles: r.angles(),
+    torques: r.torques(),
+  };
+  const out = {
+    frames: r.frames(),
+    rate: r.rate(),
+    markerNames: r.markerNames(),
+    angleNames: r.angleNames(),
+    torqueNames: r.torqueNames(),
+    summary: JSON.parse(r.summaryJson()),
+    files: r.files(),
+    ...arrays,
+  };
+  r.free();
+  return [out, Object.values(arrays).map((a) => a.buffer)];
 }
 
 self.onmessage = async (event) => {
@@ -16,12 +55,35 @@ self.onmessage = async (event) => {
     await ready;
     switch (msg.type) {
       case 'hello':
-        self.postMessage({ type: 'ready', info: coreInfo(), scope: self.constructor.name });
+        post({ type: 'ready', info: coreInfo(), scope: self.constructor.name });
         break;
+      case 'open':
+        post({ type: 'opened', id: msg.id, name: msg.name, info: openC3d(new Uint8Array(msg.bytes), msg.name) });
+        break;
+      case 'demo': {
+        const d = demoTrial(msg.seconds || 2.5);
+        post({ type: 'demo', trial: d.trial, static: d.static }, [d.trial.buffer, d.static.buffer]);
+        break;
+      }
+      case 'run': {
+        const progress = (done, total, elapsed) => {
+          post({ type: 'progress', id: msg.id, done, total, elapsed });
+          return true;
+        };
+        const r = reconstruct(
+          new Uint8Array(msg.trial),
+          msg.static ? new Uint8Array(msg.static) : undefined,
+          msg.settings || {},
+          progress,
+        );
+        const [results, transfer] = collect(r);
+        post({ type: 'results', id: msg.id, results }, transfer);
+        break;
+      }
       default:
-        fail(`the worker does not know the message type "${msg.type}"`);
+        post({ type: 'error', id: msg.id, message: `the worker does not know the message type "${msg.type}"`, fatal: false });
     }
   } catch (err) {
-    fail(err);
+    post({ type: 'error', id: msg.id, ...describe(err) });
   }
 };

@@ -45,6 +45,8 @@ pub struct Settings {
     pub divergence_error_m: f64,
     /// See `divergence_error_m`.
     pub divergence_frames: usize,
+    /// Marker mapping overrides: model marker → C3D label (win over the automatic mapping).
+    pub mapping: BTreeMap<String, String>,
 }
 
 impl Default for Settings {
@@ -61,6 +63,7 @@ impl Default for Settings {
             max_step_mm: 10.0,
             divergence_error_m: 0.15,
             divergence_frames: 12,
+            mapping: BTreeMap::new(),
         }
     }
 }
@@ -225,7 +228,7 @@ pub fn reconstruct(
         &traj.labels,
         &trial.subject.label_prefixes,
         &names,
-        &BTreeMap::new(),
+        &settings.mapping,
     );
     warnings.extend(mapping.warnings.iter().cloned());
     let tracked_markers: Vec<(usize, usize)> = mapping

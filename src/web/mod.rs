@@ -111,3 +111,437 @@ pub fn bench_throw(duration_s: f64, variant: &str) -> Result<JsValue, JsError> {
         .map_err(|e| JsError::new(&e.to_string()))?;
     serde_wasm_bindgen::to_value(&s).map_err(|e| JsError::new(&e.to_string()))
 }
+
+/// Report a Rust panic to the page instead of dying silently: the hook keeps the message,
+/// which [`last_panic`] returns after the JS side caught the `RuntimeError`. Called once by
+/// the worker at start.
+#[wasm_bindgen(js_name = installPanicHook)]
+pub fn install_panic_hook() {
+    std::panic::set_hook(Box::new(|info| {
+        if let Ok(mut m) = LAST_PANIC.lock() {
+            *m = info.to_string();
+        }
+    }));
+}
+
+static LAST_PANIC: std::sync::Mutex<String> = std::sync::Mutex::new(String::new());
+
+/// The message of the last panic (empty if none).
+#[wasm_bindgen(js_name = lastPanic)]
+pub fn last_panic() -> String {
+    LAST_PANIC.lock().map(|m| m.clone()).unwrap_or_default()
+}
+
+fn js_err(e: impl std::fmt::Display) -> JsError {
+    JsError::new(&e.to_string())
+}
+
+/// What the trial panel shows about one C3D file.
+#[derive(serde::Serialize)]
+struct Opened {
+    summary: crate::c3d::Summary,
+    /// Model markers found, and the labels they map to.
+    mapped: Vec<(String, String)>,
+    /// Model markers the file lacks.
+    missing: Vec<String>,
+    /// Labels that map to no model marker.
+    unmapped: Vec<String>,
+    /// Gaps filled / left, over all mapped markers.
+    gaps_filled: usize,
+    gaps_left: usize,
+    up_axis: crate::signal::axes::UpAxis,
+    /// Subject mass (kg) and height (m) from the file, if it has them.
+    mass_kg: Option<f64>,
+    height_m: Option<f64>,
+    /// Median over mapped markers of their path length per second (m/s): small for a static
+    /// trial.
+    motion_m_per_s: f64,
+    /// Whether this looks like a static trial: little motion, or a name saying so.
+    looks_static: bool,
+    warnings: Vec<String>,
+}
+
+/// Read a C3D file (`bytes`, file `name`) and report what the trial panel needs: the
+/// summary, the label mapping to the default model's markers, gaps, the up axis, the subject
+/// parameters and whether it looks like a static trial. Throws with the reader's message.
+#[wasm_bindgen(js_name = openC3d)]
+pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
+    use crate::model::default::{generic, Subject, Variant};
+    let c3d = crate::c3d::read(bytes).map_err(js_err)?;
+    let (traj, report) =
+        crate::signal::condition(&c3d, &crate::signal::ConditionSpec::default()).map_err(js_err)?;
+    let model = crate::model::Model::build(&generic(Variant::Default, &Subject::default()))
+        .map_err(js_err)?;
+    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+    let mapping = crate::signal::mapping::map_labels(
+        &traj.labels,
+        &c3d.subject.label_prefixes,
+        &names,
+        &Default::default(),
+    );
+    let mut speeds: Vec<f64> = mapping
+        .mapped
+        .iter()
+        .filter_map(|m| {
+            let n = traj.count();
+            let (mut path, mut valid) = (0.0, 0usize);
+            for f in 1..traj.frames {
+                if traj.is_valid(f, m.index) && traj.is_valid(f - 1, m.index) {
+                    let (a, b) = (traj.pos[f * n + m.index], traj.pos[(f - 1) * n + m.index]);
+                    path += ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2))
+                        .sqrt();
+                    valid += 1;
+                }
+            }
+            (valid > 0).then(|| path / (valid as f64 / traj.rate))
+        })
+        .collect();
+    speeds.sort_by(f64::total_cmp);
+    let motion = speeds.get(speeds.len() / 2).copied().unwrap_or(0.0);
+    let lower = name.to_lowercase();
+    let named_static = lower.contains("static") || lower.contains("cal");
+    let in_map = |label: &str| mapping.mapped.iter().any(|m| m.label == label);
+    let (mut filled, mut left) = (0, 0);
+    for m in &report.markers {
+        if in_map(&m.label) {
+            filled += m.filled.len();
+            left += m.gaps.len();
+        }
+    }
+    let mut warnings = report.warnings.clone();
+    warnings.extend(mapping.warnings.iter().cloned());
+    let out = Opened {
+        summary: c3d.summary(),
+        mapped: mapping
+            .mapped
+            .iter()
+            .map(|m| (m.model.clone(), m.label.clone()))
+            .collect(),
+        missing: mapping.missing.clone(),
+        unmapped: mapping.unmapped.clone(),
+        gaps_filled: filled,
+        gaps_left: left,
+        up_axis: report.up_axis.clone(),
+        mass_kg: c3d.subject.mass_kg,
+        height_m: c3d.subject.height_m,
+        motion_m_per_s: motion,
+        // A standing subject's markers drift by a few mm/s; walking moves them ~1 m/s.
+        looks_static: named_static || motion < 0.05,
+        warnings,
+    };
+    serde_wasm_bindgen::to_value(&out).map_err(js_err)
+}
+
+/// The built-in demo: the synthetic left-handed throw (`seconds` long; 1 mm noise, 3 gaps)
+/// and its static trial, as C3D bytes `{ trial: Uint8Array, static: Uint8Array }`.
+#[wasm_bindgen(js_name = demoTrial)]
+pub fn demo_trial(seconds: f64) -> Result<JsValue, JsError> {
+    let s = crate::synth::synthesize(&crate::synth::SynthSpec {
+        noise_mm: 1.0,
+        gaps: 3,
+        duration_s: Some(seconds),
+        ..Default::default()
+    })
+    .map_err(js_err)?;
+    let trial = crate::c3d::write(&s.trial).map_err(js_err)?;
+    let st = crate::c3d::write(&s.static_trial).map_err(js_err)?;
+    let o = js_sys::Object::new();
+    let set = |k: &str, v: &[u8]| {
+        js_sys::Reflect::set(&o, &JsValue::from_str(k), &js_sys::Uint8Array::from(v).into())
+    };
+    set("trial", &trial).map_err(|_| JsError::new("cannot build the demo object"))?;
+    set("static", &st).map_err(|_| JsError::new("cannot build the demo object"))?;
+    Ok(o.into())
+}
+
+/// Settings from the page (every field optional; units in the names).
+#[derive(serde::Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+struct WebSettings {
+    variant: Option<String>,
+    sex: Option<String>,
+    mass_kg: Option<f64>,
+    height_m: Option<f64>,
+    cutoff_hz: Option<f64>,
+    filter: Option<bool>,
+    kp: Option<f64>,
+    singular_threshold: Option<f64>,
+    max_step_mm: Option<f64>,
+    /// `"auto"`, `"one-level"`, or `{ "levels": [[names…], …] }`.
+    hierarchy: Option<serde_json::Value>,
+    /// Model marker → C3D label.
+    mapping: std::collections::BTreeMap<String, String>,
+}
+
+fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
+    use crate::reconstruct::Settings;
+    let w: WebSettings = if v.is_undefined() || v.is_null() {
+        WebSettings::default()
+    } else {
+        serde_wasm_bindgen::from_value(v).map_err(|e| JsError::new(&format!("settings: {e}")))?
+    };
+    let mut s = Settings::default();
+    let range = |what: &str, x: f64, lo: f64, hi: f64| {
+        if x.is_finite() && x >= lo && x <= hi {
+            Ok(x)
+        } else {
+            Err(JsError::new(&format!("{what} {x}: expected {lo} to {hi}")))
+        }
+    };
+    if let Some(v) = &w.variant {
+        s.variant = match v.as_str() {
+            "default" => crate::model::default::Variant::Default,
+            "paper" => crate::model::default::Variant::Paper,
+            other => return Err(JsError::new(&format!("model variant '{other}': expected default or paper"))),
+        };
+    }
+    if let Some(x) = &w.sex {
+        s.sex = match x.as_str() {
+            "male" => crate::model::deleva::Sex::Male,
+            "female" => crate::model::deleva::Sex::Female,
+            other => return Err(JsError::new(&format!("sex '{other}': expected male or female"))),
+        };
+    }
+    if let Some(m) = w.mass_kg {
+        s.mass_kg = Some(range("body mass (kg)", m, 10.0, 300.0)?);
+    }
+    if let Some(h) = w.height_m {
+        s.height_m = Some(range("height (m)", h, 0.5, 2.5)?);
+    }
+    if w.filter == Some(false) {
+        s.condition.filter = None;
+    } else if let Some(fc) = w.cutoff_hz {
+        if let Some(f) = s.condition.filter.as_mut() {
+            f.cutoff_hz = range("filter cut-off (Hz)", fc, 0.5, 200.0)?;
+        }
+    }
+    if let Some(kp) = w.kp {
+        let kp = range("marker stiffness kp (1/s²)", kp, 1.0, 1e5)?;
+        s.control.levels = vec![crate::control::Gains::critical(kp)];
+    }
+    if let Some(t) = w.singular_threshold {
+        s.control.singular_threshold = range("singular threshold", t, 1e-8, 0.5)?;
+    }
+    if let Some(ms) = w.max_step_mm {
+        s.max_step_mm = range("largest marker step (mm)", ms, 0.1, 1000.0)?;
+    }
+    match &w.hierarchy {
+        None => {}
+        Some(serde_json::Value::String(h)) if h == "auto" => {}
+        Some(serde_json::Value::String(h)) if h == "one-level" => {
+            s.hierarchy = Some(crate::control::hierarchy::Hierarchy {
+                levels: vec![crate::model::default::generic(
+                    s.variant,
+                    &crate::model::default::Subject::default(),
+                )
+                .markers
+                .iter()
+                .map(|m| m.name.clone())
+                .collect()],
+            });
+        }
+        Some(v @ serde_json::Value::Object(_)) => {
+            s.hierarchy = Some(
+                serde_json::from_value(v.clone())
+                    .map_err(|e| JsError::new(&format!("hierarchy: {e}")))?,
+            );
+        }
+        Some(other) => {
+            return Err(JsError::new(&format!(
+                "hierarchy {other}: expected \"auto\", \"one-level\" or {{\"levels\": [[…]]}}"
+            )))
+        }
+    }
+    s.mapping = w.mapping;
+    Ok(s)
+}
+
+/// Reconstruct a trial (`trial` bytes, optional `static_trial` bytes) with `settings` (a JS
+/// object, see `WebSettings`), calling `progress(framesDone, framesTotal, elapsedSeconds)`
+/// every percent or so (returning `false` cancels). Throws with a message naming the
+/// problem; returns a [`Results`].
+#[wasm_bindgen(js_name = reconstruct)]
+pub fn reconstruct_bytes(
+    trial: &[u8],
+    static_trial: Option<Vec<u8>>,
+    settings: JsValue,
+    progress: &js_sys::Function,
+) -> Result<Results, JsError> {
+    let settings = settings_from(settings)?;
+    let t = crate::c3d::read(trial).map_err(|e| JsError::new(&format!("trial: {e}")))?;
+    let st = match static_trial {
+        Some(b) => Some(crate::c3d::read(&b).map_err(|e| JsError::new(&format!("static trial: {e}")))?),
+        None => None,
+    };
+    let now = performance_now();
+    let t0 = now();
+    let mut last = usize::MAX;
+    let mut cb = |done: usize, total: usize| {
+        let pct = done * 100 / total.max(1);
+        if pct == last && done != total {
+            return true;
+        }
+        last = pct;
+        let r = progress.call3(
+            &JsValue::NULL,
+            &JsValue::from(done as u32),
+            &JsValue::from(total as u32),
+            &JsValue::from(now() - t0),
+        );
+        !matches!(r, Ok(v) if v == JsValue::FALSE)
+    };
+    let r = crate::reconstruct::reconstruct(&t, st.as_ref(), &settings, &mut cb, &now)
+        .map_err(js_err)?;
+    Ok(Results {
+        settings_json: settings_json(&settings),
+        r,
+    })
+}
+
+fn performance_now() -> impl Fn() -> f64 {
+    || {
+        js_sys::Reflect::get(&js_sys::global(), &JsValue::from_str("performance"))
+            .ok()
+            .and_then(|p| {
+                let now = js_sys::Reflect::get(&p, &JsValue::from_str("now")).ok()?;
+                let f: js_sys::Function = now.dyn_into().ok()?;
+                f.call0(&p).ok()?.as_f64()
+            })
+            .map_or(0.0, |ms| ms / 1000.0)
+    }
+}
+
+fn settings_json(s: &crate::reconstruct::Settings) -> String {
+    serde_json::json!({
+        "variant": s.variant,
+        "sex": format!("{:?}", s.sex).to_lowercase(),
+        "mass_kg": s.mass_kg,
+        "height_m": s.height_m,
+        "condition": s.condition,
+        "control": s.control,
+        "hierarchy": s.hierarchy,
+        "substeps": s.substeps,
+        "max_step_mm": s.max_step_mm,
+        "mapping": s.mapping,
+    })
+    .to_string()
+}
+
+/// A finished reconstruction, read by the page as typed arrays (frame-major).
+#[wasm_bindgen]
+pub struct Results {
+    r: crate::reconstruct::Reconstruction,
+    settings_json: String,
+}
+
+#[wasm_bindgen]
+impl Results {
+    /// `summary.json`'s text.
+    #[wasm_bindgen(js_name = summaryJson)]
+    pub fn summary_json(&self) -> String {
+        serde_json::to_string_pretty(&self.r.summary).unwrap_or_default()
+    }
+    /// Frames.
+    pub fn frames(&self) -> usize {
+        self.r.time.len()
+    }
+    /// Frame rate (Hz).
+    pub fn rate(&self) -> f64 {
+        self.r.rate
+    }
+    /// Time of each frame (s from the first).
+    pub fn time(&self) -> js_sys::Float64Array {
+        js_sys::Float64Array::from(&self.r.time[..])
+    }
+    /// Tracked markers' model names, in the order of the marker arrays.
+    #[wasm_bindgen(js_name = markerNames)]
+    pub fn marker_names(&self) -> Vec<String> {
+        self.r
+            .tracked
+            .iter()
+            .map(|&(m, _, _)| self.r.model.marker_name[m].clone())
+            .collect()
+    }
+    /// Measured (conditioned) positions, frames × markers × 3 (m; NaN where missing).
+    pub fn measured(&self) -> js_sys::Float32Array {
+        let tr = &self.r.trajectories;
+        let n = tr.count();
+        let mut out = Vec::with_capacity(self.frames() * self.r.tracked.len() * 3);
+        for f in 0..self.frames() {
+            for &(_, p, _) in &self.r.tracked {
+                let x = if tr.is_valid(f, p) { tr.pos[f * n + p] } else { [f64::NAN; 3] };
+                out.extend(x.iter().map(|&v| v as f32));
+            }
+        }
+        js_sys::Float32Array::from(&out[..])
+    }
+    /// Model marker positions of the tracked markers, frames × markers × 3 (m).
+    pub fn model(&self) -> js_sys::Float32Array {
+        let mut out = Vec::with_capacity(self.frames() * self.r.tracked.len() * 3);
+        for f in 0..self.frames() {
+            for &(m, _, _) in &self.r.tracked {
+                let x = self.r.marker_pos[f].get(m).copied().unwrap_or([f64::NAN; 3]);
+                out.extend(x.iter().map(|&v| v as f32));
+            }
+        }
+        js_sys::Float32Array::from(&out[..])
+    }
+    /// Marker errors, frames × markers (mm; NaN where not measured).
+    pub fn errors(&self) -> js_sys::Float32Array {
+        let out: Vec<f32> = self
+            .r
+            .errors
+            .iter()
+            .flat_map(|e| e.iter().map(|&x| (x * 1000.0) as f32))
+            .collect();
+        js_sys::Float32Array::from(&out[..])
+    }
+    /// Joint coordinate names (OpenSim's), in the order of [`Results::angles`].
+    #[wasm_bindgen(js_name = angleNames)]
+    pub fn angle_names(&self) -> Vec<String> {
+        crate::export::joint_angles(&self.r).0
+    }
+    /// Joint angles, frames × coordinates (deg; pelvis translations m).
+    pub fn angles(&self) -> js_sys::Float32Array {
+        let (_, rows) = crate::export::joint_angles(&self.r);
+        let out: Vec<f32> = rows.iter().flatten().map(|&x| x as f32).collect();
+        js_sys::Float32Array::from(&out[..])
+    }
+    /// Generalised force names (`.sto` columns), in the order of [`Results::torques`].
+    #[wasm_bindgen(js_name = torqueNames)]
+    pub fn torque_names(&self) -> Vec<String> {
+        crate::export::torque_names(&self.r.model)
+    }
+    /// Joint torques, frames × DOF (N·m; the root's residual forces N then moments N·m).
+    pub fn torques(&self) -> js_sys::Float32Array {
+        let out: Vec<f32> = self.r.torque.iter().flatten().map(|&x| x as f32).collect();
+        js_sys::Float32Array::from(&out[..])
+    }
+    /// The reconstruction's files, `{ name: text }`: summary.json, qpos.csv,
+    /// joint_angles.mot, joint_torques.sto, markers.trc, model.xml, settings.json.
+    pub fn files(&self) -> Result<JsValue, JsError> {
+        use crate::export;
+        let o = js_sys::Object::new();
+        let put = |name: &str, text: String| {
+            js_sys::Reflect::set(&o, &JsValue::from_str(name), &JsValue::from_str(&text))
+                .map(|_| ())
+                .map_err(|_| JsError::new("cannot build the files object"))
+        };
+        let text = |f: &dyn Fn(&mut Vec<u8>) -> std::io::Result<()>| -> Result<String, JsError> {
+            let mut b = Vec::new();
+            f(&mut b).map_err(js_err)?;
+            String::from_utf8(b).map_err(js_err)
+        };
+        put("summary.json", self.summary_json())?;
+        put("qpos.csv", text(&|b| export::write_qpos_csv(&self.r, b))?)?;
+        put("joint_angles.mot", text(&|b| export::write_mot(&self.r, b))?)?;
+        put("joint_torques.sto", text(&|b| export::write_sto(&self.r, b))?)?;
+        put("markers.trc", text(&|b| export::write_trc(&self.r, "markers.trc", b))?)?;
+        put(
+            "model.xml",
+            crate::model::mjcf::to_mjcf(&self.r.model, self.r.trajectories.gravity),
+        )?;
+        put("settings.json", self.settings_json.clone())?;
+        Ok(o.into())
+    }
+}
