@@ -194,12 +194,16 @@ function showTrial() {
     ['up axis', `${i.up_axis.axis} (${i.up_axis.source})`],
     ['subject', `${i.mass_kg ? `${i.mass_kg.toFixed(1)} kg` : 'mass not in file'}, ${i.height_m ? `${i.height_m.toFixed(2)} m` : 'height not in file'}`],
   ];
-  if (i.warnings.length) facts.push(['warnings', i.warnings.slice(0, 3).join('; ')]);
+  if (i.warnings.length) {
+    const first = i.warnings[0];
+    facts.push([`warnings (${i.warnings.length})`, first.length > 140 ? `${first.slice(0, 140)}…` : first]);
+  }
   const dl = $('trial-facts');
   dl.replaceChildren();
   for (const [k, v] of facts) {
     const dt = document.createElement('dt'); dt.textContent = k;
     const dd = document.createElement('dd'); dd.textContent = v;
+    if (k.startsWith('warnings')) dd.title = i.warnings.join('\n');
     dl.append(dt, dd);
   }
   $('static-name').textContent = st ? `static: ${st.name}` : 'no static trial (scaled to the first 50 ms)';
@@ -467,14 +471,19 @@ function drawPlots() {
   const name = r.markerNames[mk];
   const mcols = [];
   const mnames = [];
+  // Each coordinate about the measured mean, so the three shapes share one axis (the means
+  // are in the legend).
   for (const [a, axis] of ['x', 'y', 'z'].entries()) {
-    mcols.push(column(r.measured, m * 3, mk * 3 + a, r.frames, 1000));
-    mnames.push(`${axis} measured`);
-    mcols.push(column(r.model, m * 3, mk * 3 + a, r.frames, 1000));
+    const meas = column(r.measured, m * 3, mk * 3 + a, r.frames, 1000);
+    const valid = meas.filter((v) => v !== null);
+    const mean = valid.length ? valid.reduce((p, v) => p + v, 0) / valid.length : 0;
+    mcols.push(meas.map((v) => (v === null ? null : v - mean)));
+    mnames.push(`${axis} measured (${mean.toFixed(0)} mm +)`);
+    mcols.push(column(r.model, m * 3, mk * 3 + a, r.frames, 1000).map((v) => (v === null ? null : v - mean)));
     mnames.push(`${axis} model`);
   }
   // Pairs share a colour: measured solid, model dashed.
-  state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm',
+  state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean',
     mnames.map((_, i) => COLOURS[Math.floor(i / 2)]));
   state.plots.error = makePlot($('plot-error'), `${name}: error`, ['error'], [time, column(r.errors, m, mk, r.frames)], 'mm');
   const sel = (id) => [...$(id).selectedOptions].map((o) => o.value);
@@ -588,4 +597,12 @@ spawnWorker();
 detectGraphics().then((name) => { $('graphics').textContent = name; });
 // With no file, the page opens on the built-in demo (unless the URL says ?nodemo).
 if (!new URLSearchParams(location.search).has('nodemo')) runDemo();
-window.markerspace = { state, runDemo, setFrame };
+// Hooks for the end-to-end tests and the in-browser benchmark: the same path a drop takes.
+async function openBytes(list) {
+  await handleFiles(list.map(({ name, bytes }) => new File([bytes], name)));
+}
+async function demoBytes(seconds) {
+  const d = await call({ type: 'demo', seconds });
+  return [{ name: 'throw.c3d', bytes: new Uint8Array(d.trial) }, { name: 'throw_static.c3d', bytes: new Uint8Array(d.static) }];
+}
+window.markerspace = { state, runDemo, setFrame, openBytes, demoBytes, ready: () => state.workerReady };

@@ -247,7 +247,11 @@ pub fn demo_trial(seconds: f64) -> Result<JsValue, JsError> {
     let st = crate::c3d::write(&s.static_trial).map_err(js_err)?;
     let o = js_sys::Object::new();
     let set = |k: &str, v: &[u8]| {
-        js_sys::Reflect::set(&o, &JsValue::from_str(k), &js_sys::Uint8Array::from(v).into())
+        js_sys::Reflect::set(
+            &o,
+            &JsValue::from_str(k),
+            &js_sys::Uint8Array::from(v).into(),
+        )
     };
     set("trial", &trial).map_err(|_| JsError::new("cannot build the demo object"))?;
     set("static", &st).map_err(|_| JsError::new("cannot build the demo object"))?;
@@ -278,7 +282,13 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     let w: WebSettings = if v.is_undefined() || v.is_null() {
         WebSettings::default()
     } else {
-        serde_wasm_bindgen::from_value(v).map_err(|e| JsError::new(&format!("settings: {e}")))?
+        // Through JSON: serde-wasm-bindgen reads only a struct's known fields, so a misspelt
+        // setting would be ignored silently; serde_json rejects it by name.
+        let text = js_sys::JSON::stringify(&v)
+            .map_err(|_| JsError::new("settings: not a plain object"))?
+            .as_string()
+            .unwrap_or_default();
+        serde_json::from_str(&text).map_err(|e| JsError::new(&format!("settings: {e}")))?
     };
     let mut s = Settings::default();
     let range = |what: &str, x: f64, lo: f64, hi: f64| {
@@ -292,14 +302,22 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
         s.variant = match v.as_str() {
             "default" => crate::model::default::Variant::Default,
             "paper" => crate::model::default::Variant::Paper,
-            other => return Err(JsError::new(&format!("model variant '{other}': expected default or paper"))),
+            other => {
+                return Err(JsError::new(&format!(
+                    "model variant '{other}': expected default or paper"
+                )))
+            }
         };
     }
     if let Some(x) = &w.sex {
         s.sex = match x.as_str() {
             "male" => crate::model::deleva::Sex::Male,
             "female" => crate::model::deleva::Sex::Female,
-            other => return Err(JsError::new(&format!("sex '{other}': expected male or female"))),
+            other => {
+                return Err(JsError::new(&format!(
+                    "sex '{other}': expected male or female"
+                )))
+            }
         };
     }
     if let Some(m) = w.mass_kg {
@@ -370,7 +388,9 @@ pub fn reconstruct_bytes(
     let settings = settings_from(settings)?;
     let t = crate::c3d::read(trial).map_err(|e| JsError::new(&format!("trial: {e}")))?;
     let st = match static_trial {
-        Some(b) => Some(crate::c3d::read(&b).map_err(|e| JsError::new(&format!("static trial: {e}")))?),
+        Some(b) => {
+            Some(crate::c3d::read(&b).map_err(|e| JsError::new(&format!("static trial: {e}")))?)
+        }
         None => None,
     };
     let now = performance_now();
@@ -469,7 +489,11 @@ impl Results {
         let mut out = Vec::with_capacity(self.frames() * self.r.tracked.len() * 3);
         for f in 0..self.frames() {
             for &(_, p, _) in &self.r.tracked {
-                let x = if tr.is_valid(f, p) { tr.pos[f * n + p] } else { [f64::NAN; 3] };
+                let x = if tr.is_valid(f, p) {
+                    tr.pos[f * n + p]
+                } else {
+                    [f64::NAN; 3]
+                };
                 out.extend(x.iter().map(|&v| v as f32));
             }
         }
@@ -480,7 +504,10 @@ impl Results {
         let mut out = Vec::with_capacity(self.frames() * self.r.tracked.len() * 3);
         for f in 0..self.frames() {
             for &(m, _, _) in &self.r.tracked {
-                let x = self.r.marker_pos[f].get(m).copied().unwrap_or([f64::NAN; 3]);
+                let x = self.r.marker_pos[f]
+                    .get(m)
+                    .copied()
+                    .unwrap_or([f64::NAN; 3]);
                 out.extend(x.iter().map(|&v| v as f32));
             }
         }
@@ -534,9 +561,18 @@ impl Results {
         };
         put("summary.json", self.summary_json())?;
         put("qpos.csv", text(&|b| export::write_qpos_csv(&self.r, b))?)?;
-        put("joint_angles.mot", text(&|b| export::write_mot(&self.r, b))?)?;
-        put("joint_torques.sto", text(&|b| export::write_sto(&self.r, b))?)?;
-        put("markers.trc", text(&|b| export::write_trc(&self.r, "markers.trc", b))?)?;
+        put(
+            "joint_angles.mot",
+            text(&|b| export::write_mot(&self.r, b))?,
+        )?;
+        put(
+            "joint_torques.sto",
+            text(&|b| export::write_sto(&self.r, b))?,
+        )?;
+        put(
+            "markers.trc",
+            text(&|b| export::write_trc(&self.r, "markers.trc", b))?,
+        )?;
         put(
             "model.xml",
             crate::model::mjcf::to_mjcf(&self.r.model, self.r.trajectories.gravity),

@@ -1,0 +1,184 @@
+// The browser app end to end, in Debian's Chromium (WebGL2 fallback: no WebGPU flag): the
+// demo runs on load and meets the synthetic accuracy bound; a real Vicon trial with its
+// static trial fills the marker table with finite errors; a damaged file shows the reader's
+// message and the next file works; the main thread keeps running during a reconstruction;
+// Cancel stops a run at once; the exported bundle opens again without recomputing; keys move
+// the time cursor; nothing leaves the origin. Prints the in-browser benchmark (the 10 s
+// throw from drop to summary) and the page's time to interactive.
+import { after, before, describe, test } from 'node:test';
+import assert from 'node:assert/strict';
+import { existsSync, readFileSync, writeFileSync } from 'node:fs';
+import { foreignRequests, launch, openPage, shots, startServer, root } from './harness.mjs';
+
+const shared = `${root}../shared/c3d`;
+let server;
+let browser;
+before(async () => {
+  server = await startServer();
+  browser = await launch({ webgpu: false });
+});
+after(async () => {
+  await browser?.close();
+  await server?.stop();
+});
+
+async function summaryRms(page, timeout = 60_000) {
+  await page.waitForFunction(() => /\d/.test(document.querySelector('[data-testid="summary-rms-mm"]').textContent), null, { timeout });
+  return Number(await page.getByTestId('summary-rms-mm').textContent());
+}
+
+async function markerRows(page) {
+  return page.$$eval('[data-testid="marker-table"] tbody tr', (rows) => rows.map((r) => [...r.cells].map((c) => c.textContent)));
+}
+
+describe('the browser app', () => {
+  test('opens on the demo throw and reconstructs it within the synthetic accuracy bound', async () => {
+    const { page, problems, requests } = await openPage(browser, server.url);
+    const rms = await summaryRms(page);
+    assert.ok(rms > 0 && rms < 3, `demo marker RMS ${rms} mm (bound 3 mm)`);
+    const rows = await markerRows(page);
+    assert.equal(rows.length, 40, 'one row per tracked marker');
+    assert.match(await page.getByTestId('trial-name').textContent(), /demo_throw\.c3d \(\+ static demo_throw_static\.c3d\)/);
+    // Keys move the shared time cursor.
+    await page.locator('body').click({ position: { x: 5, y: 5 } });
+    await page.keyboard.press('End');
+    const last = await page.getByTestId('time').textContent();
+    await page.keyboard.press('ArrowLeft');
+    assert.notEqual(await page.getByTestId('time').textContent(), last);
+    await page.keyboard.press('Home');
+    assert.match(await page.getByTestId('time').textContent(), /^0\.000 s · frame 0$/);
+    // Sorting by name.
+    await page.locator('[data-sort="name"]').click();
+    const names = (await markerRows(page)).map((r) => r[0]);
+    assert.deepEqual(names, [...names].sort((a, b) => a.localeCompare(b)), 'sorted by name, ascending');
+    await page.screenshot({ path: `${shots}/app-demo.png` });
+    assert.deepEqual(problems, [], 'console errors');
+    assert.deepEqual(foreignRequests(requests, server.url), [], 'requests to other hosts');
+    await page.close();
+  });
+
+  test('a real trial with its static trial fills the table with finite errors', { skip: !existsSync(`${shared}/pig_gait.c3d`) && 'no ../shared/c3d' }, async () => {
+    const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
+    await page.evaluate(() => window.markerspace.ready());
+    // Static first on purpose: the page must tell which is which from the contents.
+    await page.getByTestId('file-input').setInputFiles([`${shared}/pig_static.c3d`, `${shared}/pig_gait.c3d`]);
+    const rms = await summaryRms(page);
+    assert.match(await page.getByTestId('trial-name').textContent(), /trial: pig_gait\.c3d \(\+ static pig_static\.c3d\)/);
+    assert.ok(rms < 10, `pig_gait RMS ${rms} mm`);
+    const rows = await markerRows(page);
+    assert.ok(rows.length >= 30, `${rows.length} markers`);
+    for (const r of rows) {
+      assert.ok(Number.isFinite(Number(r[2])), `${r[0]} RMS "${r[2]}"`);
+      assert.ok(Number.isFinite(Number(r[3].replace(/^\S+\s/, ''))), `${r[0]} max "${r[3]}"`);
+    }
+    await page.screenshot({ path: `${shots}/app-pig-gait.png` });
+    assert.deepEqual(problems, []);
+    await page.close();
+  });
+
+  test('a damaged file shows the reader\'s message and the next file works', async () => {
+    const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
+    await page.evaluate(() => window.markerspace.ready());
+    const good = await page.evaluate(async () => {
+      const files = await window.markerspace.demoBytes(2.5);
+      return Array.from(files[0].bytes);
+    });
+    const cut = `${shots}/truncated.c3d`;
+    writeFileSync(cut, Buffer.from(good.slice(0, 3000)));
+    await page.getByTestId('file-input').setInputFiles([cut]);
+    await page.getByTestId('error').waitFor({ state: 'visible' });
+    const msg = await page.getByTestId('error-text').textContent();
+    assert.match(msg, /truncated\.c3d/);
+    assert.match(msg, /byte|end|truncat|short/i, `message: ${msg}`);
+    await page.screenshot({ path: `${shots}/app-damaged.png` });
+    const whole = `${shots}/whole.c3d`;
+    writeFileSync(whole, Buffer.from(good));
+    await page.getByTestId('file-input').setInputFiles([whole]);
+    const rms = await summaryRms(page);
+    assert.ok(Number.isFinite(rms));
+    assert.equal(await page.getByTestId('error').isHidden(), true, 'the banner clears');
+    assert.deepEqual(problems, []);
+    await page.close();
+  });
+
+  test('the page stays responsive during a run, and Cancel stops it at once', async () => {
+    const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
+    await page.evaluate(() => window.markerspace.ready());
+    const gap = await page.evaluate(async () => {
+      const files = await window.markerspace.demoBytes(10);
+      let last = performance.now();
+      let worst = 0;
+      const timer = setInterval(() => {
+        const now = performance.now();
+        worst = Math.max(worst, now - last);
+        last = now;
+      }, 10);
+      await window.markerspace.openBytes(files);
+      clearInterval(timer);
+      return worst;
+    });
+    assert.ok(gap < 250, `the main thread stalled for ${gap.toFixed(0)} ms during a run`);
+    // Cancel: start the 10 s throw again, cancel once it reports progress.
+    const stopped = await page.evaluate(async () => {
+      const files = await window.markerspace.demoBytes(10);
+      const run = window.markerspace.openBytes(files);
+      const text = document.querySelector('[data-testid="progress-text"]');
+      while (!/frames/.test(text.textContent)) await new Promise((r) => setTimeout(r, 5));
+      const t0 = performance.now();
+      document.querySelector('[data-testid="cancel"]').click();
+      await run;
+      return { ms: performance.now() - t0, text: text.textContent };
+    });
+    assert.equal(stopped.text, 'cancelled');
+    assert.ok(stopped.ms < 100, `cancel took ${stopped.ms.toFixed(0)} ms`);
+    // The previous results stay, and the next run works.
+    await page.getByTestId('run').click();
+    await page.waitForFunction(() => /done/.test(document.querySelector('[data-testid="progress-text"]').textContent), null, { timeout: 60_000 });
+    assert.deepEqual(problems, []);
+    await page.close();
+  });
+
+  test('the exported bundle opens again without recomputing', async () => {
+    const { page, problems } = await openPage(browser, server.url);
+    const rms = await summaryRms(page);
+    await page.getByTestId('export').click();
+    const [download] = await Promise.all([
+      page.waitForEvent('download'),
+      page.getByTestId('export-zip').click(),
+    ]);
+    assert.equal(download.suggestedFilename(), 'demo_throw_reconstruction.zip');
+    const zip = `${shots}/bundle.zip`;
+    await download.saveAs(zip);
+    assert.ok(readFileSync(zip).length > 10_000);
+    const fresh = await openPage(browser, `${server.url}?nodemo`);
+    await fresh.page.evaluate(() => window.markerspace.ready());
+    await fresh.page.getByTestId('file-input').setInputFiles([zip]);
+    const again = await summaryRms(fresh.page);
+    assert.equal(again, rms, 'the same summary');
+    assert.match(await fresh.page.getByTestId('trial-name').textContent(), /saved reconstruction/);
+    assert.match(await fresh.page.getByTestId('progress-text').textContent(), /not recomputed/);
+    assert.equal((await markerRows(fresh.page)).length, 40);
+    await fresh.page.screenshot({ path: `${shots}/app-bundle.png` });
+    assert.deepEqual(problems, []);
+    assert.deepEqual(fresh.problems, []);
+    await fresh.page.close();
+    await page.close();
+  });
+
+  test('benchmark: the synthetic 10 s throw from drop to summary, and page load', async () => {
+    const t0 = Date.now();
+    const { page } = await openPage(browser, `${server.url}?nodemo`);
+    await page.evaluate(() => window.markerspace.ready());
+    const interactive = await page.evaluate(() => performance.now());
+    const r = await page.evaluate(async () => {
+      const files = await window.markerspace.demoBytes(10);
+      const t = performance.now();
+      await window.markerspace.openBytes(files);
+      const s = window.markerspace.state.results.summary;
+      return { seconds: (performance.now() - t) / 1000, duration: s.duration_s, core: s.realtime_factor };
+    });
+    console.log(`# in-browser benchmark: ${r.duration.toFixed(1)} s throw from drop to summary in ${r.seconds.toFixed(2)} s = ${(r.duration / r.seconds).toFixed(1)}× real time (core alone ${r.core.toFixed(1)}×); page interactive (worker ready) ${interactive.toFixed(0)} ms after navigation (${Date.now() - t0} ms with browser start)`);
+    assert.ok(r.seconds > 0);
+    await page.close();
+  });
+});
