@@ -54,6 +54,7 @@ function spawnWorker() {
       }
       const p = state.pending.get(msg.id ?? 'demo');
       if (msg.type === 'progress') { p?.onProgress?.(msg); return; }
+      if (msg.type === 'chunk') { p?.onChunk?.(msg.chunk); return; }
       if (!p) {
         if (msg.type === 'error') showError(`The compute core reported an error: ${msg.message}`);
         return;
@@ -82,11 +83,11 @@ function restartWorker() {
   spawnWorker();
 }
 
-async function call(msg, { onProgress, transfer = [] } = {}) {
+async function call(msg, { onProgress, onChunk, transfer = [] } = {}) {
   await state.workerReady;
   const id = msg.type === 'demo' ? 'demo' : state.nextId++;
   return new Promise((resolve, reject) => {
-    state.pending.set(id, { resolve, reject, onProgress });
+    state.pending.set(id, { resolve, reject, onProgress, onChunk });
     state.worker.postMessage({ ...msg, id }, transfer);
   });
 }
@@ -241,6 +242,8 @@ async function runReconstruction() {
   setRunning(true);
   const started = performance.now();
   state.running = { started };
+  // What was shown before stays safe: restored if this run fails or is cancelled.
+  const previous = state.results && !state.results.live ? state.results : null;
   $('progress').value = 0;
   $('progress-text').textContent = 'starting…';
   try {
@@ -254,6 +257,7 @@ async function runReconstruction() {
           const eta = done > 0 ? (elapsed * (total - done)) / done : NaN;
           $('progress-text').textContent = `${done}/${total} frames · ${rt.toFixed(1)}× real time · ETA ${Number.isFinite(eta) ? eta.toFixed(1) : '…'} s`;
         },
+        onChunk: (c) => showChunk(c, t.info.summary.point_rate),
       },
     );
     const wall = (performance.now() - started) / 1000;
@@ -264,6 +268,9 @@ async function runReconstruction() {
     $('progress').value = 1;
     $('progress-text').textContent = `done: ${res.summary.realtime_factor.toFixed(1)}× real time in the core, ${wall.toFixed(2)} s from start to results`;
   } catch (err) {
+    state.live = null;
+    if (previous) showResults(previous);
+    else if (state.results?.live) { state.results = null; clearPlots(); }
     if (err.message === 'cancelled') {
       $('progress-text').textContent = 'cancelled';
     } else {
@@ -301,6 +308,38 @@ async function runDemo(seconds = 2.5) {
 $('demo').addEventListener('click', () => runDemo());
 
 // ---------------------------------------------------------------- results
+// While a run goes on, frames arrive in chunks: the marker plots fill in (angles, torques and
+// the table come with the summary at the end).
+function showChunk(c, rate) {
+  let live = state.live;
+  const m = c.names.length;
+  if (!live || live.frames !== c.total || live.markerNames.length !== m) {
+    const nan = (n) => new Float32Array(n).fill(NaN);
+    live = {
+      live: true, frames: c.total, rate, markerNames: c.names,
+      time: Float64Array.from({ length: c.total }, (_, f) => f / rate),
+      model: nan(c.total * m * 3), measured: nan(c.total * m * 3), errors: nan(c.total * m),
+      angleNames: [], angles: new Float32Array(0), torqueNames: [], torques: new Float32Array(0),
+    };
+    state.live = live;
+    const keep = state.results ? $('marker-pick').value : '';
+    state.results = live;
+    fillSelect($('marker-pick'), c.names, [c.names.includes(keep) ? keep : c.names[0]]);
+    $('scrub').max = String(c.total - 1);
+  }
+  live.model.set(c.model, c.first * m * 3);
+  live.measured.set(c.measured, c.first * m * 3);
+  live.errors.set(c.errors, c.first * m);
+  live.done = c.first + c.count;
+  // Redraw at most every 400 ms: on a small machine the page's drawing competes with the
+  // worker for the CPU.
+  const now = performance.now();
+  if (!live.drawn || now - live.drawn > 400) {
+    live.drawn = now;
+    drawPlots();
+  }
+}
+
 function showBundle(files, name) {
   const res = readBundle(files);
   res.name = name;
@@ -317,6 +356,7 @@ let sortKey = 'max_mm';
 let sortDesc = true;
 
 function showResults(res) {
+  state.live = null;
   state.results = res;
   const s = res.summary;
   $('summary-rms-mm').textContent = fmt(s.rms_mm, 2);
@@ -367,7 +407,7 @@ for (const b of document.querySelectorAll('[data-sort]')) {
   b.addEventListener('click', () => {
     if (sortKey === b.dataset.sort) sortDesc = !sortDesc;
     else { sortKey = b.dataset.sort; sortDesc = sortKey !== 'name'; }
-    if (state.results) fillTable();
+    if (state.results?.summary) fillTable();
   });
 }
 
@@ -460,11 +500,16 @@ function column(arr, stride, k, frames, scale = 1) {
   return Array.from(out, (v) => (Number.isNaN(v) ? null : v));
 }
 
+function clearPlots() {
+  for (const p of Object.values(state.plots)) p.destroy();
+  state.plots = {};
+  for (const id of ['plot-marker', 'plot-error', 'plot-angles', 'plot-torques']) $(id).replaceChildren();
+}
+
 function drawPlots() {
   const r = state.results;
   if (!r) return;
-  for (const p of Object.values(state.plots)) p.destroy();
-  state.plots = {};
+  clearPlots();
   const time = Array.from(r.time);
   const m = r.markerNames.length;
   const mk = Math.max(0, r.markerNames.indexOf($('marker-pick').value));
@@ -486,6 +531,15 @@ function drawPlots() {
   state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean',
     mnames.map((_, i) => COLOURS[Math.floor(i / 2)]));
   state.plots.error = makePlot($('plot-error'), `${name}: error`, ['error'], [time, column(r.errors, m, mk, r.frames)], 'mm');
+  if (r.live) {
+    for (const id of ['plot-angles', 'plot-torques']) {
+      const p = document.createElement('p');
+      p.className = 'muted';
+      p.textContent = `${id === 'plot-angles' ? 'Joint angles' : 'Joint torques'} appear when the run ends (${r.done ?? 0} of ${r.frames} frames so far).`;
+      $(id).replaceChildren(p);
+    }
+    return;
+  }
   const sel = (id) => [...$(id).selectedOptions].map((o) => o.value);
   const an = sel('angle-pick');
   state.plots.angles = makePlot($('plot-angles'), 'joint angles', an, [time, ...an.map((n) => column(r.angles, r.angleNames.length, r.angleNames.indexOf(n), r.frames))], 'deg');

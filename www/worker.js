@@ -5,12 +5,13 @@
 //   { type: 'hello' }
 //   { type: 'open', id, name, bytes }                → { type: 'opened', id, name, info }
 //   { type: 'demo', seconds }                         → { type: 'demo', trial, static }
-//   { type: 'run', id, trial, static, settings }      → { type: 'progress', id, done, total, elapsed }…
+//   { type: 'run', id, trial, static, settings }      → { type: 'progress', id, done, total, elapsed }
+//                                                       and { type: 'chunk', id, chunk } (frames as they are simulated)…
 //                                                       then { type: 'results', id, results }
 // Any failure: { type: 'error', id, message, fatal }; `fatal` (a Rust panic) means the page
 // should replace this worker. Cancelling a run is done by the page terminating the worker.
 import init, {
-  coreInfo, demoTrial, installPanicHook, lastPanic, openC3d, reconstruct,
+  coreInfo, demoTrial, installPanicHook, lastPanic, openC3d, reconstructStreaming,
 } from './pkg/markerspace.js';
 
 const ready = init().then(() => installPanicHook());
@@ -70,11 +71,15 @@ self.onmessage = async (event) => {
           post({ type: 'progress', id: msg.id, done, total, elapsed });
           return true;
         };
-        const r = reconstruct(
+        const chunk = (c) => {
+          post({ type: 'chunk', id: msg.id, chunk: c }, [c.model.buffer, c.measured.buffer, c.errors.buffer]);
+        };
+        const r = reconstructStreaming(
           new Uint8Array(msg.trial),
           msg.static ? new Uint8Array(msg.static) : undefined,
           msg.settings || {},
           progress,
+          chunk,
         );
         const [results, transfer] = collect(r);
         post({ type: 'results', id: msg.id, results }, transfer);

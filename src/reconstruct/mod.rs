@@ -182,13 +182,44 @@ pub struct Reconstruction {
 /// Reconstruct `trial` (scaled to `static_trial` when given). `progress(frames_done, total)`
 /// is called every frame; returning `false` cancels. `clock()` returns seconds (for the
 /// real-time factor; pass `|| 0.0` where none exists).
-#[allow(clippy::needless_range_loop)] // frames index several per-frame arrays
 pub fn reconstruct(
     trial: &C3d,
     static_trial: Option<&C3d>,
     settings: &Settings,
     progress: &mut dyn FnMut(usize, usize) -> bool,
     clock: &dyn Fn() -> f64,
+) -> Result<Reconstruction, ReconstructError> {
+    reconstruct_observed(trial, static_trial, settings, progress, clock, &mut |_| {})
+}
+
+/// One frame as soon as it is simulated (for results that stream while a run goes on).
+#[derive(Debug, Clone, Copy)]
+pub struct FrameView<'a> {
+    /// Frame index (from 0).
+    pub frame: usize,
+    /// Frames in the trial.
+    pub frames: usize,
+    /// The model's generalised coordinates.
+    pub qpos: &'a [f64],
+    /// Tracked markers (same order as `Reconstruction::tracked`): model position (m).
+    pub model: &'a [[f64; 3]],
+    /// Tracked markers: measured position (m; NaN where missing).
+    pub measured: &'a [[f64; 3]],
+    /// Tracked markers: error (m; NaN where not measured).
+    pub errors: &'a [f64],
+    /// Tracked markers' model names (the same every frame).
+    pub names: &'a [String],
+}
+
+/// [`reconstruct`], calling `on_frame` with every frame as soon as it is simulated.
+#[allow(clippy::needless_range_loop)] // frames index several per-frame arrays
+pub fn reconstruct_observed(
+    trial: &C3d,
+    static_trial: Option<&C3d>,
+    settings: &Settings,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+    clock: &dyn Fn() -> f64,
+    on_frame: &mut dyn FnMut(FrameView<'_>),
 ) -> Result<Reconstruction, ReconstructError> {
     let t0 = clock();
     let input = |e: String| ReconstructError::Input(e);
@@ -354,6 +385,12 @@ pub fn reconstruct(
     let mut over = 0usize;
     let mut qtmp = vec![0.0; model.nq];
     let mut cost = StepCost::default();
+    let stream_names: Vec<String> = tracked
+        .iter()
+        .map(|&(m, _, _)| model.marker_name[m].clone())
+        .collect();
+    let mut stream_model = Vec::with_capacity(tracked.len());
+    let mut stream_measured = Vec::with_capacity(tracked.len());
     for f in first..frames {
         let mut substeps = substeps_of[f];
         let mut dt = 1.0 / (traj.rate * substeps as f64);
@@ -427,6 +464,28 @@ pub fn reconstruct(
                         t,
                         reason,
                     ));
+                }
+                {
+                    stream_model.clear();
+                    stream_measured.clear();
+                    for &(m, p, _) in &tracked {
+                        let x = data.marker_pos[m];
+                        stream_model.push([x.x, x.y, x.z]);
+                        stream_measured.push(if traj.is_valid(f, p) {
+                            traj.pos[f * n_pts + p]
+                        } else {
+                            [f64::NAN; 3]
+                        });
+                    }
+                    on_frame(FrameView {
+                        frame: f,
+                        frames,
+                        qpos: &data.qpos,
+                        model: &stream_model,
+                        measured: &stream_measured,
+                        errors: &out.errors[f],
+                        names: &stream_names,
+                    });
                 }
                 if !progress(f + 1 - first, frames - first) {
                     return Err(ReconstructError::Cancelled(traj.first_frame + f as u32));

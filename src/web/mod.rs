@@ -385,6 +385,22 @@ pub fn reconstruct_bytes(
     settings: JsValue,
     progress: &js_sys::Function,
 ) -> Result<Results, JsError> {
+    reconstruct_streaming(trial, static_trial, settings, progress, None)
+}
+
+/// [`reconstruct_bytes`], also calling `chunk({ first, count, total, names, model,
+/// measured, errors })` with the frames simulated since the last call (every 5 % of the
+/// trial): `model`/`measured` are Float32Arrays count × markers × 3 (m), `errors`
+/// count × markers (mm), `names` the tracked markers. For results that fill in while it
+/// runs.
+#[wasm_bindgen(js_name = reconstructStreaming)]
+pub fn reconstruct_streaming(
+    trial: &[u8],
+    static_trial: Option<Vec<u8>>,
+    settings: JsValue,
+    progress: &js_sys::Function,
+    chunk: Option<js_sys::Function>,
+) -> Result<Results, JsError> {
     let settings = settings_from(settings)?;
     let t = crate::c3d::read(trial).map_err(|e| JsError::new(&format!("trial: {e}")))?;
     let st = match static_trial {
@@ -410,12 +426,77 @@ pub fn reconstruct_bytes(
         );
         !matches!(r, Ok(v) if v == JsValue::FALSE)
     };
-    let r = crate::reconstruct::reconstruct(&t, st.as_ref(), &settings, &mut cb, &now)
-        .map_err(js_err)?;
+    let mut buf = ChunkBuffer::default();
+    let mut on_frame = |v: crate::reconstruct::FrameView<'_>| {
+        let Some(f) = &chunk else { return };
+        if buf.count == 0 {
+            buf.first = v.frame;
+        }
+        buf.count += 1;
+        buf.model
+            .extend(v.model.iter().flatten().map(|&x| x as f32));
+        buf.measured
+            .extend(v.measured.iter().flatten().map(|&x| x as f32));
+        buf.errors
+            .extend(v.errors.iter().map(|&x| (x * 1000.0) as f32));
+        let every = (v.frames / 20).max(10);
+        if buf.count >= every || v.frame + 1 == v.frames {
+            buf.flush(f, v.frames, v.names);
+        }
+    };
+    let r = crate::reconstruct::reconstruct_observed(
+        &t,
+        st.as_ref(),
+        &settings,
+        &mut cb,
+        &now,
+        &mut on_frame,
+    )
+    .map_err(js_err)?;
     Ok(Results {
         settings_json: settings_json(&settings),
         r,
     })
+}
+
+#[derive(Default)]
+struct ChunkBuffer {
+    first: usize,
+    count: usize,
+    model: Vec<f32>,
+    measured: Vec<f32>,
+    errors: Vec<f32>,
+}
+
+impl ChunkBuffer {
+    fn flush(&mut self, f: &js_sys::Function, total: usize, names: &[String]) {
+        let o = js_sys::Object::new();
+        let set = |k: &str, v: JsValue| {
+            let _ = js_sys::Reflect::set(&o, &JsValue::from_str(k), &v);
+        };
+        set("first", JsValue::from(self.first as u32));
+        set("count", JsValue::from(self.count as u32));
+        set("total", JsValue::from(total as u32));
+        let arr = js_sys::Array::new();
+        for n in names {
+            arr.push(&JsValue::from_str(n));
+        }
+        set("names", arr.into());
+        set("model", js_sys::Float32Array::from(&self.model[..]).into());
+        set(
+            "measured",
+            js_sys::Float32Array::from(&self.measured[..]).into(),
+        );
+        set(
+            "errors",
+            js_sys::Float32Array::from(&self.errors[..]).into(),
+        );
+        let _ = f.call1(&JsValue::NULL, &o);
+        self.count = 0;
+        self.model.clear();
+        self.measured.clear();
+        self.errors.clear();
+    }
 }
 
 fn performance_now() -> impl Fn() -> f64 {

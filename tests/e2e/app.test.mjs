@@ -118,19 +118,25 @@ describe('the browser app', () => {
       return worst;
     });
     assert.ok(gap < 250, `the main thread stalled for ${gap.toFixed(0)} ms during a run`);
-    // Cancel: start the 10 s throw again, cancel once it reports progress.
+    const before = await page.getByTestId('summary-rms-mm').textContent();
+    // Cancel: start the 10 s throw again; once frames have streamed in (the plots fill while
+    // it runs), cancel.
     const stopped = await page.evaluate(async () => {
       const files = await window.markerspace.demoBytes(10);
       const run = window.markerspace.openBytes(files);
       const text = document.querySelector('[data-testid="progress-text"]');
-      while (!/frames/.test(text.textContent)) await new Promise((r) => setTimeout(r, 5));
+      const { state } = window.markerspace;
+      while (!(state.live && state.live.done > 0)) await new Promise((r) => setTimeout(r, 5));
+      const streamed = { done: state.live.done, frames: state.live.frames, plot: !!document.querySelector('[data-testid="plot-error"] canvas') };
       const t0 = performance.now();
       document.querySelector('[data-testid="cancel"]').click();
       await run;
-      return { ms: performance.now() - t0, text: text.textContent };
+      return { ms: performance.now() - t0, text: text.textContent, streamed };
     });
+    assert.ok(stopped.streamed.done < stopped.streamed.frames && stopped.streamed.plot, `frames streamed before the end: ${JSON.stringify(stopped.streamed)}`);
     assert.equal(stopped.text, 'cancelled');
     assert.ok(stopped.ms < 100, `cancel took ${stopped.ms.toFixed(0)} ms`);
+    assert.equal(await page.getByTestId('summary-rms-mm').textContent(), before, 'the earlier results stay');
     // The previous results stay, and the next run works.
     await page.getByTestId('run').click();
     await page.waitForFunction(() => /done/.test(document.querySelector('[data-testid="progress-text"]').textContent), null, { timeout: 60_000 });
