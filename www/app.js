@@ -94,6 +94,15 @@ async function call(msg, { onProgress, onChunk, transfer = [] } = {}) {
 
 // ---------------------------------------------------------------- settings
 function loadSettings() {
+  try {
+    const h = JSON.parse(localStorage.getItem(`${SETTINGS_KEY}.hierarchy`) || 'null');
+    if (h) {
+      state.customHierarchy = h;
+      const opt = document.querySelector('#hierarchy option[value="custom"]');
+      opt.disabled = false;
+      opt.textContent = `custom (${h.levels.length} levels)`;
+    }
+  } catch { /* a damaged entry is ignored */ }
   let saved = {};
   try { saved = JSON.parse(localStorage.getItem(SETTINGS_KEY) || '{}'); } catch { saved = {}; }
   for (const el of document.querySelectorAll('[data-setting]')) {
@@ -106,18 +115,51 @@ function saveSettings() {
   for (const el of document.querySelectorAll('[data-setting]')) if (el.value !== '') out[el.dataset.setting] = el.value;
   localStorage.setItem(SETTINGS_KEY, JSON.stringify(out));
 }
+/** "LASI=L_ASIS, RASI=R_ASIS" → { LASI: 'L_ASIS', … }; throws naming a malformed pair. */
+function parseMapping(text) {
+  const out = {};
+  for (const part of text.split(',').map((p) => p.trim()).filter(Boolean)) {
+    const m = part.match(/^([^=\s]+)\s*=\s*(\S.*)$/);
+    if (!m) throw new Error(`label override "${part}": write MODEL_MARKER=C3D_LABEL`);
+    out[m[1]] = m[2].trim();
+  }
+  return out;
+}
+
 function currentSettings() {
   const s = {};
   for (const el of document.querySelectorAll('[data-setting]')) {
     if (el.value === '') continue;
     const key = el.dataset.setting;
-    s[key] = el.type === 'number' ? Number(el.value) : el.value;
+    if (key === 'mapping') s.mapping = parseMapping(el.value);
+    else if (key === 'hierarchy' && el.value === 'custom') s.hierarchy = state.customHierarchy;
+    else s[key] = el.type === 'number' ? Number(el.value) : el.value;
   }
   return s;
+}
+
+/** A dropped hierarchy file: { levels: [[names]] }; kept for this session and in storage. */
+function setCustomHierarchy(h, name) {
+  if (!h || !Array.isArray(h.levels) || !h.levels.every((l) => Array.isArray(l) && l.every((n) => typeof n === 'string'))) {
+    throw new Error(`${name}: a hierarchy file holds {"levels": [["LASI", "RASI", …], […]]}`);
+  }
+  state.customHierarchy = { levels: h.levels };
+  localStorage.setItem(`${SETTINGS_KEY}.hierarchy`, JSON.stringify(state.customHierarchy));
+  const sel = document.getElementById('hierarchy');
+  const opt = sel.querySelector('option[value="custom"]');
+  opt.disabled = false;
+  opt.textContent = `custom: ${name} (${h.levels.length} levels)`;
+  sel.value = 'custom';
+  saveSettings();
 }
 for (const el of document.querySelectorAll('[data-setting]')) el.addEventListener('change', saveSettings);
 $('reset-settings').addEventListener('click', () => {
   localStorage.removeItem(SETTINGS_KEY);
+  localStorage.removeItem(`${SETTINGS_KEY}.hierarchy`);
+  state.customHierarchy = null;
+  const opt = document.querySelector('#hierarchy option[value="custom"]');
+  opt.disabled = true;
+  opt.textContent = 'custom (drop a .json)';
   for (const el of document.querySelectorAll('[data-setting]')) el.value = el.tagName === 'SELECT' ? el.options[0].value : '';
 });
 
@@ -140,7 +182,16 @@ async function handleFiles(list) {
       const obj = Object.fromEntries(entries.map((e) => [e.name, e.bytes]));
       return showBundle(obj, 'saved reconstruction');
     }
+    for (const e of entries.filter((x) => /\.json$/i.test(x.name))) {
+      let j;
+      try { j = JSON.parse(new TextDecoder().decode(e.bytes)); } catch { j = null; }
+      if (j && j.levels) setCustomHierarchy(j, e.name);
+    }
     const c3ds = entries.filter((e) => !/\.(json|trc|mot|sto|csv|xml)$/i.test(e.name));
+    if (c3ds.length === 0 && entries.every((e) => /\.json$/i.test(e.name)) && state.customHierarchy) {
+      if (state.trialIndex >= 0) await runReconstruction();
+      return;
+    }
     if (c3ds.length === 0) throw new Error('none of these files is a C3D trial or a complete reconstruction bundle (summary.json, markers.trc, joint_angles.mot, joint_torques.sto)');
     await openC3ds(c3ds);
     await runReconstruction();

@@ -171,6 +171,31 @@ describe('the browser app', () => {
     await page.close();
   });
 
+  test('a dropped hierarchy file sets the levels; a bad label override is named', async () => {
+    const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
+    await page.evaluate(() => window.markerspace.ready());
+    const levels = await page.evaluate(async () => {
+      const files = await window.markerspace.demoBytes(1);
+      const h = { levels: [['LASI', 'RASI', 'LPSI', 'RPSI', 'SACR'], ['LFIN', 'RFIN', 'LHEE', 'RHEE', 'LTOE', 'RTOE', 'C7', 'CLAV']] };
+      files.push({ name: 'my_hierarchy.json', bytes: new TextEncoder().encode(JSON.stringify(h)) });
+      await window.markerspace.openBytes(files);
+      return Object.fromEntries(Object.entries(window.markerspace.state.results.summary.markers).map(([k, v]) => [k, v.level]));
+    });
+    assert.equal(levels.LASI, 1);
+    assert.equal(levels.CLAV, 2);
+    assert.equal(levels.LKNE, undefined, 'markers left out of the file are not tracked');
+    assert.match(await page.locator('#hierarchy option:checked').textContent(), /custom: my_hierarchy\.json \(2 levels\)/);
+    await page.locator('details.settings summary').click();
+    await page.locator('#mapping').fill('LASI L_ASIS');
+    await page.getByTestId('run').click();
+    await page.getByTestId('error').waitFor({ state: 'visible' });
+    assert.match(await page.getByTestId('error-text').textContent(), /label override "LASI L_ASIS"/);
+    await page.locator('#mapping').fill('');
+    await page.getByTestId('reset-settings').click();
+    assert.deepEqual(problems, []);
+    await page.close();
+  });
+
   test('benchmark: the synthetic 10 s throw from drop to summary, and page load', async () => {
     const t0 = Date.now();
     const { page } = await openPage(browser, `${server.url}?nodemo`);
