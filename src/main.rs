@@ -802,6 +802,8 @@ mod cli {
         write_with("joint_angles.mot", &|b| export::write_mot(r, b))?;
         write_with("joint_torques.sto", &|b| export::write_sto(r, b))?;
         write_with("markers.trc", &|b| export::write_trc(r, "markers.trc", b))?;
+        write_with("bodies.csv", &|b| export::write_bodies_csv(r, b))?;
+        write_file(&dir.join("skeleton.json"), &export::skeleton_json(r))?;
         write_file(
             &dir.join("model.xml"),
             &model::mjcf::to_mjcf(&r.model, r.trajectories.gravity),

@@ -4,6 +4,7 @@
 import uPlot from './vendor/uPlot.esm.js';
 import { unzip, zipFiles } from './zip.js';
 import { isBundle, readBundle } from './bundle.js';
+import { View3D } from './view.js';
 
 const $ = (id) => document.querySelector(`[data-testid="${id}"]`);
 const SETTINGS_KEY = 'markerspace.settings.v1';
@@ -370,6 +371,8 @@ function showChunk(c, rate) {
       live: true, frames: c.total, rate, markerNames: c.names,
       time: Float64Array.from({ length: c.total }, (_, f) => f / rate),
       model: nan(c.total * m * 3), measured: nan(c.total * m * 3), errors: nan(c.total * m),
+      bodies: nan(c.total * c.parents.length * 3),
+      skeleton: { parents: Array.from(c.parents), marker_bodies: Array.from(c.markerBodies), up: state.c3d[state.trialIndex]?.info.up_axis ? upVector(state.c3d[state.trialIndex].info.up_axis.axis) : [0, 0, 1] },
       angleNames: [], angles: new Float32Array(0), torqueNames: [], torques: new Float32Array(0),
     };
     state.live = live;
@@ -377,11 +380,20 @@ function showChunk(c, rate) {
     state.results = live;
     fillSelect($('marker-pick'), c.names, [c.names.includes(keep) ? keep : c.names[0]]);
     $('scrub').max = String(c.total - 1);
+    setViewSkeleton(live);
   }
   live.model.set(c.model, c.first * m * 3);
   live.measured.set(c.measured, c.first * m * 3);
   live.errors.set(c.errors, c.first * m);
+  live.bodies.set(c.bodies, c.first * c.parents.length * 3);
+  const firstChunk = !live.done;
   live.done = c.first + c.count;
+  if (firstChunk) {
+    // The view shows the first frames at once and plays while the worker continues.
+    setFrame(0);
+    view?.fit();
+    setPlaying(true);
+  }
   // Redraw at most every 400 ms: on a small machine the page's drawing competes with the
   // worker for the CPU.
   const now = performance.now();
@@ -417,7 +429,10 @@ function showResults(res) {
   fillTable();
   fillPickers();
   $('scrub').max = String(res.frames - 1);
-  setFrame(0);
+  const wasLive = state.playing;
+  setViewSkeleton(res);
+  setFrame(wasLive ? state.frame : 0);
+  if (!wasLive) view?.fit();
   fillExports();
   drawPlots();
 }
@@ -445,7 +460,7 @@ function fillTable() {
       td.textContent = String(c);
       tr.append(td);
     }
-    const pick = () => { $('marker-pick').value = r.name; drawPlots(); };
+    const pick = () => { $('marker-pick').value = r.name; drawPlots(); updateView(); };
     tr.addEventListener('click', pick);
     tr.addEventListener('keydown', (e) => { if (e.key === 'Enter') pick(); });
     body.append(tr);
@@ -480,7 +495,7 @@ function fillPickers() {
   const tdef = ['knee_angle_l_moment', 'knee_angle_r_moment', 'elbow_flex_l_moment', 'elbow_flex_r_moment'];
   fillSelect($('torque-pick'), r.torqueNames, tdef.filter((n) => r.torqueNames.includes(n)));
 }
-for (const id of ['marker-pick', 'angle-pick', 'torque-pick']) $(id).addEventListener('change', () => drawPlots());
+for (const id of ['marker-pick', 'angle-pick', 'torque-pick']) $(id).addEventListener('change', () => { drawPlots(); updateView(); });
 
 // ---------------------------------------------------------------- plots
 const COLOURS = ['#1f77b4', '#d95f02', '#1b9e77', '#7570b3', '#e7298a', '#66a61e', '#a6761d', '#666666'];
@@ -609,6 +624,7 @@ function setFrame(f) {
   $('scrub').value = String(state.frame);
   $('time').textContent = `${r.time[state.frame].toFixed(3)} s · frame ${state.frame}`;
   for (const p of Object.values(state.plots)) p.redraw(false, false);
+  updateView();
 }
 
 let lastTick = 0;
@@ -620,6 +636,8 @@ function tick(now) {
   lastTick = now;
   playTime += dt * Number($('speed').value);
   let f = playTime * r.rate;
+  const last = r.live ? Math.max(0, (r.done ?? 1) - 1) : r.frames - 1;
+  if (r.live && f > last) { playTime = 0; f = 0; }
   if (f > r.frames - 1) {
     if ($('loop').checked) { playTime = 0; f = 0; } else { setPlaying(false); f = r.frames - 1; }
   }
@@ -681,6 +699,99 @@ function fillExports() {
   }
 }
 
+// ---------------------------------------------------------------- 3D view
+let view = null;
+
+function upVector(axis) {
+  const sign = axis.startsWith('-') ? -1 : 1;
+  const a = axis.replace(/^[+-]/, '');
+  return [a === 'X' ? sign : 0, a === 'Y' ? sign : 0, a === 'Z' ? sign : 0];
+}
+
+function setViewSkeleton(res) {
+  if (!view) return;
+  const sk = res.skeleton;
+  view.setSkeleton({
+    parents: sk ? sk.parents : [],
+    markerBodies: sk ? sk.marker_bodies : res.markerNames.map(() => -1),
+    up: sk?.up ?? [0, 0, 1],
+  });
+}
+
+function selectedMarker() {
+  const r = state.results;
+  return r ? r.markerNames.indexOf($('marker-pick').value) : -1;
+}
+
+function updateView() {
+  const r = state.results;
+  if (!view || !r) return;
+  const f = state.frame;
+  const m = r.markerNames.length;
+  const nb = r.skeleton ? r.skeleton.parents.length : 0;
+  view.setSelection(selectedMarker(), view.hovered ?? -1);
+  view.setFrame({
+    bodies: r.bodies && nb ? r.bodies.subarray(f * nb * 3, (f + 1) * nb * 3) : new Float32Array(0),
+    measured: r.measured.subarray(f * m * 3, (f + 1) * m * 3),
+    model: r.model.subarray(f * m * 3, (f + 1) * m * 3),
+    errors: r.errors.subarray(f * m, (f + 1) * m),
+  });
+}
+
+function placeLabel(el, k, extra = '') {
+  const r = state.results;
+  const p = k >= 0 && view ? view.markerOnScreen(k) : null;
+  if (!r || !p) { el.hidden = true; return; }
+  const e = r.errors[state.frame * r.markerNames.length + k];
+  el.textContent = `${r.markerNames[k]} ${Number.isFinite(e) ? `${e.toFixed(1)} mm` : 'not measured'}${extra}`;
+  el.style.left = `${p.x}px`;
+  el.style.top = `${p.y}px`;
+  el.hidden = false;
+}
+
+async function startView() {
+  view = new View3D($('view'), {
+    onPick: (k) => {
+      const r = state.results;
+      if (!r || k < 0) return;
+      $('marker-pick').value = r.markerNames[k];
+      drawPlots();
+      updateView();
+    },
+    onHover: (k) => { placeLabel($('view-hover'), k); },
+    onStatus: (text) => { $('view-backend').textContent = text; },
+  });
+  view.afterDraw = () => {
+    placeLabel($('view-label'), selectedMarker());
+    if ((view.hovered ?? -1) >= 0) placeLabel($('view-hover'), view.hovered);
+  };
+  try {
+    const backend = await view.start();
+    $('view-backend').textContent = `${backend}${view.view.samples() > 1 ? `, ${view.view.samples()}× MSAA` : ''}`;
+    $('graphics').textContent = backend;
+    if (state.results) { setViewSkeleton(state.results); updateView(); view.fit(); }
+  } catch (err) {
+    view = null;
+    $('view-backend').textContent = 'no 3D view';
+    const p = $('view-message');
+    p.textContent = `The 3D view cannot draw here: ${err.message}. Everything else works.`;
+    p.hidden = false;
+    detectGraphics().then((name) => { $('graphics').textContent = name; });
+  }
+}
+
+for (const b of document.querySelectorAll('[data-preset]')) b.addEventListener('click', () => view?.preset(b.dataset.preset));
+$('view-fit').addEventListener('click', () => view?.fit());
+$('follow').addEventListener('change', (e) => view?.setOption('follow', e.target.checked));
+$('error-lines').addEventListener('change', (e) => view?.setOption('errorLines', e.target.checked));
+$('error-colours').addEventListener('change', (e) => view?.setOption('colourByError', e.target.checked));
+$('view-png').addEventListener('click', async () => {
+  if (!view) return;
+  const blob = await view.png();
+  const r = state.results;
+  download(`${r ? r.name : 'markerspace'}_view_${String(state.frame).padStart(5, '0')}.png`, blob);
+});
+
 // ---------------------------------------------------------------- graphics backend
 async function detectGraphics() {
   if (navigator.gpu) {
@@ -699,7 +810,7 @@ async function detectGraphics() {
 // ---------------------------------------------------------------- start
 loadSettings();
 spawnWorker();
-detectGraphics().then((name) => { $('graphics').textContent = name; });
+startView();
 // With no file, the page opens on the built-in demo (unless the URL says ?nodemo).
 if (!new URLSearchParams(location.search).has('nodemo')) runDemo();
 // Hooks for the end-to-end tests and the in-browser benchmark: the same path a drop takes.
@@ -710,4 +821,4 @@ async function demoBytes(seconds) {
   const d = await call({ type: 'demo', seconds });
   return [{ name: 'throw.c3d', bytes: new Uint8Array(d.trial) }, { name: 'throw_static.c3d', bytes: new Uint8Array(d.static) }];
 }
-window.markerspace = { state, runDemo, setFrame, openBytes, demoBytes, ready: () => state.workerReady };
+window.markerspace = { state, runDemo, setFrame, setPlaying, openBytes, demoBytes, ready: () => state.workerReady, view: () => view };

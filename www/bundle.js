@@ -88,6 +88,22 @@ export function readBundle(files) {
       errors[f * m + k] = d * 1000;
     }
   }
+  // The 3D view's extras (older bundles may lack them: markers are then drawn alone).
+  let skeleton = null;
+  let bodies = null;
+  if (byBase['skeleton.json'] && byBase['bodies.csv']) {
+    try {
+      skeleton = JSON.parse(text('skeleton.json'));
+      const rows = text('bodies.csv').split(/\r?\n/).slice(1).filter((l) => l.trim() !== '');
+      const nb = skeleton.parents.length;
+      bodies = new Float32Array(rows.length * nb * 3);
+      rows.forEach((l, f) => {
+        const v = l.split(',');
+        for (let k = 0; k < nb * 3; k++) bodies[f * nb * 3 + k] = Number(v[k + 1]);
+      });
+      if (rows.length !== frames) { skeleton = null; bodies = null; }
+    } catch { skeleton = null; bodies = null; }
+  }
   const keep = {};
   for (const [n, b] of Object.entries(byBase)) keep[n] = dec.decode(b);
   return {
@@ -103,6 +119,8 @@ export function readBundle(files) {
     torqueNames: sto.names,
     torques: sto.rows,
     summary,
+    skeleton,
+    bodies,
     files: keep,
     fromBundle: true,
   };

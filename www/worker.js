@@ -35,6 +35,7 @@ function collect(r) {
     errors: r.errors(),
     angles: r.angles(),
     torques: r.torques(),
+    bodies: r.bodies(),
   };
   const out = {
     frames: r.frames(),
@@ -43,6 +44,7 @@ function collect(r) {
     angleNames: r.angleNames(),
     torqueNames: r.torqueNames(),
     summary: JSON.parse(r.summaryJson()),
+    skeleton: JSON.parse(r.skeleton()),
     files: r.files(),
     ...arrays,
   };
@@ -72,7 +74,7 @@ self.onmessage = async (event) => {
           return true;
         };
         const chunk = (c) => {
-          post({ type: 'chunk', id: msg.id, chunk: c }, [c.model.buffer, c.measured.buffer, c.errors.buffer]);
+          post({ type: 'chunk', id: msg.id, chunk: c }, [c.model.buffer, c.measured.buffer, c.errors.buffer, c.bodies.buffer]);
         };
         const r = reconstructStreaming(
           new Uint8Array(msg.trial),

@@ -376,3 +376,38 @@ pub fn write_trc(r: &Reconstruction, file_name: &str, out: &mut impl Write) -> i
     }
     Ok(())
 }
+
+/// `bodies.csv`: per frame the origin of every body (its joint centre with the parent), m:
+/// `time`, then `<body>_x`, `<body>_y`, `<body>_z` in body order.
+pub fn write_bodies_csv(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
+    let names: Vec<String> = r
+        .model
+        .body_name
+        .iter()
+        .flat_map(|b| ["x", "y", "z"].map(|a| format!("{b}_{a}")))
+        .collect();
+    writeln!(out, "time,{}", names.join(","))?;
+    for (t, bodies) in r.time.iter().zip(&r.bodies) {
+        write!(out, "{t:.6}")?;
+        for p in bodies {
+            write!(out, ",{:.6},{:.6},{:.6}", p[0], p[1], p[2])?;
+        }
+        writeln!(out)?;
+    }
+    Ok(())
+}
+
+/// `skeleton.json`: what the 3D view needs besides per-frame positions — body names and
+/// parents (−1 for the root), the tracked markers in `markers.trc` order with their bodies,
+/// and the lab's up axis.
+pub fn skeleton_json(r: &Reconstruction) -> String {
+    let m = &r.model;
+    serde_json::json!({
+        "bodies": m.body_name,
+        "parents": m.body_parent.iter().map(|p| p.map_or(-1, |x| x as i64)).collect::<Vec<_>>(),
+        "markers": r.tracked.iter().map(|&(k, _, _)| m.marker_name[k].clone()).collect::<Vec<_>>(),
+        "marker_bodies": r.tracked.iter().map(|&(k, _, _)| m.marker_body[k]).collect::<Vec<_>>(),
+        "up": r.trajectories.up,
+    })
+    .to_string()
+}

@@ -167,6 +167,8 @@ pub struct Reconstruction {
     pub torque: Vec<Vec<f64>>,
     /// Model marker positions per frame (m), model marker order.
     pub marker_pos: Vec<Vec<[f64; 3]>>,
+    /// Body origins (joint centres) per frame (m), body order.
+    pub bodies: Vec<Vec<[f64; 3]>>,
     /// Tracked markers: (model marker index, trajectory index, level).
     pub tracked: Vec<(usize, usize, usize)>,
     /// Errors per frame per tracked marker (m; NaN where not measured).
@@ -209,6 +211,12 @@ pub struct FrameView<'a> {
     pub errors: &'a [f64],
     /// Tracked markers' model names (the same every frame).
     pub names: &'a [String],
+    /// Body origins (joint centres), world (m).
+    pub bodies: &'a [[f64; 3]],
+    /// Parent per body (−1 for the root), and the body of each tracked marker.
+    pub parents: &'a [i32],
+    /// See `parents`.
+    pub marker_bodies: &'a [i32],
 }
 
 /// [`reconstruct`], calling `on_frame` with every frame as soon as it is simulated.
@@ -389,6 +397,15 @@ pub fn reconstruct_observed(
         .iter()
         .map(|&(m, _, _)| model.marker_name[m].clone())
         .collect();
+    let stream_parents: Vec<i32> = model
+        .body_parent
+        .iter()
+        .map(|p| p.map_or(-1, |x| x as i32))
+        .collect();
+    let stream_marker_bodies: Vec<i32> = tracked
+        .iter()
+        .map(|&(m, _, _)| model.marker_body[m] as i32)
+        .collect();
     let mut stream_model = Vec::with_capacity(tracked.len());
     let mut stream_measured = Vec::with_capacity(tracked.len());
     for f in first..frames {
@@ -485,6 +502,9 @@ pub fn reconstruct_observed(
                         measured: &stream_measured,
                         errors: &out.errors[f],
                         names: &stream_names,
+                        bodies: &out.bodies[f],
+                        parents: &stream_parents,
+                        marker_bodies: &stream_marker_bodies,
                     });
                 }
                 if !progress(f + 1 - first, frames - first) {
@@ -544,6 +564,7 @@ pub fn reconstruct_observed(
         qacc: out.qacc,
         torque: out.torque,
         marker_pos: out.marker_pos,
+        bodies: out.bodies,
         tracked,
         errors: out.errors,
         trajectories: traj,
@@ -558,6 +579,7 @@ struct Recorder {
     qacc: Vec<Vec<f64>>,
     torque: Vec<Vec<f64>>,
     marker_pos: Vec<Vec<[f64; 3]>>,
+    bodies: Vec<Vec<[f64; 3]>>,
     errors: Vec<Vec<f64>>,
 }
 
@@ -569,6 +591,7 @@ impl Recorder {
             qacc: vec![Vec::new(); frames],
             torque: vec![Vec::new(); frames],
             marker_pos: vec![Vec::new(); frames],
+            bodies: vec![Vec::new(); frames],
             errors: vec![Vec::new(); frames],
         }
     }
@@ -587,6 +610,7 @@ impl Recorder {
         self.qacc[f] = vec![0.0; model.nv];
         self.torque[f] = cd.torque.clone();
         self.marker_pos[f] = data.marker_pos.iter().map(|p| [p.x, p.y, p.z]).collect();
+        self.bodies[f] = data.xpos.iter().map(|p| [p.x, p.y, p.z]).collect();
         let n = traj.count();
         self.errors[f] = tracked
             .iter()

@@ -389,7 +389,7 @@ pub fn reconstruct_bytes(
 }
 
 /// [`reconstruct_bytes`], also calling `chunk({ first, count, total, names, model,
-/// measured, errors })` with the frames simulated since the last call (every 5 % of the
+/// measured, errors, bodies })` with the frames simulated since the last call (every 5 % of the
 /// trial): `model`/`measured` are Float32Arrays count × markers × 3 (m), `errors`
 /// count × markers (mm), `names` the tracked markers. For results that fill in while it
 /// runs.
@@ -441,7 +441,7 @@ pub fn reconstruct_streaming(
             .extend(v.errors.iter().map(|&x| (x * 1000.0) as f32));
         let every = (v.frames / 20).max(10);
         if buf.count >= every || v.frame + 1 == v.frames {
-            buf.flush(f, v.frames, v.names);
+            buf.flush(f, v.frames, v.names, v.parents, v.marker_bodies);
         }
     };
     let r = crate::reconstruct::reconstruct_observed(
@@ -466,10 +466,18 @@ struct ChunkBuffer {
     model: Vec<f32>,
     measured: Vec<f32>,
     errors: Vec<f32>,
+    bodies: Vec<f32>,
 }
 
 impl ChunkBuffer {
-    fn flush(&mut self, f: &js_sys::Function, total: usize, names: &[String]) {
+    fn flush(
+        &mut self,
+        f: &js_sys::Function,
+        total: usize,
+        names: &[String],
+        parents: &[i32],
+        marker_bodies: &[i32],
+    ) {
         let o = js_sys::Object::new();
         let set = |k: &str, v: JsValue| {
             let _ = js_sys::Reflect::set(&o, &JsValue::from_str(k), &v);
@@ -482,6 +490,11 @@ impl ChunkBuffer {
             arr.push(&JsValue::from_str(n));
         }
         set("names", arr.into());
+        set("parents", js_sys::Int32Array::from(parents).into());
+        set(
+            "markerBodies",
+            js_sys::Int32Array::from(marker_bodies).into(),
+        );
         set("model", js_sys::Float32Array::from(&self.model[..]).into());
         set(
             "measured",
@@ -496,6 +509,7 @@ impl ChunkBuffer {
         self.model.clear();
         self.measured.clear();
         self.errors.clear();
+        self.bodies.clear();
     }
 }
 
@@ -615,6 +629,22 @@ impl Results {
         let out: Vec<f32> = rows.iter().flatten().map(|&x| x as f32).collect();
         js_sys::Float32Array::from(&out[..])
     }
+    /// Body origins (joint centres), frames × bodies × 3 (m).
+    pub fn bodies(&self) -> js_sys::Float32Array {
+        let out: Vec<f32> = self
+            .r
+            .bodies
+            .iter()
+            .flatten()
+            .flatten()
+            .map(|&x| x as f32)
+            .collect();
+        js_sys::Float32Array::from(&out[..])
+    }
+    /// `skeleton.json` (body names and parents, tracked markers' bodies, up axis).
+    pub fn skeleton(&self) -> String {
+        crate::export::skeleton_json(&self.r)
+    }
     /// Generalised force names (`.sto` columns), in the order of [`Results::torques`].
     #[wasm_bindgen(js_name = torqueNames)]
     pub fn torque_names(&self) -> Vec<String> {
@@ -659,6 +689,13 @@ impl Results {
             crate::model::mjcf::to_mjcf(&self.r.model, self.r.trajectories.gravity),
         )?;
         put("settings.json", self.settings_json.clone())?;
+        put(
+            "bodies.csv",
+            text(&|b| export::write_bodies_csv(&self.r, b))?,
+        )?;
+        put("skeleton.json", export::skeleton_json(&self.r))?;
         Ok(o.into())
     }
 }
+
+pub mod view;

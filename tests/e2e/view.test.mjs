@@ -1,0 +1,88 @@
+// The 3D view in the page, with WebGPU (flag on) and on the WebGL2 fallback: after the demo
+// the canvas is not blank, the backend is shown, playing changes the image, clicking a
+// pelvis marker selects it; screenshots in target/e2e/.
+import { after, before, describe, test } from 'node:test';
+import assert from 'node:assert/strict';
+import { launch, openPage, shots, startServer } from './harness.mjs';
+
+let server;
+before(async () => { server = await startServer(); });
+after(async () => { await server?.stop(); });
+
+/** Mean and variance of the canvas's luminance, read right after a draw. */
+async function canvasStats(page) {
+  return page.evaluate(() => {
+    const v = window.markerspace.view();
+    v.drawNow();
+    const src = v.canvas;
+    const c = document.createElement('canvas');
+    c.width = src.width; c.height = src.height;
+    const g = c.getContext('2d');
+    g.drawImage(src, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    let sum = 0, sq = 0, n = 0, hash = 0;
+    for (let i = 0; i < d.length; i += 4) {
+      const y = 0.3 * d[i] + 0.59 * d[i + 1] + 0.11 * d[i + 2];
+      sum += y; sq += y * y; n++;
+      hash = (hash * 31 + d[i] + 7 * d[i + 1] + 13 * d[i + 2]) % 1000000007;
+    }
+    const mean = sum / n;
+    return { mean, variance: sq / n - mean * mean, hash, w: c.width, h: c.height };
+  });
+}
+
+for (const { name, webgpu, backend } of [
+  { name: 'WebGPU', webgpu: true, backend: 'WebGPU' },
+  { name: 'WebGL2 fallback', webgpu: false, backend: 'WebGL2' },
+]) {
+  describe(`3D view (${name})`, () => {
+    let browser;
+    before(async () => { browser = await launch({ webgpu }); });
+    after(async () => { await browser?.close(); });
+
+    test('draws the skeleton, plays, and picks the pelvis marker', async () => {
+      const { page, problems } = await openPage(browser, server.url);
+      await page.waitForFunction(() => /\d/.test(document.querySelector('[data-testid="summary-rms-mm"]').textContent), null, { timeout: 60_000 });
+      await page.waitForFunction(() => !/starting/.test(document.querySelector('[data-testid="view-backend"]').textContent), null, { timeout: 30_000 });
+      assert.match(await page.getByTestId('view-backend').textContent(), new RegExp(`^${backend}`));
+      assert.equal(await page.getByTestId('graphics').textContent(), backend);
+      await page.evaluate(() => { window.markerspace.setPlaying(false); window.markerspace.setFrame(0); window.markerspace.view().fit(); });
+      const a = await canvasStats(page);
+      assert.ok(a.variance > 50, `the canvas looks blank (luminance variance ${a.variance.toFixed(1)})`);
+      await page.screenshot({ path: `${shots}/view-${webgpu ? 'webgpu' : 'webgl2'}-frame0.png` });
+      // Playing moves the skeleton.
+      await page.getByTestId('play').click();
+      await page.waitForTimeout(600);
+      await page.getByTestId('play').click();
+      const frame = await page.getByTestId('time').textContent();
+      assert.doesNotMatch(frame, /frame 0$/, 'playback advanced');
+      const b = await canvasStats(page);
+      assert.notEqual(a.hash, b.hash, 'the image changed while playing');
+      await page.screenshot({ path: `${shots}/view-${webgpu ? 'webgpu' : 'webgl2'}-playing.png` });
+      // Click the pelvis: the marker on screen nearest the LASI marker's position.
+      await page.evaluate(() => { window.markerspace.setFrame(0); });
+      const target = await page.evaluate(() => {
+        const r = window.markerspace.state.results;
+        const k = r.markerNames.indexOf('LASI');
+        const p = window.markerspace.view().markerOnScreen(k);
+        const box = document.querySelector('[data-testid="view"]').getBoundingClientRect();
+        return p && { x: box.left + p.x, y: box.top + p.y };
+      });
+      assert.ok(target, 'LASI is on screen');
+      await page.mouse.click(target.x, target.y);
+      const picked = await page.getByTestId('marker-pick').inputValue();
+      assert.ok(['LASI', 'RASI', 'LPSI', 'RPSI', 'SACR'].includes(picked), `clicking the pelvis picked ${picked}`);
+      await page.getByTestId('view-label').waitFor({ state: 'visible' });
+      assert.match(await page.getByTestId('view-label').textContent(), new RegExp(`^${picked} \\d+\\.\\d mm`));
+      // Presets and zoom redraw without errors; PNG export downloads an image.
+      for (const p of ['front', 'side', 'top']) await page.locator(`[data-preset="${p}"]`).click();
+      await page.mouse.move(target.x, target.y);
+      await page.mouse.wheel(0, -300);
+      const [download] = await Promise.all([page.waitForEvent('download'), page.getByTestId('view-png').click()]);
+      assert.match(download.suggestedFilename(), /^demo_throw_view_\d{5}\.png$/);
+      await page.screenshot({ path: `${shots}/view-${webgpu ? 'webgpu' : 'webgl2'}-picked.png` });
+      assert.deepEqual(problems, [], 'console errors');
+      await page.close();
+    });
+  });
+}
