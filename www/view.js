@@ -28,8 +28,6 @@ export class View3D {
       matchMedia(`(resolution: ${devicePixelRatio}dppx)`).addEventListener('change', () => { this.resize(); watchDpr(); }, { once: true });
     };
     watchDpr();
-    this.canvas.addEventListener('webglcontextlost', (e) => { e.preventDefault(); this.onStatus?.('graphics context lost: restoring…'); });
-    this.canvas.addEventListener('webglcontextrestored', () => this.restart());
     this.bindGestures();
     return this.view.backend();
   }
@@ -45,9 +43,10 @@ export class View3D {
     this.view = await createView(canvas);
     this.applyOptions();
     this.bindGestures();
+    new ResizeObserver(() => this.resize()).observe(canvas);
     if (this.skeleton) this.setSkeleton(this.skeleton);
     if (this.frameData) this.setFrame(this.frameData);
-    this.onStatus?.(this.view.backend());
+    this.onStatus?.(`${this.view.backend()} (restored after a lost context)`);
   }
 
   sizeCanvas() {
@@ -133,6 +132,8 @@ export class View3D {
 
   bindGestures() {
     const c = this.canvas;
+    c.addEventListener('webglcontextlost', (e) => { e.preventDefault(); this.onStatus?.('graphics context lost: restoring…'); });
+    c.addEventListener('webglcontextrestored', () => this.restart());
     c.tabIndex = 0;
     const px = (e) => {
       const r = c.getBoundingClientRect();

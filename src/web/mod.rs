@@ -439,6 +439,8 @@ pub fn reconstruct_streaming(
             .extend(v.measured.iter().flatten().map(|&x| x as f32));
         buf.errors
             .extend(v.errors.iter().map(|&x| (x * 1000.0) as f32));
+        buf.bodies
+            .extend(v.bodies.iter().flatten().map(|&x| x as f32));
         let every = (v.frames / 20).max(10);
         if buf.count >= every || v.frame + 1 == v.frames {
             buf.flush(f, v.frames, v.names, v.parents, v.marker_bodies);
@@ -503,6 +505,10 @@ impl ChunkBuffer {
         set(
             "errors",
             js_sys::Float32Array::from(&self.errors[..]).into(),
+        );
+        set(
+            "bodies",
+            js_sys::Float32Array::from(&self.bodies[..]).into(),
         );
         let _ = f.call1(&JsValue::NULL, &o);
         self.count = 0;

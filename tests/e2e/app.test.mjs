@@ -32,7 +32,7 @@ async function markerRows(page) {
 }
 
 describe('the browser app', () => {
-  test('opens on the demo throw and reconstructs it within the synthetic accuracy bound', async () => {
+  test('opens on the demo throw and reconstructs it within the synthetic accuracy bound', { timeout: 180_000 }, async () => {
     const { page, problems, requests } = await openPage(browser, server.url);
     const rms = await summaryRms(page);
     assert.ok(rms > 0 && rms < 3, `demo marker RMS ${rms} mm (bound 3 mm)`);
@@ -57,7 +57,7 @@ describe('the browser app', () => {
     await page.close();
   });
 
-  test('a real trial with its static trial fills the table with finite errors', { skip: !existsSync(`${shared}/pig_gait.c3d`) && 'no ../shared/c3d' }, async () => {
+  test('a real trial with its static trial fills the table with finite errors', { timeout: 180_000, skip: !existsSync(`${shared}/pig_gait.c3d`) && 'no ../shared/c3d' }, async () => {
     const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
     await page.evaluate(() => window.markerspace.ready());
     // Static first on purpose: the page must tell which is which from the contents.
@@ -76,7 +76,7 @@ describe('the browser app', () => {
     await page.close();
   });
 
-  test('a damaged file shows the reader\'s message and the next file works', async () => {
+  test('a damaged file shows the reader\'s message and the next file works', { timeout: 180_000 }, async () => {
     const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
     await page.evaluate(() => window.markerspace.ready());
     const good = await page.evaluate(async () => {
@@ -101,7 +101,7 @@ describe('the browser app', () => {
     await page.close();
   });
 
-  test('the page stays responsive during a run, and Cancel stops it at once', async () => {
+  test('the page stays responsive during a run, and Cancel stops it at once', { timeout: 180_000 }, async () => {
     const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
     await page.evaluate(() => window.markerspace.ready());
     const gap = await page.evaluate(async () => {
@@ -126,7 +126,11 @@ describe('the browser app', () => {
       const run = window.markerspace.openBytes(files);
       const text = document.querySelector('[data-testid="progress-text"]');
       const { state } = window.markerspace;
-      while (!(state.live && state.live.done > 0)) await new Promise((r) => setTimeout(r, 5));
+      const deadline = performance.now() + 30_000;
+      while (!(state.live && state.live.done > 0)) {
+        if (performance.now() > deadline) throw new Error('no frames streamed in 30 s');
+        await new Promise((r) => setTimeout(r, 5));
+      }
       const streamed = { done: state.live.done, frames: state.live.frames, plot: !!document.querySelector('[data-testid="plot-error"] canvas') };
       const t0 = performance.now();
       document.querySelector('[data-testid="cancel"]').click();
@@ -144,7 +148,7 @@ describe('the browser app', () => {
     await page.close();
   });
 
-  test('the exported bundle opens again without recomputing', async () => {
+  test('the exported bundle opens again without recomputing', { timeout: 180_000 }, async () => {
     const { page, problems } = await openPage(browser, server.url);
     const rms = await summaryRms(page);
     await page.getByTestId('export').click();
@@ -171,7 +175,7 @@ describe('the browser app', () => {
     await page.close();
   });
 
-  test('a dropped hierarchy file sets the levels; a bad label override is named', async () => {
+  test('a dropped hierarchy file sets the levels; a bad label override is named', { timeout: 180_000 }, async () => {
     const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
     await page.evaluate(() => window.markerspace.ready());
     const levels = await page.evaluate(async () => {
@@ -196,7 +200,7 @@ describe('the browser app', () => {
     await page.close();
   });
 
-  test('benchmark: the synthetic 10 s throw from drop to summary, and page load', async () => {
+  test('benchmark: the synthetic 10 s throw from drop to summary, and page load', { timeout: 180_000 }, async () => {
     const t0 = Date.now();
     const { page } = await openPage(browser, `${server.url}?nodemo`);
     await page.evaluate(() => window.markerspace.ready());

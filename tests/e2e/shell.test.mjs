@@ -21,7 +21,7 @@ for (const { name, webgpu, backend } of [
     before(async () => { browser = await launch({ webgpu }); });
     after(async () => { await browser?.close(); });
 
-    test('shows the core version computed in a Web Worker, with no errors and no foreign requests', async () => {
+    test('shows the core version computed in a Web Worker, with no errors and no foreign requests', { timeout: 120_000 }, async () => {
       const { page, problems, requests } = await openPage(browser, server.url);
       const version = page.getByTestId('core-version');
       await page.waitForFunction(

@@ -40,7 +40,7 @@ for (const { name, webgpu, backend } of [
     before(async () => { browser = await launch({ webgpu }); });
     after(async () => { await browser?.close(); });
 
-    test('draws the skeleton, plays, and picks the pelvis marker', async () => {
+    test('draws the skeleton, plays, and picks the pelvis marker', { timeout: 180_000 }, async () => {
       const { page, problems } = await openPage(browser, server.url);
       await page.waitForFunction(() => /\d/.test(document.querySelector('[data-testid="summary-rms-mm"]').textContent), null, { timeout: 60_000 });
       await page.waitForFunction(() => !/starting/.test(document.querySelector('[data-testid="view-backend"]').textContent), null, { timeout: 30_000 });
@@ -81,6 +81,42 @@ for (const { name, webgpu, backend } of [
       const [download] = await Promise.all([page.waitForEvent('download'), page.getByTestId('view-png').click()]);
       assert.match(download.suggestedFilename(), /^demo_throw_view_\d{5}\.png$/);
       await page.screenshot({ path: `${shots}/view-${webgpu ? 'webgpu' : 'webgl2'}-picked.png` });
+      // Frame rate while playing (software rendering here: SwiftShader on 2 CPU cores).
+      const fps = await page.evaluate(async () => {
+        const m = window.markerspace;
+        let frames = 0;
+        const t0 = performance.now();
+        await new Promise((done) => {
+          const step = () => {
+            m.setFrame((frames * 2) % m.state.results.frames);
+            m.view().drawNow();
+            frames++;
+            if (performance.now() - t0 < 2000) requestAnimationFrame(step); else done();
+          };
+          requestAnimationFrame(step);
+        });
+        return frames / ((performance.now() - t0) / 1000);
+      });
+      console.log(`# 3D view (${name}, software rendering): ${fps.toFixed(0)} frames/s while stepping through frames`);
+      if (!webgpu) {
+        // Context loss: the view rebuilds itself and draws again.
+        const lost = await page.evaluate(async () => {
+          const c = window.markerspace.view().canvas;
+          const ext = c.getContext('webgl2')?.getExtension('WEBGL_lose_context');
+          if (!ext) return false;
+          ext.loseContext();
+          await new Promise((r) => setTimeout(r, 200));
+          ext.restoreContext();
+          for (let i = 0; i < 100 && !/^WebGL2/.test(document.querySelector('[data-testid="view-backend"]').textContent); i++) {
+            await new Promise((r) => setTimeout(r, 50));
+          }
+          await new Promise((r) => setTimeout(r, 300));
+          return true;
+        });
+        assert.ok(lost, 'WEBGL_lose_context is available');
+        const c = await canvasStats(page);
+        assert.ok(c.variance > 50, `after a lost context the view is blank (variance ${c.variance.toFixed(1)})`);
+      }
       assert.deepEqual(problems, [], 'console errors');
       await page.close();
     });
