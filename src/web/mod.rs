@@ -97,16 +97,7 @@ pub fn bench_throw(duration_s: f64, variant: &str) -> Result<JsValue, JsError> {
         "paper" => Variant::Paper,
         _ => Variant::Default,
     };
-    let clock = || {
-        js_sys::Reflect::get(&js_sys::global(), &JsValue::from_str("performance"))
-            .ok()
-            .and_then(|p| {
-                let now = js_sys::Reflect::get(&p, &JsValue::from_str("now")).ok()?;
-                let f: js_sys::Function = now.dyn_into().ok()?;
-                f.call0(&p).ok()?.as_f64()
-            })
-            .map_or(0.0, |ms| ms / 1000.0)
-    };
+    let clock = performance_now();
     let s = crate::reconstruct::benchmark_throw(duration_s, v, &clock)
         .map_err(|e| JsError::new(&e.to_string()))?;
     serde_wasm_bindgen::to_value(&s).map_err(|e| JsError::new(&e.to_string()))
