@@ -792,6 +792,44 @@ $('view-png').addEventListener('click', async () => {
   download(`${r ? r.name : 'markerspace'}_view_${String(state.frame).padStart(5, '0')}.png`, blob);
 });
 
+// WebM: record the canvas while the whole trial plays once (at the chosen speed).
+let recording = null;
+$('view-webm').addEventListener('click', () => {
+  const r = state.results;
+  if (!view || !r || r.live) return;
+  if (recording) { recording.stop(); return; }
+  if (typeof MediaRecorder === 'undefined' || !view.canvas.captureStream) {
+    showError('This browser cannot record the view (no MediaRecorder).');
+    return;
+  }
+  const type = ['video/webm;codecs=vp9', 'video/webm;codecs=vp8', 'video/webm'].find((t) => MediaRecorder.isTypeSupported(t));
+  if (!type) { showError('This browser cannot record WebM video.'); return; }
+  const stream = view.canvas.captureStream(30);
+  const rec = new MediaRecorder(stream, { mimeType: type });
+  const parts = [];
+  rec.ondataavailable = (e) => { if (e.data.size) parts.push(e.data); };
+  rec.onstop = () => {
+    recording = null;
+    $('view-webm').textContent = '⏺ WebM';
+    stream.getTracks().forEach((t) => t.stop());
+    setPlaying(false);
+    download(`${r.name}_view.webm`, new Blob(parts, { type: 'video/webm' }));
+  };
+  recording = rec;
+  $('view-webm').textContent = '⏹ stop';
+  $('loop').checked = false;
+  setFrame(0);
+  rec.start(250);
+  setPlaying(true);
+  // Stop when playback reaches the end.
+  const watch = () => {
+    if (!recording) return;
+    if (!state.playing) { rec.stop(); return; }
+    requestAnimationFrame(watch);
+  };
+  requestAnimationFrame(watch);
+});
+
 // ---------------------------------------------------------------- graphics backend
 async function detectGraphics() {
   if (navigator.gpu) {

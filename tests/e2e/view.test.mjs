@@ -3,6 +3,7 @@
 // pelvis marker selects it; screenshots in target/e2e/.
 import { after, before, describe, test } from 'node:test';
 import assert from 'node:assert/strict';
+import { readFileSync } from 'node:fs';
 import { launch, openPage, shots, startServer } from './harness.mjs';
 
 let server;
@@ -81,6 +82,20 @@ for (const { name, webgpu, backend } of [
       const [download] = await Promise.all([page.waitForEvent('download'), page.getByTestId('view-png').click()]);
       assert.match(download.suggestedFilename(), /^demo_throw_view_\d{5}\.png$/);
       await page.screenshot({ path: `${shots}/view-${webgpu ? 'webgpu' : 'webgl2'}-picked.png` });
+      if (!webgpu) {
+        // WebM of the playback: 2.5 s at 2×.
+        await page.getByTestId('speed').selectOption('2');
+        const [video] = await Promise.all([
+          page.waitForEvent('download', { timeout: 60_000 }),
+          page.getByTestId('view-webm').click(),
+        ]);
+        assert.equal(video.suggestedFilename(), 'demo_throw_view.webm');
+        const path = `${shots}/view.webm`;
+        await video.saveAs(path);
+        const head = readFileSync(path).subarray(0, 4);
+        assert.deepEqual([...head], [0x1a, 0x45, 0xdf, 0xa3], 'a WebM (EBML) file');
+        await page.getByTestId('speed').selectOption('1');
+      }
       // Frame rate while playing (software rendering here: SwiftShader on 2 CPU cores).
       const fps = await page.evaluate(async () => {
         const m = window.markerspace;
