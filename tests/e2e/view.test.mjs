@@ -110,9 +110,14 @@ for (const { name, webgpu, backend } of [
           };
           requestAnimationFrame(step);
         });
-        return frames / ((performance.now() - t0) / 1000);
+        const rate = frames / ((performance.now() - t0) / 1000);
+        // The page's own cost of one frame (scene build, upload, draw calls), without waiting
+        // for the (software) GPU.
+        const t1 = performance.now();
+        for (let i = 0; i < 30; i++) m.view().drawNow();
+        return { rate, cpu: (performance.now() - t1) / 30 };
       });
-      console.log(`# 3D view (${name}, software rendering): ${fps.toFixed(0)} frames/s while stepping through frames`);
+      console.log(`# 3D view (${name}, software rendering): ${fps.rate.toFixed(0)} frames/s while stepping through frames; ${fps.cpu.toFixed(2)} ms of main-thread work per drawn frame`);
       if (!webgpu) {
         // Context loss: the view rebuilds itself and draws again.
         const lost = await page.evaluate(async () => {
