@@ -810,13 +810,13 @@ $('view-webm').addEventListener('click', () => {
   rec.ondataavailable = (e) => { if (e.data.size) parts.push(e.data); };
   rec.onstop = () => {
     recording = null;
-    $('view-webm').textContent = '⏺ WebM';
+    $('view-webm').textContent = '● WebM';
     stream.getTracks().forEach((t) => t.stop());
     setPlaying(false);
     download(`${r.name}_view.webm`, new Blob(parts, { type: 'video/webm' }));
   };
   recording = rec;
-  $('view-webm').textContent = '⏹ stop';
+  $('view-webm').textContent = '■ stop';
   $('loop').checked = false;
   setFrame(0);
   rec.start(250);
