@@ -73,7 +73,11 @@ for (const { name, webgpu, backend } of [
       await page.mouse.click(target.x, target.y);
       const picked = await page.getByTestId('marker-pick').inputValue();
       assert.ok(['LASI', 'RASI', 'LPSI', 'RPSI', 'SACR'].includes(picked), `clicking the pelvis picked ${picked}`);
-      await page.getByTestId('view-label').waitFor({ state: 'visible' });
+      // The label follows on the next drawn frame.
+      await page.waitForFunction((name) => {
+        const el = document.querySelector('[data-testid="view-label"]');
+        return !el.hidden && el.textContent.startsWith(`${name} `);
+      }, picked, { timeout: 10_000 });
       assert.match(await page.getByTestId('view-label').textContent(), new RegExp(`^${picked} \\d+\\.\\d mm`));
       // Presets and zoom redraw without errors; PNG export downloads an image.
       for (const p of ['front', 'side', 'top']) await page.locator(`[data-preset="${p}"]`).click();
