@@ -434,7 +434,8 @@ function showResults(res) {
   setFrame(wasLive ? state.frame : 0);
   if (!wasLive) view?.fit();
   fillExports();
-  drawPlots();
+  // The plots in a task of their own, so the page answers in between.
+  setTimeout(() => { if (state.results === res) drawPlots(); }, 0);
 }
 
 function fillTable() {
@@ -567,7 +568,7 @@ function column(arr, stride, k, frames, scale = 1) {
 }
 
 function clearPlots() {
-  for (const p of Object.values(state.plots)) p.destroy();
+  for (const p of Object.values(state.plots)) if (p && p.destroy) p.destroy();
   state.plots = {};
   for (const id of ['plot-marker', 'plot-error', 'plot-angles', 'plot-torques']) $(id).replaceChildren();
 }
@@ -575,7 +576,6 @@ function clearPlots() {
 function drawPlots() {
   const r = state.results;
   if (!r) return;
-  clearPlots();
   const time = Array.from(r.time);
   const m = r.markerNames.length;
   const mk = Math.max(0, r.markerNames.indexOf($('marker-pick').value));
@@ -593,6 +593,16 @@ function drawPlots() {
     mcols.push(column(r.model, m * 3, mk * 3 + a, r.frames, 1000).map((v) => (v === null ? null : v - mean)));
     mnames.push(`${axis} model`);
   }
+  // While a run streams in, update the two marker plots in place (re-creating them each
+  // chunk costs the page more than the data does).
+  const key = `${r.frames}:${name}`;
+  if (r.live && state.plots.marker && state.plots.error && state.plots.liveKey === key) {
+    state.plots.marker.setData([time, ...mcols]);
+    state.plots.error.setData([time, column(r.errors, m, mk, r.frames)]);
+    return;
+  }
+  clearPlots();
+  state.plots.liveKey = r.live ? key : null;
   // Pairs share a colour: measured solid, model dashed.
   state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean',
     mnames.map((_, i) => COLOURS[Math.floor(i / 2)]));
@@ -623,7 +633,7 @@ function setFrame(f) {
   state.frame = Math.max(0, Math.min(r.frames - 1, Math.round(f)));
   $('scrub').value = String(state.frame);
   $('time').textContent = `${r.time[state.frame].toFixed(3)} s · frame ${state.frame}`;
-  for (const p of Object.values(state.plots)) p.redraw(false, false);
+  for (const p of Object.values(state.plots)) if (p && p.redraw) p.redraw(false, false);
   updateView();
 }
 

@@ -117,6 +117,7 @@ describe('the browser app', () => {
       clearInterval(timer);
       return worst;
     });
+    console.log(`# main thread during a 10 s throw run: longest gap between 10 ms timer ticks ${gap.toFixed(0)} ms`);
     assert.ok(gap < 250, `the main thread stalled for ${gap.toFixed(0)} ms during a run`);
     const before = await page.getByTestId('summary-rms-mm').textContent();
     // Cancel: start the 10 s throw again; once frames have streamed in (the plots fill while
