@@ -389,10 +389,11 @@ function showChunk(c, rate) {
   const firstChunk = !live.done;
   live.done = c.first + c.count;
   if (firstChunk) {
-    // The view shows the first frames at once and plays while the worker continues.
+    // The view shows the first frames at once (play works on the frames so far). It does not
+    // start playing by itself while the worker runs: with software WebGL each drawn frame can
+    // block this thread for a long time, and the page must stay responsive during a run.
     setFrame(0);
     view?.fit();
-    setPlaying(true);
   }
   // Redraw at most every 400 ms: on a small machine the page's drawing competes with the
   // worker for the CPU.
@@ -419,6 +420,7 @@ let sortKey = 'max_mm';
 let sortDesc = true;
 
 function showResults(res) {
+  const fromRun = !!state.live;
   state.live = null;
   state.results = res;
   const s = res.summary;
@@ -430,12 +432,17 @@ function showResults(res) {
   fillPickers();
   $('scrub').max = String(res.frames - 1);
   const wasLive = state.playing;
+  const autoplay = fromRun && !wasLive;
   setViewSkeleton(res);
   setFrame(wasLive ? state.frame : 0);
   if (!wasLive) view?.fit();
   fillExports();
-  // The plots in a task of their own, so the page answers in between.
-  setTimeout(() => { if (state.results === res) drawPlots(); }, 0);
+  // The plots in a task of their own, so the page answers in between; a fresh run then plays.
+  setTimeout(() => {
+    if (state.results !== res) return;
+    drawPlots();
+    if (autoplay) setPlaying(true);
+  }, 0);
 }
 
 function fillTable() {

@@ -27,6 +27,13 @@ async function summaryRms(page, timeout = 60_000) {
   return Number(await page.getByTestId('summary-rms-mm').textContent());
 }
 
+/** The page's start-up is over: the worker answers and the 3D view has compiled its shaders
+ * (WebGL compiles on the main thread; on a cold machine that takes a few hundred ms). */
+async function started(page) {
+  await page.evaluate(() => window.markerspace.ready());
+  await page.waitForFunction(() => !/starting/.test(document.querySelector('[data-testid="view-backend"]').textContent), null, { timeout: 60_000 });
+}
+
 async function markerRows(page) {
   return page.$$eval('[data-testid="marker-table"] tbody tr', (rows) => rows.map((r) => [...r.cells].map((c) => c.textContent)));
 }
@@ -103,7 +110,7 @@ describe('the browser app', () => {
 
   test('the page stays responsive during a run, and Cancel stops it at once', { timeout: 180_000 }, async () => {
     const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
-    await page.evaluate(() => window.markerspace.ready());
+    await started(page);
     const gap = await page.evaluate(async () => {
       const files = await window.markerspace.demoBytes(10);
       let last = performance.now();
@@ -206,6 +213,7 @@ describe('the browser app', () => {
     const { page } = await openPage(browser, `${server.url}?nodemo`);
     await page.evaluate(() => window.markerspace.ready());
     const interactive = await page.evaluate(() => performance.now());
+    await started(page);
     const r = await page.evaluate(async () => {
       const files = await window.markerspace.demoBytes(10);
       const t = performance.now();
