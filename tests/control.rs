@@ -155,10 +155,9 @@ fn the_fast_law_matches_the_dense_reference() {
             let (m, d, q_ref) = setup(v, seed);
             let all: Vec<usize> = (0..m.marker_name.len()).collect();
             let hierarchy = assign_levels(&m, &all);
-            // The same law; the fast one drops rows whose remainder is below 1e-4 of the
-            // cutoff (see `prioritised_level`), which the tolerances bound. (With that drop
-            // off, both agree to 1e-13.)
-            for (levels, tol) in [(vec![all.clone()], 1e-4), (hierarchy, 2e-3)] {
+            // The same law, evaluated differently (Gram matrices and one Cholesky factor per
+            // level against projectors and eigen-decompositions): equal up to rounding.
+            for (levels, tol) in [(vec![all.clone()], 1e-10), (hierarchy, 1e-10)] {
                 let t = targets(&d, &levels, seed);
                 let s = ControlSettings::default();
                 let fast = run_fast(&m, &d, &s, &t, &q_ref);

@@ -21,9 +21,13 @@
 
 pub mod dense;
 pub mod hierarchy;
+pub mod linalg;
 
 use crate::dynamics::Data;
 use crate::model::{JointKind, Model};
+use linalg::{
+    axpy, cholesky_in_place, cholesky_solve_many, count_above, dot, gemm, transpose, Mat,
+};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -140,21 +144,20 @@ struct Workspace {
     /// The current level's rows (row stride nv) and right-hand sides.
     rows: Vec<f64>,
     rhs: Vec<f64>,
-    /// Orthonormal bases Q_l of the levels solved so far (row stride nv), and their
-    /// projector factors.
-    basis: Vec<f64>,
-    nbasis: usize,
+    /// The projected rows X_l of the levels solved so far (stride nv), each level's Xᵀ
+    /// (nv × m_l, stride m_l, at nv × the level's first row), and its W_l (m_l × m_l).
+    xrows: Vec<f64>,
+    xt: Vec<f64>,
+    wmat: Vec<f64>,
     levels: Vec<LevelFactor>,
-    /// The level's rows in its new basis vectors (m × k, stride nv).
-    coef: Vec<f64>,
-    /// The level's k × k Gram matrix B; per level its S (packed k × k blocks); k × k
-    /// scratch for factorisations.
+    /// m × m scratch: products, the Gram matrix G, H = G² + c² I and its factor.
+    ymat: Vec<f64>,
+    zmat: Vec<f64>,
     gram: Vec<f64>,
-    sfac: Vec<f64>,
+    hmat: Vec<f64>,
     ldl: Vec<f64>,
-    linv: Vec<f64>,
+    /// Scratch vectors of the row count.
     y: Vec<f64>,
-    g: Vec<f64>,
     z: Vec<f64>,
     /// The solution in u-space, and scratch vectors of length nv.
     u: Vec<f64>,
@@ -168,7 +171,7 @@ struct Workspace {
     /// Per target: F* − J̇q̇ (3 each); lever-arm columns of one body's markers (6 × 3k).
     target_rhs: Vec<f64>,
     lever: Vec<f64>,
-    /// Largest squared row norm of the first level (the reference for dropping noise).
+    /// Largest squared row norm of the first level (the reference for rounding noise).
     noise_ref: f64,
 }
 
@@ -178,6 +181,8 @@ impl ControlData {
         let n = model.nv;
         let nm = model.marker_name.len();
         let cap = (3 * nm).max(n).max(1);
+        // Rows over all tasks: the joint task (at most one per DOF) and every marker's three.
+        let total = n + 3 * nm;
         let mut paths = vec![Vec::new(); model.nbody];
         for b in 0..model.nbody {
             let mut p = Vec::new();
@@ -202,17 +207,17 @@ impl ControlData {
                 d_sqrt: vec![0.0; n],
                 rows: vec![0.0; cap * n],
                 rhs: vec![0.0; cap],
-                basis: vec![0.0; (3 * nm + n) * n],
-                nbasis: 0,
+                xrows: vec![0.0; total * n],
+                xt: vec![0.0; total * n],
+                wmat: vec![0.0; total * cap],
                 levels: Vec::with_capacity(nm + 2),
-                coef: vec![0.0; cap * n],
-                gram: vec![0.0; n * n],
-                sfac: vec![0.0; (3 * nm + n) * n],
-                linv: vec![0.0; n * n],
-                ldl: vec![0.0; n * n],
-                y: vec![0.0; 2 * n],
-                g: vec![0.0; n],
-                z: vec![0.0; n],
+                ymat: vec![0.0; cap * cap],
+                zmat: vec![0.0; cap * cap],
+                gram: vec![0.0; cap * cap],
+                hmat: vec![0.0; cap * cap],
+                ldl: vec![0.0; cap * cap],
+                y: vec![0.0; cap],
+                z: vec![0.0; cap],
                 u: vec![0.0; n],
                 v: vec![0.0; n],
                 dq_ref: vec![0.0; n],
@@ -224,34 +229,6 @@ impl ControlData {
                 noise_ref: 0.0,
             },
         }
-    }
-}
-
-/// Dot product with four independent partial sums (a single running sum is one long
-/// dependency chain that the compiler may not reorder; this one vectorises).
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let len = a.len().min(b.len());
-    let (a, b) = (&a[..len], &b[..len]);
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..4 {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
-}
-
-#[inline]
-fn axpy(y: &mut [f64], s: f64, x: &[f64]) {
-    for (a, b) in y.iter_mut().zip(x) {
-        *a += s * b;
     }
 }
 
@@ -287,7 +264,6 @@ pub fn marker_space_step(
     let qld = &data.qld;
     let ws = &mut cd.ws;
     cd.rank.clear();
-    ws.nbasis = 0;
     ws.levels.clear();
     for i in 0..n {
         let d = qld[i * n + i];
@@ -390,8 +366,19 @@ pub fn marker_space_step(
         ws.v[i] = s * ws.d_sqrt[i];
     }
     // Pᵀ = F_L ⋯ F_1 (each factor symmetric): F_1 first.
-    for l in &ws.levels {
-        apply_factor(l, &ws.basis, &ws.sfac, n, &mut ws.v, &mut ws.y);
+    for li in 0..ws.levels.len() {
+        let l = ws.levels[li];
+        let (x, w) = (&ws.xrows[l.row_off * n..], &ws.wmat[l.w_off..]);
+        // v ← v − Xᵀ W X v.
+        for i in 0..l.m {
+            ws.y[i] = dot(&x[i * n..(i + 1) * n], &ws.v);
+        }
+        for i in 0..l.m {
+            ws.z[i] = dot(&w[i * l.m..(i + 1) * l.m], &ws.y[..l.m]);
+        }
+        for i in 0..l.m {
+            axpy(&mut ws.v, -ws.z[i], &x[i * n..(i + 1) * n]);
+        }
     }
     for k in 0..n {
         ws.u[k] += ws.v[k];
@@ -544,17 +531,17 @@ fn level_rows(
 
 /// Solve one level in u-space and extend the projector chain.
 ///
-/// rhs ← rhs − K u; the rows are multiplied by the projector P of the levels above; modified
-/// Gram–Schmidt gives rows = C Q_l (Q_l orthonormal, k × nv; a row left with rounding noise,
-/// below `noise` in squared norm, adds no direction). With B = CᵀC (its eigenvalues are
-/// those of J̃ A⁻¹ J̃ᵀ) and the cutoff c: z = B (B² + c² I)⁻¹ Cᵀ rhs, the damped inverse
-/// λ/(λ² + c²) of Λ without an eigen-decomposition, u += Q_lᵀ z, and the level's projector
-/// factor I − Q_lᵀ S_l Q_l with S_l = B² (B² + c² I)⁻¹ = I − c² (B² + c² I)⁻¹ — the image of
-/// the damped N = I − J̄ J̃, which leaves a near-singular direction to the levels below
-/// instead of blocking it. `damping`: the cutoff (set from this level when still `None`:
-/// `singular_threshold` × the largest diagonal of J̃ A⁻¹ J̃ᵀ) and the settings; `None`
-/// solves exactly (S = I). Returns the number of eigenvalues of B above c (by Sylvester's
-/// inertia of B − c I).
+/// rhs ← rhs − K u; the rows are multiplied by the projector P of the levels above, X = K P,
+/// one level at a time as matrix products: X ← X − ((X X_jᵀ) W_j) X_j. With the level's Gram
+/// matrix G = X Xᵀ (the image of J̃ A⁻¹ J̃ᵀ) and the cutoff c, the damped inverse
+/// Λ = G (G² + c² I)⁻¹ = W — the eigenvalue map λ/(λ² + c²) without an eigen-decomposition,
+/// through one Cholesky factor of H = G² + c² I — gives u += Xᵀ W rhs and the level's
+/// factor I − Xᵀ W X: the image of the damped N = I − J̄ J̃, which leaves a near-singular
+/// direction to the levels below instead of blocking it. `damping`: the cutoff (set from this
+/// level when still `None`: `singular_threshold` × the reference of [`marker_space_step`])
+/// and the settings; `None` solves exactly (W = G⁻¹, a hard projection). A level whose
+/// trace is at most `noise` lies in the range of the levels above and is skipped. Returns the
+/// number of eigenvalues of G above c (Sylvester's inertia of G − c I).
 fn prioritised_level(
     ws: &mut Workspace,
     n: usize,
@@ -566,22 +553,63 @@ fn prioritised_level(
         let row = &ws.rows[r * n..(r + 1) * n];
         ws.rhs[r] -= dot(row, &ws.u);
     }
-    // x ← x P: the factors of the levels above, in order.
-    for r in 0..m {
-        let row = &mut ws.rows[r * n..(r + 1) * n];
-        for l in &ws.levels {
-            apply_factor(l, &ws.basis, &ws.sfac, n, row, &mut ws.y);
-        }
+    // X ← X P: the factors of the levels above, in order.
+    for li in 0..ws.levels.len() {
+        let l = ws.levels[li];
+        let mj = l.m;
+        let xj = Mat {
+            data: &ws.xrows[l.row_off * n..],
+            stride: n,
+        };
+        let xtj = Mat {
+            data: &ws.xt[l.row_off * n..],
+            stride: mj,
+        };
+        let wj = Mat {
+            data: &ws.wmat[l.w_off..],
+            stride: mj,
+        };
+        let x = Mat {
+            data: &ws.rows,
+            stride: n,
+        };
+        gemm(m, n, mj, 1.0, x, xtj, &mut ws.ymat, mj, false);
+        let y = Mat {
+            data: &ws.ymat,
+            stride: mj,
+        };
+        gemm(m, mj, mj, 1.0, y, wj, &mut ws.zmat, mj, false);
+        let z = Mat {
+            data: &ws.zmat,
+            stride: mj,
+        };
+        gemm(m, mj, n, -1.0, z, xj, &mut ws.rows, n, true);
     }
-    // The diagonal of J̃ A⁻¹ J̃ᵀ: its trace, and the cutoff's reference — the largest mean
-    // over one body's markers of their 3 × 3 blocks' traces / 3 (invariant to the lab axes
-    // and to the row compression, unlike a single diagonal entry).
+    let (off, w_off) = ws
+        .levels
+        .last()
+        .map_or((0, 0), |l| (l.row_off + l.m, l.w_off + l.m * l.m));
+    if (off + m) * n > ws.xrows.len() || w_off + m * m > ws.wmat.len() {
+        return 0; // cannot happen with the capacity reserved in `ControlData::new`
+    }
+    transpose(m, n, &ws.rows, n, &mut ws.xt[off * n..], m);
+    // G = X Xᵀ.
+    let x = Mat {
+        data: &ws.rows,
+        stride: n,
+    };
+    let xt = Mat {
+        data: &ws.xt[off * n..],
+        stride: m,
+    };
+    gemm(m, n, m, 1.0, x, xt, &mut ws.gram, m, false);
+    // The diagonal of G: its trace, and the cutoff's reference — the largest mean over one
+    // body's markers of their 3 × 3 blocks' traces / 3 (invariant to the lab axes and to the
+    // row compression, unlike a single diagonal entry).
     let mut trace = 0.0;
     let mut reference = 0.0f64;
     for &(start, end, markers) in &ws.groups {
-        let t: f64 = (start..end)
-            .map(|r| dot(&ws.rows[r * n..(r + 1) * n], &ws.rows[r * n..(r + 1) * n]))
-            .sum();
+        let t: f64 = (start..end).map(|r| ws.gram[r * m + r]).sum();
         trace += t;
         reference = reference.max(t / (3 * markers.max(1)) as f64);
     }
@@ -594,247 +622,67 @@ fn prioritised_level(
             *cutoff.get_or_insert_with(|| reference * settings.singular_threshold)
         }
     };
-    // A direction whose eigenvalue λ is far below the cutoff moves u by ~λ^1.5/c² and
-    // projects ~λ²/c² of itself: a row whose remainder is below 1e-4 c in squared norm (its
-    // directions' λ are at most a few 1e-4 c) adds nothing measurable and is dropped —
-    // with the soft projection every lower-level row keeps a small remainder, and this is
-    // what keeps the level small. (tests/control.rs bounds the effect against the dense law.)
-    let noise = noise.max(1e-4 * c);
-    // Modified Gram–Schmidt within the level.
-    let k0 = ws.nbasis;
-    let mut k = 0;
-    for r in 0..m {
-        let row = &mut ws.rows[r * n..(r + 1) * n];
-        let coef = &mut ws.coef[r * n..(r + 1) * n];
-        coef.fill(0.0);
-        for j in 0..k {
-            let q = &ws.basis[(k0 + j) * n..(k0 + j + 1) * n];
-            let s = dot(row, q);
-            coef[j] = s;
-            axpy(row, -s, q);
-        }
-        let nrm2 = dot(row, row);
-        if nrm2 > noise && k < n && k0 + k < ws.basis.len() / n {
-            let nrm = nrm2.sqrt();
-            coef[k] = nrm;
-            let q = &mut ws.basis[(k0 + k) * n..(k0 + k + 1) * n];
-            for (x, y) in q.iter_mut().zip(row.iter()) {
-                *x = y / nrm;
-            }
-            k += 1;
-        }
-    }
-    if k == 0 {
-        return 0;
-    }
-    // B = CᵀC (accumulated row by row), g = Cᵀ rhs; B and everything below are k × k with
-    // stride k.
-    let gram = &mut ws.gram[..k * k];
-    gram.fill(0.0);
-    ws.g[..k].fill(0.0);
-    for r in 0..m {
-        let cr = &ws.coef[r * n..r * n + k];
-        axpy(&mut ws.g[..k], ws.rhs[r], cr);
-        for i in 0..k {
-            if cr[i] != 0.0 {
-                axpy(&mut gram[i * k..(i + 1) * k], cr[i], cr);
-            }
-        }
-    }
-    let rank = if c == 0.0 {
-        k
-    } else {
-        count_above(gram, k, c, &mut ws.ldl)
-    };
-    let off = ws.levels.last().map_or(0, |l| l.s_off + l.k * l.k);
-    if off + k * k > ws.sfac.len() {
-        return 0; // cannot happen with the capacity reserved in `ControlData::new`
-    }
+    let gram = &ws.gram[..m * m];
+    let h = &mut ws.hmat[..m * m];
+    let w = &mut ws.wmat[w_off..w_off + m * m];
+    let rank;
     if c == 0.0 {
-        // Exact: z = B⁻¹ g, S = I (a hard projection).
-        let f = &mut ws.ldl[..k * k];
-        f.copy_from_slice(gram);
-        cholesky_in_place(f, k);
-        ws.z[..k].copy_from_slice(&ws.g[..k]);
-        cholesky_solve(f, k, &mut ws.z[..k]);
+        // Exact (independent unit rows of the joint task): W = G⁻¹.
+        let diag = (0..m).map(|i| gram[i * m + i]).fold(0.0, f64::max);
+        h.copy_from_slice(gram);
+        for i in 0..m {
+            h[i * m + i] += 1e-14 * diag;
+        }
+        cholesky_in_place(h, m);
+        w.fill(0.0);
+        for i in 0..m {
+            w[i * m + i] = 1.0;
+        }
+        cholesky_solve_many(h, m, w, m, m);
+        rank = count_above(gram, m, 1e-9 * diag, &mut ws.ldl);
     } else {
-        // F = B² + c² I; F⁻¹ through its Cholesky factor; S = I − c² F⁻¹; z = B F⁻¹ g.
-        let f = &mut ws.ldl[..k * k];
-        f.fill(0.0);
-        for i in 0..k {
-            for l in 0..k {
-                let b = gram[i * k + l];
-                if b != 0.0 {
-                    axpy(&mut f[i * k..(i + 1) * k], b, &gram[l * k..(l + 1) * k]);
-                }
-            }
-            f[i * k + i] += c * c;
+        // H = G² + c² I, W = H⁻¹ G (= G H⁻¹: G and H commute). G² carries rounding of
+        // ~1e-16 of its scale, so c² is kept above 1e-12 of it (c ≥ 1e-6 × the largest
+        // diagonal): a smaller cutoff would only damp rounding noise, and H must stay
+        // positive definite.
+        let diag = (0..m).map(|i| gram[i * m + i]).fold(0.0, f64::max);
+        let c = c.max(1e-6 * diag);
+        let g = Mat {
+            data: gram,
+            stride: m,
+        };
+        gemm(m, m, m, 1.0, g, g, h, m, false);
+        for i in 0..m {
+            h[i * m + i] += c * c;
         }
-        cholesky_in_place(f, k);
-        let sf = &mut ws.sfac[off..off + k * k];
-        inverse_from_cholesky(f, k, &mut ws.linv[..k * k], sf);
-        // w = F⁻¹ g, z = B w, then S = I − c² F⁻¹ in place.
-        for i in 0..k {
-            ws.v[i] = dot(&sf[i * k..(i + 1) * k], &ws.g[..k]);
-        }
-        for i in 0..k {
-            ws.z[i] = dot(&gram[i * k..(i + 1) * k], &ws.v[..k]);
-        }
-        let c2 = c * c;
-        for i in 0..k {
-            for j in 0..k {
-                let x = -c2 * sf[i * k + j];
-                sf[i * k + j] = if i == j { 1.0 + x } else { x };
-            }
-        }
+        cholesky_in_place(h, m);
+        w.copy_from_slice(gram);
+        cholesky_solve_many(h, m, w, m, m);
+        rank = count_above(gram, m, c, &mut ws.ldl);
     }
-    for j in 0..k {
-        let s = ws.z[j];
-        let (u, q) = (&mut ws.u, &ws.basis[(k0 + j) * n..(k0 + j + 1) * n]);
-        axpy(u, s, q);
+    // u += Xᵀ W rhs.
+    for i in 0..m {
+        ws.z[i] = dot(&w[i * m..(i + 1) * m], &ws.rhs[..m]);
     }
-    ws.nbasis = k0 + k;
+    for i in 0..m {
+        axpy(&mut ws.u, ws.z[i], &ws.rows[i * n..(i + 1) * n]);
+    }
+    ws.xrows[off * n..(off + m) * n].copy_from_slice(&ws.rows[..m * n]);
     ws.levels.push(LevelFactor {
-        basis_off: k0,
-        k,
-        s_off: off,
-        exact: c == 0.0,
+        row_off: off,
+        m,
+        w_off,
     });
     rank
 }
 
-/// One level's projector factor I − Qᵀ S Q: Q at `basis_off` (k rows), S = I − c² (B² +
-/// c² I)⁻¹ at `s_off` (k × k), or S = I when `exact`.
+/// One solved level: its projected rows X (m of them from `row_off` in `xrows`, and Xᵀ in
+/// `xt`) and W (m × m at `w_off`); its projector factor is I − Xᵀ W X.
 #[derive(Debug, Clone, Copy)]
 struct LevelFactor {
-    basis_off: usize,
-    k: usize,
-    s_off: usize,
-    exact: bool,
-}
-
-/// x ← x (I − Qᵀ S Q) (also Pᵀ's factor, S being symmetric); `y` holds 2k scratch.
-fn apply_factor(
-    l: &LevelFactor,
-    basis: &[f64],
-    sfac: &[f64],
-    n: usize,
-    x: &mut [f64],
-    y: &mut [f64],
-) {
-    let k = l.k;
-    let q = &basis[l.basis_off * n..(l.basis_off + k) * n];
-    let (yq, ys) = y.split_at_mut(k);
-    for j in 0..k {
-        yq[j] = dot(x, &q[j * n..(j + 1) * n]);
-    }
-    let w: &[f64] = if l.exact {
-        yq
-    } else {
-        let s = &sfac[l.s_off..l.s_off + k * k];
-        ys[..k].fill(0.0);
-        for j in 0..k {
-            if yq[j] != 0.0 {
-                axpy(&mut ys[..k], yq[j], &s[j * k..(j + 1) * k]);
-            }
-        }
-        &ys[..k]
-    };
-    for j in 0..k {
-        axpy(x, -w[j], &q[j * n..(j + 1) * n]);
-    }
-}
-
-/// F⁻¹ = L⁻ᵀ L⁻¹ from the Cholesky factor L (lower, k × k) into `out`; `linv` is scratch.
-fn inverse_from_cholesky(l: &[f64], k: usize, linv: &mut [f64], out: &mut [f64]) {
-    // L⁻¹ row by row: row i of L⁻¹ = (e_i − Σ_{j<i} L_ij row_j) / L_ii.
-    linv.fill(0.0);
-    for i in 0..k {
-        let (done, rest) = linv.split_at_mut(i * k);
-        let row = &mut rest[..k];
-        row[i] = 1.0;
-        for j in 0..i {
-            let lij = l[i * k + j];
-            if lij != 0.0 {
-                axpy(&mut row[..=j], -lij, &done[j * k..j * k + j + 1]);
-            }
-        }
-        let d = 1.0 / l[i * k + i];
-        row[..=i].iter_mut().for_each(|x| *x *= d);
-    }
-    // F⁻¹ = Σ_l (row l of L⁻¹)ᵀ (row l of L⁻¹).
-    out.fill(0.0);
-    for r in 0..k {
-        let row = &linv[r * k..r * k + r + 1];
-        for i in 0..=r {
-            if row[i] != 0.0 {
-                axpy(&mut out[i * k..i * k + r + 1], row[i], row);
-            }
-        }
-    }
-}
-
-/// The number of eigenvalues of the symmetric k × k matrix `a` above `c`: the
-/// positive pivots of an LDLᵀ factorisation of a − c I (Sylvester's law of inertia).
-fn count_above(a: &[f64], k: usize, c: f64, w: &mut [f64]) -> usize {
-    for i in 0..k {
-        for j in 0..k {
-            w[i * k + j] = a[i * k + j] - if i == j { c } else { 0.0 };
-        }
-    }
-    let mut count = 0;
-    for j in 0..k {
-        let mut d = w[j * k + j];
-        if d == 0.0 {
-            d = -1e-300; // an eigenvalue exactly at c is not above it
-        }
-        if d > 0.0 {
-            count += 1;
-        }
-        // Schur complement: a_il −= a_ij a_lj / d for j < l ≤ i (column j still unscaled).
-        for i in j + 1..k {
-            let lij = w[i * k + j] / d;
-            for l in j + 1..=i {
-                w[i * k + l] -= lij * w[l * k + j];
-            }
-        }
-        w[j * k + j] = d;
-    }
-    count
-}
-
-/// Cholesky factor (lower) of the SPD k × k matrix `a` in place (its lower triangle is
-/// read). A pivot that rounding made non-positive is floored, so the solve stays finite.
-fn cholesky_in_place(a: &mut [f64], k: usize) {
-    for j in 0..k {
-        let (head, tail) = a.split_at_mut(j * k);
-        let rowj = &mut tail[..k];
-        // Row j: L_jl for l < j from the rows above.
-        for l in 0..j {
-            let s = rowj[l] - dot(&rowj[..l], &head[l * k..l * k + l]);
-            rowj[l] = s / head[l * k + l];
-        }
-        let d = rowj[j] - dot(&rowj[..j], &rowj[..j]);
-        rowj[j] = d.max(1e-300).sqrt();
-        for x in rowj[j + 1..].iter_mut() {
-            *x = 0.0;
-        }
-    }
-}
-
-/// Solve (L Lᵀ) x = b in place with the factor from [`cholesky_in_place`].
-fn cholesky_solve(l: &[f64], k: usize, x: &mut [f64]) {
-    for i in 0..k {
-        let s = x[i] - dot(&l[i * k..i * k + i], &x[..i]);
-        x[i] = s / l[i * k + i];
-    }
-    for i in (0..k).rev() {
-        let xi = x[i] / l[i * k + i];
-        x[i] = xi;
-        for j in 0..i {
-            x[j] -= l[i * k + j] * xi;
-        }
-    }
+    row_off: usize,
+    m: usize,
+    w_off: usize,
 }
 
 /// Hinges beyond `limit_margin` inside their range and moving further out: (dof, desired

@@ -1,0 +1,378 @@
+//! Small dense kernels for the control law: a register-blocked matrix product (the law's
+//! work is a few dozen products of 20–50-sized matrices, where a row-at-a-time dot product
+//! leaves the vector units idle), a Cholesky factor, triangular solves with many right-hand
+//! sides, and an eigenvalue count by Sylvester's law of inertia. Row-major storage with
+//! explicit strides; nothing allocates.
+//!
+//! On x86-64 the product is also compiled for AVX2 and chosen at run time; both builds do the
+//! same operations in the same order (no fused multiply-add), so results do not depend on
+//! the processor.
+
+#![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+
+/// A matrix view: `data[r * stride + c]` for r < rows, c < cols.
+#[derive(Clone, Copy)]
+pub struct Mat<'a> {
+    pub data: &'a [f64],
+    pub stride: usize,
+}
+
+/// C (m × p) ← (C if `accumulate`, else 0) + α A (m × k) B (k × p).
+pub fn gemm(
+    m: usize,
+    k: usize,
+    p: usize,
+    alpha: f64,
+    a: Mat,
+    b: Mat,
+    c: &mut [f64],
+    ldc: usize,
+    accumulate: bool,
+) {
+    if m == 0 || p == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            for r in 0..m {
+                c[r * ldc..r * ldc + p].fill(0.0);
+            }
+        }
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { gemm_avx2(m, k, p, alpha, a, b, c, ldc, accumulate) };
+            return;
+        }
+    }
+    gemm_blocked(m, k, p, alpha, a, b, c, ldc, accumulate);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gemm_avx2(
+    m: usize,
+    k: usize,
+    p: usize,
+    alpha: f64,
+    a: Mat,
+    b: Mat,
+    c: &mut [f64],
+    ldc: usize,
+    accumulate: bool,
+) {
+    gemm_blocked(m, k, p, alpha, a, b, c, ldc, accumulate);
+}
+
+const MR: usize = 4;
+const NR: usize = 8;
+
+#[inline(always)]
+fn gemm_blocked(
+    m: usize,
+    k: usize,
+    p: usize,
+    alpha: f64,
+    a: Mat,
+    b: Mat,
+    c: &mut [f64],
+    ldc: usize,
+    accumulate: bool,
+) {
+    let mut i = 0;
+    while i < m {
+        let rows = (m - i).min(MR);
+        let mut j = 0;
+        while j < p {
+            let left = p - j;
+            let cols = if left >= NR {
+                NR
+            } else if left >= 4 {
+                4
+            } else if left >= 2 {
+                2
+            } else {
+                1
+            };
+            let a_blk = &a.data[i * a.stride..];
+            let b_blk = &b.data[j..];
+            let c_blk = &mut c[i * ldc + j..];
+            let args = (
+                k, alpha, a_blk, a.stride, b_blk, b.stride, c_blk, ldc, accumulate,
+            );
+            match rows {
+                4 => block_cols::<4>(cols, args),
+                3 => block_cols::<3>(cols, args),
+                2 => block_cols::<2>(cols, args),
+                _ => block_cols::<1>(cols, args),
+            }
+            j += cols;
+        }
+        i += rows;
+    }
+}
+
+type BlockArgs<'a> = (
+    usize,
+    f64,
+    &'a [f64],
+    usize,
+    &'a [f64],
+    usize,
+    &'a mut [f64],
+    usize,
+    bool,
+);
+
+#[inline(always)]
+fn block_cols<const R: usize>(cols: usize, (k, alpha, a, lda, b, ldb, c, ldc, acc): BlockArgs) {
+    match cols {
+        NR => block::<R, NR>(k, alpha, a, lda, b, ldb, c, ldc, acc),
+        4 => block::<R, 4>(k, alpha, a, lda, b, ldb, c, ldc, acc),
+        2 => block::<R, 2>(k, alpha, a, lda, b, ldb, c, ldc, acc),
+        _ => block::<R, 1>(k, alpha, a, lda, b, ldb, c, ldc, acc),
+    }
+}
+
+/// One R × W block of C, its accumulators in registers.
+#[inline(always)]
+fn block<const R: usize, const W: usize>(
+    k: usize,
+    alpha: f64,
+    a: &[f64],
+    lda: usize,
+    b: &[f64],
+    ldb: usize,
+    c: &mut [f64],
+    ldc: usize,
+    accumulate: bool,
+) {
+    let ar: [&[f64]; R] = std::array::from_fn(|r| &a[r * lda..r * lda + k]);
+    let mut acc = [[0.0f64; W]; R];
+    for q in 0..k {
+        let bq: &[f64; W] = b[q * ldb..q * ldb + W].try_into().expect("block width");
+        for r in 0..R {
+            let x = ar[r][q];
+            for j in 0..W {
+                acc[r][j] += x * bq[j];
+            }
+        }
+    }
+    for r in 0..R {
+        let cr = &mut c[r * ldc..r * ldc + W];
+        for j in 0..W {
+            cr[j] = if accumulate {
+                cr[j] + alpha * acc[r][j]
+            } else {
+                alpha * acc[r][j]
+            };
+        }
+    }
+}
+
+/// `out` (cols × rows, stride `ldo`) ← the transpose of `a` (rows × cols, stride `lda`).
+pub fn transpose(rows: usize, cols: usize, a: &[f64], lda: usize, out: &mut [f64], ldo: usize) {
+    for r in 0..rows {
+        for c in 0..cols {
+            out[c * ldo + r] = a[r * lda + c];
+        }
+    }
+}
+
+/// Dot product with four independent partial sums.
+#[inline]
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// y ← y + s x.
+#[inline]
+pub fn axpy(y: &mut [f64], s: f64, x: &[f64]) {
+    for (a, b) in y.iter_mut().zip(x) {
+        *a += s * b;
+    }
+}
+
+/// Cholesky factor (lower) of the SPD k × k matrix `a` (stride k) in place; its lower
+/// triangle is read. A pivot that rounding made non-positive is floored, so solves stay
+/// finite.
+pub fn cholesky_in_place(a: &mut [f64], k: usize) {
+    for j in 0..k {
+        let (head, tail) = a.split_at_mut(j * k);
+        let rowj = &mut tail[..k];
+        for l in 0..j {
+            let s = rowj[l] - dot(&rowj[..l], &head[l * k..l * k + l]);
+            rowj[l] = s / head[l * k + l];
+        }
+        let d = rowj[j] - dot(&rowj[..j], &rowj[..j]);
+        rowj[j] = d.max(1e-300).sqrt();
+        for x in rowj[j + 1..].iter_mut() {
+            *x = 0.0;
+        }
+    }
+}
+
+/// Solve (L Lᵀ) X = B in place for the k × p right-hand sides `x` (stride `ldx`), with the
+/// factor from [`cholesky_in_place`]: row operations, each a vector of length p.
+pub fn cholesky_solve_many(l: &[f64], k: usize, x: &mut [f64], p: usize, ldx: usize) {
+    for i in 0..k {
+        let (done, rest) = x.split_at_mut(i * ldx);
+        let xi = &mut rest[..p];
+        for j in 0..i {
+            let lij = l[i * k + j];
+            if lij != 0.0 {
+                axpy(xi, -lij, &done[j * ldx..j * ldx + p]);
+            }
+        }
+        let d = 1.0 / l[i * k + i];
+        xi.iter_mut().for_each(|v| *v *= d);
+    }
+    for i in (0..k).rev() {
+        // x_i ← x_i / L_ii, then x_j −= L_ij x_i for j < i.
+        let (head, rest) = x.split_at_mut(i * ldx);
+        let xi = &mut rest[..p];
+        let d = 1.0 / l[i * k + i];
+        xi.iter_mut().for_each(|v| *v *= d);
+        for j in 0..i {
+            let lij = l[i * k + j];
+            if lij != 0.0 {
+                axpy(&mut head[j * ldx..j * ldx + p], -lij, xi);
+            }
+        }
+    }
+}
+
+/// Solve (L Lᵀ) x = b in place for one vector.
+pub fn cholesky_solve(l: &[f64], k: usize, x: &mut [f64]) {
+    for i in 0..k {
+        let s = x[i] - dot(&l[i * k..i * k + i], &x[..i]);
+        x[i] = s / l[i * k + i];
+    }
+    for i in (0..k).rev() {
+        let xi = x[i] / l[i * k + i];
+        x[i] = xi;
+        for j in 0..i {
+            x[j] -= l[i * k + j] * xi;
+        }
+    }
+}
+
+/// The number of eigenvalues of the symmetric k × k matrix `a` above `c`: the positive
+/// pivots of an LDLᵀ factorisation of a − c I (Sylvester's law of inertia); `w` is k × k
+/// scratch.
+pub fn count_above(a: &[f64], k: usize, c: f64, w: &mut [f64]) -> usize {
+    for i in 0..k {
+        for j in 0..k {
+            w[i * k + j] = a[i * k + j] - if i == j { c } else { 0.0 };
+        }
+    }
+    let mut count = 0;
+    for j in 0..k {
+        let mut d = w[j * k + j];
+        if d == 0.0 {
+            d = -1e-300; // an eigenvalue exactly at c is not above it
+        }
+        if d > 0.0 {
+            count += 1;
+        }
+        for i in j + 1..k {
+            let lij = w[i * k + j] / d;
+            for l in j + 1..=i {
+                w[i * k + l] -= lij * w[l * k + j];
+            }
+        }
+        w[j * k + j] = d;
+    }
+    count
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(m: usize, k: usize, p: usize, a: &[f64], b: &[f64]) -> Vec<f64> {
+        let mut c = vec![0.0; m * p];
+        for i in 0..m {
+            for j in 0..p {
+                c[i * p + j] = (0..k).map(|q| a[i * k + q] * b[q * p + j]).sum();
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn the_blocked_product_matches_the_naive_one_on_every_edge_shape() {
+        let val = |i: usize| ((i as f64) * 0.7391).sin();
+        for m in [1, 2, 3, 4, 5, 7, 9, 28] {
+            for p in [1, 3, 4, 5, 8, 9, 12, 13, 44] {
+                for k in [0, 1, 5, 44] {
+                    let a: Vec<f64> = (0..m * k).map(val).collect();
+                    let b: Vec<f64> = (0..k * p).map(|i| val(i + 1000)).collect();
+                    let want = naive(m, k, p, &a, &b);
+                    let mut c = vec![1.0; m * p];
+                    let (am, bm) = (
+                        Mat {
+                            data: &a,
+                            stride: k,
+                        },
+                        Mat {
+                            data: &b,
+                            stride: p,
+                        },
+                    );
+                    gemm(m, k, p, 2.0, am, bm, &mut c, p, true);
+                    for i in 0..m * p {
+                        assert!((c[i] - (1.0 + 2.0 * want[i])).abs() < 1e-12, "{m}×{k}×{p}");
+                    }
+                    gemm(m, k, p, -1.0, am, bm, &mut c, p, false);
+                    for i in 0..m * p {
+                        assert!((c[i] + want[i]).abs() < 1e-12, "{m}×{k}×{p} overwrite");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cholesky_solves_with_many_right_hand_sides() {
+        let k = 7;
+        let p = 5;
+        let mut a = vec![0.0; k * k];
+        for i in 0..k {
+            for j in 0..k {
+                a[i * k + j] = 1.0 / (1.0 + (i + j) as f64) + if i == j { 2.0 } else { 0.0 };
+            }
+        }
+        let b: Vec<f64> = (0..k * p).map(|i| (i as f64).cos()).collect();
+        let mut l = a.clone();
+        cholesky_in_place(&mut l, k);
+        let mut x = b.clone();
+        cholesky_solve_many(&l, k, &mut x, p, p);
+        for i in 0..k {
+            for j in 0..p {
+                let ax: f64 = (0..k).map(|q| a[i * k + q] * x[q * p + j]).sum();
+                assert!((ax - b[i * p + j]).abs() < 1e-12);
+            }
+        }
+        let mut w = vec![0.0; k * k];
+        assert_eq!(count_above(&a, k, 0.0, &mut w), k);
+        assert_eq!(count_above(&a, k, 1e6, &mut w), 0);
+    }
+}
