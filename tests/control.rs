@@ -144,6 +144,7 @@ fn run_fast(
     q_ref: &[f64],
 ) -> ControlData {
     let mut cd = ControlData::new(m);
+    cd.count_ranks = true;
     marker_space_step(m, d, &mut cd, s, t, q_ref);
     cd
 }

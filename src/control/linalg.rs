@@ -68,7 +68,12 @@ unsafe fn gemm_avx2(
 }
 
 const MR: usize = 4;
+/// Block width: 4 × 8 accumulators fill half of AVX2's registers; wasm's 128-bit lanes (and
+/// the 16 registers its engines map them to) fit 4 × 4.
+#[cfg(not(target_arch = "wasm32"))]
 const NR: usize = 8;
+#[cfg(target_arch = "wasm32")]
+const NR: usize = 4;
 
 #[inline(always)]
 fn gemm_blocked(
@@ -130,7 +135,7 @@ type BlockArgs<'a> = (
 #[inline(always)]
 fn block_cols<const R: usize>(cols: usize, (k, alpha, a, lda, b, ldb, c, ldc, acc): BlockArgs) {
     match cols {
-        NR => block::<R, NR>(k, alpha, a, lda, b, ldb, c, ldc, acc),
+        8 => block::<R, 8>(k, alpha, a, lda, b, ldb, c, ldc, acc),
         4 => block::<R, 4>(k, alpha, a, lda, b, ldb, c, ldc, acc),
         2 => block::<R, 2>(k, alpha, a, lda, b, ldb, c, ldc, acc),
         _ => block::<R, 1>(k, alpha, a, lda, b, ldb, c, ldc, acc),

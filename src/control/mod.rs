@@ -26,7 +26,8 @@ pub mod linalg;
 use crate::dynamics::Data;
 use crate::model::{JointKind, Model};
 use linalg::{
-    axpy, cholesky_in_place, cholesky_solve_many, count_above, dot, gemm, transpose, Mat,
+    axpy, cholesky_in_place, cholesky_solve, cholesky_solve_many, count_above, dot, gemm,
+    transpose, Mat,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -125,8 +126,12 @@ pub struct ControlData {
     pub torque: Vec<f64>,
     /// The accelerations q̈ = A⁻¹ (Γ − b − g) the torques produce.
     pub qacc: Vec<f64>,
-    /// Rank kept per task at the last step (the joint-limit task first when active).
+    /// Rank kept per task at the last step (the joint-limit task first when active): the
+    /// eigenvalues of J̃A⁻¹J̃ᵀ above the cutoff. Counted only when `count_ranks` is set
+    /// (an m³/6 factorisation per level); empty otherwise.
     pub rank: Vec<usize>,
+    /// Whether to count `rank` (off by default; diagnostics and tests).
+    pub count_ranks: bool,
     /// Hinges held at the last step: at a limit, or not observed by any tracked marker.
     pub limits_active: usize,
     ws: Workspace,
@@ -171,6 +176,9 @@ struct Workspace {
     /// Per target: F* − J̇q̇ (3 each); lever-arm columns of one body's markers (6 × 3k).
     target_rhs: Vec<f64>,
     lever: Vec<f64>,
+    /// L gathered onto one body's path (n × n) and that body's rows packed onto it.
+    lpath: Vec<f64>,
+    packed: Vec<f64>,
     /// Largest squared row norm of the first level (the reference for rounding noise).
     noise_ref: f64,
 }
@@ -199,6 +207,7 @@ impl ControlData {
             torque: vec![0.0; n],
             qacc: vec![0.0; n],
             rank: Vec::with_capacity(nm + 1),
+            count_ranks: false,
             limits_active: 0,
             ws: Workspace {
                 paths,
@@ -226,6 +235,8 @@ impl ControlData {
                 groups: Vec::with_capacity(model.nbody.max(1)),
                 target_rhs: vec![0.0; 3 * nm],
                 lever: vec![0.0; 6 * 3 * nm],
+                lpath: vec![0.0; n * n],
+                packed: vec![0.0; cap * n],
                 noise_ref: 0.0,
             },
         }
@@ -244,6 +255,46 @@ fn solve_row_by_l(model: &Model, qld: &[f64], path: &[usize], row: &mut [f64]) {
         while let Some(jj) = j {
             row[jj] -= qld[i * n + jj] * yi;
             j = model.dof_parent[jj];
+        }
+    }
+}
+
+/// Rows k = j L⁻¹ D^-½ of one body's markers, in place (`rows`, stride n): their support is
+/// the body's `path` (a chain: every earlier path DOF is an ancestor of a later one), so L is
+/// gathered once onto the path (`lpath`, len × len) and each row solved packed (`packed`),
+/// with contiguous vector updates instead of walking the parent links per row.
+fn rows_to_u_space(
+    qld: &[f64],
+    n: usize,
+    path: &[usize],
+    dinv_sqrt: &[f64],
+    rows: &mut [f64],
+    lpath: &mut [f64],
+    packed: &mut [f64],
+) {
+    let len = path.len();
+    let count = rows.len() / n;
+    for a in 0..len {
+        for b in 0..a {
+            lpath[a * len + b] = qld[path[a] * n + path[b]];
+        }
+    }
+    for r in 0..count {
+        let row = &rows[r * n..(r + 1) * n];
+        let pk = &mut packed[r * len..(r + 1) * len];
+        for (a, &i) in path.iter().enumerate() {
+            pk[a] = row[i];
+        }
+        // y L_path = x: last coordinate first.
+        for a in (0..len).rev() {
+            let y = pk[a];
+            if y != 0.0 {
+                axpy(&mut pk[..a], -y, &lpath[a * len..a * len + a]);
+            }
+        }
+        let row = &mut rows[r * n..(r + 1) * n];
+        for (a, &i) in path.iter().enumerate() {
+            row[i] = pk[a] * dinv_sqrt[i];
         }
     }
 }
@@ -330,11 +381,18 @@ pub fn marker_space_step(
             .map(|r| dot(&ws.rows[r * n..(r + 1) * n], &ws.rows[r * n..(r + 1) * n]))
             .fold(0.0, f64::max);
         // Unit rows on distinct hinges are independent: solved exactly.
-        let rank = prioritised_level(ws, n, m, 1e-12 * noise, None);
-        cd.rank.push(rank);
+        let options = LevelOptions {
+            last: false,
+            count_rank: cd.count_ranks,
+        };
+        let rank = prioritised_level(ws, n, m, 1e-12 * noise, None, options);
+        if cd.count_ranks {
+            cd.rank.push(rank);
+        }
     }
 
     let mut cutoff: Option<f64> = None;
+    let last_level = levels.iter().rposition(|t| !t.is_empty());
     for (li, targets) in levels.iter().enumerate() {
         if targets.is_empty() {
             continue;
@@ -347,8 +405,14 @@ pub fn marker_space_step(
                 .fold(0.0, f64::max);
         }
         let noise = 1e-10 * ws.noise_ref;
-        let rank = prioritised_level(ws, n, m, noise, Some((&mut cutoff, settings)));
-        cd.rank.push(rank);
+        let options = LevelOptions {
+            last: Some(li) == last_level,
+            count_rank: cd.count_ranks,
+        };
+        let rank = prioritised_level(ws, n, m, noise, Some((&mut cutoff, settings)), options);
+        if cd.count_ranks {
+            cd.rank.push(rank);
+        }
     }
 
     // Posture and damping: Δu = Pᵀ D^½ L (−kp (q ⊖ q_ref) − kv q̇).
@@ -369,12 +433,15 @@ pub fn marker_space_step(
     for li in 0..ws.levels.len() {
         let l = ws.levels[li];
         let (x, w) = (&ws.xrows[l.row_off * n..], &ws.wmat[l.w_off..]);
-        // v ← v − Xᵀ W X v.
+        // v ← v − Xᵀ W X v (W = H⁻¹ G; the last level keeps G and H's factor instead).
         for i in 0..l.m {
             ws.y[i] = dot(&x[i * n..(i + 1) * n], &ws.v);
         }
         for i in 0..l.m {
             ws.z[i] = dot(&w[i * l.m..(i + 1) * l.m], &ws.y[..l.m]);
+        }
+        if l.factored {
+            cholesky_solve(&ws.hmat[..l.m * l.m], l.m, &mut ws.z[..l.m]);
         }
         for i in 0..l.m {
             axpy(&mut ws.v, -ws.z[i], &x[i * n..(i + 1) * n]);
@@ -516,14 +583,15 @@ fn level_rows(
             }
         }
         ws.groups.push((first_row, m, k));
-        let path = &ws.paths[body];
-        for r in first_row..m {
-            let row = &mut ws.rows[r * n..(r + 1) * n];
-            solve_row_by_l(model, &data.qld, path, row);
-            for &i in path {
-                row[i] *= ws.dinv_sqrt[i];
-            }
-        }
+        rows_to_u_space(
+            &data.qld,
+            n,
+            &ws.paths[body],
+            &ws.dinv_sqrt,
+            &mut ws.rows[first_row * n..m * n],
+            &mut ws.lpath,
+            &mut ws.packed,
+        );
         start = end;
     }
     m
@@ -548,6 +616,7 @@ fn prioritised_level(
     m: usize,
     noise: f64,
     damping: Option<(&mut Option<f64>, &ControlSettings)>,
+    options: LevelOptions,
 ) -> usize {
     for r in 0..m {
         let row = &ws.rows[r * n..(r + 1) * n];
@@ -625,7 +694,8 @@ fn prioritised_level(
     let gram = &ws.gram[..m * m];
     let h = &mut ws.hmat[..m * m];
     let w = &mut ws.wmat[w_off..w_off + m * m];
-    let rank;
+    let mut rank = 0;
+    let factored = options.last && c != 0.0;
     if c == 0.0 {
         // Exact (independent unit rows of the joint task): W = G⁻¹.
         let diag = (0..m).map(|i| gram[i * m + i]).fold(0.0, f64::max);
@@ -639,7 +709,9 @@ fn prioritised_level(
             w[i * m + i] = 1.0;
         }
         cholesky_solve_many(h, m, w, m, m);
-        rank = count_above(gram, m, 1e-9 * diag, &mut ws.ldl);
+        if options.count_rank {
+            rank = count_above(gram, m, 1e-9 * diag, &mut ws.ldl);
+        }
     } else {
         // H = G² + c² I, W = H⁻¹ G (= G H⁻¹: G and H commute). G² carries rounding of
         // ~1e-16 of its scale, so c² is kept above 1e-12 of it (c ≥ 1e-6 × the largest
@@ -657,12 +729,20 @@ fn prioritised_level(
         }
         cholesky_in_place(h, m);
         w.copy_from_slice(gram);
-        cholesky_solve_many(h, m, w, m, m);
-        rank = count_above(gram, m, c, &mut ws.ldl);
+        if !factored {
+            // Levels below need W itself, applied to all their rows.
+            cholesky_solve_many(h, m, w, m, m);
+        }
+        if options.count_rank {
+            rank = count_above(gram, m, c, &mut ws.ldl);
+        }
     }
     // u += Xᵀ W rhs.
     for i in 0..m {
         ws.z[i] = dot(&w[i * m..(i + 1) * m], &ws.rhs[..m]);
+    }
+    if factored {
+        cholesky_solve(&ws.hmat[..m * m], m, &mut ws.z[..m]);
     }
     for i in 0..m {
         axpy(&mut ws.u, ws.z[i], &ws.rows[i * n..(i + 1) * n]);
@@ -672,17 +752,29 @@ fn prioritised_level(
         row_off: off,
         m,
         w_off,
+        factored,
     });
     rank
 }
 
+/// How to solve one level: whether it is the last marker level (only the posture task
+/// follows, so W is left as G and H's factor), and whether to count its rank.
+#[derive(Debug, Clone, Copy)]
+struct LevelOptions {
+    last: bool,
+    count_rank: bool,
+}
+
 /// One solved level: its projected rows X (m of them from `row_off` in `xrows`, and Xᵀ in
-/// `xt`) and W (m × m at `w_off`); its projector factor is I − Xᵀ W X.
+/// `xt`) and W (m × m at `w_off`); its projector factor is I − Xᵀ W X. When `factored`
+/// (the last level), `w_off` holds G and the workspace's `hmat` the Cholesky factor of H,
+/// W = H⁻¹ G.
 #[derive(Debug, Clone, Copy)]
 struct LevelFactor {
     row_off: usize,
     m: usize,
     w_off: usize,
+    factored: bool,
 }
 
 /// Hinges beyond `limit_margin` inside their range and moving further out: (dof, desired
