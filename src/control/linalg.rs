@@ -215,67 +215,74 @@ pub fn axpy(y: &mut [f64], s: f64, x: &[f64]) {
     }
 }
 
-/// Cholesky factor (lower) of the SPD k × k matrix `a` (stride k) in place; its lower
-/// triangle is read. A pivot that rounding made non-positive is floored, so solves stay
-/// finite.
+/// Cholesky factor of the SPD k × k matrix `a` (stride k) in place: a = Uᵀ U with U upper
+/// triangular in the upper triangle (the strict lower triangle is left as scratch). Its
+/// upper triangle is read. Right-looking: each step updates the trailing rows with
+/// contiguous vector operations. A pivot that rounding made non-positive is floored, so the
+/// solves stay finite.
 pub fn cholesky_in_place(a: &mut [f64], k: usize) {
     for j in 0..k {
-        let (head, tail) = a.split_at_mut(j * k);
-        let rowj = &mut tail[..k];
-        for l in 0..j {
-            let s = rowj[l] - dot(&rowj[..l], &head[l * k..l * k + l]);
-            rowj[l] = s / head[l * k + l];
-        }
-        let d = rowj[j] - dot(&rowj[..j], &rowj[..j]);
-        rowj[j] = d.max(1e-300).sqrt();
-        for x in rowj[j + 1..].iter_mut() {
-            *x = 0.0;
+        let (head, tail) = a.split_at_mut((j + 1) * k);
+        let rowj = &mut head[j * k..(j + 1) * k];
+        let d = rowj[j].max(1e-300).sqrt();
+        rowj[j] = d;
+        let inv = 1.0 / d;
+        rowj[j + 1..].iter_mut().for_each(|x| *x *= inv);
+        for i in j + 1..k {
+            let uji = rowj[i];
+            if uji != 0.0 {
+                let rowi = &mut tail[(i - j - 1) * k..(i - j) * k];
+                axpy(&mut rowi[i..], -uji, &rowj[i..]);
+            }
         }
     }
 }
 
-/// Solve (L Lᵀ) X = B in place for the k × p right-hand sides `x` (stride `ldx`), with the
+/// Solve (Uᵀ U) X = B in place for the k × p right-hand sides `x` (stride `ldx`), with the
 /// factor from [`cholesky_in_place`]: row operations, each a vector of length p.
-pub fn cholesky_solve_many(l: &[f64], k: usize, x: &mut [f64], p: usize, ldx: usize) {
+pub fn cholesky_solve_many(u: &[f64], k: usize, x: &mut [f64], p: usize, ldx: usize) {
+    // Uᵀ Y = B: row i is final once the rows above have been subtracted.
     for i in 0..k {
-        let (done, rest) = x.split_at_mut(i * ldx);
-        let xi = &mut rest[..p];
-        for j in 0..i {
-            let lij = l[i * k + j];
-            if lij != 0.0 {
-                axpy(xi, -lij, &done[j * ldx..j * ldx + p]);
+        let (head, rest) = x.split_at_mut((i + 1) * ldx);
+        let xi = &mut head[i * ldx..i * ldx + p];
+        let d = 1.0 / u[i * k + i];
+        xi.iter_mut().for_each(|v| *v *= d);
+        for j in i + 1..k {
+            let uij = u[i * k + j];
+            if uij != 0.0 {
+                let off = (j - i - 1) * ldx;
+                axpy(&mut rest[off..off + p], -uij, xi);
             }
         }
-        let d = 1.0 / l[i * k + i];
-        xi.iter_mut().for_each(|v| *v *= d);
     }
+    // U X = Y: the last row first.
     for i in (0..k).rev() {
-        // x_i ← x_i / L_ii, then x_j −= L_ij x_i for j < i.
-        let (head, rest) = x.split_at_mut(i * ldx);
-        let xi = &mut rest[..p];
-        let d = 1.0 / l[i * k + i];
-        xi.iter_mut().for_each(|v| *v *= d);
-        for j in 0..i {
-            let lij = l[i * k + j];
-            if lij != 0.0 {
-                axpy(&mut head[j * ldx..j * ldx + p], -lij, xi);
+        let (head, rest) = x.split_at_mut((i + 1) * ldx);
+        let xi = &mut head[i * ldx..i * ldx + p];
+        for j in i + 1..k {
+            let uij = u[i * k + j];
+            if uij != 0.0 {
+                let off = (j - i - 1) * ldx;
+                axpy(xi, -uij, &rest[off..off + p]);
             }
         }
+        let d = 1.0 / u[i * k + i];
+        xi.iter_mut().for_each(|v| *v *= d);
     }
 }
 
-/// Solve (L Lᵀ) x = b in place for one vector.
-pub fn cholesky_solve(l: &[f64], k: usize, x: &mut [f64]) {
+/// Solve (Uᵀ U) x = b in place for one vector.
+pub fn cholesky_solve(u: &[f64], k: usize, x: &mut [f64]) {
     for i in 0..k {
-        let s = x[i] - dot(&l[i * k..i * k + i], &x[..i]);
-        x[i] = s / l[i * k + i];
+        let xi = x[i] / u[i * k + i];
+        x[i] = xi;
+        for j in i + 1..k {
+            x[j] -= u[i * k + j] * xi;
+        }
     }
     for i in (0..k).rev() {
-        let xi = x[i] / l[i * k + i];
-        x[i] = xi;
-        for j in 0..i {
-            x[j] -= l[i * k + j] * xi;
-        }
+        let s = x[i] - dot(&u[i * k + i + 1..(i + 1) * k], &x[i + 1..k]);
+        x[i] = s / u[i * k + i];
     }
 }
 
