@@ -7,14 +7,14 @@
 //! With the tree-sparse factor A = Lᵀ D L of the mass matrix, the change of variables
 //! u = D^½ L q̈ turns the A-metric into the Euclidean one: a marker row j becomes
 //! k = j L⁻¹ D^-½ (one sparse triangular solve along the marker's path), J A⁻¹ Jᵀ = K Kᵀ,
-//! the dynamically consistent projector N = I − A⁻¹JᵀΛJ becomes the orthogonal projector
-//! I − KᵀΛK, and q̈ = L⁻¹ D^-½ u. The hierarchy then reduces to prioritised least squares:
-//! each level's rows are projected on the null space of the levels above (an orthonormal
-//! basis grown by modified Gram–Schmidt; rows left with only rounding noise are dropped), and
-//! solved with the same damped inverse σ³/(σ⁴ + c²) as Λ = U diag(λ/(λ² + c²)) Uᵀ, through a
-//! Cholesky factor of B² + c²I on the level's small Gram matrix B instead of an
-//! eigen-decomposition. Γ = Lᵀ D^½ u + b + g. No n × n projector is formed and nothing is
-//! allocated per step. [`dense::marker_space_step_dense`] is the same law written out with
+//! the dynamically consistent projector N = I − A⁻¹JᵀΛJ becomes the symmetric (damped) projector
+//! I − KᵀΛK, and q̈ = L⁻¹ D^-½ u. Each level's rows are multiplied by the projector factors
+//! of the levels above (X = K P, as blocked matrix products), its Gram matrix G = X Xᵀ is
+//! J̃A⁻¹J̃ᵀ, and the damped inverse Λ = U diag(λ/(λ² + c²)) Uᵀ is W = G (G² + c² I)⁻¹,
+//! through one Cholesky factor of G² + c² I instead of an eigen-decomposition; the level adds
+//! u += Xᵀ W rhs and the factor I − Xᵀ W X. Γ = Lᵀ D^½ u + b + g. No n × n projector is
+//! formed and nothing is allocated per step. [`dense::marker_space_step_dense`] is the same
+//! law written out with
 //! explicit projectors and eigen-decompositions; tests compare the two.
 
 #![allow(clippy::needless_range_loop)] // matrix code reads best with indices
