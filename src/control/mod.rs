@@ -243,23 +243,8 @@ impl ControlData {
     }
 }
 
-/// row ← row L⁻¹ (the transpose of the first half of an LTDL solve), along `path`.
-fn solve_row_by_l(model: &Model, qld: &[f64], path: &[usize], row: &mut [f64]) {
-    let n = model.nv;
-    for &i in path.iter().rev() {
-        let yi = row[i];
-        if yi == 0.0 {
-            continue;
-        }
-        let mut j = model.dof_parent[i];
-        while let Some(jj) = j {
-            row[jj] -= qld[i * n + jj] * yi;
-            j = model.dof_parent[jj];
-        }
-    }
-}
-
-/// Rows k = j L⁻¹ D^-½ of one body's markers, in place (`rows`, stride n): their support is
+/// Rows k = j L⁻¹ D^-½ supported on one body's path (its markers' rows, or a unit row of
+/// one of its hinges), in place (`rows`, stride n): their support is
 /// the body's `path` (a chain: every earlier path DOF is an ancestor of a later one), so L is
 /// gathered once onto the path (`lpath`, len × len) and each row solved packed (`packed`),
 /// with contiguous vector updates instead of walking the parent links per row.
@@ -369,17 +354,20 @@ pub fn marker_space_step(
             let row = &mut ws.rows[r * n..(r + 1) * n];
             row.fill(0.0);
             row[d] = 1.0;
-            solve_row_by_l(model, qld, &ws.paths[model.dof_body[d]], row);
-            for (x, s) in row.iter_mut().zip(&ws.dinv_sqrt) {
-                *x *= s;
-            }
+            rows_to_u_space(
+                qld,
+                n,
+                &ws.paths[model.dof_body[d]],
+                &ws.dinv_sqrt,
+                row,
+                &mut ws.lpath,
+                &mut ws.packed,
+            );
             ws.rhs[r] = acc;
         }
         ws.groups.clear();
         ws.groups.push((0, m, m.div_ceil(3)));
-        let noise = (0..m)
-            .map(|r| dot(&ws.rows[r * n..(r + 1) * n], &ws.rows[r * n..(r + 1) * n]))
-            .fold(0.0, f64::max);
+        let noise = largest_row_norm2(&ws.rows, n, m);
         // Unit rows on distinct hinges are independent: solved exactly.
         let options = LevelOptions {
             last: false,
@@ -400,9 +388,7 @@ pub fn marker_space_step(
         let gains = settings.levels[li.min(settings.levels.len() - 1)];
         let m = level_rows(model, data, ws, targets, gains);
         if cutoff.is_none() {
-            ws.noise_ref = (0..m)
-                .map(|r| dot(&ws.rows[r * n..(r + 1) * n], &ws.rows[r * n..(r + 1) * n]))
-                .fold(0.0, f64::max);
+            ws.noise_ref = largest_row_norm2(&ws.rows, n, m);
         }
         let noise = 1e-10 * ws.noise_ref;
         let options = LevelOptions {
@@ -469,6 +455,14 @@ pub fn marker_space_step(
     for k in 0..n {
         cd.torque[k] += data.bias[k];
     }
+}
+
+/// The largest squared norm of the first `m` rows (stride n).
+fn largest_row_norm2(rows: &[f64], n: usize, m: usize) -> f64 {
+    rows[..m * n]
+        .chunks_exact(n)
+        .map(|r| dot(r, r))
+        .fold(0.0, f64::max)
 }
 
 /// One level's rows in u-space: per target F* − J̇q̇, markers of one body compressed to at most
@@ -696,9 +690,9 @@ fn prioritised_level(
     let w = &mut ws.wmat[w_off..w_off + m * m];
     let mut rank = 0;
     let factored = options.last && c != 0.0;
+    let diag = (0..m).map(|i| gram[i * m + i]).fold(0.0, f64::max);
     if c == 0.0 {
         // Exact (independent unit rows of the joint task): W = G⁻¹.
-        let diag = (0..m).map(|i| gram[i * m + i]).fold(0.0, f64::max);
         h.copy_from_slice(gram);
         for i in 0..m {
             h[i * m + i] += 1e-14 * diag;
@@ -717,7 +711,6 @@ fn prioritised_level(
         // ~1e-16 of its scale, so c² is kept above 1e-12 of it (c ≥ 1e-6 × the largest
         // diagonal): a smaller cutoff would only damp rounding noise, and H must stay
         // positive definite.
-        let diag = (0..m).map(|i| gram[i * m + i]).fold(0.0, f64::max);
         let c = c.max(1e-6 * diag);
         let g = Mat {
             data: gram,
