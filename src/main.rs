@@ -193,6 +193,10 @@ mod cli {
         /// Hold hinges inside their ranges of motion with a top-priority task (experimental).
         #[arg(long)]
         joint_limits: bool,
+        /// Track the root (pelvis) exactly ahead of the rest of level 1: faster, slightly less
+        /// accurate (docs/decisions.md).
+        #[arg(long)]
+        root_first: bool,
     }
 
     #[derive(Args)]
@@ -632,6 +636,7 @@ mod cli {
             if self.joint_limits {
                 settings.control.limit_margin = Some(0.05);
             }
+            settings.control.root_first = self.root_first;
             if let Some(eps) = self.singular_threshold {
                 if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
                     return Err(format!(
@@ -962,8 +967,8 @@ mod cli {
                 bar.finish_and_clear();
                 let c = &s.step_cost;
                 eprintln!(
-                    "per control step: kinematics + bias {:.1} µs, CRBA + LTDL {:.1} µs, marker Jacobians {:.1} µs, control law {:.1} µs, integration {:.1} µs",
-                    c.kinematics_us, c.crba_factor_us, c.jacobians_us, c.control_us, c.integration_us
+                    "set-up (conditioning, scaling, initial pose) {:.1} ms; per control step: kinematics + bias {:.1} µs, CRBA + LTDL {:.1} µs, marker Jacobians {:.1} µs, control law {:.1} µs, integration {:.1} µs, the rest (sampling, recording) {:.1} µs",
+                    c.setup_ms, c.kinematics_us, c.crba_factor_us, c.jacobians_us, c.control_us, c.integration_us, c.other_us
                 );
                 eprintln!(
                     "{} frames ({:.2} s) in {:.2} s: {:.1}× real time, {} substeps; marker RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
@@ -1067,7 +1072,7 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
     println!(
         "Synthetic throw, {duration} s at 120 Hz, 40 markers, one thread (conditioning + scaling + simulation):"
     );
-    println!("model    DOF  wall s  real time  steps  µs/step: kin  CRBA+LTDL  Jac  control  integ  | RMS mm  max mm");
+    println!("model    DOF  wall s  real time  set-up ms  steps  µs/step: kin  CRBA+LTDL  Jac  control  integ  rest  | RMS mm  max mm");
     for (v, s) in &rows {
         let c = &s.step_cost;
         let dof = markerspace::model::Model::build(&markerspace::model::default::generic(
@@ -1077,17 +1082,19 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
         .map(|m| m.nv)
         .unwrap_or(0);
         println!(
-            "{:8} {:3} {:7.3} {:8.1}×  {:5}  {:12.1} {:10.1} {:4.1} {:8.1} {:6.1}  | {:6.2} {:7.2}",
+            "{:8} {:3} {:7.3} {:8.1}×  {:9.1}  {:5}  {:12.1} {:10.1} {:4.1} {:8.1} {:6.1} {:5.1}  | {:6.2} {:7.2}",
             format!("{v:?}").to_lowercase(),
             dof,
             s.wall_s,
             s.realtime_factor,
+            c.setup_ms,
             c.steps,
             c.kinematics_us,
             c.crba_factor_us,
             c.jacobians_us,
             c.control_us,
             c.integration_us,
+            c.other_us,
             s.rms_mm,
             s.max_mm
         );

@@ -158,19 +158,58 @@ fn the_fast_law_matches_the_dense_reference() {
             let hierarchy = assign_levels(&m, &all);
             // The same law, evaluated differently (Gram matrices and one Cholesky factor per
             // level against projectors and eigen-decompositions): equal up to rounding.
-            for (levels, tol) in [(vec![all.clone()], 1e-10), (hierarchy, 1e-10)] {
+            for (levels, root_first) in [
+                (vec![all.clone()], false),
+                (hierarchy.clone(), false),
+                (vec![all.clone()], true),
+                (hierarchy.clone(), true),
+            ] {
                 let t = targets(&d, &levels, seed);
-                let s = ControlSettings::default();
+                let s = ControlSettings {
+                    root_first,
+                    ..Default::default()
+                };
                 let fast = run_fast(&m, &d, &s, &t, &q_ref);
                 let mut dense = DenseControlData::new(&m);
                 marker_space_step_dense(&m, &d, &mut dense, &s, &t, &q_ref);
                 let e = rel_diff(&fast.torque, &dense.torque);
                 assert!(
-                    e < tol,
-                    "{v:?} seed {seed}, {} levels: torques differ by {e:.2e} (relative)",
+                    e < 1e-10,
+                    "{v:?} seed {seed}, {} levels, root first {root_first}: torques differ by {e:.2e} (relative)",
                     levels.len()
                 );
                 assert_eq!(fast.rank, dense.rank, "ranks kept per level");
+            }
+        }
+    }
+}
+
+#[test]
+fn solving_the_root_subtrees_apart_changes_nothing() {
+    // Below the root's exact task the subtrees share no column: split or together, the
+    // same law.
+    for v in [Variant::Default, Variant::Paper] {
+        for seed in 1..4 {
+            let (m, d, q_ref) = setup(v, seed);
+            let all: Vec<usize> = (0..m.marker_name.len()).collect();
+            for levels in [vec![all.clone()], assign_levels(&m, &all)] {
+                let t = targets(&d, &levels, seed);
+                let s = ControlSettings {
+                    root_first: true,
+                    ..Default::default()
+                };
+                let split = run_fast(&m, &d, &s, &t, &q_ref);
+                let mut cd = ControlData::new(&m);
+                cd.count_ranks = true;
+                cd.split_subtrees = false;
+                marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
+                let e = rel_diff(&split.torque, &cd.torque);
+                assert!(
+                    e < 1e-10,
+                    "{v:?} seed {seed}: split and whole differ by {e:.2e}"
+                );
+                assert_eq!(split.rank, cd.rank);
+                assert_eq!(split.rank[0], 6, "the root's task comes first, with rank 6");
             }
         }
     }

@@ -53,13 +53,60 @@ pub fn marker_space_step_dense(
     cd.rank.clear();
     let solve = |v: &mut [f64]| dynamics::solve_ltdl(model, data, v);
     let mut col = vec![0.0; n];
-    let mut scale: Option<f64> = None;
-    // Tasks in priority order: joint limits (hinges near a limit and moving toward it),
-    // then the marker levels. Each is (J, F* − J̇q̇).
-    let mut tasks: Vec<(DMatrix<f64>, DVector<f64>, bool)> = Vec::with_capacity(levels.len() + 1);
-    // Per marker task: its rows by body, (first row, end row, markers).
-    let mut groups: Vec<Vec<(usize, usize, usize)>> = Vec::new();
-    let mut task_index = 0usize;
+    // A level's rows (J, F* − J̇q̇), compressed per body.
+    let level_task = |li: usize, targets: &[MarkerTarget]| -> Compressed {
+        let g = settings.levels[li.min(settings.levels.len() - 1)];
+        let m = 3 * targets.len();
+        let mut j = DMatrix::<f64>::zeros(m, n);
+        let mut rhs = DVector::<f64>::zeros(m);
+        for (t, tg) in targets.iter().enumerate() {
+            let base = 3 * n * tg.marker;
+            for a in 0..3 {
+                let row = &data.marker_jac[base + a * n..base + (a + 1) * n];
+                for k in 0..n {
+                    j[(3 * t + a, k)] = row[k];
+                }
+                let xdot: f64 = (0..n).map(|k| row[k] * data.qvel[k]).sum();
+                let f_star = tg.x[2][a]
+                    + g.kv * (tg.x[1][a] - xdot)
+                    + g.kp * (tg.x[0][a] - data.marker_pos[tg.marker][a]);
+                rhs[3 * t + a] = f_star - data.marker_bias[tg.marker][a];
+            }
+        }
+        compress_rows(model, data, targets, j, rhs)
+    };
+    // The cutoff's reference: the largest mean over one body's markers of the diagonal of
+    // J A⁻¹ Jᵀ (trace of its rows / 3 per marker) at the first marker level, unprojected.
+    let reference = match levels.iter().position(|l| !l.is_empty()) {
+        None => 0.0,
+        Some(li) => {
+            let (j, _, groups) = level_task(li, &levels[li]);
+            let mut diag = vec![0.0; j.nrows()];
+            for (r, d) in diag.iter_mut().enumerate() {
+                col.copy_from_slice(j.row(r).transpose().as_slice());
+                solve(&mut col);
+                *d = (0..n).map(|k| j[(r, k)] * col[k]).sum();
+            }
+            groups
+                .iter()
+                .map(|&(a, b, k)| diag[a..b].iter().sum::<f64>() / (3 * k) as f64)
+                .fold(0.0f64, f64::max)
+        }
+    };
+    // Tasks in priority order: the root's pose when its markers fix it (exactly), joint
+    // limits and unobserved hinges (exactly), then the marker levels. Each is
+    // (J, F* − J̇q̇, exact).
+    let mut tasks: Vec<(DMatrix<f64>, DVector<f64>, bool)> = Vec::with_capacity(levels.len() + 2);
+    let root_level = super::root_first_level(model, data, settings, levels);
+    if let Some(li) = root_level {
+        let root: Vec<MarkerTarget> = levels[li]
+            .iter()
+            .filter(|t| model.marker_body[t.marker] == 0)
+            .copied()
+            .collect();
+        let (j, rhs, _) = level_task(li, &root);
+        tasks.push((j, rhs, true));
+    }
     let mut limits = super::joint_limit_rows(model, data, settings);
     // Hinges no tracked marker observes (e.g. the toes without toe markers) would drift: hold
     // them at the reference pose with the same top-priority mechanism.
@@ -89,30 +136,16 @@ pub fn marker_space_step_dense(
         tasks.push((j, rhs, true));
     }
     for (li, targets) in levels.iter().enumerate() {
+        let targets: Vec<MarkerTarget> = targets
+            .iter()
+            .filter(|t| Some(li) != root_level || model.marker_body[t.marker] != 0)
+            .copied()
+            .collect();
         if targets.is_empty() {
             continue;
         }
-        let g = settings.levels[li.min(settings.levels.len() - 1)];
-        let m = 3 * targets.len();
-        let mut j = DMatrix::<f64>::zeros(m, n);
-        let mut rhs = DVector::<f64>::zeros(m);
-        for (t, tg) in targets.iter().enumerate() {
-            let base = 3 * n * tg.marker;
-            for a in 0..3 {
-                let row = &data.marker_jac[base + a * n..base + (a + 1) * n];
-                for k in 0..n {
-                    j[(3 * t + a, k)] = row[k];
-                }
-                let xdot: f64 = (0..n).map(|k| row[k] * data.qvel[k]).sum();
-                let f_star = tg.x[2][a]
-                    + g.kv * (tg.x[1][a] - xdot)
-                    + g.kp * (tg.x[0][a] - data.marker_pos[tg.marker][a]);
-                rhs[3 * t + a] = f_star - data.marker_bias[tg.marker][a];
-            }
-        }
-        let (j, rhs, g) = compress_rows(model, data, targets, j, rhs);
+        let (j, rhs, _) = level_task(li, &targets);
         tasks.push((j, rhs, false));
-        groups.push(g);
     }
     for (j, mut rhs, is_limit) in tasks {
         let m = j.nrows();
@@ -138,32 +171,17 @@ pub fn marker_space_step_dense(
         let mm = &jt * &y;
         // A level whose task lies entirely in the range of the levels above has only rounding
         // noise left (trace ~1e-26 of the first level's scale): it can act on nothing.
-        if let Some(sc) = scale {
-            if !is_limit && mm.trace() < 1e-9 * sc * settings.singular_threshold {
-                cd.rank.push(0);
-                continue;
-            }
+        if !is_limit && mm.trace() < 1e-9 * reference * settings.singular_threshold {
+            cd.rank.push(0);
+            continue;
         }
-        // The cutoff's reference: the largest mean over one body's markers of the diagonal
-        // of J̃A⁻¹J̃ᵀ (trace of its rows / 3 per marker).
-        let reference = if is_limit {
-            0.0
-        } else {
-            let g = &groups[task_index];
-            task_index += 1;
-            g.iter()
-                .map(|&(a, b, k)| (a..b).map(|i| mm[(i, i)]).sum::<f64>() / (3 * k) as f64)
-                .fold(0.0f64, f64::max)
-        };
         let eig = nalgebra::SymmetricEigen::new(mm);
-        // Thresholds are relative to the first level's largest eigenvalue: a lower level whose
-        // task lies entirely in the range of the levels above has only rounding noise left.
         let largest = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
         let cutoff = if is_limit {
-            // Unit rows on distinct hinges: well conditioned, invert exactly.
+            // Unit rows on distinct hinges, the root's pose: well conditioned, invert exactly.
             largest * 1e-12
         } else {
-            *scale.get_or_insert(reference) * settings.singular_threshold
+            reference * settings.singular_threshold
         };
         let mut rank = 0;
         // Damped inverse: 1/σ for σ ≫ δ, σ/δ² → 0 for σ ≪ δ, smooth in between, so a

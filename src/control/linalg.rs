@@ -29,6 +29,34 @@ pub fn gemm(
     ldc: usize,
     accumulate: bool,
 ) {
+    gemm_dispatch(m, k, p, alpha, a, b, c, ldc, accumulate, false);
+}
+
+/// C (m × m) ← A (m × k) B (k × m) for a product known to be symmetric — B = Aᵀ (a Gram
+/// matrix), or A = B symmetric (its square): only the blocks that reach the upper triangle
+/// are computed (about half the work), then mirrored. Entry (r, c) and (c, r) are the same
+/// products summed in the same order, so the result equals [`gemm`]'s exactly.
+pub fn gemm_symmetric(m: usize, k: usize, a: Mat, b: Mat, c: &mut [f64], ldc: usize) {
+    gemm_dispatch(m, k, m, 1.0, a, b, c, ldc, false, true);
+    for r in 0..m {
+        for col in 0..r {
+            c[r * ldc + col] = c[col * ldc + r];
+        }
+    }
+}
+
+fn gemm_dispatch(
+    m: usize,
+    k: usize,
+    p: usize,
+    alpha: f64,
+    a: Mat,
+    b: Mat,
+    c: &mut [f64],
+    ldc: usize,
+    accumulate: bool,
+    upper: bool,
+) {
     if m == 0 || p == 0 {
         return;
     }
@@ -44,11 +72,11 @@ pub fn gemm(
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { gemm_avx2(m, k, p, alpha, a, b, c, ldc, accumulate) };
+            unsafe { gemm_avx2(m, k, p, alpha, a, b, c, ldc, accumulate, upper) };
             return;
         }
     }
-    gemm_blocked(m, k, p, alpha, a, b, c, ldc, accumulate);
+    gemm_blocked(m, k, p, alpha, a, b, c, ldc, accumulate, upper);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -63,8 +91,9 @@ unsafe fn gemm_avx2(
     c: &mut [f64],
     ldc: usize,
     accumulate: bool,
+    upper: bool,
 ) {
-    gemm_blocked(m, k, p, alpha, a, b, c, ldc, accumulate);
+    gemm_blocked(m, k, p, alpha, a, b, c, ldc, accumulate, upper);
 }
 
 const MR: usize = 4;
@@ -86,6 +115,7 @@ fn gemm_blocked(
     c: &mut [f64],
     ldc: usize,
     accumulate: bool,
+    upper: bool,
 ) {
     let mut i = 0;
     while i < m {
@@ -102,6 +132,11 @@ fn gemm_blocked(
             } else {
                 1
             };
+            if upper && j + cols <= i {
+                // Every entry of this block lies below the diagonal.
+                j += cols;
+                continue;
+            }
             let a_blk = &a.data[i * a.stride..];
             let b_blk = &b.data[j..];
             let c_blk = &mut c[i * ldc + j..];
@@ -359,6 +394,40 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_symmetric_product_equals_the_full_one() {
+        let val = |i: usize| ((i as f64) * 0.3917).cos();
+        for (m, k) in [(1, 3), (3, 5), (5, 4), (9, 13), (28, 44)] {
+            let a: Vec<f64> = (0..m * k).map(val).collect();
+            let mut at = vec![0.0; k * m];
+            transpose(m, k, &a, k, &mut at, m);
+            let (am, atm) = (
+                Mat {
+                    data: &a,
+                    stride: k,
+                },
+                Mat {
+                    data: &at,
+                    stride: m,
+                },
+            );
+            let mut full = vec![0.0; m * m];
+            gemm(m, k, m, 1.0, am, atm, &mut full, m, false);
+            let mut sym = vec![f64::NAN; m * m];
+            gemm_symmetric(m, k, am, atm, &mut sym, m);
+            assert_eq!(full, sym, "{m} × {k}");
+            // The square of a symmetric matrix.
+            let g = Mat {
+                data: &full,
+                stride: m,
+            };
+            let mut sq = vec![0.0; m * m];
+            gemm(m, m, m, 1.0, g, g, &mut sq, m, false);
+            gemm_symmetric(m, m, g, g, &mut sym, m);
+            assert_eq!(sq, sym, "{m} × {m} squared");
         }
     }
 

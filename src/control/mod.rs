@@ -27,7 +27,7 @@ use crate::dynamics::Data;
 use crate::model::{JointKind, Model};
 use linalg::{
     axpy, cholesky_in_place, cholesky_solve, cholesky_solve_many, count_above, dot, gemm,
-    transpose, Mat,
+    gemm_symmetric, transpose, Mat,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -66,6 +66,12 @@ pub struct ControlSettings {
     /// Eigenvalues of J̃A⁻¹J̃ᵀ below this fraction of the first level's largest are dropped
     /// (the singularity-robust inverse).
     pub singular_threshold: f64,
+    /// Solve the root's pose from its markers first and exactly, ahead of the rest of the
+    /// first level ([`root_first_level`]): the levels below then split by the root's subtrees,
+    /// ~1.7× faster per step, but the root no longer gives way to the leaves in their
+    /// near-singular directions (measured in docs/decisions.md: real trials' RMS +5 %).
+    #[serde(default)]
+    pub root_first: bool,
 }
 
 impl Default for ControlSettings {
@@ -79,6 +85,7 @@ impl Default for ControlSettings {
             // reconstruction unstable (see docs/decisions.md); `--joint-limits` turns it on.
             limit_margin: None,
             limit_gains: Gains::critical(400.0),
+            root_first: false,
         }
     }
 }
@@ -134,6 +141,12 @@ pub struct ControlData {
     pub count_ranks: bool,
     /// Hinges held at the last step: at a limit, or not observed by any tracked marker.
     pub limits_active: usize,
+    /// Whether to split the levels below the root task by the root's subtrees (on by
+    /// default; off evaluates the same law on all DOFs at once, for tests).
+    pub split_subtrees: bool,
+    /// The first marker level's targets on the root body, and the others (scratch).
+    root_targets: Vec<MarkerTarget>,
+    rest_targets: Vec<MarkerTarget>,
     ws: Workspace,
 }
 
@@ -173,6 +186,8 @@ struct Workspace {
     /// The current level's rows per body: (first row, end row, markers); for the joint
     /// task one group of unit "markers".
     groups: Vec<(usize, usize, usize)>,
+    /// The body of each marker group of the level being built.
+    group_body: Vec<usize>,
     /// Per target: F* − J̇q̇ (3 each); lever-arm columns of one body's markers (6 × 3k).
     target_rhs: Vec<f64>,
     lever: Vec<f64>,
@@ -181,7 +196,22 @@ struct Workspace {
     packed: Vec<f64>,
     /// Largest squared row norm of the first level (the reference for rounding noise).
     noise_ref: f64,
+    /// Per body: the subtree of the root it lies in (`ROOT` for the root itself), and each
+    /// subtree's DOFs as a column range; empty when the DOFs of a subtree are not contiguous.
+    subtree_of_body: Vec<usize>,
+    subtrees: Vec<(usize, usize)>,
+    /// One level's rows over all DOFs (stride n), right-hand sides, and groups
+    /// (first row, end row, markers, subtree), while they are split by subtree.
+    frows: Vec<f64>,
+    frhs: Vec<f64>,
+    fgroups: Vec<(usize, usize, usize, usize)>,
+    /// Elements of `xrows`/`xt` and of `wmat` in use by the solved levels.
+    x_used: usize,
+    w_used: usize,
 }
+
+/// The subtree index of the root body itself.
+const ROOT: usize = usize::MAX;
 
 impl ControlData {
     /// Workspace for `model`.
@@ -203,12 +233,16 @@ impl ControlData {
             p.sort_unstable();
             paths[b] = p;
         }
+        let (subtree_of_body, subtrees) = root_subtrees(model).unwrap_or_default();
         ControlData {
             torque: vec![0.0; n],
             qacc: vec![0.0; n],
-            rank: Vec::with_capacity(nm + 1),
+            rank: Vec::with_capacity(nm + 2),
             count_ranks: false,
             limits_active: 0,
+            split_subtrees: true,
+            root_targets: Vec::with_capacity(nm),
+            rest_targets: Vec::with_capacity(nm),
             ws: Workspace {
                 paths,
                 observed: vec![false; n],
@@ -219,7 +253,7 @@ impl ControlData {
                 xrows: vec![0.0; total * n],
                 xt: vec![0.0; total * n],
                 wmat: vec![0.0; total * cap],
-                levels: Vec::with_capacity(nm + 2),
+                levels: Vec::with_capacity((nm + 2) * model.nbody.max(1)),
                 ymat: vec![0.0; cap * cap],
                 zmat: vec![0.0; cap * cap],
                 gram: vec![0.0; cap * cap],
@@ -232,15 +266,108 @@ impl ControlData {
                 dq_ref: vec![0.0; n],
                 limits: Vec::with_capacity(n),
                 order: Vec::with_capacity(nm.max(n)),
-                groups: Vec::with_capacity(model.nbody.max(1)),
+                groups: Vec::with_capacity(model.nbody.max(n).max(1)),
+                group_body: Vec::with_capacity(model.nbody.max(1)),
                 target_rhs: vec![0.0; 3 * nm],
                 lever: vec![0.0; 6 * 3 * nm],
                 lpath: vec![0.0; n * n],
                 packed: vec![0.0; cap * n],
                 noise_ref: 0.0,
+                subtree_of_body,
+                subtrees,
+                frows: vec![0.0; cap * n],
+                frhs: vec![0.0; cap],
+                fgroups: Vec::with_capacity(nm + n),
+                x_used: 0,
+                w_used: 0,
             },
         }
     }
+}
+
+/// The root's subtrees (one per child of the root body) and the subtree of every body, when
+/// the root is a free joint on DOFs 0..6 and each subtree's DOFs are contiguous (as in a
+/// depth-first layout); `None` otherwise.
+/// Per body its subtree of the root, and each subtree's DOF range.
+type Subtrees = (Vec<usize>, Vec<(usize, usize)>);
+
+fn root_subtrees(model: &Model) -> Option<Subtrees> {
+    if model.nbody == 0
+        || model.joint_kind[0] != JointKind::Free
+        || model.body_parent[0].is_some()
+        || model.dof_adr[0] != 0
+    {
+        return None;
+    }
+    let mut of_body = vec![ROOT; model.nbody];
+    let mut of_top = vec![ROOT; model.nbody];
+    let mut ranges: Vec<(usize, usize)> = Vec::new();
+    for b in 1..model.nbody {
+        // The ancestor of b that hangs from the root.
+        let mut top = b;
+        loop {
+            match model.body_parent[top] {
+                Some(0) => break,
+                Some(p) => top = p,
+                None => return None,
+            }
+        }
+        if of_top[top] == ROOT {
+            of_top[top] = ranges.len();
+            ranges.push((usize::MAX, 0));
+        }
+        let k = of_top[top];
+        of_body[b] = k;
+        let (d, nd) = (model.dof_adr[b], model.joint_kind[b].sizes().1);
+        let r = &mut ranges[k];
+        r.0 = r.0.min(d);
+        r.1 = r.1.max(d + nd);
+    }
+    // Contiguous: each range holds exactly its subtree's DOFs.
+    let mut count = vec![0usize; ranges.len()];
+    for b in 1..model.nbody {
+        count[of_body[b]] += model.joint_kind[b].sizes().1;
+    }
+    let ok = ranges
+        .iter()
+        .zip(&count)
+        .all(|(&(a, e), &c)| e - a == c && a >= 6);
+    ok.then_some((of_body, ranges))
+}
+
+/// With `settings.root_first`: the index of the first marker level when its markers on the
+/// root body fix the root's pose: at least three of them, not close to a line (the second principal spread of their
+/// positions above 5 mm). Their task then comes first and is solved exactly — it sets the
+/// root's six u-space coordinates and nothing else — and the levels below act on the other
+/// DOFs only. The reference law ([`dense`]) uses the same rule.
+pub fn root_first_level(
+    model: &Model,
+    data: &Data,
+    settings: &ControlSettings,
+    levels: &[Vec<MarkerTarget>],
+) -> Option<usize> {
+    if !settings.root_first || model.nbody == 0 || model.joint_kind[0] != JointKind::Free {
+        return None;
+    }
+    let li = levels.iter().position(|l| !l.is_empty())?;
+    let on_root = || {
+        levels[li]
+            .iter()
+            .filter(|t| model.marker_body[t.marker] == 0)
+            .map(|t| data.marker_pos[t.marker])
+    };
+    let k = on_root().count();
+    if k < 3 {
+        return None;
+    }
+    let mean = on_root().fold(Vector3::zeros(), |a, p| a + p) / k as f64;
+    let scatter = on_root().fold(nalgebra::Matrix3::zeros(), |a, p| {
+        let d = p - mean;
+        a + d * d.transpose()
+    }) / k as f64;
+    let mut ev = nalgebra::SymmetricEigen::new(scatter).eigenvalues;
+    ev.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
+    (ev[1] > 0.005 * 0.005).then_some(li)
 }
 
 /// Rows k = j L⁻¹ D^-½ supported on one body's path (its markers' rows, or a unit row of
@@ -288,6 +415,14 @@ fn rows_to_u_space(
 /// the state in `data` (kinematics, velocities, bias forces, mass matrix and its factor, and
 /// marker Jacobians must be current). `levels[i]` lists the targets of level i; `q_ref` is
 /// the posture reference. Writes Γ to `cd.torque` and the resulting q̈ to `cd.qacc`.
+///
+/// Task order: the root's pose from its markers when they fix it ([`root_first_level`]),
+/// exactly; the joint task (hinges at a limit, hinges no marker observes), exactly; then the
+/// marker levels, damped; posture last. Once the root task has fixed the root's six u-space
+/// coordinates, every row below is zero there, and the rows of different subtrees of the
+/// root (the legs, the trunk with arms and head) share no column: the levels below are then
+/// solved per subtree (`split_subtrees`) — the same law, with matrices a half to a fifth the
+/// size.
 pub fn marker_space_step(
     model: &Model,
     data: &Data,
@@ -298,9 +433,17 @@ pub fn marker_space_step(
 ) {
     let n = model.nv;
     let qld = &data.qld;
-    let ws = &mut cd.ws;
-    cd.rank.clear();
+    let ControlData {
+        ws,
+        rank: ranks,
+        root_targets,
+        rest_targets,
+        ..
+    } = cd;
+    ranks.clear();
     ws.levels.clear();
+    ws.x_used = 0;
+    ws.w_used = 0;
     for i in 0..n {
         let d = qld[i * n + i];
         ws.d_sqrt[i] = d.sqrt();
@@ -322,9 +465,51 @@ pub fn marker_space_step(
         ws.u[i] *= ws.dinv_sqrt[i];
     }
     configuration_difference(model, &data.qpos, q_ref, &mut ws.dq_ref);
+    let count_rank = cd.count_ranks;
+    let exact = LevelOptions {
+        last: false,
+        count_rank,
+    };
+    let whole = Block {
+        n,
+        col0: 0,
+        subtree: 0,
+    };
 
-    // Top priority: hinges at a limit, and hinges no tracked marker observes (e.g. the toes
-    // without toe markers), which would otherwise drift: held at the reference pose.
+    // The root's task, and the first marker level's reference for the cutoff and for
+    // rounding noise (from its rows before any projection: the diagonal of J A⁻¹ Jᵀ).
+    let root_level = root_first_level(model, data, settings, levels);
+    root_targets.clear();
+    rest_targets.clear();
+    let mut split = false;
+    let mut reference = 0.0f64;
+    if let Some(li) = root_level {
+        for t in &levels[li] {
+            if model.marker_body[t.marker] == 0 {
+                root_targets.push(*t);
+            } else {
+                rest_targets.push(*t);
+            }
+        }
+        let gains = settings.levels[li.min(settings.levels.len() - 1)];
+        let m = level_rows(model, data, ws, &root_targets[..], gains);
+        reference = group_reference(ws, n);
+        ws.noise_ref = largest_row_norm2(&ws.rows, n, m);
+        // Six rows on the root's six columns: the subtrees below decouple exactly.
+        split = cd.split_subtrees && !ws.subtrees.is_empty() && m == 6;
+        let block = Block {
+            subtree: if split { ROOT } else { 0 },
+            ..whole
+        };
+        let noise = 1e-12 * ws.noise_ref;
+        let rank = prioritised_level(ws, block, m, noise, None, exact);
+        if count_rank {
+            ranks.push(rank);
+        }
+    }
+
+    // Hinges at a limit, and hinges no tracked marker observes (e.g. the toes without toe
+    // markers), which would otherwise drift: held at the reference pose, exactly.
     joint_limit_rows_into(model, data, settings, &mut ws.limits);
     ws.observed.fill(false);
     for t in levels.iter().flatten() {
@@ -349,6 +534,7 @@ pub fn marker_space_step(
     cd.limits_active = ws.limits.len();
     if !ws.limits.is_empty() {
         let m = ws.limits.len();
+        ws.groups.clear();
         for r in 0..m {
             let (d, acc) = ws.limits[r];
             let row = &mut ws.rows[r * n..(r + 1) * n];
@@ -364,40 +550,51 @@ pub fn marker_space_step(
                 &mut ws.packed,
             );
             ws.rhs[r] = acc;
+            ws.groups.push((r, r + 1, model.dof_body[d]));
         }
-        ws.groups.clear();
-        ws.groups.push((0, m, m.div_ceil(3)));
-        let noise = largest_row_norm2(&ws.rows, n, m);
+        let noise = 1e-12 * largest_row_norm2(&ws.rows, n, m);
         // Unit rows on distinct hinges are independent: solved exactly.
-        let options = LevelOptions {
-            last: false,
-            count_rank: cd.count_ranks,
+        let rank = if split {
+            solve_by_subtree(ws, m, noise, None, exact, true)
+        } else {
+            prioritised_level(ws, whole, m, noise, None, exact)
         };
-        let rank = prioritised_level(ws, n, m, 1e-12 * noise, None, options);
-        if cd.count_ranks {
-            cd.rank.push(rank);
+        if count_rank {
+            ranks.push(rank);
         }
     }
 
-    let mut cutoff: Option<f64> = None;
+    let mut first = root_level.is_none();
     let last_level = levels.iter().rposition(|t| !t.is_empty());
     for (li, targets) in levels.iter().enumerate() {
+        let targets: &[MarkerTarget] = if Some(li) == root_level {
+            &rest_targets[..]
+        } else {
+            targets
+        };
         if targets.is_empty() {
             continue;
         }
         let gains = settings.levels[li.min(settings.levels.len() - 1)];
         let m = level_rows(model, data, ws, targets, gains);
-        if cutoff.is_none() {
-            ws.noise_ref = largest_row_norm2(&ws.rows, n, m);
+        if first || Some(li) == root_level {
+            reference = reference.max(group_reference(ws, n));
+            ws.noise_ref = ws.noise_ref.max(largest_row_norm2(&ws.rows, n, m));
+            first = false;
         }
         let noise = 1e-10 * ws.noise_ref;
+        let cutoff = Some(reference * settings.singular_threshold);
         let options = LevelOptions {
-            last: Some(li) == last_level,
-            count_rank: cd.count_ranks,
+            last: !split && Some(li) == last_level,
+            count_rank,
         };
-        let rank = prioritised_level(ws, n, m, noise, Some((&mut cutoff, settings)), options);
-        if cd.count_ranks {
-            cd.rank.push(rank);
+        let rank = if split {
+            solve_by_subtree(ws, m, noise, cutoff, options, false)
+        } else {
+            prioritised_level(ws, whole, m, noise, cutoff, options)
+        };
+        if count_rank {
+            ranks.push(rank);
         }
     }
 
@@ -415,22 +612,25 @@ pub fn marker_space_step(
         }
         ws.v[i] = s * ws.d_sqrt[i];
     }
-    // Pᵀ = F_L ⋯ F_1 (each factor symmetric): F_1 first.
+    // Pᵀ = F_L ⋯ F_1 (each factor symmetric): F_1 first. Factors of different subtrees act
+    // on disjoint columns and commute.
     for li in 0..ws.levels.len() {
         let l = ws.levels[li];
-        let (x, w) = (&ws.xrows[l.row_off * n..], &ws.wmat[l.w_off..]);
+        let Block { n: w, col0, .. } = l.block;
+        let (x, wm) = (&ws.xrows[l.x_off..], &ws.wmat[l.w_off..]);
+        let v = &mut ws.v[col0..col0 + w];
         // v ← v − Xᵀ W X v (W = H⁻¹ G; the last level keeps G and H's factor instead).
         for i in 0..l.m {
-            ws.y[i] = dot(&x[i * n..(i + 1) * n], &ws.v);
+            ws.y[i] = dot(&x[i * w..(i + 1) * w], v);
         }
         for i in 0..l.m {
-            ws.z[i] = dot(&w[i * l.m..(i + 1) * l.m], &ws.y[..l.m]);
+            ws.z[i] = dot(&wm[i * l.m..(i + 1) * l.m], &ws.y[..l.m]);
         }
         if l.factored {
             cholesky_solve(&ws.hmat[..l.m * l.m], l.m, &mut ws.z[..l.m]);
         }
         for i in 0..l.m {
-            axpy(&mut ws.v, -ws.z[i], &x[i * n..(i + 1) * n]);
+            axpy(v, -ws.z[i], &x[i * w..(i + 1) * w]);
         }
     }
     for k in 0..n {
@@ -455,6 +655,83 @@ pub fn marker_space_step(
     for k in 0..n {
         cd.torque[k] += data.bias[k];
     }
+}
+
+/// The cutoff's reference from the level's rows in `ws` (before projection): the largest
+/// mean over one body's markers of the diagonal of J A⁻¹ Jᵀ (the trace of its rows / 3 per
+/// marker; invariant to the lab axes and to the row compression, unlike one entry).
+fn group_reference(ws: &Workspace, n: usize) -> f64 {
+    ws.groups
+        .iter()
+        .map(|&(start, end, markers)| {
+            let t: f64 = (start..end)
+                .map(|r| dot(&ws.rows[r * n..(r + 1) * n], &ws.rows[r * n..(r + 1) * n]))
+                .sum();
+            t / (3 * markers.max(1)) as f64
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Solve the level in `ws.rows` (all DOFs, stride nv, groups in `ws.groups`) one subtree of
+/// the root at a time, below the root's exact task: the rows' root columns are left out
+/// (that task's projector zeroes them; their part of rhs − K u is taken here, with the
+/// root's coordinates of u final), and each subtree's rows go on its own chain of factors.
+/// `groups_by_body`: the groups' third entries are bodies (the joint task) rather than
+/// marker counts, and every group is one row. Returns the summed rank.
+fn solve_by_subtree(
+    ws: &mut Workspace,
+    m: usize,
+    noise: f64,
+    cutoff: Option<f64>,
+    options: LevelOptions,
+    groups_by_body: bool,
+) -> usize {
+    let n = ws.u.len();
+    ws.frows[..m * n].copy_from_slice(&ws.rows[..m * n]);
+    ws.frhs[..m].copy_from_slice(&ws.rhs[..m]);
+    ws.fgroups.clear();
+    for gi in 0..ws.groups.len() {
+        let (start, end, third) = ws.groups[gi];
+        let body = if groups_by_body {
+            third
+        } else {
+            ws.group_body[gi]
+        };
+        let markers = if groups_by_body { 1 } else { third };
+        ws.fgroups
+            .push((start, end, markers, ws.subtree_of_body[body]));
+    }
+    let mut rank = 0;
+    for st in 0..ws.subtrees.len() {
+        let (c0, c1) = ws.subtrees[st];
+        let w = c1 - c0;
+        let mut mc = 0;
+        ws.groups.clear();
+        for gi in 0..ws.fgroups.len() {
+            let (start, end, markers, sub) = ws.fgroups[gi];
+            if sub != st {
+                continue;
+            }
+            let first = mc;
+            for r in start..end {
+                let full = &ws.frows[r * n..(r + 1) * n];
+                ws.rows[mc * w..(mc + 1) * w].copy_from_slice(&full[c0..c1]);
+                ws.rhs[mc] = ws.frhs[r] - dot(&full[..6], &ws.u[..6]);
+                mc += 1;
+            }
+            ws.groups.push((first, mc, markers));
+        }
+        if mc == 0 {
+            continue;
+        }
+        let block = Block {
+            n: w,
+            col0: c0,
+            subtree: st,
+        };
+        rank += prioritised_level(ws, block, mc, noise, cutoff, options);
+    }
+    rank
 }
 
 /// The largest squared norm of the first `m` rows (stride n).
@@ -498,6 +775,7 @@ fn level_rows(
     let mut m = 0;
     let mut start = 0;
     ws.groups.clear();
+    ws.group_body.clear();
     while start < ws.order.len() {
         let body = model.marker_body[targets[ws.order[start]].marker];
         let mut end = start + 1;
@@ -577,6 +855,7 @@ fn level_rows(
             }
         }
         ws.groups.push((first_row, m, k));
+        ws.group_body.push(body);
         rows_to_u_space(
             &data.qld,
             n,
@@ -593,39 +872,44 @@ fn level_rows(
 
 /// Solve one level in u-space and extend the projector chain.
 ///
-/// rhs ← rhs − K u; the rows are multiplied by the projector P of the levels above, X = K P,
-/// one level at a time as matrix products: X ← X − ((X X_jᵀ) W_j) X_j. With the level's Gram
-/// matrix G = X Xᵀ (the image of J̃ A⁻¹ J̃ᵀ) and the cutoff c, the damped inverse
-/// Λ = G (G² + c² I)⁻¹ = W — the eigenvalue map λ/(λ² + c²) without an eigen-decomposition,
-/// through one Cholesky factor of H = G² + c² I — gives u += Xᵀ W rhs and the level's
-/// factor I − Xᵀ W X: the image of the damped N = I − J̄ J̃, which leaves a near-singular
-/// direction to the levels below instead of blocking it. `damping`: the cutoff (set from this
-/// level when still `None`: `singular_threshold` × the reference of [`marker_space_step`])
-/// and the settings; `None` solves exactly (W = G⁻¹, a hard projection). A level whose
-/// trace is at most `noise` lies in the range of the levels above and is skipped. Returns the
-/// number of eigenvalues of G above c (Sylvester's inertia of G − c I).
+/// The level's `m` rows in `ws.rows` cover `n` columns from `col0` (all DOFs, or one subtree
+/// of the root: stride n); `subtree` selects the solved levels whose factors apply (those of
+/// the same subtree). rhs ← rhs − K u; the rows are multiplied by the projector P of the
+/// levels above, X = K P, one level at a time as matrix products: X ← X − ((X X_jᵀ) W_j) X_j.
+/// With the level's Gram matrix G = X Xᵀ (the image of J̃ A⁻¹ J̃ᵀ) and the cutoff c, the
+/// damped inverse Λ = G (G² + c² I)⁻¹ = W — the eigenvalue map λ/(λ² + c²) without an
+/// eigen-decomposition, through one Cholesky factor of H = G² + c² I — gives u += Xᵀ W rhs
+/// and the level's factor I − Xᵀ W X: the image of the damped N = I − J̄ J̃, which leaves a
+/// near-singular direction to the levels below instead of blocking it. `cutoff` `None`
+/// solves exactly (W = G⁻¹, a hard projection). A level whose trace is at most `noise` lies
+/// in the range of the levels above and is skipped. Returns the number of eigenvalues of G
+/// above c (Sylvester's inertia of G − c I), when counted.
 fn prioritised_level(
     ws: &mut Workspace,
-    n: usize,
+    block: Block,
     m: usize,
     noise: f64,
-    damping: Option<(&mut Option<f64>, &ControlSettings)>,
+    cutoff: Option<f64>,
     options: LevelOptions,
 ) -> usize {
+    let Block { n, col0, subtree } = block;
     for r in 0..m {
         let row = &ws.rows[r * n..(r + 1) * n];
-        ws.rhs[r] -= dot(row, &ws.u);
+        ws.rhs[r] -= dot(row, &ws.u[col0..col0 + n]);
     }
     // X ← X P: the factors of the levels above, in order.
     for li in 0..ws.levels.len() {
         let l = ws.levels[li];
+        if l.block.subtree != subtree {
+            continue;
+        }
         let mj = l.m;
         let xj = Mat {
-            data: &ws.xrows[l.row_off * n..],
+            data: &ws.xrows[l.x_off..],
             stride: n,
         };
         let xtj = Mat {
-            data: &ws.xt[l.row_off * n..],
+            data: &ws.xt[l.x_off..],
             stride: mj,
         };
         let wj = Mat {
@@ -648,43 +932,26 @@ fn prioritised_level(
         };
         gemm(m, mj, n, -1.0, z, xj, &mut ws.rows, n, true);
     }
-    let (off, w_off) = ws
-        .levels
-        .last()
-        .map_or((0, 0), |l| (l.row_off + l.m, l.w_off + l.m * l.m));
-    if (off + m) * n > ws.xrows.len() || w_off + m * m > ws.wmat.len() {
+    let (off, w_off) = (ws.x_used, ws.w_used);
+    if off + m * n > ws.xrows.len() || w_off + m * m > ws.wmat.len() {
         return 0; // cannot happen with the capacity reserved in `ControlData::new`
     }
-    transpose(m, n, &ws.rows, n, &mut ws.xt[off * n..], m);
+    transpose(m, n, &ws.rows, n, &mut ws.xt[off..], m);
     // G = X Xᵀ.
     let x = Mat {
         data: &ws.rows,
         stride: n,
     };
     let xt = Mat {
-        data: &ws.xt[off * n..],
+        data: &ws.xt[off..],
         stride: m,
     };
-    gemm(m, n, m, 1.0, x, xt, &mut ws.gram, m, false);
-    // The diagonal of G: its trace, and the cutoff's reference — the largest mean over one
-    // body's markers of their 3 × 3 blocks' traces / 3 (invariant to the lab axes and to the
-    // row compression, unlike a single diagonal entry).
-    let mut trace = 0.0;
-    let mut reference = 0.0f64;
-    for &(start, end, markers) in &ws.groups {
-        let t: f64 = (start..end).map(|r| ws.gram[r * m + r]).sum();
-        trace += t;
-        reference = reference.max(t / (3 * markers.max(1)) as f64);
-    }
+    gemm_symmetric(m, n, x, xt, &mut ws.gram, m);
+    let trace: f64 = (0..m).map(|i| ws.gram[i * m + i]).sum();
     if trace <= noise {
         return 0; // entirely in the range of the levels above: rounding noise only
     }
-    let c = match damping {
-        None => 0.0,
-        Some((cutoff, settings)) => {
-            *cutoff.get_or_insert_with(|| reference * settings.singular_threshold)
-        }
-    };
+    let c = cutoff.unwrap_or(0.0);
     let gram = &ws.gram[..m * m];
     let h = &mut ws.hmat[..m * m];
     let w = &mut ws.wmat[w_off..w_off + m * m];
@@ -692,7 +959,7 @@ fn prioritised_level(
     let factored = options.last && c != 0.0;
     let diag = (0..m).map(|i| gram[i * m + i]).fold(0.0, f64::max);
     if c == 0.0 {
-        // Exact (independent unit rows of the joint task): W = G⁻¹.
+        // Exact (independent unit rows of the joint task, the root's pose): W = G⁻¹.
         h.copy_from_slice(gram);
         for i in 0..m {
             h[i * m + i] += 1e-14 * diag;
@@ -716,7 +983,7 @@ fn prioritised_level(
             data: gram,
             stride: m,
         };
-        gemm(m, m, m, 1.0, g, g, h, m, false);
+        gemm_symmetric(m, m, g, g, h, m);
         for i in 0..m {
             h[i * m + i] += c * c;
         }
@@ -738,16 +1005,32 @@ fn prioritised_level(
         cholesky_solve(&ws.hmat[..m * m], m, &mut ws.z[..m]);
     }
     for i in 0..m {
-        axpy(&mut ws.u, ws.z[i], &ws.rows[i * n..(i + 1) * n]);
+        axpy(
+            &mut ws.u[col0..col0 + n],
+            ws.z[i],
+            &ws.rows[i * n..(i + 1) * n],
+        );
     }
-    ws.xrows[off * n..(off + m) * n].copy_from_slice(&ws.rows[..m * n]);
+    ws.xrows[off..off + m * n].copy_from_slice(&ws.rows[..m * n]);
+    ws.x_used += m * n;
+    ws.w_used += m * m;
     ws.levels.push(LevelFactor {
-        row_off: off,
+        x_off: off,
         m,
         w_off,
         factored,
+        block,
     });
     rank
+}
+
+/// The columns a level acts on: `n` of them from `col0`, in `subtree` (0 when all DOFs are
+/// solved together; a subtree of the root, or `ROOT` for the root's own task, when split).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Block {
+    n: usize,
+    col0: usize,
+    subtree: usize,
 }
 
 /// How to solve one level: whether it is the last marker level (only the posture task
@@ -758,16 +1041,17 @@ struct LevelOptions {
     count_rank: bool,
 }
 
-/// One solved level: its projected rows X (m of them from `row_off` in `xrows`, and Xᵀ in
-/// `xt`) and W (m × m at `w_off`); its projector factor is I − Xᵀ W X. When `factored`
-/// (the last level), `w_off` holds G and the workspace's `hmat` the Cholesky factor of H,
-/// W = H⁻¹ G.
+/// One solved level: its projected rows X (m × block.n from `x_off` in `xrows`, and Xᵀ at
+/// the same offset in `xt`) and W (m × m at `w_off`); its projector factor is I − Xᵀ W X on
+/// the block's columns. When `factored` (the last level), `w_off` holds G and the
+/// workspace's `hmat` the Cholesky factor of H, W = H⁻¹ G.
 #[derive(Debug, Clone, Copy)]
 struct LevelFactor {
-    row_off: usize,
+    x_off: usize,
     m: usize,
     w_off: usize,
     factored: bool,
+    block: Block,
 }
 
 /// Hinges beyond `limit_margin` inside their range and moving further out: (dof, desired

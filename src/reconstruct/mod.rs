@@ -387,6 +387,7 @@ pub fn reconstruct_observed(
 
     let mut cd = ControlData::new(&model);
     let nlev = levels.len();
+    let loop_start = clock();
     let mut targets: Vec<Vec<MarkerTarget>> = vec![Vec::new(); nlev];
     let frames = traj.frames;
     let mut out = Recorder::new(frames);
@@ -539,6 +540,13 @@ pub fn reconstruct_observed(
         out.torque[frames - 1] = out.torque[frames - 2].clone();
     }
     let wall = clock() - t0;
+    cost.setup_ms = (loop_start - t0) * 1e3;
+    cost.other_us = (clock() - loop_start)
+        - (cost.kinematics_us
+            + cost.crba_factor_us
+            + cost.jacobians_us
+            + cost.control_us
+            + cost.integration_us);
     cost.finish();
     let summary = summarise(
         &model,
@@ -742,6 +750,10 @@ pub struct StepCost {
     pub control_us: f64,
     /// Forward-dynamics solve and integration.
     pub integration_us: f64,
+    /// Once per run, before the first step: conditioning, scaling and the initial pose (ms).
+    pub setup_ms: f64,
+    /// Per step, everything else in the loop: target sampling, recording, streaming (µs).
+    pub other_us: f64,
 }
 
 impl StepCost {
@@ -753,6 +765,7 @@ impl StepCost {
         self.jacobians_us *= k;
         self.control_us *= k;
         self.integration_us *= k;
+        self.other_us *= k;
     }
 }
 
