@@ -1039,18 +1039,23 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
     let t0 = std::time::Instant::now();
     let clock = move || t0.elapsed().as_secs_f64();
     let mut rows = Vec::new();
-    for v in [Variant::Default, Variant::Paper] {
-        let s = markerspace::reconstruct::benchmark_throw(duration, v, &clock)
+    for (v, root_first) in [
+        (Variant::Default, false),
+        (Variant::Default, true),
+        (Variant::Paper, false),
+    ] {
+        let s = markerspace::reconstruct::benchmark_throw(duration, v, root_first, &clock)
             .map_err(|e| e.to_string())?;
-        rows.push((v, s));
+        rows.push((v, root_first, s));
     }
     let (fast_us, dense_us) = control_step_costs();
     if json {
         let out: Vec<serde_json::Value> = rows
             .iter()
-            .map(|(v, s)| {
+            .map(|(v, root_first, s)| {
                 serde_json::json!({
                     "variant": v,
+                    "root_first": root_first,
                     "duration_s": s.duration_s,
                     "wall_s": s.wall_s,
                     "realtime_factor": s.realtime_factor,
@@ -1072,8 +1077,8 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
     println!(
         "Synthetic throw, {duration} s at 120 Hz, 40 markers, one thread (conditioning + scaling + simulation):"
     );
-    println!("model    DOF  wall s  real time  set-up ms  steps  µs/step: kin  CRBA+LTDL  Jac  control  integ  rest  | RMS mm  max mm");
-    for (v, s) in &rows {
+    println!("model            DOF  wall s  real time  set-up ms  steps  µs/step: kin  CRBA+LTDL  Jac  control  integ  rest  | RMS mm  max mm");
+    for (v, root_first, s) in &rows {
         let c = &s.step_cost;
         let dof = markerspace::model::Model::build(&markerspace::model::default::generic(
             *v,
@@ -1082,8 +1087,8 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
         .map(|m| m.nv)
         .unwrap_or(0);
         println!(
-            "{:8} {:3} {:7.3} {:8.1}×  {:9.1}  {:5}  {:12.1} {:10.1} {:4.1} {:8.1} {:6.1} {:5.1}  | {:6.2} {:7.2}",
-            format!("{v:?}").to_lowercase(),
+            "{:16} {:3} {:7.3} {:8.1}×  {:9.1}  {:5}  {:12.1} {:10.1} {:4.1} {:8.1} {:6.1} {:5.1}  | {:6.2} {:7.2}",
+            format!("{v:?}{}", if *root_first { " root 1st" } else { "" }).to_lowercase(),
             dof,
             s.wall_s,
             s.realtime_factor,

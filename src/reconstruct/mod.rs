@@ -776,6 +776,7 @@ impl StepCost {
 pub fn benchmark_throw(
     duration_s: f64,
     variant: Variant,
+    root_first: bool,
     clock: &dyn Fn() -> f64,
 ) -> Result<Summary, ReconstructError> {
     let s = crate::synth::synthesize(&crate::synth::SynthSpec {
@@ -785,10 +786,11 @@ pub fn benchmark_throw(
         ..Default::default()
     })
     .map_err(ReconstructError::Input)?;
-    let settings = Settings {
+    let mut settings = Settings {
         variant,
         ..Settings::default()
     };
+    settings.control.root_first = root_first;
     let r = reconstruct(
         &s.trial,
         Some(&s.static_trial),
