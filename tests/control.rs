@@ -150,7 +150,7 @@ fn run_fast(
 }
 
 #[test]
-fn the_fast_law_matches_the_dense_reference() {
+fn the_fast_law_matches_the_dense_reference_split_or_whole() {
     for v in [Variant::Default, Variant::Paper] {
         for seed in 1..4 {
             let (m, d, q_ref) = setup(v, seed);
@@ -179,37 +179,21 @@ fn the_fast_law_matches_the_dense_reference() {
                     levels.len()
                 );
                 assert_eq!(fast.rank, dense.rank, "ranks kept per level");
-            }
-        }
-    }
-}
-
-#[test]
-fn solving_the_root_subtrees_apart_changes_nothing() {
-    // Below the root's exact task the subtrees share no column: split or together, the
-    // same law.
-    for v in [Variant::Default, Variant::Paper] {
-        for seed in 1..4 {
-            let (m, d, q_ref) = setup(v, seed);
-            let all: Vec<usize> = (0..m.marker_name.len()).collect();
-            for levels in [vec![all.clone()], assign_levels(&m, &all)] {
-                let t = targets(&d, &levels, seed);
-                let s = ControlSettings {
-                    root_first: true,
-                    ..Default::default()
-                };
-                let split = run_fast(&m, &d, &s, &t, &q_ref);
-                let mut cd = ControlData::new(&m);
-                cd.count_ranks = true;
-                cd.split_subtrees = false;
-                marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
-                let e = rel_diff(&split.torque, &cd.torque);
-                assert!(
-                    e < 1e-10,
-                    "{v:?} seed {seed}: split and whole differ by {e:.2e}"
-                );
-                assert_eq!(split.rank, cd.rank);
-                assert_eq!(split.rank[0], 6, "the root's task comes first, with rank 6");
+                if root_first {
+                    // Below the root's exact task the subtrees share no column: split (the
+                    // default) or on all DOFs at once, the same law.
+                    assert_eq!(fast.rank[0], 6, "the root's task comes first, with rank 6");
+                    let mut whole = ControlData::new(&m);
+                    whole.count_ranks = true;
+                    whole.split_subtrees = false;
+                    marker_space_step(&m, &d, &mut whole, &s, &t, &q_ref);
+                    let e = rel_diff(&fast.torque, &whole.torque);
+                    assert!(
+                        e < 1e-10,
+                        "{v:?} seed {seed}: split and whole differ by {e:.2e}"
+                    );
+                    assert_eq!(fast.rank, whole.rank);
+                }
             }
         }
     }

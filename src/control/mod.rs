@@ -184,9 +184,9 @@ struct Workspace {
     limits: Vec<(usize, f64)>,
     order: Vec<usize>,
     /// The current level's rows per body: (first row, end row, markers); for the joint
-    /// task one group of unit "markers".
+    /// task one group per row.
     groups: Vec<(usize, usize, usize)>,
-    /// The body of each marker group of the level being built.
+    /// The body of each group of the level being built.
     group_body: Vec<usize>,
     /// Per target: F* − J̇q̇ (3 each); lever-arm columns of one body's markers (6 × 3k).
     target_rhs: Vec<f64>,
@@ -212,6 +212,8 @@ struct Workspace {
 
 /// The subtree index of the root body itself.
 const ROOT: usize = usize::MAX;
+/// The root's free joint: DOFs 0..6 (when the levels are split by subtree).
+const ROOT_DOFS: usize = 6;
 
 impl ControlData {
     /// Workspace for `model`.
@@ -285,12 +287,12 @@ impl ControlData {
     }
 }
 
-/// The root's subtrees (one per child of the root body) and the subtree of every body, when
-/// the root is a free joint on DOFs 0..6 and each subtree's DOFs are contiguous (as in a
-/// depth-first layout); `None` otherwise.
 /// Per body its subtree of the root, and each subtree's DOF range.
 type Subtrees = (Vec<usize>, Vec<(usize, usize)>);
 
+/// The root's subtrees (one per child of the root body) and the subtree of every body, when
+/// the root is a free joint on DOFs 0..6 and each subtree's DOFs are contiguous (as in a
+/// depth-first layout); `None` otherwise.
 fn root_subtrees(model: &Model) -> Option<Subtrees> {
     if model.nbody == 0
         || model.joint_kind[0] != JointKind::Free
@@ -302,6 +304,7 @@ fn root_subtrees(model: &Model) -> Option<Subtrees> {
     let mut of_body = vec![ROOT; model.nbody];
     let mut of_top = vec![ROOT; model.nbody];
     let mut ranges: Vec<(usize, usize)> = Vec::new();
+    let mut count: Vec<usize> = Vec::new();
     for b in 1..model.nbody {
         // The ancestor of b that hangs from the root.
         let mut top = b;
@@ -315,6 +318,7 @@ fn root_subtrees(model: &Model) -> Option<Subtrees> {
         if of_top[top] == ROOT {
             of_top[top] = ranges.len();
             ranges.push((usize::MAX, 0));
+            count.push(0);
         }
         let k = of_top[top];
         of_body[b] = k;
@@ -322,22 +326,19 @@ fn root_subtrees(model: &Model) -> Option<Subtrees> {
         let r = &mut ranges[k];
         r.0 = r.0.min(d);
         r.1 = r.1.max(d + nd);
+        count[k] += nd;
     }
     // Contiguous: each range holds exactly its subtree's DOFs.
-    let mut count = vec![0usize; ranges.len()];
-    for b in 1..model.nbody {
-        count[of_body[b]] += model.joint_kind[b].sizes().1;
-    }
     let ok = ranges
         .iter()
         .zip(&count)
-        .all(|(&(a, e), &c)| e - a == c && a >= 6);
+        .all(|(&(a, e), &c)| e - a == c && a >= ROOT_DOFS);
     ok.then_some((of_body, ranges))
 }
 
 /// With `settings.root_first`: the index of the first marker level when its markers on the
-/// root body fix the root's pose: at least three of them, not close to a line (the second principal spread of their
-/// positions above 5 mm). Their task then comes first and is solved exactly — it sets the
+/// root body fix the root's pose: at least three of them, not close to a line (the second
+/// principal spread of their positions above 5 mm). Their task then comes first and is solved exactly — it sets the
 /// root's six u-space coordinates and nothing else — and the levels below act on the other
 /// DOFs only. The reference law ([`dense`]) uses the same rule.
 pub fn root_first_level(
@@ -470,11 +471,6 @@ pub fn marker_space_step(
         last: false,
         count_rank,
     };
-    let whole = Block {
-        n,
-        col0: 0,
-        subtree: 0,
-    };
 
     // The root's task, and the first marker level's reference for the cutoff and for
     // rounding noise (from its rows before any projection: the diagonal of J A⁻¹ Jᵀ).
@@ -493,13 +489,13 @@ pub fn marker_space_step(
         }
         let gains = settings.levels[li.min(settings.levels.len() - 1)];
         let m = level_rows(model, data, ws, &root_targets[..], gains);
-        reference = group_reference(ws, n);
-        ws.noise_ref = largest_row_norm2(&ws.rows, n, m);
+        (reference, ws.noise_ref) = group_norms(ws, n);
         // Six rows on the root's six columns: the subtrees below decouple exactly.
-        split = cd.split_subtrees && !ws.subtrees.is_empty() && m == 6;
+        split = cd.split_subtrees && !ws.subtrees.is_empty() && m == ROOT_DOFS;
         let block = Block {
+            n,
+            col0: 0,
             subtree: if split { ROOT } else { 0 },
-            ..whole
         };
         let noise = 1e-12 * ws.noise_ref;
         let rank = prioritised_level(ws, block, m, noise, None, exact);
@@ -535,6 +531,7 @@ pub fn marker_space_step(
     if !ws.limits.is_empty() {
         let m = ws.limits.len();
         ws.groups.clear();
+        ws.group_body.clear();
         for r in 0..m {
             let (d, acc) = ws.limits[r];
             let row = &mut ws.rows[r * n..(r + 1) * n];
@@ -550,21 +547,19 @@ pub fn marker_space_step(
                 &mut ws.packed,
             );
             ws.rhs[r] = acc;
-            ws.groups.push((r, r + 1, model.dof_body[d]));
+            ws.groups.push((r, r + 1, 1));
+            ws.group_body.push(model.dof_body[d]);
         }
-        let noise = 1e-12 * largest_row_norm2(&ws.rows, n, m);
+        let noise = 1e-12 * group_norms(ws, n).1;
         // Unit rows on distinct hinges are independent: solved exactly.
-        let rank = if split {
-            solve_by_subtree(ws, m, noise, None, exact, true)
-        } else {
-            prioritised_level(ws, whole, m, noise, None, exact)
-        };
+        let rank = solve_level(ws, split, m, noise, None, exact);
         if count_rank {
             ranks.push(rank);
         }
     }
 
-    let mut first = root_level.is_none();
+    // The level that sets the references: the root task's, or else the first marker level.
+    let reference_level = root_level.or_else(|| levels.iter().position(|t| !t.is_empty()));
     let last_level = levels.iter().rposition(|t| !t.is_empty());
     for (li, targets) in levels.iter().enumerate() {
         let targets: &[MarkerTarget] = if Some(li) == root_level {
@@ -577,10 +572,10 @@ pub fn marker_space_step(
         }
         let gains = settings.levels[li.min(settings.levels.len() - 1)];
         let m = level_rows(model, data, ws, targets, gains);
-        if first || Some(li) == root_level {
-            reference = reference.max(group_reference(ws, n));
-            ws.noise_ref = ws.noise_ref.max(largest_row_norm2(&ws.rows, n, m));
-            first = false;
+        if Some(li) == reference_level {
+            let (r, noise_ref) = group_norms(ws, n);
+            reference = reference.max(r);
+            ws.noise_ref = ws.noise_ref.max(noise_ref);
         }
         let noise = 1e-10 * ws.noise_ref;
         let cutoff = Some(reference * settings.singular_threshold);
@@ -588,11 +583,7 @@ pub fn marker_space_step(
             last: !split && Some(li) == last_level,
             count_rank,
         };
-        let rank = if split {
-            solve_by_subtree(ws, m, noise, cutoff, options, false)
-        } else {
-            prioritised_level(ws, whole, m, noise, cutoff, options)
-        };
+        let rank = solve_level(ws, split, m, noise, cutoff, options);
         if count_rank {
             ranks.push(rank);
         }
@@ -657,49 +648,66 @@ pub fn marker_space_step(
     }
 }
 
-/// The cutoff's reference from the level's rows in `ws` (before projection): the largest
-/// mean over one body's markers of the diagonal of J A⁻¹ Jᵀ (the trace of its rows / 3 per
-/// marker; invariant to the lab axes and to the row compression, unlike one entry).
-fn group_reference(ws: &Workspace, n: usize) -> f64 {
-    ws.groups
-        .iter()
-        .map(|&(start, end, markers)| {
-            let t: f64 = (start..end)
-                .map(|r| dot(&ws.rows[r * n..(r + 1) * n], &ws.rows[r * n..(r + 1) * n]))
-                .sum();
-            t / (3 * markers.max(1)) as f64
-        })
-        .fold(0.0, f64::max)
+/// From the level's rows in `ws` (before projection, stride n): the cutoff's reference — the
+/// largest mean over one body's markers of the diagonal of J A⁻¹ Jᵀ (the trace of its rows / 3
+/// per marker; invariant to the lab axes and to the row compression, unlike one entry) — and
+/// the largest squared row norm (the reference for rounding noise).
+fn group_norms(ws: &Workspace, n: usize) -> (f64, f64) {
+    let (mut reference, mut largest) = (0.0f64, 0.0f64);
+    for &(start, end, markers) in &ws.groups {
+        let mut t = 0.0;
+        for r in start..end {
+            let row = &ws.rows[r * n..(r + 1) * n];
+            let norm2 = dot(row, row);
+            t += norm2;
+            largest = largest.max(norm2);
+        }
+        reference = reference.max(t / (3 * markers.max(1)) as f64);
+    }
+    (reference, largest)
+}
+
+/// Solve the level in `ws.rows` (all DOFs): per subtree of the root when `split`, else on
+/// all columns at once.
+fn solve_level(
+    ws: &mut Workspace,
+    split: bool,
+    m: usize,
+    noise: f64,
+    cutoff: Option<f64>,
+    options: LevelOptions,
+) -> usize {
+    if split {
+        return solve_by_subtree(ws, m, noise, cutoff, options);
+    }
+    let whole = Block {
+        n: ws.u.len(),
+        col0: 0,
+        subtree: 0,
+    };
+    prioritised_level(ws, whole, m, noise, cutoff, options)
 }
 
 /// Solve the level in `ws.rows` (all DOFs, stride nv, groups in `ws.groups`) one subtree of
 /// the root at a time, below the root's exact task: the rows' root columns are left out
 /// (that task's projector zeroes them; their part of rhs − K u is taken here, with the
 /// root's coordinates of u final), and each subtree's rows go on its own chain of factors.
-/// `groups_by_body`: the groups' third entries are bodies (the joint task) rather than
-/// marker counts, and every group is one row. Returns the summed rank.
+/// The groups' bodies are in `ws.group_body`. Returns the summed rank.
 fn solve_by_subtree(
     ws: &mut Workspace,
     m: usize,
     noise: f64,
     cutoff: Option<f64>,
     options: LevelOptions,
-    groups_by_body: bool,
 ) -> usize {
     let n = ws.u.len();
     ws.frows[..m * n].copy_from_slice(&ws.rows[..m * n]);
     ws.frhs[..m].copy_from_slice(&ws.rhs[..m]);
     ws.fgroups.clear();
     for gi in 0..ws.groups.len() {
-        let (start, end, third) = ws.groups[gi];
-        let body = if groups_by_body {
-            third
-        } else {
-            ws.group_body[gi]
-        };
-        let markers = if groups_by_body { 1 } else { third };
-        ws.fgroups
-            .push((start, end, markers, ws.subtree_of_body[body]));
+        let (start, end, markers) = ws.groups[gi];
+        let sub = ws.subtree_of_body[ws.group_body[gi]];
+        ws.fgroups.push((start, end, markers, sub));
     }
     let mut rank = 0;
     for st in 0..ws.subtrees.len() {
@@ -716,7 +724,7 @@ fn solve_by_subtree(
             for r in start..end {
                 let full = &ws.frows[r * n..(r + 1) * n];
                 ws.rows[mc * w..(mc + 1) * w].copy_from_slice(&full[c0..c1]);
-                ws.rhs[mc] = ws.frhs[r] - dot(&full[..6], &ws.u[..6]);
+                ws.rhs[mc] = ws.frhs[r] - dot(&full[..ROOT_DOFS], &ws.u[..ROOT_DOFS]);
                 mc += 1;
             }
             ws.groups.push((first, mc, markers));
@@ -732,14 +740,6 @@ fn solve_by_subtree(
         rank += prioritised_level(ws, block, mc, noise, cutoff, options);
     }
     rank
-}
-
-/// The largest squared norm of the first `m` rows (stride n).
-fn largest_row_norm2(rows: &[f64], n: usize, m: usize) -> f64 {
-    rows[..m * n]
-        .chunks_exact(n)
-        .map(|r| dot(r, r))
-        .fold(0.0, f64::max)
 }
 
 /// One level's rows in u-space: per target F* − J̇q̇, markers of one body compressed to at most

@@ -64,15 +64,15 @@ pub fn solve_pose(
     let mut trial = vec![0.0; model.nq];
     let mut iterations = 0;
     let mut offset = vec![0.0; nv]; // accumulated step from the start, for the posture term
-    let mut jtj_rows = vec![0.0; nv * nv];
+    let mut jtj = DMatrix::<f64>::zeros(nv, nv);
     let mut nonzero: Vec<usize> = Vec::with_capacity(nv);
     for it in 0..max_iterations {
         iterations = it + 1;
         velocities(model, data);
         marker_jacobians(model, data);
-        // JᵀWJ over each row's nonzeros only (a marker's row is zero off its body's path),
-        // the upper triangle accumulated row-major, then mirrored.
-        jtj_rows.fill(0.0);
+        // JᵀWJ over each row's nonzeros only (a marker's row is zero off its body's path):
+        // the lower triangle, column by column (contiguous), then mirrored.
+        jtj.fill(0.0);
         let mut jtr = DVector::<f64>::zeros(nv);
         for t in targets {
             let r = t.position - data.marker_pos[t.marker];
@@ -84,20 +84,14 @@ pub fn solve_pose(
                 for (k, &i) in nonzero.iter().enumerate() {
                     let wi = t.weight * row[i];
                     jtr[i] += wi * r[a];
-                    let out = &mut jtj_rows[i * nv..(i + 1) * nv];
+                    let mut col = jtj.column_mut(i);
                     for &j in &nonzero[k..] {
-                        out[j] += wi * row[j];
+                        col[j] += wi * row[j];
                     }
                 }
             }
         }
-        let jtj = DMatrix::<f64>::from_fn(nv, nv, |i, j| {
-            if i <= j {
-                jtj_rows[i * nv + j]
-            } else {
-                jtj_rows[j * nv + i]
-            }
-        });
+        jtj.fill_upper_triangle_with_lower_triangle();
         for i in 0..nv {
             jtr[i] -= posture * offset[i];
         }

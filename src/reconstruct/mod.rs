@@ -541,7 +541,7 @@ pub fn reconstruct_observed(
     }
     let wall = clock() - t0;
     cost.setup_ms = (loop_start - t0) * 1e3;
-    cost.other_us = (clock() - loop_start)
+    cost.other_us = (wall - cost.setup_ms * 1e-3)
         - (cost.kinematics_us
             + cost.crba_factor_us
             + cost.jacobians_us
