@@ -169,9 +169,9 @@ mod cli {
         /// Skeleton variant.
         #[arg(long, value_enum, default_value = "default")]
         variant: VariantArg,
-        /// Anthropometric table.
-        #[arg(long, value_enum, default_value = "male")]
-        sex: SexArg,
+        /// Anthropometric table (de Leva 1996); default: the file's GENDER, else male.
+        #[arg(long, value_enum)]
+        sex: Option<SexArg>,
         /// Marker levels as JSON: `{"levels": [["LASI", …], …]}`.
         #[arg(long, value_name = "FILE.json")]
         hierarchy: Option<PathBuf>,
@@ -210,9 +210,9 @@ mod cli {
         /// Height (m; default 1.75, or the static trial's, or measured from its markers).
         #[arg(long, value_name = "M")]
         height: Option<f64>,
-        /// Anthropometric table (de Leva 1996).
-        #[arg(long, value_enum, default_value = "male")]
-        sex: SexArg,
+        /// Anthropometric table (de Leva 1996); default: the static trial's GENDER, else male.
+        #[arg(long, value_enum)]
+        sex: Option<SexArg>,
         /// Load this model description (JSON) instead of generating one.
         #[arg(long, value_name = "MODEL.json")]
         description: Option<PathBuf>,
@@ -240,18 +240,20 @@ mod cli {
         Female,
     }
 
+    impl SexArg {
+        fn table(a: Option<SexArg>) -> Option<model::deleva::Sex> {
+            a.map(|a| match a {
+                SexArg::Male => model::deleva::Sex::Male,
+                SexArg::Female => model::deleva::Sex::Female,
+            })
+        }
+    }
+
     impl ModelArgs {
         fn variant(&self) -> model::default::Variant {
             match self.variant {
                 VariantArg::Default => model::default::Variant::Default,
                 VariantArg::Paper => model::default::Variant::Paper,
-            }
-        }
-
-        fn sex(&self) -> model::deleva::Sex {
-            match self.sex {
-                SexArg::Male => model::deleva::Sex::Male,
-                SexArg::Female => model::deleva::Sex::Female,
             }
         }
 
@@ -271,7 +273,7 @@ mod cli {
                 variant: self.variant(),
                 mass_kg: explicit.0,
                 height_m: explicit.1,
-                sex: self.sex(),
+                sex: SexArg::table(self.sex),
             };
             model::scale::scale_to_static(&c, &traj, 0..traj.frames, &opts)
                 .map(Some)
@@ -311,14 +313,10 @@ mod cli {
                         VariantArg::Default => model::default::Variant::Default,
                         VariantArg::Paper => model::default::Variant::Paper,
                     };
-                    let sex = match self.sex {
-                        SexArg::Male => model::deleva::Sex::Male,
-                        SexArg::Female => model::deleva::Sex::Female,
-                    };
                     let subject = model::default::Subject {
                         mass_kg: mass,
                         height_m: height,
-                        sex,
+                        sex: SexArg::table(self.sex).unwrap_or(model::deleva::Sex::Male),
                     };
                     model::default::generic(variant, &subject)
                 }
@@ -569,11 +567,13 @@ mod cli {
 
     fn print_fit(s: &model::scale::Scaled) {
         eprintln!(
-            "scaled to {:.1} kg ({}), {:.3} m ({}): thigh {:.3} m, shank {:.3} m, upper arm {:.3} m, forearm {:.3} m",
+            "scaled to {:.1} kg ({}), {:.3} m ({}), {:?} table ({}): thigh {:.3} m, shank {:.3} m, upper arm {:.3} m, forearm {:.3} m",
             s.mass_kg,
             s.mass_source,
             s.height_m,
             s.height_source,
+            s.sex,
+            s.sex_source,
             s.dimensions.thigh,
             s.dimensions.shank,
             s.dimensions.upper_arm,
@@ -609,10 +609,7 @@ mod cli {
                     VariantArg::Default => model::default::Variant::Default,
                     VariantArg::Paper => model::default::Variant::Paper,
                 },
-                sex: match self.sex {
-                    SexArg::Male => model::deleva::Sex::Male,
-                    SexArg::Female => model::deleva::Sex::Female,
-                },
+                sex: SexArg::table(self.sex),
                 mass_kg: self.mass,
                 height_m: self.height,
                 substeps: self.substeps,

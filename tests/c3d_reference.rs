@@ -185,3 +185,18 @@ fn every_shared_file_matches_the_independent_readers() {
         failures.join("\n")
     );
 }
+
+#[test]
+fn the_subjects_sex_is_read_from_a_gender_parameter() {
+    let read = |name: &str| {
+        let bytes = std::fs::read(common::shared_dir().join("c3d").join(name)).unwrap();
+        markerspace::c3d::read(&bytes).unwrap().subject.sex
+    };
+    // eb015pi.c3d (the C3D foundation's sample) stores SUBJECT:GENDER = "f", described "M,F".
+    assert_eq!(
+        read("eb015pi.c3d"),
+        Some(markerspace::model::deleva::Sex::Female)
+    );
+    // Vicon Nexus files keep no sex.
+    assert_eq!(read("pig_gait.c3d"), None);
+}

@@ -15,30 +15,88 @@ fn run(
     reconstruct(trial, st, settings, &mut |_, _| true, &|| 0.0)
 }
 
-/// RMS difference (deg) of each hinge angle against the truth, over all frames.
-fn hinge_rmse(
+/// RMS difference (deg) of every joint coordinate against the truth, over all frames: hinge
+/// angles, and each ball joint's rotation error about its three coordinate axes (named like
+/// the OpenSim coordinates, e.g. `hip_flexion_l`). The unobserved toes (no marker beyond the MTP) are left out.
+fn coordinate_rmse(
     r: &markerspace::reconstruct::Reconstruction,
     truth: &markerspace::synth::Truth,
 ) -> Vec<(String, f64)> {
+    use markerspace::model::JointKind;
     let m = &r.model;
-    (0..m.nbody)
-        .filter(|&b| m.joint_kind[b] == markerspace::model::JointKind::Hinge)
-        .map(|b| {
-            let a = m.qpos_adr[b];
-            let n = r.qpos.len();
-            let s: f64 = (0..n)
-                .map(|f| (r.qpos[f][a] - truth.qpos[f][a]).powi(2))
-                .sum();
-            (m.joint_name[b].clone(), (s / n as f64).sqrt().to_degrees())
+    let n = r.qpos.len();
+    let mut out = Vec::new();
+    for b in 0..m.nbody {
+        let a = m.qpos_adr[b];
+        match m.joint_kind[b] {
+            JointKind::Hinge if !m.joint_name[b].starts_with("mtp") => {
+                let s: f64 = (0..n)
+                    .map(|f| (r.qpos[f][a] - truth.qpos[f][a]).powi(2))
+                    .sum();
+                out.push((m.joint_name[b].clone(), (s / n as f64).sqrt().to_degrees()));
+            }
+            JointKind::Ball => {
+                // Per coordinate axis, the component of the rotation from the truth to the
+                // estimate (child frame): the reported Tait–Bryan angles themselves are
+                // ill-defined near gimbal lock (the throwing arm at 90° elevation).
+                let quat = |q: &[f64]| {
+                    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                        q[a],
+                        q[a + 1],
+                        q[a + 2],
+                        q[a + 3],
+                    ))
+                };
+                let coords = &m.ball_coordinates[b];
+                let mut s = [0.0; 3];
+                for f in 0..n {
+                    let w = (quat(&truth.qpos[f]).inverse() * quat(&r.qpos[f])).scaled_axis();
+                    for k in 0..3 {
+                        s[k] += w.dot(&nalgebra::Vector3::from(coords[k].axis)).powi(2);
+                    }
+                }
+                for k in 0..3 {
+                    out.push((
+                        coords[k].name.clone(),
+                        (s[k] / n as f64).sqrt().to_degrees(),
+                    ));
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Joint torque RMS difference against the truth's inverse dynamics, as a fraction of the
+/// truth's peak, for every joint DOF (not the root's residuals) whose peak is at least
+/// `min_peak` N·m: (joint, fraction, peak).
+fn torque_errors(
+    r: &markerspace::reconstruct::Reconstruction,
+    truth: &markerspace::synth::Truth,
+    min_peak: f64,
+) -> Vec<(String, f64, f64)> {
+    let m = &r.model;
+    let n = r.torque.len();
+    (6..m.nv)
+        .filter_map(|d| {
+            let peak = truth.tau.iter().map(|t| t[d].abs()).fold(0.0, f64::max);
+            let e = ((0..n)
+                .map(|f| (r.torque[f][d] - truth.tau[f][d]).powi(2))
+                .sum::<f64>()
+                / n as f64)
+                .sqrt();
+            let b = m.dof_body[d];
+            let name = format!("{}[{}]", m.joint_name[b], d - m.dof_adr[b]);
+            (peak >= min_peak).then_some((name, e / peak, peak))
         })
         .collect()
 }
 
-#[test]
-fn the_synthetic_throw_is_tracked_to_millimetres() {
+fn synthetic(motion: Motion, noise_mm: f64) -> (markerspace::synth::Synthetic, c3d::C3d, c3d::C3d) {
     let s = synthesize(&SynthSpec {
-        motion: Motion::Throw,
-        noise_mm: 1.0,
+        motion,
+        noise_mm,
         gaps: 3,
         seed: 4,
         ..SynthSpec::default()
@@ -46,6 +104,59 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
     .unwrap();
     let trial = c3d::read(&c3d::write(&s.trial).unwrap()).unwrap();
     let st = c3d::read(&c3d::write(&s.static_trial).unwrap()).unwrap();
+    (s, trial, st)
+}
+
+/// The synthetic targets, on exact markers with gaps: every observed joint
+/// coordinate within 1° RMS of the truth, every joint torque with a peak of at least 10 N·m
+/// within 5 % of it (RMS), markers RMS < 3 mm. The subject's sex comes from the file (the
+/// throw's subject is a woman).
+#[test]
+fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
+    for motion in [Motion::Throw, Motion::Gait] {
+        let (s, trial, st) = synthetic(motion, 0.0);
+        let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+        let sm = &r.summary;
+        println!(
+            "{motion:?} (exact markers): RMS {:.2} mm, max {:.2} mm",
+            sm.rms_mm, sm.max_mm
+        );
+        assert_eq!(sm.sex_source, "file");
+        assert!(
+            sm.rms_mm < 3.0,
+            "{motion:?}: marker RMS {:.2} mm",
+            sm.rms_mm
+        );
+        assert!(
+            sm.max_mm < 10.0,
+            "{motion:?}: marker max {:.2} mm",
+            sm.max_mm
+        );
+        for (name, e) in coordinate_rmse(&r, &s.truth) {
+            println!("  {name}: {e:.2}°");
+            assert!(e < 1.0, "{motion:?} {name}: {e:.2}° RMS from the truth");
+        }
+        for (name, e, peak) in torque_errors(&r, &s.truth, 10.0) {
+            println!(
+                "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
+                100.0 * e
+            );
+            assert!(
+                e < 0.05,
+                "{motion:?} {name}: torque RMSE {:.1} % of its peak",
+                100.0 * e
+            );
+        }
+    }
+}
+
+/// With 1 mm marker noise (the condition) the tracking stays within millimetres;
+/// the angles of short lever arms (the forearm's rotation seen by a 6 cm wrist bar, the
+/// shoulder) and the torques that differentiate them carry the noise: bounded here at
+/// what this method reaches (README, "Accuracy"), above the 1° and 5 %.
+#[test]
+fn the_synthetic_throw_is_tracked_to_millimetres() {
+    let (s, trial, st) = synthetic(Motion::Throw, 1.0);
     let r = run(&trial, Some(&st), &Settings::default()).unwrap();
     let sm = &r.summary;
     println!(
@@ -53,45 +164,32 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
         sm.rms_mm, sm.max_mm, sm.substeps
     );
     assert!(sm.rms_mm < 3.0, "marker RMS {:.2} mm", sm.rms_mm);
-    // The target is 10 mm; the remaining gap is in the level-3 markers (docs/decisions.md).
+    // The target is 10 mm; the remaining gap is in the level-3 elbow marker at the
+    // throw's release (docs/decisions.md).
     assert!(sm.max_mm < 15.0, "marker max {:.2} mm", sm.max_mm);
     assert_eq!(sm.markers.len(), 40);
     assert_eq!(sm.scaled_from, "static");
-    // The throwing elbow and the stride knee follow the truth within a few degrees.
-    let rmse = hinge_rmse(&r, &s.truth);
+    let rmse = coordinate_rmse(&r, &s.truth);
     for (name, e) in &rmse {
         println!("  {name}: {e:.2}°");
+        assert!(*e < 2.5, "{name}: {e:.2}° RMS from the truth");
     }
-    // Joint torques against the truth's inverse dynamics, relative to each DOF's peak.
-    let m = &r.model;
-    for joint in [
-        "elbow_flex_l",
-        "knee_angle_r",
-        "knee_angle_l",
-        "ankle_angle_r",
-    ] {
-        let b = (0..m.nbody).find(|&b| m.joint_name[b] == joint).unwrap();
-        let d = m.dof_adr[b];
-        let n = r.torque.len();
-        let peak = s.truth.tau.iter().map(|t| t[d].abs()).fold(0.0, f64::max);
-        let rmse = ((0..n)
-            .map(|f| (r.torque[f][d] - s.truth.tau[f][d]).powi(2))
-            .sum::<f64>()
-            / n as f64)
-            .sqrt();
+    let within_1 = rmse.iter().filter(|(_, e)| *e < 1.0).count();
+    assert!(
+        within_1 * 10 >= rmse.len() * 8,
+        "{within_1} of {} coordinates within 1°",
+        rmse.len()
+    );
+    for (name, e, peak) in torque_errors(&r, &s.truth, 10.0) {
         println!(
-            "  {joint} torque: RMSE {rmse:.2} N·m = {:.1} % of the peak {peak:.1} N·m",
-            100.0 * rmse / peak
+            "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
+            100.0 * e
         );
-    }
-    for joint in [
-        "elbow_flex_l",
-        "knee_angle_r",
-        "knee_angle_l",
-        "elbow_flex_r",
-    ] {
-        let e = rmse.iter().find(|(n, _)| n == joint).unwrap().1;
-        assert!(e < 5.0, "{joint}: {e:.2}° RMS from the truth");
+        assert!(
+            e < 0.15,
+            "{name}: torque RMSE {:.1} % of its peak",
+            100.0 * e
+        );
     }
 }
 

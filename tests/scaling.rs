@@ -22,20 +22,28 @@ fn opts(variant: Variant) -> ScaleOptions {
         variant,
         mass_kg: None,
         height_m: None,
-        sex: Sex::Male,
+        sex: None,
     }
 }
 
 #[test]
 fn the_shared_static_trials_scale_with_millimetre_residuals() {
-    for (file, mass, height) in [
-        ("pig_static.c3d", 47.5, 1.505),
-        ("cp_static.c3d", 41.5, 1.61),
+    for (file, mass, height, sex_source) in [
+        ("pig_static.c3d", 47.5, 1.505, "default"),
+        // cp_static.c3d keeps the patient's SEX = "M".
+        ("cp_static.c3d", 41.5, 1.61, "file"),
     ] {
         let (c, t) = load(file);
         for variant in [Variant::Default, Variant::Paper] {
             let s = scale_to_static(&c, &t, 0..t.frames, &opts(variant)).unwrap();
             assert_eq!((s.mass_source, s.height_source), ("file", "file"), "{file}");
+            // A file that names no sex gets the male table and a warning saying so.
+            assert_eq!((s.sex, s.sex_source), (Sex::Male, sex_source), "{file}");
+            assert_eq!(
+                s.warnings.iter().any(|w| w.contains("no sex given")),
+                sex_source == "default",
+                "{file}"
+            );
             assert!(
                 (s.mass_kg - mass).abs() < 1e-6 && (s.height_m - height).abs() < 1e-3,
                 "{file}"

@@ -97,6 +97,12 @@ fn written_trials_read_back_with_noise_and_gaps_as_asked() {
         );
         let st = c3d::read(&c3d::write(&noisy.static_trial).unwrap()).unwrap();
         assert_eq!(st.points.frames, 240);
+        // The subject's sex travels in SUBJECT:GENDER (the throw's subject is a woman).
+        let want = match motion {
+            Motion::Throw => markerspace::model::deleva::Sex::Female,
+            _ => markerspace::model::deleva::Sex::Male,
+        };
+        assert_eq!((back.subject.sex, st.subject.sex), (Some(want), Some(want)));
     }
 }
 

@@ -256,6 +256,9 @@ pub struct Subject {
     pub mass_kg: Option<f64>,
     /// Height in m (PROCESSING:Height, read as mm when above 3), when present and positive.
     pub height_m: Option<f64>,
+    /// Sex (a GENDER or SEX parameter in SUBJECT, SUBJECTS, PROCESSING or PATIENT whose
+    /// value starts with M or F), which selects the anthropometric table.
+    pub sex: Option<crate::model::deleva::Sex>,
 }
 
 /// A C3D file, read.

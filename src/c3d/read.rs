@@ -621,7 +621,26 @@ fn read_subject(params: &Parameters) -> Subject {
         label_prefixes: non_empty(params.strings_continued("SUBJECTS", "LABEL_PREFIXES")),
         mass_kg,
         height_m,
+        sex: read_sex(params),
     }
+}
+
+/// A GENDER or SEX parameter (Vicon's older SUBJECT group, some clinical exporters'
+/// PROCESSING or PATIENT group): "M", "F", "male", "Female", … An empty or other value
+/// (e.g. "U" for unknown) is no answer.
+fn read_sex(params: &Parameters) -> Option<crate::model::deleva::Sex> {
+    use crate::model::deleva::Sex;
+    ["SUBJECT", "SUBJECTS", "PROCESSING", "PATIENT"]
+        .iter()
+        .flat_map(|g| ["GENDER", "SEX"].map(|n| (*g, n)))
+        .find_map(|(g, n)| {
+            let v = params.get(g, n)?.string()?;
+            match v.trim().chars().next()?.to_ascii_uppercase() {
+                'M' => Some(Sex::Male),
+                'F' => Some(Sex::Female),
+                _ => None,
+            }
+        })
 }
 
 fn non_empty(v: Vec<String>) -> Vec<String> {

@@ -28,8 +28,8 @@ pub struct ScaleOptions {
     pub mass_kg: Option<f64>,
     /// Height (m).
     pub height_m: Option<f64>,
-    /// Anthropometric table.
-    pub sex: Sex,
+    /// Anthropometric table; `None`: the file's GENDER, else de Leva's male table.
+    pub sex: Option<Sex>,
 }
 
 /// The static fit of one marker.
@@ -63,6 +63,10 @@ pub struct Scaled {
     pub height_m: f64,
     /// Where the height came from: `user`, `file`, `markers` or `default`.
     pub height_source: &'static str,
+    /// The anthropometric table (segment masses, inertias, unmeasured lengths).
+    pub sex: Sex,
+    /// Where it came from: `user`, `file` or `default`.
+    pub sex_source: &'static str,
     /// The static pose (qpos) the markers were placed in.
     pub static_qpos: Vec<f64>,
     /// Per-marker fit, model marker order (placed markers only).
@@ -204,7 +208,18 @@ pub fn scale_to_static(
             "height {height_m:.2} m and mass {mass_kg:.1} kg are not plausible for a person"
         )));
     }
-    let mut dims = Dimensions::from_height(opts.sex, height_m);
+    let (sex, sex_source) = match (opts.sex, c3d.subject.sex) {
+        (Some(x), _) => (x, "user"),
+        (None, Some(x)) => (x, "file"),
+        (None, None) => {
+            warnings.push(
+                "no sex given or in the file: de Leva's male table is used (segment masses and the trunk's proportions differ for women)"
+                    .into(),
+            );
+            (Sex::Male, "default")
+        }
+    };
+    let mut dims = Dimensions::from_height(sex, height_m);
     let s = dims.scale;
 
     // Joint centres from markers, both sides.
@@ -229,23 +244,27 @@ pub fn scale_to_static(
             }
         };
         let m = |n: &str| get(&format!("{sd}{n}"));
-        // The medial shift is perpendicular to the segment's long axis (from the proximal
-        // joint centre to the marker), in the plane of that axis and the pelvis' lateral axis.
+        // The joint centre lies `offset` medial of the marker, the marker's offset at a right
+        // angle to the segment from the proximal joint centre (Plug-in Gait's chord
+        // function), in the plane of the proximal centre, the marker and the pelvis' lateral
+        // axis. Shifting perpendicular to the proximal-centre-to-marker line instead would
+        // put the centre d·sin(atan(d/L)) too far distal (~9 mm at the knee).
         let medial = |proximal: Option<V3>, marker: V3, offset: f64| -> V3 {
             let l = lateral(side);
-            let dir = match proximal {
-                Some(p) if (marker - p).norm() > 1e-3 => {
-                    let a = (marker - p).normalize();
+            if let Some(p) = proximal {
+                let span = (marker - p).norm();
+                if span > 2.0 * offset {
+                    let a = (marker - p) / span;
                     let perp = l - a * l.dot(&a);
                     if perp.norm() > 0.2 {
-                        perp.normalize()
-                    } else {
-                        l
+                        let w = perp.normalize();
+                        let sin = offset / span;
+                        let cos = (1.0 - sin * sin).sqrt();
+                        return p + (a * cos - w * sin) * (span * cos);
                     }
                 }
-                _ => l,
-            };
-            marker - dir * offset
+            }
+            marker - l * offset
         };
         let kjc = m("KNE").map(|k| {
             medial(
@@ -283,7 +302,15 @@ pub fn scale_to_static(
         push("shank", kjc, ajc);
         push("upper_arm", sjc, ejc);
         push("forearm", ejc, wjc);
-        push("hand", wjc, m("FIN"));
+        // The model puts FIN 0.9 of the hand's length down it and 0.01·s lateral.
+        if let (Some(w), Some(f)) = (wjc, m("FIN")) {
+            let d = (f - w).norm();
+            let lateral = 0.01 * s;
+            lengths
+                .entry("hand")
+                .or_default()
+                .push((d * d - lateral * lateral).max(0.0).sqrt() / 0.9);
+        }
         if let (Some(h), Some(t)) = (m("HEE"), m("TOE")) {
             lengths
                 .entry("foot")
@@ -353,7 +380,7 @@ pub fn scale_to_static(
     let subject = Subject {
         mass_kg,
         height_m,
-        sex: opts.sex,
+        sex,
     };
     let mut desc = build(opts.variant, &subject, &dims);
     let n_markers = desc.markers.len();
@@ -470,6 +497,8 @@ pub fn scale_to_static(
         mass_source,
         height_m,
         height_source,
+        sex,
+        sex_source,
         static_qpos,
         markers,
         rms_mm: (all_sq / all_n.max(1) as f64).sqrt() * 1000.0,

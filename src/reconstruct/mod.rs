@@ -28,8 +28,8 @@ pub struct Settings {
     pub mass_kg: Option<f64>,
     /// Height (m), overriding the files'.
     pub height_m: Option<f64>,
-    /// Anthropometric table.
-    pub sex: Sex,
+    /// Anthropometric table; `None`: the file's (a GENDER parameter), else male.
+    pub sex: Option<Sex>,
     /// Marker conditioning.
     pub condition: ConditionSpec,
     /// Control gains and thresholds.
@@ -55,7 +55,7 @@ impl Default for Settings {
             variant: Variant::Default,
             mass_kg: None,
             height_m: None,
-            sex: Sex::Male,
+            sex: None,
             condition: ConditionSpec::default(),
             control: ControlSettings::default(),
             hierarchy: None,
@@ -134,6 +134,10 @@ pub struct Summary {
     pub mass_kg: f64,
     /// See `mass_kg`.
     pub height_m: f64,
+    /// The anthropometric table used, and where it came from (`user`, `file`, `default`).
+    pub sex: Sex,
+    /// See `sex`.
+    pub sex_source: &'static str,
     /// Where the scaling came from: `static` or `trial`.
     pub scaled_from: &'static str,
     /// Static fit RMS (mm).
@@ -727,6 +731,8 @@ fn summarise(
         markers,
         mass_kg: scaled.mass_kg,
         height_m: scaled.height_m,
+        sex: scaled.sex,
+        sex_source: scaled.sex_source,
         scaled_from,
         static_fit_rms_mm: scaled.rms_mm,
         variant,

@@ -611,6 +611,7 @@ pub fn synthesize(spec: &SynthSpec) -> Result<Synthetic, String> {
     for c in [&mut trial, &mut static_trial] {
         c.subject.mass_kg = Some(script.subject.mass_kg);
         c.subject.height_m = Some(script.subject.height_m);
+        c.subject.sex = Some(script.subject.sex);
         c.parameters.set(
             "PROCESSING",
             "Bodymass",
@@ -622,6 +623,17 @@ pub fn synthesize(spec: &SynthSpec) -> Result<Synthetic, String> {
             "Height",
             vec![],
             crate::c3d::ParamData::Float(vec![(script.subject.height_m * 1000.0) as f32]),
+        );
+        // As in Vicon's SUBJECT group: the table the subject's segments were built from.
+        let sex = match script.subject.sex {
+            Sex::Male => b"M",
+            Sex::Female => b"F",
+        };
+        c.parameters.set(
+            "SUBJECT",
+            "GENDER",
+            vec![1],
+            crate::c3d::ParamData::Char(sex.to_vec()),
         );
     }
     Ok(Synthetic {

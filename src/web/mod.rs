@@ -145,6 +145,8 @@ struct Opened {
     /// Subject mass (kg) and height (m) from the file, if it has them.
     mass_kg: Option<f64>,
     height_m: Option<f64>,
+    /// The subject's sex from a GENDER parameter, when the file has one.
+    sex: Option<crate::model::deleva::Sex>,
     /// Median over mapped markers of their path length per second (m/s): small for a static
     /// trial.
     motion_m_per_s: f64,
@@ -216,6 +218,7 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
         up_axis: report.up_axis.clone(),
         mass_kg: c3d.subject.mass_kg,
         height_m: c3d.subject.height_m,
+        sex: c3d.subject.sex,
         motion_m_per_s: motion,
         // A standing subject's markers drift by a few mm/s; walking moves them ~1 m/s.
         looks_static: named_static || motion < 0.05,
@@ -303,11 +306,12 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     }
     if let Some(x) = &w.sex {
         s.sex = match x.as_str() {
-            "male" => crate::model::deleva::Sex::Male,
-            "female" => crate::model::deleva::Sex::Female,
+            "auto" | "" => None,
+            "male" => Some(crate::model::deleva::Sex::Male),
+            "female" => Some(crate::model::deleva::Sex::Female),
             other => {
                 return Err(JsError::new(&format!(
-                    "sex '{other}': expected male or female"
+                    "sex '{other}': expected auto, male or female"
                 )))
             }
         };
@@ -527,7 +531,7 @@ fn performance_now() -> impl Fn() -> f64 {
 fn settings_json(s: &crate::reconstruct::Settings) -> String {
     serde_json::json!({
         "variant": s.variant,
-        "sex": format!("{:?}", s.sex).to_lowercase(),
+        "sex": s.sex.map_or("auto".to_string(), |x| format!("{x:?}").to_lowercase()),
         "mass_kg": s.mass_kg,
         "height_m": s.height_m,
         "condition": s.condition,
