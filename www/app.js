@@ -60,7 +60,15 @@ function spawnWorker() {
         if (msg.type === 'error') showError(`The compute core reported an error: ${msg.message}`);
         return;
       }
-      state.pending.delete(msg.id ?? 'demo');
+      // A run's export files follow its results in a message of their own.
+      if (p.onFiles && p.settled) {
+        state.pending.delete(msg.id);
+        if (msg.type === 'files') p.onFiles(msg.files);
+        else if (msg.type === 'error') showError(`The export files could not be written: ${msg.message}`);
+        return;
+      }
+      if (p.onFiles && msg.type === 'results') p.settled = true;
+      else state.pending.delete(msg.id ?? 'demo');
       if (msg.type === 'error') {
         p.reject(new Error(msg.message));
         if (msg.fatal) restartWorker();
@@ -84,11 +92,11 @@ function restartWorker() {
   spawnWorker();
 }
 
-async function call(msg, { onProgress, onChunk, transfer = [] } = {}) {
+async function call(msg, { onProgress, onChunk, onFiles, transfer = [] } = {}) {
   await state.workerReady;
   const id = msg.type === 'demo' ? 'demo' : state.nextId++;
   return new Promise((resolve, reject) => {
-    state.pending.set(id, { resolve, reject, onProgress, onChunk });
+    state.pending.set(id, { resolve, reject, onProgress, onChunk, onFiles });
     state.worker.postMessage({ ...msg, id }, transfer);
   });
 }
@@ -294,10 +302,19 @@ async function runReconstruction() {
   setRunning(true);
   const started = performance.now();
   state.running = { started };
+  state.pausedByUser = false;
   // What was shown before stays safe: restored if this run fails or is cancelled.
   const previous = state.results && !state.results.live ? state.results : null;
   $('progress').value = 0;
   $('progress-text').textContent = 'starting…';
+  // The export files arrive just after the results.
+  const late = { res: null, files: null };
+  const onFiles = (files) => {
+    late.files = files;
+    if (!late.res) return;
+    late.res.files = files;
+    if (state.results === late.res) fillExports();
+  };
   try {
     const msg = await call(
       { type: 'run', trial: t.bytes.slice().buffer, static: st ? st.bytes.slice().buffer : null, settings: currentSettings() },
@@ -310,10 +327,13 @@ async function runReconstruction() {
           $('progress-text').textContent = `${done}/${total} frames · ${rt.toFixed(1)}× real time · ETA ${Number.isFinite(eta) ? eta.toFixed(1) : '…'} s`;
         },
         onChunk: (c) => showChunk(c, t.info.summary.point_rate),
+        onFiles,
       },
     );
     const wall = (performance.now() - started) / 1000;
     const res = msg.results;
+    late.res = res;
+    if (late.files) res.files = late.files;
     res.name = t.name.replace(/\.c3d$/i, '');
     res.pageSeconds = wall;
     showResults(res);
@@ -389,11 +409,13 @@ function showChunk(c, rate) {
   const firstChunk = !live.done;
   live.done = c.first + c.count;
   if (firstChunk) {
-    // The view shows the first frames at once (play works on the frames so far). It does not
-    // start playing by itself while the worker runs: with software WebGL each drawn frame can
-    // block this thread for a long time, and the page must stay responsive during a run.
+    // The view shows the first frames at once and plays them while the worker goes on
+    // (looping over the frames so far); while the run lasts, `tick` paces the drawing to
+    // what this machine's renderer costs, so the page stays responsive. A pause by the
+    // user holds.
     setFrame(0);
     view?.fit();
+    if (!state.playing && !state.pausedByUser) setPlaying(true);
   }
   // Redraw at most every 400 ms: on a small machine the page's drawing competes with the
   // worker for the CPU.
@@ -432,7 +454,7 @@ function showResults(res) {
   fillPickers();
   $('scrub').max = String(res.frames - 1);
   const wasLive = state.playing;
-  const autoplay = fromRun && !wasLive;
+  const autoplay = fromRun && !wasLive && !state.pausedByUser;
   setViewSkeleton(res);
   setFrame(wasLive ? state.frame : 0);
   if (!wasLive) view?.fit();
@@ -646,6 +668,7 @@ function setFrame(f) {
 
 let lastTick = 0;
 let playTime = 0;
+let lastLiveDraw = 0;
 function tick(now) {
   if (!state.playing || !state.results) return;
   const r = state.results;
@@ -658,7 +681,14 @@ function tick(now) {
   if (f > r.frames - 1) {
     if ($('loop').checked) { playTime = 0; f = 0; } else { setPlaying(false); f = r.frames - 1; }
   }
-  setFrame(f);
+  // While the worker runs, draw at most every 100 ms, or less often where a frame costs this
+  // thread more (software rendering): at most a fifth of its time goes to playback. Time
+  // still runs at the chosen speed; frames in between are skipped.
+  const pace = Math.max(100, 5 * (view?.drawCost ?? 0));
+  if (!r.live || now - lastLiveDraw >= pace) {
+    lastLiveDraw = now;
+    setFrame(f);
+  }
   requestAnimationFrame(tick);
 }
 function setPlaying(on) {
@@ -670,17 +700,17 @@ function setPlaying(on) {
     requestAnimationFrame(tick);
   }
 }
-$('play').addEventListener('click', () => setPlaying(!state.playing));
-$('step-back').addEventListener('click', () => { setPlaying(false); setFrame(state.frame - 1); });
-$('step-fwd').addEventListener('click', () => { setPlaying(false); setFrame(state.frame + 1); });
+$('play').addEventListener('click', () => { state.pausedByUser = state.playing; setPlaying(!state.playing); });
+$('step-back').addEventListener('click', () => { state.pausedByUser = true; setPlaying(false); setFrame(state.frame - 1); });
+$('step-fwd').addEventListener('click', () => { state.pausedByUser = true; setPlaying(false); setFrame(state.frame + 1); });
 $('scrub').addEventListener('input', (e) => { setFrame(Number(e.target.value)); if (state.playing) playTime = state.results.time[state.frame]; });
 document.addEventListener('keydown', (e) => {
   if (e.target.closest('input, select, textarea') && e.target.type !== 'range') return;
   if (!state.results) return;
   const last = state.results.frames - 1;
-  const keys = { ' ': () => setPlaying(!state.playing), ArrowLeft: () => setFrame(state.frame - 1), ArrowRight: () => setFrame(state.frame + 1), Home: () => setFrame(0), End: () => setFrame(last) };
+  const keys = { ' ': () => { state.pausedByUser = state.playing; setPlaying(!state.playing); }, ArrowLeft: () => setFrame(state.frame - 1), ArrowRight: () => setFrame(state.frame + 1), Home: () => setFrame(0), End: () => setFrame(last) };
   const k = keys[e.key];
-  if (k) { e.preventDefault(); if (e.key !== ' ') setPlaying(false); k(); }
+  if (k) { e.preventDefault(); if (e.key !== ' ') { state.pausedByUser = true; setPlaying(false); } k(); }
 });
 
 // ---------------------------------------------------------------- exports
@@ -703,6 +733,12 @@ function fillExports() {
   const all = document.createElement('button');
   all.type = 'button';
   all.dataset.testid = 'export-zip';
+  if (!files) {
+    all.disabled = true;
+    all.textContent = 'preparing the files…';
+    menu.append(all);
+    return;
+  }
   all.textContent = `All (${r.name}_reconstruction.zip)`;
   all.addEventListener('click', () => download(`${r.name}_reconstruction.zip`, zipFiles(files)));
   menu.append(all);

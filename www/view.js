@@ -114,7 +114,11 @@ export class View3D {
   drawNow() {
     if (!this.view) return;
     if (this.view.lost()) { this.restart(); return; }
+    const t0 = performance.now();
     this.view.render();
+    // What one frame costs this thread (ms, smoothed): playback during a run paces on it.
+    const ms = performance.now() - t0;
+    this.drawCost = this.drawCost === undefined ? ms : 0.7 * this.drawCost + 0.3 * ms;
     this.afterDraw?.();
   }
 

@@ -8,6 +8,7 @@
 //   { type: 'run', id, trial, static, settings }      → { type: 'progress', id, done, total, elapsed }
 //                                                       and { type: 'chunk', id, chunk } (frames as they are simulated)…
 //                                                       then { type: 'results', id, results }
+//                                                       then { type: 'files', id, files } (the export files' text)
 // Any failure: { type: 'error', id, message, fatal }; `fatal` (a Rust panic) means the page
 // should replace this worker. Cancelling a run is done by the page terminating the worker.
 import init, {
@@ -45,10 +46,8 @@ function collect(r) {
     torqueNames: r.torqueNames(),
     summary: JSON.parse(r.summaryJson()),
     skeleton: JSON.parse(r.skeleton()),
-    files: r.files(),
     ...arrays,
   };
-  r.free();
   return [out, Object.values(arrays).map((a) => a.buffer)];
 }
 
@@ -83,8 +82,15 @@ self.onmessage = async (event) => {
           progress,
           chunk,
         );
+        // The summary, plots and view first; the export files (formatting them takes longer
+        // than everything else in this message) follow in their own message.
         const [results, transfer] = collect(r);
         post({ type: 'results', id: msg.id, results }, transfer);
+        try {
+          post({ type: 'files', id: msg.id, files: r.files() });
+        } finally {
+          r.free();
+        }
         break;
       }
       default:

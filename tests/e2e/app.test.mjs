@@ -144,13 +144,19 @@ describe('the browser app', () => {
         if (performance.now() > deadline) throw new Error('no frames streamed in 30 s');
         await new Promise((r) => setTimeout(r, 5));
       }
-      const streamed = { done: state.live.done, frames: state.live.frames, plot: !!document.querySelector('[data-testid="plot-error"] canvas') };
+      // Playback starts with the first frames while the worker goes on.
+      const playDeadline = performance.now() + 1000;
+      while (state.live && state.frame === 0 && performance.now() < playDeadline) {
+        await new Promise((r) => setTimeout(r, 5));
+      }
+      const streamed = { done: state.live?.done, frames: state.live?.frames, plot: !!document.querySelector('[data-testid="plot-error"] canvas'), playing: state.playing, frame: state.frame };
       const t0 = performance.now();
       document.querySelector('[data-testid="cancel"]').click();
       await run;
       return { ms: performance.now() - t0, text: text.textContent, streamed };
     });
     assert.ok(stopped.streamed.done < stopped.streamed.frames && stopped.streamed.plot, `frames streamed before the end: ${JSON.stringify(stopped.streamed)}`);
+    assert.ok(stopped.streamed.playing && stopped.streamed.frame > 0, `playback runs while the worker does: ${JSON.stringify(stopped.streamed)}`);
     assert.equal(stopped.text, 'cancelled');
     assert.ok(stopped.ms < 100, `cancel took ${stopped.ms.toFixed(0)} ms`);
     assert.equal(await page.getByTestId('summary-rms-mm').textContent(), before, 'the earlier results stay');
