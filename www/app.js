@@ -681,10 +681,11 @@ function tick(now) {
   if (f > r.frames - 1) {
     if ($('loop').checked) { playTime = 0; f = 0; } else { setPlaying(false); f = r.frames - 1; }
   }
-  // While the worker runs, draw at most every 100 ms, or less often where a frame costs this
-  // thread more (software rendering): at most a fifth of its time goes to playback. Time
-  // still runs at the chosen speed; frames in between are skipped.
-  const pace = Math.max(100, 5 * (view?.drawCost ?? 0));
+  // While the worker runs, draw at most every 100 ms (every 400 ms with a CPU rasteriser,
+  // whose frames take a core from the worker), or less often where a frame costs this thread
+  // more: at most a fifth of its time goes to playback. Time still runs at the chosen speed;
+  // frames in between are skipped.
+  const pace = Math.max(view?.view?.software() ? 400 : 100, 5 * (view?.drawCost ?? 0));
   if (!r.live || now - lastLiveDraw >= pace) {
     lastLiveDraw = now;
     setFrame(f);
@@ -820,7 +821,7 @@ async function startView() {
   };
   try {
     const backend = await view.start();
-    $('view-backend').textContent = `${backend}${view.view.samples() > 1 ? `, ${view.view.samples()}× MSAA` : ''}`;
+    $('view-backend').textContent = `${backend}${view.view.samples() > 1 ? `, ${view.view.samples()}× MSAA` : ''}${view.view.software() ? ', software rendering' : ''}`;
     $('graphics').textContent = backend;
     if (state.results) { setViewSkeleton(state.results); updateView(); view.fit(); }
   } catch (err) {

@@ -58,6 +58,16 @@ self.onmessage = async (event) => {
     switch (msg.type) {
       case 'hello':
         post({ type: 'ready', info: coreInfo(), scope: self.constructor.name });
+        // Warm up: the engine first runs wasm from a quick baseline compile and optimises the
+        // hot functions once they have run a while. A short reconstruction now (0.4 s of the
+        // synthetic throw, ~50 ms) gets the controller optimised before the user's first run
+        // instead of during it. Messages that arrive meanwhile wait for it.
+        setTimeout(() => {
+          try {
+            const d = demoTrial(1.0);
+            reconstructStreaming(d.trial, d.static, {}, () => true, undefined).free();
+          } catch { /* only a warm-up */ }
+        }, 0);
         break;
       case 'open':
         post({ type: 'opened', id: msg.id, name: msg.name, info: openC3d(new Uint8Array(msg.bytes), msg.name) });

@@ -154,8 +154,10 @@ pub struct ControlData {
 struct Workspace {
     /// Per body: the DOFs on the path from the root to it (ascending, ancestor-closed).
     paths: Vec<Vec<usize>>,
-    /// Per DOF: whether some tracked marker moves with it (scratch).
+    /// Per DOF: whether some tracked marker moves with it; per body: whether every DOF on
+    /// its path is known to be observed (scratch).
     observed: Vec<bool>,
+    body_seen: Vec<bool>,
     /// 1/√D and √D of the factor.
     dinv_sqrt: Vec<f64>,
     d_sqrt: Vec<f64>,
@@ -248,6 +250,7 @@ impl ControlData {
             ws: Workspace {
                 paths,
                 observed: vec![false; n],
+                body_seen: vec![false; model.nbody],
                 dinv_sqrt: vec![0.0; n],
                 d_sqrt: vec![0.0; n],
                 rows: vec![0.0; cap * n],
@@ -372,32 +375,29 @@ pub fn root_first_level(
 }
 
 /// Rows k = j L⁻¹ D^-½ supported on one body's path (its markers' rows, or a unit row of
-/// one of its hinges), in place (`rows`, stride n): their support is
-/// the body's `path` (a chain: every earlier path DOF is an ancestor of a later one), so L is
-/// gathered once onto the path (`lpath`, len × len) and each row solved packed (`packed`),
-/// with contiguous vector updates instead of walking the parent links per row.
-fn rows_to_u_space(
+/// one of its hinges), given packed on the path (`packed`: `count` rows of `path.len()`,
+/// entry a for DOF `path[a]`), written to `rows` (stride n = `dinv_sqrt.len()`, zero off the path). The support
+/// is the body's `path` (a chain: every earlier path DOF is an ancestor of a later one), so
+/// L is gathered once onto the path (`lpath`, len × len) and each row solved packed, with
+/// contiguous vector updates instead of walking the parent links per row.
+fn packed_rows_to_u_space(
     qld: &[f64],
-    n: usize,
     path: &[usize],
     dinv_sqrt: &[f64],
+    packed: &mut [f64],
+    count: usize,
     rows: &mut [f64],
     lpath: &mut [f64],
-    packed: &mut [f64],
 ) {
+    let n = dinv_sqrt.len();
     let len = path.len();
-    let count = rows.len() / n;
     for a in 0..len {
         for b in 0..a {
             lpath[a * len + b] = qld[path[a] * n + path[b]];
         }
     }
     for r in 0..count {
-        let row = &rows[r * n..(r + 1) * n];
         let pk = &mut packed[r * len..(r + 1) * len];
-        for (a, &i) in path.iter().enumerate() {
-            pk[a] = row[i];
-        }
         // y L_path = x: last coordinate first.
         for a in (0..len).rev() {
             let y = pk[a];
@@ -406,6 +406,7 @@ fn rows_to_u_space(
             }
         }
         let row = &mut rows[r * n..(r + 1) * n];
+        row.fill(0.0);
         for (a, &i) in path.iter().enumerate() {
             row[i] = pk[a] * dinv_sqrt[i];
         }
@@ -508,13 +509,24 @@ pub fn marker_space_step(
     // markers), which would otherwise drift: held at the reference pose, exactly.
     joint_limit_rows_into(model, data, settings, &mut ws.limits);
     ws.observed.fill(false);
+    ws.body_seen.fill(false);
     for t in levels.iter().flatten() {
+        let b = model.marker_body[t.marker];
+        if ws.body_seen[b] {
+            continue; // every DOF on its path is observed already
+        }
         let base = 3 * n * t.marker;
-        for &d in &ws.paths[model.marker_body[t.marker]] {
-            if !ws.observed[d] && (0..3).any(|a| data.marker_jac[base + a * n + d] != 0.0) {
-                ws.observed[d] = true;
+        let mut all = true;
+        for &d in &ws.paths[b] {
+            if !ws.observed[d] {
+                if (0..3).any(|a| data.marker_jac[base + a * n + d] != 0.0) {
+                    ws.observed[d] = true;
+                } else {
+                    all = false;
+                }
             }
         }
+        ws.body_seen[b] = all;
     }
     for b in 0..model.nbody {
         if model.joint_kind[b] != JointKind::Hinge {
@@ -534,17 +546,19 @@ pub fn marker_space_step(
         ws.group_body.clear();
         for r in 0..m {
             let (d, acc) = ws.limits[r];
-            let row = &mut ws.rows[r * n..(r + 1) * n];
-            row.fill(0.0);
-            row[d] = 1.0;
-            rows_to_u_space(
+            let path = &ws.paths[model.dof_body[d]];
+            let pk = &mut ws.packed[..path.len()];
+            for (a, &i) in path.iter().enumerate() {
+                pk[a] = if i == d { 1.0 } else { 0.0 };
+            }
+            packed_rows_to_u_space(
                 qld,
-                n,
-                &ws.paths[model.dof_body[d]],
+                path,
                 &ws.dinv_sqrt,
-                row,
-                &mut ws.lpath,
                 &mut ws.packed,
+                1,
+                &mut ws.rows[r * n..(r + 1) * n],
+                &mut ws.lpath,
             );
             ws.rhs[r] = acc;
             ws.groups.push((r, r + 1, 1));
@@ -746,9 +760,11 @@ fn solve_by_subtree(
 /// six rows (see below), each row k = j L⁻¹ D^-½. Returns the row count.
 ///
 /// The rows of markers on one rigid body span at most its six spatial velocity components:
-/// J_b = G S_b with G (3k × 6) the markers' lever arms. With G = Q R (thin QR), the task
-/// (Qᵀ J_b, Qᵀ rhs_b) has the same least-squares solution and null space as the 3k-row one
-/// (Q has orthonormal columns), in at most six rows.
+/// J_b = G S_b with G (3k × 6) the markers' lever arms and S_b (6 × n) the body's motion
+/// subspace columns (linear velocity at the origin, angular velocity) along its path. With
+/// G = Q R (thin QR), the task (Qᵀ J_b, Qᵀ rhs_b) = (R S_b, Qᵀ rhs_b) has the same
+/// least-squares solution and null space as the 3k-row one (Q has orthonormal columns), in
+/// at most six rows — built from S_b's six rows on the path, not from the 3k marker rows.
 fn level_rows(
     model: &Model,
     data: &Data,
@@ -758,14 +774,15 @@ fn level_rows(
 ) -> usize {
     let n = model.nv;
     for (t, tg) in targets.iter().enumerate() {
-        let base = 3 * n * tg.marker;
+        let mk = tg.marker;
+        // ẋ = J q̇: the marker's velocity from its body's spatial velocity.
+        let (w, v) = data.cvel[model.marker_body[mk]];
+        let xdot = v + w.cross(&(data.marker_pos[mk] - data.origin));
         for a in 0..3 {
-            let row = &data.marker_jac[base + a * n..base + (a + 1) * n];
-            let xdot = dot(row, &data.qvel);
             let f_star = tg.x[2][a]
-                + g.kv * (tg.x[1][a] - xdot)
-                + g.kp * (tg.x[0][a] - data.marker_pos[tg.marker][a]);
-            ws.target_rhs[3 * t + a] = f_star - data.marker_bias[tg.marker][a];
+                + g.kv * (tg.x[1][a] - xdot[a])
+                + g.kp * (tg.x[0][a] - data.marker_pos[mk][a]);
+            ws.target_rhs[3 * t + a] = f_star - data.marker_bias[mk][a];
         }
     }
     ws.order.clear();
@@ -784,12 +801,17 @@ fn level_rows(
         }
         let first_row = m;
         let k = end - start;
+        let path = &ws.paths[body];
+        let len = path.len();
         if k == 1 {
             let t = ws.order[start];
             let base = 3 * n * targets[t].marker;
             for a in 0..3 {
-                ws.rows[m * n..(m + 1) * n]
-                    .copy_from_slice(&data.marker_jac[base + a * n..base + (a + 1) * n]);
+                let row = &data.marker_jac[base + a * n..base + (a + 1) * n];
+                let pk = &mut ws.packed[a * len..(a + 1) * len];
+                for (p, &i) in path.iter().enumerate() {
+                    pk[p] = row[i];
+                }
                 ws.rhs[m] = ws.target_rhs[3 * t + a];
                 m += 1;
             }
@@ -797,15 +819,26 @@ fn level_rows(
             // Lever-arm columns (translation first), orthonormalised by modified Gram–Schmidt
             // (twice, for orthogonality to rounding); a column left with nothing is the
             // rotation about the line through two markers, which they do not observe.
-            let len = 3 * k;
-            let lever = &mut ws.lever[..6 * len];
+            let len3 = 3 * k;
+            let lever = &mut ws.lever[..6 * len3];
+            let lever_entry = |d: Vector3<f64>, a: usize, c: usize| -> f64 {
+                if c < 3 {
+                    if a == c {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                } else {
+                    // −[d]× column c − 3: ω × d = −[d]× ω.
+                    let skew = [[0.0, -d.z, d.y], [d.z, 0.0, -d.x], [-d.y, d.x, 0.0]];
+                    -skew[a][c - 3]
+                }
+            };
             for (ii, &t) in ws.order[start..end].iter().enumerate() {
                 let d = data.marker_pos[targets[t].marker] - data.origin;
-                let skew = [[0.0, -d.z, d.y], [d.z, 0.0, -d.x], [-d.y, d.x, 0.0]];
                 for a in 0..3 {
-                    for c in 0..3 {
-                        lever[c * len + 3 * ii + a] = if a == c { 1.0 } else { 0.0 };
-                        lever[(3 + c) * len + 3 * ii + a] = -skew[a][c];
+                    for c in 0..6 {
+                        lever[c * len3 + 3 * ii + a] = lever_entry(d, a, c);
                     }
                 }
             }
@@ -814,41 +847,55 @@ fn level_rows(
             for c in 0..6 {
                 for _ in 0..2 {
                     for p in 0..kept {
-                        let (done, rest) = lever.split_at_mut(c * len);
-                        let qp = &done[p * len..(p + 1) * len];
-                        let col = &mut rest[..len];
+                        let (done, rest) = lever.split_at_mut(c * len3);
+                        let qp = &done[p * len3..(p + 1) * len3];
+                        let col = &mut rest[..len3];
                         let s = dot(col, qp);
                         axpy(col, -s, qp);
                     }
                 }
-                let col_start = c * len;
+                let col_start = c * len3;
                 let nrm = dot(
-                    &lever[col_start..col_start + len],
-                    &lever[col_start..col_start + len],
+                    &lever[col_start..col_start + len3],
+                    &lever[col_start..col_start + len3],
                 )
                 .sqrt();
                 if nrm < tol {
                     continue;
                 }
                 // Move the normalised column to slot `kept`.
-                for x in 0..len {
-                    lever[kept * len + x] = lever[col_start + x] / nrm;
+                for x in 0..len3 {
+                    lever[kept * len3 + x] = lever[col_start + x] / nrm;
                 }
                 kept += 1;
             }
             for c in 0..kept {
-                let row = &mut ws.rows[m * n..(m + 1) * n];
-                row.fill(0.0);
+                // R's row c = Q_cᵀ G, and Q_cᵀ rhs.
+                let mut rc = [0.0f64; 6];
                 let mut r = 0.0;
                 for (ii, &t) in ws.order[start..end].iter().enumerate() {
-                    let base = 3 * n * targets[t].marker;
+                    let d = data.marker_pos[targets[t].marker] - data.origin;
                     for a in 0..3 {
-                        let w = lever[c * len + 3 * ii + a];
-                        if w != 0.0 {
-                            axpy(row, w, &data.marker_jac[base + a * n..base + (a + 1) * n]);
-                            r += w * ws.target_rhs[3 * t + a];
+                        let q = lever[c * len3 + 3 * ii + a];
+                        if q != 0.0 {
+                            for (j, x) in rc.iter_mut().enumerate() {
+                                *x += q * lever_entry(d, a, j);
+                            }
+                            r += q * ws.target_rhs[3 * t + a];
                         }
                     }
+                }
+                // The row R_c S_b on the path: S_b's rows are the linear (at the origin) and
+                // angular parts of each path DOF's motion subspace column.
+                let pk = &mut ws.packed[(m - first_row) * len..(m - first_row + 1) * len];
+                for (p, &i) in path.iter().enumerate() {
+                    let (w, v) = &data.cdof[i];
+                    pk[p] = rc[0] * v.x
+                        + rc[1] * v.y
+                        + rc[2] * v.z
+                        + rc[3] * w.x
+                        + rc[4] * w.y
+                        + rc[5] * w.z;
                 }
                 ws.rhs[m] = r;
                 m += 1;
@@ -856,14 +903,14 @@ fn level_rows(
         }
         ws.groups.push((first_row, m, k));
         ws.group_body.push(body);
-        rows_to_u_space(
+        packed_rows_to_u_space(
             &data.qld,
-            n,
-            &ws.paths[body],
+            path,
             &ws.dinv_sqrt,
+            &mut ws.packed,
+            m - first_row,
             &mut ws.rows[first_row * n..m * n],
             &mut ws.lpath,
-            &mut ws.packed,
         );
         start = end;
     }

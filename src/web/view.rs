@@ -16,6 +16,7 @@ pub struct View {
     camera: Camera,
     scene: Scene,
     backend: String,
+    software: bool,
     options: Options,
     follow: bool,
     lost: std::sync::Arc<std::sync::atomic::AtomicBool>,
@@ -52,11 +53,23 @@ pub async fn create_view(canvas: web_sys::HtmlCanvasElement) -> Result<View, JsE
         })
         .await
         .map_err(|e| err("no graphics adapter (WebGPU or WebGL2)", e))?;
-    let backend = match adapter.get_info().backend {
+    let info = adapter.get_info();
+    let backend = match info.backend {
         wgpu::Backend::BrowserWebGpu => "WebGPU".to_string(),
         wgpu::Backend::Gl => "WebGL2".to_string(),
         other => format!("{other:?}"),
     };
+    // A CPU rasteriser (Chromium's SwiftShader, Mesa's llvmpipe): the browser may hide the
+    // device type, so its name is looked at too.
+    let software = info.device_type == wgpu::DeviceType::Cpu
+        || [&info.name, &info.driver, &info.driver_info]
+            .iter()
+            .any(|s| {
+                let s = s.to_lowercase();
+                ["swiftshader", "llvmpipe", "lavapipe", "software"]
+                    .iter()
+                    .any(|k| s.contains(k))
+            });
     let (device, queue) = adapter
         .request_device(&wgpu::DeviceDescriptor {
             label: Some("markerspace view"),
@@ -97,6 +110,7 @@ pub async fn create_view(canvas: web_sys::HtmlCanvasElement) -> Result<View, JsE
         },
         scene: Scene::default(),
         backend,
+        software,
         options: Options::default(),
         follow: false,
         lost,
@@ -121,6 +135,11 @@ impl View {
     /// `WebGPU` or `WebGL2`.
     pub fn backend(&self) -> String {
         self.backend.clone()
+    }
+
+    /// Whether the adapter is a CPU rasteriser (each frame then costs a CPU core's time).
+    pub fn software(&self) -> bool {
+        self.software
     }
 
     /// Samples per pixel (4 with MSAA).
