@@ -193,10 +193,10 @@ mod cli {
         /// Hold hinges inside their ranges of motion with a top-priority task (experimental).
         #[arg(long)]
         joint_limits: bool,
-        /// Track the root (pelvis) exactly ahead of the rest of level 1: faster, slightly less
-        /// accurate (docs/decisions.md).
+        /// Solve the root (pelvis) task together with the rest of level 1 instead of exactly
+        /// ahead of it (the root then gives a little to the leaves; slower; docs/decisions.md).
         #[arg(long)]
-        root_first: bool,
+        no_root_first: bool,
     }
 
     #[derive(Args)]
@@ -633,7 +633,7 @@ mod cli {
             if self.joint_limits {
                 settings.control.limit_margin = Some(0.05);
             }
-            settings.control.root_first = self.root_first;
+            settings.control.root_first = !self.no_root_first;
             if let Some(eps) = self.singular_threshold {
                 if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
                     return Err(format!(
@@ -1037,9 +1037,9 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
     let clock = move || t0.elapsed().as_secs_f64();
     let mut rows = Vec::new();
     for (v, root_first) in [
-        (Variant::Default, false),
         (Variant::Default, true),
-        (Variant::Paper, false),
+        (Variant::Default, false),
+        (Variant::Paper, true),
     ] {
         let s = markerspace::reconstruct::benchmark_throw(duration, v, root_first, &clock)
             .map_err(|e| e.to_string())?;
@@ -1074,7 +1074,7 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
     println!(
         "Synthetic throw, {duration} s at 120 Hz, 40 markers, one thread (conditioning + scaling + simulation):"
     );
-    println!("model            DOF  wall s  real time  set-up ms  steps  µs/step: kin  CRBA+LTDL  Jac  control  integ  rest  | RMS mm  max mm");
+    println!("model                DOF  wall s  real time  set-up ms  steps  µs/step: kin  CRBA+LTDL  Jac  control  integ  rest  | RMS mm  max mm");
     for (v, root_first, s) in &rows {
         let c = &s.step_cost;
         let dof = markerspace::model::Model::build(&markerspace::model::default::generic(
@@ -1084,8 +1084,8 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
         .map(|m| m.nv)
         .unwrap_or(0);
         println!(
-            "{:16} {:3} {:7.3} {:8.1}×  {:9.1}  {:5}  {:12.1} {:10.1} {:4.1} {:8.1} {:6.1} {:5.1}  | {:6.2} {:7.2}",
-            format!("{v:?}{}", if *root_first { " root 1st" } else { "" }).to_lowercase(),
+            "{:20} {:3} {:7.3} {:8.1}×  {:9.1}  {:5}  {:12.1} {:10.1} {:4.1} {:8.1} {:6.1} {:5.1}  | {:6.2} {:7.2}",
+            format!("{v:?}{}", if *root_first { "" } else { " no root 1st" }).to_lowercase(),
             dof,
             s.wall_s,
             s.realtime_factor,

@@ -415,6 +415,9 @@ function showChunk(c, rate) {
     // user holds.
     setFrame(0);
     view?.fit();
+    // That draw counts as the first of the paced ones (two frames in quick succession make a
+    // CPU rasteriser stall the page).
+    lastLiveDraw = performance.now();
     if (!state.playing && !state.pausedByUser) setPlaying(true);
   }
   // Redraw at most every 400 ms: on a small machine the page's drawing competes with the
@@ -522,7 +525,9 @@ function fillPickers() {
   fillSelect($('marker-pick'), r.markerNames, [worst ?? r.markerNames[0]]);
   const defaults = ['hip_flexion_l', 'hip_flexion_r', 'knee_angle_l', 'knee_angle_r', 'elbow_flex_l', 'elbow_flex_r'];
   fillSelect($('angle-pick'), r.angleNames, defaults.filter((n) => r.angleNames.includes(n)));
-  const tdef = ['knee_angle_l_moment', 'knee_angle_r_moment', 'elbow_flex_l_moment', 'elbow_flex_r_moment'];
+  // The knee is a hinge in the paper model and three rotations (moments about its child
+  // frame's axes; z is the flexion axis) in the default one.
+  const tdef = ['knee_angle_l_moment', 'knee_angle_r_moment', 'knee_l_z_moment', 'knee_r_z_moment', 'elbow_flex_l_moment', 'elbow_flex_r_moment'];
   fillSelect($('torque-pick'), r.torqueNames, tdef.filter((n) => r.torqueNames.includes(n)));
 }
 for (const id of ['marker-pick', 'angle-pick', 'torque-pick']) $(id).addEventListener('change', () => { drawPlots(); updateView(); });
@@ -821,7 +826,7 @@ async function startView() {
   };
   try {
     const backend = await view.start();
-    $('view-backend').textContent = `${backend}${view.view.samples() > 1 ? `, ${view.view.samples()}× MSAA` : ''}${view.view.software() ? ', software rendering' : ''}`;
+    $('view-backend').textContent = `${backend}${view.view.samples() > 1 ? `, ${view.view.samples()}× MSAA` : ''}${view.view.software() ? ', software' : ''}`;
     $('graphics').textContent = backend;
     if (state.results) { setViewSkeleton(state.results); updateView(); view.fit(); }
   } catch (err) {

@@ -68,10 +68,13 @@ pub struct ControlSettings {
     pub singular_threshold: f64,
     /// Solve the root's pose from its markers first and exactly, ahead of the rest of the
     /// first level ([`root_first_level`]): the levels below then split by the root's subtrees,
-    /// ~1.7× faster per step, but the root no longer gives way to the leaves in their
-    /// near-singular directions (measured in docs/decisions.md: real trials' RMS +5 %).
-    #[serde(default)]
+    /// ~2× faster per step (on by default; docs/decisions.md for its effect on accuracy).
+    #[serde(default = "yes")]
     pub root_first: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for ControlSettings {
@@ -85,7 +88,7 @@ impl Default for ControlSettings {
             // reconstruction unstable (see docs/decisions.md); `--joint-limits` turns it on.
             limit_margin: None,
             limit_gains: Gains::critical(400.0),
-            root_first: false,
+            root_first: true,
         }
     }
 }

@@ -117,12 +117,25 @@ fn hinge(name: &str, axis: [f64; 3], lo: f64, hi: f64) -> JointDesc {
 /// and axial rotation (about Y, mirrored on the left): OpenSim's Z–X–Y order. Ranges in degrees.
 fn ball(name: &str, side: f64, coords: [(&str, f64, f64); 3]) -> JointDesc {
     let axes = [[0.0, 0.0, 1.0], [side, 0.0, 0.0], [0.0, side, 0.0]];
+    let [a, b, c] = coords;
+    ball_with_axes(
+        name,
+        [
+            (a.0, axes[0], a.1, a.2),
+            (b.0, axes[1], b.1, b.2),
+            (c.0, axes[2], c.1, c.2),
+        ],
+    )
+}
+
+/// A ball joint reported as three rotations (name, child-frame axis, range in degrees),
+/// applied in this order.
+fn ball_with_axes(name: &str, coords: [(&str, [f64; 3], f64, f64); 3]) -> JointDesc {
     JointDesc::Ball {
         name: name.into(),
         coordinates: coords
             .iter()
-            .zip(axes)
-            .map(|(&(n, lo, hi), axis)| BallCoordinate {
+            .map(|&(n, axis, lo, hi)| BallCoordinate {
                 name: n.into(),
                 axis,
                 range: [lo * D, hi * D],
@@ -496,7 +509,21 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
         b.body(
             &name("tibia"),
             &name("femur"),
-            hinge(&name("knee_angle"), [0.0, 0.0, -1.0], -10.0, 150.0),
+            if variant == Variant::Default {
+                // Three rotations, as Plug-in Gait reports them: real knees also turn and
+                // bend sideways a little (and the skin over them more), and a hinge forces
+                // that onto the thigh's markers (docs/decisions.md).
+                ball_with_axes(
+                    &name("knee"),
+                    [
+                        (&name("knee_angle"), [0.0, 0.0, -1.0], -10.0, 150.0),
+                        (&name("knee_adduction"), [z, 0.0, 0.0], -20.0, 20.0),
+                        (&name("knee_rotation"), [0.0, z, 0.0], -30.0, 30.0),
+                    ],
+                )
+            } else {
+                hinge(&name("knee_angle"), [0.0, 0.0, -1.0], -10.0, 150.0)
+            },
             [0.0, -th, 0.0],
             m_sh,
             [0.0, -t.shank.com * sh, 0.0],
@@ -579,8 +606,13 @@ mod tests {
         // Paper: free pelvis (6) + lumbar 3 + per side (shoulder 3, elbow 1, pro/sup 1, wrist 2,
         // hip 3, knee 1, ankle 1, subtalar 1, MTP 1 = 14) × 2 = 6 + 31.
         assert_eq!(p.nv, 6 + 3 + 28);
-        // Default adds the shoulder girdle (2 per side) and the neck (3).
-        assert_eq!(d.nv, p.nv + 4 + 3);
+        // Default adds the shoulder girdle (2 per side), the neck (3), and the knee's
+        // adduction and rotation (2 per side).
+        assert_eq!(d.nv, p.nv + 4 + 3 + 4);
+        assert_eq!(
+            d.joint_kind[d.body("tibia_l").unwrap()],
+            crate::model::JointKind::Ball
+        );
         assert!((d.total_mass() - 75.0).abs() < 0.2, "{}", d.total_mass());
         assert!((p.total_mass() - 75.0).abs() < 0.2, "{}", p.total_mass());
         for name in crate::signal::mapping::PLUG_IN_GAIT {

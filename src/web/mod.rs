@@ -98,7 +98,8 @@ pub fn bench_throw(duration_s: f64, variant: &str) -> Result<JsValue, JsError> {
         _ => Variant::Default,
     };
     let clock = performance_now();
-    let root_first = variant == "default-root-first";
+    // "default-no-root-first": the root task inside level 1's solve (slower).
+    let root_first = variant != "default-no-root-first";
     let s = crate::reconstruct::benchmark_throw(duration_s, v, root_first, &clock)
         .map_err(|e| JsError::new(&e.to_string()))?;
     serde_wasm_bindgen::to_value(&s).map_err(|e| JsError::new(&e.to_string()))

@@ -132,10 +132,10 @@ describe('the browser app', () => {
     // README), so the bound is 400 ms.
     assert.ok(gap < 400, `the main thread stalled for ${gap.toFixed(0)} ms during a run`);
     const before = await page.getByTestId('summary-rms-mm').textContent();
-    // Cancel: start the 10 s throw again; once frames have streamed in (the plots fill while
-    // it runs), cancel.
+    // Cancel: start a 40 s throw (about a second of work); once frames have streamed in (the
+    // plots fill and playback runs while it works), cancel.
     const stopped = await page.evaluate(async () => {
-      const files = await window.markerspace.demoBytes(10);
+      const files = await window.markerspace.demoBytes(40);
       const run = window.markerspace.openBytes(files);
       const text = document.querySelector('[data-testid="progress-text"]');
       const { state } = window.markerspace;
@@ -145,7 +145,7 @@ describe('the browser app', () => {
         await new Promise((r) => setTimeout(r, 5));
       }
       // Playback starts with the first frames while the worker goes on.
-      const playDeadline = performance.now() + 1000;
+      const playDeadline = performance.now() + 2000;
       while (state.live && state.frame === 0 && performance.now() < playDeadline) {
         await new Promise((r) => setTimeout(r, 5));
       }

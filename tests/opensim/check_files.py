@@ -26,7 +26,10 @@ with tempfile.TemporaryDirectory() as tmp:
     assert 30 < knee.max() - knee.min() < 120, f"knee range {knee.max() - knee.min():.1f} deg"
     sto = opensim.TimeSeriesTable(str(out / "joint_torques.sto"))
     assert sto.getNumRows() == frames
-    assert "knee_angle_r_moment" in list(sto.getColumnLabels())
+    # Hinges by coordinate; ball joints (the default model's knee: three rotations) by their
+    # child frame's axes.
+    labels = list(sto.getColumnLabels())
+    assert "elbow_flex_l_moment" in labels and "knee_r_z_moment" in labels, labels[:12]
     trc = opensim.TimeSeriesTableVec3(str(out / "markers.trc"))
     assert trc.getNumRows() == frames
     tl = list(trc.getColumnLabels())
