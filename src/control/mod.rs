@@ -379,10 +379,11 @@ pub fn root_first_level(
 
 /// Rows k = j L⁻¹ D^-½ supported on one body's path (its markers' rows, or a unit row of
 /// one of its hinges), given packed on the path (`packed`: `count` rows of `path.len()`,
-/// entry a for DOF `path[a]`), written to `rows` (stride n = `dinv_sqrt.len()`, zero off the path). The support
-/// is the body's `path` (a chain: every earlier path DOF is an ancestor of a later one), so
-/// L is gathered once onto the path (`lpath`, len × len) and each row solved packed, with
-/// contiguous vector updates instead of walking the parent links per row.
+/// entry a for DOF `path[a]`), written to `rows` (stride n = `dinv_sqrt.len()`, zero off
+/// the path). The support is the body's `path` (a chain: every earlier path DOF is an
+/// ancestor of a later one), so L is gathered once onto the path (`lpath`, len × len) and
+/// each row solved packed, with contiguous vector updates instead of walking the parent
+/// links per row.
 fn packed_rows_to_u_space(
     qld: &[f64],
     path: &[usize],
