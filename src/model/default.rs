@@ -316,7 +316,19 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
     b.marker("T10", "torso", [-0.12 * s, mpt + 0.02 * s, 0.0]);
     b.marker("CLAV", "torso", [0.07 * s, top - 0.01 * s, 0.0]);
     b.marker("STRN", "torso", [0.12 * s, mpt, 0.0]);
-    b.marker("RBAK", "torso", [-0.12 * s, top - 0.08 * s, 0.08 * s]);
+    // RBAK sits on the right scapula (Plug-in Gait: "in the middle of the right scapula"),
+    // so it moves with the shoulder girdle where the model has one. Its scapula-frame
+    // position is the same point in the neutral pose (the girdle's joints at `sc` below).
+    if with_girdle {
+        let sc = [0.03 * s, top - 0.02 * s, 0.025 * s];
+        b.marker(
+            "RBAK",
+            "scapula_r",
+            [-0.12 * s - sc[0], top - 0.08 * s - sc[1], 0.08 * s - sc[2]],
+        );
+    } else {
+        b.marker("RBAK", "torso", [-0.12 * s, top - 0.08 * s, 0.08 * s]);
+    }
     let head_parent = if with_head {
         b.body(
             "head",
