@@ -193,9 +193,11 @@ struct Workspace {
     groups: Vec<(usize, usize, usize)>,
     /// The body of each group of the level being built.
     group_body: Vec<usize>,
-    /// Per target: F* − J̇q̇ (3 each); lever-arm columns of one body's markers (6 × 3k).
+    /// Per target: F* − J̇q̇ (3 each); lever-arm columns of one body's markers (6 × 3k),
+    /// orthonormalised in place, and a copy of them as built (G).
     target_rhs: Vec<f64>,
     lever: Vec<f64>,
+    lever_g: Vec<f64>,
     /// L gathered onto one body's path (n × n) and that body's rows packed onto it.
     lpath: Vec<f64>,
     packed: Vec<f64>,
@@ -278,6 +280,7 @@ impl ControlData {
                 group_body: Vec::with_capacity(model.nbody.max(1)),
                 target_rhs: vec![0.0; 3 * nm],
                 lever: vec![0.0; 6 * 3 * nm],
+                lever_g: vec![0.0; 6 * 3 * nm],
                 lpath: vec![0.0; n * n],
                 packed: vec![0.0; cap * n],
                 noise_ref: 0.0,
@@ -825,27 +828,18 @@ fn level_rows(
             // rotation about the line through two markers, which they do not observe.
             let len3 = 3 * k;
             let lever = &mut ws.lever[..6 * len3];
-            let lever_entry = |d: Vector3<f64>, a: usize, c: usize| -> f64 {
-                if c < 3 {
-                    if a == c {
-                        1.0
-                    } else {
-                        0.0
-                    }
-                } else {
-                    // −[d]× column c − 3: ω × d = −[d]× ω.
-                    let skew = [[0.0, -d.z, d.y], [d.z, 0.0, -d.x], [-d.y, d.x, 0.0]];
-                    -skew[a][c - 3]
-                }
-            };
             for (ii, &t) in ws.order[start..end].iter().enumerate() {
                 let d = data.marker_pos[targets[t].marker] - data.origin;
+                // ω × d = −[d]× ω: the rotation columns are −[d]×.
+                let skew = [[0.0, -d.z, d.y], [d.z, 0.0, -d.x], [-d.y, d.x, 0.0]];
                 for a in 0..3 {
-                    for c in 0..6 {
-                        lever[c * len3 + 3 * ii + a] = lever_entry(d, a, c);
+                    for c in 0..3 {
+                        lever[c * len3 + 3 * ii + a] = if a == c { 1.0 } else { 0.0 };
+                        lever[(3 + c) * len3 + 3 * ii + a] = -skew[a][c];
                     }
                 }
             }
+            ws.lever_g[..6 * len3].copy_from_slice(lever);
             let tol = 1e-9 * (k as f64).sqrt();
             let mut kept = 0;
             for c in 0..6 {
@@ -875,18 +869,13 @@ fn level_rows(
             }
             for c in 0..kept {
                 // R's row c = Q_cᵀ G, and Q_cᵀ rhs.
-                let mut rc = [0.0f64; 6];
+                let qc = &lever[c * len3..(c + 1) * len3];
+                let rc: [f64; 6] =
+                    std::array::from_fn(|j| dot(qc, &ws.lever_g[j * len3..(j + 1) * len3]));
                 let mut r = 0.0;
                 for (ii, &t) in ws.order[start..end].iter().enumerate() {
-                    let d = data.marker_pos[targets[t].marker] - data.origin;
                     for a in 0..3 {
-                        let q = lever[c * len3 + 3 * ii + a];
-                        if q != 0.0 {
-                            for (j, x) in rc.iter_mut().enumerate() {
-                                *x += q * lever_entry(d, a, j);
-                            }
-                            r += q * ws.target_rhs[3 * t + a];
-                        }
+                        r += qc[3 * ii + a] * ws.target_rhs[3 * t + a];
                     }
                 }
                 // The row R_c S_b on the path: S_b's rows are the linear (at the origin) and
