@@ -9,29 +9,11 @@ use markerspace::control::{marker_space_step, ControlData, ControlSettings, Mark
 use markerspace::dynamics::{self, Data};
 use markerspace::model::default::{generic, Subject, Variant};
 use markerspace::model::{JointKind, Model};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-static COUNT: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    // Per thread: the other tests run in parallel and allocate.
-    static ON: Cell<bool> = const { Cell::new(false) };
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ON.with(|o| o.get()) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
+mod common;
+
 #[global_allocator]
-static A: Counting = Counting;
+static A: common::alloc::Counting = common::alloc::Counting;
 
 struct Rng(u64);
 impl Rng {
@@ -297,15 +279,10 @@ fn the_step_allocates_nothing() {
     let s = ControlSettings::default();
     let mut cd = ControlData::new(&m);
     marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
-    COUNT.store(0, Ordering::Relaxed);
-    ON.with(|o| o.set(true));
-    for _ in 0..3 {
-        marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
-    }
-    ON.with(|o| o.set(false));
-    assert_eq!(
-        COUNT.load(Ordering::Relaxed),
-        0,
-        "allocations in the control step"
-    );
+    let n = common::alloc::allocations_in(|| {
+        for _ in 0..3 {
+            marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
+        }
+    });
+    assert_eq!(n, 0, "allocations in the control step");
 }

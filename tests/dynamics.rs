@@ -6,25 +6,11 @@
 use markerspace::dynamics::{self, Data};
 use markerspace::model::default::{generic, Subject, Variant};
 use markerspace::model::{JointKind, Model};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-struct Counting;
-static COUNT: AtomicUsize = AtomicUsize::new(0);
-static ON: AtomicBool = AtomicBool::new(false);
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ON.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
+mod common;
+
 #[global_allocator]
-static A: Counting = Counting;
+static A: common::alloc::Counting = common::alloc::Counting;
 
 fn model(v: Variant) -> Model {
     Model::build(&generic(v, &Subject::default())).unwrap()
@@ -187,23 +173,18 @@ fn the_algorithms_allocate_nothing() {
     let m = model(Variant::Default);
     let mut d = Data::new(&m);
     random_state(&m, &mut d, 5);
-    COUNT.store(0, Ordering::Relaxed);
-    ON.store(true, Ordering::Relaxed);
-    for _ in 0..3 {
-        dynamics::kinematics(&m, &mut d);
-        dynamics::velocities(&m, &mut d);
-        dynamics::bias_forces(&m, &mut d);
-        dynamics::crba(&m, &mut d);
-        dynamics::factor_ltdl(&m, &mut d);
-        dynamics::marker_jacobians(&m, &mut d);
-        dynamics::forward_dynamics(&m, &mut d);
-        dynamics::step_semi_implicit(&m, &mut d, 1e-3);
-        dynamics::step_rk4(&m, &mut d, 1e-3);
-    }
-    ON.store(false, Ordering::Relaxed);
-    assert_eq!(
-        COUNT.load(Ordering::Relaxed),
-        0,
-        "allocations inside the algorithms"
-    );
+    let n = common::alloc::allocations_in(|| {
+        for _ in 0..3 {
+            dynamics::kinematics(&m, &mut d);
+            dynamics::velocities(&m, &mut d);
+            dynamics::bias_forces(&m, &mut d);
+            dynamics::crba(&m, &mut d);
+            dynamics::factor_ltdl(&m, &mut d);
+            dynamics::marker_jacobians(&m, &mut d);
+            dynamics::forward_dynamics(&m, &mut d);
+            dynamics::step_semi_implicit(&m, &mut d, 1e-3);
+            dynamics::step_rk4(&m, &mut d, 1e-3);
+        }
+    });
+    assert_eq!(n, 0, "allocations inside the algorithms");
 }

@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+pub mod alloc;
+
 /// `../shared` beside the repository (or `$MARKERSPACE_SHARED`): the real test files.
 pub fn shared_dir() -> PathBuf {
     let dir = std::env::var_os("MARKERSPACE_SHARED")
