@@ -286,3 +286,65 @@ fn the_step_allocates_nothing() {
     });
     assert_eq!(n, 0, "allocations in the control step");
 }
+
+/// With joint limits on: a hinge (the elbow) and a ball joint's coordinate (the knee's
+/// flexion, three rotations in the default model) past their margins and moving out get the
+/// top-priority task that stops them — the coordinate's acceleration is the one asked — and
+/// the fast law still equals the dense reference.
+#[test]
+fn joint_limits_stop_hinges_and_ball_coordinates_at_their_margins() {
+    use markerspace::model::ball_angles;
+    let (m, mut d, q_ref) = setup(Variant::Default, 3);
+    let elbow = m.body("ulna_l").unwrap();
+    let knee = m.body("tibia_r").unwrap();
+    assert_eq!(m.joint_kind[knee], JointKind::Ball);
+    // The elbow over-extended (range 0°…150°) and extending; the knee hyperextended
+    // (flexion −10°…150°, flexion about −Z) and extending further.
+    d.qpos[m.qpos_adr[elbow]] = -0.05;
+    d.qvel[m.dof_adr[elbow]] = -1.0;
+    let h = -15f64.to_radians() / 2.0;
+    let a = m.qpos_adr[knee];
+    d.qpos[a..a + 4].copy_from_slice(&[h.cos(), 0.0, 0.0, -h.sin()]);
+    let dk = m.dof_adr[knee];
+    d.qvel[dk..dk + 3].copy_from_slice(&[0.0, 0.0, 2.0]);
+    refresh(&m, &mut d);
+    let theta = ball_angles(
+        &m.ball_coordinates[knee],
+        [d.qpos[a], d.qpos[a + 1], d.qpos[a + 2], d.qpos[a + 3]],
+    );
+    assert!(
+        (theta[0] + 15f64.to_radians()).abs() < 1e-9,
+        "knee flexion {:.2}°",
+        theta[0].to_degrees()
+    );
+    let all: Vec<usize> = (0..m.marker_name.len()).collect();
+    let t = targets(&d, &assign_levels(&m, &all), 3);
+    let s = ControlSettings {
+        limit_margin: Some(0.05),
+        ..Default::default()
+    };
+    let fast = run_fast(&m, &d, &s, &t, &q_ref);
+    let mut dense = DenseControlData::new(&m);
+    marker_space_step_dense(&m, &d, &mut dense, &s, &t, &q_ref);
+    let e = rel_diff(&fast.torque, &dense.torque);
+    assert!(e < 1e-10, "torques differ by {e:.2e} (relative)");
+    assert!(fast.limits_active >= 2, "{} joint rows", fast.limits_active);
+    let g = s.limit_gains;
+    // Elbow: q̈ = kp (margin − q) − kv q̇.
+    let (q, v) = (d.qpos[m.qpos_adr[elbow]], d.qvel[m.dof_adr[elbow]]);
+    let want = g.kp * (0.05 - q) - g.kv * v;
+    let got = fast.qacc[m.dof_adr[elbow]];
+    assert!(
+        (got - want).abs() < 1e-6 * want.abs(),
+        "elbow q̈ {got} vs {want}"
+    );
+    // Knee flexion: about −Z with the other two angles zero, θ̇ = −ω_z and θ̈ = −ω̇_z.
+    let lo_m = -10f64.to_radians() + 0.05;
+    let rate = -d.qvel[dk + 2];
+    let want = g.kp * (lo_m - theta[0]) - g.kv * rate;
+    let got = -fast.qacc[dk + 2];
+    assert!(
+        (got - want).abs() < 1e-6 * want.abs(),
+        "knee flexion θ̈ {got} vs {want}"
+    );
+}

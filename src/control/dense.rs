@@ -121,17 +121,24 @@ pub fn marker_space_step_dense(
             let base = 3 * n * t.marker;
             (0..3).any(|a| data.marker_jac[base + a * n + d] != 0.0)
         });
-        if !observed && !limits.iter().any(|&(k, _)| k == d) {
+        if !observed && !limits.iter().any(|l| l.dof == d) {
             let g = settings.limit_gains;
-            limits.push((d, -g.kp * dq_ref[d] - g.kv * data.qvel[d]));
+            limits.push(super::JointRow {
+                dof: d,
+                coef: [1.0, 0.0, 0.0],
+                acc: -g.kp * dq_ref[d] - g.kv * data.qvel[d],
+            });
         }
     }
     if !limits.is_empty() {
         let mut j = DMatrix::<f64>::zeros(limits.len(), n);
         let mut rhs = DVector::<f64>::zeros(limits.len());
-        for (r, &(dof, acc)) in limits.iter().enumerate() {
-            j[(r, dof)] = 1.0;
-            rhs[r] = acc;
+        for (r, l) in limits.iter().enumerate() {
+            let nd = model.joint_kind[model.dof_body[l.dof]].sizes().1;
+            for k in 0..nd {
+                j[(r, l.dof + k)] = l.coef[k];
+            }
+            rhs[r] = l.acc;
         }
         tasks.push((j, rhs, true));
     }

@@ -84,8 +84,8 @@ impl Default for ControlSettings {
             levels: vec![Gains::critical(2500.0)],
             posture: Gains::critical(25.0),
             singular_threshold: 1e-2,
-            // Off by default: on the shared gait trials the hard limit task makes the
-            // reconstruction unstable (see docs/decisions.md); `--joint-limits` turns it on.
+            // Off by default (it was unstable on the shared gait trials until session 5, and
+            // still costs a little accuracy: docs/decisions.md); `--joint-limits` turns it on.
             limit_margin: None,
             limit_gains: Gains::critical(400.0),
             root_first: true,
@@ -186,7 +186,7 @@ struct Workspace {
     u: Vec<f64>,
     v: Vec<f64>,
     dq_ref: Vec<f64>,
-    limits: Vec<(usize, f64)>,
+    limits: Vec<JointRow>,
     order: Vec<usize>,
     /// The current level's rows per body: (first row, end row, markers); for the joint
     /// task one group per row.
@@ -274,7 +274,7 @@ impl ControlData {
                 u: vec![0.0; n],
                 v: vec![0.0; n],
                 dq_ref: vec![0.0; n],
-                limits: Vec::with_capacity(n),
+                limits: Vec::with_capacity(2 * n),
                 order: Vec::with_capacity(nm.max(n)),
                 groups: Vec::with_capacity(model.nbody.max(n).max(1)),
                 group_body: Vec::with_capacity(model.nbody.max(1)),
@@ -540,10 +540,12 @@ pub fn marker_space_step(
             continue;
         }
         let d = model.dof_adr[b];
-        if !ws.observed[d] && !ws.limits.iter().any(|&(k, _)| k == d) {
+        if !ws.observed[d] && !ws.limits.iter().any(|l| l.dof == d) {
             let g = settings.limit_gains;
-            ws.limits
-                .push((d, -g.kp * ws.dq_ref[d] - g.kv * data.qvel[d]));
+            ws.limits.push(JointRow::hinge(
+                d,
+                -g.kp * ws.dq_ref[d] - g.kv * data.qvel[d],
+            ));
         }
     }
     cd.limits_active = ws.limits.len();
@@ -552,11 +554,15 @@ pub fn marker_space_step(
         ws.groups.clear();
         ws.group_body.clear();
         for r in 0..m {
-            let (d, acc) = ws.limits[r];
+            let JointRow { dof: d, coef, acc } = ws.limits[r];
             let path = &ws.paths[model.dof_body[d]];
             let pk = &mut ws.packed[..path.len()];
             for (a, &i) in path.iter().enumerate() {
-                pk[a] = if i == d { 1.0 } else { 0.0 };
+                pk[a] = if (d..d + 3).contains(&i) && model.dof_body[i] == model.dof_body[d] {
+                    coef[i - d]
+                } else {
+                    0.0
+                };
             }
             packed_rows_to_u_space(
                 qld,
@@ -572,7 +578,8 @@ pub fn marker_space_step(
             ws.group_body.push(model.dof_body[d]);
         }
         let noise = 1e-12 * group_norms(ws, n).1;
-        // Unit rows on distinct hinges are independent: solved exactly.
+        // Rows on distinct joints, or a ball joint's rows of E⁻¹, are independent: solved
+        // exactly.
         let rank = solve_level(ws, split, m, noise, None, exact);
         if count_rank {
             ranks.push(rank);
@@ -1094,9 +1101,36 @@ struct LevelFactor {
     block: Block,
 }
 
-/// Hinges beyond `limit_margin` inside their range and moving further out: (dof, desired
-/// acceleration back to the margin).
-fn joint_limit_rows(model: &Model, data: &Data, settings: &ControlSettings) -> Vec<(usize, f64)> {
+/// One row of the joint task: Σ_k `coef[k]` q̈[`dof` + k] = `acc`, over the joint's DOFs (one
+/// for a hinge, three for a ball joint).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct JointRow {
+    pub dof: usize,
+    pub coef: [f64; 3],
+    pub acc: f64,
+}
+
+impl JointRow {
+    fn hinge(dof: usize, acc: f64) -> JointRow {
+        JointRow {
+            dof,
+            coef: [1.0, 0.0, 0.0],
+            acc,
+        }
+    }
+}
+
+/// Joint coordinates beyond `limit_margin` inside their range and moving further out, with
+/// the desired acceleration back to the margin: hinge angles, and each ball joint's reported
+/// angles (`ball_angles`), whose rate is a row of E⁻¹ applied to the joint's angular velocity
+/// ω = E θ̇ (E's columns: each coordinate's axis in the child frame; the small term Ė⁻¹ω is
+/// left out of the desired acceleration). A ball joint near gimbal lock (|det E| < 0.2) is
+/// skipped.
+pub(crate) fn joint_limit_rows(
+    model: &Model,
+    data: &Data,
+    settings: &ControlSettings,
+) -> Vec<JointRow> {
     let mut rows = Vec::new();
     joint_limit_rows_into(model, data, settings, &mut rows);
     rows
@@ -1107,23 +1141,76 @@ fn joint_limit_rows_into(
     model: &Model,
     data: &Data,
     settings: &ControlSettings,
-    rows: &mut Vec<(usize, f64)>,
+    rows: &mut Vec<JointRow>,
 ) {
     rows.clear();
     let g = settings.limit_gains;
     let Some(margin) = settings.limit_margin else {
         return;
     };
+    let back = |q: f64, v: f64, [lo, hi]: [f64; 2]| {
+        let (lo_m, hi_m) = (lo + margin, hi - margin);
+        if q < lo_m && v < 0.0 {
+            Some(g.kp * (lo_m - q) - g.kv * v)
+        } else if q > hi_m && v > 0.0 {
+            Some(g.kp * (hi_m - q) - g.kv * v)
+        } else {
+            None
+        }
+    };
     for b in 0..model.nbody {
-        if let (JointKind::Hinge, Some([lo, hi])) = (model.joint_kind[b], model.joint_range[b]) {
-            let (q, d) = (data.qpos[model.qpos_adr[b]], model.dof_adr[b]);
-            let v = data.qvel[d];
-            let (lo_m, hi_m) = (lo + margin, hi - margin);
-            if q < lo_m && v < 0.0 {
-                rows.push((d, g.kp * (lo_m - q) - g.kv * v));
-            } else if q > hi_m && v > 0.0 {
-                rows.push((d, g.kp * (hi_m - q) - g.kv * v));
+        let (a, d) = (model.qpos_adr[b], model.dof_adr[b]);
+        match (model.joint_kind[b], model.joint_range[b]) {
+            (JointKind::Hinge, Some(range)) => {
+                if let Some(acc) = back(data.qpos[a], data.qvel[d], range) {
+                    rows.push(JointRow::hinge(d, acc));
+                }
             }
+            (JointKind::Ball, _) => {
+                let coords = &model.ball_coordinates[b];
+                if coords.len() != 3 {
+                    continue;
+                }
+                let q = [
+                    data.qpos[a],
+                    data.qpos[a + 1],
+                    data.qpos[a + 2],
+                    data.qpos[a + 3],
+                ];
+                let theta = crate::model::ball_angles(coords, q);
+                let axis = |i: usize| Vector3::from(coords[i].axis);
+                let rot = |i: usize| {
+                    nalgebra::Rotation3::from_axis_angle(
+                        &nalgebra::Unit::new_normalize(axis(i)),
+                        theta[i],
+                    )
+                };
+                let (r2, r3) = (rot(1), rot(2));
+                let e = nalgebra::Matrix3::from_columns(&[
+                    r3.inverse() * (r2.inverse() * axis(0)),
+                    r3.inverse() * axis(1),
+                    axis(2),
+                ]);
+                if e.determinant().abs() < 0.2 {
+                    continue;
+                }
+                let Some(e_inv) = e.try_inverse() else {
+                    continue;
+                };
+                let w = Vector3::new(data.qvel[d], data.qvel[d + 1], data.qvel[d + 2]);
+                for i in 0..3 {
+                    let r = e_inv.row(i);
+                    let rate = r.dot(&w.transpose());
+                    if let Some(acc) = back(theta[i], rate, coords[i].range) {
+                        rows.push(JointRow {
+                            dof: d,
+                            coef: [r[0], r[1], r[2]],
+                            acc,
+                        });
+                    }
+                }
+            }
+            _ => {}
         }
     }
 }
