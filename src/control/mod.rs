@@ -207,6 +207,8 @@ struct Workspace {
     /// subtree's DOFs as a column range; empty when the DOFs of a subtree are not contiguous.
     subtree_of_body: Vec<usize>,
     subtrees: Vec<(usize, usize)>,
+    /// Per subtree: the last marker level with rows in it (scratch; `usize::MAX`: none).
+    subtree_last: Vec<usize>,
     /// One level's rows over all DOFs (stride n), right-hand sides, and groups
     /// (first row, end row, markers, subtree), while they are split by subtree.
     frows: Vec<f64>,
@@ -262,7 +264,8 @@ impl ControlData {
                 rhs: vec![0.0; cap],
                 xrows: vec![0.0; total * n],
                 xt: vec![0.0; total * n],
-                wmat: vec![0.0; total * cap],
+                // W per level (m²), or G and H's factor for a level kept factored (2 m²).
+                wmat: vec![0.0; 2 * total * cap],
                 levels: Vec::with_capacity((nm + 2) * model.nbody.max(1)),
                 ymat: vec![0.0; cap * cap],
                 zmat: vec![0.0; cap * cap],
@@ -284,6 +287,7 @@ impl ControlData {
                 lpath: vec![0.0; n * n],
                 packed: vec![0.0; cap * n],
                 noise_ref: 0.0,
+                subtree_last: vec![usize::MAX; subtrees.len()],
                 subtree_of_body,
                 subtrees,
                 frows: vec![0.0; cap * n],
@@ -477,6 +481,7 @@ pub fn marker_space_step(
     let count_rank = cd.count_ranks;
     let exact = LevelOptions {
         last: false,
+        level: None,
         count_rank,
     };
 
@@ -586,6 +591,19 @@ pub fn marker_space_step(
         }
     }
 
+    // Per subtree, its last marker level: only the posture task follows it there, so that
+    // level's W is kept as G and H's factor (applied to one vector) instead of formed.
+    if split {
+        ws.subtree_last.fill(usize::MAX);
+        for (li, targets) in levels.iter().enumerate() {
+            for t in targets {
+                let st = ws.subtree_of_body[model.marker_body[t.marker]];
+                if st != ROOT {
+                    ws.subtree_last[st] = li;
+                }
+            }
+        }
+    }
     // The level that sets the references: the root task's, or else the first marker level.
     let reference_level = root_level.or_else(|| levels.iter().position(|t| !t.is_empty()));
     let last_level = levels.iter().rposition(|t| !t.is_empty());
@@ -608,7 +626,8 @@ pub fn marker_space_step(
         let noise = 1e-10 * ws.noise_ref;
         let cutoff = Some(reference * settings.singular_threshold);
         let options = LevelOptions {
-            last: !split && Some(li) == last_level,
+            last: Some(li) == last_level,
+            level: Some(li),
             count_rank,
         };
         let rank = solve_level(ws, split, m, noise, cutoff, options);
@@ -646,7 +665,7 @@ pub fn marker_space_step(
             ws.z[i] = dot(&wm[i * l.m..(i + 1) * l.m], &ws.y[..l.m]);
         }
         if l.factored {
-            cholesky_solve(&ws.hmat[..l.m * l.m], l.m, &mut ws.z[..l.m]);
+            cholesky_solve(&wm[l.m * l.m..2 * l.m * l.m], l.m, &mut ws.z[..l.m]);
         }
         for i in 0..l.m {
             axpy(v, -ws.z[i], &x[i * w..(i + 1) * w]);
@@ -764,6 +783,10 @@ fn solve_by_subtree(
             n: w,
             col0: c0,
             subtree: st,
+        };
+        let options = LevelOptions {
+            last: options.level.is_some() && options.level == Some(ws.subtree_last[st]),
+            ..options
         };
         rank += prioritised_level(ws, block, mc, noise, cutoff, options);
     }
@@ -980,7 +1003,8 @@ fn prioritised_level(
         gemm(m, mj, n, -1.0, z, xj, &mut ws.rows, n, true);
     }
     let (off, w_off) = (ws.x_used, ws.w_used);
-    if off + m * n > ws.xrows.len() || w_off + m * m > ws.wmat.len() {
+    // A factored level keeps G and H's Cholesky factor (2 m²), the others W (m²).
+    if off + m * n > ws.xrows.len() || w_off + 2 * m * m > ws.wmat.len() {
         return 0; // cannot happen with the capacity reserved in `ControlData::new`
     }
     transpose(m, n, &ws.rows, n, &mut ws.xt[off..], m);
@@ -1049,7 +1073,8 @@ fn prioritised_level(
         ws.z[i] = dot(&w[i * m..(i + 1) * m], &ws.rhs[..m]);
     }
     if factored {
-        cholesky_solve(&ws.hmat[..m * m], m, &mut ws.z[..m]);
+        cholesky_solve(h, m, &mut ws.z[..m]);
+        ws.wmat[w_off + m * m..w_off + 2 * m * m].copy_from_slice(h);
     }
     for i in 0..m {
         axpy(
@@ -1060,7 +1085,7 @@ fn prioritised_level(
     }
     ws.xrows[off..off + m * n].copy_from_slice(&ws.rows[..m * n]);
     ws.x_used += m * n;
-    ws.w_used += m * m;
+    ws.w_used += if factored { 2 * m * m } else { m * m };
     ws.levels.push(LevelFactor {
         x_off: off,
         m,
@@ -1081,17 +1106,20 @@ struct Block {
 }
 
 /// How to solve one level: whether it is the last marker level (only the posture task
-/// follows, so W is left as G and H's factor), and whether to count its rank.
+/// follows, so W is left as G and H's factor), which marker level it is (`None` for the
+/// root's and the joint task; split by subtree, a level is last in a subtree when it is
+/// that subtree's `subtree_last`), and whether to count its rank.
 #[derive(Debug, Clone, Copy)]
 struct LevelOptions {
     last: bool,
+    level: Option<usize>,
     count_rank: bool,
 }
 
 /// One solved level: its projected rows X (m × block.n from `x_off` in `xrows`, and Xᵀ at
 /// the same offset in `xt`) and W (m × m at `w_off`); its projector factor is I − Xᵀ W X on
-/// the block's columns. When `factored` (the last level), `w_off` holds G and the
-/// workspace's `hmat` the Cholesky factor of H, W = H⁻¹ G.
+/// the block's columns. When `factored` (the last level, or the last in its subtree), `w_off`
+/// holds G and, m² further, the Cholesky factor of H: W = H⁻¹ G.
 #[derive(Debug, Clone, Copy)]
 struct LevelFactor {
     x_off: usize,
