@@ -48,12 +48,7 @@ fn main() {
             *w = 0.3 * ((k as f64) * 0.9).cos();
         }
         let q_ref = d.qpos.clone();
-        dynamics::kinematics(&m, &mut d);
-        dynamics::velocities(&m, &mut d);
-        dynamics::bias_forces(&m, &mut d);
-        dynamics::crba(&m, &mut d);
-        dynamics::factor_ltdl(&m, &mut d);
-        dynamics::marker_jacobians(&m, &mut d);
+        dynamics::state_for_control(&m, &mut d);
         let all: Vec<usize> = (0..m.marker_name.len()).collect();
         for (name, levels) in [
             ("automatic", assign_levels(&m, &all)),

@@ -1127,12 +1127,7 @@ fn control_step_costs() -> (f64, f64) {
         *w = 0.3 * ((k as f64) * 0.9).cos();
     }
     let q_ref = d.qpos.clone();
-    dynamics::kinematics(&m, &mut d);
-    dynamics::velocities(&m, &mut d);
-    dynamics::bias_forces(&m, &mut d);
-    dynamics::crba(&m, &mut d);
-    dynamics::factor_ltdl(&m, &mut d);
-    dynamics::marker_jacobians(&m, &mut d);
+    dynamics::state_for_control(&m, &mut d);
     let all: Vec<usize> = (0..m.marker_name.len()).collect();
     let targets: Vec<Vec<MarkerTarget>> = assign_levels(&m, &all)
         .iter()

@@ -61,17 +61,8 @@ fn setup(v: Variant, seed: u64) -> (Model, Data, Vec<f64>) {
             d.qpos[a..a + 4].iter_mut().for_each(|x| *x /= n);
         }
     }
-    refresh(&m, &mut d);
+    dynamics::state_for_control(&m, &mut d);
     (m, d, q_ref)
-}
-
-fn refresh(m: &Model, d: &mut Data) {
-    dynamics::kinematics(m, d);
-    dynamics::velocities(m, d);
-    dynamics::bias_forces(m, d);
-    dynamics::crba(m, d);
-    dynamics::factor_ltdl(m, d);
-    dynamics::marker_jacobians(m, d);
 }
 
 /// Targets a few cm from every marker, with random desired velocities and accelerations.
@@ -307,7 +298,7 @@ fn joint_limits_stop_hinges_and_ball_coordinates_at_their_margins() {
     d.qpos[a..a + 4].copy_from_slice(&[h.cos(), 0.0, 0.0, -h.sin()]);
     let dk = m.dof_adr[knee];
     d.qvel[dk..dk + 3].copy_from_slice(&[0.0, 0.0, 2.0]);
-    refresh(&m, &mut d);
+    dynamics::state_for_control(&m, &mut d);
     let theta = ball_angles(
         &m.ball_coordinates[knee],
         [d.qpos[a], d.qpos[a + 1], d.qpos[a + 2], d.qpos[a + 3]],

@@ -380,6 +380,17 @@ pub fn forward_dynamics(model: &Model, data: &mut Data) {
     data.qacc = qacc;
 }
 
+/// Everything the control law reads at a state: [`kinematics`], [`velocities`],
+/// [`bias_forces`], [`crba`] with its [`factor_ltdl`], and [`marker_jacobians`], in order.
+pub fn state_for_control(model: &Model, data: &mut Data) {
+    kinematics(model, data);
+    velocities(model, data);
+    bias_forces(model, data);
+    crba(model, data);
+    factor_ltdl(model, data);
+    marker_jacobians(model, data);
+}
+
 /// Marker Jacobians (3 × nv each) and bias accelerations J̇q̇ (after [`kinematics`] and
 /// [`velocities`]).
 pub fn marker_jacobians(model: &Model, data: &mut Data) {
