@@ -131,11 +131,25 @@ fn the_fast_law_matches_the_dense_reference_split_or_whole() {
             let hierarchy = assign_levels(&m, &all);
             // The same law, evaluated differently (Gram matrices and one Cholesky factor per
             // level against projectors and eigen-decompositions): equal up to rounding.
+            // A first level of the pelvis alone: with the root first it is the exact root
+            // task, and the cutoff's reference comes from the next level.
+            let pelvis: Vec<usize> = all
+                .iter()
+                .copied()
+                .filter(|&k| m.marker_body[k] == 0)
+                .collect();
+            let others: Vec<usize> = all
+                .iter()
+                .copied()
+                .filter(|&k| m.marker_body[k] != 0)
+                .collect();
             for (levels, root_first) in [
                 (vec![all.clone()], false),
                 (hierarchy.clone(), false),
                 (vec![all.clone()], true),
                 (hierarchy.clone(), true),
+                (vec![pelvis.clone(), others.clone()], true),
+                (vec![pelvis, others], false),
             ] {
                 let t = targets(&d, &levels, seed);
                 let s = ControlSettings {

@@ -295,3 +295,31 @@ fn cancelling_stops_the_run_and_mass_alone_scales() {
         r.summary.rms_mm
     );
 }
+
+/// A user hierarchy whose first level holds only the pelvis: with the root solved first, that
+/// level is the exact root task, and the cutoff's reference comes from the next level (from
+/// the heavy pelvis alone it damped too little, and the run diverged within a second).
+#[test]
+fn a_pelvis_only_first_level_reconstructs() {
+    let (_, trial, st) = synthetic(Motion::Throw, 1.0);
+    let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let settings = Settings {
+        hierarchy: Some(markerspace::control::hierarchy::Hierarchy {
+            levels: vec![
+                names(&["LASI", "RASI", "LPSI", "RPSI", "SACR"]),
+                names(&["LFIN", "RFIN", "LHEE", "RHEE", "LTOE", "RTOE", "C7", "CLAV"]),
+            ],
+        }),
+        ..Settings::default()
+    };
+    let r = run(&trial, Some(&st), &settings).unwrap();
+    println!(
+        "pelvis-only first level: RMS {:.2} mm, max {:.2} mm",
+        r.summary.rms_mm, r.summary.max_mm
+    );
+    assert_eq!(r.summary.markers.len(), 13);
+    // With one marker per arm (FIN) the throwing arm is barely held at release: its max is
+    // 75 mm (36 mm with the root inside level 1); the run's RMS stays small.
+    assert!(r.summary.rms_mm < 5.0, "RMS {:.2} mm", r.summary.rms_mm);
+    assert!(r.summary.max_mm < 150.0, "max {:.2} mm", r.summary.max_mm);
+}

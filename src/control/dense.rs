@@ -76,8 +76,9 @@ pub fn marker_space_step_dense(
         compress_rows(model, data, targets, j, rhs)
     };
     // The cutoff's reference: the largest mean over one body's markers of the diagonal of
-    // J A⁻¹ Jᵀ (trace of its rows / 3 per marker) at the first marker level, unprojected.
-    let reference = match levels.iter().position(|l| !l.is_empty()) {
+    // J A⁻¹ Jᵀ (trace of its rows / 3 per marker) at the reference level, unprojected.
+    let root_level = super::root_first_level(model, data, settings, levels);
+    let reference = match super::reference_level(model, levels, root_level) {
         None => 0.0,
         Some(li) => {
             let (j, _, groups) = level_task(li, &levels[li]);
@@ -97,7 +98,6 @@ pub fn marker_space_step_dense(
     // limits and unobserved hinges (exactly), then the marker levels. Each is
     // (J, F* − J̇q̇, exact).
     let mut tasks: Vec<(DMatrix<f64>, DVector<f64>, bool)> = Vec::with_capacity(levels.len() + 2);
-    let root_level = super::root_first_level(model, data, settings, levels);
     if let Some(li) = root_level {
         let root: Vec<MarkerTarget> = levels[li]
             .iter()

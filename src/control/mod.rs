@@ -384,6 +384,30 @@ pub fn root_first_level(
     (ev[1] > 0.005 * 0.005).then_some(li)
 }
 
+/// The marker level whose rows, before any projection, set the singularity-robust cutoff's
+/// reference: the first non-empty level — or, when the root task takes every marker of that
+/// level (root first, all of them on the root), the next non-empty one, the first level
+/// solved with the damped inverse (a reference from the heavy root alone damps too little:
+/// a pelvis-only first level diverged). The reference law ([`dense`]) uses the same rule.
+pub(crate) fn reference_level(
+    model: &Model,
+    levels: &[Vec<MarkerTarget>],
+    root_level: Option<usize>,
+) -> Option<usize> {
+    let first = levels.iter().position(|l| !l.is_empty())?;
+    let root_only = levels[first]
+        .iter()
+        .all(|t| model.marker_body[t.marker] == 0);
+    if root_level == Some(first) && root_only {
+        levels[first + 1..]
+            .iter()
+            .position(|l| !l.is_empty())
+            .map(|k| first + 1 + k)
+    } else {
+        Some(first)
+    }
+}
+
 /// Rows k = j L⁻¹ D^-½ supported on one body's path (its markers' rows, or a unit row of
 /// one of its hinges), given packed on the path (`packed`: `count` rows of `path.len()`,
 /// entry a for DOF `path[a]`), written to `rows` (stride n = `dinv_sqrt.len()`, zero off
@@ -488,6 +512,7 @@ pub fn marker_space_step(
     // The root's task, and the first marker level's reference for the cutoff and for
     // rounding noise (from its rows before any projection: the diagonal of J A⁻¹ Jᵀ).
     let root_level = root_first_level(model, data, settings, levels);
+    let reference_level = reference_level(model, levels, root_level);
     root_targets.clear();
     rest_targets.clear();
     let mut split = false;
@@ -502,7 +527,11 @@ pub fn marker_space_step(
         }
         let gains = settings.levels[li.min(settings.levels.len() - 1)];
         let m = level_rows(model, data, ws, &root_targets[..], gains);
-        (reference, ws.noise_ref) = group_norms(ws, n);
+        let (r, noise_ref) = group_norms(ws, n);
+        ws.noise_ref = noise_ref;
+        if reference_level == root_level {
+            reference = r;
+        }
         // Six rows on the root's six columns: the subtrees below decouple exactly.
         split = cd.split_subtrees && !ws.subtrees.is_empty() && m == ROOT_DOFS;
         let block = Block {
@@ -604,8 +633,6 @@ pub fn marker_space_step(
             }
         }
     }
-    // The level that sets the references: the root task's, or else the first marker level.
-    let reference_level = root_level.or_else(|| levels.iter().position(|t| !t.is_empty()));
     let last_level = levels.iter().rposition(|t| !t.is_empty());
     for (li, targets) in levels.iter().enumerate() {
         let targets: &[MarkerTarget] = if Some(li) == root_level {
