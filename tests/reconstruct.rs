@@ -168,7 +168,7 @@ fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
 /// With 1 mm marker noise (the condition) the tracking stays within millimetres;
 /// the angles of short lever arms (the forearm's rotation seen by a 6 cm wrist bar, the
 /// shoulder) and the torques that differentiate them carry the noise: bounded here at
-/// what this method reaches (README, "Accuracy"), above the 1° and 5 %.
+/// what this method reaches (README, "Reconstruction"), above the 1° and 5 %.
 #[test]
 fn the_synthetic_throw_is_tracked_to_millimetres() {
     let (s, trial, st) = synthetic(Motion::Throw, 1.0);
