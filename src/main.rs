@@ -113,7 +113,8 @@ mod cli {
         },
         /// Reconstruct many trials in parallel: each FILE.c3d, or every .c3d in each folder
         /// (trials named *static*/*cal* are taken as static trials for the others in their
-        /// folder). One failure does not stop the others; a table follows.
+        /// folder; of several, each trial gets the one whose name begins like its own). One
+        /// failure does not stop the others; a table follows.
         Batch {
             /// Trials or folders.
             #[arg(required = true)]
@@ -704,6 +705,35 @@ mod cli {
         n.contains("static") || n.contains("cal")
     }
 
+    /// The static trial for `trial` among a folder's `statics`: the only one; or, of several
+    /// (trials of different subjects in one folder), the one whose name shares the longest
+    /// start with the trial's, at least 3 characters (`pig_gait` → `pig_static`); else none
+    /// (the trial is then scaled to its own first 50 ms).
+    fn static_for(trial: &Path, statics: &[&PathBuf]) -> Option<PathBuf> {
+        if statics.len() == 1 {
+            return Some(statics[0].clone());
+        }
+        let stem = |p: &Path| {
+            p.file_stem()
+                .map(|s| s.to_string_lossy().to_lowercase())
+                .unwrap_or_default()
+        };
+        let t = stem(trial);
+        statics
+            .iter()
+            .map(|s| {
+                let common = stem(s)
+                    .chars()
+                    .zip(t.chars())
+                    .take_while(|(a, b)| a == b)
+                    .count();
+                (common, *s)
+            })
+            .filter(|&(common, _)| common >= 3)
+            .max_by_key(|&(common, _)| common)
+            .map(|(_, s)| s.clone())
+    }
+
     fn batch(
         inputs: &[PathBuf],
         run: &RunArgs,
@@ -723,12 +753,9 @@ mod cli {
                     .collect();
                 files.sort();
                 let statics: Vec<&PathBuf> = files.iter().filter(|p| is_static_name(p)).collect();
-                let fallback = run
-                    .static_trial
-                    .clone()
-                    .or_else(|| statics.first().map(|p| (*p).clone()));
                 for f in files.iter().filter(|p| !is_static_name(p)) {
-                    jobs.push((f.clone(), fallback.clone()));
+                    let st = run.static_trial.clone().or_else(|| static_for(f, &statics));
+                    jobs.push((f.clone(), st));
                 }
             } else {
                 jobs.push((input.clone(), run.static_trial.clone()));

@@ -443,3 +443,51 @@ fn bench_prints_real_time_factors_and_the_step_breakdown() {
     assert!(j["control_step_us"]["fast"].as_f64().unwrap() > 0.0);
     assert!(j["control_step_us"]["dense_reference"].as_f64().unwrap() > 0.0);
 }
+
+/// Two subjects in one folder: each trial is scaled to the static trial whose name it shares
+/// (the throw's subject is 1.70 m, the walker 1.75 m, each written into its static trial).
+#[test]
+fn batch_pairs_each_trial_with_its_own_static_trial() {
+    let dir = std::env::temp_dir().join(format!("markerspace-pair-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |n: &str| dir.join(n).to_string_lossy().into_owned();
+    for (motion, stem) in [("throw", "throw"), ("gait", "walk")] {
+        let out = markerspace(&[
+            "synth",
+            "--motion",
+            motion,
+            "--out",
+            &p(&format!("{stem}_trial.c3d")),
+            "--static-out",
+            &p(&format!("{stem}_static.c3d")),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let out = markerspace(&[
+        "batch",
+        &dir.to_string_lossy(),
+        "--substeps",
+        "2",
+        "--out",
+        &p("batch"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for (stem, height) in [("throw", 1.70), ("walk", 1.75)] {
+        let s: Value = serde_json::from_slice(
+            &std::fs::read(dir.join(format!("batch/{stem}_trial/summary.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(s["scaled_from"], "static", "{stem}");
+        let h = s["height_m"].as_f64().unwrap();
+        assert!((h - height).abs() < 1e-3, "{stem}: scaled to {h} m");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
