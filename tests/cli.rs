@@ -12,6 +12,17 @@ fn markerspace(args: &[&str]) -> std::process::Output {
         .expect("run markerspace")
 }
 
+/// Run the CLI and require success (its stderr in the failure message).
+fn markerspace_ok(args: &[&str]) -> std::process::Output {
+    let out = markerspace(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 fn shared(name: &str) -> String {
     common::shared_dir()
         .join("c3d")
@@ -22,12 +33,7 @@ fn shared(name: &str) -> String {
 
 #[test]
 fn inspect_json_has_the_documented_fields() {
-    let out = markerspace(&["inspect", &shared("pig_gait.c3d"), "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = markerspace_ok(&["inspect", &shared("pig_gait.c3d"), "--json"]);
     let j: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(j["point_rate"], 100.0);
     assert_eq!(j["first_frame"], 148);
@@ -82,17 +88,12 @@ fn markers_csv_is_in_millimetres_with_empty_cells_for_invalid_samples() {
     std::fs::create_dir_all(&dir).unwrap();
     // pitch_obp stores metres: the CSV must be in millimetres.
     let csv = dir.join("pitch.csv");
-    let out = markerspace(&[
+    markerspace_ok(&[
         "markers",
         &shared("pitch_obp.c3d"),
         "--csv",
         csv.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let text = std::fs::read_to_string(&csv).unwrap();
     let rows: Vec<&str> = text.lines().collect();
     assert_eq!(rows.len(), 1 + 592);
@@ -201,7 +202,7 @@ fn markers_filters_fills_and_converts_on_request() {
     let dir = std::env::temp_dir().join(format!("markerspace-cond-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("f.csv");
-    let out = markerspace(&[
+    markerspace_ok(&[
         "markers",
         &shared("pig_gait.c3d"),
         "--csv",
@@ -214,11 +215,6 @@ fn markers_filters_fills_and_converts_on_request() {
         "m",
         "--with-state",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -323,7 +319,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
     let dir = std::env::temp_dir().join(format!("markerspace-rec-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = |n: &str| dir.join(n).to_string_lossy().into_owned();
-    let synth = markerspace(&[
+    markerspace_ok(&[
         "synth",
         "--motion",
         "reach",
@@ -334,13 +330,8 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "--noise-mm",
         "0.5",
     ]);
-    assert!(
-        synth.status.success(),
-        "{}",
-        String::from_utf8_lossy(&synth.stderr)
-    );
     // The trial's labels are exactly the model's marker names; --mass without --height.
-    let out = markerspace(&[
+    markerspace_ok(&[
         "reconstruct",
         &p("reach.c3d"),
         "--mass",
@@ -350,11 +341,6 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "--out",
         &p("one"),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     for f in [
         "summary.json",
         "qpos.csv",
@@ -390,7 +376,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
     );
     // Batch: the folder's static trial is used; a damaged file fails alone.
     std::fs::write(dir.join("broken.c3d"), b"not a c3d file at all").unwrap();
-    let out = markerspace(&[
+    let out = markerspace_ok(&[
         "batch",
         &dir.to_string_lossy(),
         "--substeps",
@@ -400,11 +386,6 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "--threads",
         "2",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let table = String::from_utf8_lossy(&out.stdout);
     assert!(
         table.contains("reach.c3d") && table.contains(" ok"),
@@ -420,12 +401,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
 
 #[test]
 fn bench_prints_real_time_factors_and_the_step_breakdown() {
-    let out = markerspace(&["bench", "--duration", "1", "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = markerspace_ok(&["bench", "--duration", "1", "--json"]);
     let j: Value = serde_json::from_slice(&out.stdout).unwrap();
     for row in j["throw"].as_array().unwrap() {
         assert!(row["realtime_factor"].as_f64().unwrap() > 0.0);
@@ -452,7 +428,7 @@ fn batch_pairs_each_trial_with_its_own_static_trial() {
     std::fs::create_dir_all(&dir).unwrap();
     let p = |n: &str| dir.join(n).to_string_lossy().into_owned();
     for (motion, stem) in [("throw", "throw"), ("gait", "walk")] {
-        let out = markerspace(&[
+        markerspace_ok(&[
             "synth",
             "--motion",
             motion,
@@ -461,13 +437,8 @@ fn batch_pairs_each_trial_with_its_own_static_trial() {
             "--static-out",
             &p(&format!("{stem}_static.c3d")),
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
     }
-    let out = markerspace(&[
+    markerspace_ok(&[
         "batch",
         &dir.to_string_lossy(),
         "--substeps",
@@ -475,11 +446,6 @@ fn batch_pairs_each_trial_with_its_own_static_trial() {
         "--out",
         &p("batch"),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     for (stem, height) in [("throw", 1.70), ("walk", 1.75)] {
         let s: Value = serde_json::from_slice(
             &std::fs::read(dir.join(format!("batch/{stem}_trial/summary.json"))).unwrap(),
