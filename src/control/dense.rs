@@ -123,11 +123,10 @@ pub fn marker_space_step_dense(
         });
         if !observed && !limits.iter().any(|l| l.dof == d) {
             let g = settings.limit_gains;
-            limits.push(super::JointRow {
-                dof: d,
-                coef: [1.0, 0.0, 0.0],
-                acc: -g.kp * dq_ref[d] - g.kv * data.qvel[d],
-            });
+            limits.push(super::JointRow::hinge(
+                d,
+                -g.kp * dq_ref[d] - g.kv * data.qvel[d],
+            ));
         }
     }
     if !limits.is_empty() {
