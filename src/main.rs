@@ -198,6 +198,10 @@ mod cli {
         /// ahead of it (the root then gives a little to the leaves; slower; docs/decisions.md).
         #[arg(long)]
         no_root_first: bool,
+        /// Keep the markers where the static trial placed them instead of refining their
+        /// placement on this trial (docs/decisions.md).
+        #[arg(long)]
+        no_refine_markers: bool,
     }
 
     #[derive(Args)]
@@ -635,6 +639,7 @@ mod cli {
                 settings.control.limit_margin = Some(0.05);
             }
             settings.control.root_first = !self.no_root_first;
+            settings.refine_markers = !self.no_refine_markers;
             if let Some(eps) = self.singular_threshold {
                 if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
                     return Err(format!(

@@ -142,6 +142,7 @@ function currentSettings() {
     const key = el.dataset.setting;
     if (key === 'mapping') s.mapping = parseMapping(el.value);
     else if (key === 'hierarchy' && el.value === 'custom') s.hierarchy = state.customHierarchy;
+    else if (key === 'refine_markers') s.refine_markers = el.value !== 'static';
     else s[key] = el.type === 'number' ? Number(el.value) : el.value;
   }
   return s;
@@ -453,6 +454,12 @@ function showResults(res) {
   $('summary-max-mm').textContent = fmt(s.max_mm, 1);
   $('summary-over').textContent = `${s.frames_over_20mm} / ${s.frames_over_40mm}`;
   $('summary-speed').textContent = s.realtime_factor ? `${s.realtime_factor.toFixed(1)}× real time` : '';
+  // What the run assumed or found (mass assumed, markers moved since the static trial, …).
+  const warn = $('run-warnings');
+  const notes = s.warnings || [];
+  warn.hidden = notes.length === 0;
+  warn.querySelector('summary').textContent = `${notes.length} note${notes.length === 1 ? '' : 's'} on this run`;
+  warn.querySelector('ul').replaceChildren(...notes.map((t) => Object.assign(document.createElement('li'), { textContent: t })));
   fillTable();
   fillPickers();
   $('scrub').max = String(res.frames - 1);
@@ -486,7 +493,9 @@ function fillTable() {
     tr.className = cls;
     tr.dataset.marker = r.name;
     tr.tabIndex = 0;
-    tr.title = `${r.name} (C3D label ${r.label}): RMS ${fmt(r.rms_mm, 2)} mm, max ${fmt(r.max_mm, 1)} mm over ${r.valid_frames} frames`;
+    const moved = s.placement_refinement?.moved_mm?.[r.name];
+    tr.title = `${r.name} (C3D label ${r.label}): RMS ${fmt(r.rms_mm, 2)} mm, max ${fmt(r.max_mm, 1)} mm over ${r.valid_frames} frames`
+      + (moved === undefined ? '' : `; its placement refined on the trial moved it ${fmt(moved)} mm`);
     const cells = [r.name, r.level, fmt(r.rms_mm), `${errMark[Number(cls[1])]} ${fmt(r.max_mm)}`, r.valid_frames];
     for (const c of cells) {
       const td = document.createElement('td');

@@ -81,6 +81,8 @@ pub struct Scaled {
     pub mapping: Mapping,
     /// What was assumed.
     pub warnings: Vec<String>,
+    /// The placement refined on the motion trial ([`refine_marker_placement`]), when it was.
+    pub refinement: Option<Refinement>,
 }
 
 /// Why scaling failed.
@@ -506,6 +508,7 @@ pub fn scale_to_static(
         unplaced,
         mapping,
         warnings,
+        refinement: None,
     })
 }
 
@@ -555,4 +558,180 @@ pub fn root_pose_from_pelvis(
     let mid = (l + r) / 2.0;
     let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
     Some((mid, UnitQuaternion::from_rotation_matrix(&rot)))
+}
+
+/// How [`refine_marker_placement`] moved the markers.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct Refinement {
+    /// Trial frames the placement was refined on.
+    pub frames: usize,
+    /// RMS marker distance of the best pose per frame (mm), with the static placement.
+    pub rms_before_mm: f64,
+    /// The same with the refined placement (mm).
+    pub rms_after_mm: f64,
+    /// How far each marker moved from its static-trial placement (mm), model marker name.
+    pub moved_mm: BTreeMap<String, f64>,
+}
+
+/// Largest number of trial frames [`refine_marker_placement`] fits.
+pub const REFINE_FRAMES: usize = 16;
+
+/// Marker placement refined on the motion trial itself: the markers' positions in their
+/// segments that, with the best pose per frame, fit `frames` evenly spaced frames of `traj`
+/// best, pulled toward the static placement with the weight of `prior` frames. Block
+/// coordinate descent on Σ_f Σ_m |T_b(q_f) r_m − x_mf|² + prior Σ_m |r_m − r⁰_m|²: the poses
+/// by [`solve_pose`], then each r_m in closed form (the prior-weighted mean of the measured
+/// positions in the segment's frame), `rounds` times. Segment lengths and joint centres stay
+/// the static trial's. A marker stuck on again elsewhere or swapped with its neighbour between
+/// the trials otherwise leaves a constant error that no pose removes. `markers` pairs model
+/// marker indices with trajectory points; the model's qpos `start` seeds the first pose (its
+/// root is then put on the pelvis markers of each frame).
+pub fn refine_marker_placement(
+    desc: &ModelDescription,
+    start: &[f64],
+    traj: &Trajectories,
+    markers: &[(usize, usize)],
+    frames: usize,
+    rounds: usize,
+    prior: f64,
+) -> Result<(ModelDescription, Refinement), ScaleError> {
+    let mut model = Model::build(desc).map_err(|e| ScaleError(e.to_string()))?;
+    let n_pts = traj.count();
+    let at = |f: usize, p: usize| V3::from(traj.pos[f * n_pts + p]);
+    let targets = |model: &Model, f: usize| -> Vec<Target> {
+        markers
+            .iter()
+            .filter(|&&(_, p)| traj.is_valid(f, p))
+            .map(|&(m, p)| Target {
+                marker: m,
+                position: at(f, p),
+                weight: 1.0,
+            })
+            .filter(|t| t.marker < model.marker_name.len())
+            .collect()
+    };
+    // Frames with enough markers to pose every observed segment, evenly spaced.
+    let usable: Vec<usize> = (0..traj.frames)
+        .filter(|&f| {
+            markers
+                .iter()
+                .filter(|&&(_, p)| traj.is_valid(f, p))
+                .count()
+                * 4
+                >= markers.len() * 3
+        })
+        .collect();
+    let mut out = Refinement::default();
+    if usable.is_empty() || frames == 0 || rounds == 0 {
+        return Ok((desc.clone(), out));
+    }
+    let picked: Vec<usize> = (0..frames.min(usable.len()))
+        .map(|k| usable[(k * usable.len()) / frames.min(usable.len())])
+        .collect();
+    out.frames = picked.len();
+    let mut data = Data::new(&model);
+    data.gravity = V3::from(traj.gravity);
+    let mut poses: Vec<Vec<f64>> = Vec::with_capacity(picked.len());
+    data.qpos.copy_from_slice(start);
+    let pelvis = |f: usize| {
+        root_pose_from_pelvis(|n| {
+            markers
+                .iter()
+                .find(|&&(m, p)| model.marker_name[m] == n && traj.is_valid(f, p))
+                .map(|&(_, p)| at(f, p))
+        })
+    };
+    let root: Vec<Option<(V3, UnitQuaternion<f64>)>> = picked.iter().map(|&f| pelvis(f)).collect();
+    let mut placed = desc.clone();
+    let original: Vec<V3> = desc.markers.iter().map(|m| V3::from(m.pos)).collect();
+    let residual = |sq: f64, n: usize| (sq / n.max(1) as f64).sqrt() * 1000.0;
+    for round in 0..=rounds {
+        let mut sums = vec![V3::zeros(); model.marker_name.len()];
+        let mut counts = vec![0usize; model.marker_name.len()];
+        let (mut sq, mut n) = (0.0, 0usize);
+        let mut fits: Vec<f64> = Vec::with_capacity(picked.len());
+        for (k, &f) in picked.iter().enumerate() {
+            let t = targets(&model, f);
+            let sol = if round == 0 {
+                // The frames are far apart: start both from the last frame's pose and from
+                // the static pose (each with its root on this frame's pelvis), keep the better.
+                let mut best: Option<(Vec<f64>, super::super::dynamics::ik::Solution)> = None;
+                let seeds: Vec<Vec<f64>> = match poses.last() {
+                    Some(p) => vec![p.clone(), start.to_vec()],
+                    None => vec![start.to_vec()],
+                };
+                for seed in seeds {
+                    data.qpos.copy_from_slice(&seed);
+                    if let Some((p, q)) = root[k] {
+                        data.qpos[0..3].copy_from_slice(p.as_slice());
+                        data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+                    }
+                    let s = solve_pose(&model, &mut data, &t, 12, 1e-6);
+                    if best.as_ref().is_none_or(|b| s.rms < b.1.rms) {
+                        best = Some((data.qpos.clone(), s));
+                    }
+                }
+                let (q, _) = best.expect("one seed");
+                data.qpos.copy_from_slice(&q);
+                let s = solve_pose(&model, &mut data, &t, 40, 1e-6);
+                poses.push(data.qpos.clone());
+                s
+            } else {
+                data.qpos.copy_from_slice(&poses[k]);
+                let s = solve_pose(&model, &mut data, &t, 10, 1e-6);
+                poses[k].copy_from_slice(&data.qpos);
+                s
+            };
+            sq += sol.distances.iter().map(|d| d * d).sum::<f64>();
+            n += sol.distances.len();
+            fits.push(sol.rms);
+        }
+        // Frames whose pose solve found a local minimum (a fit far worse than the others')
+        // would drag the markers along: they do not vote.
+        let mut sorted = fits.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        for (k, &f) in picked.iter().enumerate() {
+            if fits[k] > 2.0 * median + 1e-3 {
+                continue;
+            }
+            data.qpos.copy_from_slice(&poses[k]);
+            kinematics(&model, &mut data);
+            for tg in &targets(&model, f) {
+                let b = model.marker_body[tg.marker];
+                sums[tg.marker] += data.xrot[b].transpose() * (tg.position - data.xpos[b]);
+                counts[tg.marker] += 1;
+            }
+        }
+        if round == 0 {
+            out.rms_before_mm = residual(sq, n);
+        }
+        out.rms_after_mm = residual(sq, n);
+        if round == rounds {
+            break;
+        }
+        for (i, mk) in placed.markers.iter_mut().enumerate() {
+            let Some(m) = model.marker(&mk.name) else {
+                continue;
+            };
+            if counts[m] == 0 {
+                continue;
+            }
+            let r = (sums[m] + original[i] * prior) / (counts[m] as f64 + prior);
+            mk.pos = [r.x, r.y, r.z];
+        }
+        model = Model::build(&placed).map_err(|e| ScaleError(e.to_string()))?;
+    }
+    for (i, mk) in placed.markers.iter().enumerate() {
+        if markers
+            .iter()
+            .any(|&(m, _)| model.marker_name[m] == mk.name)
+        {
+            out.moved_mm.insert(
+                mk.name.clone(),
+                (V3::from(mk.pos) - original[i]).norm() * 1000.0,
+            );
+        }
+    }
+    Ok((placed, out))
 }

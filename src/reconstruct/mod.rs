@@ -11,7 +11,17 @@ use crate::dynamics::ik::{solve_pose, Target};
 use crate::dynamics::{self, Data};
 use crate::model::default::Variant;
 use crate::model::deleva::Sex;
-use crate::model::scale::{root_pose_from_pelvis, scale_to_static, ScaleOptions, Scaled};
+use crate::model::scale::{
+    refine_marker_placement, root_pose_from_pelvis, scale_to_static, Refinement, ScaleOptions,
+    Scaled, REFINE_FRAMES,
+};
+
+/// Rounds of [`refine_marker_placement`] (pose solves, then placements).
+const REFINE_ROUNDS: usize = 3;
+/// Weight of the static placement in the refinement, in trial frames.
+const REFINE_PRIOR: f64 = 1.0;
+/// A marker the refinement moves farther than this (mm) is named in a warning.
+const REFINE_WARN_MM: f64 = 15.0;
 use crate::model::Model;
 use crate::signal::mapping::map_labels;
 use crate::signal::{condition, ConditionSpec, Trajectories};
@@ -41,12 +51,15 @@ pub struct Settings {
     pub substeps: Option<usize>,
     /// See `substeps`.
     pub max_step_mm: f64,
-    /// A marker error (m) that, held for `divergence_frames` frames, stops the run.
+    /// A marker error (m) that, held for `divergence_s` seconds, stops the run.
     pub divergence_error_m: f64,
-    /// See `divergence_error_m`.
-    pub divergence_frames: usize,
+    /// See `divergence_error_m` (a time, so the test means the same at every frame rate).
+    pub divergence_s: f64,
     /// Marker mapping overrides: model marker → C3D label (win over the automatic mapping).
     pub mapping: BTreeMap<String, String>,
+    /// Refine the static placement of the markers on the trial itself
+    /// ([`crate::model::scale::refine_marker_placement`]).
+    pub refine_markers: bool,
 }
 
 impl Default for Settings {
@@ -62,8 +75,9 @@ impl Default for Settings {
             substeps: None,
             max_step_mm: 10.0,
             divergence_error_m: 0.15,
-            divergence_frames: 12,
+            divergence_s: 0.1,
             mapping: BTreeMap::new(),
+            refine_markers: true,
         }
     }
 }
@@ -140,6 +154,8 @@ pub struct Summary {
     pub sex_source: &'static str,
     /// Where the scaling came from: `static` or `trial`.
     pub scaled_from: &'static str,
+    /// The marker placement refined on this trial (`None` when turned off).
+    pub placement_refinement: Option<Refinement>,
     /// Static fit RMS (mm).
     pub static_fit_rms_mm: f64,
     /// Model variant.
@@ -243,7 +259,7 @@ pub fn reconstruct_observed(
         height_m: settings.height_m,
         sex: settings.sex,
     };
-    let (scaled, scaled_from) = match static_trial {
+    let (mut scaled, scaled_from) = match static_trial {
         Some(st) => {
             let (straj, _) = condition(st, &ConditionSpec::default())
                 .map_err(|e| input(format!("static trial: {e}")))?;
@@ -265,7 +281,7 @@ pub fn reconstruct_observed(
         }
     };
     warnings.extend(scaled.warnings.iter().cloned());
-    let model = Model::build(&scaled.description).map_err(|e| input(e.to_string()))?;
+    let mut model = Model::build(&scaled.description).map_err(|e| input(e.to_string()))?;
     let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
     let mapping = map_labels(
         &traj.labels,
@@ -284,6 +300,40 @@ pub fn reconstruct_observed(
             "only {} of the model's markers are in the trial: at least 3 are needed",
             tracked_markers.len()
         )));
+    }
+    if settings.refine_markers {
+        let (desc, refinement) = refine_marker_placement(
+            &scaled.description,
+            &scaled.static_qpos,
+            &traj,
+            &tracked_markers,
+            REFINE_FRAMES,
+            REFINE_ROUNDS,
+            REFINE_PRIOR,
+        )
+        .map_err(|e| input(e.to_string()))?;
+        let far: Vec<String> = refinement
+            .moved_mm
+            .iter()
+            .filter(|(_, &mm)| mm > REFINE_WARN_MM)
+            .map(|(n, mm)| format!("{n} {mm:.0} mm"))
+            .collect();
+        if !far.is_empty() {
+            warnings.push(if scaled_from == "static" {
+                format!(
+                    "over this trial some markers sit far from where the static trial placed them on their segments ({}): moved or relabelled between the trials? Their placement refined on this trial is used",
+                    far.join(", ")
+                )
+            } else {
+                format!(
+                    "over this trial some markers sit far from where its first frames placed them on their segments ({}): skin moving over the bone, or a marker moved? Their placement refined on the whole trial is used",
+                    far.join(", ")
+                )
+            });
+        }
+        model = Model::build(&desc).map_err(|e| input(e.to_string()))?;
+        scaled.description = desc;
+        scaled.refinement = Some(refinement);
     }
     // Levels.
     let marker_ids: Vec<usize> = tracked_markers.iter().map(|t| t.0).collect();
@@ -342,6 +392,7 @@ pub fn reconstruct_observed(
         })
         .collect();
     let substeps = substeps_of.iter().copied().max().unwrap_or(1);
+    let divergence_frames = (settings.divergence_s * traj.rate).ceil().max(1.0) as usize;
 
     // Initial pose: root from the pelvis markers, then a converged pose solve at frames 0, 1.
     let mut data = Data::new(&model);
@@ -461,7 +512,7 @@ pub fn reconstruct_observed(
                 };
                 let bad_state = data.qpos.iter().chain(&data.qvel).any(|v| !v.is_finite())
                     || data.qvel.iter().any(|v| v.abs() > 1e3);
-                if bad_state || over > settings.divergence_frames {
+                if bad_state || over > divergence_frames {
                     let reason = if bad_state {
                         "the state became non-finite or its velocities exploded".to_string()
                     } else {
@@ -735,6 +786,7 @@ fn summarise(
         sex_source: scaled.sex_source,
         scaled_from,
         static_fit_rms_mm: scaled.rms_mm,
+        placement_refinement: scaled.refinement.clone(),
         variant,
         warnings,
         step_cost,

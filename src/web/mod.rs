@@ -267,6 +267,8 @@ struct WebSettings {
     kp: Option<f64>,
     singular_threshold: Option<f64>,
     max_step_mm: Option<f64>,
+    /// Refine the markers' placement on the trial (default on).
+    refine_markers: Option<bool>,
     /// `"auto"`, `"one-level"`, or `{ "levels": [[names…], …] }`.
     hierarchy: Option<serde_json::Value>,
     /// Model marker → C3D label.
@@ -339,6 +341,9 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     }
     if let Some(ms) = w.max_step_mm {
         s.max_step_mm = range("largest marker step (mm)", ms, 0.1, 1000.0)?;
+    }
+    if let Some(r) = w.refine_markers {
+        s.refine_markers = r;
     }
     match &w.hierarchy {
         None => {}
@@ -540,6 +545,7 @@ fn settings_json(s: &crate::reconstruct::Settings) -> String {
         "hierarchy": s.hierarchy,
         "substeps": s.substeps,
         "max_step_mm": s.max_step_mm,
+        "refine_markers": s.refine_markers,
         "mapping": s.mapping,
     })
     .to_string()

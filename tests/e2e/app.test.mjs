@@ -71,7 +71,13 @@ describe('the browser app', () => {
     await page.getByTestId('file-input').setInputFiles([`${shared}/pig_static.c3d`, `${shared}/pig_gait.c3d`]);
     const rms = await summaryRms(page);
     assert.match(await page.getByTestId('trial-name').textContent(), /trial: pig_gait\.c3d \(\+ static pig_static\.c3d\)/);
-    assert.ok(rms < 10, `pig_gait RMS ${rms} mm`);
+    // 3.6 mm natively with the placement refined on the trial (7.3 with the static's alone).
+    assert.ok(rms < 5, `pig_gait RMS ${rms} mm`);
+    // The run's notes are on the page: no GENDER in these files, so the male table is assumed.
+    const notes = page.getByTestId('run-warnings');
+    assert.ok(await notes.isVisible(), 'run notes shown');
+    const texts = await notes.locator('li').allTextContents();
+    assert.ok(texts.some((t) => /male table/.test(t)), texts.join(' | '));
     const rows = await markerRows(page);
     assert.ok(rows.length >= 30, `${rows.length} markers`);
     for (const r of rows) {
