@@ -324,6 +324,54 @@ fn markers_moved_since_the_static_trial_are_placed_again_on_the_trial() {
     assert!(worst < 1.0, "exact markers: a marker moved {worst:.2} mm");
 }
 
+/// A subject walking into the capture volume: in the first 0.5 s only a few markers are seen
+/// (here the head's four, then the pelvis's too from 0.25 s), and no static trial. Scaling
+/// takes the first 50 ms in which the most markers are seen, the reconstruction starts where
+/// three quarters of them are, and every result and export starts there too (the exports
+/// indexed the unreconstructed frames and panicked).
+#[test]
+fn a_subject_seen_only_after_a_while_is_scaled_and_reconstructed_from_there() {
+    let (_, mut trial, _) = synthetic(Motion::Gait, 0.0);
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    let late = (0.5 * p.rate) as usize;
+    for f in 0..late {
+        for (i, l) in p.labels.iter().enumerate() {
+            let head = ["LFHD", "RFHD", "LBHD", "RBHD"].contains(&l.as_str());
+            let pelvis = ["LASI", "RASI", "LPSI", "RPSI"].contains(&l.as_str());
+            if !(head || (pelvis && f >= late / 2)) {
+                p.residual[f * n + i] = -1.0;
+            }
+        }
+    }
+    let r = run(&trial, None, &Settings::default()).unwrap();
+    let sm = &r.summary;
+    println!(
+        "starts at frame {} of {}..: RMS {:.2} mm, max {:.2} mm; {:?}",
+        r.first_frame, trial.points.first_frame, sm.rms_mm, sm.max_mm, sm.warnings
+    );
+    assert_eq!(r.first_frame, trial.points.first_frame + late as u32);
+    assert_eq!(r.qpos.len(), trial.points.frames - late);
+    assert_eq!(r.trajectories.frames, r.qpos.len());
+    assert_eq!(sm.frames, r.qpos.len());
+    assert!((r.time[0] - late as f64 / trial.points.rate).abs() < 1e-9);
+    assert!(sm
+        .warnings
+        .iter()
+        .any(|w| w.contains("scaled to the trial's frames")));
+    assert!(sm
+        .warnings
+        .iter()
+        .any(|w| w.contains("the reconstruction starts at frame")));
+    assert!(sm.rms_mm < 3.0, "RMS {:.2} mm", sm.rms_mm);
+    let mut buf = Vec::new();
+    markerspace::export::write_trc(&r, "markers.trc", &mut buf).unwrap();
+    markerspace::export::write_mot(&r, &mut buf).unwrap();
+    markerspace::export::write_sto(&r, &mut buf).unwrap();
+    markerspace::export::write_qpos_csv(&r, &mut buf).unwrap();
+    markerspace::export::write_bodies_csv(&r, &mut buf).unwrap();
+}
+
 #[test]
 fn a_marker_that_jumps_stops_the_run_with_an_error_naming_the_frame_and_marker() {
     let mut s = synthesize(&SynthSpec {

@@ -270,12 +270,27 @@ pub fn reconstruct_observed(
             )
         }
         None => {
-            // Without a static trial the subject may already be moving: average only the
-            // first 50 ms (at least one frame), where the pose is still one pose.
-            let frames = ((0.05 * traj.rate).round() as usize).max(1);
+            // Without a static trial the subject may already be moving: average only 50 ms
+            // (at least one frame), where the pose is still one pose — the first 50 ms in
+            // which the most markers are seen (a subject walking into the volume is seen
+            // only later).
+            let frames = ((0.05 * traj.rate).round() as usize).clamp(1, traj.frames.max(1));
+            let start = scaling_window(&traj, frames);
+            if start > 0 {
+                warnings.push(format!(
+                    "scaled to the trial's frames {}–{} (the first 50 ms in which the most markers are seen)",
+                    traj.first_frame as usize + start,
+                    traj.first_frame as usize + start + frames - 1
+                ));
+            }
             (
-                scale_to_static(trial, &traj, 0..frames.min(traj.frames), &opts)
-                    .map_err(|e| input(e.to_string()))?,
+                scale_to_static(
+                    trial,
+                    &traj,
+                    start..(start + frames).min(traj.frames),
+                    &opts,
+                )
+                .map_err(|e| input(e.to_string()))?,
                 "trial",
             )
         }
@@ -409,11 +424,21 @@ pub fn reconstruct_observed(
             .collect()
     };
     data.qpos.copy_from_slice(&scaled.static_qpos);
+    // Start where the subject is seen: the first frame with three quarters of the most
+    // tracked markers any frame has (and at least three); a subject walking into the volume
+    // is otherwise posed from a few markers and starts far off.
+    let seen: Vec<usize> = (0..traj.frames).map(|f| frame_targets(f).len()).collect();
+    let most = seen.iter().copied().max().unwrap_or(0);
+    let enough = (3 * most).div_ceil(4).max(3);
     let first = (0..traj.frames)
-        .find(|&f| frame_targets(f).len() >= 3)
+        .find(|&f| seen[f] >= enough)
         .ok_or_else(|| input("no frame has three tracked markers".into()))?;
     if first > 0 {
-        warnings.push(format!("the reconstruction starts at frame {} (earlier frames have fewer than three tracked markers)", traj.first_frame + first as u32));
+        warnings.push(format!(
+            "the reconstruction starts at frame {} (earlier frames have fewer than {enough} of the {} tracked markers)",
+            traj.first_frame + first as u32,
+            tracked.len()
+        ));
     }
     let pelvis_at = |f: usize| {
         root_pose_from_pelvis(|n| {
@@ -551,8 +576,8 @@ pub fn reconstruct_observed(
                         });
                     }
                     on_frame(FrameView {
-                        frame: f,
-                        frames,
+                        frame: f - first,
+                        frames: frames - first,
                         qpos: &data.qpos,
                         model: &stream_model,
                         measured: &stream_measured,
@@ -617,11 +642,35 @@ pub fn reconstruct_observed(
         warnings,
         cost,
     );
+    // Frames before the first with three tracked markers were not reconstructed: the
+    // results (and the trajectories they pair with) start at that frame; times stay the
+    // trial's (s from its first frame).
+    let mut traj = traj;
+    if first > 0 {
+        for v in [
+            &mut out.qpos,
+            &mut out.qvel,
+            &mut out.qacc,
+            &mut out.torque,
+            &mut out.errors,
+        ] {
+            v.drain(..first);
+        }
+        out.marker_pos.drain(..first);
+        out.bodies.drain(..first);
+        let n = traj.count();
+        traj.pos.drain(..first * n);
+        traj.vel.drain(..first * n);
+        traj.acc.drain(..first * n);
+        traj.state.drain(..first * n);
+        traj.frames -= first;
+        traj.first_frame += first as u32;
+    }
     Ok(Reconstruction {
         model,
         rate: traj.rate,
         first_frame: traj.first_frame,
-        time: (0..frames).map(|f| f as f64 / traj.rate).collect(),
+        time: (first..frames).map(|f| f as f64 / traj.rate).collect(),
         qpos: out.qpos,
         qvel: out.qvel,
         qacc: out.qacc,
@@ -634,6 +683,26 @@ pub fn reconstruct_observed(
         scaled,
         summary,
     })
+}
+
+/// The first window of `frames` frames in which the most valid samples of all points are
+/// seen: where a trial without a static trial is scaled.
+fn scaling_window(traj: &Trajectories, frames: usize) -> usize {
+    let n = traj.count();
+    let seen: Vec<usize> = (0..traj.frames)
+        .map(|f| (0..n).filter(|&p| traj.is_valid(f, p)).count())
+        .collect();
+    let mut best = (0usize, 0usize);
+    let mut sum: usize = seen.iter().take(frames).sum();
+    for start in 0..=traj.frames.saturating_sub(frames) {
+        if start > 0 {
+            sum = sum + seen[start + frames - 1] - seen[start - 1];
+        }
+        if sum > best.1 {
+            best = (start, sum);
+        }
+    }
+    best.0
 }
 
 struct Recorder {
@@ -768,9 +837,10 @@ fn summarise(
             })
             .count()
     };
-    let duration = traj.frames as f64 / traj.rate;
+    // What was reconstructed: from the first frame with three tracked markers.
+    let duration = (traj.frames - first) as f64 / traj.rate;
     Summary {
-        frames: traj.frames,
+        frames: traj.frames - first,
         duration_s: duration,
         wall_s: wall,
         realtime_factor: if wall > 0.0 { duration / wall } else { 0.0 },
