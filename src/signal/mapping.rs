@@ -16,32 +16,53 @@ pub const PLUG_IN_GAIT: &[&str] = &[
 ];
 
 /// Sided markers: the Plug-in Gait suffix and the other names it goes by (normalised:
-/// upper case, letters and digits only). Each may be written with the side before or after,
+/// upper case, letters and digits only), Xsens MVN's anatomical landmarks among them
+/// (`pRightArmLatEpicondyle`, `pLeftRadialStyloid`, `pRightKneeLatEpicondyle`, …: the
+/// landmark on the same bone as the Plug-in Gait marker; the ear stands in for the front
+/// head marker). Each may be written with the side before or after,
 /// as a letter (L/R) or a word (LEFT/RIGHT), e.g. `LASI`, `ASIS_L`, `L.ASIS`, `LeftASIS`.
 const SIDED: &[(&str, &[&str])] = &[
-    ("FHD", &["FHD", "FRONTHEAD", "HEADFRONT"]),
+    ("FHD", &["FHD", "FRONTHEAD", "HEADFRONT", "AURICULARIS"]),
     ("BHD", &["BHD", "BACKHEAD", "HEADBACK"]),
     ("SHO", &["SHO", "SHOULDER", "ACROMION", "ACR"]),
     ("UPA", &["UPA", "UPPERARM", "ARM"]),
-    ("ELB", &["ELB", "ELBOW", "LEL", "ELBL"]),
+    ("ELB", &["ELB", "ELBOW", "LEL", "ELBL", "ARMLATEPICONDYLE"]),
     ("FRM", &["FRM", "FOREARM"]),
-    ("WRA", &["WRA", "HAND", "WRR", "RSTY"]),
-    ("WRB", &["WRB", "WRU", "USTY"]),
-    ("FIN", &["FIN", "KNUCKLE", "MCP2", "MH2"]),
+    ("WRA", &["WRA", "HAND", "WRR", "RSTY", "RADIALSTYLOID"]),
+    ("WRB", &["WRB", "WRU", "USTY", "ULNARSTYLOID"]),
+    ("FIN", &["FIN", "KNUCKLE", "MCP2", "MH2", "TOPOFHAND"]),
     ("ASI", &["ASI", "ASIS"]),
     ("PSI", &["PSI", "PSIS"]),
-    ("THI", &["THI", "THIGH"]),
-    ("KNE", &["KNE", "KNEE", "LKN", "KNEL", "LFE", "LFC"]),
-    ("TIB", &["TIB", "TIBIA", "SHANK"]),
-    ("ANK", &["ANK", "ANKLE", "ANKL", "LMAL", "LM"]),
-    ("HEE", &["HEE", "HEEL", "CAL", "CALCANEUS"]),
+    ("THI", &["THI", "THIGH", "GREATERTROCHANTER"]),
+    (
+        "KNE",
+        &[
+            "KNE",
+            "KNEE",
+            "LKN",
+            "KNEL",
+            "LFE",
+            "LFC",
+            "KNEELATEPICONDYLE",
+        ],
+    ),
+    ("TIB", &["TIB", "TIBIA", "SHANK", "TIBIALTUB"]),
+    (
+        "ANK",
+        &["ANK", "ANKLE", "ANKL", "LMAL", "LM", "LATMALLEOLUS"],
+    ),
+    ("HEE", &["HEE", "HEEL", "CAL", "CALCANEUS", "HEELFOOT"]),
     ("TOE", &["TOE", "MT5", "MT2", "TOES", "MH5"]),
 ];
 
 /// Unsided markers and their other names.
 const UNSIDED: &[(&str, &[&str])] = &[
     ("C7", &["C7", "CV7", "VC7", "C7SPINALPROCESS"]),
-    ("T10", &["T10", "TH10", "T10SPINALPROCESS"]),
+    // Xsens MVN has no T10 landmark: its T8 stands in (on the same thorax).
+    (
+        "T10",
+        &["T10", "TH10", "T10SPINALPROCESS", "T8SPINALPROCESS"],
+    ),
     ("CLAV", &["CLAV", "IJ", "JN", "CLAVICLE"]),
     ("STRN", &["STRN", "XIPH", "PX", "STERNUM"]),
     ("SACR", &["SACR", "SACRUM", "SAC"]),
@@ -276,6 +297,47 @@ mod tests {
         assert_eq!(m.mapped[0].label, "ASISl");
         assert_eq!(m.mapped[0].how, "override");
         assert!(m.warnings.iter().any(|w| w.contains("nothere")));
+    }
+
+    /// Xsens MVN's landmark names (c3d.org's Sample34 exports 64 of them) map onto the
+    /// Plug-in Gait markers on the same bones; its medial landmarks have no counterpart.
+    #[test]
+    fn xsens_mvn_landmarks_map_onto_plug_in_gait() {
+        let pairs = [
+            ("pRightArmLatEpicondyle", "RELB"),
+            ("pLeftRadialStyloid", "LWRA"),
+            ("pLeftUlnarStyloid", "LWRB"),
+            ("pRightTopOfHand", "RFIN"),
+            ("pLeftGreaterTrochanter", "LTHI"),
+            ("pRightKneeLatEpicondyle", "RKNE"),
+            ("pLeftTibialTub", "LTIB"),
+            ("pRightLatMalleolus", "RANK"),
+            ("pLeftHeelFoot", "LHEE"),
+            ("pRightAuricularis", "RFHD"),
+            ("pT8SpinalProcess", "T10"),
+            ("pC7SpinalProcess", "C7"),
+            ("pIJ", "CLAV"),
+            ("pPX", "STRN"),
+        ];
+        let l: Vec<String> = pairs
+            .iter()
+            .map(|p| p.0.to_string())
+            .chain([
+                "pRightArmMedEpicondyle".to_string(),
+                "pLeftMedMalleolus".to_string(),
+            ])
+            .collect();
+        let names: Vec<&str> = pairs.iter().map(|p| p.1).collect();
+        let m = map_labels(&l, &[], &names, &BTreeMap::new());
+        for (label, model) in pairs {
+            let got = m
+                .mapped
+                .iter()
+                .find(|x| x.model == model)
+                .map(|x| x.label.as_str());
+            assert_eq!(got, Some(label), "{model}");
+        }
+        assert_eq!(m.unmapped.len(), 2, "{:?}", m.unmapped);
     }
 
     #[test]
