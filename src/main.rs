@@ -186,6 +186,14 @@ mod cli {
         /// Marker stiffness kp (1/s²) for every level (critically damped).
         #[arg(long, value_name = "KP")]
         kp: Option<f64>,
+        /// Gains per marker level, comma-separated, each KP (critically damped) or KP:KV
+        /// (1/s², 1/s); the last is reused for deeper levels. E.g. `--gains 4900,2500,900:40`.
+        #[arg(long, value_name = "LIST", conflicts_with = "kp")]
+        gains: Option<String>,
+        /// Gains of the posture task (toward the initial pose, below every marker), KP or
+        /// KP:KV [default: 25, critically damped].
+        #[arg(long, value_name = "KP[:KV]")]
+        posture: Option<String>,
         /// Singularity-robust inverse: damp task directions whose eigenvalue of J̃A⁻¹J̃ᵀ is
         /// below this fraction of the first level's reference (its largest per-body mean
         /// diagonal: the inverse effective mass of its most mobile markers).
@@ -634,6 +642,14 @@ mod cli {
                     ));
                 }
                 settings.control.levels = vec![markerspace::control::Gains::critical(kp)];
+            }
+            if let Some(g) = &self.gains {
+                settings.control.levels =
+                    markerspace::control::Gains::parse_levels(g).map_err(|e| format!("--{e}"))?;
+            }
+            if let Some(p) = &self.posture {
+                settings.control.posture =
+                    markerspace::control::Gains::parse(p).map_err(|e| format!("--posture: {e}"))?;
             }
             if self.joint_limits {
                 settings.control.limit_margin = Some(0.05);

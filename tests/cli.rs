@@ -368,6 +368,47 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
     }
     assert_eq!(summary["mass_kg"], 68.0);
     assert!(summary["markers"]["LASI"]["level"].as_u64().is_some());
+    assert_eq!(summary["settings"]["control"]["levels"][0]["kp"], 2500.0);
+    // Per-level gains and the posture task's, recorded with the run; bad ones named.
+    markerspace_ok(&[
+        "reconstruct",
+        &p("reach.c3d"),
+        "--substeps",
+        "2",
+        "--gains",
+        "3600, 1600:70",
+        "--posture",
+        "16",
+        "--out",
+        &p("gains"),
+    ]);
+    let s: Value =
+        serde_json::from_slice(&std::fs::read(dir.join("gains/summary.json")).unwrap()).unwrap();
+    let levels = &s["settings"]["control"]["levels"];
+    assert_eq!(levels[0]["kp"], 3600.0);
+    assert_eq!(levels[0]["kv"], 120.0);
+    assert_eq!(levels[1]["kv"], 70.0);
+    assert_eq!(s["settings"]["control"]["posture"]["kv"], 8.0);
+    for (bad, says) in [
+        ("0", "kp must be positive"),
+        ("900:x", "kv 'x'"),
+        (",", "at least one"),
+    ] {
+        let out = markerspace(&[
+            "reconstruct",
+            &p("reach.c3d"),
+            "--gains",
+            bad,
+            "--out",
+            &p("bad"),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(says),
+            "--gains {bad}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
     let qpos = std::fs::read_to_string(dir.join("one/qpos.csv")).unwrap();
     assert!(
         qpos.starts_with("time,pelvis_0,pelvis_1,pelvis_2,pelvis_3"),

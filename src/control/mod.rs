@@ -49,6 +49,46 @@ impl Gains {
             kv: 2.0 * kp.sqrt(),
         }
     }
+
+    /// One gain written `KP` (critically damped) or `KP:KV` (1/s², 1/s), e.g. `2500` or
+    /// `900:40`; kp in (0, 1e6), kv in [0, 1e4).
+    pub fn parse(text: &str) -> Result<Gains, String> {
+        let num = |s: &str, what: &str| {
+            s.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("gain '{text}': {what} '{}' is not a number", s.trim()))
+        };
+        let (kp, kv) = match text.split_once(':') {
+            Some((a, b)) => (num(a, "kp")?, Some(num(b, "kv")?)),
+            None => (num(text, "kp")?, None),
+        };
+        if !(kp.is_finite() && kp > 0.0 && kp < 1e6) {
+            return Err(format!(
+                "gain '{text}': kp must be positive and below 1e6 (1/s²)"
+            ));
+        }
+        match kv {
+            Some(kv) if !(kv.is_finite() && (0.0..1e4).contains(&kv)) => Err(format!(
+                "gain '{text}': kv must be at least 0 and below 1e4 (1/s)"
+            )),
+            Some(kv) => Ok(Gains { kp, kv }),
+            None => Ok(Gains::critical(kp)),
+        }
+    }
+
+    /// Gains per level, comma-separated (`2500,1600,900:40`; the last is reused for deeper
+    /// levels).
+    pub fn parse_levels(text: &str) -> Result<Vec<Gains>, String> {
+        let v: Vec<Gains> = text
+            .split(',')
+            .filter(|s| !s.trim().is_empty())
+            .map(Gains::parse)
+            .collect::<Result<_, _>>()?;
+        if v.is_empty() {
+            return Err("gains: give at least one level's kp".into());
+        }
+        Ok(v)
+    }
 }
 
 /// Controller settings.

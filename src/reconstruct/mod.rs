@@ -156,6 +156,8 @@ pub struct Summary {
     pub scaled_from: &'static str,
     /// The marker placement refined on this trial (`None` when turned off).
     pub placement_refinement: Option<Refinement>,
+    /// The settings that produced it (gains, cutoff, conditioning, step rule).
+    pub settings: RunSettings,
     /// Static fit RMS (mm).
     pub static_fit_rms_mm: f64,
     /// Model variant.
@@ -638,7 +640,7 @@ pub fn reconstruct_observed(
         wall,
         &scaled,
         scaled_from,
-        settings.variant,
+        settings,
         warnings,
         cost,
     );
@@ -797,10 +799,11 @@ fn summarise(
     wall: f64,
     scaled: &Scaled,
     scaled_from: &'static str,
-    variant: Variant,
+    settings: &Settings,
     warnings: Vec<String>,
     step_cost: StepCost,
 ) -> Summary {
+    let variant = settings.variant;
     let mut markers = BTreeMap::new();
     let (mut sq, mut n, mut max) = (0.0, 0usize, 0.0f64);
     for (k, &(m, p, l)) in tracked.iter().enumerate() {
@@ -857,10 +860,36 @@ fn summarise(
         scaled_from,
         static_fit_rms_mm: scaled.rms_mm,
         placement_refinement: scaled.refinement.clone(),
+        settings: RunSettings {
+            control: settings.control.clone(),
+            condition: settings.condition.clone(),
+            substeps: settings.substeps,
+            max_step_mm: settings.max_step_mm,
+            refine_markers: settings.refine_markers,
+            user_hierarchy: settings.hierarchy.is_some(),
+        },
         variant,
         warnings,
         step_cost,
     }
+}
+
+/// What [`Summary::settings`] records of [`Settings`] (with the hierarchy in the markers'
+/// levels and the subject in the summary's own fields).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunSettings {
+    /// Gains, singularity threshold, joint limits, root first.
+    pub control: ControlSettings,
+    /// Filter and gap filling.
+    pub condition: ConditionSpec,
+    /// Fixed substeps per frame, when given.
+    pub substeps: Option<usize>,
+    /// Largest marker travel per control step (mm).
+    pub max_step_mm: f64,
+    /// Whether the placement was refined on the trial.
+    pub refine_markers: bool,
+    /// The user's hierarchy was used (else the automatic one).
+    pub user_hierarchy: bool,
 }
 
 /// Mean cost of one control step (µs) by stage, from the run's clock.

@@ -265,6 +265,10 @@ struct WebSettings {
     cutoff_hz: Option<f64>,
     filter: Option<bool>,
     kp: Option<f64>,
+    /// Per level, `KP` or `KP:KV`, comma-separated (wins over `kp`).
+    gains: Option<String>,
+    /// The posture task's `KP` or `KP:KV`.
+    posture: Option<String>,
     singular_threshold: Option<f64>,
     max_step_mm: Option<f64>,
     /// Refine the markers' placement on the trial (default on).
@@ -335,6 +339,13 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     if let Some(kp) = w.kp {
         let kp = range("marker stiffness kp (1/s²)", kp, 1.0, 1e5)?;
         s.control.levels = vec![crate::control::Gains::critical(kp)];
+    }
+    if let Some(g) = w.gains.as_deref().filter(|g| !g.trim().is_empty()) {
+        s.control.levels = crate::control::Gains::parse_levels(g).map_err(|e| JsError::new(&e))?;
+    }
+    if let Some(p) = w.posture.as_deref().filter(|p| !p.trim().is_empty()) {
+        s.control.posture =
+            crate::control::Gains::parse(p).map_err(|e| JsError::new(&format!("posture {e}")))?;
     }
     if let Some(t) = w.singular_threshold {
         s.control.singular_threshold = range("singular threshold", t, 1e-8, 0.5)?;
