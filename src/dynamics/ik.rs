@@ -122,7 +122,9 @@ pub fn solve_pose(
                 current = c;
                 mu = (mu / 3.0).max(1e-9);
                 accepted = true;
-                converged = step.amax() < 1e-9 || gain.abs() < 1e-14 * wsum;
+                // Converged: the step is below 0.01 µm per metre, or the cost fell by less
+                // than 1e-8 of itself (the fit's distances by 5e-9 of theirs).
+                converged = step.amax() < 1e-8 || gain.abs() <= 1e-8 * current + 1e-14 * wsum;
                 break;
             }
             data.qpos.copy_from_slice(&saved);

@@ -439,13 +439,13 @@ pub fn scale_to_static(
         }
     }
 
-    // Residuals: solve each static frame (up to 60, evenly spaced) with the placed markers.
+    // Residuals: solve each static frame (up to 20, evenly spaced) with the placed markers.
     let placed_model = Model::build(&placed).map_err(|e| ScaleError(e.to_string()))?;
     let mut pd = Data::new(&placed_model);
     pd.qpos.copy_from_slice(&static_qpos);
     let frames: Vec<usize> = {
         let n = range.len().max(1);
-        let step = n.div_ceil(60).max(1);
+        let step = n.div_ceil(20).max(1);
         (range.start..range.end).step_by(step).collect()
     };
     let mut sq: BTreeMap<String, (f64, f64, usize)> = BTreeMap::new();
