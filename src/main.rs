@@ -850,6 +850,12 @@ mod cli {
             };
         write_with("qpos.csv", &|b| export::write_qpos_csv(r, b))?;
         write_with("joint_angles.mot", &|b| export::write_mot(r, b))?;
+        write_with("joint_velocities.mot", &|b| {
+            export::write_rates_mot(r, false, b)
+        })?;
+        write_with("joint_accelerations.mot", &|b| {
+            export::write_rates_mot(r, true, b)
+        })?;
         write_with("joint_torques.sto", &|b| export::write_sto(r, b))?;
         write_with("markers.trc", &|b| export::write_trc(r, "markers.trc", b))?;
         write_with("bodies.csv", &|b| export::write_bodies_csv(r, b))?;

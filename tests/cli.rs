@@ -345,6 +345,8 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "summary.json",
         "qpos.csv",
         "joint_angles.mot",
+        "joint_velocities.mot",
+        "joint_accelerations.mot",
         "joint_torques.sto",
         "markers.trc",
         "model.xml",

@@ -93,6 +93,46 @@ fn torque_errors(
         .collect()
 }
 
+/// The exported joint-angle velocities (`joint_velocities.mot`'s columns) of the sagittal
+/// coordinates against the truth's (the same rate equations applied to the truth's q, q̇,
+/// q̈): RMS within `tolerance` of the truth's peak. Failures as messages; accelerations
+/// printed.
+fn angle_rate_errors(
+    r: &markerspace::reconstruct::Reconstruction,
+    truth: &markerspace::synth::Truth,
+    tolerance: f64,
+) -> Vec<String> {
+    use markerspace::export::joint_angle_rates;
+    let mut t = r.clone();
+    t.qpos = truth.qpos.clone();
+    t.qvel = truth.qvel.clone();
+    t.qacc = truth.qacc.clone();
+    let (names, vel, acc) = joint_angle_rates(r);
+    let (_, tvel, tacc) = joint_angle_rates(&t);
+    let n = vel.len();
+    let mut bad = Vec::new();
+    for side in ["l", "r"] {
+        for c in ["hip_flexion", "knee_angle", "ankle_angle", "elbow_flex"] {
+            let name = format!("{c}_{side}");
+            let k = names.iter().position(|x| *x == name).unwrap();
+            let rms = |a: &[Vec<f64>], b: &[Vec<f64>]| {
+                ((0..n).map(|f| (a[f][k] - b[f][k]).powi(2)).sum::<f64>() / n as f64).sqrt()
+            };
+            let peak = |a: &[Vec<f64>]| a.iter().map(|v| v[k].abs()).fold(0.0, f64::max);
+            let (ev, pv) = (rms(&vel, &tvel), peak(&tvel));
+            println!(
+                "  {name}: velocity {ev:.1} deg/s RMS of the peak {pv:.0}, acceleration {:.0} deg/s² of {:.0}",
+                rms(&acc, &tacc),
+                peak(&tacc)
+            );
+            if ev.is_nan() || ev >= tolerance * pv {
+                bad.push(format!("{name}: velocity RMSE {ev:.1} deg/s, peak {pv:.0}"));
+            }
+        }
+    }
+    bad
+}
+
 fn synthetic(motion: Motion, noise_mm: f64) -> (markerspace::synth::Synthetic, c3d::C3d, c3d::C3d) {
     let s = synthesize(&SynthSpec {
         motion,
@@ -146,6 +186,9 @@ fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
             if e >= if axial { 2.0 } else { 1.0 } {
                 bad.push(format!("{motion:?} {name}: {e:.2}° RMS from the truth"));
             }
+        }
+        if motion == Motion::Gait {
+            bad.extend(angle_rate_errors(&r, &s.truth, 0.12));
         }
         for (name, e, peak) in torque_errors(&r, &s.truth, 10.0) {
             println!(

@@ -5,6 +5,65 @@ use crate::c3d::{C3dError, Points};
 use crate::signal::{SampleState, Trajectories};
 use std::io::{self, Write};
 
+/// `x` with `decimals` (≤ 9) digits after the point, as `format!("{x:.decimals$}")` writes
+/// it, without the standard library's exact (big-number) path that dominates writing the
+/// result files: the value scaled by 10^decimals and rounded in double precision (exact
+/// to 0.001 of the last digit: a value that close to a half-way case may round the other
+/// way). Values whose scaled magnitude reaches 9e12, and non-finite ones, use the standard
+/// formatting.
+#[derive(Clone, Copy)]
+pub struct Fixed(pub f64, pub usize);
+
+impl std::fmt::Display for Fixed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        const POW: [u64; 10] = [
+            1,
+            10,
+            100,
+            1_000,
+            10_000,
+            100_000,
+            1_000_000,
+            10_000_000,
+            100_000_000,
+            1_000_000_000,
+        ];
+        let Fixed(x, d) = *self;
+        // Below 2^53 / 1000 the scaled product is within 0.001 of the exact one.
+        if d > 9 || !x.is_finite() || x.abs() * POW[d] as f64 >= 9e12 {
+            return write!(f, "{x:.d$}");
+        }
+        let v = (x.abs() * POW[d] as f64).round_ties_even() as u64;
+        // Digits, last first: the fraction (zero-padded to d), the point, the integer part.
+        let mut buf = [0u8; 32];
+        let mut i = buf.len();
+        let (mut int, mut frac) = (v / POW[d], v % POW[d]);
+        for _ in 0..d {
+            i -= 1;
+            buf[i] = b'0' + (frac % 10) as u8;
+            frac /= 10;
+        }
+        if d > 0 {
+            i -= 1;
+            buf[i] = b'.';
+        }
+        loop {
+            i -= 1;
+            buf[i] = b'0' + (int % 10) as u8;
+            int /= 10;
+            if int == 0 {
+                break;
+            }
+        }
+        if x.is_sign_negative() {
+            i -= 1;
+            buf[i] = b'-';
+        }
+        // Only ASCII digits, '.' and '-' were written.
+        f.write_str(std::str::from_utf8(&buf[i..]).unwrap_or("NaN"))
+    }
+}
+
 /// Quote a CSV field when it holds a comma, quote or line break (RFC 4180).
 fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n', '\r']) {
@@ -134,7 +193,7 @@ pub enum CsvError {
     Io(#[from] io::Error),
 }
 
-use crate::model::{ball_angles, JointKind, Model};
+use crate::model::{ball_angle_rates, ball_angles, BallCoordinate, JointKind, Model};
 use crate::reconstruct::Reconstruction;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
@@ -156,8 +215,8 @@ pub fn qpos_names(model: &Model) -> Vec<String> {
 pub fn write_qpos_csv(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
     writeln!(out, "time,{}", qpos_names(&r.model).join(","))?;
     for (t, q) in r.time.iter().zip(&r.qpos) {
-        let row: Vec<String> = q.iter().map(|v| format!("{v:.9}")).collect();
-        writeln!(out, "{t:.6},{}", row.join(","))?;
+        let row: Vec<String> = q.iter().map(|v| Fixed(*v, 9).to_string()).collect();
+        writeln!(out, "{},{}", Fixed(*t, 6), row.join(","))?;
     }
     Ok(())
 }
@@ -188,25 +247,8 @@ fn angles(
                 // Pelvis in OpenSim's ground (Y up): tilt (Z), list (X), rotation (Y), then
                 // translations.
                 let r = lab.inverse() * quat(&q[a + 3..a + 7]);
-                let coords = [
-                    crate::model::BallCoordinate {
-                        name: String::new(),
-                        axis: [0.0, 0.0, 1.0],
-                        range: [0.0; 2],
-                    },
-                    crate::model::BallCoordinate {
-                        name: String::new(),
-                        axis: [1.0, 0.0, 0.0],
-                        range: [0.0; 2],
-                    },
-                    crate::model::BallCoordinate {
-                        name: String::new(),
-                        axis: [0.0, 1.0, 0.0],
-                        range: [0.0; 2],
-                    },
-                ];
                 let c = r.into_inner().coords;
-                let e = ball_angles(&coords, [c.w, c.x, c.y, c.z]);
+                let e = ball_angles(&pelvis_coordinates(), [c.w, c.x, c.y, c.z]);
                 let p = lab.inverse() * Vector3::new(q[a], q[a + 1], q[a + 2]);
                 for (n, v) in [
                     ("pelvis_tilt", e[0].to_degrees()),
@@ -239,16 +281,156 @@ fn angles(
 }
 
 /// Joint angles per frame, named like OpenSim coordinates (deg; pelvis translations m):
-/// (names, rows).
+/// (names, rows). Each angle is continuous over the frames (unwrapped past ±180°).
 pub fn joint_angles(r: &Reconstruction) -> (Vec<String>, Vec<Vec<f64>>) {
     let lab = lab_from_opensim(r.trajectories.up);
     let (mut names, mut values) = (Vec::new(), Vec::new());
     let mut rows = Vec::with_capacity(r.qpos.len());
     for q in &r.qpos {
         angles(&r.model, q, &lab, &mut names, &mut values);
+        // Continuous in time: a Tait–Bryan angle leaving ±180° continues past it instead of
+        // jumping by a turn (the translations are not angles).
+        if let Some(prev) = rows.last() {
+            let prev: &Vec<f64> = prev;
+            for (k, v) in values.iter_mut().enumerate() {
+                if !matches!(names[k].as_str(), "pelvis_tx" | "pelvis_ty" | "pelvis_tz")
+                    && v.is_finite()
+                    && prev[k].is_finite()
+                {
+                    *v -= 360.0 * ((*v - prev[k]) / 360.0).round();
+                }
+            }
+        }
         rows.push(values.clone());
     }
     (names, rows)
+}
+
+/// The pelvis's reported rotation: tilt (Z), list (X), rotation (Y) of OpenSim's ground.
+fn pelvis_coordinates() -> [BallCoordinate; 3] {
+    [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]].map(|axis| BallCoordinate {
+        name: String::new(),
+        axis,
+        range: [0.0; 2],
+    })
+}
+
+/// The time derivatives of [`angles`]' columns for one frame, in the same order: velocities
+/// (deg/s; pelvis translations m/s) and accelerations (deg/s², m/s²), from q, q̇ and q̈
+/// exactly (the Tait–Bryan rate equations, [`ball_angle_rates`]) rather than by
+/// differentiating the sampled angles.
+fn angle_rates(
+    model: &Model,
+    q: &[f64],
+    qvel: &[f64],
+    qacc: &[f64],
+    lab: &UnitQuaternion<f64>,
+    vel: &mut Vec<f64>,
+    acc: &mut Vec<f64>,
+) {
+    vel.clear();
+    acc.clear();
+    let v3 = |v: &[f64]| [v[0], v[1], v[2]];
+    for b in 0..model.nbody {
+        let (a, d) = (model.qpos_adr[b], model.dof_adr[b]);
+        match model.joint_kind[b] {
+            JointKind::Free => {
+                // The constant lab rotation leaves the child-frame ω unchanged.
+                let r = lab.inverse()
+                    * UnitQuaternion::from_quaternion(Quaternion::new(
+                        q[a + 3],
+                        q[a + 4],
+                        q[a + 5],
+                        q[a + 6],
+                    ));
+                let c = r.into_inner().coords;
+                let (w, wd) = ball_angle_rates(
+                    &pelvis_coordinates(),
+                    [c.w, c.x, c.y, c.z],
+                    v3(&qvel[d + 3..]),
+                    v3(&qacc[d + 3..]),
+                );
+                vel.extend(w.map(f64::to_degrees));
+                acc.extend(wd.map(f64::to_degrees));
+                let (lv, la) = (
+                    lab.inverse() * Vector3::from(v3(&qvel[d..])),
+                    lab.inverse() * Vector3::from(v3(&qacc[d..])),
+                );
+                vel.extend(lv.iter());
+                acc.extend(la.iter());
+            }
+            JointKind::Ball => {
+                let coords = &model.ball_coordinates[b];
+                if coords.len() == 3 {
+                    let (w, wd) = ball_angle_rates(
+                        coords,
+                        [q[a], q[a + 1], q[a + 2], q[a + 3]],
+                        v3(&qvel[d..]),
+                        v3(&qacc[d..]),
+                    );
+                    vel.extend(w.map(f64::to_degrees));
+                    acc.extend(wd.map(f64::to_degrees));
+                }
+            }
+            JointKind::Hinge => {
+                vel.push(qvel[d].to_degrees());
+                acc.push(qacc[d].to_degrees());
+            }
+        }
+    }
+}
+
+/// Joint angle velocities and accelerations per frame, columns as [`joint_angles`]:
+/// (names, velocity rows in deg/s, acceleration rows in deg/s²; pelvis translations m/s,
+/// m/s²). NaN where a ball joint is at gimbal lock.
+pub fn joint_angle_rates(r: &Reconstruction) -> (Vec<String>, Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let lab = lab_from_opensim(r.trajectories.up);
+    let names = joint_angles_names(r);
+    let (mut v, mut a) = (Vec::new(), Vec::new());
+    let (mut vel, mut acc) = (
+        Vec::with_capacity(r.qpos.len()),
+        Vec::with_capacity(r.qpos.len()),
+    );
+    for f in 0..r.qpos.len() {
+        angle_rates(
+            &r.model, &r.qpos[f], &r.qvel[f], &r.qacc[f], &lab, &mut v, &mut a,
+        );
+        vel.push(v.clone());
+        acc.push(a.clone());
+    }
+    (names, vel, acc)
+}
+
+fn joint_angles_names(r: &Reconstruction) -> Vec<String> {
+    let lab = lab_from_opensim(r.trajectories.up);
+    let (mut names, mut values) = (Vec::new(), Vec::new());
+    if let Some(q) = r.qpos.first() {
+        angles(&r.model, q, &lab, &mut names, &mut values);
+    }
+    names
+}
+
+/// `joint_velocities.mot` and `joint_accelerations.mot` (OpenSim storage in degrees, like
+/// `joint_angles.mot`; the time derivatives of its columns).
+pub fn write_rates_mot(
+    r: &Reconstruction,
+    accelerations: bool,
+    out: &mut impl Write,
+) -> io::Result<()> {
+    let (names, vel, acc) = joint_angle_rates(r);
+    let rows = if accelerations { acc } else { vel };
+    let title = if accelerations {
+        "Accelerations"
+    } else {
+        "Speeds"
+    };
+    storage_header(out, title, rows.len(), names.len() + 1, true)?;
+    writeln!(out, "time\t{}", names.join("\t"))?;
+    for (t, row) in r.time.iter().zip(&rows) {
+        let v: Vec<String> = row.iter().map(|x| Fixed(*x, 6).to_string()).collect();
+        writeln!(out, "{}\t{}", Fixed(*t, 6), v.join("\t"))?;
+    }
+    Ok(())
 }
 
 fn storage_header(
@@ -272,8 +454,8 @@ pub fn write_mot(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
     storage_header(out, "Coordinates", rows.len(), names.len() + 1, true)?;
     writeln!(out, "time\t{}", names.join("\t"))?;
     for (t, row) in r.time.iter().zip(&rows) {
-        let v: Vec<String> = row.iter().map(|x| format!("{x:.6}")).collect();
-        writeln!(out, "{t:.6}\t{}", v.join("\t"))?;
+        let v: Vec<String> = row.iter().map(|x| Fixed(*x, 6).to_string()).collect();
+        writeln!(out, "{}\t{}", Fixed(*t, 6), v.join("\t"))?;
     }
     Ok(())
 }
@@ -309,8 +491,8 @@ pub fn write_sto(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
     )?;
     writeln!(out, "time\t{}", names.join("\t"))?;
     for (t, row) in r.time.iter().zip(&r.torque) {
-        let v: Vec<String> = row.iter().map(|x| format!("{x:.6}")).collect();
-        writeln!(out, "{t:.6}\t{}", v.join("\t"))?;
+        let v: Vec<String> = row.iter().map(|x| Fixed(*x, 6).to_string()).collect();
+        writeln!(out, "{}\t{}", Fixed(*t, 6), v.join("\t"))?;
     }
     Ok(())
 }
@@ -349,32 +531,30 @@ pub fn write_trc(r: &Reconstruction, file_name: &str, out: &mut impl Write) -> i
     writeln!(out, "\t\t{}", sub.join("\t"))?;
     let n = t.count();
     for f in 0..frames {
-        let mut row = format!("{}\t{:.6}", r.first_frame as usize + f, r.time[f]);
+        let mut row = format!("{}\t{}", r.first_frame as usize + f, Fixed(r.time[f], 6));
         for &(_, p) in &tracked {
             if t.is_valid(f, p) {
                 let x = t.pos[f * n + p];
-                row.push_str(&format!(
-                    "\t{:.4}\t{:.4}\t{:.4}",
-                    x[0] * 1e3,
-                    x[1] * 1e3,
-                    x[2] * 1e3
-                ));
+                push_mm(&mut row, x);
             } else {
                 row.push_str("\t\t\t");
             }
         }
         for &(m, _) in &tracked {
             let x = r.marker_pos[f][m];
-            row.push_str(&format!(
-                "\t{:.4}\t{:.4}\t{:.4}",
-                x[0] * 1e3,
-                x[1] * 1e3,
-                x[2] * 1e3
-            ));
+            push_mm(&mut row, [x[0], x[1], x[2]]);
         }
         writeln!(out, "{row}")?;
     }
     Ok(())
+}
+
+/// Append a position in m as three tab-led mm columns with 4 decimals.
+fn push_mm(row: &mut String, x: [f64; 3]) {
+    use std::fmt::Write as _;
+    for v in x {
+        let _ = write!(row, "\t{}", Fixed(v * 1e3, 4));
+    }
 }
 
 /// `bodies.csv`: per frame the origin of every body (its joint centre with the parent), m:
@@ -388,9 +568,15 @@ pub fn write_bodies_csv(r: &Reconstruction, out: &mut impl Write) -> io::Result<
         .collect();
     writeln!(out, "time,{}", names.join(","))?;
     for (t, bodies) in r.time.iter().zip(&r.bodies) {
-        write!(out, "{t:.6}")?;
+        write!(out, "{}", Fixed(*t, 6))?;
         for p in bodies {
-            write!(out, ",{:.6},{:.6},{:.6}", p[0], p[1], p[2])?;
+            write!(
+                out,
+                ",{},{},{}",
+                Fixed(p[0], 6),
+                Fixed(p[1], 6),
+                Fixed(p[2], 6)
+            )?;
         }
         writeln!(out)?;
     }
@@ -410,4 +596,58 @@ pub fn skeleton_json(r: &Reconstruction) -> String {
         "up": r.trajectories.up,
     })
     .to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Fixed;
+
+    /// Against the standard formatting over values of every magnitude and sign, all decimal
+    /// counts the files use: equal, except in the last digit where the scaled value is within
+    /// rounding of a half-way case.
+    #[test]
+    fn fixed_formatting_matches_the_standard_library() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let (mut total, mut last_digit) = (0, 0);
+        for _ in 0..200_000 {
+            let m = (next() >> 11) as f64 / (1u64 << 53) as f64;
+            let e = (next() % 16) as i32 - 9;
+            let sign = if next() % 2 == 0 { 1.0 } else { -1.0 };
+            let x = sign * m * 10f64.powi(e);
+            for d in [0, 4, 6, 9] {
+                let (ours, std) = (Fixed(x, d).to_string(), format!("{x:.d$}"));
+                total += 1;
+                if ours != std {
+                    let (a, b): (f64, f64) = (ours.parse().unwrap(), std.parse().unwrap());
+                    assert!(
+                        (a - b).abs() <= 1.5 * 10f64.powi(-(d as i32)) && ours.len() == std.len(),
+                        "{x:e} at {d}: {ours} vs {std}"
+                    );
+                    last_digit += 1;
+                }
+            }
+        }
+        assert!(
+            last_digit * 10_000 < total,
+            "{last_digit} of {total} differ"
+        );
+        for (x, d, s) in [
+            (0.0, 6, "0.000000"),
+            (-0.0, 2, "-0.00"),
+            (-1e-9, 6, "-0.000000"),
+            (2.5, 0, "2"),
+            (1234.56789, 4, "1234.5679"),
+            (f64::NAN, 3, "NaN"),
+            (-f64::INFINITY, 3, "-inf"),
+            (3e7, 2, "30000000.00"),
+        ] {
+            assert_eq!(Fixed(x, d).to_string(), s);
+        }
+    }
 }

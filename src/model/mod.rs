@@ -495,9 +495,87 @@ pub fn ball_angles(coords: &[BallCoordinate], q: [f64; 4]) -> [f64; 3] {
     [a * sign[0], b * sign[1], c * sign[2]]
 }
 
+/// Rates of the reported angles of a ball joint (rad/s, rad/s²) from its quaternion
+/// `[w, x, y, z]` and its angular velocity and acceleration in the child frame (MuJoCo's
+/// ball-joint q̇ and q̈). With R = R₁(θ₁) R₂(θ₂) R₃(θ₃) about the signed axes aᵢ, the
+/// child-frame angular velocity is ω = E θ̇, E = [R₃ᵀR₂ᵀa₁, R₃ᵀa₂, a₃], so θ̇ = E⁻¹ ω and
+/// θ̈ = E⁻¹ (ω̇ − Ė θ̇), with d(Rᵢᵀ)/dt = −θ̇ᵢ [aᵢ]× Rᵢᵀ. E is singular at gimbal lock
+/// (θ₂ = ±90°), where the rates are undefined: NaN there.
+pub fn ball_angle_rates(
+    coords: &[BallCoordinate],
+    q: [f64; 4],
+    w: [f64; 3],
+    wdot: [f64; 3],
+) -> ([f64; 3], [f64; 3]) {
+    use nalgebra::{Matrix3, Rotation3, Unit};
+    let nan = ([f64::NAN; 3], [f64::NAN; 3]);
+    if coords.len() != 3 {
+        return nan;
+    }
+    let th = ball_angles(coords, q);
+    let a: [Vector3<f64>; 3] = std::array::from_fn(|i| Vector3::from(coords[i].axis).normalize());
+    let rot = |i: usize| Rotation3::from_axis_angle(&Unit::new_unchecked(a[i]), th[i]);
+    let (r2t, r3t) = (rot(1).inverse(), rot(2).inverse());
+    let r2t_a1 = r2t * a[0];
+    let e = [r3t * r2t_a1, r3t * a[1], a[2]];
+    let m = Matrix3::from_columns(&e);
+    let Some(inv) = m.try_inverse() else {
+        return nan;
+    };
+    if m.determinant().abs() < 1e-9 {
+        return nan;
+    }
+    let td = inv * Vector3::from(w);
+    let e2_dot = -td[2] * a[2].cross(&e[1]);
+    let e1_dot = -td[2] * a[2].cross(&e[0]) + r3t * (-td[1] * a[1].cross(&r2t_a1));
+    let tdd = inv * (Vector3::from(wdot) - td[0] * e1_dot - td[1] * e2_dot);
+    ([td[0], td[1], td[2]], [tdd[0], tdd[1], tdd[2]])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// θ̇ and θ̈ against central differences of the angles along a motion with constant
+    /// child-frame angular acceleration, q(t) = q₀ ⊗ exp(ω₀ t + ω̇ t²/2) (exact to O(t³)).
+    #[test]
+    fn ball_angle_rates_match_differences_of_the_angles() {
+        use nalgebra::UnitQuaternion;
+        let coords: Vec<BallCoordinate> =
+            [([0.0, 0.0, 1.0]), ([-1.0, 0.0, 0.0]), ([0.0, 1.0, 0.0])]
+                .iter()
+                .map(|&axis| BallCoordinate {
+                    name: String::new(),
+                    axis,
+                    range: [-3.0, 3.0],
+                })
+                .collect();
+        let q0 = ball_quat(&coords, [0.4, -0.6, 1.2]);
+        let uq0 =
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q0[0], q0[1], q0[2], q0[3]));
+        let (w0, wd) = (Vector3::new(1.3, -2.1, 0.7), Vector3::new(-4.0, 3.0, 5.5));
+        let at = |t: f64| {
+            let c = (uq0 * UnitQuaternion::from_scaled_axis(w0 * t + wd * (t * t / 2.0)))
+                .into_inner()
+                .coords;
+            [c.w, c.x, c.y, c.z]
+        };
+        let h = 1e-4;
+        let (td, tdd) = ball_angle_rates(&coords, q0, w0.into(), wd.into());
+        let (p, m) = (ball_angles(&coords, at(h)), ball_angles(&coords, at(-h)));
+        // The angular velocity at ±h (child frame, to O(h²)): ω₀ + ω̇ t.
+        let (tp, _) = ball_angle_rates(&coords, at(h), (w0 + wd * h).into(), wd.into());
+        let (tm, _) = ball_angle_rates(&coords, at(-h), (w0 - wd * h).into(), wd.into());
+        for k in 0..3 {
+            let fd = (p[k] - m[k]) / (2.0 * h);
+            assert!((td[k] - fd).abs() < 1e-6, "θ̇{k}: {} vs {fd}", td[k]);
+            let fdd = (tp[k] - tm[k]) / (2.0 * h);
+            assert!((tdd[k] - fdd).abs() < 1e-4, "θ̈{k}: {} vs {fdd}", tdd[k]);
+        }
+        // Gimbal lock: undefined, not a wrong number.
+        let locked = ball_quat(&coords, [0.3, std::f64::consts::FRAC_PI_2, 0.2]);
+        assert!(ball_angle_rates(&coords, locked, w0.into(), wd.into()).0[0].is_nan());
+    }
 
     #[test]
     fn ball_angles_invert_ball_quat_for_every_axis_order_and_sign() {

@@ -676,7 +676,8 @@ impl Results {
         js_sys::Float32Array::from(&out[..])
     }
     /// The reconstruction's files, `{ name: text }`: summary.json, qpos.csv,
-    /// joint_angles.mot, joint_torques.sto, markers.trc, model.xml, settings.json.
+    /// joint_angles.mot, joint_velocities.mot, joint_accelerations.mot, joint_torques.sto,
+    /// markers.trc, model.xml, settings.json.
     pub fn files(&self) -> Result<JsValue, JsError> {
         use crate::export;
         let o = js_sys::Object::new();
@@ -695,6 +696,14 @@ impl Results {
         put(
             "joint_angles.mot",
             text(&|b| export::write_mot(&self.r, b))?,
+        )?;
+        put(
+            "joint_velocities.mot",
+            text(&|b| export::write_rates_mot(&self.r, false, b))?,
+        )?;
+        put(
+            "joint_accelerations.mot",
+            text(&|b| export::write_rates_mot(&self.r, true, b))?,
         )?;
         put(
             "joint_torques.sto",

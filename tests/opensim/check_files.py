@@ -1,6 +1,7 @@
-"""The reconstruction's OpenSim files load in OpenSim 4.6 (PyPI `opensim`): joint_angles.mot and
-joint_torques.sto as TimeSeriesTable, markers.trc as TimeSeriesTableVec3, with the frame count,
-the column labels and the values markerspace wrote.
+"""The reconstruction's OpenSim files load in OpenSim 4.6 (PyPI `opensim`): joint_angles.mot,
+joint_velocities.mot, joint_accelerations.mot and joint_torques.sto as TimeSeriesTable,
+markers.trc as TimeSeriesTableVec3, with the frame count, the column labels and the values
+markerspace wrote.
 Usage: python tests/opensim/check_files.py path/to/markerspace"""
 import subprocess
 import sys
@@ -24,6 +25,21 @@ with tempfile.TemporaryDirectory() as tmp:
     assert mot.getTableMetaDataAsString("inDegrees") == "yes"
     knee = mot.getDependentColumn("knee_angle_r").to_numpy()
     assert 30 < knee.max() - knee.min() < 120, f"knee range {knee.max() - knee.min():.1f} deg"
+    # The angles' time derivatives: same columns, in degrees; their central differences
+    # agree with the recorded rates (knee flexion, a hinge; hip flexion, a ball coordinate).
+    time = mot.getIndependentColumn()
+    for fname, title in [("joint_velocities.mot", "Speeds"), ("joint_accelerations.mot", "Accelerations")]:
+        t = opensim.TimeSeriesTable(str(out / fname))
+        assert t.getNumRows() == frames and list(t.getColumnLabels()) == labels, fname
+        assert t.getTableMetaDataAsString("inDegrees") == "yes", fname
+    vel = opensim.TimeSeriesTable(str(out / "joint_velocities.mot"))
+    for name in ["knee_angle_r", "hip_flexion_l"]:
+        a = mot.getDependentColumn(name).to_numpy()
+        v = vel.getDependentColumn(name).to_numpy()
+        dt = time[1] - time[0]
+        fd = (a[2:] - a[:-2]) / (2 * dt)
+        err = abs(fd - v[1:-1]).max()
+        assert err < 0.05 * abs(v).max(), f"{name}: rate vs difference {err:.1f} deg/s of {abs(v).max():.1f}"
     sto = opensim.TimeSeriesTable(str(out / "joint_torques.sto"))
     assert sto.getNumRows() == frames
     # Hinges by coordinate; ball joints (the default model's knee: three rotations) by their
