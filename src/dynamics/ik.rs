@@ -1,11 +1,16 @@
 //! Inverse kinematics: the pose that best fits marker targets, by damped Gauss–Newton
 //! (Levenberg–Marquardt) on the weighted squared marker distances, with hinge angles kept in
-//! their ranges. Used for the static pose of scaling and the initial pose of a reconstruction;
-//! not part of the control loop (it allocates its small dense matrices).
+//! their ranges (a hinge pinned at a limit it is pushed against is left out of the step:
+//! projected Gauss–Newton). JᵀWJ has the tree's sparsity and is factored by the same LTDL
+//! as the mass matrix. Used for the static pose of scaling, the placement refinement and the
+//! initial pose of a reconstruction; not part of the control loop (its workspace is
+//! allocated once per solve).
 
-use super::{integrate_positions, kinematics, marker_jacobians, velocities, Data};
+use super::{
+    integrate_positions, kinematics, ltdl_in_place, ltdl_solve, marker_jacobians, velocities, Data,
+};
 use crate::model::{JointKind, Model};
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::Vector3;
 
 /// One target: model marker index, where it should be (m, world), weight.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,51 +69,99 @@ pub fn solve_pose(
     let mut trial = vec![0.0; model.nq];
     let mut iterations = 0;
     let mut offset = vec![0.0; nv]; // accumulated step from the start, for the posture term
-    let mut jtj = DMatrix::<f64>::zeros(nv, nv);
-    let mut nonzero: Vec<usize> = Vec::with_capacity(nv);
+                                    // Each target's row is zero off its body's path (the DOFs of the body and its
+                                    // ancestors, ascending): JᵀWJ and JᵀW r are accumulated over those columns only.
+    let mut paths: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
+    for t in targets {
+        let b = model.marker_body[t.marker];
+        if paths[b].is_empty() {
+            let mut c = Some(b);
+            while let Some(cb) = c {
+                let d = model.dof_adr[cb];
+                paths[b].extend(d..d + model.joint_kind[cb].sizes().1);
+                c = model.body_parent[cb];
+            }
+            paths[b].sort_unstable();
+        }
+    }
+    // Hinges with a range: (DOF, lower, upper, qpos address).
+    let hinges: Vec<(usize, f64, f64, usize)> = (0..model.nbody)
+        .filter_map(|b| match (model.joint_kind[b], model.joint_range[b]) {
+            (JointKind::Hinge, Some([lo, hi])) => {
+                Some((model.dof_adr[b], lo, hi, model.qpos_adr[b]))
+            }
+            _ => None,
+        })
+        .collect();
+    let mut jtj = vec![0.0; nv * nv];
+    let mut a = vec![0.0; nv * nv];
+    let mut jtr = vec![0.0; nv];
+    let mut step = vec![0.0; nv];
+    let mut saved = vec![0.0; model.nq];
+    let mut row = vec![0.0; nv];
     for it in 0..max_iterations {
         iterations = it + 1;
         velocities(model, data);
         marker_jacobians(model, data);
-        // JᵀWJ over each row's nonzeros only (a marker's row is zero off its body's path):
-        // the lower triangle, column by column (contiguous), then mirrored.
+        // JᵀWJ's lower triangle (row j, its ancestors' columns i ≤ j along the path): the
+        // tree's sparsity, which the LTDL factorisation keeps without fill-in.
         jtj.fill(0.0);
-        let mut jtr = DVector::<f64>::zeros(nv);
+        jtr.fill(0.0);
         for t in targets {
             let r = t.position - data.marker_pos[t.marker];
+            let path = &paths[model.marker_body[t.marker]];
             let base = 3 * nv * t.marker;
-            for a in 0..3 {
-                let row = &data.marker_jac[base + a * nv..base + (a + 1) * nv];
-                nonzero.clear();
-                nonzero.extend((0..nv).filter(|&i| row[i] != 0.0));
-                for (k, &i) in nonzero.iter().enumerate() {
-                    let wi = t.weight * row[i];
-                    jtr[i] += wi * r[a];
-                    let mut col = jtj.column_mut(i);
-                    for &j in &nonzero[k..] {
-                        col[j] += wi * row[j];
+            for ax in 0..3 {
+                let full = &data.marker_jac[base + ax * nv..base + (ax + 1) * nv];
+                for (k, &i) in path.iter().enumerate() {
+                    row[k] = full[i];
+                }
+                for (k, &i) in path.iter().enumerate() {
+                    let wi = t.weight * row[k];
+                    if wi == 0.0 {
+                        continue;
+                    }
+                    jtr[i] += wi * r[ax];
+                    for (kk, &j) in path.iter().enumerate().skip(k) {
+                        jtj[j * nv + i] += wi * row[kk];
                     }
                 }
             }
         }
-        jtj.fill_upper_triangle_with_lower_triangle();
         for i in 0..nv {
             jtr[i] -= posture * offset[i];
         }
         let mut accepted = false;
         let mut converged = false;
         for _ in 0..10 {
-            let mut a = jtj.clone();
+            a.copy_from_slice(&jtj);
             for i in 0..nv {
-                a[(i, i)] += posture + mu * (1.0 + jtj[(i, i)]);
+                a[i * nv + i] += posture + mu * (1.0 + jtj[i * nv + i]);
             }
-            let Some(chol) = a.cholesky() else {
+            // Hinges held at a limit they are pushed against are left out of the step
+            // (projected Gauss–Newton): a step clamped there afterwards is no longer the
+            // solved one, and would be rejected again and again.
+            step.copy_from_slice(&jtr);
+            for &(d, lo, hi, adr) in &hinges {
+                let q = data.qpos[adr];
+                if (q <= lo && jtr[d] < 0.0) || (q >= hi && jtr[d] > 0.0) {
+                    for j in 0..d {
+                        a[d * nv + j] = 0.0;
+                    }
+                    for i in d + 1..nv {
+                        a[i * nv + d] = 0.0;
+                    }
+                    a[d * nv + d] = 1.0;
+                    step[d] = 0.0;
+                }
+            }
+            if !ltdl_in_place(model, &mut a) {
                 mu *= 10.0;
                 continue;
-            };
-            let step = chol.solve(&jtr);
-            let saved = data.qpos.clone();
-            integrate_positions(model, &saved, step.as_slice(), 1.0, &mut trial);
+            }
+            ltdl_solve(model, &a, &mut step);
+            saved.copy_from_slice(&data.qpos);
+            integrate_positions(model, &saved, &step, 1.0, &mut trial);
             clamp_hinges(model, &mut trial);
             data.qpos.copy_from_slice(&trial);
             let reg: f64 = (0..nv).map(|i| (offset[i] + step[i]).powi(2)).sum::<f64>() * posture;
@@ -124,7 +177,8 @@ pub fn solve_pose(
                 accepted = true;
                 // Converged: the step is below 0.01 µm per metre, or the cost fell by less
                 // than 1e-8 of itself (the fit's distances by 5e-9 of theirs).
-                converged = step.amax() < 1e-8 || gain.abs() <= 1e-8 * current + 1e-14 * wsum;
+                let largest = step.iter().fold(0.0f64, |m, s| m.max(s.abs()));
+                converged = largest < 1e-8 || gain.abs() <= 1e-8 * current + 1e-14 * wsum;
                 break;
             }
             data.qpos.copy_from_slice(&saved);
@@ -143,5 +197,51 @@ pub fn solve_pose(
         iterations,
         rms: (current / wsum).sqrt(),
         distances,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::default::{generic, Subject, Variant};
+
+    /// Targets from a pose with the left elbow hyperextended 20° past its range: the fit
+    /// holds the elbow at its limit and converges in a few steps (each step leaves the
+    /// pinned hinge out instead of being clamped there and rejected), to the markers within
+    /// the centimetre the elbow cannot follow.
+    #[test]
+    fn a_hinge_pushed_against_its_limit_is_held_there_and_the_fit_converges() {
+        let model = Model::build(&generic(Variant::Default, &Subject::default())).unwrap();
+        let mut data = Data::new(&model);
+        let b = (0..model.nbody)
+            .find(|&b| model.joint_name[b] == "elbow_flex_l")
+            .unwrap();
+        let adr = model.qpos_adr[b];
+        let [lo, _] = model.joint_range[b].unwrap();
+        data.qpos[adr] = lo - 20f64.to_radians();
+        kinematics(&model, &mut data);
+        let targets: Vec<Target> = (0..model.marker_name.len())
+            .map(|m| Target {
+                marker: m,
+                position: data.marker_pos[m],
+                weight: 1.0,
+            })
+            .collect();
+        data.qpos[adr] = lo + 30f64.to_radians();
+        let sol = solve_pose(&model, &mut data, &targets, 100, 1e-6);
+        assert_eq!(
+            data.qpos[adr],
+            lo,
+            "elbow at {:.2}°",
+            data.qpos[adr].to_degrees()
+        );
+        assert!(sol.iterations < 30, "{} iterations", sol.iterations);
+        let worst = sol.distances.iter().fold(0.0f64, |m, d| m.max(*d));
+        assert!(
+            sol.rms < 0.01 && worst < 0.05,
+            "RMS {:.1} mm, worst {:.1} mm",
+            sol.rms * 1e3,
+            worst * 1e3
+        );
     }
 }

@@ -323,13 +323,24 @@ pub fn crba(model: &Model, data: &mut Data) {
 /// Sparse LTDL factorisation A = Lᵀ D L exploiting the tree (RBDA §6.5): fill-in stays on
 /// each degree of freedom's path to the root. Reads `mass_matrix`, writes `qld`.
 pub fn factor_ltdl(model: &Model, data: &mut Data) {
-    let nv = model.nv;
     data.qld.copy_from_slice(&data.mass_matrix);
-    let h = &mut data.qld;
+    ltdl_in_place(model, &mut data.qld);
+}
+
+/// [`factor_ltdl`] of any symmetric nv × nv matrix `h` (row-major) with the tree's sparsity
+/// — entry (i, j) nonzero only where one DOF is an ancestor of the other, as for the mass
+/// matrix or a JᵀJ of marker rows — in place: reads and writes the lower triangle (row k,
+/// its ancestors' columns) and the diagonal. Returns whether every pivot was positive (the
+/// matrix positive definite); the factorisation runs to the end either way.
+pub fn ltdl_in_place(model: &Model, h: &mut [f64]) -> bool {
+    let nv = model.nv;
+    let mut positive = true;
     for k in (0..nv).rev() {
+        let d = h[k * nv + k];
+        positive &= d > 0.0 && d.is_finite();
         let mut i = model.dof_parent[k];
         while let Some(ii) = i {
-            let a = h[k * nv + ii] / h[k * nv + k];
+            let a = h[k * nv + ii] / d;
             let mut j = Some(ii);
             while let Some(jj) = j {
                 h[ii * nv + jj] -= a * h[k * nv + jj];
@@ -339,12 +350,17 @@ pub fn factor_ltdl(model: &Model, data: &mut Data) {
             i = model.dof_parent[ii];
         }
     }
+    positive
 }
 
 /// Solve A x = b in place with the LTDL factor (b is overwritten with x).
 pub fn solve_ltdl(model: &Model, data: &Data, x: &mut [f64]) {
+    ltdl_solve(model, &data.qld, x);
+}
+
+/// Solve A x = b in place with a factor from [`ltdl_in_place`].
+pub fn ltdl_solve(model: &Model, h: &[f64], x: &mut [f64]) {
     let nv = model.nv;
-    let h = &data.qld;
     for i in (0..nv).rev() {
         let mut j = model.dof_parent[i];
         while let Some(jj) = j {
@@ -395,7 +411,9 @@ pub fn state_for_control(model: &Model, data: &mut Data) {
 /// [`velocities`]).
 pub fn marker_jacobians(model: &Model, data: &mut Data) {
     let nv = model.nv;
-    data.marker_jac.iter_mut().for_each(|x| *x = 0.0);
+    // Only the entries on each marker's path (its body's DOFs and its ancestors') are
+    // written: the others are zero from `Data::new` and stay so (the path depends on the
+    // tree alone), so the 3·nv·markers block is not cleared per call.
     for m in 0..model.marker_name.len() {
         let b = model.marker_body[m];
         let r = data.marker_pos[m] - data.origin;
