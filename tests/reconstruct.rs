@@ -373,7 +373,7 @@ fn markers_moved_since_the_static_trial_are_placed_again_on_the_trial() {
 /// three quarters of them are, and every result and export starts there too (the exports
 /// indexed the unreconstructed frames and panicked).
 #[test]
-fn a_subject_seen_only_after_a_while_is_scaled_and_reconstructed_from_there() {
+fn a_subject_seen_only_for_a_while_is_scaled_and_reconstructed_where_seen() {
     let (_, mut trial, _) = synthetic(Motion::Gait, 0.0);
     let p = &mut trial.points;
     let n = p.labels.len();
@@ -387,6 +387,26 @@ fn a_subject_seen_only_after_a_while_is_scaled_and_reconstructed_from_there() {
             }
         }
     }
+    // Then it walks out: over the last 0.4 s the markers vanish one after another, the
+    // last 0.1 s only the head is seen.
+    let out = (0.4 * p.rate) as usize;
+    let frames = p.frames;
+    for k in 0..out {
+        let f = frames - out + k;
+        let gone = ((k + 1) * n).div_ceil(out - out / 4).min(n);
+        for (i, l) in p.labels.iter().enumerate().take(gone) {
+            if !["LFHD", "RFHD", "LBHD", "RBHD"].contains(&l.as_str()) {
+                p.residual[f * n + i] = -1.0;
+            }
+        }
+    }
+    let seen = |f: usize| (0..n).filter(|&i| p.residual[f * n + i] >= 0.0).count();
+    let most = (0..frames).map(seen).max().unwrap();
+    let end = (0..frames).rposition(|f| seen(f) * 4 >= 3 * most).unwrap() + 1;
+    assert!(
+        end < frames - out / 4,
+        "the test removes too little: ends at {end} of {frames}"
+    );
     let r = run(&trial, None, &Settings::default()).unwrap();
     let sm = &r.summary;
     println!(
@@ -394,7 +414,7 @@ fn a_subject_seen_only_after_a_while_is_scaled_and_reconstructed_from_there() {
         r.first_frame, trial.points.first_frame, sm.rms_mm, sm.max_mm, sm.warnings
     );
     assert_eq!(r.first_frame, trial.points.first_frame + late as u32);
-    assert_eq!(r.qpos.len(), trial.points.frames - late);
+    assert_eq!(r.qpos.len(), end - late);
     assert_eq!(r.trajectories.frames, r.qpos.len());
     assert_eq!(sm.frames, r.qpos.len());
     assert!((r.time[0] - late as f64 / trial.points.rate).abs() < 1e-9);
@@ -406,13 +426,19 @@ fn a_subject_seen_only_after_a_while_is_scaled_and_reconstructed_from_there() {
         .warnings
         .iter()
         .any(|w| w.contains("the reconstruction starts at frame")));
+    assert!(sm.warnings.iter().any(|w| w.contains(&format!(
+        "the reconstruction ends at frame {}",
+        trial.points.first_frame as usize + end - 1
+    ))));
     assert!(sm.rms_mm < 3.0, "RMS {:.2} mm", sm.rms_mm);
+    assert!(sm.max_mm < 25.0, "max {:.2} mm", sm.max_mm);
     let mut buf = Vec::new();
     markerspace::export::write_trc(&r, "markers.trc", &mut buf).unwrap();
     markerspace::export::write_mot(&r, &mut buf).unwrap();
     markerspace::export::write_sto(&r, &mut buf).unwrap();
     markerspace::export::write_qpos_csv(&r, &mut buf).unwrap();
     markerspace::export::write_bodies_csv(&r, &mut buf).unwrap();
+    markerspace::export::write_rates_mot(&r, true, &mut buf).unwrap();
 }
 
 #[test]

@@ -384,6 +384,49 @@ pub fn reconstruct_observed(
         .filter_map(|&(m, p)| level_of(m).map(|l| (m, p, l)))
         .collect();
 
+    // Reconstruct where the subject is seen: from the first to the last frame with three
+    // quarters of the most tracked markers any frame has (and at least three). A subject
+    // walking into the volume is otherwise posed from a few markers and starts far off; one
+    // leaving it is driven by fewer and fewer markers, then by none (fp_type3 flailed and
+    // diverged there). Later frames are dropped from the trajectories and the results.
+    let seen: Vec<usize> = (0..traj.frames)
+        .map(|f| {
+            tracked
+                .iter()
+                .filter(|&&(_, p, _)| traj.is_valid(f, p))
+                .count()
+        })
+        .collect();
+    let most = seen.iter().copied().max().unwrap_or(0);
+    let enough = (3 * most).div_ceil(4).max(3);
+    let first = (0..traj.frames)
+        .find(|&f| seen[f] >= enough)
+        .ok_or_else(|| input("no frame has three tracked markers".into()))?;
+    let end = (0..traj.frames)
+        .rposition(|f| seen[f] >= enough)
+        .map_or(traj.frames, |l| l + 1);
+    let tracked_count = tracked.len();
+    if first > 0 {
+        warnings.push(format!(
+            "the reconstruction starts at frame {} (earlier frames have fewer than {enough} of the {tracked_count} tracked markers)",
+            traj.first_frame + first as u32,
+        ));
+    }
+    let mut traj = traj;
+    if end < traj.frames {
+        warnings.push(format!(
+            "the reconstruction ends at frame {} (later frames have fewer than {enough} of the {tracked_count} tracked markers)",
+            traj.first_frame + end as u32 - 1,
+        ));
+        let n = traj.count();
+        traj.pos.truncate(end * n);
+        traj.vel.truncate(end * n);
+        traj.acc.truncate(end * n);
+        traj.state.truncate(end * n);
+        traj.frames = end;
+    }
+    let traj = traj;
+
     // Substeps per frame: in each frame interval the fastest tracked marker moves at most
     // max_step_mm per step (so slow phases take one step per frame and a fast throw's
     // release takes many); `settings.substeps` fixes the count instead.
@@ -426,22 +469,6 @@ pub fn reconstruct_observed(
             .collect()
     };
     data.qpos.copy_from_slice(&scaled.static_qpos);
-    // Start where the subject is seen: the first frame with three quarters of the most
-    // tracked markers any frame has (and at least three); a subject walking into the volume
-    // is otherwise posed from a few markers and starts far off.
-    let seen: Vec<usize> = (0..traj.frames).map(|f| frame_targets(f).len()).collect();
-    let most = seen.iter().copied().max().unwrap_or(0);
-    let enough = (3 * most).div_ceil(4).max(3);
-    let first = (0..traj.frames)
-        .find(|&f| seen[f] >= enough)
-        .ok_or_else(|| input("no frame has three tracked markers".into()))?;
-    if first > 0 {
-        warnings.push(format!(
-            "the reconstruction starts at frame {} (earlier frames have fewer than {enough} of the {} tracked markers)",
-            traj.first_frame + first as u32,
-            tracked.len()
-        ));
-    }
     let pelvis_at = |f: usize| {
         root_pose_from_pelvis(|n| {
             let m = mapping.mapped.iter().find(|x| x.model == n)?;
@@ -780,6 +807,11 @@ fn diverged(
         .map(|(e, n)| format!("{n} {:.0} mm", e * 1000.0))
         .collect::<Vec<_>>()
         .join(", ");
+    let worst = if worst.is_empty() {
+        "none (no tracked marker was seen at that frame)".to_string()
+    } else {
+        worst
+    };
     ReconstructError::Diverged {
         frame,
         time,
