@@ -1,0 +1,111 @@
+//! The markers' low-pass cutoff against the synthetic truth with 1 mm noise: for each cutoff
+//! given, the marker RMS / max error, the joint torques (peak ≥ 10 N·m) whose RMS error
+//! exceeds 5 % of their peak, and the coordinates (hinges; each ball joint's three axes)
+//! over 1° RMS. Numbers for docs/decisions.md ("the noisy synthetic torques").
+//!
+//! `cargo run --release --example cutoff_sweep -- gait 15 10 8 6` (or `throw …`).
+
+use markerspace::c3d;
+use markerspace::model::JointKind;
+use markerspace::reconstruct::{reconstruct, Settings};
+use markerspace::signal::FilterSpec;
+use markerspace::synth::{synthesize, Motion, SynthSpec};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let motion = match args.first().map(String::as_str) {
+        Some("gait") => Motion::Gait,
+        Some("throw") => Motion::Throw,
+        _ => return Err("usage: cutoff_sweep gait|throw HZ…".into()),
+    };
+    let s = synthesize(&SynthSpec {
+        motion,
+        noise_mm: 1.0,
+        gaps: 3,
+        seed: 4,
+        ..SynthSpec::default()
+    })?;
+    let trial = c3d::read(&c3d::write(&s.trial)?)?;
+    let st = c3d::read(&c3d::write(&s.static_trial)?)?;
+    for hz in &args[1..] {
+        let cutoff_hz: f64 = hz.parse()?;
+        let mut settings = Settings::default();
+        settings.condition.filter = Some(FilterSpec {
+            cutoff_hz,
+            ..FilterSpec::default()
+        });
+        let r = reconstruct(&trial, Some(&st), &settings, &mut |_, _| true, &|| 0.0)?;
+        let (m, n) = (&r.model, r.torque.len());
+        let rms = |e: &dyn Fn(usize) -> f64| {
+            ((0..n).map(|f| e(f).powi(2)).sum::<f64>() / n as f64).sqrt()
+        };
+        let mut torques: Vec<(f64, String)> = (6..m.nv)
+            .filter_map(|d| {
+                let peak = s.truth.tau.iter().map(|t| t[d].abs()).fold(0.0, f64::max);
+                let e = rms(&|f| r.torque[f][d] - s.truth.tau[f][d]);
+                let b = m.dof_body[d];
+                (peak >= 10.0).then(|| {
+                    (
+                        e / peak,
+                        format!(
+                            "{}[{}] (peak {peak:.0} N·m)",
+                            m.joint_name[b],
+                            d - m.dof_adr[b]
+                        ),
+                    )
+                })
+            })
+            .collect();
+        torques.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut angles: Vec<(f64, String)> = Vec::new();
+        for b in 0..m.nbody {
+            let a = m.qpos_adr[b];
+            match m.joint_kind[b] {
+                JointKind::Hinge if !m.joint_name[b].starts_with("mtp") => {
+                    let e = rms(&|f| r.qpos[f][a] - s.truth.qpos[f][a]);
+                    angles.push((e.to_degrees(), m.joint_name[b].clone()));
+                }
+                JointKind::Ball => {
+                    let quat = |q: &[f64]| {
+                        UnitQuaternion::from_quaternion(Quaternion::new(
+                            q[a],
+                            q[a + 1],
+                            q[a + 2],
+                            q[a + 3],
+                        ))
+                    };
+                    for c in &m.ball_coordinates[b] {
+                        let e = rms(&|f| {
+                            (quat(&s.truth.qpos[f]).inverse() * quat(&r.qpos[f]))
+                                .scaled_axis()
+                                .dot(&Vector3::from(c.axis))
+                        });
+                        angles.push((e.to_degrees(), c.name.clone()));
+                    }
+                }
+                _ => {}
+            }
+        }
+        angles.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let list = |v: &[(f64, String)], scale: f64, unit: &str, over: f64| {
+            v.iter()
+                .filter(|(e, _)| *e >= over)
+                .map(|(e, name)| format!("{name} {:.1}{unit}", e * scale))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        println!(
+            "{motion:?} at {cutoff_hz} Hz: markers {:.2} / {:.2} mm\n  torques over 5 % of their peak ({} of {}): {}\n  coordinates over 1° ({} of {}): {}",
+            r.summary.rms_mm,
+            r.summary.max_mm,
+            torques.iter().filter(|t| t.0 >= 0.05).count(),
+            torques.len(),
+            list(&torques, 100.0, " %", 0.05),
+            angles.iter().filter(|t| t.0 >= 1.0).count(),
+            angles.len(),
+            list(&angles, 1.0, "°", 1.0),
+        );
+    }
+    Ok(())
+}
