@@ -441,6 +441,38 @@ fn a_subject_seen_only_for_a_while_is_scaled_and_reconstructed_where_seen() {
     markerspace::export::write_rates_mot(&r, true, &mut buf).unwrap();
 }
 
+/// Every marker hidden for 0.3 s in the middle of the trial (longer than gap filling
+/// bridges): the model is not held by the markers there, and is posed again from them where
+/// they return, so the rest of the trial is tracked as before (without that the model fell
+/// and drifted through the gap and ended 1.4 m off, RMS 121 mm). A warning names the frames.
+#[test]
+fn a_subject_hidden_for_a_while_is_posed_again_where_seen() {
+    let (_, mut trial, st) = synthetic(Motion::Gait, 1.0);
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    let (from, len) = (p.frames / 2, (0.3 * p.rate) as usize);
+    for f in from..from + len {
+        for i in 0..n {
+            p.residual[f * n + i] = -1.0;
+        }
+    }
+    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let sm = &r.summary;
+    println!(
+        "hidden 0.3 s: RMS {:.2} mm, max {:.2} mm; {:?}",
+        sm.rms_mm, sm.max_mm, sm.warnings
+    );
+    assert_eq!(r.qpos.len(), trial.points.frames);
+    let first = trial.points.first_frame as usize;
+    assert!(sm.warnings.iter().any(|w| w.contains(&format!(
+        "{len} frames ({}–{}) have fewer than",
+        first + from,
+        first + from + len - 1
+    )) && w.contains("posed again")));
+    assert!(sm.rms_mm < 3.0, "RMS {:.2} mm", sm.rms_mm);
+    assert!(sm.max_mm < 10.0, "max {:.2} mm", sm.max_mm);
+}
+
 #[test]
 fn a_marker_that_jumps_stops_the_run_with_an_error_naming_the_frame_and_marker() {
     let mut s = synthesize(&SynthSpec {

@@ -480,19 +480,64 @@ pub fn reconstruct_observed(
         data.qpos[0..3].copy_from_slice(p.as_slice());
         data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
     }
-    solve_pose(&model, &mut data, &frame_targets(first), 200, 1e-6);
-    let q0 = data.qpos.clone();
-    let mut q1 = q0.clone();
-    if first + 1 < traj.frames {
-        solve_pose(&model, &mut data, &frame_targets(first + 1), 100, 1e-6);
-        q1.copy_from_slice(&data.qpos);
+    // The state from the markers: a converged pose solve at frame f (from the current pose),
+    // another at f + 1, and the velocity between them.
+    let pose_from_markers = |data: &mut Data, f: usize, iterations: usize| {
+        solve_pose(&model, data, &frame_targets(f), iterations, 1e-6);
+        let q0 = data.qpos.clone();
+        let mut q1 = q0.clone();
+        if f + 1 < traj.frames {
+            solve_pose(&model, data, &frame_targets(f + 1), iterations / 2, 1e-6);
+            q1.copy_from_slice(&data.qpos);
+        }
+        let mut v0 = vec![0.0; model.nv];
+        crate::control::configuration_difference(&model, &q1, &q0, &mut v0);
+        v0.iter_mut().for_each(|v| *v *= traj.rate);
+        data.qpos.copy_from_slice(&q0);
+        data.qvel.copy_from_slice(&v0);
+    };
+    pose_from_markers(&mut data, first, 200);
+    let q_ref = data.qpos.clone();
+
+    // Within the span, frames with fewer than `enough` markers (the subject hidden, or out
+    // of the volume and back): the model follows only the markers seen there, which cannot
+    // hold it (it drifts, or falls), so error-based divergence is not judged there and the
+    // model is posed again from the markers where they return.
+    let lost: Vec<(usize, usize)> = {
+        let mut spans = Vec::new();
+        let mut f = first;
+        while f < end {
+            if seen[f] < enough {
+                let a = f;
+                while f < end && seen[f] < enough {
+                    f += 1;
+                }
+                spans.push((a, f));
+            }
+            f += 1;
+        }
+        spans
+    };
+    if !lost.is_empty() {
+        let frames_lost: usize = lost.iter().map(|(a, b)| b - a).sum();
+        let list = lost
+            .iter()
+            .take(5)
+            .map(|&(a, b)| {
+                let (a, b) = (traj.first_frame + a as u32, traj.first_frame + b as u32 - 1);
+                if a == b {
+                    format!("{a}")
+                } else {
+                    format!("{a}–{b}")
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
+        warnings.push(format!(
+            "{frames_lost} frames ({list}{}) have fewer than {enough} of the {tracked_count} tracked markers: the model there follows only the markers seen, and is posed again from the markers where they return",
+            if lost.len() > 5 { ", …" } else { "" }
+        ));
     }
-    let mut v0 = vec![0.0; model.nv];
-    crate::control::configuration_difference(&model, &q1, &q0, &mut v0);
-    v0.iter_mut().for_each(|v| *v *= traj.rate);
-    data.qpos.copy_from_slice(&q0);
-    data.qvel.copy_from_slice(&v0);
-    let q_ref = q0.clone();
 
     let mut cd = ControlData::new(&model);
     let nlev = levels.len();
@@ -519,6 +564,10 @@ pub fn reconstruct_observed(
     let mut stream_model = Vec::with_capacity(tracked.len());
     let mut stream_measured = Vec::with_capacity(tracked.len());
     for f in first..frames {
+        let hidden = seen[f] < enough;
+        if f > first && !hidden && seen[f - 1] < enough {
+            pose_from_markers(&mut data, f, 100);
+        }
         let mut substeps = substeps_of[f];
         let mut dt = 1.0 / (traj.rate * substeps as f64);
         let mut s = 0;
@@ -559,7 +608,7 @@ pub fn reconstruct_observed(
                     substeps = by_error;
                     dt = 1.0 / (traj.rate * substeps as f64);
                 }
-                over = if worst > settings.divergence_error_m {
+                over = if worst > settings.divergence_error_m && !hidden {
                     over + 1
                 } else {
                     0
