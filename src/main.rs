@@ -97,6 +97,10 @@ mod cli {
             /// Length of the synthetic throw (s).
             #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
             duration: f64,
+            /// Runs of each configuration; the fastest is reported (on a shared machine the
+            /// minimum is the least disturbed estimate).
+            #[arg(long, value_name = "N", default_value_t = 3)]
+            repeat: usize,
             /// Print JSON instead of text.
             #[arg(long)]
             json: bool,
@@ -997,7 +1001,11 @@ mod cli {
                     out.display()
                 );
             }
-            Command::Bench { duration, json } => super::bench_throw(duration, json)?,
+            Command::Bench {
+                duration,
+                repeat,
+                json,
+            } => super::bench_throw(duration, repeat, json)?,
             Command::Reconstruct { trial, run, out } => {
                 let settings = run.settings()?;
                 let st = match &run.static_trial {
@@ -1085,7 +1093,10 @@ fn main() {}
 
 /// `markerspace bench`.
 #[cfg(not(target_arch = "wasm32"))]
-fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
+fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
+    if !(1..=100).contains(&repeat) {
+        return Err(format!("--repeat {repeat}: between 1 and 100 runs"));
+    }
     use markerspace::model::default::Variant;
     let t0 = std::time::Instant::now();
     let clock = move || t0.elapsed().as_secs_f64();
@@ -1095,9 +1106,15 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
         (Variant::Default, false),
         (Variant::Paper, true),
     ] {
-        let s = markerspace::reconstruct::benchmark_throw(duration, v, root_first, &clock)
-            .map_err(|e| e.to_string())?;
-        rows.push((v, root_first, s));
+        let mut best: Option<markerspace::reconstruct::Summary> = None;
+        for _ in 0..repeat {
+            let s = markerspace::reconstruct::benchmark_throw(duration, v, root_first, &clock)
+                .map_err(|e| e.to_string())?;
+            if best.as_ref().is_none_or(|b| s.wall_s < b.wall_s) {
+                best = Some(s);
+            }
+        }
+        rows.push((v, root_first, best.expect("at least one run")));
     }
     let (fast_us, dense_us) = control_step_costs();
     if json {
@@ -1126,7 +1143,7 @@ fn bench_throw(duration: f64, json: bool) -> Result<(), String> {
         return Ok(());
     }
     println!(
-        "Synthetic throw, {duration} s at 120 Hz, 40 markers, one thread (conditioning + scaling + simulation):"
+        "Synthetic throw, {duration} s at 120 Hz, 40 markers, one thread (conditioning + scaling + simulation), fastest of {repeat} runs:"
     );
     println!("model                DOF  wall s  real time  set-up ms  steps  µs/step: kin  CRBA+LTDL  Jac  control  integ  rest  | RMS mm  max mm");
     for (v, root_first, s) in &rows {

@@ -444,7 +444,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
 
 #[test]
 fn bench_prints_real_time_factors_and_the_step_breakdown() {
-    let out = markerspace_ok(&["bench", "--duration", "1", "--json"]);
+    let out = markerspace_ok(&["bench", "--duration", "1", "--repeat", "2", "--json"]);
     let j: Value = serde_json::from_slice(&out.stdout).unwrap();
     for row in j["throw"].as_array().unwrap() {
         assert!(row["realtime_factor"].as_f64().unwrap() > 0.0);
@@ -461,6 +461,12 @@ fn bench_prints_real_time_factors_and_the_step_breakdown() {
     }
     assert!(j["control_step_us"]["fast"].as_f64().unwrap() > 0.0);
     assert!(j["control_step_us"]["dense_reference"].as_f64().unwrap() > 0.0);
+    let bad = Command::new(env!("CARGO_BIN_EXE_markerspace"))
+        .args(["bench", "--repeat", "0"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--repeat 0"));
 }
 
 /// Two subjects in one folder: each trial is scaled to the static trial whose name it shares
