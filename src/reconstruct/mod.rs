@@ -566,6 +566,12 @@ pub fn reconstruct_observed(
     for f in first..frames {
         let hidden = seen[f] < enough;
         if f > first && !hidden && seen[f - 1] < enough {
+            // As at the start: the root from the pelvis markers first (the model may have
+            // fallen or turned far while hidden).
+            if let Some((p, q)) = pelvis_at(f) {
+                data.qpos[0..3].copy_from_slice(p.as_slice());
+                data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+            }
             pose_from_markers(&mut data, f, 100);
         }
         let mut substeps = substeps_of[f];
