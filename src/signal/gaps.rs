@@ -48,53 +48,76 @@ pub fn valid_runs(valid: &[bool]) -> Vec<(usize, usize)> {
 
 /// Natural cubic spline through (t, y) (t strictly increasing), evaluated at `at`.
 pub fn natural_cubic_spline(t: &[f64], y: &[f64], at: &[f64]) -> Vec<f64> {
-    let n = t.len();
-    debug_assert!(n >= 2 && y.len() == n);
-    if n == 2 {
-        return at
-            .iter()
-            .map(|&x| y[0] + (y[1] - y[0]) * (x - t[0]) / (t[1] - t[0]))
-            .collect();
+    let s = NaturalSpline::new(t, y);
+    at.iter().map(|&x| s.eval(x)).collect()
+}
+
+/// A natural cubic spline through (t, y) (t strictly increasing, at least two knots): the
+/// knots and their second derivatives, solved once, for evaluation anywhere (linear beyond
+/// the ends' intervals' cubics: the first and last pieces extended).
+#[derive(Debug, Clone)]
+pub struct NaturalSpline {
+    t: Vec<f64>,
+    y: Vec<f64>,
+    m: Vec<f64>,
+}
+
+impl NaturalSpline {
+    /// Solve the second derivatives m: a tridiagonal system with m[0] = m[n−1] = 0.
+    pub fn new(t: &[f64], y: &[f64]) -> NaturalSpline {
+        let n = t.len();
+        debug_assert!(n >= 2 && y.len() == n);
+        let mut m = vec![0.0; n];
+        if n > 2 {
+            let h: Vec<f64> = (0..n - 1).map(|i| t[i + 1] - t[i]).collect();
+            let mut diag = vec![0.0; n];
+            let mut rhs = vec![0.0; n];
+            let mut upper = vec![0.0; n];
+            diag[0] = 1.0;
+            diag[n - 1] = 1.0;
+            for i in 1..n - 1 {
+                diag[i] = 2.0 * (h[i - 1] + h[i]);
+                upper[i] = h[i];
+                rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1]);
+            }
+            // Thomas algorithm (lower[i] = h[i−1] for interior rows, 0 for the last).
+            for i in 1..n {
+                let lower = if i < n - 1 { h[i - 1] } else { 0.0 };
+                let w = lower / diag[i - 1];
+                diag[i] -= w * upper[i - 1];
+                rhs[i] -= w * rhs[i - 1];
+            }
+            m[n - 1] = rhs[n - 1] / diag[n - 1];
+            for i in (0..n - 1).rev() {
+                m[i] = (rhs[i] - upper[i] * m[i + 1]) / diag[i];
+            }
+        }
+        NaturalSpline {
+            t: t.to_vec(),
+            y: y.to_vec(),
+            m,
+        }
     }
-    // Second derivatives m: tridiagonal system with m[0] = m[n−1] = 0.
-    let h: Vec<f64> = (0..n - 1).map(|i| t[i + 1] - t[i]).collect();
-    let mut diag = vec![0.0; n];
-    let mut rhs = vec![0.0; n];
-    let mut upper = vec![0.0; n];
-    diag[0] = 1.0;
-    diag[n - 1] = 1.0;
-    for i in 1..n - 1 {
-        diag[i] = 2.0 * (h[i - 1] + h[i]);
-        upper[i] = h[i];
-        rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1]);
+
+    /// The spline's value at x.
+    pub fn eval(&self, x: f64) -> f64 {
+        let (t, y, m) = (&self.t, &self.y, &self.m);
+        let n = t.len();
+        if n == 2 {
+            return y[0] + (y[1] - y[0]) * (x - t[0]) / (t[1] - t[0]);
+        }
+        let i = match t.iter().rposition(|&ti| ti <= x) {
+            Some(i) if i < n - 1 => i,
+            Some(_) => n - 2,
+            None => 0,
+        };
+        let (a, b) = (t[i + 1] - x, x - t[i]);
+        let hi = t[i + 1] - t[i];
+        m[i] * a * a * a / (6.0 * hi)
+            + m[i + 1] * b * b * b / (6.0 * hi)
+            + (y[i] / hi - m[i] * hi / 6.0) * a
+            + (y[i + 1] / hi - m[i + 1] * hi / 6.0) * b
     }
-    // Thomas algorithm (lower[i] = h[i−1] for interior rows, 0 for the last).
-    for i in 1..n {
-        let lower = if i < n - 1 { h[i - 1] } else { 0.0 };
-        let w = lower / diag[i - 1];
-        diag[i] -= w * upper[i - 1];
-        rhs[i] -= w * rhs[i - 1];
-    }
-    let mut m = vec![0.0; n];
-    m[n - 1] = rhs[n - 1] / diag[n - 1];
-    for i in (0..n - 1).rev() {
-        m[i] = (rhs[i] - upper[i] * m[i + 1]) / diag[i];
-    }
-    at.iter()
-        .map(|&x| {
-            let i = match t.iter().rposition(|&ti| ti <= x) {
-                Some(i) if i < n - 1 => i,
-                Some(_) => n - 2,
-                None => 0,
-            };
-            let (a, b) = (t[i + 1] - x, x - t[i]);
-            let hi = h[i];
-            m[i] * a * a * a / (6.0 * hi)
-                + m[i + 1] * b * b * b / (6.0 * hi)
-                + (y[i] / hi - m[i] * hi / 6.0) * a
-                + (y[i + 1] / hi - m[i + 1] * hi / 6.0) * b
-        })
-        .collect()
 }
 
 /// Valid samples used on each side of a gap for the spline.

@@ -13,7 +13,7 @@ use crate::dynamics::{self, Data};
 use crate::model::default::{generic, Subject, Variant};
 use crate::model::deleva::Sex;
 use crate::model::{ball_quat, JointKind, Model, ModelDescription};
-use crate::signal::gaps::natural_cubic_spline;
+use crate::signal::gaps::NaturalSpline;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
@@ -346,15 +346,26 @@ fn reach_script() -> Script {
     }
 }
 
-/// Evaluate a script's channels at time t (degrees → radians for angles).
-struct Evaluator<'a> {
-    script: &'a Script,
+/// Evaluate a script's channels at time t (degrees → radians for angles): each channel's
+/// spline solved once.
+struct Evaluator {
+    channels: Vec<(&'static str, NaturalSpline)>,
 }
 
-impl Evaluator<'_> {
+impl Evaluator {
+    fn new(script: &Script) -> Evaluator {
+        Evaluator {
+            channels: script
+                .channels
+                .iter()
+                .map(|(n, v)| (*n, NaturalSpline::new(&script.times, v)))
+                .collect(),
+        }
+    }
+
     fn value(&self, name: &str, t: f64) -> Option<f64> {
-        let (n, v) = self.script.channels.iter().find(|(n, _)| *n == name)?;
-        let x = natural_cubic_spline(&self.script.times, v, &[t])[0];
+        let (n, s) = self.channels.iter().find(|(n, _)| *n == name)?;
+        let x = s.eval(t);
         Some(
             if n.starts_with("root_x") || n.starts_with("root_y") || n.starts_with("root_z") {
                 x
@@ -365,8 +376,7 @@ impl Evaluator<'_> {
     }
 }
 
-fn qpos_at(model: &Model, script: &Script, t: f64, out: &mut [f64]) {
-    let ev = Evaluator { script };
+fn qpos_at(model: &Model, ev: &Evaluator, t: f64, out: &mut [f64]) {
     let get = |n: &str| ev.value(n, t).unwrap_or(0.0);
     out.copy_from_slice(&model.neutral_qpos());
     // Root: lab Z up; the model's Y (superior) up by +90° about X, then heading about Z,
@@ -397,11 +407,11 @@ fn qpos_at(model: &Model, script: &Script, t: f64, out: &mut [f64]) {
 }
 
 /// q̇ at t by central differences of q(t) (body-frame ω for quaternions).
-fn qvel_at(model: &Model, script: &Script, t: f64, h: f64, out: &mut [f64]) {
+fn qvel_at(model: &Model, ev: &Evaluator, t: f64, h: f64, out: &mut [f64]) {
     let mut a = vec![0.0; model.nq];
     let mut b = vec![0.0; model.nq];
-    qpos_at(model, script, t - h, &mut a);
-    qpos_at(model, script, t + h, &mut b);
+    qpos_at(model, ev, t - h, &mut a);
+    qpos_at(model, ev, t + h, &mut b);
     let rel = |qa: &[f64], qb: &[f64]| {
         let ua =
             UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(qa[0], qa[1], qa[2], qa[3]));
@@ -542,6 +552,7 @@ pub fn synthesize(spec: &SynthSpec) -> Result<Synthetic, String> {
         mass_kg: script.subject.mass_kg,
         height_m: script.subject.height_m,
     };
+    let ev = Evaluator::new(&script);
     let mut data = Data::new(&model);
     let (mut q, mut v, mut vp, mut vm) = (
         vec![0.0; model.nq],
@@ -551,10 +562,10 @@ pub fn synthesize(spec: &SynthSpec) -> Result<Synthetic, String> {
     );
     for f in 0..frames {
         let t = f as f64 / spec.rate;
-        qpos_at(&model, &script, t, &mut q);
-        qvel_at(&model, &script, t, h, &mut v);
-        qvel_at(&model, &script, t + h, h, &mut vp);
-        qvel_at(&model, &script, t - h, h, &mut vm);
+        qpos_at(&model, &ev, t, &mut q);
+        qvel_at(&model, &ev, t, h, &mut v);
+        qvel_at(&model, &ev, t + h, h, &mut vp);
+        qvel_at(&model, &ev, t - h, h, &mut vm);
         let a: Vec<f64> = (0..model.nv).map(|k| (vp[k] - vm[k]) / (2.0 * h)).collect();
         data.qpos.copy_from_slice(&q);
         data.qvel.copy_from_slice(&v);
@@ -596,12 +607,13 @@ pub fn synthesize(spec: &SynthSpec) -> Result<Synthetic, String> {
         ],
     };
     let static_frames = (2.0 * spec.rate) as usize;
+    let static_ev = Evaluator::new(&static_script);
     let static_trial = capture(
         &model,
         &labels,
         static_frames,
         spec.rate,
-        |f, out| qpos_at(&model, &static_script, f as f64 / spec.rate, out),
+        |f, out| qpos_at(&model, &static_ev, f as f64 / spec.rate, out),
         spec.noise_mm,
         0,
         &mut rng,
