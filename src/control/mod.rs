@@ -272,18 +272,7 @@ impl ControlData {
         let cap = (3 * nm).max(n).max(1);
         // Rows over all tasks: the joint task (at most one per DOF) and every marker's three.
         let total = n + 3 * nm;
-        let mut paths = vec![Vec::new(); model.nbody];
-        for b in 0..model.nbody {
-            let mut p = Vec::new();
-            let mut c = Some(b);
-            while let Some(cb) = c {
-                let d = model.dof_adr[cb];
-                p.extend(d..d + model.joint_kind[cb].sizes().1);
-                c = model.body_parent[cb];
-            }
-            p.sort_unstable();
-            paths[b] = p;
-        }
+        let paths: Vec<Vec<usize>> = (0..model.nbody).map(|b| model.path_dofs(b)).collect();
         let (subtree_of_body, subtrees) = root_subtrees(model).unwrap_or_default();
         ControlData {
             torque: vec![0.0; n],

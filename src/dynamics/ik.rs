@@ -42,15 +42,6 @@ fn cost(model: &Model, data: &mut Data, targets: &[Target]) -> f64 {
         .sum()
 }
 
-fn clamp_hinges(model: &Model, qpos: &mut [f64]) {
-    for b in 0..model.nbody {
-        if let (JointKind::Hinge, Some([lo, hi])) = (model.joint_kind[b], model.joint_range[b]) {
-            let a = model.qpos_adr[b];
-            qpos[a] = qpos[a].clamp(lo, hi);
-        }
-    }
-}
-
 /// Move `data.qpos` to the pose that best fits `targets`, starting from its current value.
 /// `posture` weighs a pull of every degree of freedom toward that start (regularisation for
 /// degrees of freedom the targets do not observe).
@@ -69,22 +60,16 @@ pub fn solve_pose(
     let mut trial = vec![0.0; model.nq];
     let mut iterations = 0;
     let mut offset = vec![0.0; nv]; // accumulated step from the start, for the posture term
-                                    // Each target's row is zero off its body's path (the DOFs of the body and its
-                                    // ancestors, ascending): JᵀWJ and JᵀW r are accumulated over those columns only.
+                                    // Each target's row is zero off its body's path: JᵀWJ and JᵀW r are accumulated over
+                                    // those columns only.
     let mut paths: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
     for t in targets {
         let b = model.marker_body[t.marker];
         if paths[b].is_empty() {
-            let mut c = Some(b);
-            while let Some(cb) = c {
-                let d = model.dof_adr[cb];
-                paths[b].extend(d..d + model.joint_kind[cb].sizes().1);
-                c = model.body_parent[cb];
-            }
-            paths[b].sort_unstable();
+            paths[b] = model.path_dofs(b);
         }
     }
-    // Hinges with a range: (DOF, lower, upper, qpos address).
+    // Hinges with a range: (DOF, lower, upper, qpos address), kept in it by each step.
     let hinges: Vec<(usize, f64, f64, usize)> = (0..model.nbody)
         .filter_map(|b| match (model.joint_kind[b], model.joint_range[b]) {
             (JointKind::Hinge, Some([lo, hi])) => {
@@ -162,7 +147,9 @@ pub fn solve_pose(
             ltdl_solve(model, &a, &mut step);
             saved.copy_from_slice(&data.qpos);
             integrate_positions(model, &saved, &step, 1.0, &mut trial);
-            clamp_hinges(model, &mut trial);
+            for &(_, lo, hi, adr) in &hinges {
+                trial[adr] = trial[adr].clamp(lo, hi);
+            }
             data.qpos.copy_from_slice(&trial);
             let reg: f64 = (0..nv).map(|i| (offset[i] + step[i]).powi(2)).sum::<f64>() * posture;
             let c = cost(model, data, targets);

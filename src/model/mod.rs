@@ -377,6 +377,20 @@ impl Model {
         Ok(m)
     }
 
+    /// The DOFs on body `b`'s path to the root (its own and every ancestor's), ascending: the
+    /// only columns where a marker row of `b` can be nonzero.
+    pub fn path_dofs(&self, b: usize) -> Vec<usize> {
+        let mut p = Vec::new();
+        let mut c = Some(b);
+        while let Some(cb) = c {
+            let d = self.dof_adr[cb];
+            p.extend(d..d + self.joint_kind[cb].sizes().1);
+            c = self.body_parent[cb];
+        }
+        p.sort_unstable();
+        p
+    }
+
     /// The neutral configuration: identity quaternions, zero angles, the root at its described
     /// position.
     pub fn neutral_qpos(&self) -> Vec<f64> {
