@@ -214,6 +214,10 @@ mod cli {
         /// placement on this trial (docs/decisions.md).
         #[arg(long)]
         no_refine_markers: bool,
+        /// Keep the samples as labelled: do not look for label swaps by the distances
+        /// between markers on one segment (docs/decisions.md).
+        #[arg(long)]
+        no_swap_check: bool,
     }
 
     #[derive(Args)]
@@ -660,6 +664,7 @@ mod cli {
             }
             settings.control.root_first = !self.no_root_first;
             settings.refine_markers = !self.no_refine_markers;
+            settings.check_swaps = !self.no_swap_check;
             if let Some(eps) = self.singular_threshold {
                 if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
                     return Err(format!(

@@ -371,6 +371,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
     assert_eq!(summary["mass_kg"], 68.0);
     assert!(summary["markers"]["LASI"]["level"].as_u64().is_some());
     assert_eq!(summary["settings"]["control"]["levels"][0]["kp"], 2500.0);
+    assert_eq!(summary["settings"]["check_swaps"], true);
     // Per-level gains and the posture task's, recorded with the run; bad ones named.
     markerspace_ok(&[
         "reconstruct",
@@ -381,6 +382,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "3600, 1600:70",
         "--posture",
         "16",
+        "--no-swap-check",
         "--out",
         &p("gains"),
     ]);
@@ -391,6 +393,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
     assert_eq!(levels[0]["kv"], 120.0);
     assert_eq!(levels[1]["kv"], 70.0);
     assert_eq!(s["settings"]["control"]["posture"]["kv"], 8.0);
+    assert_eq!(s["settings"]["check_swaps"], false);
     for (bad, says) in [
         ("0", "kp must be positive"),
         ("900:x", "kv 'x'"),

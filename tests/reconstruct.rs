@@ -473,6 +473,92 @@ fn a_subject_hidden_for_a_while_is_posed_again_where_seen() {
     assert!(sm.max_mm < 10.0, "max {:.2} mm", sm.max_mm);
 }
 
+/// The knee markers' labels exchanged for 10 frames (as a tracker does when the knees pass
+/// each other), and a thigh marker's label put on a point 0.25 m away for 5 frames: the
+/// distances to the other markers of each segment jump there, so the swap is exchanged back
+/// and the stray samples left out, with warnings naming them, and the errors stay those of
+/// the clean trial. Without the check the swap alone raised the RMS from 1.3 to 12.5 mm.
+#[test]
+fn label_swaps_are_exchanged_back_and_stray_samples_left_out() {
+    let (_, clean, st) = synthetic(Motion::Gait, 1.0);
+    let mut trial = clean.clone();
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    let (l, r, t) = (
+        p.index_of("LKNE").unwrap(),
+        p.index_of("RKNE").unwrap(),
+        p.index_of("RTHI").unwrap(),
+    );
+    let (from, len) = (p.frames / 3, 10);
+    for f in from..from + len {
+        p.xyz.swap(f * n + l, f * n + r);
+        p.residual.swap(f * n + l, f * n + r);
+    }
+    let stray = 2 * p.frames / 3;
+    for f in stray..stray + 5 {
+        p.xyz[f * n + t][1] += 250.0; // mm
+    }
+    let base = run(&clean, Some(&st), &Settings::default())
+        .unwrap()
+        .summary;
+    let off = Settings {
+        check_swaps: false,
+        ..Settings::default()
+    };
+    let unchecked = run(&trial, Some(&st), &off).unwrap().summary;
+    let sm = run(&trial, Some(&st), &Settings::default())
+        .unwrap()
+        .summary;
+    println!(
+        "clean RMS {:.2} max {:.2}; unchecked RMS {:.2} max {:.2}; checked RMS {:.2} max {:.2} mm; {:?}",
+        base.rms_mm, base.max_mm, unchecked.rms_mm, unchecked.max_mm, sm.rms_mm, sm.max_mm, sm.warnings
+    );
+    let first = trial.points.first_frame as usize;
+    let swap = format!(
+        "LKNE↔RKNE frames {}–{}",
+        first + from,
+        first + from + len - 1
+    );
+    assert!(
+        sm.warnings.iter().any(|w| w.contains(&swap)),
+        "no warning names {swap}: {:?}",
+        sm.warnings
+    );
+    assert!(
+        sm.warnings.iter().any(|w| w.contains("left out")
+            && w.contains(&format!("RTHI 5 frame(s) from frame {}", first + stray))),
+        "{:?}",
+        sm.warnings
+    );
+    assert!(
+        unchecked.rms_mm > base.rms_mm + 2.0,
+        "the damage the check repairs: unchecked RMS {:.2} mm against {:.2}",
+        unchecked.rms_mm,
+        base.rms_mm
+    );
+    assert!(
+        sm.rms_mm < base.rms_mm + 0.2,
+        "RMS {:.2} against {:.2} mm",
+        sm.rms_mm,
+        base.rms_mm
+    );
+    assert!(
+        sm.max_mm < base.max_mm + 2.0,
+        "max {:.2} against {:.2} mm",
+        sm.max_mm,
+        base.max_mm
+    );
+    // The clean trial raises no such warning.
+    assert!(
+        !base
+            .warnings
+            .iter()
+            .any(|w| w.contains("swap") || w.contains("left out")),
+        "{:?}",
+        base.warnings
+    );
+}
+
 #[test]
 fn a_marker_that_jumps_stops_the_run_with_an_error_naming_the_frame_and_marker() {
     let mut s = synthesize(&SynthSpec {

@@ -143,6 +143,7 @@ function currentSettings() {
     if (key === 'mapping') s.mapping = parseMapping(el.value);
     else if (key === 'hierarchy' && el.value === 'custom') s.hierarchy = state.customHierarchy;
     else if (key === 'refine_markers') s.refine_markers = el.value !== 'static';
+    else if (key === 'check_swaps') s.check_swaps = el.value !== 'keep';
     else s[key] = el.type === 'number' ? Number(el.value) : el.value;
   }
   return s;

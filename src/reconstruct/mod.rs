@@ -24,7 +24,8 @@ const REFINE_PRIOR: f64 = 1.0;
 const REFINE_WARN_MM: f64 = 15.0;
 use crate::model::Model;
 use crate::signal::mapping::map_labels;
-use crate::signal::{condition, ConditionSpec, Trajectories};
+use crate::signal::rigid::{repair_by_segment_distances, RigidReport};
+use crate::signal::{condition_points, ConditionSpec, Trajectories};
 use nalgebra::Vector3;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -60,6 +61,9 @@ pub struct Settings {
     /// Refine the static placement of the markers on the trial itself
     /// ([`crate::model::scale::refine_marker_placement`]).
     pub refine_markers: bool,
+    /// Find label swaps and mislabelled samples by the distances within segments, and
+    /// exchange them back or leave them out ([`crate::signal::rigid`]).
+    pub check_swaps: bool,
 }
 
 impl Default for Settings {
@@ -78,6 +82,7 @@ impl Default for Settings {
             divergence_s: 0.1,
             mapping: BTreeMap::new(),
             refine_markers: true,
+            check_swaps: true,
         }
     }
 }
@@ -253,8 +258,19 @@ pub fn reconstruct_observed(
 ) -> Result<Reconstruction, ReconstructError> {
     let t0 = clock();
     let input = |e: String| ReconstructError::Input(e);
-    let (traj, report) = condition(trial, &settings.condition).map_err(|e| input(e.to_string()))?;
-    let mut warnings = report.warnings.clone();
+    // Label swaps and mislabelled samples, found on the raw samples (before the filter
+    // spreads them) by the distances within the model's segments.
+    let mut warnings = Vec::new();
+    let (trial_points, swap_warnings) = checked_points(trial, settings)?;
+    let (traj, report) = condition_points(
+        &trial_points,
+        &trial.subject.label_prefixes,
+        &settings.condition,
+    )
+    .map_err(|e| input(e.to_string()))?;
+    drop(trial_points);
+    warnings.extend(report.warnings.iter().cloned());
+    warnings.extend(swap_warnings);
     let opts = ScaleOptions {
         variant: settings.variant,
         mass_kg: settings.mass_kg,
@@ -263,8 +279,14 @@ pub fn reconstruct_observed(
     };
     let (mut scaled, scaled_from) = match static_trial {
         Some(st) => {
-            let (straj, _) = condition(st, &ConditionSpec::default())
-                .map_err(|e| input(format!("static trial: {e}")))?;
+            let (points, swaps) = checked_points(st, settings)?;
+            warnings.extend(swaps.into_iter().map(|w| format!("static trial: {w}")));
+            let (straj, _) = condition_points(
+                &points,
+                &st.subject.label_prefixes,
+                &ConditionSpec::default(),
+            )
+            .map_err(|e| input(format!("static trial: {e}")))?;
             (
                 scale_to_static(st, &straj, 0..straj.frames, &opts)
                     .map_err(|e| input(format!("static trial: {e}")))?,
@@ -771,6 +793,51 @@ pub fn reconstruct_observed(
 
 /// The first window of `frames` frames in which the most valid samples of all points are
 /// seen: where a trial without a static trial is scaled.
+/// The file's points with label swaps exchanged back and samples inconsistent with their
+/// segment dropped ([`repair_by_segment_distances`]; unchanged when `settings.check_swaps`
+/// is off), and warnings naming them. The segments are the model's bodies, the markers the
+/// labels map to (the generic model of the variant: the same names and bodies as the
+/// scaled one).
+fn checked_points<'a>(
+    c3d: &'a C3d,
+    settings: &Settings,
+) -> Result<(std::borrow::Cow<'a, crate::c3d::Points>, Vec<String>), ReconstructError> {
+    use std::borrow::Cow;
+    if !settings.check_swaps {
+        return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
+    }
+    let Ok(to_m) = c3d.points.unit_to_metres() else {
+        // Conditioning names the problem.
+        return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
+    };
+    let generic = crate::model::default::generic(settings.variant, &Default::default());
+    let model = Model::build(&generic).map_err(|e| ReconstructError::Input(e.to_string()))?;
+    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+    let mapping = map_labels(
+        &c3d.points.labels,
+        &c3d.subject.label_prefixes,
+        &names,
+        &settings.mapping,
+    );
+    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
+    for m in &mapping.mapped {
+        if let Some(i) = model.marker(&m.model) {
+            groups[model.marker_body[i]].push(m.index);
+        }
+    }
+    groups.retain(|g| g.len() >= 2);
+    if groups.is_empty() {
+        return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
+    }
+    let mut points = c3d.points.clone();
+    let report = repair_by_segment_distances(&mut points, to_m, &groups);
+    if report == RigidReport::default() {
+        return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
+    }
+    let warnings = report.warnings(&points.labels, points.first_frame);
+    Ok((Cow::Owned(points), warnings))
+}
+
 fn scaling_window(traj: &Trajectories, frames: usize) -> usize {
     let n = traj.count();
     let seen: Vec<usize> = (0..traj.frames)
@@ -953,6 +1020,7 @@ fn summarise(
             substeps: settings.substeps,
             max_step_mm: settings.max_step_mm,
             refine_markers: settings.refine_markers,
+            check_swaps: settings.check_swaps,
             user_hierarchy: settings.hierarchy.is_some(),
         },
         variant,
@@ -975,6 +1043,8 @@ pub struct RunSettings {
     pub max_step_mm: f64,
     /// Whether the placement was refined on the trial.
     pub refine_markers: bool,
+    /// Whether label swaps were looked for.
+    pub check_swaps: bool,
     /// The user's hierarchy was used (else the automatic one).
     pub user_hierarchy: bool,
 }

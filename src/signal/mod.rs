@@ -7,8 +7,9 @@ pub mod butterworth;
 pub mod derivatives;
 pub mod gaps;
 pub mod mapping;
+pub mod rigid;
 
-use crate::c3d::{C3d, C3dError};
+use crate::c3d::{C3d, C3dError, Points};
 use axes::{decide_up, up_from_data, Axis, UpAxis};
 use butterworth::{winter_corrected_cutoff, Butterworth};
 use gaps::Gap;
@@ -244,7 +245,16 @@ pub fn condition(
     c3d: &C3d,
     spec: &ConditionSpec,
 ) -> Result<(Trajectories, ConditioningReport), SignalError> {
-    let p = &c3d.points;
+    condition_points(&c3d.points, &c3d.subject.label_prefixes, spec)
+}
+
+/// [`condition`] on a file's points (`prefixes`: the subject's label prefixes, for the up
+/// axis's evidence).
+pub fn condition_points(
+    p: &Points,
+    prefixes: &[String],
+    spec: &ConditionSpec,
+) -> Result<(Trajectories, ConditioningReport), SignalError> {
     let rate = p.rate;
     if !(rate.is_finite() && rate > 0.0) {
         return Err(SignalError::Parameter(format!(
@@ -399,16 +409,10 @@ pub fn condition(
             no_data.join(", marker ")
         )),
     }
-    let data_up = up_from_data(
-        &p.labels,
-        &c3d.subject.label_prefixes,
-        frames,
-        rate,
-        |f, pt| {
-            let i = f * n + pt;
-            (state[i] != SampleState::Missing).then(|| pos[i])
-        },
-    );
+    let data_up = up_from_data(&p.labels, prefixes, frames, rate, |f, pt| {
+        let i = f * n + pt;
+        (state[i] != SampleState::Missing).then(|| pos[i])
+    });
     let up_axis = decide_up(spec.up, p.y_screen.as_deref(), data_up);
     if let Some(w) = &up_axis.warning {
         warnings.push(w.clone());

@@ -273,6 +273,8 @@ struct WebSettings {
     max_step_mm: Option<f64>,
     /// Refine the markers' placement on the trial (default on).
     refine_markers: Option<bool>,
+    /// Look for label swaps by the distances within segments (default on).
+    check_swaps: Option<bool>,
     /// `"auto"`, `"one-level"`, or `{ "levels": [[names…], …] }`.
     hierarchy: Option<serde_json::Value>,
     /// Model marker → C3D label.
@@ -355,6 +357,9 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     }
     if let Some(r) = w.refine_markers {
         s.refine_markers = r;
+    }
+    if let Some(c) = w.check_swaps {
+        s.check_swaps = c;
     }
     match &w.hierarchy {
         None => {}
@@ -557,6 +562,7 @@ fn settings_json(s: &crate::reconstruct::Settings) -> String {
         "substeps": s.substeps,
         "max_step_mm": s.max_step_mm,
         "refine_markers": s.refine_markers,
+        "check_swaps": s.check_swaps,
         "mapping": s.mapping,
     })
     .to_string()

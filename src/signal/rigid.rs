@@ -1,0 +1,578 @@
+//! Label swaps and mislabelled samples, found by the distances between markers on one rigid
+//! segment (`METHOD.md` §1): those distances stay nearly constant, so a label that moves to
+//! another marker shows as a jump in them.
+//!
+//! Per pair of markers on a segment, the pair's distance over the trial is cut into
+//! segments where it jumps by more than [`JUMP_M`] between consecutive valid frames (plus
+//! [`DRIFT_M_PER_S`] × the time across a gap). The longest run anchors the pair; walking
+//! outwards from it, a run is consistent when it starts within the tolerance of the last
+//! consistent distance, displaced otherwise (a swap's frames jump away and back again). A
+//! marker is suspect at a frame when at least one of its pairs is displaced and no more of
+//! them are consistent (a marker on a two-marker segment cannot be told from its partner:
+//! both are suspect). Suspects at one frame are then tried in pairs: when exchanging two
+//! suspects' samples puts every pair of both within the tolerance of its consistent
+//! distance (interpolated across the displaced frames), the labels were swapped and are
+//! exchanged back. Suspects left over are dropped (invalid; gap filling bridges short runs).
+//!
+//! Soft tissue moves markers on one segment against each other smoothly (up to 80 mm over
+//! a pitch in `pitch_obp`, 15 mm between consecutive frames at a 60 Hz heel strike), so a
+//! slow change is kept and only a jump counts.
+
+use super::gaps;
+use crate::c3d::Points;
+
+/// Change of a pair's distance between consecutive valid frames above which it jumps (m).
+pub const JUMP_M: f64 = 0.03;
+/// Allowed drift of a pair's distance across a gap or a displaced run (m/s).
+pub const DRIFT_M_PER_S: f64 = 0.25;
+
+/// Two labels found exchanged over a run of frames, and exchanged back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Swap {
+    /// The two points (file indices).
+    pub a: usize,
+    /// See `a`.
+    pub b: usize,
+    /// 0-based first frame and number of frames.
+    pub start: usize,
+    /// See `start`.
+    pub len: usize,
+}
+
+/// What the check changed.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RigidReport {
+    /// Swaps exchanged back, in order of their first frame.
+    pub swaps: Vec<Swap>,
+    /// Per point (file index), runs of frames (0-based start, length) dropped as
+    /// inconsistent with the segment's other markers.
+    pub dropped: Vec<(usize, Vec<(usize, usize)>)>,
+}
+
+impl RigidReport {
+    /// Warnings naming the labels and frames (`first_frame`: the file's first frame number).
+    pub fn warnings(&self, labels: &[String], first_frame: u32) -> Vec<String> {
+        let frame = |s: usize| first_frame as usize + s;
+        let mut out = Vec::new();
+        if !self.swaps.is_empty() {
+            let list: Vec<String> = self
+                .swaps
+                .iter()
+                .map(|s| {
+                    format!(
+                        "{}↔{} frames {}–{}",
+                        labels[s.a],
+                        labels[s.b],
+                        frame(s.start),
+                        frame(s.start + s.len - 1)
+                    )
+                })
+                .collect();
+            out.push(format!(
+                "label swaps found by the distances within segments and exchanged back: {}",
+                list.join(", ")
+            ));
+        }
+        if !self.dropped.is_empty() {
+            let list: Vec<String> = self
+                .dropped
+                .iter()
+                .map(|(p, runs)| {
+                    let n: usize = runs.iter().map(|r| r.1).sum();
+                    format!(
+                        "{} {n} frame(s) from frame {}",
+                        labels[*p],
+                        frame(runs[0].0)
+                    )
+                })
+                .collect();
+            out.push(format!(
+                "samples whose distances to the other markers of their segment jump (mislabelled?) are left out: {}",
+                list.join(", ")
+            ));
+        }
+        out
+    }
+}
+
+/// One pair of markers on a segment: its distance per frame (NaN where either is invalid),
+/// whether that frame is consistent, and the nearest consistent frames around each frame.
+struct Pair {
+    i: usize,
+    j: usize,
+    ok: Vec<bool>,
+    dist: Vec<f64>,
+    prev_ok: Vec<u32>,
+    next_ok: Vec<u32>,
+}
+
+const NONE: u32 = u32::MAX;
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Check the pairs within each of `groups` (point indices of the markers on one rigid
+/// segment) and repair `points` in place: swapped labels exchanged back, samples left
+/// inconsistent made invalid (residual −1). `to_m` converts the file's units to metres.
+pub fn repair_by_segment_distances(
+    points: &mut Points,
+    to_m: f64,
+    groups: &[Vec<usize>],
+) -> RigidReport {
+    let n = points.count();
+    let frames = points.frames;
+    let rate = if points.rate.is_finite() && points.rate > 0.0 {
+        points.rate
+    } else {
+        return RigidReport::default();
+    };
+    let pos = |p: &Points, f: usize, i: usize| -> Option<[f64; 3]> {
+        let k = f * n + i;
+        gaps::is_valid(p.xyz[k], p.residual[k]).then(|| p.xyz[k].map(|v| f64::from(v) * to_m))
+    };
+    let tol = |frames_apart: usize| JUMP_M + DRIFT_M_PER_S * frames_apart as f64 / rate;
+    let mut pairs = Vec::new();
+    for g in groups {
+        for (x, &i) in g.iter().enumerate() {
+            for &j in &g[x + 1..] {
+                if i == j || i >= n || j >= n {
+                    continue;
+                }
+                let dist: Vec<f64> = (0..frames)
+                    .map(|f| match (pos(points, f, i), pos(points, f, j)) {
+                        (Some(a), Some(b)) => distance(a, b),
+                        _ => f64::NAN,
+                    })
+                    .collect();
+                let ok = consistent_runs(&dist, &tol);
+                if ok.iter().zip(&dist).all(|(&o, d)| o || d.is_nan()) {
+                    continue; // nothing displaced: this pair cannot change anything
+                }
+                let mut prev_ok = vec![NONE; frames];
+                let mut next_ok = vec![NONE; frames];
+                let mut last = NONE;
+                for f in 0..frames {
+                    if ok[f] {
+                        last = f as u32;
+                    }
+                    prev_ok[f] = last;
+                }
+                last = NONE;
+                for f in (0..frames).rev() {
+                    if ok[f] {
+                        last = f as u32;
+                    }
+                    next_ok[f] = last;
+                }
+                pairs.push(Pair {
+                    i,
+                    j,
+                    ok,
+                    dist,
+                    prev_ok,
+                    next_ok,
+                });
+            }
+        }
+    }
+    let mut report = RigidReport::default();
+    if pairs.is_empty() {
+        return report;
+    }
+    // Per point, the pairs it belongs to.
+    let mut of_point: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (k, p) in pairs.iter().enumerate() {
+        of_point[p.i].push(k);
+        of_point[p.j].push(k);
+    }
+    // Every pair of every point in a group, with a displaced frame or not, for the tests
+    // below: the reference distance of a pair with no displaced frame is its distance.
+    let mut partners: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for g in groups {
+        for &i in g {
+            for &j in g {
+                if i != j && i < n && j < n && !partners[i].contains(&j) {
+                    partners[i].push(j);
+                }
+            }
+        }
+    }
+    let pair_of = |i: usize, j: usize| {
+        of_point[i]
+            .iter()
+            .copied()
+            .find(|&k| (pairs[k].i == i && pairs[k].j == j) || (pairs[k].i == j && pairs[k].j == i))
+    };
+    let mut swapped_at: Vec<(usize, usize, usize)> = Vec::new();
+    let mut dropped_at: Vec<(usize, usize)> = Vec::new();
+    let mut suspects = Vec::new();
+    for f in 0..frames {
+        suspects.clear();
+        for (i, ks) in of_point.iter().enumerate() {
+            if ks.is_empty() || pos(points, f, i).is_none() {
+                continue;
+            }
+            let (mut bad, mut good) = (0, 0);
+            for &k in ks {
+                let p = &pairs[k];
+                if p.dist[f].is_nan() {
+                    continue;
+                }
+                if p.ok[f] {
+                    good += 1;
+                } else {
+                    bad += 1;
+                }
+            }
+            // Pairs with nothing displaced count as consistent.
+            for &j in &partners[i] {
+                if pair_of(i, j).is_none() && pos(points, f, j).is_some() {
+                    good += 1;
+                }
+            }
+            if bad > 0 && bad >= good {
+                suspects.push(i);
+            }
+        }
+        if suspects.is_empty() {
+            continue;
+        }
+        // The deviation of point i's pairs from their consistent distances, with i's sample
+        // at `x`, and `other` (exchanged with i) left out; None when no pair can be judged.
+        let judge =
+            |points: &Points, i: usize, x: [f64; 3], other: usize| -> Option<(usize, usize, f64)> {
+                let (mut bad, mut good, mut dev) = (0, 0, 0.0);
+                for &j in &partners[i] {
+                    if j == other {
+                        continue;
+                    }
+                    let Some(xj) = pos(points, f, j) else {
+                        continue;
+                    };
+                    let Some(r) = reference(&pairs, pair_of(i, j), f, points, n, to_m, i, j, &tol)
+                    else {
+                        continue;
+                    };
+                    let (rd, t) = r;
+                    let e = (distance(x, xj) - rd).abs();
+                    dev += e;
+                    if e <= t {
+                        good += 1;
+                    } else {
+                        bad += 1;
+                    }
+                }
+                (bad + good > 0).then_some((bad, good, dev))
+            };
+        // Where point i is expected at f from the (repaired) frames before: extrapolated
+        // linearly from the last two valid samples within 0.1 s, or the last one.
+        let lookback = ((0.1 * rate).ceil() as usize).max(2);
+        let predict = |points: &Points, f: usize, i: usize| -> Option<[f64; 3]> {
+            let earlier = |to: usize| {
+                (to.saturating_sub(lookback)..to)
+                    .rev()
+                    .find_map(|g| pos(points, g, i).map(|x| (g, x)))
+            };
+            let (g1, x1) = earlier(f)?;
+            match earlier(g1) {
+                Some((g2, x2)) => {
+                    let s = (f - g1) as f64 / (g1 - g2) as f64;
+                    Some(std::array::from_fn(|k| x1[k] + s * (x1[k] - x2[k])))
+                }
+                None => Some(x1),
+            }
+        };
+        let miss = |p: Option<[f64; 3]>, x: [f64; 3]| p.map_or(0.0, |p| distance(p, x));
+        // Exchanges that make both points consistent, best first.
+        loop {
+            // Only points still inconsistent as they stand (an exchange repairs its partners'
+            // pairs too) are tried.
+            suspects.retain(|&i| {
+                pos(points, f, i).is_some_and(|x| {
+                    judge(points, i, x, usize::MAX)
+                        .is_some_and(|(bad, good, _)| bad > 0 && bad >= good)
+                })
+            });
+            let mut best: Option<(f64, usize, usize)> = None;
+            for (x, &a) in suspects.iter().enumerate() {
+                for &b in &suspects[x + 1..] {
+                    let (Some(xa), Some(xb)) = (pos(points, f, a), pos(points, f, b)) else {
+                        continue;
+                    };
+                    let (Some((ba, _, da)), Some((bb, _, db))) =
+                        (judge(points, a, xb, b), judge(points, b, xa, a))
+                    else {
+                        continue;
+                    };
+                    if ba != 0 || bb != 0 {
+                        continue;
+                    }
+                    // Two two-marker segments (a thigh and its knee, left and right) are
+                    // also consistent with the other pair's labels exchanged: the swapped
+                    // pair is the one whose exchange keeps both trajectories continuous.
+                    let (pa, pb) = (predict(points, f, a), predict(points, f, b));
+                    let keep = miss(pa, xa) + miss(pb, xb);
+                    let exchanged = miss(pa, xb) + miss(pb, xa);
+                    if exchanged > keep {
+                        continue;
+                    }
+                    let score = da + db + exchanged;
+                    if best.is_none_or(|(d, _, _)| score < d) {
+                        best = Some((score, a, b));
+                    }
+                }
+            }
+            let Some((_, a, b)) = best else { break };
+            points.xyz.swap(f * n + a, f * n + b);
+            points.residual.swap(f * n + a, f * n + b);
+            if points.cameras.len() == points.xyz.len() {
+                points.cameras.swap(f * n + a, f * n + b);
+            }
+            swapped_at.push((a, b, f));
+            suspects.retain(|&s| s != a && s != b);
+        }
+        // Suspects still inconsistent with most of their partners are dropped: the one
+        // farthest from where its trajectory leads first, when it is clearly off it (then the
+        // others are judged without it: on a two-marker segment its partner is kept), else
+        // all of them (at the start of a trial nothing tells them apart).
+        loop {
+            let mut inconsistent = Vec::new();
+            for &i in &suspects {
+                let Some(x) = pos(points, f, i) else { continue };
+                if let Some((bad, good, _)) = judge(points, i, x, usize::MAX) {
+                    if bad > 0 && bad >= good {
+                        let off = miss(predict(points, f, i), x);
+                        inconsistent.push((off, i));
+                    }
+                }
+            }
+            let Some(&(off, worst)) = inconsistent.iter().max_by(|a, b| a.0.total_cmp(&b.0)) else {
+                break;
+            };
+            if off > JUMP_M {
+                points.residual[f * n + worst] = -1.0;
+                dropped_at.push((worst, f));
+                continue;
+            }
+            for (_, i) in inconsistent {
+                points.residual[f * n + i] = -1.0;
+                dropped_at.push((i, f));
+            }
+            break;
+        }
+    }
+    // Runs of swaps (same two points, consecutive frames), and of dropped frames per point.
+    swapped_at.sort_unstable_by_key(|&(a, b, f)| (a, b, f));
+    for &(a, b, f) in &swapped_at {
+        match report.swaps.last_mut() {
+            Some(s) if s.a == a && s.b == b && s.start + s.len == f => s.len += 1,
+            _ => report.swaps.push(Swap {
+                a,
+                b,
+                start: f,
+                len: 1,
+            }),
+        }
+    }
+    report.swaps.sort_unstable_by_key(|s| (s.start, s.a));
+    dropped_at.sort_unstable();
+    for &(i, f) in &dropped_at {
+        match report.dropped.last_mut() {
+            Some((p, runs)) if *p == i => match runs.last_mut() {
+                Some(r) if r.0 + r.1 == f => r.1 += 1,
+                _ => runs.push((f, 1)),
+            },
+            _ => report.dropped.push((i, vec![(f, 1)])),
+        }
+    }
+    report
+}
+
+/// The consistent distance of the pair (i, j) at frame `f` and its tolerance: the pair's own
+/// distance where nothing of it is displaced (`k` None), else interpolated between the
+/// nearest consistent frames around `f` (or the one on one side), the tolerance growing with
+/// the frames to it. None when the pair has no consistent frame.
+#[allow(clippy::too_many_arguments)]
+fn reference(
+    pairs: &[Pair],
+    k: Option<usize>,
+    f: usize,
+    points: &Points,
+    n: usize,
+    to_m: f64,
+    i: usize,
+    j: usize,
+    tol: &dyn Fn(usize) -> f64,
+) -> Option<(f64, f64)> {
+    let Some(k) = k else {
+        // Never displaced: the pair's distance at the nearest frame where both are valid is
+        // consistent; at f itself when both are valid (f is judged only then).
+        let (a, b) = (f * n + i, f * n + j);
+        let pa = points.xyz[a].map(|v| f64::from(v) * to_m);
+        let pb = points.xyz[b].map(|v| f64::from(v) * to_m);
+        return Some((distance(pa, pb), tol(0)));
+    };
+    let p = &pairs[k];
+    let (lo, hi) = (p.prev_ok[f], p.next_ok[f]);
+    match (lo != NONE, hi != NONE) {
+        (true, true) if lo == hi => Some((p.dist[lo as usize], tol(0))),
+        (true, true) => {
+            let (lo, hi) = (lo as usize, hi as usize);
+            let s = (f - lo) as f64 / (hi - lo) as f64;
+            let d = p.dist[lo] + s * (p.dist[hi] - p.dist[lo]);
+            Some((d, tol((f - lo).min(hi - f))))
+        }
+        (true, false) => Some((p.dist[lo as usize], tol(f - lo as usize))),
+        (false, true) => Some((p.dist[hi as usize], tol(hi as usize - f))),
+        (false, false) => None,
+    }
+}
+
+/// Per frame, whether the distance `d` (NaN: not valid) is consistent: runs cut where it
+/// jumps by more than `tol(frames apart − 1)`; the longest run is consistent, and walking
+/// outwards from it, a run is consistent when it starts within `tol(frames since)` of the
+/// last consistent distance.
+fn consistent_runs(d: &[f64], tol: &dyn Fn(usize) -> f64) -> Vec<bool> {
+    let mut runs: Vec<(usize, usize)> = Vec::new(); // first and last valid frame
+    let mut last: Option<usize> = None;
+    for (f, &x) in d.iter().enumerate() {
+        if x.is_nan() {
+            continue;
+        }
+        match last {
+            Some(l) if (x - d[l]).abs() <= tol(f - l - 1) => runs.last_mut().unwrap().1 = f,
+            _ => runs.push((f, f)),
+        }
+        last = Some(f);
+    }
+    let mut ok = vec![false; d.len()];
+    if runs.is_empty() {
+        return ok;
+    }
+    let count = |r: &(usize, usize)| d[r.0..=r.1].iter().filter(|x| !x.is_nan()).count();
+    let anchor = (0..runs.len())
+        .max_by_key(|&k| (count(&runs[k]), usize::MAX - k))
+        .unwrap_or(0);
+    let mark = |ok: &mut Vec<bool>, r: (usize, usize)| {
+        for f in r.0..=r.1 {
+            ok[f] = !d[f].is_nan();
+        }
+    };
+    mark(&mut ok, runs[anchor]);
+    let mut v = runs[anchor].1;
+    for &r in &runs[anchor + 1..] {
+        if (d[r.0] - d[v]).abs() <= tol(r.0 - v) {
+            mark(&mut ok, r);
+            v = r.1;
+        }
+    }
+    let mut v = runs[anchor].0;
+    for &r in runs[..anchor].iter().rev() {
+        if (d[r.1] - d[v]).abs() <= tol(v - r.1) {
+            mark(&mut ok, r);
+            v = r.0;
+        }
+    }
+    ok
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two rigid triangles (points 0–2 and 3–5, 0.1–0.2 m sides) walking along x at 1.5 m/s
+    /// and turning, 0.5 m apart, 120 Hz, in mm; point 1's partners drift smoothly by `drift`
+    /// mm (soft tissue) over frames 40–80.
+    fn triangles(frames: usize, drift: f64) -> Points {
+        let shape = [[0.0, 0.0, 0.0], [150.0, 0.0, 0.0], [40.0, 120.0, 0.0]];
+        let mut xyz = Vec::new();
+        for f in 0..frames {
+            let t = f as f64 / 120.0;
+            let a = t;
+            for side in 0..2 {
+                for (k, s) in shape.iter().enumerate() {
+                    let mut s = *s;
+                    if k == 1 && (40..80).contains(&f) {
+                        s[0] += drift * (std::f64::consts::PI * (f - 40) as f64 / 40.0).sin();
+                    }
+                    let (c, si) = (a.cos(), a.sin());
+                    let x = 1500.0 * t + c * s[0] - si * s[1];
+                    let y = 500.0 * side as f64 + si * s[0] + c * s[1];
+                    xyz.push([x as f32, y as f32, (900.0 + s[2]) as f32]);
+                }
+            }
+        }
+        let labels = ["A1", "A2", "A3", "B1", "B2", "B3"]
+            .map(String::from)
+            .to_vec();
+        let residual = vec![1.0; xyz.len()];
+        Points::from_samples(labels, "mm", 120.0, frames, xyz, residual)
+    }
+
+    fn groups() -> Vec<Vec<usize>> {
+        vec![vec![0, 1, 2], vec![3, 4, 5]]
+    }
+
+    #[test]
+    fn a_clean_trial_and_a_smooth_soft_tissue_drift_are_left_alone() {
+        for drift in [0.0, 60.0] {
+            let mut p = triangles(200, drift);
+            let before = p.clone();
+            let r = repair_by_segment_distances(&mut p, 1e-3, &groups());
+            assert_eq!(r, RigidReport::default(), "drift {drift} mm");
+            assert_eq!(p, before);
+        }
+    }
+
+    #[test]
+    fn a_swap_between_segments_is_exchanged_back_even_from_the_first_frame() {
+        let clean = triangles(200, 0.0);
+        for (from, len) in [(100, 10), (0, 6)] {
+            let mut p = clean.clone();
+            for f in from..from + len {
+                p.xyz.swap(f * 6 + 1, f * 6 + 4);
+            }
+            let r = repair_by_segment_distances(&mut p, 1e-3, &groups());
+            assert_eq!(
+                r.swaps,
+                vec![Swap {
+                    a: 1,
+                    b: 4,
+                    start: from,
+                    len
+                }],
+                "{r:?}"
+            );
+            assert!(r.dropped.is_empty(), "{r:?}");
+            assert_eq!(p.xyz, clean.xyz);
+        }
+    }
+
+    #[test]
+    fn a_label_on_a_stray_point_is_left_out_and_the_others_kept() {
+        let clean = triangles(200, 0.0);
+        let mut p = clean.clone();
+        for f in 120..127 {
+            p.xyz[f * 6 + 2][2] += 200.0;
+        }
+        // And a gap in the pair's partner: judged across it.
+        for f in 60..70 {
+            p.residual[f * 6] = -1.0;
+        }
+        let r = repair_by_segment_distances(&mut p, 1e-3, &groups());
+        assert!(r.swaps.is_empty(), "{r:?}");
+        assert_eq!(r.dropped, vec![(2, vec![(120, 7)])]);
+        for f in 0..200 {
+            for i in 0..6 {
+                let k = f * 6 + i;
+                let stray = i == 2 && (120..127).contains(&f);
+                let gap = i == 0 && (60..70).contains(&f);
+                assert_eq!(p.residual[k] < 0.0, stray || gap, "frame {f} point {i}");
+            }
+        }
+        let labels = p.labels.clone();
+        let w = r.warnings(&labels, 1);
+        assert!(w[0].contains("A3 7 frame(s) from frame 121"), "{w:?}");
+    }
+}
