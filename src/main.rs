@@ -218,6 +218,10 @@ mod cli {
         /// between markers on one segment (docs/decisions.md).
         #[arg(long)]
         no_swap_check: bool,
+        /// Track only the model's own markers: do not attach the trial's other markers
+        /// (clusters, medial markers) to the segments that carry them.
+        #[arg(long)]
+        no_extra_markers: bool,
     }
 
     #[derive(Args)]
@@ -665,6 +669,7 @@ mod cli {
             settings.control.root_first = !self.no_root_first;
             settings.refine_markers = !self.no_refine_markers;
             settings.check_swaps = !self.no_swap_check;
+            settings.extra_markers = !self.no_extra_markers;
             if let Some(eps) = self.singular_threshold {
                 if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
                     return Err(format!(

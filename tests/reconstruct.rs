@@ -559,6 +559,84 @@ fn label_swaps_are_exchanged_back_and_stray_samples_left_out() {
     );
 }
 
+/// A copy of `p` with one more point, `xyz(frame)` in the file's units.
+fn with_point(p: &c3d::Points, label: &str, xyz: impl Fn(usize) -> [f32; 3]) -> c3d::Points {
+    let n = p.labels.len();
+    let (mut pos, mut res) = (Vec::new(), Vec::new());
+    for f in 0..p.frames {
+        pos.extend_from_slice(&p.xyz[f * n..(f + 1) * n]);
+        pos.push(xyz(f));
+        res.extend_from_slice(&p.residual[f * n..(f + 1) * n]);
+        res.push(1.0);
+    }
+    let mut labels = p.labels.clone();
+    labels.push(label.to_string());
+    let mut out = c3d::Points::from_samples(labels, &p.units, p.rate, p.frames, pos, res);
+    out.first_frame = p.first_frame;
+    out
+}
+
+/// The thigh wands labelled LTH1/RTH1 (names the model does not have) in both trials, and a
+/// point fixed in the lab and a computed knee centre (LKJC) added: the wands are attached to
+/// the thighs they move with and tracked, which recovers the hip rotations the knee markers
+/// alone leave loose; the fixed point and the computed one are not tracked.
+#[test]
+fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them() {
+    let (s, mut trial, mut st) = synthetic(Motion::Gait, 1.0);
+    for c in [&mut trial, &mut st] {
+        for (from, to) in [("LTHI", "LTH1"), ("RTHI", "RTH1")] {
+            let i = c.points.index_of(from).unwrap();
+            c.points.labels[i] = to.into();
+        }
+    }
+    let knee = trial.points.index_of("LKNE").unwrap();
+    let n = trial.points.labels.len();
+    let copy = trial.points.clone();
+    trial.points = with_point(&trial.points, "LKJC", |f| copy.xyz[f * n + knee]);
+    trial.points = with_point(&trial.points, "FIXED", |_| [500.0, 400.0, 30.0]);
+    let with = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let off = Settings {
+        extra_markers: false,
+        ..Settings::default()
+    };
+    let without = run(&trial, Some(&st), &off).unwrap();
+    let sm = &with.summary;
+    println!("{:?}", sm.warnings);
+    for (name, body) in [("LTH1", "femur_l"), ("RTH1", "femur_r")] {
+        assert!(sm.markers.contains_key(name), "{name} not tracked");
+        assert!(
+            sm.warnings
+                .iter()
+                .any(|w| w.contains("attached") && w.contains(&format!("{name} ({body},"))),
+            "{:?}",
+            sm.warnings
+        );
+        assert!(!without.summary.markers.contains_key(name));
+    }
+    for name in ["LKJC", "FIXED"] {
+        assert!(!sm.markers.contains_key(name), "{name} tracked");
+    }
+    let err = |r: &markerspace::reconstruct::Reconstruction, dof: &str| {
+        coordinate_rmse(r, &s.truth)
+            .into_iter()
+            .find(|(n, _)| n == dof)
+            .unwrap()
+            .1
+    };
+    for dof in ["hip_rotation_l", "hip_rotation_r"] {
+        let (a, b) = (err(&with, dof), err(&without, dof));
+        println!("{dof}: {a:.2}° with the wands attached, {b:.2}° without");
+        assert!(a < 3.0, "{dof} {a:.2}°");
+        assert!(a < 0.5 * b, "{dof}: {a:.2}° against {b:.2}° without them");
+    }
+    assert!(
+        sm.rms_mm < 3.0 && sm.max_mm < 12.0,
+        "{} {}",
+        sm.rms_mm,
+        sm.max_mm
+    );
+}
+
 #[test]
 fn a_marker_that_jumps_stops_the_run_with_an_error_naming_the_frame_and_marker() {
     let mut s = synthesize(&SynthSpec {

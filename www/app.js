@@ -144,6 +144,7 @@ function currentSettings() {
     else if (key === 'hierarchy' && el.value === 'custom') s.hierarchy = state.customHierarchy;
     else if (key === 'refine_markers') s.refine_markers = el.value !== 'static';
     else if (key === 'check_swaps') s.check_swaps = el.value !== 'keep';
+    else if (key === 'extra_markers') s.extra_markers = el.value !== 'ignore';
     else s[key] = el.type === 'number' ? Number(el.value) : el.value;
   }
   return s;

@@ -83,6 +83,9 @@ pub struct Scaled {
     pub warnings: Vec<String>,
     /// The placement refined on the motion trial ([`refine_marker_placement`]), when it was.
     pub refinement: Option<Refinement>,
+    /// The trial's markers the model does not name, attached to segments
+    /// ([`attach_extra_markers`]).
+    pub attached: Vec<Attachment>,
 }
 
 /// Why scaling failed.
@@ -509,6 +512,7 @@ pub fn scale_to_static(
         mapping,
         warnings,
         refinement: None,
+        attached: Vec::new(),
     })
 }
 
@@ -573,6 +577,311 @@ pub struct Refinement {
     pub moved_mm: BTreeMap<String, f64>,
 }
 
+/// The best pose for targets `t` at a frame far from the others: solved from the previous
+/// frame's pose and from the static pose `start` (each with its root on this frame's pelvis,
+/// `root`), the better one refined. Leaves the pose in `data.qpos`.
+fn pose_far_frame(
+    model: &Model,
+    data: &mut Data,
+    start: &[f64],
+    previous: Option<&Vec<f64>>,
+    root: Option<(V3, UnitQuaternion<f64>)>,
+    t: &[Target],
+) -> crate::dynamics::ik::Solution {
+    let mut best: Option<(Vec<f64>, crate::dynamics::ik::Solution)> = None;
+    let seeds: Vec<&[f64]> = match previous {
+        Some(p) => vec![p, start],
+        None => vec![start],
+    };
+    for seed in seeds {
+        data.qpos.copy_from_slice(seed);
+        if let Some((p, q)) = root {
+            data.qpos[0..3].copy_from_slice(p.as_slice());
+            data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        }
+        let s = solve_pose(model, data, t, 12, 1e-6);
+        if best.as_ref().is_none_or(|b| s.rms < b.1.rms) {
+            best = Some((data.qpos.clone(), s));
+        }
+    }
+    let (q, _) = best.expect("one seed");
+    data.qpos.copy_from_slice(&q);
+    solve_pose(model, data, t, 40, 1e-6)
+}
+
+/// Frames of `traj` where at least three quarters of `markers` are seen, `count` of them
+/// evenly spaced.
+fn evenly_spaced_usable(
+    traj: &Trajectories,
+    markers: &[(usize, usize)],
+    count: usize,
+) -> Vec<usize> {
+    let usable: Vec<usize> = (0..traj.frames)
+        .filter(|&f| {
+            markers
+                .iter()
+                .filter(|&&(_, p)| traj.is_valid(f, p))
+                .count()
+                * 4
+                >= markers.len() * 3
+        })
+        .collect();
+    let k = count.min(usable.len());
+    (0..k).map(|i| usable[(i * usable.len()) / k]).collect()
+}
+
+/// A point of the trial the model does not name, attached to the segment that carries it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Attachment {
+    /// The marker's name in the model (the C3D label without the subject's prefix).
+    pub name: String,
+    /// The trajectory point.
+    #[serde(skip)]
+    pub point: usize,
+    /// The body it was attached to.
+    pub body: String,
+    /// RMS spread of its position in that body's frame over the fitted frames (mm).
+    pub spread_mm: f64,
+}
+
+/// What [`attach_extra_markers`] returns: the description with the markers added, the
+/// attachments, and the candidates left out with why.
+pub type Attached = (ModelDescription, Vec<Attachment>, Vec<(String, String)>);
+
+/// A trial frame and every body's rotation and origin in it.
+type PosedFrame = (usize, Vec<(Matrix3<f64>, V3)>);
+
+/// Largest standard deviation (mm) of a point's distances to a segment's joint centres and
+/// markers for it to be attached to that segment.
+pub const ATTACH_SPREAD_MM: f64 = 8.0;
+/// Farthest a point may sit from its segment (m): from the line between the segment's
+/// origin and each child's, or its markers.
+pub const ATTACH_REACH_M: f64 = 0.15;
+
+/// Points of the trial the model does not name — technical clusters, medial markers,
+/// anatomical landmarks of other marker sets — attached to the segment that carries them.
+/// With the model posed on `frames` evenly spaced frames by its own `markers` (model marker,
+/// point), each candidate of `extras` (name, point) is compared with every body that carries
+/// a tracked marker: the standard deviation of its distance to each of the body's reference
+/// points (its origin, its children's origins, its markers as measured), the largest of them.
+/// Distances, unlike positions in the body's frame, do not depend on a rotation the body's
+/// own markers leave unobserved (a thigh seen only by its knee marker turns freely about
+/// the line through its hip and knee). The point goes to the best body when that spread is
+/// at most [`ATTACH_SPREAD_MM`], no other body comes within 2× + 5 mm of it (a trial that
+/// hardly moves, or a point near a joint, cannot tell them apart), it was seen on at least a
+/// third of the frames, and its mean position in the body's frame lies within
+/// [`ATTACH_REACH_M`] of the segment. That mean is its placement (refined with the others by
+/// [`refine_marker_placement`] when that runs after). Names already in the model are
+/// skipped.
+pub fn attach_extra_markers(
+    desc: &ModelDescription,
+    start: &[f64],
+    traj: &Trajectories,
+    markers: &[(usize, usize)],
+    extras: &[(String, usize)],
+    frames: usize,
+) -> Result<Attached, ScaleError> {
+    let model = Model::build(desc).map_err(|e| ScaleError(e.to_string()))?;
+    let mut out = desc.clone();
+    let (mut attached, mut left) = (Vec::new(), Vec::new());
+    let picked = evenly_spaced_usable(traj, markers, frames);
+    if extras.is_empty() || picked.len() < 3 {
+        return Ok((out, attached, left));
+    }
+    let n_pts = traj.count();
+    let at = |f: usize, p: usize| V3::from(traj.pos[f * n_pts + p]);
+    let mut data = Data::new(&model);
+    data.gravity = V3::from(traj.gravity);
+    // Poses per picked frame, and each body's frame there.
+    let mut frames_rt: Vec<PosedFrame> = Vec::new();
+    let mut fits = Vec::new();
+    let mut previous: Option<Vec<f64>> = None;
+    for &f in &picked {
+        let t: Vec<Target> = markers
+            .iter()
+            .filter(|&&(m, p)| traj.is_valid(f, p) && m < model.marker_name.len())
+            .map(|&(m, p)| Target {
+                marker: m,
+                position: at(f, p),
+                weight: 1.0,
+            })
+            .collect();
+        let root = root_pose_from_pelvis(|name| {
+            markers
+                .iter()
+                .find(|&&(m, p)| model.marker_name[m] == name && traj.is_valid(f, p))
+                .map(|&(_, p)| at(f, p))
+        });
+        let s = pose_far_frame(&model, &mut data, start, previous.as_ref(), root, &t);
+        previous = Some(data.qpos.clone());
+        kinematics(&model, &mut data);
+        let frames_of_bodies = (0..model.nbody)
+            .map(|b| (data.xrot[b], data.xpos[b]))
+            .collect();
+        frames_rt.push((f, frames_of_bodies));
+        fits.push(s.rms);
+    }
+    // Frames whose pose solve found a local minimum do not vote.
+    let mut sorted = fits.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let good: Vec<&PosedFrame> = frames_rt
+        .iter()
+        .zip(&fits)
+        .filter(|(_, &r)| r <= 2.0 * median + 1e-3)
+        .map(|(x, _)| x)
+        .collect();
+    // The segments the marker set defines: bodies with a tracked marker (a point near a
+    // joint cannot be told apart between short intermediate bodies, such as the talus
+    // between the shank and the heel, and one on a body no marker poses only follows it).
+    // Children per body.
+    let mut carries = vec![false; model.nbody];
+    for &(m, _) in markers {
+        carries[model.marker_body[m]] = true;
+    }
+    let mut children: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
+    for b in 0..model.nbody {
+        if let Some(p) = model.body_parent[b] {
+            children[p].push(b);
+        }
+    }
+    // Each body's reach: its origin, its children's origins and its markers (body frame).
+    let mut ends: Vec<Vec<V3>> = vec![Vec::new(); model.nbody];
+    for b in 0..model.nbody {
+        if let Some(p) = model.body_parent[b] {
+            ends[p].push(model.body_pos[b]);
+        }
+    }
+    for (m, &b) in model.marker_body.iter().enumerate() {
+        ends[b].push(model.marker_pos[m]);
+    }
+    let reach = |b: usize, r: &V3| -> f64 {
+        let mut d = r.norm();
+        for e in &ends[b] {
+            let len2 = e.norm_squared();
+            let s = if len2 > 0.0 {
+                (r.dot(e) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            d = d.min((r - e * s).norm());
+        }
+        d
+    };
+    for (name, p) in extras {
+        if model.marker(name).is_some() || out.markers.iter().any(|m| m.name == *name) {
+            left.push((name.clone(), "the model has a marker of that name".into()));
+            continue;
+        }
+        let seen: Vec<usize> = (0..good.len())
+            .filter(|&k| traj.is_valid(good[k].0, *p))
+            .collect();
+        if seen.len() * 3 < good.len() || seen.len() < 3 {
+            left.push((name.clone(), "seen on too few frames".into()));
+            continue;
+        }
+        // Per body, how much the point's distances to the body's reference points vary (the
+        // largest standard deviation over them): its origin, its children's origins (joint
+        // centres) and its tracked markers as measured. Distances do not depend on the body's rotation about the line through
+        // its joint centres, which its own markers may leave unobserved (a thigh seen only
+        // by its knee marker) until this point is attached.
+        let mut spreads: Vec<(f64, usize)> = Vec::new();
+        for b in 0..model.nbody {
+            if !carries[b] {
+                continue;
+            }
+            let (mut worst, mut refs) = (0.0f64, 0usize);
+            let mut one = |dist: &dyn Fn(usize) -> Option<f64>| {
+                let d: Vec<f64> = seen.iter().filter_map(|&k| dist(k)).collect();
+                if d.len() * 2 >= seen.len() && d.len() >= 3 {
+                    let mean = d.iter().sum::<f64>() / d.len() as f64;
+                    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d.len() as f64;
+                    worst = worst.max(var.sqrt());
+                    refs += 1;
+                }
+            };
+            let x = |k: usize| at(good[k].0, *p);
+            one(&|k| Some((x(k) - good[k].1[b].1).norm()));
+            for c in children[b].iter().copied() {
+                one(&|k| Some((x(k) - good[k].1[c].1).norm()));
+            }
+            for &(m, q) in markers {
+                if model.marker_body[m] == b {
+                    one(&|k| {
+                        traj.is_valid(good[k].0, q)
+                            .then(|| (x(k) - at(good[k].0, q)).norm())
+                    });
+                }
+            }
+            if refs >= 2 {
+                spreads.push((worst, b));
+            }
+        }
+        spreads.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let Some(&(spread, b)) = spreads.first() else {
+            left.push((name.clone(), "no segment to compare it with".into()));
+            continue;
+        };
+        let spread_mm = spread * 1000.0;
+        if spread_mm > ATTACH_SPREAD_MM {
+            left.push((
+                name.clone(),
+                format!("moves against every segment (≥ {spread_mm:.0} mm RMS)"),
+            ));
+            continue;
+        }
+        // Another segment nearly as good: the trial does not move enough to tell them apart,
+        // or the point sits near the joint between them. Either way it is left out (points
+        // near joints attached to the neighbour by that margin made the fits worse).
+        if let Some(&(second, c)) = spreads.get(1) {
+            if second * 1000.0 < 2.0 * spread_mm + 5.0 {
+                left.push((
+                    name.clone(),
+                    format!(
+                        "{} or {}: the trial does not move enough to tell ({:.1} and {:.1} mm RMS)",
+                        model.body_name[b],
+                        model.body_name[c],
+                        spread_mm,
+                        second * 1000.0
+                    ),
+                ));
+                continue;
+            }
+        }
+        let local: Vec<V3> = seen
+            .iter()
+            .map(|&k| {
+                let (rot, pos) = good[k].1[b];
+                rot.transpose() * (at(good[k].0, *p) - pos)
+            })
+            .collect();
+        let mean = local.iter().fold(V3::zeros(), |a, r| a + r) / local.len() as f64;
+        if reach(b, &mean) > ATTACH_REACH_M {
+            left.push((
+                name.clone(),
+                format!(
+                    "fixed to {} but {:.0} mm away from it",
+                    model.body_name[b],
+                    reach(b, &mean) * 1000.0
+                ),
+            ));
+            continue;
+        }
+        out.markers.push(super::MarkerDesc {
+            name: name.clone(),
+            body: model.body_name[b].clone(),
+            pos: [mean.x, mean.y, mean.z],
+        });
+        attached.push(Attachment {
+            name: name.clone(),
+            point: *p,
+            body: model.body_name[b].clone(),
+            spread_mm,
+        });
+    }
+    Ok((out, attached, left))
+}
+
 /// Largest number of trial frames [`refine_marker_placement`] fits.
 pub const REFINE_FRAMES: usize = 16;
 
@@ -611,23 +920,11 @@ pub fn refine_marker_placement(
             .collect()
     };
     // Frames with enough markers to pose every observed segment, evenly spaced.
-    let usable: Vec<usize> = (0..traj.frames)
-        .filter(|&f| {
-            markers
-                .iter()
-                .filter(|&&(_, p)| traj.is_valid(f, p))
-                .count()
-                * 4
-                >= markers.len() * 3
-        })
-        .collect();
+    let picked = evenly_spaced_usable(traj, markers, frames);
     let mut out = Refinement::default();
-    if usable.is_empty() || frames == 0 || rounds == 0 {
+    if picked.is_empty() || rounds == 0 {
         return Ok((desc.clone(), out));
     }
-    let picked: Vec<usize> = (0..frames.min(usable.len()))
-        .map(|k| usable[(k * usable.len()) / frames.min(usable.len())])
-        .collect();
     out.frames = picked.len();
     let mut data = Data::new(&model);
     data.gravity = V3::from(traj.gravity);
@@ -653,27 +950,7 @@ pub fn refine_marker_placement(
         for (k, &f) in picked.iter().enumerate() {
             let t = targets(&model, f);
             let sol = if round == 0 {
-                // The frames are far apart: start both from the last frame's pose and from
-                // the static pose (each with its root on this frame's pelvis), keep the better.
-                let mut best: Option<(Vec<f64>, super::super::dynamics::ik::Solution)> = None;
-                let seeds: Vec<Vec<f64>> = match poses.last() {
-                    Some(p) => vec![p.clone(), start.to_vec()],
-                    None => vec![start.to_vec()],
-                };
-                for seed in seeds {
-                    data.qpos.copy_from_slice(&seed);
-                    if let Some((p, q)) = root[k] {
-                        data.qpos[0..3].copy_from_slice(p.as_slice());
-                        data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
-                    }
-                    let s = solve_pose(&model, &mut data, &t, 12, 1e-6);
-                    if best.as_ref().is_none_or(|b| s.rms < b.1.rms) {
-                        best = Some((data.qpos.clone(), s));
-                    }
-                }
-                let (q, _) = best.expect("one seed");
-                data.qpos.copy_from_slice(&q);
-                let s = solve_pose(&model, &mut data, &t, 40, 1e-6);
+                let s = pose_far_frame(&model, &mut data, start, poses.last(), root[k], &t);
                 poses.push(data.qpos.clone());
                 s
             } else {

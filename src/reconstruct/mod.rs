@@ -12,8 +12,8 @@ use crate::dynamics::{self, Data};
 use crate::model::default::Variant;
 use crate::model::deleva::Sex;
 use crate::model::scale::{
-    refine_marker_placement, root_pose_from_pelvis, scale_to_static, Refinement, ScaleOptions,
-    Scaled, REFINE_FRAMES,
+    attach_extra_markers, refine_marker_placement, root_pose_from_pelvis, scale_to_static,
+    Refinement, ScaleOptions, Scaled, REFINE_FRAMES,
 };
 
 /// Rounds of [`refine_marker_placement`] (pose solves, then placements).
@@ -64,6 +64,9 @@ pub struct Settings {
     /// Find label swaps and mislabelled samples by the distances within segments, and
     /// exchange them back or leave them out ([`crate::signal::rigid`]).
     pub check_swaps: bool,
+    /// Attach the trial's markers the model does not name to the segments that carry them
+    /// ([`attach_extra_markers`]) and track them too.
+    pub extra_markers: bool,
 }
 
 impl Default for Settings {
@@ -83,6 +86,7 @@ impl Default for Settings {
             mapping: BTreeMap::new(),
             refine_markers: true,
             check_swaps: true,
+            extra_markers: true,
         }
     }
 }
@@ -329,7 +333,7 @@ pub fn reconstruct_observed(
         &settings.mapping,
     );
     warnings.extend(mapping.warnings.iter().cloned());
-    let tracked_markers: Vec<(usize, usize)> = mapping
+    let mut tracked_markers: Vec<(usize, usize)> = mapping
         .mapped
         .iter()
         .filter_map(|m| model.marker(&m.model).map(|i| (i, m.index)))
@@ -339,6 +343,55 @@ pub fn reconstruct_observed(
             "only {} of the model's markers are in the trial: at least 3 are needed",
             tracked_markers.len()
         )));
+    }
+    // The model's own markers in the trial (they, not the attached ones, decide where the
+    // subject is seen).
+    let own_points: Vec<usize> = tracked_markers.iter().map(|t| t.1).collect();
+    // The trial's other markers (clusters, medial markers, other marker sets' landmarks),
+    // attached to the segments that carry them (then refined with the others).
+    if settings.extra_markers {
+        let extras = extra_marker_candidates(trial, &traj, &mapping);
+        if !extras.is_empty() {
+            let (desc, attached, left) = attach_extra_markers(
+                &scaled.description,
+                &scaled.static_qpos,
+                &traj,
+                &tracked_markers,
+                &extras,
+                ATTACH_FRAMES,
+            )
+            .map_err(|e| input(e.to_string()))?;
+            if !attached.is_empty() {
+                model = Model::build(&desc).map_err(|e| input(e.to_string()))?;
+                scaled.description = desc;
+                let list: Vec<String> = attached
+                    .iter()
+                    .map(|a| format!("{} ({}, {:.1} mm)", a.name, a.body, a.spread_mm))
+                    .collect();
+                warnings.push(format!(
+                    "{} marker(s) the model does not name were attached to the segments that carry them (the largest SD of their distances to that segment's joint centres and markers): {}",
+                    attached.len(),
+                    list.join(", ")
+                ));
+                for a in &attached {
+                    if let Some(i) = model.marker(&a.name) {
+                        tracked_markers.push((i, a.point));
+                    }
+                }
+            }
+            let moving: Vec<String> = left
+                .iter()
+                .filter(|(_, why)| !why.contains("too few"))
+                .map(|(n, why)| format!("{n} ({why})"))
+                .collect();
+            if !moving.is_empty() {
+                warnings.push(format!(
+                    "marker(s) the model does not name and no segment carries are not tracked: {}",
+                    moving.join(", ")
+                ));
+            }
+            scaled.attached = attached;
+        }
     }
     if settings.refine_markers {
         let (desc, refinement) = refine_marker_placement(
@@ -415,7 +468,7 @@ pub fn reconstruct_observed(
         .map(|f| {
             tracked
                 .iter()
-                .filter(|&&(_, p, _)| traj.is_valid(f, p))
+                .filter(|&&(_, p, _)| own_points.contains(&p) && traj.is_valid(f, p))
                 .count()
         })
         .collect();
@@ -427,17 +480,17 @@ pub fn reconstruct_observed(
     let end = (0..traj.frames)
         .rposition(|f| seen[f] >= enough)
         .map_or(traj.frames, |l| l + 1);
-    let tracked_count = tracked.len();
+    let tracked_count = tracked.iter().filter(|t| own_points.contains(&t.1)).count();
     if first > 0 {
         warnings.push(format!(
-            "the reconstruction starts at frame {} (earlier frames have fewer than {enough} of the {tracked_count} tracked markers)",
+            "the reconstruction starts at frame {} (earlier frames have fewer than {enough} of the {tracked_count} tracked model markers)",
             traj.first_frame + first as u32,
         ));
     }
     let mut traj = traj;
     if end < traj.frames {
         warnings.push(format!(
-            "the reconstruction ends at frame {} (later frames have fewer than {enough} of the {tracked_count} tracked markers)",
+            "the reconstruction ends at frame {} (later frames have fewer than {enough} of the {tracked_count} tracked model markers)",
             traj.first_frame + end as u32 - 1,
         ));
         let n = traj.count();
@@ -556,7 +609,7 @@ pub fn reconstruct_observed(
             .collect::<Vec<_>>()
             .join(", ");
         warnings.push(format!(
-            "{frames_lost} frames ({list}{}) have fewer than {enough} of the {tracked_count} tracked markers: the model there follows only the markers seen, and is posed again from the markers where they return",
+            "{frames_lost} frames ({list}{}) have fewer than {enough} of the {tracked_count} tracked model markers: the model there follows only the markers seen, and is posed again from the markers where they return",
             if lost.len() > 5 { ", …" } else { "" }
         ));
     }
@@ -793,6 +846,68 @@ pub fn reconstruct_observed(
 
 /// The first window of `frames` frames in which the most valid samples of all points are
 /// seen: where a trial without a static trial is scaled.
+/// Frames posed to attach the trial's other markers ([`attach_extra_markers`]).
+const ATTACH_FRAMES: usize = 24;
+
+/// The trial's points that no model marker maps to and that may be markers: not computed
+/// by another program ([`is_computed_point`], or listed in POINT:ANGLES, FORCES, MOMENTS,
+/// POWERS or SCALARS), and with the subject's label prefix when its mapped markers have
+/// one (other prefixes are other subjects or objects). Named without the prefix.
+fn extra_marker_candidates(
+    trial: &C3d,
+    traj: &Trajectories,
+    mapping: &crate::signal::mapping::Mapping,
+) -> Vec<(String, usize)> {
+    use crate::signal::mapping::{is_computed_point, strip_prefix};
+    let prefixes = &trial.subject.label_prefixes;
+    let prefix_of = |label: &str| {
+        let rest = strip_prefix(label, prefixes);
+        label[..label.len() - rest.len()].to_string()
+    };
+    let subject_prefix = mapping.mapped.first().map(|m| prefix_of(&m.label));
+    let mut outputs: Vec<String> = Vec::new();
+    for name in [
+        "ANGLES",
+        "FORCES",
+        "MOMENTS",
+        "POWERS",
+        "SCALARS",
+        "REACTIONS",
+    ] {
+        outputs.extend(
+            trial
+                .strings("POINT", name)
+                .iter()
+                .map(|l| strip_prefix(l.trim(), prefixes).trim().to_string()),
+        );
+    }
+    let mapped: Vec<usize> = mapping.mapped.iter().map(|m| m.index).collect();
+    let mut out: Vec<(String, usize)> = Vec::new();
+    for (i, label) in traj.labels.iter().enumerate() {
+        if mapped.contains(&i) || label.trim().is_empty() {
+            continue;
+        }
+        if subject_prefix
+            .as_ref()
+            .is_some_and(|p| prefix_of(label) != *p)
+        {
+            continue;
+        }
+        let name = strip_prefix(label, prefixes).trim().to_string();
+        if name.is_empty()
+            || is_computed_point(&name)
+            || outputs.contains(&name)
+            || out.iter().any(|(n, _)| *n == name)
+        {
+            continue;
+        }
+        if (0..traj.frames).any(|f| traj.is_valid(f, i)) {
+            out.push((name, i));
+        }
+    }
+    out
+}
+
 /// The file's points with label swaps exchanged back and samples inconsistent with their
 /// segment dropped ([`repair_by_segment_distances`]; unchanged when `settings.check_swaps`
 /// is off), and warnings naming them. The segments are the model's bodies, the markers the
@@ -1021,6 +1136,7 @@ fn summarise(
             max_step_mm: settings.max_step_mm,
             refine_markers: settings.refine_markers,
             check_swaps: settings.check_swaps,
+            extra_markers: settings.extra_markers,
             user_hierarchy: settings.hierarchy.is_some(),
         },
         variant,
@@ -1045,6 +1161,8 @@ pub struct RunSettings {
     pub refine_markers: bool,
     /// Whether label swaps were looked for.
     pub check_swaps: bool,
+    /// Whether the trial's other markers were attached to segments.
+    pub extra_markers: bool,
     /// The user's hierarchy was used (else the automatic one).
     pub user_hierarchy: bool,
 }

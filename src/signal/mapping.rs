@@ -94,6 +94,43 @@ pub fn strip_prefix<'a>(label: &'a str, prefixes: &[String]) -> &'a str {
     }
 }
 
+/// Whether a point label (without its subject prefix) names what another program computed
+/// rather than a marker: Plug-in Gait's segment points (`LFEO`, `PELA`, … : segment code and
+/// Origin/Anterior/Lateral/Proximal), joint centres (`LHJC`, `midHJC`, `LCalJC`, …), centres
+/// of mass, axis and origin points (`AXISXPelvis`, `ORIGINRCal`), axis components (`HEAD_X`),
+/// force-plate points (`fp0corner0`), midpoints (`midASIS`), and angles, forces, moments and
+/// powers stored as points. The file's POINT:ANGLES, FORCES, MOMENTS, POWERS and SCALARS
+/// lists name more of them.
+pub fn is_computed_point(label: &str) -> bool {
+    let n = label.trim();
+    let up = n.to_ascii_uppercase();
+    let b = up.as_bytes();
+    let segment_point = b.len() == 4 && matches!(b[3], b'O' | b'A' | b'L' | b'P') && {
+        let code = &up[..3];
+        ["PEL", "TRX", "HED"].contains(&code)
+            || (matches!(b[0], b'L' | b'R')
+                && ["FE", "TI", "FO", "TO", "CL", "HU", "RA", "HN"].contains(&&up[1..3]))
+    };
+    let joint_centre = up
+        .match_indices("JC")
+        .any(|(i, _)| i + 2 == up.len() || b[i + 2].is_ascii_digit());
+    segment_point
+        || joint_centre
+        || up.starts_with("CENTREOFMASS")
+        || up.starts_with("CENTEROFMASS")
+        || up == "COM"
+        || up.starts_with("AXIS")
+        || up.starts_with("ORIGIN")
+        || up.starts_with("MID")
+        || ["_X", "_Y", "_Z"].iter().any(|s| up.ends_with(s))
+        || (up.starts_with("FP") && b.get(2).is_some_and(u8::is_ascii_digit))
+        || [
+            "ANGLE", "ANGLES", "FORCE", "MOMENT", "POWER", "GRF", "ABS", "ROTATION",
+        ]
+        .iter()
+        .any(|s| up.ends_with(s))
+}
+
 /// The alias table: normalised alias → model marker name.
 pub fn alias_table() -> BTreeMap<String, &'static str> {
     let mut t = BTreeMap::new();
@@ -347,5 +384,59 @@ mod tests {
             "LASI"
         );
         assert_eq!(strip_prefix("Daphnee:ASISr", &[]), "ASISr");
+    }
+
+    #[test]
+    fn computed_points_are_told_from_markers() {
+        for p in [
+            "LFEO",
+            "PELA",
+            "HEDP",
+            "TRXL",
+            "RHNO",
+            "LHJC",
+            "midHJC",
+            "LCalJC",
+            "RHJC1",
+            "CentreOfMass",
+            "CentreOfMassFloor",
+            "AXISXPelvis",
+            "ORIGINRCal",
+            "HEAD_X",
+            "fp0corner0",
+            "fp1origin",
+            "midASIS",
+            "LKneeAngles",
+            "LAbsAnkleAngle",
+            "LHipPower",
+            "LGroundReactionForce",
+            "RNormalisedGRF",
+            "RTibiaRotation",
+            "LHipForceAbs",
+            "RAnkleMoment",
+        ] {
+            assert!(is_computed_point(p), "{p} is computed");
+        }
+        for m in [
+            "RTH1",
+            "LMKNE",
+            "RTro",
+            "LFIN",
+            "LFRA",
+            "RHEE",
+            "LTOE",
+            "PV1",
+            "pv4",
+            "C7",
+            "LTRC",
+            "RMMAL",
+            "SCAP_AA",
+            "pRightPinky",
+            "LTIB",
+            "RFHD",
+            "DELT",
+        ] {
+            assert!(!is_computed_point(m), "{m} is a marker");
+        }
     }
 }

@@ -275,6 +275,8 @@ struct WebSettings {
     refine_markers: Option<bool>,
     /// Look for label swaps by the distances within segments (default on).
     check_swaps: Option<bool>,
+    /// Attach the trial's other markers to segments (default on).
+    extra_markers: Option<bool>,
     /// `"auto"`, `"one-level"`, or `{ "levels": [[names…], …] }`.
     hierarchy: Option<serde_json::Value>,
     /// Model marker → C3D label.
@@ -360,6 +362,9 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     }
     if let Some(c) = w.check_swaps {
         s.check_swaps = c;
+    }
+    if let Some(x) = w.extra_markers {
+        s.extra_markers = x;
     }
     match &w.hierarchy {
         None => {}
@@ -563,6 +568,7 @@ fn settings_json(s: &crate::reconstruct::Settings) -> String {
         "max_step_mm": s.max_step_mm,
         "refine_markers": s.refine_markers,
         "check_swaps": s.check_swaps,
+        "extra_markers": s.extra_markers,
         "mapping": s.mapping,
     })
     .to_string()
