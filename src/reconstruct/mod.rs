@@ -24,7 +24,7 @@ const REFINE_PRIOR: f64 = 1.0;
 const REFINE_WARN_MM: f64 = 15.0;
 use crate::model::Model;
 use crate::signal::mapping::map_labels;
-use crate::signal::rigid::{repair_by_segment_distances, RigidReport};
+use crate::signal::rigid::repair_by_segment_distances;
 use crate::signal::{condition_points, ConditionSpec, Trajectories};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -944,13 +944,13 @@ fn checked_points<'a>(
     if groups.is_empty() {
         return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
     }
-    let mut points = c3d.points.clone();
-    let report = repair_by_segment_distances(&mut points, to_m, &groups);
-    if report == RigidReport::default() {
-        return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
+    match repair_by_segment_distances(&c3d.points, to_m, &groups) {
+        Some((points, report)) => {
+            let warnings = report.warnings(&points.labels, points.first_frame);
+            Ok((Cow::Owned(points), warnings))
+        }
+        None => Ok((Cow::Borrowed(&c3d.points), Vec::new())),
     }
-    let warnings = report.warnings(&points.labels, points.first_frame);
-    Ok((Cow::Owned(points), warnings))
 }
 
 fn scaling_window(traj: &Trajectories, frames: usize) -> usize {

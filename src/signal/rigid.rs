@@ -116,16 +116,23 @@ fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// segment) and repair `points` in place: swapped labels exchanged back, samples left
 /// inconsistent made invalid (residual −1). `to_m` converts the file's units to metres.
 pub fn repair_by_segment_distances(
-    points: &mut Points,
+    points: &Points,
     to_m: f64,
     groups: &[Vec<usize>],
-) -> RigidReport {
+) -> Option<(Points, RigidReport)> {
+    let (repaired, report) = repair(points, to_m, groups)?;
+    (report != RigidReport::default()).then_some((repaired, report))
+}
+
+/// [`repair_by_segment_distances`]; `None` before copying the points when no pair has a
+/// displaced frame.
+fn repair(points: &Points, to_m: f64, groups: &[Vec<usize>]) -> Option<(Points, RigidReport)> {
     let n = points.count();
     let frames = points.frames;
     let rate = if points.rate.is_finite() && points.rate > 0.0 {
         points.rate
     } else {
-        return RigidReport::default();
+        return None;
     };
     let pos = |p: &Points, f: usize, i: usize| -> Option<[f64; 3]> {
         let k = f * n + i;
@@ -178,8 +185,10 @@ pub fn repair_by_segment_distances(
     }
     let mut report = RigidReport::default();
     if pairs.is_empty() {
-        return report;
+        return None;
     }
+    let mut owned = points.clone();
+    let points = &mut owned;
     // Per point, the pairs it belongs to.
     let mut of_point: Vec<Vec<usize>> = vec![Vec::new(); n];
     for (k, p) in pairs.iter().enumerate() {
@@ -386,7 +395,7 @@ pub fn repair_by_segment_distances(
             _ => report.dropped.push((i, vec![(f, 1)])),
         }
     }
-    report
+    Some((owned, report))
 }
 
 /// The consistent distance of the pair (i, j) at frame `f` and its tolerance: the pair's own
@@ -517,11 +526,11 @@ mod tests {
     #[test]
     fn a_clean_trial_and_a_smooth_soft_tissue_drift_are_left_alone() {
         for drift in [0.0, 60.0] {
-            let mut p = triangles(200, drift);
-            let before = p.clone();
-            let r = repair_by_segment_distances(&mut p, 1e-3, &groups());
-            assert_eq!(r, RigidReport::default(), "drift {drift} mm");
-            assert_eq!(p, before);
+            let p = triangles(200, drift);
+            assert!(
+                repair_by_segment_distances(&p, 1e-3, &groups()).is_none(),
+                "drift {drift} mm"
+            );
         }
     }
 
@@ -533,7 +542,7 @@ mod tests {
             for f in from..from + len {
                 p.xyz.swap(f * 6 + 1, f * 6 + 4);
             }
-            let r = repair_by_segment_distances(&mut p, 1e-3, &groups());
+            let (p, r) = repair_by_segment_distances(&p, 1e-3, &groups()).unwrap();
             assert_eq!(
                 r.swaps,
                 vec![Swap {
@@ -560,7 +569,7 @@ mod tests {
         for f in 60..70 {
             p.residual[f * 6] = -1.0;
         }
-        let r = repair_by_segment_distances(&mut p, 1e-3, &groups());
+        let (p, r) = repair_by_segment_distances(&p, 1e-3, &groups()).unwrap();
         assert!(r.swaps.is_empty(), "{r:?}");
         assert_eq!(r.dropped, vec![(2, vec![(120, 7)])]);
         for f in 0..200 {
