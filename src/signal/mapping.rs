@@ -260,7 +260,12 @@ pub fn map_labels(
                     how,
                 });
                 let others: Vec<&str> = (0..labels.len())
-                    .filter(|&j| !taken[j] && table.get(&normalise(&stripped[j])) == Some(&model))
+                    .filter(|&j| {
+                        !taken[j]
+                            && table.get(&normalise(&stripped[j])) == Some(&model)
+                            // Plug-in Gait's computed LFEL beside its LKNE is no rival.
+                            && !(how == "exact" && is_computed_point(&stripped[j]))
+                    })
                     .map(|j| labels[j].as_str())
                     .collect();
                 if !others.is_empty() {

@@ -375,7 +375,11 @@ pub fn condition_points(
                 };
             }
         }
-        if !dropped.is_empty() {
+        // Points another program computed (angles, joint centres, …) are conditioned like
+        // markers but not named in the warnings, which speak of markers.
+        let computed =
+            || mapping::is_computed_point(mapping::strip_prefix(&label, prefixes).trim());
+        if !dropped.is_empty() && !computed() {
             short_runs.push(format!(
                 "{label} ({} from frame {})",
                 dropped.len(),
@@ -401,12 +405,20 @@ pub fn condition_points(
             short_runs.join(", marker ")
         ));
     }
-    match no_data.len() {
+    let empty: Vec<&String> = no_data
+        .iter()
+        .filter(|l| !mapping::is_computed_point(mapping::strip_prefix(l, prefixes).trim()))
+        .collect();
+    match empty.len() {
         0 => {}
-        1 => warnings.push(format!("marker {} has no valid frame", no_data[0])),
+        1 => warnings.push(format!("marker {} has no valid frame", empty[0])),
         k => warnings.push(format!(
             "{k} markers have no valid frame: marker {}",
-            no_data.join(", marker ")
+            empty
+                .iter()
+                .map(|s| s.as_str())
+                .collect::<Vec<_>>()
+                .join(", marker ")
         )),
     }
     let data_up = up_from_data(&p.labels, prefixes, frames, rate, |f, pt| {
