@@ -346,7 +346,10 @@ pub fn reconstruct_observed(
     }
     // The model's own markers in the trial (they, not the attached ones, decide where the
     // subject is seen).
-    let own_points: Vec<usize> = tracked_markers.iter().map(|t| t.1).collect();
+    let mut own_points = vec![false; traj.count()];
+    for t in &tracked_markers {
+        own_points[t.1] = true;
+    }
     // The trial's other markers (clusters, medial markers, other marker sets' landmarks),
     // attached to the segments that carry them (then refined with the others).
     if settings.extra_markers {
@@ -468,7 +471,7 @@ pub fn reconstruct_observed(
         .map(|f| {
             tracked
                 .iter()
-                .filter(|&&(_, p, _)| own_points.contains(&p) && traj.is_valid(f, p))
+                .filter(|&&(_, p, _)| own_points[p] && traj.is_valid(f, p))
                 .count()
         })
         .collect();
@@ -480,7 +483,7 @@ pub fn reconstruct_observed(
     let end = (0..traj.frames)
         .rposition(|f| seen[f] >= enough)
         .map_or(traj.frames, |l| l + 1);
-    let tracked_count = tracked.iter().filter(|t| own_points.contains(&t.1)).count();
+    let tracked_count = tracked.iter().filter(|t| own_points[t.1]).count();
     if first > 0 {
         warnings.push(format!(
             "the reconstruction starts at frame {} (earlier frames have fewer than {enough} of the {tracked_count} tracked model markers)",
