@@ -143,3 +143,111 @@ fn missing_pelvis_markers_are_a_clear_error() {
     let e = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default)).unwrap_err();
     assert!(e.to_string().contains("LASI and RASI"), "{e}");
 }
+
+/// A medial knee marker opposite the lateral one (LMKNE, placed through the true knee
+/// centre of the synthetic subject's static pose, on a knee 30 mm wider than the default
+/// width) puts the scaled knee centre at their midpoint, within a millimetre of the truth;
+/// the default knee width (no KneeWidth in the file) leaves it about 15 mm off.
+#[test]
+fn a_medial_knee_marker_puts_the_knee_centre_between_the_epicondyles() {
+    use markerspace::dynamics::ik::{solve_pose, Target};
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::Model;
+    use markerspace::synth::{synthesize, Motion, SynthSpec};
+    use nalgebra::Vector3;
+    let s = synthesize(&SynthSpec {
+        motion: Motion::Gait,
+        ..SynthSpec::default()
+    })
+    .unwrap();
+    let st = &s.static_trial;
+    let (traj, _) = condition(st, &ConditionSpec::default()).unwrap();
+    // The truth's static pose, from its own exact markers.
+    let truth = Model::build(&s.model).unwrap();
+    let mut data = Data::new(&truth);
+    let n = traj.count();
+    let mean = |i: usize| {
+        (0..traj.frames)
+            .map(|f| Vector3::from(traj.pos[f * n + i]))
+            .sum::<Vector3<f64>>()
+            / traj.frames as f64
+    };
+    let targets: Vec<Target> = (0..truth.marker_name.len())
+        .filter_map(|m| {
+            let i = traj
+                .labels
+                .iter()
+                .position(|l| *l == truth.marker_name[m])?;
+            Some(Target {
+                marker: m,
+                position: mean(i),
+                weight: 1.0,
+            })
+        })
+        .collect();
+    let at = |name: &str| {
+        targets
+            .iter()
+            .find(|t| truth.marker_name[t.marker] == name)
+            .map(|t| t.position)
+    };
+    if let Some((p, q)) = markerspace::model::scale::root_pose_from_pelvis(at) {
+        data.qpos[0..3].copy_from_slice(p.as_slice());
+        data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+    }
+    let fit = solve_pose(&truth, &mut data, &targets, 200, 0.0);
+    assert!(fit.rms < 1e-4, "truth pose fit {:.3} mm", fit.rms * 1e3);
+    kinematics(&truth, &mut data);
+    let knee = data.xpos[truth.body("tibia_l").unwrap()];
+    // A knee 30 mm wider than the model's default width: LKNE 15 mm further out along the
+    // line from the centre, LMKNE opposite it.
+    let lateral0 = at("LKNE").unwrap();
+    let lateral = lateral0 + (lateral0 - knee).normalize() * 0.015;
+    let medial = 2.0 * knee - lateral;
+    // The static trial with LKNE moved and LMKNE added, mm.
+    let p = &st.points;
+    let k = p.labels.len();
+    let lkne = p.index_of("LKNE").unwrap();
+    let (mut xyz, mut res) = (Vec::new(), Vec::new());
+    for f in 0..p.frames {
+        let mut row = p.xyz[f * k..(f + 1) * k].to_vec();
+        row[lkne] = [0, 1, 2].map(|a| (lateral[a] * 1000.0) as f32);
+        xyz.extend_from_slice(&row);
+        xyz.push([0, 1, 2].map(|a| (medial[a] * 1000.0) as f32));
+        res.extend_from_slice(&p.residual[f * k..(f + 1) * k]);
+        res.push(1.0);
+    }
+    let mut labels = p.labels.clone();
+    labels.push("LMKNE".into());
+    let mut with = st.clone();
+    with.points = c3d::Points::from_samples(labels, &p.units, p.rate, p.frames, xyz, res);
+    let (traj_with, _) = condition(&with, &ConditionSpec::default()).unwrap();
+    let knee_of = |c: &c3d::C3d, t: &markerspace::signal::Trajectories| {
+        let sc = scale_to_static(c, t, 0..t.frames, &opts(Variant::Default)).unwrap();
+        let m = Model::build(&sc.description).unwrap();
+        let mut d = Data::new(&m);
+        d.qpos.copy_from_slice(&sc.static_qpos);
+        kinematics(&m, &mut d);
+        (d.xpos[m.body("tibia_l").unwrap()], sc.warnings)
+    };
+    let mut moved = with.clone();
+    let mut labels_m = moved.points.labels.clone();
+    labels_m[k] = "UNUSED".into(); // the same samples without a medial marker
+    moved.points.labels = labels_m;
+    let (traj_moved, _) = condition(&moved, &ConditionSpec::default()).unwrap();
+    let (plain, _) = knee_of(&moved, &traj_moved);
+    let (mid, warnings) = knee_of(&with, &traj_with);
+    let (e_plain, e_mid) = ((plain - knee).norm() * 1e3, (mid - knee).norm() * 1e3);
+    println!("knee centre error: {e_plain:.2} mm from the default width, {e_mid:.2} mm with the medial marker");
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("midpoint") && w.contains("LKnee")),
+        "{warnings:?}"
+    );
+    assert!(e_mid < 2.0, "{e_mid:.2} mm");
+    assert!(
+        e_plain > 10.0,
+        "{e_plain:.2} mm: the test's knee is not wider"
+    );
+}

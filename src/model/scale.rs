@@ -116,6 +116,42 @@ fn mean_positions(
     out
 }
 
+/// Names (normalised, after the side letter) of medial markers at the knee, ankle and elbow
+/// in common marker sets: medial epicondyles and malleoli.
+const MEDIAL_KNEE: &[&str] = &[
+    "MKNE", "MKN", "KNEM", "KNM", "MFC", "MEK", "MFE", "FME", "KNEEM", "MEDKNEE",
+];
+const MEDIAL_ANKLE: &[&str] = &[
+    "MANK", "ANKM", "MMAL", "MMA", "MED", "ANKLEM", "MEDANKLE", "MM",
+];
+const MEDIAL_ELBOW: &[&str] = &["MELB", "ELBM", "MEP", "MEL", "HME", "ELBOWM", "MEDELBOW"];
+
+/// Mean position over `range` of the first label of `traj` (subject prefix stripped,
+/// normalised) equal to `side` + one of `names`, the model's own markers excluded.
+fn unmapped_mean(
+    traj: &Trajectories,
+    prefixes: &[String],
+    mapping: &Mapping,
+    range: std::ops::Range<usize>,
+    side: &str,
+    names: &[&str],
+) -> Option<V3> {
+    use crate::signal::mapping::{normalise, strip_prefix};
+    let i = (0..traj.count()).find(|&i| {
+        let n = normalise(strip_prefix(&traj.labels[i], prefixes));
+        !mapping.mapped.iter().any(|m| m.index == i)
+            && names.iter().any(|c| n.strip_prefix(side) == Some(c))
+    })?;
+    let (mut sum, mut n) = (V3::zeros(), 0usize);
+    for f in range {
+        if traj.is_valid(f, i) {
+            sum += V3::from(traj.pos[f * traj.count() + i]);
+            n += 1;
+        }
+    }
+    (n > 0).then(|| sum / n as f64)
+}
+
 fn processing_mm(c3d: &C3d, name: &str) -> Option<f64> {
     c3d.parameters
         .get("PROCESSING", name)
@@ -231,6 +267,7 @@ pub fn scale_to_static(
     let lateral = |side: f64| z * side;
     let width = |name: &str, default: f64| processing_mm(c3d, name).unwrap_or(default);
     let mut centres: Vec<(&'static str, V3)> = vec![("femur_l", hjc_l), ("femur_r", hjc_r)];
+    let mut medial_used: Vec<String> = Vec::new();
     let mut lengths: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for (side, sd, hjc) in [(-1.0, "L", hjc_l), (1.0, "R", hjc_r)] {
         let lo = if side < 0.0 { "l" } else { "r" };
@@ -271,28 +308,51 @@ pub fn scale_to_static(
             }
             marker - l * offset
         };
+        // Without the width in the file, a medial marker (epicondyle, malleolus) opposite
+        // the lateral one gives the joint centre as their midpoint. The file's width wins:
+        // the one the lab measured for this model.
+        let medial_of = |names: &[&str]| {
+            unmapped_mean(
+                traj,
+                &c3d.subject.label_prefixes,
+                &mapping,
+                range.clone(),
+                sd,
+                names,
+            )
+        };
+        let mut centre =
+            |lateral: V3, proximal: Option<V3>, param: &str, default: f64, names: &[&str]| {
+                if processing_mm(c3d, param).is_none() {
+                    if let Some(med) = medial_of(names) {
+                        let d = (lateral - med).norm();
+                        // A plausible joint: 3–20 cm between the markers.
+                        if (0.03..0.2).contains(&d) {
+                            medial_used.push(param.replace("Width", ""));
+                            return (lateral + med) / 2.0;
+                        }
+                    }
+                }
+                medial(
+                    proximal,
+                    lateral,
+                    width(param, default) / 2.0 + marker_radius,
+                )
+            };
         let kjc = m("KNE").map(|k| {
-            medial(
-                Some(hjc),
+            centre(
                 k,
-                width(&format!("{sd}KneeWidth"), 0.10 * s) / 2.0 + marker_radius,
+                Some(hjc),
+                &format!("{sd}KneeWidth"),
+                0.10 * s,
+                MEDIAL_KNEE,
             )
         });
-        let ajc = m("ANK").map(|a| {
-            medial(
-                kjc,
-                a,
-                width(&format!("{sd}AnkleWidth"), 0.07 * s) / 2.0 + marker_radius,
-            )
-        });
+        let ajc =
+            m("ANK").map(|a| centre(a, kjc, &format!("{sd}AnkleWidth"), 0.07 * s, MEDIAL_ANKLE));
         let sjc = m("SHO").map(|p| p - up * (0.04 * s + marker_radius));
-        let ejc = m("ELB").map(|e| {
-            medial(
-                sjc,
-                e,
-                width(&format!("{sd}ElbowWidth"), 0.07 * s) / 2.0 + marker_radius,
-            )
-        });
+        let ejc =
+            m("ELB").map(|e| centre(e, sjc, &format!("{sd}ElbowWidth"), 0.07 * s, MEDIAL_ELBOW));
 
         let wjc = match (m("WRA"), m("WRB")) {
             (Some(a), Some(b)) => Some((a + b) / 2.0),
@@ -333,6 +393,13 @@ pub fn scale_to_static(
                 centres.push((body(b), c));
             }
         }
+    }
+    if !medial_used.is_empty() {
+        let joints = &medial_used;
+        warnings.push(format!(
+            "joint centres at the midpoint of the lateral and medial markers (no joint width in the file): {}",
+            joints.join(", ")
+        ));
     }
     let mean = |k: &str| {
         lengths
