@@ -676,6 +676,41 @@ fn pose_far_frame(
     solve_pose(model, data, t, 40, 1e-6)
 }
 
+/// The pose-solve targets at frame `f`: each of `markers` (model marker, point) seen there.
+fn frame_targets(
+    model: &Model,
+    traj: &Trajectories,
+    markers: &[(usize, usize)],
+    f: usize,
+) -> Vec<Target> {
+    let n = traj.count();
+    markers
+        .iter()
+        .filter(|&&(m, p)| traj.is_valid(f, p) && m < model.marker_name.len())
+        .map(|&(m, p)| Target {
+            marker: m,
+            position: V3::from(traj.pos[f * n + p]),
+            weight: 1.0,
+        })
+        .collect()
+}
+
+/// The root's pose at frame `f` from the pelvis markers among `markers`, when seen.
+fn frame_root(
+    model: &Model,
+    traj: &Trajectories,
+    markers: &[(usize, usize)],
+    f: usize,
+) -> Option<(V3, UnitQuaternion<f64>)> {
+    let n = traj.count();
+    root_pose_from_pelvis(|name| {
+        markers
+            .iter()
+            .find(|&&(m, p)| model.marker_name[m] == name && traj.is_valid(f, p))
+            .map(|&(_, p)| V3::from(traj.pos[f * n + p]))
+    })
+}
+
 /// Frames of `traj` where at least three quarters of `markers` are seen, `count` of them
 /// evenly spaced.
 fn evenly_spaced_usable(
@@ -764,21 +799,8 @@ pub fn attach_extra_markers(
     let mut fits = Vec::new();
     let mut previous: Option<Vec<f64>> = None;
     for &f in &picked {
-        let t: Vec<Target> = markers
-            .iter()
-            .filter(|&&(m, p)| traj.is_valid(f, p) && m < model.marker_name.len())
-            .map(|&(m, p)| Target {
-                marker: m,
-                position: at(f, p),
-                weight: 1.0,
-            })
-            .collect();
-        let root = root_pose_from_pelvis(|name| {
-            markers
-                .iter()
-                .find(|&&(m, p)| model.marker_name[m] == name && traj.is_valid(f, p))
-                .map(|&(_, p)| at(f, p))
-        });
+        let t = frame_targets(&model, traj, markers, f);
+        let root = frame_root(&model, traj, markers, f);
         let s = pose_far_frame(&model, &mut data, start, previous.as_ref(), root, &t);
         previous = Some(data.qpos.clone());
         kinematics(&model, &mut data);
@@ -972,20 +994,7 @@ pub fn refine_marker_placement(
     prior: f64,
 ) -> Result<(ModelDescription, Refinement), ScaleError> {
     let mut model = Model::build(desc).map_err(|e| ScaleError(e.to_string()))?;
-    let n_pts = traj.count();
-    let at = |f: usize, p: usize| V3::from(traj.pos[f * n_pts + p]);
-    let targets = |model: &Model, f: usize| -> Vec<Target> {
-        markers
-            .iter()
-            .filter(|&&(_, p)| traj.is_valid(f, p))
-            .map(|&(m, p)| Target {
-                marker: m,
-                position: at(f, p),
-                weight: 1.0,
-            })
-            .filter(|t| t.marker < model.marker_name.len())
-            .collect()
-    };
+    let targets = |model: &Model, f: usize| frame_targets(model, traj, markers, f);
     // Frames with enough markers to pose every observed segment, evenly spaced.
     let picked = evenly_spaced_usable(traj, markers, frames);
     let mut out = Refinement::default();
@@ -997,14 +1006,7 @@ pub fn refine_marker_placement(
     data.gravity = V3::from(traj.gravity);
     let mut poses: Vec<Vec<f64>> = Vec::with_capacity(picked.len());
     data.qpos.copy_from_slice(start);
-    let pelvis = |f: usize| {
-        root_pose_from_pelvis(|n| {
-            markers
-                .iter()
-                .find(|&&(m, p)| model.marker_name[m] == n && traj.is_valid(f, p))
-                .map(|&(_, p)| at(f, p))
-        })
-    };
+    let pelvis = |f: usize| frame_root(&model, traj, markers, f);
     let root: Vec<Option<(V3, UnitQuaternion<f64>)>> = picked.iter().map(|&f| pelvis(f)).collect();
     let mut placed = desc.clone();
     let original: Vec<V3> = desc.markers.iter().map(|m| V3::from(m.pos)).collect();
