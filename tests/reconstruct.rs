@@ -594,6 +594,9 @@ fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them(
     let copy = trial.points.clone();
     trial.points = with_point(&trial.points, "LKJC", |f| copy.xyz[f * n + knee]);
     trial.points = with_point(&trial.points, "FIXED", |_| [500.0, 400.0, 30.0]);
+    // A wand labelled with a space: named for the files with '_' instead.
+    let wand = trial.points.index_of("LTH1").unwrap();
+    trial.points.labels[wand] = "LTH 1".into();
     let with = run(&trial, Some(&st), &Settings::default()).unwrap();
     let off = Settings {
         extra_markers: false,
@@ -602,7 +605,7 @@ fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them(
     let without = run(&trial, Some(&st), &off).unwrap();
     let sm = &with.summary;
     println!("{:?}", sm.warnings);
-    for (name, body) in [("LTH1", "femur_l"), ("RTH1", "femur_r")] {
+    for (name, body) in [("LTH_1", "femur_l"), ("RTH1", "femur_r")] {
         assert!(sm.markers.contains_key(name), "{name} not tracked");
         assert!(
             sm.warnings
@@ -634,6 +637,28 @@ fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them(
         "{} {}",
         sm.rms_mm,
         sm.max_mm
+    );
+    // A user hierarchy that does not list an attached marker: it is not tracked, and said.
+    let listed: Vec<String> = sm
+        .markers
+        .keys()
+        .filter(|k| k.as_str() != "LTH_1")
+        .cloned()
+        .collect();
+    let own = Settings {
+        hierarchy: Some(markerspace::control::hierarchy::Hierarchy {
+            levels: vec![listed],
+        }),
+        ..Settings::default()
+    };
+    let h = run(&trial, Some(&st), &own).unwrap().summary;
+    assert!(!h.markers.contains_key("LTH_1"));
+    assert!(
+        h.warnings
+            .iter()
+            .any(|w| w.contains("hierarchy does not list") && w.contains("LTH_1")),
+        "{:?}",
+        h.warnings
     );
 }
 

@@ -742,7 +742,8 @@ pub struct Attachment {
     pub point: usize,
     /// The body it was attached to.
     pub body: String,
-    /// RMS spread of its position in that body's frame over the fitted frames (mm).
+    /// The largest standard deviation of its distances to that body's joint centres and
+    /// markers over the fitted frames (mm).
     pub spread_mm: f64,
 }
 
@@ -915,7 +916,9 @@ pub fn attach_extra_markers(
         if spread_mm > ATTACH_SPREAD_MM {
             left.push((
                 name.clone(),
-                format!("moves against every segment (≥ {spread_mm:.0} mm RMS)"),
+                format!(
+                    "moves against every segment (distances varying by ≥ {spread_mm:.0} mm SD)"
+                ),
             ));
             continue;
         }
@@ -927,7 +930,7 @@ pub fn attach_extra_markers(
                 left.push((
                     name.clone(),
                     format!(
-                        "{} or {}: the trial does not move enough to tell ({:.1} and {:.1} mm RMS)",
+                        "{} or {}: the trial does not move enough to tell ({:.1} and {:.1} mm SD)",
                         model.body_name[b],
                         model.body_name[c],
                         spread_mm,

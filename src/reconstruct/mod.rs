@@ -461,6 +461,20 @@ pub fn reconstruct_observed(
         .iter()
         .filter_map(|&(m, p)| level_of(m).map(|l| (m, p, l)))
         .collect();
+    if settings.hierarchy.is_some() {
+        let unlisted: Vec<&str> = scaled
+            .attached
+            .iter()
+            .filter(|a| model.marker(&a.name).is_some_and(|m| level_of(m).is_none()))
+            .map(|a| a.name.as_str())
+            .collect();
+        if !unlisted.is_empty() {
+            warnings.push(format!(
+                "attached markers the hierarchy does not list are not tracked: {}",
+                unlisted.join(", ")
+            ));
+        }
+    }
 
     // Reconstruct where the subject is seen: from the first to the last frame with three
     // quarters of the most tracked markers any frame has (and at least three). A subject
@@ -855,7 +869,8 @@ const ATTACH_FRAMES: usize = 24;
 /// The trial's points that no model marker maps to and that may be markers: not computed
 /// by another program ([`is_computed_point`], or listed in POINT:ANGLES, FORCES, MOMENTS,
 /// POWERS or SCALARS), and with the subject's label prefix when its mapped markers have
-/// one (other prefixes are other subjects or objects). Named without the prefix.
+/// one (other prefixes are other subjects or objects). Named without the prefix, characters
+/// other than letters, digits, '_', '-' and '.' replaced by '_'.
 fn extra_marker_candidates(
     trial: &C3d,
     traj: &Trajectories,
@@ -896,7 +911,19 @@ fn extra_marker_candidates(
         {
             continue;
         }
-        let name = strip_prefix(label, prefixes).trim().to_string();
+        // Named for the result files (TRC columns are tab-separated, MJCF sites): letters,
+        // digits, '_', '-' and '.' kept, anything else as '_'.
+        let name: String = strip_prefix(label, prefixes)
+            .trim()
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || "_-.".contains(c) {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
         if name.is_empty()
             || is_computed_point(&name)
             || outputs.contains(&name)
