@@ -559,23 +559,6 @@ fn label_swaps_are_exchanged_back_and_stray_samples_left_out() {
     );
 }
 
-/// A copy of `p` with one more point, `xyz(frame)` in the file's units.
-fn with_point(p: &c3d::Points, label: &str, xyz: impl Fn(usize) -> [f32; 3]) -> c3d::Points {
-    let n = p.labels.len();
-    let (mut pos, mut res) = (Vec::new(), Vec::new());
-    for f in 0..p.frames {
-        pos.extend_from_slice(&p.xyz[f * n..(f + 1) * n]);
-        pos.push(xyz(f));
-        res.extend_from_slice(&p.residual[f * n..(f + 1) * n]);
-        res.push(1.0);
-    }
-    let mut labels = p.labels.clone();
-    labels.push(label.to_string());
-    let mut out = c3d::Points::from_samples(labels, &p.units, p.rate, p.frames, pos, res);
-    out.first_frame = p.first_frame;
-    out
-}
-
 /// The thigh wands labelled LTH1/RTH1 (names the model does not have) in both trials, and a
 /// point fixed in the lab and a computed knee centre (LKJC) added: the wands are attached to
 /// the thighs they move with and tracked, which recovers the hip rotations the knee markers
@@ -592,8 +575,8 @@ fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them(
     let knee = trial.points.index_of("LKNE").unwrap();
     let n = trial.points.labels.len();
     let copy = trial.points.clone();
-    trial.points = with_point(&trial.points, "LKJC", |f| copy.xyz[f * n + knee]);
-    trial.points = with_point(&trial.points, "FIXED", |_| [500.0, 400.0, 30.0]);
+    trial.points = common::with_point(&trial.points, "LKJC", |f| copy.xyz[f * n + knee]);
+    trial.points = common::with_point(&trial.points, "FIXED", |_| [500.0, 400.0, 30.0]);
     // A wand labelled with a space: named for the files with '_' instead.
     let wand = trial.points.index_of("LTH1").unwrap();
     trial.points.labels[wand] = "LTH 1".into();

@@ -205,22 +205,14 @@ fn a_medial_knee_marker_puts_the_knee_centre_between_the_epicondyles() {
     let lateral = lateral0 + (lateral0 - knee).normalize() * 0.015;
     let medial = 2.0 * knee - lateral;
     // The static trial with LKNE moved and LMKNE added, mm.
-    let p = &st.points;
-    let k = p.labels.len();
-    let lkne = p.index_of("LKNE").unwrap();
-    let (mut xyz, mut res) = (Vec::new(), Vec::new());
-    for f in 0..p.frames {
-        let mut row = p.xyz[f * k..(f + 1) * k].to_vec();
-        row[lkne] = [0, 1, 2].map(|a| (lateral[a] * 1000.0) as f32);
-        xyz.extend_from_slice(&row);
-        xyz.push([0, 1, 2].map(|a| (medial[a] * 1000.0) as f32));
-        res.extend_from_slice(&p.residual[f * k..(f + 1) * k]);
-        res.push(1.0);
-    }
-    let mut labels = p.labels.clone();
-    labels.push("LMKNE".into());
+    let mm = |v: Vector3<f64>| [0, 1, 2].map(|a| (v[a] * 1000.0) as f32);
     let mut with = st.clone();
-    with.points = c3d::Points::from_samples(labels, &p.units, p.rate, p.frames, xyz, res);
+    let k = with.points.labels.len();
+    let lkne = with.points.index_of("LKNE").unwrap();
+    for f in 0..with.points.frames {
+        with.points.xyz[f * k + lkne] = mm(lateral);
+    }
+    with.points = common::with_point(&with.points, "LMKNE", |_| mm(medial));
     let (traj_with, _) = condition(&with, &ConditionSpec::default()).unwrap();
     let knee_of = |c: &c3d::C3d, t: &markerspace::signal::Trajectories| {
         let sc = scale_to_static(c, t, 0..t.frames, &opts(Variant::Default)).unwrap();
@@ -231,9 +223,7 @@ fn a_medial_knee_marker_puts_the_knee_centre_between_the_epicondyles() {
         (d.xpos[m.body("tibia_l").unwrap()], sc.warnings)
     };
     let mut moved = with.clone();
-    let mut labels_m = moved.points.labels.clone();
-    labels_m[k] = "UNUSED".into(); // the same samples without a medial marker
-    moved.points.labels = labels_m;
+    moved.points.labels[k] = "UNUSED".into(); // the same samples without a medial marker
     let (traj_moved, _) = condition(&moved, &ConditionSpec::default()).unwrap();
     let (plain, _) = knee_of(&moved, &traj_moved);
     let (mid, warnings) = knee_of(&with, &traj_with);

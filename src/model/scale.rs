@@ -101,19 +101,23 @@ fn mean_positions(
 ) -> BTreeMap<String, V3> {
     let mut out = BTreeMap::new();
     for m in &mapping.mapped {
-        let mut sum = V3::zeros();
-        let mut n = 0usize;
-        for f in range.clone() {
-            if traj.is_valid(f, m.index) {
-                sum += V3::from(traj.pos[f * traj.count() + m.index]);
-                n += 1;
-            }
-        }
-        if n > 0 {
-            out.insert(m.model.clone(), sum / n as f64);
+        if let Some(p) = mean_position(traj, m.index, range.clone()) {
+            out.insert(m.model.clone(), p);
         }
     }
     out
+}
+
+/// Mean position of point `i` over its valid frames in `range`.
+fn mean_position(traj: &Trajectories, i: usize, range: std::ops::Range<usize>) -> Option<V3> {
+    let (mut sum, mut n) = (V3::zeros(), 0usize);
+    for f in range {
+        if traj.is_valid(f, i) {
+            sum += V3::from(traj.pos[f * traj.count() + i]);
+            n += 1;
+        }
+    }
+    (n > 0).then(|| sum / n as f64)
 }
 
 /// Names (normalised, after the side letter) of medial markers at the knee, ankle and elbow
@@ -142,14 +146,7 @@ fn unmapped_mean(
         !mapping.mapped.iter().any(|m| m.index == i)
             && names.iter().any(|c| n.strip_prefix(side) == Some(c))
     })?;
-    let (mut sum, mut n) = (V3::zeros(), 0usize);
-    for f in range {
-        if traj.is_valid(f, i) {
-            sum += V3::from(traj.pos[f * traj.count() + i]);
-            n += 1;
-        }
-    }
-    (n > 0).then(|| sum / n as f64)
+    mean_position(traj, i, range)
 }
 
 fn processing_mm(c3d: &C3d, name: &str) -> Option<f64> {
@@ -395,10 +392,9 @@ pub fn scale_to_static(
         }
     }
     if !medial_used.is_empty() {
-        let joints = &medial_used;
         warnings.push(format!(
             "joint centres at the midpoint of the lateral and medial markers (no joint width in the file): {}",
-            joints.join(", ")
+            medial_used.join(", ")
         ));
     }
     let mean = |k: &str| {
@@ -676,6 +672,14 @@ fn pose_far_frame(
     solve_pose(model, data, t, 40, 1e-6)
 }
 
+/// The largest pose-fit RMS (m) of `fits` (one per frame, not empty) that is not a local
+/// minimum: twice the median, plus 1 mm.
+fn local_minimum_cutoff(fits: &[f64]) -> f64 {
+    let mut sorted = fits.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    2.0 * sorted[sorted.len() / 2] + 1e-3
+}
+
 /// The pose-solve targets at frame `f`: each of `markers` (model marker, point) seen there.
 fn frame_targets(
     model: &Model,
@@ -812,13 +816,11 @@ pub fn attach_extra_markers(
         fits.push(s.rms);
     }
     // Frames whose pose solve found a local minimum do not vote.
-    let mut sorted = fits.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
+    let worst_fit = local_minimum_cutoff(&fits);
     let good: Vec<&PosedFrame> = frames_rt
         .iter()
         .zip(&fits)
-        .filter(|(_, &r)| r <= 2.0 * median + 1e-3)
+        .filter(|(_, &r)| r <= worst_fit)
         .map(|(x, _)| x)
         .collect();
     // The segments the marker set defines: bodies with a tracked marker (a point near a
@@ -836,12 +838,10 @@ pub fn attach_extra_markers(
         }
     }
     // Each body's reach: its origin, its children's origins and its markers (body frame).
-    let mut ends: Vec<Vec<V3>> = vec![Vec::new(); model.nbody];
-    for b in 0..model.nbody {
-        if let Some(p) = model.body_parent[b] {
-            ends[p].push(model.body_pos[b]);
-        }
-    }
+    let mut ends: Vec<Vec<V3>> = children
+        .iter()
+        .map(|c| c.iter().map(|&b| model.body_pos[b]).collect())
+        .collect();
     for (m, &b) in model.marker_body.iter().enumerate() {
         ends[b].push(model.marker_pos[m]);
     }
@@ -872,9 +872,10 @@ pub fn attach_extra_markers(
         }
         // Per body, how much the point's distances to the body's reference points vary (the
         // largest standard deviation over them): its origin, its children's origins (joint
-        // centres) and its tracked markers as measured. Distances do not depend on the body's rotation about the line through
-        // its joint centres, which its own markers may leave unobserved (a thigh seen only
-        // by its knee marker) until this point is attached.
+        // centres) and its tracked markers as measured. Distances do not depend on the
+        // body's rotation about the line through its joint centres, which its own markers
+        // may leave unobserved (a thigh seen only by its knee marker) until this point is
+        // attached.
         let mut spreads: Vec<(f64, usize)> = Vec::new();
         for b in 0..model.nbody {
             if !carries[b] {
@@ -948,13 +949,14 @@ pub fn attach_extra_markers(
             })
             .collect();
         let mean = local.iter().fold(V3::zeros(), |a, r| a + r) / local.len() as f64;
-        if reach(b, &mean) > ATTACH_REACH_M {
+        let away = reach(b, &mean);
+        if away > ATTACH_REACH_M {
             left.push((
                 name.clone(),
                 format!(
                     "fixed to {} but {:.0} mm away from it",
                     model.body_name[b],
-                    reach(b, &mean) * 1000.0
+                    away * 1000.0
                 ),
             ));
             continue;
@@ -1037,11 +1039,9 @@ pub fn refine_marker_placement(
         }
         // Frames whose pose solve found a local minimum (a fit far worse than the others')
         // would drag the markers along: they do not vote.
-        let mut sorted = fits.clone();
-        sorted.sort_by(f64::total_cmp);
-        let median = sorted[sorted.len() / 2];
+        let worst_fit = local_minimum_cutoff(&fits);
         for (k, &f) in picked.iter().enumerate() {
-            if fits[k] > 2.0 * median + 1e-3 {
+            if fits[k] > worst_fit {
                 continue;
             }
             data.qpos.copy_from_slice(&poses[k]);

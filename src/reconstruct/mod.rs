@@ -861,8 +861,6 @@ pub fn reconstruct_observed(
     })
 }
 
-/// The first window of `frames` frames in which the most valid samples of all points are
-/// seen: where a trial without a static trial is scaled.
 /// Frames posed to attach the trial's other markers ([`attach_extra_markers`]).
 const ATTACH_FRAMES: usize = 24;
 
@@ -983,6 +981,8 @@ fn checked_points<'a>(
     }
 }
 
+/// The first window of `frames` frames in which the most valid samples of all points are
+/// seen: where a trial without a static trial is scaled.
 fn scaling_window(traj: &Trajectories, frames: usize) -> usize {
     let n = traj.count();
     let seen: Vec<usize> = (0..traj.frames)

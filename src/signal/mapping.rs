@@ -131,6 +131,11 @@ pub fn is_computed_point(label: &str) -> bool {
         .any(|s| up.ends_with(s))
 }
 
+/// [`is_computed_point`] of a label as stored (its subject prefix stripped).
+pub fn is_computed_label(label: &str, prefixes: &[String]) -> bool {
+    is_computed_point(strip_prefix(label, prefixes))
+}
+
 /// The alias table: normalised alias → model marker name.
 pub fn alias_table() -> BTreeMap<String, &'static str> {
     let mut t = BTreeMap::new();

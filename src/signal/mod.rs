@@ -377,9 +377,7 @@ pub fn condition_points(
         }
         // Points another program computed (angles, joint centres, …) are conditioned like
         // markers but not named in the warnings, which speak of markers.
-        let computed =
-            || mapping::is_computed_point(mapping::strip_prefix(&label, prefixes).trim());
-        if !dropped.is_empty() && !computed() {
+        if !dropped.is_empty() && !mapping::is_computed_label(&label, prefixes) {
             short_runs.push(format!(
                 "{label} ({} from frame {})",
                 dropped.len(),
@@ -407,7 +405,7 @@ pub fn condition_points(
     }
     let empty: Vec<&String> = no_data
         .iter()
-        .filter(|l| !mapping::is_computed_point(mapping::strip_prefix(l, prefixes).trim()))
+        .filter(|l| !mapping::is_computed_label(l, prefixes))
         .collect();
     match empty.len() {
         0 => {}

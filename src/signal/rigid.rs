@@ -259,11 +259,14 @@ fn repair(points: &Points, to_m: f64, groups: &[Vec<usize>]) -> Option<(Points, 
                     let Some(xj) = pos(points, f, j) else {
                         continue;
                     };
-                    let Some(r) = reference(&pairs, pair_of(i, j), f, points, n, to_m, i, j, &tol)
-                    else {
+                    let r = match pair_of(i, j) {
+                        Some(k) => pairs[k].reference(f, &tol),
+                        // Never displaced: its distance as it stands at f is consistent.
+                        None => pos(points, f, i).map(|xi| (distance(xi, xj), tol(0))),
+                    };
+                    let Some((rd, t)) = r else {
                         continue;
                     };
-                    let (rd, t) = r;
                     let e = (distance(x, xj) - rd).abs();
                     dev += e;
                     if e <= t {
@@ -398,43 +401,24 @@ fn repair(points: &Points, to_m: f64, groups: &[Vec<usize>]) -> Option<(Points, 
     Some((owned, report))
 }
 
-/// The consistent distance of the pair (i, j) at frame `f` and its tolerance: the pair's own
-/// distance where nothing of it is displaced (`k` None), else interpolated between the
-/// nearest consistent frames around `f` (or the one on one side), the tolerance growing with
-/// the frames to it. None when the pair has no consistent frame.
-#[allow(clippy::too_many_arguments)]
-fn reference(
-    pairs: &[Pair],
-    k: Option<usize>,
-    f: usize,
-    points: &Points,
-    n: usize,
-    to_m: f64,
-    i: usize,
-    j: usize,
-    tol: &dyn Fn(usize) -> f64,
-) -> Option<(f64, f64)> {
-    let Some(k) = k else {
-        // Never displaced: the pair's distance at the nearest frame where both are valid is
-        // consistent; at f itself when both are valid (f is judged only then).
-        let (a, b) = (f * n + i, f * n + j);
-        let pa = points.xyz[a].map(|v| f64::from(v) * to_m);
-        let pb = points.xyz[b].map(|v| f64::from(v) * to_m);
-        return Some((distance(pa, pb), tol(0)));
-    };
-    let p = &pairs[k];
-    let (lo, hi) = (p.prev_ok[f], p.next_ok[f]);
-    match (lo != NONE, hi != NONE) {
-        (true, true) if lo == hi => Some((p.dist[lo as usize], tol(0))),
-        (true, true) => {
-            let (lo, hi) = (lo as usize, hi as usize);
-            let s = (f - lo) as f64 / (hi - lo) as f64;
-            let d = p.dist[lo] + s * (p.dist[hi] - p.dist[lo]);
-            Some((d, tol((f - lo).min(hi - f))))
+impl Pair {
+    /// The pair's consistent distance at frame `f` and its tolerance: interpolated between
+    /// the nearest consistent frames around `f` (or the one on one side), the tolerance
+    /// growing with the frames to it. None when the pair has no consistent frame.
+    fn reference(&self, f: usize, tol: &dyn Fn(usize) -> f64) -> Option<(f64, f64)> {
+        let (lo, hi) = (self.prev_ok[f], self.next_ok[f]);
+        match (lo != NONE, hi != NONE) {
+            (true, true) if lo == hi => Some((self.dist[lo as usize], tol(0))),
+            (true, true) => {
+                let (lo, hi) = (lo as usize, hi as usize);
+                let s = (f - lo) as f64 / (hi - lo) as f64;
+                let d = self.dist[lo] + s * (self.dist[hi] - self.dist[lo]);
+                Some((d, tol((f - lo).min(hi - f))))
+            }
+            (true, false) => Some((self.dist[lo as usize], tol(f - lo as usize))),
+            (false, true) => Some((self.dist[hi as usize], tol(hi as usize - f))),
+            (false, false) => None,
         }
-        (true, false) => Some((p.dist[lo as usize], tol(f - lo as usize))),
-        (false, true) => Some((p.dist[hi as usize], tol(hi as usize - f))),
-        (false, false) => None,
     }
 }
 

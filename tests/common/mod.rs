@@ -37,3 +37,25 @@ pub fn shared_c3d_files() -> Vec<(String, Vec<u8>)> {
         })
         .collect()
 }
+
+/// A copy of `p` with one more point, `xyz(frame)` in the file's units.
+pub fn with_point(
+    p: &markerspace::c3d::Points,
+    label: &str,
+    xyz: impl Fn(usize) -> [f32; 3],
+) -> markerspace::c3d::Points {
+    let n = p.labels.len();
+    let (mut pos, mut res) = (Vec::new(), Vec::new());
+    for f in 0..p.frames {
+        pos.extend_from_slice(&p.xyz[f * n..(f + 1) * n]);
+        pos.push(xyz(f));
+        res.extend_from_slice(&p.residual[f * n..(f + 1) * n]);
+        res.push(1.0);
+    }
+    let mut labels = p.labels.clone();
+    labels.push(label.to_string());
+    let mut out =
+        markerspace::c3d::Points::from_samples(labels, &p.units, p.rate, p.frames, pos, res);
+    out.first_frame = p.first_frame;
+    out
+}
