@@ -188,3 +188,44 @@ fn the_algorithms_allocate_nothing() {
     });
     assert_eq!(n, 0, "allocations inside the algorithms");
 }
+
+/// A positive angle means the same movement on both sides (the model's convention, and
+/// OpenSim's): each left hinge turned by an angle gives the mirror image, through the
+/// sagittal plane, of the right one turned by the same angle (an axis of rotation mirrors
+/// with its X and Y components flipped).
+#[test]
+fn every_hinge_means_the_same_movement_on_both_sides() {
+    for v in [Variant::Default, Variant::Paper] {
+        let m = model(v);
+        let mirror = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, -1.0));
+        let mut pairs = 0;
+        for b in 0..m.nbody {
+            let name = &m.joint_name[b];
+            let Some(stem) = name.strip_suffix("_l") else {
+                continue;
+            };
+            if m.joint_kind[b] != JointKind::Hinge {
+                continue;
+            }
+            let r = m.body(&m.body_name[b].replace("_l", "_r")).unwrap();
+            assert_eq!(m.joint_name[r], format!("{stem}_r"));
+            let mut d = Data::new(&m);
+            d.qpos[3] = 1.0;
+            d.qpos[m.qpos_adr[b]] = 0.4;
+            d.qpos[m.qpos_adr[r]] = 0.4;
+            dynamics::kinematics(&m, &mut d);
+            let relative = |c: usize| {
+                let p = m.body_parent[c].unwrap();
+                d.xrot[p].transpose() * d.xrot[c]
+            };
+            let (left, right) = (relative(b), relative(r));
+            let e = (left - mirror * right * mirror).norm();
+            assert!(
+                e < 1e-12,
+                "{v:?} {name}: not the mirror of {stem}_r ({e:.3})"
+            );
+            pairs += 1;
+        }
+        assert!(pairs >= 5, "{v:?}: {pairs} hinge pairs");
+    }
+}

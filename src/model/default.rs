@@ -574,7 +574,9 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             &name("talus"),
             hinge(
                 &name("subtalar_angle"),
-                [c42 * c23, s42, -z * c42 * s23],
+                // Mirrored as an axis of rotation (X and Y flip on the left, as in OpenSim's
+                // gait models), so that inversion is positive on both sides.
+                [z * c42 * c23, z * s42, -c42 * s23],
                 -25.0,
                 35.0,
             ),
