@@ -645,6 +645,114 @@ fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them(
     );
 }
 
+/// A lab whose `LANK`/`RANK` sit on the medial malleoli and whose lateral malleoli are
+/// labelled LLMA/RLMA (a marker set seen in the shared files): the model's ANK marker is
+/// recognised as the medial one (nearer the midline than its pair), the ankle centre is put
+/// between the malleoli, and the leg's angles stay as close to the truth as with Plug-in
+/// Gait's own lateral ANK.
+#[test]
+fn an_ankle_marker_on_the_medial_malleolus_is_recognised_as_medial() {
+    use markerspace::dynamics::ik::{solve_pose, Target};
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::Model;
+    use nalgebra::Vector3;
+    let (s, trial, st) = synthetic(Motion::Gait, 0.0);
+    let truth = Model::build(&s.model).unwrap();
+    let mut data = Data::new(&truth);
+    // The medial malleolus: the ANK marker mirrored across the tibia's sagittal plane
+    // (through the ankle centre), at each frame's true pose (the static trial's by a fit
+    // to its exact markers).
+    let medial_at = |data: &Data, side: &str| {
+        let m = truth.marker(&format!("{side}ANK")).unwrap();
+        let b = truth.marker_body[m];
+        let local = truth.marker_pos[m];
+        let mirrored = Vector3::new(local.x, local.y, -local.z);
+        let w = data.xpos[b] + data.xrot[b] * mirrored;
+        [0, 1, 2].map(|a| (w[a] * 1000.0) as f32)
+    };
+    let relabel = |c: &c3d::C3d, medial: &dyn Fn(usize, &str) -> [f32; 3]| {
+        let mut out = c.clone();
+        for side in ["L", "R"] {
+            let i = out.points.index_of(&format!("{side}ANK")).unwrap();
+            out.points.labels[i] = format!("{side}LMA");
+            out.points =
+                common::with_point(&out.points, &format!("{side}ANK"), |f| medial(f, side));
+        }
+        out
+    };
+    let mut trial_poses = Vec::new();
+    for q in &s.truth.qpos {
+        data.qpos.copy_from_slice(q);
+        kinematics(&truth, &mut data);
+        trial_poses.push([medial_at(&data, "L"), medial_at(&data, "R")]);
+    }
+    let (traj, _) = markerspace::signal::condition(&st, &Default::default()).unwrap();
+    let n = traj.count();
+    let targets: Vec<Target> = (0..truth.marker_name.len())
+        .filter_map(|m| {
+            let i = traj
+                .labels
+                .iter()
+                .position(|l| *l == truth.marker_name[m])?;
+            let mean = (0..traj.frames)
+                .map(|f| Vector3::from(traj.pos[f * n + i]))
+                .sum::<Vector3<f64>>()
+                / traj.frames as f64;
+            Some(Target {
+                marker: m,
+                position: mean,
+                weight: 1.0,
+            })
+        })
+        .collect();
+    let at = |name: &str| {
+        targets
+            .iter()
+            .find(|t| truth.marker_name[t.marker] == name)
+            .map(|t| t.position)
+    };
+    let (p, q) = markerspace::model::scale::root_pose_from_pelvis(at).unwrap();
+    data.qpos.fill(0.0);
+    data.qpos[0..3].copy_from_slice(p.as_slice());
+    data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+    let fit = solve_pose(&truth, &mut data, &targets, 200, 0.0);
+    assert!(fit.rms < 1e-4, "truth pose fit {:.3} mm", fit.rms * 1e3);
+    kinematics(&truth, &mut data);
+    let static_medial = [medial_at(&data, "L"), medial_at(&data, "R")];
+    let side_of = |side: &str| usize::from(side == "R");
+    let trial2 = relabel(&trial, &|f, side| trial_poses[f][side_of(side)]);
+    let st2 = relabel(&st, &|_, side| static_medial[side_of(side)]);
+    let plain = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let medial = run(&trial2, Some(&st2), &Settings::default()).unwrap();
+    let warned = medial
+        .summary
+        .warnings
+        .iter()
+        .any(|w| w.contains("medial side") && w.contains("LANK") && w.contains("RANK"));
+    assert!(warned, "{:?}", medial.summary.warnings);
+    let (e0, e1) = (
+        coordinate_rmse(&plain, &s.truth),
+        coordinate_rmse(&medial, &s.truth),
+    );
+    let mut bad = Vec::new();
+    for ((name, a), (_, b)) in e0.iter().zip(&e1) {
+        let leg = ["knee", "ankle", "subtalar", "hip"]
+            .iter()
+            .any(|j| name.starts_with(j));
+        if leg {
+            println!("  {name}: {b:.2}° with the medial ANK, {a:.2}° with Plug-in Gait's");
+            if *b > a + 1.0 {
+                bad.push(format!("{name}: {b:.2}° against {a:.2}°"));
+            }
+        }
+    }
+    println!(
+        "RMS / max: {:.2} / {:.2} mm with the medial ANK, {:.2} / {:.2} mm with Plug-in Gait's",
+        medial.summary.rms_mm, medial.summary.max_mm, plain.summary.rms_mm, plain.summary.max_mm
+    );
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
+
 #[test]
 fn a_marker_that_jumps_stops_the_run_with_an_error_naming_the_frame_and_marker() {
     let mut s = synthesize(&SynthSpec {

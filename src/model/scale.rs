@@ -129,6 +129,11 @@ const MEDIAL_ANKLE: &[&str] = &[
     "MANK", "ANKM", "MMAL", "MMA", "MED", "ANKLEM", "MEDANKLE", "MM",
 ];
 const MEDIAL_ELBOW: &[&str] = &["MELB", "ELBM", "MEP", "MEL", "HME", "ELBOWM", "MEDELBOW"];
+/// Names of the lateral epicondyles and malleolus that the model's own KNE / ANK / ELB did
+/// not take (a file with both `LANK` and `LLMA`): the other marker of the joint's pair.
+const LATERAL_KNEE: &[&str] = &["LFC", "LFE", "LKN", "KNEL", "LEK", "FLE", "LEPI", "LATKNEE"];
+const LATERAL_ANKLE: &[&str] = &["LMA", "LMAL", "LM", "ANKL", "LATMAL", "LATANKLE"];
+const LATERAL_ELBOW: &[&str] = &["LEP", "LEL", "ELBL", "HLE", "LATELBOW", "LEPI"];
 
 /// Mean position over `range` of the first label of `traj` (subject prefix stripped,
 /// normalised) equal to `side` + one of `names`, the model's own markers excluded.
@@ -265,6 +270,8 @@ pub fn scale_to_static(
     let width = |name: &str, default: f64| processing_mm(c3d, name).unwrap_or(default);
     let mut centres: Vec<(&'static str, V3)> = vec![("femur_l", hjc_l), ("femur_r", hjc_r)];
     let mut medial_used: Vec<String> = Vec::new();
+    // Model markers (KNE, ANK, ELB) whose label sits on the medial side of its joint's pair.
+    let mut medial_labels: Vec<(String, String)> = Vec::new();
     let mut lengths: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for (side, sd, hjc) in [(-1.0, "L", hjc_l), (1.0, "R", hjc_r)] {
         let lo = if side < 0.0 { "l" } else { "r" };
@@ -318,38 +325,72 @@ pub fn scale_to_static(
                 names,
             )
         };
-        let mut centre =
-            |lateral: V3, proximal: Option<V3>, param: &str, default: f64, names: &[&str]| {
-                if processing_mm(c3d, param).is_none() {
-                    if let Some(med) = medial_of(names) {
-                        let d = (lateral - med).norm();
-                        // A plausible joint: 3–20 cm between the markers.
-                        if (0.03..0.2).contains(&d) {
-                            medial_used.push(param.replace("Width", ""));
-                            return (lateral + med) / 2.0;
-                        }
-                    }
-                }
-                medial(
-                    proximal,
-                    lateral,
-                    width(param, default) / 2.0 + marker_radius,
-                )
+        // How far lateral of the pelvis' midline a point lies, on this side.
+        let outward = |p: V3| (p - mid_hjc).dot(&lateral(side));
+        // The joint's other marker: a medial one, or a second lateral one beside the
+        // model's. When the model's marker is the one nearer the midline (by 2 cm or more),
+        // the file's label names the medial landmark (a lab's `LANK` on the medial
+        // malleolus, its `LLMA` on the lateral one): the centre is still the pair's
+        // midpoint, and the marker is placed on the medial side.
+        let mut centre = |key: &str,
+                          marker: V3,
+                          proximal: Option<V3>,
+                          param: &str,
+                          default: f64,
+                          [medial_names, lateral_names]: [&[&str]; 2]| {
+            let paired = |names: &[&str]| {
+                medial_of(names).filter(|o| (0.03..0.2).contains(&(marker - o).norm()))
             };
+            let other_lateral = paired(lateral_names);
+            if let Some(o) = other_lateral.or_else(|| paired(medial_names)) {
+                if outward(marker) + 0.02 < outward(o) {
+                    medial_labels.push((format!("{sd}{key}"), param.replace("Width", "")));
+                    return (marker + o) / 2.0;
+                }
+            }
+            if processing_mm(c3d, param).is_none() {
+                if let Some(med) = paired(medial_names) {
+                    medial_used.push(param.replace("Width", ""));
+                    return (marker + med) / 2.0;
+                }
+            }
+            medial(
+                proximal,
+                marker,
+                width(param, default) / 2.0 + marker_radius,
+            )
+        };
         let kjc = m("KNE").map(|k| {
             centre(
+                "KNE",
                 k,
                 Some(hjc),
                 &format!("{sd}KneeWidth"),
                 0.10 * s,
-                MEDIAL_KNEE,
+                [MEDIAL_KNEE, LATERAL_KNEE],
             )
         });
-        let ajc =
-            m("ANK").map(|a| centre(a, kjc, &format!("{sd}AnkleWidth"), 0.07 * s, MEDIAL_ANKLE));
+        let ajc = m("ANK").map(|a| {
+            centre(
+                "ANK",
+                a,
+                kjc,
+                &format!("{sd}AnkleWidth"),
+                0.07 * s,
+                [MEDIAL_ANKLE, LATERAL_ANKLE],
+            )
+        });
         let sjc = m("SHO").map(|p| p - up * (0.04 * s + marker_radius));
-        let ejc =
-            m("ELB").map(|e| centre(e, sjc, &format!("{sd}ElbowWidth"), 0.07 * s, MEDIAL_ELBOW));
+        let ejc = m("ELB").map(|e| {
+            centre(
+                "ELB",
+                e,
+                sjc,
+                &format!("{sd}ElbowWidth"),
+                0.07 * s,
+                [MEDIAL_ELBOW, LATERAL_ELBOW],
+            )
+        });
 
         let wjc = match (m("WRA"), m("WRB")) {
             (Some(a), Some(b)) => Some((a + b) / 2.0),
@@ -390,6 +431,23 @@ pub fn scale_to_static(
                 centres.push((body(b), c));
             }
         }
+    }
+    if !medial_labels.is_empty() {
+        let list: Vec<String> = medial_labels
+            .iter()
+            .map(|(m, joint)| {
+                let label = mapping
+                    .mapped
+                    .iter()
+                    .find(|x| x.model == *m)
+                    .map_or(m.as_str(), |x| x.label.as_str());
+                format!("{label} ({joint})")
+            })
+            .collect();
+        warnings.push(format!(
+            "marker(s) on the medial side of their joint, nearer the midline than the joint's other marker, taken as medial landmarks (the joint centre at the pair's midpoint): {}",
+            list.join(", ")
+        ));
     }
     if !medial_used.is_empty() {
         warnings.push(format!(
@@ -452,6 +510,14 @@ pub fn scale_to_static(
     };
     let mut desc = build(opts.variant, &subject, &dims);
     let n_markers = desc.markers.len();
+    // A medial landmark under a lateral marker's name: its generic place mirrored across
+    // the joint (the offset is the third coordinate), so that the pose fitted to it is not
+    // turned half a joint width about the segment.
+    for mk in desc.markers.iter_mut() {
+        if medial_labels.iter().any(|(m, _)| *m == mk.name) {
+            mk.pos[2] = -mk.pos[2];
+        }
+    }
     for (body, _) in &centres {
         desc.markers.push(super::MarkerDesc {
             name: format!("joint centre {body}"),
