@@ -1,8 +1,11 @@
-"""Our hip, knee and ankle flexion next to Vicon Plug-in Gait's own angles in the same file.
-Usage: python scripts/compare-pig.py markerspace TRIAL.c3d STATIC.c3d
-Runs `markerspace reconstruct`, reads joint_angles.mot, and the trial's PiG angle points
-(LHipAngles… or LViconHipAngles…) via `markerspace markers --csv` (their X = flexion, in deg),
-and prints per side the correlation r and the RMS difference."""
+"""Our hip, knee and ankle flexion next to Vicon Plug-in Gait's own angles in the same file,
+and our sagittal joint moments next to its moments.
+Usage: python scripts/compare-pig.py markerspace TRIAL.c3d STATIC.c3d [extra reconstruct args]
+Runs `markerspace reconstruct`, reads joint_angles.mot and joint_torques.sto, and the trial's
+PiG points (LHipAngles… / LHipMoment…, or LViconHipAngles…) via `markerspace markers --csv`
+(their X = flexion, deg; moments N·mm/kg), and prints per side the correlation r and, for
+angles, the RMS difference. Moments are compared where Plug-in Gait has them (it computes
+them with the force platforms' loads); their sign conventions differ, so r may be negative."""
 import csv
 import math
 import subprocess
@@ -11,16 +14,22 @@ import tempfile
 from pathlib import Path
 
 exe, trial, static = sys.argv[1:4]
+extra = sys.argv[4:]
 with tempfile.TemporaryDirectory() as tmp:
     tmp = Path(tmp)
-    subprocess.run([exe, "reconstruct", trial, "--static", static, "--out", str(tmp / "r")], check=True, capture_output=True)
-    lines = (tmp / "r" / "joint_angles.mot").read_text().splitlines()
-    head = lines.index("endheader")
-    names = lines[head + 1].split("\t")
-    ours = {n: [] for n in names}
-    for row in lines[head + 2:]:
-        for n, v in zip(names, row.split("\t")):
-            ours[n].append(float(v))
+    subprocess.run([exe, "reconstruct", trial, "--static", static, "--out", str(tmp / "r"), *extra], check=True, capture_output=True)
+    def table(name):
+        lines = (tmp / "r" / name).read_text().splitlines()
+        head = lines.index("endheader")
+        names = lines[head + 1].split("\t")
+        out = {n: [] for n in names}
+        for row in lines[head + 2:]:
+            for n, v in zip(names, row.split("\t")):
+                out[n].append(float(v))
+        return out
+
+    ours = table("joint_angles.mot")
+    torques = table("joint_torques.sto")
     subprocess.run([exe, "markers", trial, "--csv", str(tmp / "m.csv")], check=True, capture_output=True)
     rows = list(csv.reader(open(tmp / "m.csv")))
     header = rows[0]
@@ -53,3 +62,25 @@ with tempfile.TemporaryDirectory() as tmp:
                 continue
             r, rms, offset = stats(o, p)
             print(f"  {ours_name}_{side:1}: r = {r:+.3f}, RMS difference {rms:5.1f}°, mean offset {offset:+5.1f}°")
+
+    # Sagittal moments: the hip's and the knee's about their flexion axis (the child frame's
+    # Z; the knee flexes about -Z), the ankle's hinge.
+    print(f"{Path(trial).name}: our joint torques vs Plug-in Gait's moments (where it has them)")
+    for ours_name, sign, pig_name in [("hip_{}_z_moment", 1.0, "HipMoment"), ("knee_{}_z_moment", -1.0, "KneeMoment"), ("ankle_angle_{}_moment", 1.0, "AnkleMoment")]:
+        for side in ("l", "r"):
+            o = torques.get(ours_name.format(side))
+            label = f"{side.upper()}{pig_name}"
+            found = False
+            # Files with two sets (cp_gait: LKneeMoment and LViconKneeMoment): both.
+            for cand in (label, label.replace(side.upper(), side.upper() + "Vicon", 1)):
+                col = f"{cand}_x"
+                if o is None or col not in header:
+                    continue
+                i = header.index(col)
+                p = [float(r[i]) if r[i] else math.nan for r in rows[1:]]
+                r, _, _ = stats([sign * x for x in o], p)
+                n = sum(1 for x in p if math.isfinite(x))
+                print(f"  {ours_name.format(side)} vs {cand}: r = {r:+.3f} over {n} frames")
+                found = True
+            if not found:
+                print(f"  {ours_name.format(side)}: no Plug-in Gait moment in the file")

@@ -222,6 +222,10 @@ mod cli {
         /// (clusters, medial markers) to the segments that carry them.
         #[arg(long)]
         no_extra_markers: bool,
+        /// Ignore the trial's force platforms: joint torques without the ground reactions
+        /// (the root's residual then carries them).
+        #[arg(long)]
+        no_force_plates: bool,
     }
 
     #[derive(Args)]
@@ -670,6 +674,7 @@ mod cli {
             settings.refine_markers = !self.no_refine_markers;
             settings.check_swaps = !self.no_swap_check;
             settings.extra_markers = !self.no_extra_markers;
+            settings.force_plates = !self.no_force_plates;
             if let Some(eps) = self.singular_threshold {
                 if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
                     return Err(format!(
@@ -1043,6 +1048,23 @@ mod cli {
                     "{} frames ({:.2} s) in {:.2} s: {:.1}× real time, {} substeps; marker RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
                     s.frames, s.duration_s, s.wall_s, s.realtime_factor, s.substeps, s.rms_mm, s.max_mm, s.frames_over_20mm
                 );
+                if !s.ground_reactions.is_empty() {
+                    let list: Vec<String> = s
+                        .ground_reactions
+                        .iter()
+                        .map(|c| {
+                            format!(
+                                "plate {} on {} frames {}–{} (peak {:.0} N)",
+                                c.platform, c.body, c.frames[0], c.frames[1], c.peak_n
+                            )
+                        })
+                        .collect();
+                    eprintln!(
+                        "ground reactions applied: {}; pelvis residual force {:.0} % of the weight (RMS)",
+                        list.join(", "),
+                        s.root_residual.force_rms_percent_weight
+                    );
+                }
             }
             Command::Batch {
                 inputs,

@@ -281,6 +281,125 @@ fn the_shared_gait_trials_reconstruct_without_divergence() {
     }
 }
 
+/// The shared gait trials' force platforms: each contact goes to the foot standing on the
+/// plate; in single support on a plate the root's residual force falls from about the body's
+/// weight to a small part of it; and the ankle's moment, which the ground reaction dominates,
+/// follows Vicon Plug-in Gait's own ankle moment in the same file (|r| > 0.99; without the
+/// platforms about 0.1).
+#[test]
+fn force_platform_loads_are_applied_to_the_foot_on_the_plate() {
+    for (trial, stat, feet) in [
+        (
+            "pig_gait.c3d",
+            "pig_static.c3d",
+            ["calcaneus_r", "calcaneus_l"],
+        ),
+        (
+            "cp_gait.c3d",
+            "cp_static.c3d",
+            ["calcaneus_l", "calcaneus_r"],
+        ),
+    ] {
+        let read = |n: &str| {
+            c3d::read(&std::fs::read(common::shared_dir().join("c3d").join(n)).unwrap()).unwrap()
+        };
+        let (t, st) = (read(trial), read(stat));
+        let with = run(&t, Some(&st), &Settings::default()).unwrap();
+        let off = Settings {
+            force_plates: false,
+            ..Settings::default()
+        };
+        let without = run(&t, Some(&st), &off).unwrap();
+        let contacts = &with.summary.ground_reactions;
+        assert_eq!(contacts.len(), 2, "{trial}: {contacts:?}");
+        assert!(without.summary.ground_reactions.is_empty());
+        let m = &with.model;
+        let weight = with.summary.mass_kg * 9.81;
+        for (c, foot) in contacts.iter().zip(feet) {
+            assert_eq!(c.body, foot, "{trial}: {c:?}");
+            // The other foot's plate loaded too: double support. In between, single support
+            // on this plate alone.
+            let other = contacts.iter().find(|o| o.platform != c.platform).unwrap();
+            let single: Vec<usize> = (c.frames[0]..=c.frames[1])
+                .filter(|f| *f < other.frames[0] || *f > other.frames[1])
+                .filter(|f| *f >= c.frames[0] + 15 && *f + 15 <= c.frames[1])
+                .map(|f| (f - with.first_frame) as usize)
+                .filter(|&f| f < with.torque.len())
+                .collect();
+            assert!(
+                single.len() >= 10,
+                "{trial}: {} single-support frames",
+                single.len()
+            );
+            let residual = |r: &markerspace::reconstruct::Reconstruction| {
+                single
+                    .iter()
+                    .map(|&f| {
+                        let t = &r.torque[f];
+                        (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt()
+                    })
+                    .sum::<f64>()
+                    / single.len() as f64
+                    / weight
+            };
+            let (a, b) = (residual(&with), residual(&without));
+            println!(
+                "{trial} {foot} on plate {}: residual force {:.0} % of the weight with the platforms, {:.0} % without",
+                c.platform,
+                100.0 * a,
+                100.0 * b
+            );
+            assert!(
+                a < 0.2,
+                "{trial}: residual {:.0} % of the weight",
+                100.0 * a
+            );
+            assert!(
+                b > 0.8,
+                "{trial}: residual without the platforms {:.0} %",
+                100.0 * b
+            );
+        }
+        // The ankles' moments against Vicon's (cp_gait: its LViconAnkleMoment set, the one
+        // computed with both platforms; pig_gait has one set).
+        for side in ["L", "R"] {
+            let label = if trial.starts_with("cp") {
+                format!("{side}ViconAnkleMoment")
+            } else {
+                format!("{side}AnkleMoment")
+            };
+            let i = t.points.index_of(&label).unwrap();
+            let n = t.points.labels.len();
+            let d = m.dof_adr[m.body(&format!("talus_{}", side.to_lowercase())).unwrap()];
+            let corr = |r: &markerspace::reconstruct::Reconstruction| {
+                let pairs: Vec<(f64, f64)> = (0..r.torque.len())
+                    .filter_map(|f| {
+                        let g = (r.first_frame - t.points.first_frame) as usize + f;
+                        let v = f64::from(t.points.xyz[g * n + i][0]);
+                        (t.points.residual[g * n + i] >= 0.0 && v.is_finite())
+                            .then_some((r.torque[f][d], v))
+                    })
+                    .collect();
+                let k = pairs.len() as f64;
+                let (ma, mb) = pairs
+                    .iter()
+                    .fold((0.0, 0.0), |s, p| (s.0 + p.0 / k, s.1 + p.1 / k));
+                let cov: f64 = pairs.iter().map(|p| (p.0 - ma) * (p.1 - mb)).sum();
+                let va: f64 = pairs.iter().map(|p| (p.0 - ma).powi(2)).sum();
+                let vb: f64 = pairs.iter().map(|p| (p.1 - mb).powi(2)).sum();
+                cov / (va * vb).sqrt()
+            };
+            let (a, b) = (corr(&with), corr(&without));
+            println!("{trial} ankle {side}: r = {a:+.3} with the platforms, {b:+.3} without");
+            assert!(a.abs() > 0.99, "{trial} {label}: r = {a:.3}");
+            assert!(
+                b.abs() < 0.5,
+                "{trial} {label} without platforms: r = {b:.3}"
+            );
+        }
+    }
+}
+
 /// A marker stuck on again elsewhere between the static trial and the motion: STRN sits 25 mm
 /// lower along the sternum in the static trial (and RKNE 20 mm higher up the thigh) than in
 /// the motion. Placed from the static trial they keep a constant error that no pose removes;

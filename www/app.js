@@ -145,6 +145,7 @@ function currentSettings() {
     else if (key === 'refine_markers') s.refine_markers = el.value !== 'static';
     else if (key === 'check_swaps') s.check_swaps = el.value !== 'keep';
     else if (key === 'extra_markers') s.extra_markers = el.value !== 'ignore';
+    else if (key === 'force_plates') s.force_plates = el.value !== 'ignore';
     else s[key] = el.type === 'number' ? Number(el.value) : el.value;
   }
   return s;
@@ -456,6 +457,12 @@ function showResults(res) {
   $('summary-max-mm').textContent = fmt(s.max_mm, 1);
   $('summary-over').textContent = `${s.frames_over_20mm} / ${s.frames_over_40mm}`;
   $('summary-speed').textContent = s.realtime_factor ? `${s.realtime_factor.toFixed(1)}× real time` : '';
+  // Ground reactions applied (saved results from before they were recorded have none).
+  const contacts = s.ground_reactions || [];
+  const residual = s.root_residual?.force_rms_percent_weight;
+  $('summary-ground').textContent = contacts.length
+    ? `ground reactions: ${contacts.length} contact${contacts.length === 1 ? '' : 's'} (plate${new Set(contacts.map((c) => c.platform)).size === 1 ? '' : 's'} ${[...new Set(contacts.map((c) => c.platform))].join(', ')})${Number.isFinite(residual) ? ` · pelvis residual ${residual.toFixed(0)} % of the weight` : ''}`
+    : '';
   // What the run assumed or found (mass assumed, markers moved since the static trial, …).
   const warn = $('run-warnings');
   const notes = s.warnings || [];

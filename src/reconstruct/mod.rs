@@ -4,6 +4,8 @@
 //! marker-space torques and integrate the forward dynamics; detect divergence; report per
 //! frame q, q̇, q̈, Γ, model markers and errors, and a summary.
 
+pub mod ground;
+
 use crate::c3d::C3d;
 use crate::control::hierarchy::{assign_levels, Hierarchy};
 use crate::control::{marker_space_step, ControlData, ControlSettings, MarkerTarget};
@@ -67,6 +69,9 @@ pub struct Settings {
     /// Attach the trial's markers the model does not name to the segments that carry them
     /// ([`attach_extra_markers`]) and track them too.
     pub extra_markers: bool,
+    /// Apply the trial's force-platform loads to the feet ([`ground`]): joint torques with
+    /// the ground reactions, the root's residual what they do not explain.
+    pub force_plates: bool,
 }
 
 impl Default for Settings {
@@ -87,6 +92,7 @@ impl Default for Settings {
             refine_markers: true,
             check_swaps: true,
             extra_markers: true,
+            force_plates: true,
         }
     }
 }
@@ -175,6 +181,27 @@ pub struct Summary {
     pub warnings: Vec<String>,
     /// Mean cost of one control step by stage.
     pub step_cost: StepCost,
+    /// Force-platform contacts applied to the feet.
+    pub ground_reactions: Vec<ground::Contact>,
+    /// The root's residual: the pelvis' six generalised forces, which neither the joint
+    /// torques nor the applied ground reactions explain (all of the body's weight and
+    /// acceleration where no ground reaction is applied).
+    pub root_residual: RootResidual,
+}
+
+/// Size of the root's residual over the reconstructed frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct RootResidual {
+    /// RMS and largest magnitude of the residual force (N).
+    pub force_rms_n: f64,
+    /// See `force_rms_n`.
+    pub force_max_n: f64,
+    /// RMS and largest magnitude of the residual moment about the pelvis origin (N·m).
+    pub moment_rms_nm: f64,
+    /// See `moment_rms_nm`.
+    pub moment_max_nm: f64,
+    /// `force_rms_n` as a percentage of the body's weight.
+    pub force_rms_percent_weight: f64,
 }
 
 /// A reconstruction.
@@ -631,6 +658,21 @@ pub fn reconstruct_observed(
         ));
     }
 
+    // Measured ground reactions on the feet.
+    let ground = if settings.force_plates {
+        let (g, w) = ground::GroundReactions::from_trial(
+            trial,
+            &traj,
+            &model,
+            &tracked,
+            settings.condition.filter.as_ref(),
+        );
+        warnings.extend(w);
+        g
+    } else {
+        ground::GroundReactions::default()
+    };
+
     let mut cd = ControlData::new(&model);
     let nlev = levels.len();
     let loop_start = clock();
@@ -683,6 +725,7 @@ pub fn reconstruct_observed(
             dynamics::kinematics(&model, &mut data);
             dynamics::velocities(&model, &mut data);
             dynamics::bias_forces(&model, &mut data);
+            ground.apply(&mut data, traj.rate, t);
             let c1 = clock();
             dynamics::crba(&model, &mut data);
             dynamics::factor_ltdl(&model, &mut data);
@@ -817,6 +860,7 @@ pub fn reconstruct_observed(
         settings,
         warnings,
         cost,
+        &ground.report,
     );
     // Frames before the first with three tracked markers were not reconstructed: the
     // results (and the trajectories they pair with) start at that frame; times stay the
@@ -1101,6 +1145,7 @@ fn summarise(
     settings: &Settings,
     warnings: Vec<String>,
     step_cost: StepCost,
+    ground: &ground::GroundReport,
 ) -> Summary {
     let variant = settings.variant;
     let mut markers = BTreeMap::new();
@@ -1141,6 +1186,27 @@ fn summarise(
     };
     // What was reconstructed: from the first frame with three tracked markers.
     let duration = (traj.frames - first) as f64 / traj.rate;
+    let norm3 = |v: &[f64]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let residual: Vec<(f64, f64)> = (first..traj.frames)
+        .filter(|&f| out.torque[f].len() >= 6)
+        .map(|f| (norm3(&out.torque[f][0..3]), norm3(&out.torque[f][3..6])))
+        .collect();
+    let rms = |k: fn(&(f64, f64)) -> f64| {
+        (residual.iter().map(|r| k(r).powi(2)).sum::<f64>() / residual.len().max(1) as f64).sqrt()
+    };
+    let weight = scaled.mass_kg * Vector3::from(traj.gravity).norm();
+    let force_rms = rms(|r| r.0);
+    let root_residual = RootResidual {
+        force_rms_n: force_rms,
+        force_max_n: residual.iter().map(|r| r.0).fold(0.0, f64::max),
+        moment_rms_nm: rms(|r| r.1),
+        moment_max_nm: residual.iter().map(|r| r.1).fold(0.0, f64::max),
+        force_rms_percent_weight: if weight > 0.0 {
+            100.0 * force_rms / weight
+        } else {
+            f64::NAN
+        },
+    };
     Summary {
         frames: traj.frames - first,
         duration_s: duration,
@@ -1167,11 +1233,14 @@ fn summarise(
             refine_markers: settings.refine_markers,
             check_swaps: settings.check_swaps,
             extra_markers: settings.extra_markers,
+            force_plates: settings.force_plates,
             user_hierarchy: settings.hierarchy.is_some(),
         },
         variant,
         warnings,
         step_cost,
+        ground_reactions: ground.contacts.clone(),
+        root_residual,
     }
 }
 
@@ -1193,6 +1262,8 @@ pub struct RunSettings {
     pub check_swaps: bool,
     /// Whether the trial's other markers were attached to segments.
     pub extra_markers: bool,
+    /// Whether force-platform loads were applied (where the trial has any).
+    pub force_plates: bool,
     /// The user's hierarchy was used (else the automatic one).
     pub user_hierarchy: bool,
 }

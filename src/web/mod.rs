@@ -277,6 +277,8 @@ struct WebSettings {
     check_swaps: Option<bool>,
     /// Attach the trial's other markers to segments (default on).
     extra_markers: Option<bool>,
+    /// Apply the force platforms' loads to the feet (default on).
+    force_plates: Option<bool>,
     /// `"auto"`, `"one-level"`, or `{ "levels": [[names…], …] }`.
     hierarchy: Option<serde_json::Value>,
     /// Model marker → C3D label.
@@ -365,6 +367,9 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     }
     if let Some(x) = w.extra_markers {
         s.extra_markers = x;
+    }
+    if let Some(x) = w.force_plates {
+        s.force_plates = x;
     }
     match &w.hierarchy {
         None => {}
@@ -569,6 +574,7 @@ fn settings_json(s: &crate::reconstruct::Settings) -> String {
         "refine_markers": s.refine_markers,
         "check_swaps": s.check_swaps,
         "extra_markers": s.extra_markers,
+        "force_plates": s.force_plates,
         "mapping": s.mapping,
     })
     .to_string()

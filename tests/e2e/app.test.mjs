@@ -78,6 +78,8 @@ describe('the browser app', () => {
     assert.ok(await notes.isVisible(), 'run notes shown');
     const texts = await notes.locator('li').allTextContents();
     assert.ok(texts.some((t) => /male table/.test(t)), texts.join(' | '));
+    // Its two force platforms are applied to the feet.
+    assert.match(await page.getByTestId('summary-ground').textContent(), /ground reactions: 2 contacts \(plates 1, 2\) · pelvis residual \d+ % of the weight/);
     const rows = await markerRows(page);
     assert.ok(rows.length >= 30, `${rows.length} markers`);
     for (const r of rows) {

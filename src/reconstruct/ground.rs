@@ -1,0 +1,451 @@
+//! Measured ground reactions (`METHOD.md` §1.6, §2: A q̈ + b + g = Γ + Γ_ext): the trial's
+//! force platforms, low-pass filtered like the markers, sampled at the point frames, each
+//! contact assigned to the foot its centre of pressure lies under, and applied to the model
+//! as generalised forces Γ_ext = Jᵀ w of the wrench on that foot.
+//!
+//! A plate's load is kept as the force and the moment about its surface centre (both
+//! continuous, unlike the centre of pressure, which is undefined while the plate is
+//! unloaded); the centre of pressure only decides which foot carries it.
+
+use crate::c3d::C3d;
+use crate::dynamics::Data;
+use crate::model::Model;
+use crate::signal::butterworth::{winter_corrected_cutoff, Butterworth};
+use crate::signal::{FilterSpec, Trajectories};
+use nalgebra::Vector3;
+use serde::Serialize;
+
+type V3 = Vector3<f64>;
+
+/// Vertical force (N) above which a plate counts as loaded.
+pub const CONTACT_N: f64 = 20.0;
+/// Farthest (m, horizontally) a centre of pressure may lie from a foot's markers to be
+/// that foot's.
+pub const FOOT_REACH_M: f64 = 0.15;
+
+/// One plate's load at one frame, on one foot body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Load {
+    body: usize,
+    force: V3,
+    /// Moment about `centre` (N·m).
+    moment: V3,
+    centre: V3,
+}
+
+/// What was applied, for the summary.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct GroundReport {
+    /// Per platform used (1-based): the foot body and the frames (of the trial's points,
+    /// 1-based as the file counts them) of each contact applied.
+    pub contacts: Vec<Contact>,
+}
+
+/// One contact: a run of loaded frames of one platform under one foot.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Contact {
+    /// The platform (1-based).
+    pub platform: usize,
+    /// The foot body it was applied to.
+    pub body: String,
+    /// First and last frame (the file's numbering).
+    pub frames: [u32; 2],
+    /// Largest vertical force (N).
+    pub peak_n: f64,
+}
+
+/// The trial's ground reactions at its point frames.
+#[derive(Debug, Clone, Default)]
+pub struct GroundReactions {
+    /// `loads[frame]`: the loads of that frame.
+    loads: Vec<Vec<Load>>,
+    /// Each foot body's path (DOFs from the root), for Jᵀ w.
+    paths: Vec<(usize, Vec<usize>)>,
+    /// Contacts applied.
+    pub report: GroundReport,
+}
+
+impl GroundReactions {
+    /// Whether any load is applied.
+    pub fn is_empty(&self) -> bool {
+        self.report.contacts.is_empty()
+    }
+
+    /// From the trial's force platforms, for the model's feet (the `calcaneus_l` /
+    /// `calcaneus_r` bodies), each seen by the tracked markers `feet` (model marker,
+    /// trajectory point) on its side's foot bodies. `filter` is the markers' (the same
+    /// cut-off for kinetics and kinematics, so that neither carries frequencies the other
+    /// lacks). Warnings name what could not be used.
+    pub fn from_trial(
+        trial: &C3d,
+        traj: &Trajectories,
+        model: &Model,
+        tracked: &[(usize, usize, usize)],
+        filter: Option<&FilterSpec>,
+    ) -> (GroundReactions, Vec<String>) {
+        let mut out = GroundReactions {
+            loads: vec![Vec::new(); traj.frames],
+            ..GroundReactions::default()
+        };
+        let mut warnings = Vec::new();
+        if trial.force_platforms.is_empty() || traj.frames == 0 {
+            return (out, warnings);
+        }
+        // Each side's foot: the body loads go to, and the markers that say where it is.
+        let up = V3::from(traj.up);
+        let n_pts = traj.count();
+        let mut feet: Vec<(usize, Vec<usize>)> = Vec::new();
+        for side in ["l", "r"] {
+            let Some(foot) = model.body(&format!("calcaneus_{side}")) else {
+                continue;
+            };
+            let talus = format!("talus_{side}");
+            // The talus, the heel and anything below it (the toes).
+            let on_foot = |b: usize| {
+                let mut x = Some(b);
+                while let Some(c) = x {
+                    if c == foot || model.body_name[c] == talus {
+                        return true;
+                    }
+                    x = model.body_parent[c];
+                }
+                false
+            };
+            let points: Vec<usize> = tracked
+                .iter()
+                .filter(|&&(m, _, _)| on_foot(model.marker_body[m]))
+                .map(|&(_, p, _)| p)
+                .collect();
+            if !points.is_empty() {
+                feet.push((foot, points));
+                out.paths.push((foot, model.path_dofs(foot)));
+            }
+        }
+        if feet.is_empty() {
+            warnings
+                .push("force platforms not applied: the model has no tracked foot markers".into());
+            return (out, warnings);
+        }
+        // The horizontal distance from a point to a foot at a frame: to the nearest of the
+        // segments between its measured markers (or the marker, if only one is seen).
+        let horizontal = |v: V3| v - up * v.dot(&up);
+        let foot_distance = |f: usize, points: &[usize], cop: V3| -> Option<f64> {
+            let seen: Vec<V3> = points
+                .iter()
+                .filter(|&&p| traj.is_valid(f, p))
+                .map(|&p| horizontal(V3::from(traj.pos[f * n_pts + p])))
+                .collect();
+            let c = horizontal(cop);
+            let mut best: Option<f64> = None;
+            for (i, a) in seen.iter().enumerate() {
+                let mut d = (c - a).norm();
+                for b in &seen[i + 1..] {
+                    let ab = b - a;
+                    let s = ((c - a).dot(&ab) / ab.norm_squared().max(1e-12)).clamp(0.0, 1.0);
+                    d = d.min((c - (a + ab * s)).norm());
+                }
+                best = Some(best.map_or(d, |x: f64| x.min(d)));
+            }
+            best
+        };
+        let spf = trial.analog.samples_per_frame.max(1);
+        for k in 0..trial.force_platforms.len() {
+            let data = match trial.force_platform_data(k) {
+                Ok(d) => d,
+                Err(e) => {
+                    warnings.push(format!("force platform {}: not applied ({e})", k + 1));
+                    continue;
+                }
+            };
+            warnings.extend(data.warnings.iter().cloned());
+            let c = &trial.force_platforms[k].corners;
+            let centre = (0..4).fold(V3::zeros(), |s, i| s + V3::from(c[i])) / 4.0;
+            // Force and moment channels, filtered at the analog rate.
+            let mut channels: Vec<Vec<f64>> = (0..6)
+                .map(|a| {
+                    (0..data.force.len())
+                        .map(|s| {
+                            let v = if a < 3 {
+                                data.force[s][a]
+                            } else {
+                                data.moment[s][a - 3]
+                            };
+                            if v.is_finite() {
+                                v
+                            } else {
+                                0.0
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            if let Some(spec) = filter {
+                let order = (spec.order / 2).max(1);
+                let cutoff = if spec.winter_correction {
+                    winter_corrected_cutoff(spec.cutoff_hz, order, 2)
+                } else {
+                    spec.cutoff_hz
+                };
+                let filtered = Butterworth::low_pass(order, cutoff, data.rate).and_then(|bw| {
+                    channels
+                        .iter()
+                        .map(|ch| bw.filtfilt(ch))
+                        .collect::<Result<Vec<_>, _>>()
+                });
+                match filtered {
+                    Ok(f) => channels = f,
+                    Err(e) => warnings.push(format!(
+                        "force platform {}: not filtered ({e}); applied as recorded",
+                        k + 1
+                    )),
+                }
+            }
+            // Per frame: loaded, and under which foot (by its unfiltered centre of pressure).
+            let at = |f: usize| (f * spf).min(data.force.len().saturating_sub(1));
+            let mut side: Vec<Option<usize>> = vec![None; traj.frames];
+            let mut loaded = vec![false; traj.frames];
+            for f in 0..traj.frames.min(data.force.len().div_ceil(spf)) {
+                let s = at(f);
+                let fz = V3::from(data.force[s]).dot(&up);
+                if fz < CONTACT_N {
+                    continue;
+                }
+                loaded[f] = true;
+                let cop = V3::from(data.cop[s]);
+                if !cop.iter().all(|v| v.is_finite()) {
+                    continue;
+                }
+                let d: Vec<Option<f64>> = feet
+                    .iter()
+                    .map(|(_, pts)| foot_distance(f, pts, cop))
+                    .collect();
+                let best = (0..feet.len())
+                    .filter_map(|i| d[i].map(|x| (x, i)))
+                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                if let Some((x, i)) = best {
+                    // Both feet near the centre of pressure: both may stand on the plate.
+                    let other = (0..feet.len())
+                        .filter(|&j| j != i)
+                        .filter_map(|j| d[j])
+                        .fold(f64::INFINITY, f64::min);
+                    if x <= FOOT_REACH_M && other > x + 0.05 {
+                        side[f] = Some(i);
+                    }
+                }
+            }
+            // Contacts: runs of loaded frames, each given to the foot most of its frames
+            // name (four fifths at least), else left out.
+            let mut f = 0;
+            while f < traj.frames {
+                if !loaded[f] {
+                    f += 1;
+                    continue;
+                }
+                let start = f;
+                while f < traj.frames && loaded[f] {
+                    f += 1;
+                }
+                let run = start..f;
+                let mut votes = vec![0usize; feet.len()];
+                for g in run.clone() {
+                    if let Some(i) = side[g] {
+                        votes[i] += 1;
+                    }
+                }
+                let (i, v) = votes
+                    .iter()
+                    .enumerate()
+                    .max_by_key(|x| *x.1)
+                    .map_or((0, 0), |(i, v)| (i, *v));
+                let first = traj.first_frame + start as u32;
+                let last = traj.first_frame + (f - 1) as u32;
+                if v * 5 < run.len() * 4 {
+                    warnings.push(format!(
+                        "force platform {}: the load of frames {first}–{last} is under no single foot's markers: not applied (it stays in the root's residual)",
+                        k + 1
+                    ));
+                    continue;
+                }
+                let body = feet[i].0;
+                let mut peak: f64 = 0.0;
+                for g in run {
+                    let s = at(g);
+                    let force = V3::new(channels[0][s], channels[1][s], channels[2][s]);
+                    let moment = V3::new(channels[3][s], channels[4][s], channels[5][s]);
+                    peak = peak.max(V3::from(data.force[s]).dot(&up));
+                    out.loads[g].push(Load {
+                        body,
+                        force,
+                        moment,
+                        centre,
+                    });
+                }
+                out.report.contacts.push(Contact {
+                    platform: k + 1,
+                    body: model.body_name[body].clone(),
+                    frames: [first, last],
+                    peak_n: peak,
+                });
+            }
+        }
+        (out, warnings)
+    }
+
+    /// Subtract the generalised forces of the loads at time `t` (s from the first frame;
+    /// linear between frames, an unloaded frame counting as zero) from `data.bias`, so that the control law's A q̈ + b + g − Γ_ext = Γ. Needs the
+    /// state's kinematics (the motion subspace `cdof`). Allocates nothing.
+    pub fn apply(&self, data: &mut Data, rate: f64, t: f64) {
+        if self.loads.is_empty() {
+            return;
+        }
+        let x = (t * rate).max(0.0);
+        let f0 = (x.floor() as usize).min(self.loads.len() - 1);
+        let f1 = (f0 + 1).min(self.loads.len() - 1);
+        let w1 = if f1 == f0 { 0.0 } else { x - f0 as f64 };
+        for (frame, w) in [(f0, 1.0 - w1), (f1, w1)] {
+            if w == 0.0 {
+                continue;
+            }
+            for load in &self.loads[frame] {
+                let Some((_, path)) = self.paths.iter().find(|(b, _)| *b == load.body) else {
+                    continue;
+                };
+                // The wrench about the spatial reference point.
+                let force = load.force * w;
+                let moment = (load.moment + (load.centre - data.origin).cross(&load.force)) * w;
+                for &d in path {
+                    let (ang, lin) = data.cdof[d];
+                    data.bias[d] -= force.dot(&lin) + moment.dot(&ang);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::{kinematics, marker_jacobians, velocities};
+    use crate::model::default::{generic, Subject, Variant};
+
+    /// A posed default model and the bias it starts with.
+    fn posed() -> (Model, Data) {
+        let m = Model::build(&generic(Variant::Default, &Subject::default())).unwrap();
+        let mut d = Data::new(&m);
+        d.qpos[2] = 1.0;
+        d.qpos[3] = 1.0;
+        for (k, q) in d.qpos.iter_mut().enumerate().skip(7) {
+            *q += 0.05 * ((k as f64) * 1.3).sin();
+        }
+        kinematics(&m, &mut d);
+        velocities(&m, &mut d);
+        marker_jacobians(&m, &mut d);
+        (m, d)
+    }
+
+    fn applied(m: &Model, d: &Data, loads: Vec<Load>) -> Vec<f64> {
+        let foot = m.body("calcaneus_l").unwrap();
+        let g = GroundReactions {
+            loads: vec![loads],
+            paths: vec![(foot, m.path_dofs(foot))],
+            report: GroundReport::default(),
+        };
+        let mut e = d.clone();
+        e.bias.fill(0.0);
+        g.apply(&mut e, 100.0, 0.0);
+        e.bias.iter().map(|b| -b).collect()
+    }
+
+    /// A force at a point of the foot gives Jᵀ F (J: the point's Jacobian, here a marker's);
+    /// a moment gives what the couple of two forces with that moment gives.
+    #[test]
+    fn a_load_on_the_foot_gives_the_transposed_jacobian_times_the_wrench() {
+        let (m, d) = posed();
+        let foot = m.body("calcaneus_l").unwrap();
+        let heel = m.marker("LHEE").unwrap();
+        let toe = m.marker("LTOE").unwrap();
+        assert_eq!(m.marker_body[heel], foot);
+        let force = V3::new(30.0, -20.0, 700.0);
+        let at = |p: V3, f: V3, mo: V3| Load {
+            body: foot,
+            force: f,
+            moment: mo,
+            centre: p,
+        };
+        let tau = applied(&m, &d, vec![at(d.marker_pos[heel], force, V3::zeros())]);
+        let nv = m.nv;
+        for (k, t) in tau.iter().enumerate() {
+            let jt: f64 = (0..3)
+                .map(|a| d.marker_jac[3 * nv * heel + a * nv + k] * force[a])
+                .sum();
+            assert!((t - jt).abs() < 1e-9, "dof {k}: {t} against {jt}");
+        }
+        // The same force given about another centre, with the moment it has there.
+        let elsewhere = V3::new(0.3, 0.2, 0.0);
+        let moved = at(
+            elsewhere,
+            force,
+            (d.marker_pos[heel] - elsewhere).cross(&force),
+        );
+        let tau2 = applied(&m, &d, vec![moved]);
+        for k in 0..nv {
+            assert!((tau[k] - tau2[k]).abs() < 1e-9);
+        }
+        // A couple: F at the toe and −F at the heel against the pure moment.
+        let couple = applied(
+            &m,
+            &d,
+            vec![
+                at(d.marker_pos[toe], force, V3::zeros()),
+                at(d.marker_pos[heel], -force, V3::zeros()),
+            ],
+        );
+        let pure = applied(
+            &m,
+            &d,
+            vec![at(
+                V3::zeros(),
+                V3::zeros(),
+                (d.marker_pos[toe] - d.marker_pos[heel]).cross(&force),
+            )],
+        );
+        for k in 0..nv {
+            assert!((couple[k] - pure[k]).abs() < 1e-9);
+        }
+        // Only the foot's path carries it.
+        let path = m.path_dofs(foot);
+        for (k, t) in tau.iter().enumerate() {
+            if !path.contains(&k) {
+                assert_eq!(*t, 0.0);
+            }
+        }
+    }
+
+    /// Between frames the load is interpolated linearly.
+    #[test]
+    fn loads_are_interpolated_between_frames() {
+        let (m, d) = posed();
+        let foot = m.body("calcaneus_l").unwrap();
+        let load = |fz: f64| Load {
+            body: foot,
+            force: V3::new(0.0, 0.0, fz),
+            moment: V3::zeros(),
+            centre: V3::zeros(),
+        };
+        let g = GroundReactions {
+            loads: vec![vec![load(100.0)], vec![load(300.0)], vec![]],
+            paths: vec![(foot, m.path_dofs(foot))],
+            report: GroundReport::default(),
+        };
+        let root_z = |t: f64| {
+            let mut e = d.clone();
+            e.bias.fill(0.0);
+            g.apply(&mut e, 10.0, t);
+            -e.bias[2]
+        };
+        assert!((root_z(0.0) - 100.0).abs() < 1e-9);
+        assert!((root_z(0.025) - 150.0).abs() < 1e-9);
+        assert!((root_z(0.15) - 150.0).abs() < 1e-9);
+        assert!(root_z(0.2).abs() < 1e-12);
+    }
+}
