@@ -285,7 +285,7 @@ fn the_shared_gait_trials_reconstruct_without_divergence() {
 /// plate; in single support on a plate the root's residual force falls from about the body's
 /// weight to a small part of it; and the ankle's moment, which the ground reaction dominates,
 /// follows Vicon Plug-in Gait's own ankle moment in the same file (|r| > 0.99; without the
-/// platforms about 0.1).
+/// platforms about 0.1). A plate with implausible loads is left out, with a warning.
 #[test]
 fn force_platform_loads_are_applied_to_the_foot_on_the_plate() {
     for (trial, stat, feet) in [
@@ -312,6 +312,26 @@ fn force_platform_loads_are_applied_to_the_foot_on_the_plate() {
         let without = run(&t, Some(&st), &off).unwrap();
         let contacts = &with.summary.ground_reactions;
         assert_eq!(contacts.len(), 2, "{trial}: {contacts:?}");
+        // A plate whose channels are scaled wrongly (10⁴ ×: loads of thousands of body
+        // weights) is not applied, and a warning says so; the other still is.
+        let mut faulty = t.clone();
+        let nc = faulty.analog.labels.len();
+        for &c in &faulty.force_platforms[0].channels {
+            for s in 0..faulty.analog.values.len() / nc {
+                faulty.analog.values[s * nc + c] *= 1e4;
+            }
+        }
+        let f = run(&faulty, Some(&st), &Settings::default()).unwrap();
+        assert_eq!(f.summary.ground_reactions.len(), 1, "{trial}");
+        assert_eq!(f.summary.ground_reactions[0].platform, 2);
+        assert!(
+            f.summary
+                .warnings
+                .iter()
+                .any(|w| w.starts_with("force platform 1:") && w.contains("not applied")),
+            "{:?}",
+            f.summary.warnings
+        );
         assert!(without.summary.ground_reactions.is_empty());
         let m = &with.model;
         let weight = with.summary.mass_kg * 9.81;

@@ -22,6 +22,9 @@ pub const CONTACT_N: f64 = 20.0;
 /// Farthest (m, horizontally) a centre of pressure may lie from a foot's markers to be
 /// that foot's.
 pub const FOOT_REACH_M: f64 = 0.15;
+/// Largest plausible load, in body weights (landing from a jump reaches about 10): a
+/// contact above it is a fault of the file (channels, scales) and is not applied.
+pub const MAX_BODY_WEIGHTS: f64 = 20.0;
 
 /// One plate's load at one frame, on one foot body.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,7 +53,7 @@ pub struct Contact {
     pub body: String,
     /// First and last frame (the file's numbering).
     pub frames: [u32; 2],
-    /// Largest vertical force (N).
+    /// Largest force (N).
     pub peak_n: f64,
 }
 
@@ -91,6 +94,7 @@ impl GroundReactions {
         if trial.force_platforms.is_empty() || traj.frames == 0 {
             return (out, warnings);
         }
+        let weight = model.body_mass.iter().sum::<f64>() * V3::from(traj.gravity).norm();
         // Each side's foot: the body loads go to, and the markers that say where it is.
         let up = V3::from(traj.up);
         let n_pts = traj.count();
@@ -207,7 +211,8 @@ impl GroundReactions {
             for f in 0..traj.frames.min(data.force.len().div_ceil(spf)) {
                 let s = at(f);
                 let fz = V3::from(data.force[s]).dot(&up);
-                if fz < CONTACT_N {
+                // Unloaded, or not a number.
+                if fz.is_nan() || fz < CONTACT_N {
                     continue;
                 }
                 loaded[f] = true;
@@ -267,12 +272,30 @@ impl GroundReactions {
                     continue;
                 }
                 let body = feet[i].0;
-                let mut peak: f64 = 0.0;
+                let peak = run
+                    .clone()
+                    .map(|g| V3::from(data.force[at(g)]).norm())
+                    .fold(0.0, f64::max);
+                let wrench = |s: usize| {
+                    (
+                        V3::new(channels[0][s], channels[1][s], channels[2][s]),
+                        V3::new(channels[3][s], channels[4][s], channels[5][s]),
+                    )
+                };
+                let finite = run.clone().all(|g| {
+                    let (f, m) = wrench(at(g));
+                    f.iter().chain(m.iter()).all(|v| v.is_finite())
+                });
+                if !finite || peak > MAX_BODY_WEIGHTS * weight {
+                    warnings.push(format!(
+                        "force platform {}: loads up to {peak:.0} N in frames {first}–{last}, over {MAX_BODY_WEIGHTS} times the body's weight ({weight:.0} N): taken as a fault of the file and not applied",
+                        k + 1
+                    ));
+                    continue;
+                }
                 for g in run {
                     let s = at(g);
-                    let force = V3::new(channels[0][s], channels[1][s], channels[2][s]);
-                    let moment = V3::new(channels[3][s], channels[4][s], channels[5][s]);
-                    peak = peak.max(V3::from(data.force[s]).dot(&up));
+                    let (force, moment) = wrench(s);
                     out.loads[g].push(Load {
                         body,
                         force,
