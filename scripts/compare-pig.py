@@ -30,6 +30,7 @@ with tempfile.TemporaryDirectory() as tmp:
 
     ours = table("joint_angles.mot")
     torques = table("joint_torques.sto")
+    powers = table("joint_powers.sto")
     subprocess.run([exe, "markers", trial, "--csv", str(tmp / "m.csv")], check=True, capture_output=True)
     rows = list(csv.reader(open(tmp / "m.csv")))
     header = rows[0]
@@ -84,3 +85,19 @@ with tempfile.TemporaryDirectory() as tmp:
                 found = True
             if not found:
                 print(f"  {ours_name.format(side)}: no Plug-in Gait moment in the file")
+
+    # Joint powers (convention-free: torque times angular velocity): Plug-in Gait keeps the
+    # total in its power points' Z (W/kg).
+    print(f"{Path(trial).name}: our joint powers vs Plug-in Gait's (where it has them)")
+    for ours_name, pig_name in [("hip_{}_power", "HipPower"), ("knee_{}_power", "KneePower"), ("ankle_angle_{}_power", "AnklePower")]:
+        for side in ("l", "r"):
+            o = powers.get(ours_name.format(side))
+            label = f"{side.upper()}{pig_name}"
+            for cand in (label, label.replace(side.upper(), side.upper() + "Vicon", 1)):
+                col = f"{cand}_z"
+                if o is None or col not in header:
+                    continue
+                i = header.index(col)
+                p = [float(r[i]) if r[i] else math.nan for r in rows[1:]]
+                r, _, _ = stats(o, p)
+                print(f"  {ours_name.format(side)} vs {cand}: r = {r:+.3f}")

@@ -876,6 +876,7 @@ mod cli {
             export::write_rates_mot(r, true, b)
         })?;
         write_with("joint_torques.sto", &|b| export::write_sto(r, b))?;
+        write_with("joint_powers.sto", &|b| export::write_powers_sto(r, b))?;
         write_with("markers.trc", &|b| export::write_trc(r, "markers.trc", b))?;
         write_with("bodies.csv", &|b| export::write_bodies_csv(r, b))?;
         write_file(&dir.join("skeleton.json"), &export::skeleton_json(r))?;

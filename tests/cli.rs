@@ -348,6 +348,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "joint_velocities.mot",
         "joint_accelerations.mot",
         "joint_torques.sto",
+        "joint_powers.sto",
         "markers.trc",
         "model.xml",
     ] {

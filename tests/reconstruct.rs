@@ -391,13 +391,16 @@ fn force_platform_loads_are_applied_to_the_foot_on_the_plate() {
             let i = t.points.index_of(&label).unwrap();
             let n = t.points.labels.len();
             let d = m.dof_adr[m.body(&format!("talus_{}", side.to_lowercase())).unwrap()];
-            let corr = |r: &markerspace::reconstruct::Reconstruction| {
+            // Our value of frame f against the file's point `i` (component `c`), where valid.
+            let against = |r: &markerspace::reconstruct::Reconstruction,
+                           i: usize,
+                           c: usize,
+                           ours: &dyn Fn(usize) -> f64| {
                 let pairs: Vec<(f64, f64)> = (0..r.torque.len())
                     .filter_map(|f| {
                         let g = (r.first_frame - t.points.first_frame) as usize + f;
-                        let v = f64::from(t.points.xyz[g * n + i][0]);
-                        (t.points.residual[g * n + i] >= 0.0 && v.is_finite())
-                            .then_some((r.torque[f][d], v))
+                        let v = f64::from(t.points.xyz[g * n + i][c]);
+                        (t.points.residual[g * n + i] >= 0.0 && v.is_finite()).then(|| (ours(f), v))
                     })
                     .collect();
                 let k = pairs.len() as f64;
@@ -409,6 +412,9 @@ fn force_platform_loads_are_applied_to_the_foot_on_the_plate() {
                 let vb: f64 = pairs.iter().map(|p| (p.1 - mb).powi(2)).sum();
                 cov / (va * vb).sqrt()
             };
+            let corr = |r: &markerspace::reconstruct::Reconstruction| {
+                against(r, i, 0, &|f| r.torque[f][d])
+            };
             let (a, b) = (corr(&with), corr(&without));
             println!("{trial} ankle {side}: r = {a:+.3} with the platforms, {b:+.3} without");
             assert!(a.abs() > 0.99, "{trial} {label}: r = {a:.3}");
@@ -416,6 +422,22 @@ fn force_platform_loads_are_applied_to_the_foot_on_the_plate() {
                 b.abs() < 0.5,
                 "{trial} {label} without platforms: r = {b:.3}"
             );
+            // The ankle's power (joint_powers.sto) against Plug-in Gait's (its Z, W/kg):
+            // power is torque times angular velocity, so no sign convention intervenes.
+            let power_label = label.replace("Moment", "Power");
+            let pi = t.points.index_of(&power_label).unwrap();
+            let joint = format!("ankle_angle_{}_power", side.to_lowercase());
+            let (_, dofs) = markerspace::export::power_names(m)
+                .into_iter()
+                .find(|(name, _)| *name == joint)
+                .unwrap();
+            let p = against(&with, pi, 2, &|f| {
+                dofs.clone()
+                    .map(|k| with.torque[f][k] * with.qvel[f][k])
+                    .sum()
+            });
+            println!("{trial} ankle {side} power: r = {p:+.3}");
+            assert!(p > 0.8, "{trial} {power_label}: r = {p:.3}");
         }
     }
 }

@@ -131,6 +131,7 @@ fn the_page_api_opens_and_reconstructs_a_short_synthetic_trial() {
         "qpos.csv",
         "joint_angles.mot",
         "joint_torques.sto",
+        "joint_powers.sto",
         "markers.trc",
         "model.xml",
         "settings.json",

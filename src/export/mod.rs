@@ -497,6 +497,42 @@ pub fn write_sto(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
     Ok(())
 }
 
+/// Joint power names and the DOFs each sums: every joint but the root, `<joint>_power`.
+pub fn power_names(model: &Model) -> Vec<(String, std::ops::Range<usize>)> {
+    (0..model.nbody)
+        .filter(|&b| model.joint_kind[b] != JointKind::Free)
+        .map(|b| {
+            let d = model.dof_adr[b];
+            (
+                format!("{}_power", model.joint_name[b]),
+                d..d + model.joint_kind[b].sizes().1,
+            )
+        })
+        .collect()
+}
+
+/// `joint_powers.sto` (W): each joint's power Γᵀ q̇ over its DOFs (a ball joint's three
+/// together), positive where the joint's torque does work on the motion (concentric),
+/// negative where it absorbs it — what clinical gait reports plot (Plug-in Gait's
+/// `…Power`, there per kilogram).
+pub fn write_powers_sto(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
+    let joints = power_names(&r.model);
+    storage_header(out, "Joint powers", r.torque.len(), joints.len() + 1, false)?;
+    let names: Vec<&str> = joints.iter().map(|(n, _)| n.as_str()).collect();
+    writeln!(out, "time\t{}", names.join("\t"))?;
+    for ((t, tau), qd) in r.time.iter().zip(&r.torque).zip(&r.qvel) {
+        let v: Vec<String> = joints
+            .iter()
+            .map(|(_, dofs)| {
+                let p: f64 = dofs.clone().map(|d| tau[d] * qd[d]).sum();
+                Fixed(p, 6).to_string()
+            })
+            .collect();
+        writeln!(out, "{}\t{}", Fixed(*t, 6), v.join("\t"))?;
+    }
+    Ok(())
+}
+
 /// `markers.trc`: the measured (filtered) markers under their model names, then the model's
 /// as `<name>_model`, in mm.
 pub fn write_trc(r: &Reconstruction, file_name: &str, out: &mut impl Write) -> io::Result<()> {

@@ -728,6 +728,10 @@ impl Results {
             text(&|b| export::write_sto(&self.r, b))?,
         )?;
         put(
+            "joint_powers.sto",
+            text(&|b| export::write_powers_sto(&self.r, b))?,
+        )?;
+        put(
             "markers.trc",
             text(&|b| export::write_trc(&self.r, "markers.trc", b))?,
         )?;

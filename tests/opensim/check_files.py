@@ -1,5 +1,5 @@
 """The reconstruction's OpenSim files load in OpenSim 4.6 (PyPI `opensim`): joint_angles.mot,
-joint_velocities.mot, joint_accelerations.mot and joint_torques.sto as TimeSeriesTable,
+joint_velocities.mot, joint_accelerations.mot, joint_torques.sto and joint_powers.sto as TimeSeriesTable,
 markers.trc as TimeSeriesTableVec3, with the frame count, the column labels and the values
 markerspace wrote.
 Usage: python tests/opensim/check_files.py path/to/markerspace"""
@@ -46,6 +46,9 @@ with tempfile.TemporaryDirectory() as tmp:
     # child frame's axes.
     labels = list(sto.getColumnLabels())
     assert "elbow_flex_l_moment" in labels and "knee_r_z_moment" in labels, labels[:12]
+    pw = opensim.TimeSeriesTable(str(out / "joint_powers.sto"))
+    assert pw.getNumRows() == frames
+    assert "knee_r_power" in list(pw.getColumnLabels())
     trc = opensim.TimeSeriesTableVec3(str(out / "markers.trc"))
     assert trc.getNumRows() == frames
     tl = list(trc.getColumnLabels())
