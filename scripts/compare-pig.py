@@ -64,40 +64,33 @@ with tempfile.TemporaryDirectory() as tmp:
             r, rms, offset = stats(o, p)
             print(f"  {ours_name}_{side:1}: r = {r:+.3f}, RMS difference {rms:5.1f}°, mean offset {offset:+5.1f}°")
 
-    # Sagittal moments: the hip's and the knee's about their flexion axis (the child frame's
-    # Z; the knee flexes about -Z), the ankle's hinge.
-    print(f"{Path(trial).name}: our joint torques vs Plug-in Gait's moments (where it has them)")
-    for ours_name, sign, pig_name in [("hip_{}_z_moment", 1.0, "HipMoment"), ("knee_{}_z_moment", -1.0, "KneeMoment"), ("ankle_angle_{}_moment", 1.0, "AnkleMoment")]:
-        for side in ("l", "r"):
-            o = torques.get(ours_name.format(side))
-            label = f"{side.upper()}{pig_name}"
-            found = False
-            # Files with two sets (cp_gait: LKneeMoment and LViconKneeMoment): both.
-            for cand in (label, label.replace(side.upper(), side.upper() + "Vicon", 1)):
-                col = f"{cand}_x"
-                if o is None or col not in header:
-                    continue
-                i = header.index(col)
-                p = [float(r[i]) if r[i] else math.nan for r in rows[1:]]
-                r, _, _ = stats([sign * x for x in o], p)
-                n = sum(1 for x in p if math.isfinite(x))
-                print(f"  {ours_name.format(side)} vs {cand}: r = {r:+.3f} over {n} frames")
-                found = True
-            if not found:
-                print(f"  {ours_name.format(side)}: no Plug-in Gait moment in the file")
+    def against_pig(what, table, columns, component):
+        """Each (our column pattern, sign, Plug-in Gait name) per side against the file's
+        points of that name (and their LVicon… twins: cp_gait has both sets), component
+        `component` (0 = X, 2 = Z)."""
+        print(f"{Path(trial).name}: our joint {what} vs Plug-in Gait's (where it has them)")
+        for ours_name, sign, pig_name in columns:
+            for side in ("l", "r"):
+                name = ours_name.format(side)
+                o = table.get(name)
+                label = f"{side.upper()}{pig_name}"
+                found = False
+                for cand in (label, label.replace(side.upper(), side.upper() + "Vicon", 1)):
+                    col = f"{cand}_{'xyz'[component]}"
+                    if o is None or col not in header:
+                        continue
+                    i = header.index(col)
+                    p = [float(r[i]) if r[i] else math.nan for r in rows[1:]]
+                    r, _, _ = stats([sign * x for x in o], p)
+                    n = sum(1 for x in p if math.isfinite(x))
+                    print(f"  {name} vs {cand}: r = {r:+.3f} over {n} frames")
+                    found = True
+                if not found:
+                    print(f"  {name}: no Plug-in Gait {what} in the file")
 
+    # Sagittal moments: the hip's and the knee's about their flexion axis (the child frame's
+    # Z; the knee flexes about -Z), the ankle's hinge (Plug-in Gait's X, N·mm/kg).
+    against_pig("moments", torques, [("hip_{}_z_moment", 1.0, "HipMoment"), ("knee_{}_z_moment", -1.0, "KneeMoment"), ("ankle_angle_{}_moment", 1.0, "AnkleMoment")], 0)
     # Joint powers (convention-free: torque times angular velocity): Plug-in Gait keeps the
     # total in its power points' Z (W/kg).
-    print(f"{Path(trial).name}: our joint powers vs Plug-in Gait's (where it has them)")
-    for ours_name, pig_name in [("hip_{}_power", "HipPower"), ("knee_{}_power", "KneePower"), ("ankle_angle_{}_power", "AnklePower")]:
-        for side in ("l", "r"):
-            o = powers.get(ours_name.format(side))
-            label = f"{side.upper()}{pig_name}"
-            for cand in (label, label.replace(side.upper(), side.upper() + "Vicon", 1)):
-                col = f"{cand}_z"
-                if o is None or col not in header:
-                    continue
-                i = header.index(col)
-                p = [float(r[i]) if r[i] else math.nan for r in rows[1:]]
-                r, _, _ = stats(o, p)
-                print(f"  {ours_name.format(side)} vs {cand}: r = {r:+.3f}")
+    against_pig("powers", powers, [("hip_{}_power", 1.0, "HipPower"), ("knee_{}_power", 1.0, "KneePower"), ("ankle_angle_{}_power", 1.0, "AnklePower")], 2)

@@ -813,7 +813,6 @@ fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them(
 /// Gait's own lateral ANK.
 #[test]
 fn an_ankle_marker_on_the_medial_malleolus_is_recognised_as_medial() {
-    use markerspace::dynamics::ik::{solve_pose, Target};
     use markerspace::dynamics::{kinematics, Data};
     use markerspace::model::Model;
     use nalgebra::Vector3;
@@ -847,38 +846,7 @@ fn an_ankle_marker_on_the_medial_malleolus_is_recognised_as_medial() {
         kinematics(&truth, &mut data);
         trial_poses.push([medial_at(&data, "L"), medial_at(&data, "R")]);
     }
-    let (traj, _) = markerspace::signal::condition(&st, &Default::default()).unwrap();
-    let n = traj.count();
-    let targets: Vec<Target> = (0..truth.marker_name.len())
-        .filter_map(|m| {
-            let i = traj
-                .labels
-                .iter()
-                .position(|l| *l == truth.marker_name[m])?;
-            let mean = (0..traj.frames)
-                .map(|f| Vector3::from(traj.pos[f * n + i]))
-                .sum::<Vector3<f64>>()
-                / traj.frames as f64;
-            Some(Target {
-                marker: m,
-                position: mean,
-                weight: 1.0,
-            })
-        })
-        .collect();
-    let at = |name: &str| {
-        targets
-            .iter()
-            .find(|t| truth.marker_name[t.marker] == name)
-            .map(|t| t.position)
-    };
-    let (p, q) = markerspace::model::scale::root_pose_from_pelvis(at).unwrap();
-    data.qpos.fill(0.0);
-    data.qpos[0..3].copy_from_slice(p.as_slice());
-    data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
-    let fit = solve_pose(&truth, &mut data, &targets, 200, 0.0);
-    assert!(fit.rms < 1e-4, "truth pose fit {:.3} mm", fit.rms * 1e3);
-    kinematics(&truth, &mut data);
+    let (data, _) = common::truth_static_pose(&truth, &st);
     let static_medial = [medial_at(&data, "L"), medial_at(&data, "R")];
     let side_of = |side: &str| usize::from(side == "R");
     let trial2 = relabel(&trial, &|f, side| trial_poses[f][side_of(side)]);

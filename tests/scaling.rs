@@ -150,7 +150,6 @@ fn missing_pelvis_markers_are_a_clear_error() {
 /// the default knee width (no KneeWidth in the file) leaves it about 15 mm off.
 #[test]
 fn a_medial_knee_marker_puts_the_knee_centre_between_the_epicondyles() {
-    use markerspace::dynamics::ik::{solve_pose, Target};
     use markerspace::dynamics::{kinematics, Data};
     use markerspace::model::Model;
     use markerspace::synth::{synthesize, Motion, SynthSpec};
@@ -161,43 +160,10 @@ fn a_medial_knee_marker_puts_the_knee_centre_between_the_epicondyles() {
     })
     .unwrap();
     let st = &s.static_trial;
-    let (traj, _) = condition(st, &ConditionSpec::default()).unwrap();
     // The truth's static pose, from its own exact markers.
     let truth = Model::build(&s.model).unwrap();
-    let mut data = Data::new(&truth);
-    let n = traj.count();
-    let mean = |i: usize| {
-        (0..traj.frames)
-            .map(|f| Vector3::from(traj.pos[f * n + i]))
-            .sum::<Vector3<f64>>()
-            / traj.frames as f64
-    };
-    let targets: Vec<Target> = (0..truth.marker_name.len())
-        .filter_map(|m| {
-            let i = traj
-                .labels
-                .iter()
-                .position(|l| *l == truth.marker_name[m])?;
-            Some(Target {
-                marker: m,
-                position: mean(i),
-                weight: 1.0,
-            })
-        })
-        .collect();
-    let at = |name: &str| {
-        targets
-            .iter()
-            .find(|t| truth.marker_name[t.marker] == name)
-            .map(|t| t.position)
-    };
-    if let Some((p, q)) = markerspace::model::scale::root_pose_from_pelvis(at) {
-        data.qpos[0..3].copy_from_slice(p.as_slice());
-        data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
-    }
-    let fit = solve_pose(&truth, &mut data, &targets, 200, 0.0);
-    assert!(fit.rms < 1e-4, "truth pose fit {:.3} mm", fit.rms * 1e3);
-    kinematics(&truth, &mut data);
+    let (data, means) = common::truth_static_pose(&truth, st);
+    let at = |name: &str| means.get(name).copied();
     let knee = data.xpos[truth.body("tibia_l").unwrap()];
     // A knee 30 mm wider than the model's default width: LKNE 15 mm further out along the
     // line from the centre, LMKNE opposite it.

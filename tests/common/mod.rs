@@ -59,3 +59,51 @@ pub fn with_point(
     out.first_frame = p.first_frame;
     out
 }
+
+/// The synthetic subject's true static pose: `truth` (the model that made the capture)
+/// fitted to the mean of each of its markers over the static trial `st`, which is exact, so
+/// the fit is (asserted within 0.1 mm). Returns the posed data (kinematics current) and
+/// each marker's mean position.
+pub fn truth_static_pose(
+    truth: &markerspace::model::Model,
+    st: &markerspace::c3d::C3d,
+) -> (
+    markerspace::dynamics::Data,
+    std::collections::BTreeMap<String, nalgebra::Vector3<f64>>,
+) {
+    use markerspace::dynamics::ik::{solve_pose, Target};
+    use markerspace::dynamics::{kinematics, Data};
+    use nalgebra::Vector3;
+    let (traj, _) = markerspace::signal::condition(st, &Default::default()).unwrap();
+    let n = traj.count();
+    let targets: Vec<Target> = (0..truth.marker_name.len())
+        .filter_map(|m| {
+            let i = traj
+                .labels
+                .iter()
+                .position(|l| *l == truth.marker_name[m])?;
+            let mean = (0..traj.frames)
+                .map(|f| Vector3::from(traj.pos[f * n + i]))
+                .sum::<Vector3<f64>>()
+                / traj.frames as f64;
+            Some(Target {
+                marker: m,
+                position: mean,
+                weight: 1.0,
+            })
+        })
+        .collect();
+    let means: std::collections::BTreeMap<String, Vector3<f64>> = targets
+        .iter()
+        .map(|t| (truth.marker_name[t.marker].clone(), t.position))
+        .collect();
+    let mut data = Data::new(truth);
+    let (p, q) = markerspace::model::scale::root_pose_from_pelvis(|name| means.get(name).copied())
+        .expect("pelvis markers");
+    data.qpos[0..3].copy_from_slice(p.as_slice());
+    data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+    let fit = solve_pose(truth, &mut data, &targets, 200, 0.0);
+    assert!(fit.rms < 1e-4, "truth pose fit {:.3} mm", fit.rms * 1e3);
+    kinematics(truth, &mut data);
+    (data, means)
+}
