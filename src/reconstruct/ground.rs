@@ -60,7 +60,7 @@ pub struct Contact {
 /// The trial's ground reactions at its point frames.
 #[derive(Debug, Clone, Default)]
 pub struct GroundReactions {
-    /// `loads[frame]`: the loads of that frame.
+    /// `loads[frame]`: the loads of that frame (empty when none is applied).
     loads: Vec<Vec<Load>>,
     /// Each foot body's path (DOFs from the root), for Jᵀ w.
     paths: Vec<(usize, Vec<usize>)>,
@@ -69,11 +69,6 @@ pub struct GroundReactions {
 }
 
 impl GroundReactions {
-    /// Whether any load is applied.
-    pub fn is_empty(&self) -> bool {
-        self.report.contacts.is_empty()
-    }
-
     /// From the trial's force platforms, for the model's feet (the `calcaneus_l` /
     /// `calcaneus_r` bodies), each seen by the tracked markers `feet` (model marker,
     /// trajectory point) on its side's foot bodies. `filter` is the markers' (the same
@@ -86,14 +81,12 @@ impl GroundReactions {
         tracked: &[(usize, usize, usize)],
         filter: Option<&FilterSpec>,
     ) -> (GroundReactions, Vec<String>) {
-        let mut out = GroundReactions {
-            loads: vec![Vec::new(); traj.frames],
-            ..GroundReactions::default()
-        };
+        let mut out = GroundReactions::default();
         let mut warnings = Vec::new();
         if trial.force_platforms.is_empty() || traj.frames == 0 {
             return (out, warnings);
         }
+        out.loads = vec![Vec::new(); traj.frames];
         let weight = model.body_mass.iter().sum::<f64>() * V3::from(traj.gravity).norm();
         // Each side's foot: the body loads go to, and the markers that say where it is.
         let up = V3::from(traj.up);
@@ -128,6 +121,7 @@ impl GroundReactions {
         if feet.is_empty() {
             warnings
                 .push("force platforms not applied: the model has no tracked foot markers".into());
+            out.loads.clear();
             return (out, warnings);
         }
         // The horizontal distance from a point to a foot at a frame: to the nearest of the
@@ -310,6 +304,10 @@ impl GroundReactions {
                     peak_n: peak,
                 });
             }
+        }
+        if out.report.contacts.is_empty() {
+            // Nothing applied: `apply` then returns at once at every step.
+            out.loads.clear();
         }
         (out, warnings)
     }
