@@ -455,7 +455,7 @@ fn bench_prints_real_time_factors_and_the_step_breakdown() {
         assert!(row["wall_s"].as_f64().unwrap() > 0.0);
         for k in [
             "kinematics_us",
-            "crba_factor_us",
+            "factor_us",
             "jacobians_us",
             "control_us",
             "integration_us",

@@ -139,6 +139,41 @@ fn inverse_dynamics_inverts_forward_dynamics_and_ltdl_solves_like_dense() {
     }
 }
 
+/// The articulated-body form of the factor (D, and L[k][j] = l_k · S_j) is the LTDL factor
+/// of the mass matrix the CRBA forms, on both variants and at several random states.
+#[test]
+fn the_articulated_factor_is_the_ltdl_factor_of_the_mass_matrix() {
+    for v in [Variant::Default, Variant::Paper] {
+        let m = model(v);
+        let mut d = Data::new(&m);
+        let n = m.nv;
+        for seed in [3, 17, 29] {
+            random_state(&m, &mut d, seed);
+            dynamics::state_for_control(&m, &mut d);
+            let mut worst = 0.0f64;
+            for k in 0..n {
+                let dk = d.qld[k * n + k];
+                worst = worst.max((d.factor_d[k] - dk).abs() / dk);
+                let mut j = m.dof_parent[k];
+                while let Some(jj) = j {
+                    let (w, s) = d.cdof[jj];
+                    let l = &d.factor_l[k];
+                    let ljk =
+                        l[0] * w.x + l[1] * w.y + l[2] * w.z + l[3] * s.x + l[4] * s.y + l[5] * s.z;
+                    // L scaled as it enters the solves (√(D_j / D_k)).
+                    let scale = (d.qld[jj * n + jj] / dk).sqrt();
+                    worst = worst.max((ljk - d.qld[k * n + jj]).abs() * scale);
+                    j = m.dof_parent[jj];
+                }
+            }
+            assert!(
+                worst < 1e-9,
+                "{v:?} seed {seed}: articulated factor off by {worst:e}"
+            );
+        }
+    }
+}
+
 #[test]
 fn an_unactuated_free_floating_fall_conserves_energy() {
     let m = model(Variant::Default);
@@ -180,6 +215,7 @@ fn the_algorithms_allocate_nothing() {
             dynamics::bias_forces(&m, &mut d);
             dynamics::crba(&m, &mut d);
             dynamics::factor_ltdl(&m, &mut d);
+            dynamics::factor_articulated(&m, &mut d);
             dynamics::marker_jacobians(&m, &mut d);
             dynamics::forward_dynamics(&m, &mut d);
             dynamics::step_semi_implicit(&m, &mut d, 1e-3);

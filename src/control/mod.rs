@@ -233,14 +233,12 @@ struct Workspace {
     groups: Vec<(usize, usize, usize)>,
     /// The body of each group of the level being built.
     group_body: Vec<usize>,
-    /// Per target: F* − J̇q̇ (3 each); lever-arm columns of one body's markers (6 × 3k),
-    /// orthonormalised in place, and a copy of them as built (G).
+    /// Per target: F* − J̇q̇ (3 each).
     target_rhs: Vec<f64>,
-    lever: Vec<f64>,
-    lever_g: Vec<f64>,
-    /// L gathered onto one body's path (n × n) and that body's rows packed onto it.
-    lpath: Vec<f64>,
-    packed: Vec<f64>,
+    /// The motion subspace columns S_k as 6-vectors (ω, v_o), and per DOF a 6-vector
+    /// accumulator of the factor's recursions.
+    s6: Vec<[f64; 6]>,
+    acc6: Vec<[f64; 6]>,
     /// Largest squared row norm of the first level (the reference for rounding noise).
     noise_ref: f64,
     /// Per body: the subtree of the root it lies in (`ROOT` for the root itself), and each
@@ -311,10 +309,8 @@ impl ControlData {
                 groups: Vec::with_capacity(model.nbody.max(n).max(1)),
                 group_body: Vec::with_capacity(model.nbody.max(1)),
                 target_rhs: vec![0.0; 3 * nm],
-                lever: vec![0.0; 6 * 3 * nm],
-                lever_g: vec![0.0; 6 * 3 * nm],
-                lpath: vec![0.0; n * n],
-                packed: vec![0.0; cap * n],
+                s6: vec![[0.0; 6]; n],
+                acc6: vec![[0.0; 6]; n],
                 noise_ref: 0.0,
                 subtree_last: vec![usize::MAX; subtrees.len()],
                 subtree_of_body,
@@ -437,42 +433,51 @@ pub(crate) fn reference_level(
     }
 }
 
-/// Rows k = j L⁻¹ D^-½ supported on one body's path (its markers' rows, or a unit row of
-/// one of its hinges), given packed on the path (`packed`: `count` rows of `path.len()`,
-/// entry a for DOF `path[a]`), written to `rows` (stride n = `dinv_sqrt.len()`, zero off
-/// the path). The support is the body's `path` (a chain: every earlier path DOF is an
-/// ancestor of a later one), so L is gathered once onto the path (`lpath`, len × len) and
-/// each row solved packed, with contiguous vector updates instead of walking the parent
-/// links per row.
-fn packed_rows_to_u_space(
-    qld: &[f64],
+#[inline]
+fn dot6(a: &[f64; 6], b: &[f64; 6]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
+}
+
+#[inline]
+fn axpy6(y: &mut [f64; 6], s: f64, x: &[f64; 6]) {
+    for k in 0..6 {
+        y[k] += s * x[k];
+    }
+}
+
+/// Rows k = x L⁻¹ D^-½ in u-space (`rows`: `R` rows of stride n = `dinv_sqrt.len()`, all
+/// DOFs, zero off the path), for rows x supported on one body's `path` (ascending, a chain
+/// from the root) with x_j = Φ · S_j — a spatial row Φ (moment, force coefficients against
+/// (ω, v_o)), as a marker's row is — plus `joint`'s coefficients (first DOF, count,
+/// coefficients; count 0 for none). With the factor in articulated-body form,
+/// L[i][j] = l_i · S_j, the solve y L = x is one pass up the path carrying a 6-vector per
+/// row: y_j = Ψ · S_j (+ the joint's coefficient), Ψ ← Ψ − y_j l_j, from Ψ = Φ at the
+/// body — O(path) instead of a triangular solve on the path. A body's rows go up together:
+/// their chains are independent, so the processor overlaps them.
+#[allow(clippy::too_many_arguments)]
+fn rows_in_u_space<const R: usize>(
     path: &[usize],
+    s6: &[[f64; 6]],
+    l6: &[[f64; 6]],
     dinv_sqrt: &[f64],
-    packed: &mut [f64],
-    count: usize,
+    phi: &[[f64; 6]; R],
+    joint: (usize, usize, [f64; 3]),
     rows: &mut [f64],
-    lpath: &mut [f64],
 ) {
     let n = dinv_sqrt.len();
-    let len = path.len();
-    for a in 0..len {
-        for b in 0..a {
-            lpath[a * len + b] = qld[path[a] * n + path[b]];
-        }
-    }
-    for r in 0..count {
-        let pk = &mut packed[r * len..(r + 1) * len];
-        // y L_path = x: last coordinate first.
-        for a in (0..len).rev() {
-            let y = pk[a];
-            if y != 0.0 {
-                axpy(&mut pk[..a], -y, &lpath[a * len..a * len + a]);
-            }
-        }
-        let row = &mut rows[r * n..(r + 1) * n];
-        row.fill(0.0);
-        for (a, &i) in path.iter().enumerate() {
-            row[i] = pk[a] * dinv_sqrt[i];
+    rows[..R * n].fill(0.0);
+    let mut psi = *phi;
+    let (j0, nj, coef) = joint;
+    for &j in path.iter().rev() {
+        let extra = if j >= j0 && j < j0 + nj {
+            coef[j - j0]
+        } else {
+            0.0
+        };
+        for r in 0..R {
+            let y = dot6(&psi[r], &s6[j]) + extra;
+            axpy6(&mut psi[r], -y, &l6[j]);
+            rows[r * n + j] = y * dinv_sqrt[j];
         }
     }
 }
@@ -498,7 +503,7 @@ pub fn marker_space_step(
     q_ref: &[f64],
 ) {
     let n = model.nv;
-    let qld = &data.qld;
+    let l6 = &data.factor_l;
     let ControlData {
         ws,
         rank: ranks,
@@ -511,24 +516,24 @@ pub fn marker_space_step(
     ws.x_used = 0;
     ws.w_used = 0;
     for i in 0..n {
-        let d = qld[i * n + i];
-        ws.d_sqrt[i] = d.sqrt();
+        ws.d_sqrt[i] = data.factor_d[i].sqrt();
         ws.dinv_sqrt[i] = 1.0 / ws.d_sqrt[i];
+        let (w, v) = data.cdof[i];
+        ws.s6[i] = [w.x, w.y, w.z, v.x, v.y, v.z];
     }
-    // Free fall: u₀ = D^-½ L⁻ᵀ (0 − b − g).
-    for k in 0..n {
-        ws.u[k] = -data.bias[k];
-    }
+    // Free fall: u₀ = D^-½ L⁻ᵀ (0 − b − g). Lᵀ z = f leaf first: z_j = f_j − S_j · F_j, F_j
+    // the sum of z_i l_i over j's descendants.
+    ws.acc6.fill([0.0; 6]);
     for i in (0..n).rev() {
-        let ui = ws.u[i];
-        let mut j = model.dof_parent[i];
-        while let Some(jj) = j {
-            ws.u[jj] -= qld[i * n + jj] * ui;
-            j = model.dof_parent[jj];
+        let z = -data.bias[i] - dot6(&ws.s6[i], &ws.acc6[i]);
+        ws.u[i] = z * ws.dinv_sqrt[i];
+        if let Some(p) = model.dof_parent[i] {
+            let mut f = ws.acc6[i];
+            axpy6(&mut f, z, &l6[i]);
+            for k in 0..6 {
+                ws.acc6[p][k] += f[k];
+            }
         }
-    }
-    for i in 0..n {
-        ws.u[i] *= ws.dinv_sqrt[i];
     }
     configuration_difference(model, &data.qpos, q_ref, &mut ws.dq_ref);
     let count_rank = cd.count_ranks;
@@ -618,23 +623,17 @@ pub fn marker_space_step(
         ws.group_body.clear();
         for r in 0..m {
             let JointRow { dof: d, coef, acc } = ws.limits[r];
-            let path = &ws.paths[model.dof_body[d]];
-            let pk = &mut ws.packed[..path.len()];
-            for (a, &i) in path.iter().enumerate() {
-                pk[a] = if (d..d + 3).contains(&i) && model.dof_body[i] == model.dof_body[d] {
-                    coef[i - d]
-                } else {
-                    0.0
-                };
-            }
-            packed_rows_to_u_space(
-                qld,
-                path,
+            let body = model.dof_body[d];
+            // The joint's DOFs from d (a hinge's one, a ball joint's three).
+            let nj = model.dof_adr[body] + model.joint_kind[body].sizes().1 - d;
+            rows_in_u_space::<1>(
+                &ws.paths[body],
+                &ws.s6,
+                l6,
                 &ws.dinv_sqrt,
-                &mut ws.packed,
-                1,
+                &[[0.0; 6]],
+                (d, nj.min(3), coef),
                 &mut ws.rows[r * n..(r + 1) * n],
-                &mut ws.lpath,
             );
             ws.rhs[r] = acc;
             ws.groups.push((r, r + 1, 1));
@@ -694,16 +693,17 @@ pub fn marker_space_step(
 
     // Posture and damping: Δu = Pᵀ D^½ L (−kp (q ⊖ q_ref) − kv q̇).
     let p = settings.posture;
-    for k in 0..n {
-        ws.v[k] = -p.kp * ws.dq_ref[k] - p.kv * data.qvel[k];
-    }
-    for i in (0..n).rev() {
-        let mut s = ws.v[i];
-        let mut j = model.dof_parent[i];
-        while let Some(jj) = j {
-            s += qld[i * n + jj] * ws.v[jj];
-            j = model.dof_parent[jj];
+    // (L v)_i = v_i + l_i · Σ_{ancestors j} S_j v_j, root first.
+    for i in 0..n {
+        let vi = -p.kp * ws.dq_ref[i] - p.kv * data.qvel[i];
+        let mut a = [0.0; 6];
+        let mut s = vi;
+        if let Some(pj) = model.dof_parent[i] {
+            a = ws.acc6[pj];
+            s += dot6(&l6[i], &a);
         }
+        axpy6(&mut a, vi, &ws.s6[i]);
+        ws.acc6[i] = a;
         ws.v[i] = s * ws.d_sqrt[i];
     }
     // Pᵀ = F_L ⋯ F_1 (each factor symmetric): F_1 first. Factors of different subtrees act
@@ -730,24 +730,30 @@ pub fn marker_space_step(
     for k in 0..n {
         ws.u[k] += ws.v[k];
     }
-    // q̈ = L⁻¹ D^-½ u; Γ = Lᵀ D^½ u + b + g.
+    // q̈ = L⁻¹ D^-½ u, root first: x_i = y_i − l_i · Σ_{ancestors j} S_j x_j.
     for i in 0..n {
-        cd.qacc[i] = ws.u[i] * ws.dinv_sqrt[i];
-        cd.torque[i] = ws.u[i] * ws.d_sqrt[i];
-    }
-    for i in 0..n {
-        let mut s = cd.qacc[i];
-        let ti = cd.torque[i];
-        let mut j = model.dof_parent[i];
-        while let Some(jj) = j {
-            s -= qld[i * n + jj] * cd.qacc[jj];
-            cd.torque[jj] += qld[i * n + jj] * ti;
-            j = model.dof_parent[jj];
+        let mut x = ws.u[i] * ws.dinv_sqrt[i];
+        let mut a = [0.0; 6];
+        if let Some(pj) = model.dof_parent[i] {
+            a = ws.acc6[pj];
+            x -= dot6(&l6[i], &a);
         }
-        cd.qacc[i] = s;
+        axpy6(&mut a, x, &ws.s6[i]);
+        ws.acc6[i] = a;
+        cd.qacc[i] = x;
     }
-    for k in 0..n {
-        cd.torque[k] += data.bias[k];
+    // Γ = Lᵀ D^½ u + b + g, leaf first: (Lᵀ t)_j = t_j + S_j · Σ_{descendants i} t_i l_i.
+    ws.acc6.fill([0.0; 6]);
+    for i in (0..n).rev() {
+        let t = ws.u[i] * ws.d_sqrt[i];
+        cd.torque[i] = t + dot6(&ws.s6[i], &ws.acc6[i]) + data.bias[i];
+        if let Some(pj) = model.dof_parent[i] {
+            let mut f = ws.acc6[i];
+            axpy6(&mut f, t, &l6[i]);
+            for k in 0..6 {
+                ws.acc6[pj][k] += f[k];
+            }
+        }
     }
 }
 
@@ -850,14 +856,18 @@ fn solve_by_subtree(
 }
 
 /// One level's rows in u-space: per target F* − J̇q̇, markers of one body compressed to at most
-/// six rows (see below), each row k = j L⁻¹ D^-½. Returns the row count.
+/// six rows (see below), each row k = j L⁻¹ D^-½ ([`row_in_u_space`]). Returns the row count.
 ///
 /// The rows of markers on one rigid body span at most its six spatial velocity components:
-/// J_b = G S_b with G (3k × 6) the markers' lever arms and S_b (6 × n) the body's motion
-/// subspace columns (linear velocity at the origin, angular velocity) along its path. With
-/// G = Q R (thin QR), the task (Qᵀ J_b, Qᵀ rhs_b) = (R S_b, Qᵀ rhs_b) has the same
-/// least-squares solution and null space as the 3k-row one (Q has orthonormal columns), in
-/// at most six rows — built from S_b's six rows on the path, not from the 3k marker rows.
+/// J_b = G S_b with G (3k × 6) the markers' lever arms and S_b the body's motion subspace
+/// columns along its path. With G = Q R (Q with orthonormal columns), the task (R S_b, Qᵀ rhs_b)
+/// has the same least-squares solution and null space as the 3k-row one, in at most six rows.
+/// About the markers' centroid c the lever arms decouple: GᵀG = diag(k I, I_c) with
+/// I_c = Σ (|p̃|² I − p̃ p̃ᵀ) (p̃ = p − c), so R is √k I for the translation at c and the
+/// Cholesky factor of the 3 × 3 I_c for the rotation, and Qᵀ rhs = R⁻ᵀ Gᵀ rhs with
+/// Gᵀ rhs = (Σ rhs_i, Σ p̃_i × rhs_i) — in closed form, from sums over the markers. A pivot
+/// of I_c below 1e-10 of its trace is a rotation the markers do not observe (one marker:
+/// all three; two: the one about their line) and its row is left out.
 fn level_rows(
     model: &Model,
     data: &Data,
@@ -894,103 +904,81 @@ fn level_rows(
         }
         let first_row = m;
         let k = end - start;
-        let path = &ws.paths[body];
-        let len = path.len();
-        if k == 1 {
-            let t = ws.order[start];
-            let base = 3 * n * targets[t].marker;
-            for a in 0..3 {
-                let row = &data.marker_jac[base + a * n..base + (a + 1) * n];
-                let pk = &mut ws.packed[a * len..(a + 1) * len];
-                for (p, &i) in path.iter().enumerate() {
-                    pk[p] = row[i];
-                }
-                ws.rhs[m] = ws.target_rhs[3 * t + a];
-                m += 1;
-            }
-        } else {
-            // Lever-arm columns (translation first), orthonormalised by modified Gram–Schmidt
-            // (twice, for orthogonality to rounding); a column left with nothing is the
-            // rotation about the line through two markers, which they do not observe.
-            let len3 = 3 * k;
-            let lever = &mut ws.lever[..6 * len3];
-            for (ii, &t) in ws.order[start..end].iter().enumerate() {
-                let d = data.marker_pos[targets[t].marker] - data.origin;
-                // ω × d = −[d]× ω: the rotation columns are −[d]×.
-                let skew = [[0.0, -d.z, d.y], [d.z, 0.0, -d.x], [-d.y, d.x, 0.0]];
-                for a in 0..3 {
-                    for c in 0..3 {
-                        lever[c * len3 + 3 * ii + a] = if a == c { 1.0 } else { 0.0 };
-                        lever[(3 + c) * len3 + 3 * ii + a] = -skew[a][c];
-                    }
-                }
-            }
-            ws.lever_g[..6 * len3].copy_from_slice(lever);
-            let tol = 1e-9 * (k as f64).sqrt();
-            let mut kept = 0;
-            for c in 0..6 {
-                for _ in 0..2 {
-                    for p in 0..kept {
-                        let (done, rest) = lever.split_at_mut(c * len3);
-                        let qp = &done[p * len3..(p + 1) * len3];
-                        let col = &mut rest[..len3];
-                        let s = dot(col, qp);
-                        axpy(col, -s, qp);
-                    }
-                }
-                let col_start = c * len3;
-                let nrm = dot(
-                    &lever[col_start..col_start + len3],
-                    &lever[col_start..col_start + len3],
-                )
-                .sqrt();
-                if nrm < tol {
-                    continue;
-                }
-                // Move the normalised column to slot `kept`.
-                for x in 0..len3 {
-                    lever[kept * len3 + x] = lever[col_start + x] / nrm;
-                }
-                kept += 1;
-            }
-            for c in 0..kept {
-                // R's row c = Q_cᵀ G, and Q_cᵀ rhs.
-                let qc = &lever[c * len3..(c + 1) * len3];
-                let rc: [f64; 6] =
-                    std::array::from_fn(|j| dot(qc, &ws.lever_g[j * len3..(j + 1) * len3]));
-                let mut r = 0.0;
-                for (ii, &t) in ws.order[start..end].iter().enumerate() {
-                    for a in 0..3 {
-                        r += qc[3 * ii + a] * ws.target_rhs[3 * t + a];
-                    }
-                }
-                // The row R_c S_b on the path: S_b's rows are the linear (at the origin) and
-                // angular parts of each path DOF's motion subspace column.
-                let pk = &mut ws.packed[(m - first_row) * len..(m - first_row + 1) * len];
-                for (p, &i) in path.iter().enumerate() {
-                    let (w, v) = &data.cdof[i];
-                    pk[p] = rc[0] * v.x
-                        + rc[1] * v.y
-                        + rc[2] * v.z
-                        + rc[3] * w.x
-                        + rc[4] * w.y
-                        + rc[5] * w.z;
-                }
-                ws.rhs[m] = r;
-                m += 1;
-            }
+        let group = &ws.order[start..end];
+        let rel = |t: usize| data.marker_pos[targets[t].marker] - data.origin;
+        let rhs_of = |t: usize| {
+            Vector3::new(
+                ws.target_rhs[3 * t],
+                ws.target_rhs[3 * t + 1],
+                ws.target_rhs[3 * t + 2],
+            )
+        };
+        let c = group.iter().fold(Vector3::zeros(), |a, &t| a + rel(t)) / k as f64;
+        let mut sum_rhs = Vector3::zeros();
+        let mut moment = Vector3::zeros();
+        let mut ic = nalgebra::Matrix3::zeros();
+        for &t in group {
+            let d = rel(t) - c;
+            let r = rhs_of(t);
+            sum_rhs += r;
+            moment += d.cross(&r);
+            ic += nalgebra::Matrix3::identity() * d.norm_squared() - d * d.transpose();
         }
+        // Translation at the centroid: rows √k e_a (Φ: moment c × √k e_a, force √k e_a).
+        let sk = (k as f64).sqrt();
+        let mut phi = [[0.0f64; 6]; 6];
+        for a in 0..3 {
+            let e = Vector3::ith(a, sk);
+            let cm = c.cross(&e);
+            phi[a] = [cm.x, cm.y, cm.z, e.x, e.y, e.z];
+            ws.rhs[m + a] = sum_rhs[a] / sk;
+        }
+        let mut count = 3;
+        // Rotation: I_c = Rᵀ R (upper R, unobserved pivots dropped), rows R_i (moment only),
+        // right-hand sides R⁻ᵀ Σ p̃ × rhs.
+        let tol = 1e-10 * ic.trace();
+        let mut r = [[0.0f64; 3]; 3];
+        let mut z = [0.0f64; 3];
+        for i in 0..3 {
+            let mut piv = ic[(i, i)];
+            for p in 0..i {
+                piv -= r[p][i] * r[p][i];
+            }
+            // (A NaN pivot is dropped too.)
+            if piv.is_nan() || piv <= tol {
+                continue;
+            }
+            let rii = piv.sqrt();
+            r[i][i] = rii;
+            for j in i + 1..3 {
+                let mut x = ic[(i, j)];
+                for p in 0..i {
+                    x -= r[p][i] * r[p][j];
+                }
+                r[i][j] = x / rii;
+            }
+            let mut zi = moment[i];
+            for p in 0..i {
+                zi -= r[p][i] * z[p];
+            }
+            z[i] = zi / rii;
+            phi[count] = [r[i][0], r[i][1], r[i][2], 0.0, 0.0, 0.0];
+            ws.rhs[m + count] = z[i];
+            count += 1;
+        }
+        let path = &ws.paths[body];
+        let rows = &mut ws.rows[m * n..];
+        let args = (&ws.s6[..], &data.factor_l[..], &ws.dinv_sqrt[..]);
+        if count == 3 {
+            let phi3 = [phi[0], phi[1], phi[2]];
+            rows_in_u_space::<3>(path, args.0, args.1, args.2, &phi3, (0, 0, [0.0; 3]), rows);
+        } else {
+            // Up to six rows together; unused ones are zero and left out of the count.
+            rows_in_u_space::<6>(path, args.0, args.1, args.2, &phi, (0, 0, [0.0; 3]), rows);
+        }
+        m += count;
         ws.groups.push((first_row, m, k));
         ws.group_body.push(body);
-        packed_rows_to_u_space(
-            &data.qld,
-            path,
-            &ws.dinv_sqrt,
-            &mut ws.packed,
-            m - first_row,
-            &mut ws.rows[first_row * n..m * n],
-            &mut ws.lpath,
-        );
         start = end;
     }
     m

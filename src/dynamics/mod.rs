@@ -13,7 +13,7 @@
 pub mod ik;
 
 use crate::model::{JointKind, Model};
-use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix6, Quaternion, UnitQuaternion, Vector3, Vector6};
 
 type V3 = Vector3<f64>;
 
@@ -57,6 +57,13 @@ pub struct Data {
     pub mass_matrix: Vec<f64>,
     /// LTDL factor of the mass matrix (lower triangle: L, diagonal: D), row-major.
     pub qld: Vec<f64>,
+    /// The same factor in articulated-body form ([`factor_articulated`]): per DOF k, D_k and
+    /// the force vector l_k = U_k / D_k (moment, force at `origin`) with L[k][j] = l_k · S_j
+    /// for every ancestor j of k.
+    pub factor_d: Vec<f64>,
+    pub factor_l: Vec<[f64; 6]>,
+    /// Articulated inertias per body (scratch of [`factor_articulated`]), 6 × 6 on (ω, v_o).
+    articulated: Vec<Matrix6<f64>>,
     /// Bias forces b + g (MuJoCo's `qfrc_bias`).
     pub bias: Vec<f64>,
     /// Marker positions in the world.
@@ -94,6 +101,9 @@ impl Data {
             crb: vec![(0.0, V3::zeros(), Matrix3::zeros()); nb],
             mass_matrix: vec![0.0; nv * nv],
             qld: vec![0.0; nv * nv],
+            factor_d: vec![0.0; nv],
+            factor_l: vec![[0.0; 6]; nv],
+            articulated: vec![Matrix6::zeros(); nb],
             bias: vec![0.0; nv],
             marker_pos: vec![V3::zeros(); nm],
             marker_jac: vec![0.0; 3 * nv * nm],
@@ -353,6 +363,49 @@ pub fn ltdl_in_place(model: &Model, h: &mut [f64]) -> bool {
     positive
 }
 
+/// The LTDL factor of the mass matrix (A = Lᵀ D L, as [`factor_ltdl`] gives it) in
+/// articulated-body form, straight from the bodies' inertias in O(nv) 6 × 6 operations
+/// instead of the mass matrix (after [`kinematics`]). Eliminating the DOFs leaf first, as
+/// [`ltdl_in_place`] does, is the articulated-body inertia recursion (RBDA §7.3, with a
+/// multi-DOF joint taken as a chain of one-DOF joints): at DOF k, with I_k the articulated
+/// inertia of everything it moves (its later DOFs and its descendants already eliminated),
+/// U_k = I_k S_k, D_k = S_kᵀ U_k, and every entry of row k of L is L[k][j] = U_kᵀ S_j / D_k
+/// for the ancestors j; then I_k − U_k U_kᵀ / D_k passes on up the chain. Writes
+/// `factor_d` (D) and `factor_l` (l_k = U_k / D_k), which the control law's triangular
+/// solves use as O(path) recursions over 6-vectors. Equal to [`factor_ltdl`]'s to rounding
+/// (`tests/dynamics.rs`).
+pub fn factor_articulated(model: &Model, data: &mut Data) {
+    for b in 0..model.nbody {
+        let (m, c) = (model.body_mass[b], data.com[b]);
+        // Spatial inertia about the origin: n = J ω + h × v, f = m v − h × ω (h = m c).
+        let j = data.inertia[b] + m * (Matrix3::identity() * c.norm_squared() - c * c.transpose());
+        let h = (m * c).cross_matrix();
+        let i = &mut data.articulated[b];
+        i.fixed_view_mut::<3, 3>(0, 0).copy_from(&j);
+        i.fixed_view_mut::<3, 3>(0, 3).copy_from(&h);
+        i.fixed_view_mut::<3, 3>(3, 0).copy_from(&h.transpose());
+        i.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(Matrix3::identity() * m));
+    }
+    for b in (0..model.nbody).rev() {
+        let mut i = data.articulated[b];
+        let a = model.dof_adr[b];
+        for k in (a..a + model.joint_kind[b].sizes().1).rev() {
+            let (w, v) = data.cdof[k];
+            let s = Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z);
+            let u = i * s;
+            let d = s.dot(&u);
+            let l = u / d;
+            i -= u * l.transpose();
+            data.factor_d[k] = d;
+            data.factor_l[k] = [l[0], l[1], l[2], l[3], l[4], l[5]];
+        }
+        if let Some(p) = model.body_parent[b] {
+            data.articulated[p] += i;
+        }
+    }
+}
+
 /// Solve A x = b in place with the LTDL factor (b is overwritten with x).
 pub fn solve_ltdl(model: &Model, data: &Data, x: &mut [f64]) {
     ltdl_solve(model, &data.qld, x);
@@ -404,6 +457,7 @@ pub fn state_for_control(model: &Model, data: &mut Data) {
     bias_forces(model, data);
     crba(model, data);
     factor_ltdl(model, data);
+    factor_articulated(model, data);
     marker_jacobians(model, data);
 }
 

@@ -727,13 +727,14 @@ pub fn reconstruct_observed(
             dynamics::bias_forces(&model, &mut data);
             ground.apply(&mut data, traj.rate, t);
             let c1 = clock();
-            dynamics::crba(&model, &mut data);
-            dynamics::factor_ltdl(&model, &mut data);
+            // The control law reads the mass matrix's factor only, in articulated-body
+            // form: the matrix itself is not formed.
+            dynamics::factor_articulated(&model, &mut data);
             let c2 = clock();
             dynamics::marker_jacobians(&model, &mut data);
             let c3 = clock();
             cost.kinematics_us += c1 - c0;
-            cost.crba_factor_us += c2 - c1;
+            cost.factor_us += c2 - c1;
             cost.jacobians_us += c3 - c2;
             if s == 0 {
                 out.record(&model, &data, &cd, &tracked, &traj, f);
@@ -842,7 +843,7 @@ pub fn reconstruct_observed(
     cost.setup_ms = (loop_start - t0) * 1e3;
     cost.other_us = (wall - cost.setup_ms * 1e-3)
         - (cost.kinematics_us
-            + cost.crba_factor_us
+            + cost.factor_us
             + cost.jacobians_us
             + cost.control_us
             + cost.integration_us);
@@ -1275,8 +1276,8 @@ pub struct StepCost {
     pub steps: usize,
     /// Forward kinematics, velocities and bias forces.
     pub kinematics_us: f64,
-    /// CRBA and the LTDL factorisation.
-    pub crba_factor_us: f64,
+    /// The mass matrix's LTDL factor in articulated-body form (`dynamics::factor_articulated`).
+    pub factor_us: f64,
     /// Marker Jacobians and J̇q̇.
     pub jacobians_us: f64,
     /// The prioritised control law (task projections).
@@ -1294,7 +1295,7 @@ impl StepCost {
     fn finish(&mut self) {
         let k = 1e6 / self.steps.max(1) as f64;
         self.kinematics_us *= k;
-        self.crba_factor_us *= k;
+        self.factor_us *= k;
         self.jacobians_us *= k;
         self.control_us *= k;
         self.integration_us *= k;
