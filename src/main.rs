@@ -1042,8 +1042,8 @@ mod cli {
                 bar.finish_and_clear();
                 let c = &s.step_cost;
                 eprintln!(
-                    "set-up (conditioning, scaling, initial pose) {:.1} ms; per control step: kinematics + bias {:.1} µs, mass-matrix factor {:.1} µs, marker Jacobians {:.1} µs, control law {:.1} µs, integration {:.1} µs, the rest (sampling, recording) {:.1} µs",
-                    c.setup_ms, c.kinematics_us, c.factor_us, c.jacobians_us, c.control_us, c.integration_us, c.other_us
+                    "set-up (conditioning, scaling, initial pose) {:.1} ms; per control step: kinematics + bias {:.1} µs, mass-matrix factor {:.1} µs, markers' J̇q̇ {:.1} µs, control law {:.1} µs, integration {:.1} µs, the rest (sampling, recording) {:.1} µs",
+                    c.setup_ms, c.kinematics_us, c.factor_us, c.marker_bias_us, c.control_us, c.integration_us, c.other_us
                 );
                 eprintln!(
                     "{} frames ({:.2} s) in {:.2} s: {:.1}× real time, {} substeps; marker RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
@@ -1178,7 +1178,7 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
     println!(
         "Synthetic throw, {duration} s at 120 Hz, 40 markers, one thread (conditioning + scaling + simulation), fastest of {repeat} runs:"
     );
-    println!("model                DOF  wall s  real time  set-up ms  steps  µs/step: kin  factor  Jac  control  integ  rest  | RMS mm  max mm");
+    println!("model                DOF  wall s  real time  set-up ms  steps  µs/step: kin  factor  J̇q̇  control  integ  rest  | RMS mm  max mm");
     for (v, root_first, s) in &rows {
         let c = &s.step_cost;
         let dof = markerspace::model::Model::build(&markerspace::model::default::generic(
@@ -1197,7 +1197,7 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
             c.steps,
             c.kinematics_us,
             c.factor_us,
-            c.jacobians_us,
+            c.marker_bias_us,
             c.control_us,
             c.integration_us,
             c.other_us,

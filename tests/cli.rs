@@ -456,7 +456,7 @@ fn bench_prints_real_time_factors_and_the_step_breakdown() {
         for k in [
             "kinematics_us",
             "factor_us",
-            "jacobians_us",
+            "marker_bias_us",
             "control_us",
             "integration_us",
         ] {

@@ -590,11 +590,14 @@ pub fn marker_space_step(
         if ws.body_seen[b] {
             continue; // every DOF on its path is observed already
         }
-        let base = 3 * n * t.marker;
+        // The marker's Jacobian column of DOF d, v_d + ω_d × r (as `marker_jacobians` has
+        // it; the law does not need the Jacobians themselves).
+        let r = data.marker_pos[t.marker] - data.origin;
         let mut all = true;
         for &d in &ws.paths[b] {
             if !ws.observed[d] {
-                if (0..3).any(|a| data.marker_jac[base + a * n + d] != 0.0) {
+                let (w, v) = data.cdof[d];
+                if v + w.cross(&r) != Vector3::zeros() {
                     ws.observed[d] = true;
                 } else {
                     all = false;

@@ -481,6 +481,16 @@ pub fn marker_jacobians(model: &Model, data: &mut Data) {
             }
             dof = model.dof_parent[k];
         }
+    }
+    marker_bias_accelerations(model, data);
+}
+
+/// The markers' bias accelerations J̇q̇ alone (after [`kinematics`] and [`velocities`]): what
+/// the control law needs of [`marker_jacobians`].
+pub fn marker_bias_accelerations(model: &Model, data: &mut Data) {
+    for m in 0..model.marker_name.len() {
+        let b = model.marker_body[m];
+        let r = data.marker_pos[m] - data.origin;
         let (w, v) = data.cvel[b];
         let (aw, av) = data.cacc_bias[b];
         let xdot = v + w.cross(&r);

@@ -731,11 +731,11 @@ pub fn reconstruct_observed(
             // form: the matrix itself is not formed.
             dynamics::factor_articulated(&model, &mut data);
             let c2 = clock();
-            dynamics::marker_jacobians(&model, &mut data);
+            dynamics::marker_bias_accelerations(&model, &mut data);
             let c3 = clock();
             cost.kinematics_us += c1 - c0;
             cost.factor_us += c2 - c1;
-            cost.jacobians_us += c3 - c2;
+            cost.marker_bias_us += c3 - c2;
             if s == 0 {
                 out.record(&model, &data, &cd, &tracked, &traj, f);
                 let worst = out.errors[f]
@@ -844,7 +844,7 @@ pub fn reconstruct_observed(
     cost.other_us = (wall - cost.setup_ms * 1e-3)
         - (cost.kinematics_us
             + cost.factor_us
-            + cost.jacobians_us
+            + cost.marker_bias_us
             + cost.control_us
             + cost.integration_us);
     cost.finish();
@@ -1278,11 +1278,11 @@ pub struct StepCost {
     pub kinematics_us: f64,
     /// The mass matrix's LTDL factor in articulated-body form (`dynamics::factor_articulated`).
     pub factor_us: f64,
-    /// Marker Jacobians and J̇q̇.
-    pub jacobians_us: f64,
+    /// The markers' bias accelerations J̇q̇ (the law forms no Jacobian matrix).
+    pub marker_bias_us: f64,
     /// The prioritised control law (task projections).
     pub control_us: f64,
-    /// Forward-dynamics solve and integration.
+    /// Integration (the law gives q̈ itself).
     pub integration_us: f64,
     /// Once per run, before the first step: conditioning, scaling and the initial pose (ms).
     pub setup_ms: f64,
@@ -1296,7 +1296,7 @@ impl StepCost {
         let k = 1e6 / self.steps.max(1) as f64;
         self.kinematics_us *= k;
         self.factor_us *= k;
-        self.jacobians_us *= k;
+        self.marker_bias_us *= k;
         self.control_us *= k;
         self.integration_us *= k;
         self.other_us *= k;
