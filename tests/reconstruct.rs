@@ -972,3 +972,83 @@ fn a_pelvis_only_first_level_reconstructs() {
     assert!(r.summary.rms_mm < 8.0, "RMS {:.2} mm", r.summary.rms_mm);
     assert!(r.summary.max_mm < 150.0, "max {:.2} mm", r.summary.max_mm);
 }
+
+/// The force platforms weigh the subject: with the body mass removed from pig_gait's and
+/// cp_gait's files, the reconstruction takes the mass the platforms measure over single
+/// support (a second pass), within 5 % of the files' own (47.5 and 41.5 kg); with the files'
+/// masses, the same estimate is reported and no warning is raised; a given mass the
+/// platforms contradict is kept, with a warning naming both.
+#[test]
+fn the_force_platforms_weigh_a_subject_whose_mass_is_not_given() {
+    for (trial, stat) in [
+        ("pig_gait.c3d", "pig_static.c3d"),
+        ("cp_gait.c3d", "cp_static.c3d"),
+    ] {
+        let read = |n: &str| {
+            c3d::read(&std::fs::read(common::shared_dir().join("c3d").join(n)).unwrap()).unwrap()
+        };
+        let (t, st) = (read(trial), read(stat));
+        let file_mass = st.subject.mass_kg.unwrap();
+        let with_file = run(&t, Some(&st), &Settings::default()).unwrap();
+        let s = &with_file.summary;
+        assert_eq!(s.mass_source, "file");
+        let pm = s.mass_from_platforms.expect("single support on the plates");
+        println!(
+            "{trial}: file {file_mass:.1} kg, platforms {:.2} kg over {} frames (spread {:.0} %)",
+            pm.mass_kg, pm.frames, pm.spread_percent
+        );
+        assert!(
+            (pm.mass_kg - file_mass).abs() < 0.05 * file_mass,
+            "{trial}: the platforms weigh {:.1} kg, the file says {file_mass:.1}",
+            pm.mass_kg
+        );
+        assert!(
+            !s.warnings.iter().any(|w| w.contains("platforms weigh")),
+            "{:?}",
+            s.warnings
+        );
+        let (mut t2, mut st2) = (t.clone(), st.clone());
+        t2.subject.mass_kg = None;
+        st2.subject.mass_kg = None;
+        let weighed = run(&t2, Some(&st2), &Settings::default()).unwrap();
+        let w = &weighed.summary;
+        assert_eq!(w.mass_source, "force platforms", "{:?}", w.warnings);
+        assert!(
+            (w.mass_kg - file_mass).abs() < 0.05 * file_mass,
+            "{trial}: reconstructed at {:.1} kg",
+            w.mass_kg
+        );
+        assert!((weighed.model.total_mass() - w.mass_kg).abs() < 1e-6 * w.mass_kg);
+        assert!(
+            w.warnings
+                .iter()
+                .any(|x| x.contains("the force platforms weigh the subject")),
+            "{:?}",
+            w.warnings
+        );
+        // The same motion as at the file's mass: the mass scales the torques, not the
+        // kinematics.
+        let rms_diff = (w.rms_mm - s.rms_mm).abs();
+        assert!(
+            rms_diff < 0.2,
+            "{trial}: marker RMS {:.2} vs {:.2} mm",
+            w.rms_mm,
+            s.rms_mm
+        );
+        let wrong = Settings {
+            mass_kg: Some(1.5 * file_mass),
+            ..Settings::default()
+        };
+        let contradicted = run(&t, Some(&st), &wrong).unwrap();
+        assert_eq!(contradicted.summary.mass_source, "user");
+        assert!(
+            contradicted
+                .summary
+                .warnings
+                .iter()
+                .any(|x| x.contains("platforms weigh") && x.contains("given mass")),
+            "{:?}",
+            contradicted.summary.warnings
+        );
+    }
+}

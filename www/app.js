@@ -463,6 +463,9 @@ function showResults(res) {
   $('summary-ground').textContent = contacts.length
     ? `ground reactions: ${contacts.length} contact${contacts.length === 1 ? '' : 's'} (plate${new Set(contacts.map((c) => c.platform)).size === 1 ? '' : 's'} ${[...new Set(contacts.map((c) => c.platform))].join(', ')})${Number.isFinite(residual) ? ` · pelvis residual ${residual.toFixed(0)} % of the weight` : ''}`
     : '';
+  if (s.mass_source === 'force platforms') {
+    $('summary-ground').textContent += ` · mass ${fmt(s.mass_kg, 1)} kg, weighed by the plates`;
+  }
   // What the run assumed or found (mass assumed, markers moved since the static trial, …).
   const warn = $('run-warnings');
   const notes = s.warnings || [];

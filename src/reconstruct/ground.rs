@@ -25,6 +25,10 @@ pub const FOOT_REACH_M: f64 = 0.15;
 /// Largest plausible load, in body weights (landing from a jump reaches about 10): a
 /// contact above it is a fault of the file (channels, scales) and is not applied.
 pub const MAX_BODY_WEIGHTS: f64 = 20.0;
+/// Speed (m/s) above which every seen marker of a foot must move for the foot to count as
+/// in the air (in stance the heel or the toe is nearly still, even while the heel rises or
+/// the foot rolls; in mid swing the foot moves at several m/s).
+pub const AIRBORNE_M_S: f64 = 1.0;
 
 /// One plate's load at one frame, on one foot body.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,6 +68,11 @@ pub struct GroundReactions {
     loads: Vec<Vec<Load>>,
     /// Each foot body's path (DOFs from the root), for Jᵀ w.
     paths: Vec<(usize, Vec<usize>)>,
+    /// Each foot body with the trajectory points of its tracked markers.
+    feet: Vec<(usize, Vec<usize>)>,
+    /// Per frame: how many plates carry a load (applied or not); empty when some plate
+    /// could not be read (then no frame can be known to have every load accounted for).
+    plates_loaded: Vec<u8>,
     /// Contacts applied.
     pub report: GroundReport,
 }
@@ -147,11 +156,14 @@ impl GroundReactions {
             best
         };
         let spf = trial.analog.samples_per_frame.max(1);
+        out.plates_loaded = vec![0; traj.frames];
+        let mut all_read = true;
         for k in 0..trial.force_platforms.len() {
             let data = match trial.force_platform_data(k) {
                 Ok(d) => d,
                 Err(e) => {
                     warnings.push(format!("force platform {}: not applied ({e})", k + 1));
+                    all_read = false;
                     continue;
                 }
             };
@@ -210,6 +222,7 @@ impl GroundReactions {
                     continue;
                 }
                 loaded[f] = true;
+                out.plates_loaded[f] = out.plates_loaded[f].saturating_add(1);
                 let cop = V3::from(data.cop[s]);
                 if !cop.iter().all(|v| v.is_finite()) {
                     continue;
@@ -309,7 +322,54 @@ impl GroundReactions {
             // Nothing applied: `apply` then returns at once at every step.
             out.loads.clear();
         }
+        if !all_read {
+            out.plates_loaded.clear();
+        }
+        out.feet = feet;
         (out, warnings)
+    }
+
+    /// Frames of single support on the platforms, with the vertical ground reaction there
+    /// (N, filtered as applied): every loaded plate's load is applied, all to one foot, and
+    /// the other foot is in the air (each of its seen markers faster than
+    /// [`AIRBORNE_M_S`]), so the plates measure the whole body's support.
+    pub fn single_support(&self, traj: &Trajectories) -> Vec<(usize, f64)> {
+        let mut out = Vec::new();
+        if self.loads.is_empty() || self.plates_loaded.len() != self.loads.len() {
+            return out;
+        }
+        let up = V3::from(traj.up);
+        let n_pts = traj.count();
+        for (f, loads) in self.loads.iter().enumerate() {
+            let Some(first) = loads.first() else {
+                continue;
+            };
+            if loads.iter().any(|l| l.body != first.body)
+                || self.plates_loaded[f] as usize != loads.len()
+            {
+                continue;
+            }
+            let mut others = self
+                .feet
+                .iter()
+                .filter(|(b, _)| *b != first.body)
+                .peekable();
+            if others.peek().is_none() {
+                continue;
+            }
+            let airborne = others.all(|(_, points)| {
+                let seen: Vec<f64> = points
+                    .iter()
+                    .filter(|&&p| traj.is_valid(f, p))
+                    .map(|&p| V3::from(traj.vel[f * n_pts + p]).norm())
+                    .collect();
+                !seen.is_empty() && seen.iter().all(|&v| v > AIRBORNE_M_S)
+            });
+            if airborne {
+                out.push((f, loads.iter().map(|l| l.force.dot(&up)).sum()));
+            }
+        }
+        out
     }
 
     /// Subtract the generalised forces of the loads at time `t` (s from the first frame;
@@ -370,6 +430,7 @@ mod tests {
             loads: vec![loads],
             paths: vec![(foot, m.path_dofs(foot))],
             report: GroundReport::default(),
+            ..GroundReactions::default()
         };
         let mut e = d.clone();
         e.bias.fill(0.0);
@@ -457,6 +518,7 @@ mod tests {
             loads: vec![vec![load(100.0)], vec![load(300.0)], vec![]],
             paths: vec![(foot, m.path_dofs(foot))],
             report: GroundReport::default(),
+            ..GroundReactions::default()
         };
         let root_z = |t: f64| {
             let mut e = d.clone();

@@ -161,6 +161,8 @@ pub struct Summary {
     pub markers: BTreeMap<String, MarkerStats>,
     /// Scaling: mass (kg) and its source, height (m) and its source, static fit RMS (mm).
     pub mass_kg: f64,
+    /// Where the mass came from: `user`, `file`, `force platforms` or `default` (75 kg).
+    pub mass_source: &'static str,
     /// See `mass_kg`.
     pub height_m: f64,
     /// The anthropometric table used, and where it came from (`user`, `file`, `default`).
@@ -187,6 +189,95 @@ pub struct Summary {
     /// torques nor the applied ground reactions explain (all of the body's weight and
     /// acceleration where no ground reaction is applied).
     pub root_residual: RootResidual,
+    /// The body mass the force platforms weigh, where the trial has enough single support
+    /// on them.
+    pub mass_from_platforms: Option<PlatformMass>,
+}
+
+/// The body mass the force platforms weigh: over the frames of single support on them
+/// ([`ground::GroundReactions::single_support`]), the vertical ground reaction equals
+/// m (g + a_z) with a_z the vertical acceleration of the body's centre of mass, which the
+/// reconstructed motion gives independently of the mass (the segments' masses all scale
+/// with it): m = Σ F_z / Σ (g + a_z). The first and last fifth of each run of single support
+/// are left out: there the load moves between the feet faster than the filtered signals
+/// follow (pig_gait: 44.6 kg with them, 46.8 kg without, against its 47.5 kg).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PlatformMass {
+    /// The estimate (kg).
+    pub mass_kg: f64,
+    /// Frames of single support it comes from.
+    pub frames: usize,
+    /// The spread of the per-frame estimates F_z / (g + a_z): their 10th to 90th
+    /// percentile, as a percentage of `mass_kg`.
+    pub spread_percent: f64,
+}
+
+/// Fewest frames of single support (and at least 0.1 s of them) for [`PlatformMass`].
+const PLATFORM_MASS_FRAMES: usize = 10;
+
+/// [`PlatformMass`] from the reconstructed frames (`None` without enough single support).
+fn mass_from_platforms(
+    model: &Model,
+    out: &Recorder,
+    traj: &Trajectories,
+    ground: &ground::GroundReactions,
+    first: usize,
+) -> Option<PlatformMass> {
+    let all = ground.single_support(traj);
+    let need = PLATFORM_MASS_FRAMES.max((0.1 * traj.rate).ceil() as usize);
+    if all.len() < need {
+        return None;
+    }
+    // Each run's middle three fifths.
+    let mut frames = Vec::with_capacity(all.len());
+    let mut start = 0;
+    while start < all.len() {
+        let mut end = start + 1;
+        while end < all.len() && all[end].0 == all[end - 1].0 + 1 {
+            end += 1;
+        }
+        let cut = ((end - start) as f64 * 0.2).round() as usize;
+        frames.extend_from_slice(&all[start + cut..end - cut]);
+        start = end;
+    }
+    let up = Vector3::from(traj.up);
+    let g = Vector3::from(traj.gravity).norm();
+    let total = model.total_mass();
+    let mut data = Data::new(model);
+    let mut used: Vec<(f64, f64)> = Vec::with_capacity(frames.len());
+    for (f, fz) in frames {
+        if f < first || out.qpos[f].len() != model.nq || out.qacc[f].len() != model.nv {
+            continue;
+        }
+        data.qpos.copy_from_slice(&out.qpos[f]);
+        data.qvel.copy_from_slice(&out.qvel[f]);
+        dynamics::kinematics(model, &mut data);
+        dynamics::velocities(model, &mut data);
+        // Without gravity, the root's translational forces are the rate of change of the
+        // body's momentum, M a_com (its free joint's first three DOFs move along the world axes).
+        dynamics::rnea(model, &mut data, Some(&out.qacc[f]), false);
+        let a_z = up.dot(&Vector3::new(
+            data.qfrc_inverse[0],
+            data.qfrc_inverse[1],
+            data.qfrc_inverse[2],
+        )) / total;
+        let support = g + a_z;
+        if support > 0.2 * g && fz.is_finite() && support.is_finite() {
+            used.push((fz, support));
+        }
+    }
+    if used.len() < need {
+        return None;
+    }
+    let mass = used.iter().map(|u| u.0).sum::<f64>() / used.iter().map(|u| u.1).sum::<f64>();
+    let mut each: Vec<f64> = used.iter().map(|u| u.0 / u.1).collect();
+    each.sort_by(f64::total_cmp);
+    let pct = |q: f64| each[((each.len() - 1) as f64 * q).round() as usize];
+    Some(PlatformMass {
+        mass_kg: mass,
+        frames: used.len(),
+        spread_percent: 100.0 * (pct(0.9) - pct(0.1)) / mass,
+    })
 }
 
 /// Size of the root's residual over the reconstructed frames.
@@ -277,9 +368,103 @@ pub struct FrameView<'a> {
     pub marker_bodies: &'a [i32],
 }
 
+/// Platform-weighed masses outside this range (kg) are not used.
+const PLATFORM_MASS_RANGE: std::ops::Range<f64> = 20.0..250.0;
+/// A given mass that differs from the platforms' by more than this fraction is warned of.
+const PLATFORM_MASS_MISMATCH: f64 = 0.15;
+
 /// [`reconstruct`], calling `on_frame` with every frame as soon as it is simulated.
-#[allow(clippy::needless_range_loop)] // frames index several per-frame arrays
+///
+/// When no body mass is given or in the file and the force platforms weigh the subject
+/// ([`PlatformMass`]), the trial is reconstructed a second time with that mass: the first
+/// pass (at the assumed 75 kg) gives the motion the estimate needs, and the second the
+/// torques at the subject's mass (`summary.mass_source` "force platforms"). Progress then
+/// runs over both passes. A given mass the platforms contradict by more than 15 % is kept,
+/// with a warning.
 pub fn reconstruct_observed(
+    trial: &C3d,
+    static_trial: Option<&C3d>,
+    settings: &Settings,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+    clock: &dyn Fn() -> f64,
+    on_frame: &mut dyn FnMut(FrameView<'_>),
+) -> Result<Reconstruction, ReconstructError> {
+    let t0 = clock();
+    let subject = static_trial.unwrap_or(trial).subject.mass_kg;
+    let may_weigh = settings.mass_kg.is_none()
+        && subject.is_none()
+        && settings.force_plates
+        && !trial.force_platforms.is_empty();
+    let mut first = {
+        let mut half =
+            |done: usize, total: usize| progress(if may_weigh { done / 2 } else { done }, total);
+        reconstruct_pass(trial, static_trial, settings, &mut half, clock, on_frame)?
+    };
+    let Some(pm) = first.summary.mass_from_platforms else {
+        return Ok(first);
+    };
+    if first.scaled.mass_source != "default" {
+        let given = first.scaled.mass_kg;
+        if (pm.mass_kg - given).abs() > PLATFORM_MASS_MISMATCH * given {
+            first.summary.warnings.push(format!(
+                "the force platforms weigh the subject at {:.1} kg ({} frames of single support, spread {:.0} %), the {} mass is {given:.1} kg: joint torques use {given:.1} kg",
+                pm.mass_kg,
+                pm.frames,
+                pm.spread_percent,
+                if first.scaled.mass_source == "user" { "given" } else { "file's" }
+            ));
+        }
+        return Ok(first);
+    }
+    if !PLATFORM_MASS_RANGE.contains(&pm.mass_kg) {
+        first.summary.warnings.push(format!(
+            "the force platforms weigh the subject at {:.1} kg, which is not plausible: 75 kg stays assumed",
+            pm.mass_kg
+        ));
+        return Ok(first);
+    }
+    let weighed = Settings {
+        mass_kg: Some(pm.mass_kg),
+        ..settings.clone()
+    };
+    let mut second = {
+        let mut rest = |done: usize, total: usize| progress((total + done) / 2, total);
+        match reconstruct_pass(trial, static_trial, &weighed, &mut rest, clock, on_frame) {
+            Ok(r) => r,
+            Err(e @ ReconstructError::Cancelled(_)) => return Err(e),
+            Err(e) => {
+                first.summary.warnings.push(format!(
+                    "the force platforms weigh the subject at {:.1} kg, but the reconstruction at that mass failed ({e}): 75 kg stays assumed",
+                    pm.mass_kg
+                ));
+                return Ok(first);
+            }
+        }
+    };
+    second.scaled.mass_source = "force platforms";
+    let sm = &mut second.summary;
+    sm.mass_source = "force platforms";
+    sm.mass_from_platforms = Some(pm);
+    sm.warnings.insert(
+        0,
+        format!(
+            "no body mass given or in the file: the force platforms weigh the subject at {:.1} kg ({} frames of single support, per-frame spread {:.0} %), which the joint torques use (a second pass; give --mass to override)",
+            pm.mass_kg, pm.frames, pm.spread_percent
+        ),
+    );
+    let wall = clock() - t0;
+    sm.wall_s = wall;
+    sm.realtime_factor = if wall > 0.0 {
+        sm.duration_s / wall
+    } else {
+        0.0
+    };
+    Ok(second)
+}
+
+/// One reconstruction at the settings' mass (see [`reconstruct_observed`]).
+#[allow(clippy::needless_range_loop)] // frames index several per-frame arrays
+fn reconstruct_pass(
     trial: &C3d,
     static_trial: Option<&C3d>,
     settings: &Settings,
@@ -848,7 +1033,8 @@ pub fn reconstruct_observed(
             + cost.control_us
             + cost.integration_us);
     cost.finish();
-    let summary = summarise(
+    let platform_mass = mass_from_platforms(&model, &out, &traj, &ground, first);
+    let mut summary = summarise(
         &model,
         &tracked,
         &out,
@@ -863,6 +1049,7 @@ pub fn reconstruct_observed(
         cost,
         &ground.report,
     );
+    summary.mass_from_platforms = platform_mass;
     // Frames before the first with three tracked markers were not reconstructed: the
     // results (and the trajectories they pair with) start at that frame; times stay the
     // trial's (s from its first frame).
@@ -1220,6 +1407,7 @@ fn summarise(
         substeps,
         markers,
         mass_kg: scaled.mass_kg,
+        mass_source: scaled.mass_source,
         height_m: scaled.height_m,
         sex: scaled.sex,
         sex_source: scaled.sex_source,
@@ -1242,6 +1430,7 @@ fn summarise(
         step_cost,
         ground_reactions: ground.contacts.clone(),
         root_residual,
+        mass_from_platforms: None,
     }
 }
 
