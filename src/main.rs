@@ -304,9 +304,11 @@ mod cli {
                 height_m: explicit.1,
                 sex: SexArg::table(self.sex),
             };
-            model::scale::scale_to_static(&c, &traj, 0..traj.frames, &opts)
-                .map(Some)
-                .map_err(|e| format!("{}: {e}", path.display()))
+            let mut scaled = model::scale::scale_to_static(&c, &traj, 0..traj.frames, &opts)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            // As `reconstruct` does: the standing foot is the subtalar's zero.
+            model::scale::zero_at_static(&mut scaled).map_err(|e| e.0)?;
+            Ok(Some(scaled))
         }
 
         /// The model: scaled to --static when given (printing the fit if `report`), else

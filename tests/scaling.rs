@@ -207,3 +207,50 @@ fn a_medial_knee_marker_puts_the_knee_centre_between_the_epicondyles() {
         "{e_plain:.2} mm: the test's knee is not wider"
     );
 }
+
+/// The standing foot is the subtalar's zero: after `zero_at_static` the static pose reads 0
+/// on both subtalar joints, each joint's reference angle carries what the fit found (the
+/// foot's toe-out, taken up as eversion: −10° to −20° on pig_static), and the static pose
+/// places every marker and body exactly where it did before (the same geometry, the
+/// coordinate counted from the standing foot).
+#[test]
+fn the_static_pose_is_the_subtalar_zero() {
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::scale::zero_at_static;
+    use markerspace::model::Model;
+    let (c, t) = load("pig_static.c3d");
+    let mut s = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default)).unwrap();
+    let pose = |s: &markerspace::model::scale::Scaled| {
+        let m = Model::build(&s.description).unwrap();
+        let mut d = Data::new(&m);
+        d.qpos.copy_from_slice(&s.static_qpos);
+        kinematics(&m, &mut d);
+        (m, d.marker_pos.clone(), d.xpos.clone())
+    };
+    let (m0, markers0, bodies0) = pose(&s);
+    let moved = zero_at_static(&mut s).unwrap();
+    let (m1, markers1, bodies1) = pose(&s);
+    assert_eq!(moved.len(), 2, "{moved:?}");
+    for (name, theta) in &moved {
+        println!("{name}: {:.2}° at the static pose", theta.to_degrees());
+        assert!(
+            (-25.0..-8.0).contains(&theta.to_degrees()),
+            "{name}: {:.1}°",
+            theta.to_degrees()
+        );
+        let b = m1.joint_name.iter().position(|j| j == name).unwrap();
+        assert_eq!(s.static_qpos[m1.qpos_adr[b]], 0.0);
+        assert!((m1.joint_ref[b] + theta).abs() < 1e-12);
+        let (r0, r1) = (m0.joint_range[b].unwrap(), m1.joint_range[b].unwrap());
+        assert!((r1[0] - (r0[0] - theta)).abs() < 1e-12 && (r1[1] - (r0[1] - theta)).abs() < 1e-12);
+    }
+    let worst = markers0
+        .iter()
+        .zip(&markers1)
+        .chain(bodies0.iter().zip(&bodies1))
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-9, "the static pose moved by {worst:e} m");
+    // Twice is the same as once: nothing is left to move.
+    assert!(zero_at_static(&mut s).unwrap().is_empty());
+}

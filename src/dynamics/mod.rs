@@ -174,7 +174,7 @@ pub fn kinematics(model: &Model, data: &mut Data) {
                     JointKind::Ball => quat(&q[a..a + 4]).to_rotation_matrix().into_inner(),
                     JointKind::Hinge => nalgebra::Rotation3::from_axis_angle(
                         &nalgebra::Unit::new_unchecked(model.joint_axis[b]),
-                        q[a],
+                        q[a] - model.joint_ref[b],
                     )
                     .into_inner(),
                     JointKind::Free => Matrix3::identity(),

@@ -110,6 +110,7 @@ fn hinge(name: &str, axis: [f64; 3], lo: f64, hi: f64) -> JointDesc {
         name: name.into(),
         axis,
         range: [lo * D, hi * D],
+        reference: 0.0,
     }
 }
 

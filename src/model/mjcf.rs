@@ -69,9 +69,13 @@ fn write_body(model: &Model, b: usize, depth: usize, out: &mut String) {
         }
         JointKind::Hinge => {
             let r = model.joint_range[b].unwrap_or([-std::f64::consts::PI, std::f64::consts::PI]);
+            let reference = match model.joint_ref[b] {
+                0.0 => String::new(),
+                x => format!(r#" ref="{x}""#),
+            };
             let _ = writeln!(
                 out,
-                r#"{pad}  <joint name="{jn}" type="hinge" axis="{}" range="{}"/>"#,
+                r#"{pad}  <joint name="{jn}" type="hinge" axis="{}" range="{}"{reference}/>"#,
                 v3(model.joint_axis[b].as_slice()),
                 v3(&r)
             );

@@ -44,7 +44,16 @@ pub enum JointDesc {
         axis: [f64; 3],
         /// Range of motion (rad).
         range: [f64; 2],
+        /// The angle at which the child sits as described (rad; MuJoCo's `ref`): the joint
+        /// turns the child by the coordinate minus this. Scaling sets it where a static
+        /// trial defines the coordinate's zero (the subtalar joint: the standing foot).
+        #[serde(default, rename = "ref", skip_serializing_if = "is_zero")]
+        reference: f64,
     },
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl JointDesc {
@@ -179,6 +188,9 @@ pub struct Model {
     pub body_inertia: Vec<Matrix3<f64>>,
     /// Hinge ranges (rad), `None` for free and ball joints.
     pub joint_range: Vec<Option<[f64; 2]>>,
+    /// Per body: a hinge's reference angle (the coordinate at which the child sits as
+    /// described; 0 for other joints): the joint turns the child by q − ref.
+    pub joint_ref: Vec<f64>,
     /// Ball joints' reported angles (empty for other joints).
     pub ball_coordinates: Vec<Vec<BallCoordinate>>,
     /// Marker names.
@@ -232,6 +244,7 @@ impl Model {
             body_com: Vec::with_capacity(n),
             body_inertia: Vec::with_capacity(n),
             joint_range: Vec::with_capacity(n),
+            joint_ref: Vec::with_capacity(n),
             ball_coordinates: Vec::with_capacity(n),
             marker_name: Vec::new(),
             marker_body: Vec::new(),
@@ -263,6 +276,7 @@ impl Model {
                     }
                 },
             };
+            let mut joint_ref = 0.0;
             let (kind, axis, range, coords) = match &b.joint {
                 JointDesc::Free { .. } => (JointKind::Free, Vector3::zeros(), None, vec![]),
                 JointDesc::Ball { coordinates, .. } => {
@@ -283,7 +297,19 @@ impl Model {
                     }
                     (JointKind::Ball, Vector3::zeros(), None, coordinates.clone())
                 }
-                JointDesc::Hinge { axis, range, .. } => {
+                JointDesc::Hinge {
+                    axis,
+                    range,
+                    reference,
+                    ..
+                } => {
+                    if !reference.is_finite() {
+                        return err(format!(
+                            "joint '{}': the reference angle must be a number",
+                            b.joint.name()
+                        ));
+                    }
+                    joint_ref = *reference;
                     let a = Vector3::from(*axis);
                     if !finite(axis) || a.norm() < 1e-9 {
                         return err(format!(
@@ -358,6 +384,7 @@ impl Model {
             m.body_com.push(Vector3::from(b.com));
             m.body_inertia.push(inertia);
             m.joint_range.push(range);
+            m.joint_ref.push(joint_ref);
             m.ball_coordinates.push(coords);
         }
         for mk in &d.markers {
@@ -391,8 +418,9 @@ impl Model {
         p
     }
 
-    /// The neutral configuration: identity quaternions, zero angles, the root at its described
-    /// position.
+    /// The neutral configuration (MuJoCo's qpos0): the bodies as described — identity
+    /// quaternions, hinges at their reference angles (zero unless scaling set one), the root at
+    /// its described position.
     pub fn neutral_qpos(&self) -> Vec<f64> {
         let mut q = vec![0.0; self.nq];
         for b in 0..self.nbody {
@@ -414,7 +442,7 @@ impl Model {
                 }
 
                 JointKind::Ball => q[a] = 1.0,
-                JointKind::Hinge => {}
+                JointKind::Hinge => q[a] = self.joint_ref[b],
             }
         }
         q

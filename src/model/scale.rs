@@ -645,6 +645,52 @@ pub fn scale_to_static(
     })
 }
 
+/// The coordinates a static trial defines the zero of: the subtalar joints. Two foot
+/// markers (heel, toe) and the ankle's on the shank do not tell the foot's eversion from its
+/// toe-out, so the static fit turns a foot that points outward into ~20° of subtalar
+/// eversion (pig_gait: −19.8° / −16.7° standing). As Plug-in Gait takes its foot offsets from
+/// the static trial, the standing foot is the subtalar's zero.
+pub const ZEROED_AT_STATIC: [&str; 2] = ["subtalar_angle_l", "subtalar_angle_r"];
+
+/// Make the static pose the zero of the [`ZEROED_AT_STATIC`] hinges: each one's reference
+/// angle (and range) moves by its static angle, which becomes 0 — the same geometry and
+/// motion, the coordinate counted from the standing foot. Returns the angles moved (rad).
+pub fn zero_at_static(scaled: &mut Scaled) -> Result<Vec<(String, f64)>, ScaleError> {
+    let model = Model::build(&scaled.description).map_err(|e| ScaleError(e.to_string()))?;
+    let mut moved = Vec::new();
+    for name in ZEROED_AT_STATIC {
+        let Some(b) = model.joint_name.iter().position(|j| j == name) else {
+            continue;
+        };
+        let adr = model.qpos_adr[b];
+        let theta = scaled.static_qpos[adr];
+        if model.joint_kind[b] != super::JointKind::Hinge || !theta.is_finite() || theta == 0.0 {
+            continue;
+        }
+        // The description's body of that name (its order need not be the model's).
+        let body = &model.body_name[b];
+        let Some(desc) = scaled
+            .description
+            .bodies
+            .iter_mut()
+            .find(|d| &d.name == body)
+        else {
+            continue;
+        };
+        if let super::JointDesc::Hinge {
+            range, reference, ..
+        } = &mut desc.joint
+        {
+            *reference -= theta;
+            range[0] -= theta;
+            range[1] -= theta;
+            scaled.static_qpos[adr] = 0.0;
+            moved.push((name.to_string(), theta));
+        }
+    }
+    Ok(moved)
+}
+
 /// The back of the pelvis: the mean of LPSI and RPSI, or SACR.
 fn pelvis_back(get: &impl Fn(&str) -> Option<V3>) -> Option<V3> {
     match (get("LPSI"), get("RPSI"), get("SACR")) {

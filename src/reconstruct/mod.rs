@@ -503,11 +503,13 @@ fn reconstruct_pass(
                 &ConditionSpec::default(),
             )
             .map_err(|e| input(format!("static trial: {e}")))?;
-            (
-                scale_to_static(st, &straj, 0..straj.frames, &opts)
-                    .map_err(|e| input(format!("static trial: {e}")))?,
-                "static",
-            )
+            let mut scaled = scale_to_static(st, &straj, 0..straj.frames, &opts)
+                .map_err(|e| input(format!("static trial: {e}")))?;
+            // The standing foot is the subtalar's zero (a trial without a static one may
+            // start in motion, so only here).
+            crate::model::scale::zero_at_static(&mut scaled)
+                .map_err(|e| input(format!("static trial: {e}")))?;
+            (scaled, "static")
         }
         None => {
             // Without a static trial the subject may already be moving: average only 50 ms
