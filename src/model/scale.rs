@@ -126,13 +126,13 @@ const MEDIAL_KNEE: &[&str] = &[
     "MKNE", "MKN", "KNEM", "KNM", "MFC", "MEK", "MFE", "FME", "KNEEM", "MEDKNEE",
 ];
 const MEDIAL_ANKLE: &[&str] = &[
-    "MANK", "ANKM", "MMAL", "MMA", "MED", "ANKLEM", "MEDANKLE", "MM",
+    "MANK", "ANKM", "MMAL", "MMA", "MED", "ANKLEM", "MEDANKLE", "MM", "TAM",
 ];
 const MEDIAL_ELBOW: &[&str] = &["MELB", "ELBM", "MEP", "MEL", "HME", "ELBOWM", "MEDELBOW"];
 /// Names of the lateral epicondyles and malleolus that the model's own KNE / ANK / ELB did
 /// not take (a file with both `LANK` and `LLMA`): the other marker of the joint's pair.
 const LATERAL_KNEE: &[&str] = &["LFC", "LFE", "LKN", "KNEL", "LEK", "FLE", "LEPI", "LATKNEE"];
-const LATERAL_ANKLE: &[&str] = &["LMA", "LMAL", "LM", "ANKL", "LATMAL", "LATANKLE"];
+const LATERAL_ANKLE: &[&str] = &["LMA", "LMAL", "LM", "ANKL", "LATMAL", "LATANKLE", "FAL"];
 const LATERAL_ELBOW: &[&str] = &["LEP", "LEL", "ELBL", "HLE", "LATELBOW", "LEPI"];
 
 /// Mean position over `range` of the first label of `traj` (subject prefix stripped,

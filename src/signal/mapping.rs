@@ -21,18 +21,30 @@ pub const PLUG_IN_GAIT: &[&str] = &[
 /// landmark on the same bone as the Plug-in Gait marker; the ear stands in for the front
 /// head marker). Each may be written with the side before or after,
 /// as a letter (L/R) or a word (LEFT/RIGHT), e.g. `LASI`, `ASIS_L`, `L.ASIS`, `LeftASIS`.
+/// The ISB-style anatomical codes that Qualisys' and C-Motion's sets use (`L_IAS`, `R_IPS`,
+/// `L_FLE`, `L_FAL`, `L_FCC`, `L_FM2`, `L_SAE`, `L_HLE`, `L_RSP`, `L_USP`, `L_HM2`, `SJN`,
+/// `SXS`, `TV10`) name the same landmarks.
 const SIDED: &[(&str, &[&str])] = &[
     ("FHD", &["FHD", "FRONTHEAD", "HEADFRONT", "AURICULARIS"]),
     ("BHD", &["BHD", "BACKHEAD", "HEADBACK"]),
-    ("SHO", &["SHO", "SHOULDER", "ACROMION", "ACR"]),
+    ("SHO", &["SHO", "SHOULDER", "ACROMION", "ACR", "SAE"]),
     ("UPA", &["UPA", "UPPERARM", "ARM"]),
-    ("ELB", &["ELB", "ELBOW", "LEL", "ELBL", "ARMLATEPICONDYLE"]),
+    (
+        "ELB",
+        &["ELB", "ELBOW", "LEL", "ELBL", "ARMLATEPICONDYLE", "HLE"],
+    ),
     ("FRM", &["FRM", "FOREARM"]),
-    ("WRA", &["WRA", "HAND", "WRR", "RSTY", "RADIALSTYLOID"]),
-    ("WRB", &["WRB", "WRU", "USTY", "ULNARSTYLOID"]),
-    ("FIN", &["FIN", "KNUCKLE", "MCP2", "MH2", "TOPOFHAND"]),
-    ("ASI", &["ASI", "ASIS"]),
-    ("PSI", &["PSI", "PSIS"]),
+    (
+        "WRA",
+        &["WRA", "HAND", "WRR", "RSTY", "RADIALSTYLOID", "RSP"],
+    ),
+    ("WRB", &["WRB", "WRU", "USTY", "ULNARSTYLOID", "USP"]),
+    (
+        "FIN",
+        &["FIN", "KNUCKLE", "MCP2", "MH2", "TOPOFHAND", "HM2"],
+    ),
+    ("ASI", &["ASI", "ASIS", "IAS"]),
+    ("PSI", &["PSI", "PSIS", "IPS"]),
     ("THI", &["THI", "THIGH", "GREATERTROCHANTER"]),
     (
         "KNE",
@@ -43,16 +55,20 @@ const SIDED: &[(&str, &[&str])] = &[
             "KNEL",
             "LFE",
             "LFC",
+            "FLE",
             "KNEELATEPICONDYLE",
         ],
     ),
     ("TIB", &["TIB", "TIBIA", "SHANK", "TIBIALTUB"]),
     (
         "ANK",
-        &["ANK", "ANKLE", "ANKL", "LMAL", "LM", "LATMALLEOLUS"],
+        &["ANK", "ANKLE", "ANKL", "LMAL", "LM", "LATMALLEOLUS", "FAL"],
     ),
-    ("HEE", &["HEE", "HEEL", "CAL", "CALCANEUS", "HEELFOOT"]),
-    ("TOE", &["TOE", "MT5", "MT2", "TOES", "MH5"]),
+    (
+        "HEE",
+        &["HEE", "HEEL", "CAL", "CALCANEUS", "HEELFOOT", "FCC"],
+    ),
+    ("TOE", &["TOE", "MT5", "MT2", "TOES", "MH5", "FM2"]),
 ];
 
 /// Unsided markers and their other names.
@@ -61,10 +77,10 @@ const UNSIDED: &[(&str, &[&str])] = &[
     // Xsens MVN has no T10 landmark: its T8 stands in (on the same thorax).
     (
         "T10",
-        &["T10", "TH10", "T10SPINALPROCESS", "T8SPINALPROCESS"],
+        &["T10", "TH10", "TV10", "T10SPINALPROCESS", "T8SPINALPROCESS"],
     ),
-    ("CLAV", &["CLAV", "IJ", "JN", "CLAVICLE"]),
-    ("STRN", &["STRN", "XIPH", "PX", "STERNUM"]),
+    ("CLAV", &["CLAV", "IJ", "JN", "SJN", "CLAVICLE"]),
+    ("STRN", &["STRN", "XIPH", "PX", "SXS", "STERNUM"]),
     ("SACR", &["SACR", "SACRUM", "SAC"]),
     ("RBAK", &["RBAK", "BACK"]),
 ];
@@ -297,6 +313,42 @@ mod tests {
 
     fn labels(v: &[&str]) -> Vec<String> {
         v.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// An ISB-coded set (Qualisys' / C-Motion's style): every code maps to the Plug-in Gait
+    /// marker on the same landmark.
+    #[test]
+    fn isb_landmark_codes_map_to_the_plug_in_gait_markers() {
+        let pairs = [
+            ("L_IAS", "LASI"),
+            ("R_IAS", "RASI"),
+            ("L_IPS", "LPSI"),
+            ("R_IPS", "RPSI"),
+            ("L_FLE", "LKNE"),
+            ("R_FAL", "RANK"),
+            ("L_FCC", "LHEE"),
+            ("R_FM2", "RTOE"),
+            ("L_SAE", "LSHO"),
+            ("R_HLE", "RELB"),
+            ("L_RSP", "LWRA"),
+            ("L_USP", "LWRB"),
+            ("R_HM2", "RFIN"),
+            ("SJN", "CLAV"),
+            ("SXS", "STRN"),
+            ("TV10", "T10"),
+            ("CV7", "C7"),
+        ];
+        let l: Vec<String> = pairs.iter().map(|p| p.0.to_string()).collect();
+        let m = map_labels(&l, &[], PLUG_IN_GAIT, &BTreeMap::new());
+        for (label, model) in pairs {
+            let got = m
+                .mapped
+                .iter()
+                .find(|x| x.label == label)
+                .map(|x| x.model.as_str());
+            assert_eq!(got, Some(model), "{label}");
+        }
+        assert!(m.warnings.is_empty(), "{:?}", m.warnings);
     }
 
     #[test]
