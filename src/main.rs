@@ -736,6 +736,11 @@ mod cli {
             &serde_json::to_string_pretty(&r.summary).map_err(|e| e.to_string())?,
         )?;
         write_outputs(&r, out)?;
+        // The trial's own C3D with the results added as points.
+        let bytes = markerspace::export::write_results_c3d(&r, &c)
+            .map_err(|e| format!("{}: results.c3d: {e}", trial.display()))?;
+        std::fs::write(out.join("results.c3d"), bytes)
+            .map_err(|e| format!("cannot write {}: {e}", out.join("results.c3d").display()))?;
         Ok(r.summary)
     }
 

@@ -349,6 +349,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "joint_accelerations.mot",
         "joint_torques.sto",
         "joint_powers.sto",
+        "results.c3d",
         "markers.trc",
         "model.xml",
     ] {

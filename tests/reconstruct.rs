@@ -1052,3 +1052,86 @@ fn the_force_platforms_weigh_a_subject_whose_mass_is_not_given() {
         );
     }
 }
+
+/// `results.c3d`: the trial's own file with the results added as points. Read back, it
+/// keeps every point, analog sample, force platform and Plug-in Gait output of the file,
+/// and its added points hold the model markers (mm), the joint angles (deg), moments (N·mm)
+/// and powers (W, in Z) of the reconstruction, listed in POINT:ANGLES / MOMENTS / POWERS.
+#[test]
+fn the_results_c3d_is_the_trial_with_the_results_as_points() {
+    let read = |n: &str| {
+        c3d::read(&std::fs::read(common::shared_dir().join("c3d").join(n)).unwrap()).unwrap()
+    };
+    let (t, st) = (read("pig_gait.c3d"), read("pig_static.c3d"));
+    let r = run(&t, Some(&st), &Settings::default()).unwrap();
+    let bytes = markerspace::export::write_results_c3d(&r, &t).unwrap();
+    let back = c3d::read(&bytes).unwrap();
+    let (p0, p1) = (&t.points, &back.points);
+    let n0 = p0.count();
+    assert_eq!(p1.frames, p0.frames);
+    assert_eq!(p1.first_frame, p0.first_frame);
+    assert_eq!(&p1.labels[..n0], &p0.labels[..]);
+    let n1 = p1.count();
+    for f in 0..p0.frames {
+        for k in 0..n0 {
+            assert_eq!(p1.residual[f * n1 + k] < 0.0, p0.residual[f * n0 + k] < 0.0);
+            if p0.residual[f * n0 + k] >= 0.0 {
+                assert_eq!(
+                    p1.xyz[f * n1 + k],
+                    p0.xyz[f * n0 + k],
+                    "frame {f} point {k}"
+                );
+            }
+        }
+    }
+    assert_eq!(back.analog.values, t.analog.values);
+    assert_eq!(back.force_platforms.len(), t.force_platforms.len());
+    let at = |label: &str| {
+        p1.labels
+            .iter()
+            .position(|l| l == label)
+            .unwrap_or_else(|| panic!("{label}"))
+    };
+    let offset = (r.first_frame - p0.first_frame) as usize;
+    let (names, rows) = markerspace::export::joint_angles(&r);
+    let col = |n: &str| names.iter().position(|x| x == n).unwrap();
+    let mk = r.model.marker("LKNE").unwrap();
+    let knee = r.model.body("tibia_l").unwrap();
+    let kd = r.model.dof_adr[knee];
+    for k in (0..r.qpos.len()).step_by(7) {
+        let f = (k + offset) * n1;
+        let x = p1.xyz[f + at("LKNE_model")];
+        for (a, v) in x.iter().enumerate() {
+            assert!((f64::from(*v) - r.marker_pos[k][mk][a] * 1000.0).abs() < 1e-3);
+        }
+        let hip = p1.xyz[f + at("hip_l_angles")];
+        assert!((f64::from(hip[0]) - rows[k][col("hip_flexion_l")]).abs() < 1e-3);
+        assert!((f64::from(hip[2]) - rows[k][col("hip_rotation_l")]).abs() < 1e-3);
+        let m = p1.xyz[f + at(&format!("{}_moment", r.model.joint_name[knee]))];
+        let nmm = r.torque[k][kd + 2] * 1000.0;
+        assert!((f64::from(m[2]) - nmm).abs() < 1e-5 * (1.0 + nmm.abs()));
+        let power: f64 = (kd..kd + 3).map(|d| r.torque[k][d] * r.qvel[k][d]).sum();
+        let pw = p1.xyz[f + at(&format!("{}_power", r.model.joint_name[knee]))];
+        assert!((f64::from(pw[2]) - power).abs() < 1e-3 * (1.0 + power.abs()));
+    }
+    let angles = back.strings("POINT", "ANGLES");
+    assert!(
+        angles.iter().any(|a| a == "LHipAngles"),
+        "the file's own angles stay listed"
+    );
+    assert!(angles.iter().any(|a| a == "hip_l_angles"));
+    assert!(back
+        .strings("POINT", "MOMENTS")
+        .iter()
+        .any(|a| a == "pelvis_residual_moment"));
+    assert!(back
+        .strings("POINT", "POWERS")
+        .iter()
+        .any(|a| a == "hip_l_power"));
+    // Not the reconstructed trial: refused with a reason.
+    let mut other = t.clone();
+    other.points.rate *= 2.0;
+    assert!(markerspace::export::write_results_c3d(&r, &other)
+        .unwrap_err()
+        .contains("Hz"));
+}

@@ -194,6 +194,25 @@ impl Parameters {
         out
     }
 
+    /// Add or replace a parameter holding strings (each padded to the longest; at most 255
+    /// of them, as a C3D dimension allows — the rest are dropped).
+    pub fn set_strings(&mut self, group: &str, name: &str, values: &[String]) {
+        let values = &values[..values.len().min(255)];
+        let len = values
+            .iter()
+            .map(|s| s.len())
+            .max()
+            .unwrap_or(0)
+            .clamp(1, 255);
+        let mut bytes = Vec::with_capacity(len * values.len());
+        for s in values {
+            let mut b: Vec<u8> = s.bytes().take(len).collect();
+            b.resize(len, b' ');
+            bytes.extend(b);
+        }
+        self.set(group, name, vec![len, values.len()], ParamData::Char(bytes));
+    }
+
     /// Add or replace a parameter (used by the writer and by tests).
     pub fn set(&mut self, group: &str, name: &str, dims: Vec<usize>, data: ParamData) {
         let group_id = match self

@@ -619,6 +619,193 @@ pub fn write_bodies_csv(r: &Reconstruction, out: &mut impl Write) -> io::Result<
     Ok(())
 }
 
+/// `<trial>_results.c3d`: the trial's own file — every point, analog channel, force platform,
+/// event and parameter as read — with the reconstruction added as points, the way Plug-in
+/// Gait stores its outputs, so Vicon Nexus/Polygon, Mokka, Visual3D or ezc3d read them next
+/// to the markers:
+/// - `<marker>_model`: each tracked model marker (the file's point units);
+/// - `<joint>_angles` (POINT:ANGLES, deg): a ball joint's three coordinates in its order
+///   (flexion, ad/abduction, rotation), a hinge's angle in X; `pelvis_angles` the pelvis'
+///   tilt, list and rotation in OpenSim's ground;
+/// - `<joint>_moment` (POINT:MOMENTS, N·mm as Plug-in Gait; about the child frame's axes, a
+///   hinge's in X), `pelvis_residual_moment`, and `pelvis_residual_force` (POINT:FORCES, N);
+/// - `<joint>_power` (POINT:POWERS, W): the joint's power Γᵀ q̇ in Z, as Plug-in Gait keeps
+///   its total there.
+///
+/// Frames outside the reconstructed span are invalid (residual −1). Written as float storage
+/// on an Intel processor (`c3d::write`). Fails if the trial is not the one reconstructed
+/// (another rate, or frames that do not cover the results).
+pub fn write_results_c3d(r: &Reconstruction, trial: &crate::c3d::C3d) -> Result<Vec<u8>, String> {
+    let src = &trial.points;
+    let n_src = src.count();
+    let frames = src.frames;
+    if (src.rate - r.rate).abs() > 1e-6 * r.rate.max(1.0) {
+        return Err(format!(
+            "the trial's points run at {} Hz, the reconstruction at {} Hz",
+            src.rate, r.rate
+        ));
+    }
+    let offset = i64::from(r.first_frame) - i64::from(src.first_frame);
+    if offset < 0 || offset as usize + r.qpos.len() > frames {
+        return Err(format!(
+            "the reconstruction's frames {}–{} are not all in the trial's {}–{}",
+            r.first_frame,
+            r.first_frame as usize + r.qpos.len().saturating_sub(1),
+            src.first_frame,
+            src.first_frame as usize + frames.saturating_sub(1)
+        ));
+    }
+    let offset = offset as usize;
+    // Moments in N·mm as Plug-in Gait writes them, or in the unit the file already names.
+    let moment_unit = trial
+        .strings("POINT", "MOMENT_UNITS")
+        .first()
+        .map(|u| u.trim().to_string())
+        .unwrap_or_else(|| "Nmm".to_string());
+    let per_nm = match moment_unit.to_ascii_lowercase().as_str() {
+        "nm" | "n.m" | "n m" => 1.0,
+        _ => 1000.0,
+    };
+    let unit = match src.units.to_ascii_lowercase().as_str() {
+        "m" => 1.0,
+        "cm" => 100.0,
+        _ => 1000.0,
+    };
+    let m = &r.model;
+    // The added points: label, kind, and per result frame its three values.
+    type Series = Vec<[f64; 3]>;
+    let mut added: Vec<(String, &str, Series)> = Vec::new();
+    for &(mk, _, _) in &r.tracked {
+        let s: Series = r
+            .marker_pos
+            .iter()
+            .map(|p| {
+                let x = p[mk];
+                [x[0] * unit, x[1] * unit, x[2] * unit]
+            })
+            .collect();
+        added.push((format!("{}_model", m.marker_name[mk]), "", s));
+    }
+    let (names, rows) = joint_angles(r);
+    let col = |n: &str| names.iter().position(|x| x == n);
+    let pick = |cols: &[Option<usize>]| -> Series {
+        rows.iter()
+            .map(|row| {
+                std::array::from_fn(|k| cols.get(k).copied().flatten().map_or(0.0, |c| row[c]))
+            })
+            .collect()
+    };
+    let torque = |dofs: &[usize], scale: f64| -> Series {
+        r.torque
+            .iter()
+            .map(|t| std::array::from_fn(|k| dofs.get(k).map_or(0.0, |&d| t[d] * scale)))
+            .collect()
+    };
+    for b in 0..m.nbody {
+        let j = &m.joint_name[b];
+        let d = m.dof_adr[b];
+        match m.joint_kind[b] {
+            JointKind::Free => {
+                let cols = ["pelvis_tilt", "pelvis_list", "pelvis_rotation"].map(col);
+                added.push((format!("{j}_angles"), "ANGLES", pick(&cols)));
+                added.push((
+                    format!("{j}_residual_force"),
+                    "FORCES",
+                    torque(&[d, d + 1, d + 2], 1.0),
+                ));
+                added.push((
+                    format!("{j}_residual_moment"),
+                    "MOMENTS",
+                    torque(&[d + 3, d + 4, d + 5], per_nm),
+                ));
+                continue;
+            }
+            JointKind::Ball => {
+                let cols: Vec<Option<usize>> =
+                    m.ball_coordinates[b].iter().map(|c| col(&c.name)).collect();
+                added.push((format!("{j}_angles"), "ANGLES", pick(&cols)));
+                added.push((
+                    format!("{j}_moment"),
+                    "MOMENTS",
+                    torque(&[d, d + 1, d + 2], per_nm),
+                ));
+            }
+            JointKind::Hinge => {
+                added.push((format!("{j}_angles"), "ANGLES", pick(&[col(j)])));
+                added.push((format!("{j}_moment"), "MOMENTS", torque(&[d], per_nm)));
+            }
+        }
+        let nd = m.joint_kind[b].sizes().1;
+        let power: Series = r
+            .torque
+            .iter()
+            .zip(&r.qvel)
+            .map(|(t, v)| [0.0, 0.0, (d..d + nd).map(|k| t[k] * v[k]).sum()])
+            .collect();
+        added.push((format!("{j}_power"), "POWERS", power));
+    }
+    // Labels the file has already get a suffix rather than a duplicate.
+    for a in &mut added {
+        while src.labels.iter().any(|l| l.eq_ignore_ascii_case(&a.0)) {
+            a.0.push_str("_ms");
+        }
+    }
+    let n = n_src + added.len();
+    let mut points = src.clone();
+    points.labels.extend(added.iter().map(|a| a.0.clone()));
+    points.descriptions.extend(added.iter().map(|a| match a.1 {
+        "ANGLES" => "markerspace joint angles (deg)".to_string(),
+        "MOMENTS" => "markerspace joint moment (POINT:MOMENT_UNITS)".to_string(),
+        "FORCES" => "markerspace root residual force (N)".to_string(),
+        "POWERS" => "markerspace joint power (W, in Z)".to_string(),
+        _ => "markerspace model marker".to_string(),
+    }));
+    points.xyz = Vec::with_capacity(frames * n);
+    points.residual = Vec::with_capacity(frames * n);
+    points.cameras = Vec::with_capacity(frames * n);
+    for f in 0..frames {
+        let base = f * n_src;
+        points.xyz.extend_from_slice(&src.xyz[base..base + n_src]);
+        points
+            .residual
+            .extend_from_slice(&src.residual[base..base + n_src]);
+        points
+            .cameras
+            .extend_from_slice(&src.cameras[base..base + n_src]);
+        let k = f.checked_sub(offset).filter(|&k| k < r.qpos.len());
+        for (_, _, s) in &added {
+            match k.map(|k| s[k]).filter(|v| v.iter().all(|x| x.is_finite())) {
+                Some(v) => {
+                    points.xyz.push([v[0] as f32, v[1] as f32, v[2] as f32]);
+                    points.residual.push(0.0);
+                }
+                None => {
+                    points.xyz.push([0.0; 3]);
+                    points.residual.push(-1.0);
+                }
+            }
+            points.cameras.push(0);
+        }
+    }
+    let mut out = trial.clone();
+    out.points = points;
+    for (kind, units, unit_name) in [
+        ("ANGLES", "ANGLE_UNITS", "deg"),
+        ("MOMENTS", "MOMENT_UNITS", "Nmm"),
+        ("FORCES", "FORCE_UNITS", "N"),
+        ("POWERS", "POWER_UNITS", "W"),
+    ] {
+        let mut list = trial.strings("POINT", kind);
+        list.extend(added.iter().filter(|a| a.1 == kind).map(|a| a.0.clone()));
+        out.parameters.set_strings("POINT", kind, &list);
+        if trial.parameters.get("POINT", units).is_none() {
+            out.parameters
+                .set_strings("POINT", units, &[unit_name.to_string()]);
+        }
+    }
+    crate::c3d::write(&out).map_err(|e| e.to_string())
+}
+
 /// `skeleton.json`: what the 3D view needs besides per-frame positions — body names and
 /// parents (−1 for the root), the tracked markers in `markers.trc` order with their bodies,
 /// and the lab's up axis.
