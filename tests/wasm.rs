@@ -141,6 +141,12 @@ fn the_page_api_opens_and_reconstructs_a_short_synthetic_trial() {
             "{f}"
         );
     }
+    // The trial's C3D with the results as points: bytes that read back as a C3D holding
+    // the demo's points and the added ones.
+    let c3d = js_sys::Uint8Array::new(&get(&files, "results.c3d")).to_vec();
+    let back = markerspace::c3d::read(&c3d).expect("results.c3d reads back");
+    assert!(back.points.labels.iter().any(|l| l == "hip_l_angles"));
+    assert!(back.points.labels.iter().any(|l| l == "LASI_model"));
 }
 
 #[wasm_bindgen_test]

@@ -742,7 +742,7 @@ document.addEventListener('keydown', (e) => {
 
 // ---------------------------------------------------------------- exports
 function download(name, content, type = 'text/plain') {
-  const blob = content instanceof Blob ? content : new Blob([content], { type });
+  const blob = content instanceof Blob ? content : new Blob([content], { type: typeof content === 'string' ? type : 'application/octet-stream' });
   const url = URL.createObjectURL(blob);
   const a = document.createElement('a');
   a.href = url; a.download = name;

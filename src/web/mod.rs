@@ -486,6 +486,7 @@ pub fn reconstruct_streaming(
     Ok(Results {
         settings_json: settings_json(&settings),
         r,
+        trial: t,
     })
 }
 
@@ -585,6 +586,8 @@ fn settings_json(s: &crate::reconstruct::Settings) -> String {
 pub struct Results {
     r: crate::reconstruct::Reconstruction,
     settings_json: String,
+    /// The trial as read (`results.c3d` is it with the results added).
+    trial: crate::c3d::C3d,
 }
 
 #[wasm_bindgen]
@@ -695,7 +698,8 @@ impl Results {
     }
     /// The reconstruction's files, `{ name: text }`: summary.json, qpos.csv,
     /// joint_angles.mot, joint_velocities.mot, joint_accelerations.mot, joint_torques.sto,
-    /// markers.trc, model.xml, settings.json.
+    /// joint_powers.sto, markers.trc, model.xml, settings.json, bodies.csv, skeleton.json —
+    /// and `results.c3d`, a Uint8Array (the trial's C3D with the results as points).
     pub fn files(&self) -> Result<JsValue, JsError> {
         use crate::export;
         let o = js_sys::Object::new();
@@ -745,6 +749,15 @@ impl Results {
             text(&|b| export::write_bodies_csv(&self.r, b))?,
         )?;
         put("skeleton.json", export::skeleton_json(&self.r))?;
+        // The trial's own C3D with the results as points (bytes: a Uint8Array).
+        let c3d = export::write_results_c3d(&self.r, &self.trial)
+            .map_err(|e| JsError::new(&format!("results.c3d: {e}")))?;
+        js_sys::Reflect::set(
+            &o,
+            &JsValue::from_str("results.c3d"),
+            &js_sys::Uint8Array::from(&c3d[..]),
+        )
+        .map_err(|_| JsError::new("cannot build the files object"))?;
         Ok(o.into())
     }
 }
