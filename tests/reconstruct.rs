@@ -1008,8 +1008,14 @@ fn the_force_platforms_weigh_a_subject_whose_mass_is_not_given() {
             s.warnings
         );
         let (mut t2, mut st2) = (t.clone(), st.clone());
-        t2.subject.mass_kg = None;
         st2.subject.mass_kg = None;
+        // The static trial without a mass and the motion trial's file with one: that one.
+        let mut t_mass = t.clone();
+        t_mass.subject.mass_kg = Some(file_mass + 1.0);
+        let from_trial = run(&t_mass, Some(&st2), &Settings::default()).unwrap();
+        assert_eq!(from_trial.summary.mass_source, "file");
+        assert_eq!(from_trial.summary.mass_kg, file_mass + 1.0);
+        t2.subject.mass_kg = None;
         let weighed = run(&t2, Some(&st2), &Settings::default()).unwrap();
         let w = &weighed.summary;
         assert_eq!(w.mass_source, "force platforms", "{:?}", w.warnings);

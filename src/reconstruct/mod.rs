@@ -390,7 +390,9 @@ pub fn reconstruct_observed(
     on_frame: &mut dyn FnMut(FrameView<'_>),
 ) -> Result<Reconstruction, ReconstructError> {
     let t0 = clock();
-    let subject = static_trial.unwrap_or(trial).subject.mass_kg;
+    let subject = static_trial
+        .and_then(|s| s.subject.mass_kg)
+        .or(trial.subject.mass_kg);
     let may_weigh = settings.mass_kg.is_none()
         && subject.is_none()
         && settings.force_plates
@@ -503,7 +505,24 @@ fn reconstruct_pass(
                 &ConditionSpec::default(),
             )
             .map_err(|e| input(format!("static trial: {e}")))?;
-            let mut scaled = scale_to_static(st, &straj, 0..straj.frames, &opts)
+            // The subject's mass and height as the static trial's file gives them, else as
+            // the motion trial's (a lab may store them with the trial only).
+            let subject = crate::c3d::Subject {
+                mass_kg: st.subject.mass_kg.or(trial.subject.mass_kg),
+                height_m: st.subject.height_m.or(trial.subject.height_m),
+                ..st.subject.clone()
+            };
+            let with_trial_subject;
+            let st_scaled = if subject != st.subject {
+                with_trial_subject = C3d {
+                    subject,
+                    ..st.clone()
+                };
+                &with_trial_subject
+            } else {
+                st
+            };
+            let mut scaled = scale_to_static(st_scaled, &straj, 0..straj.frames, &opts)
                 .map_err(|e| input(format!("static trial: {e}")))?;
             // The standing foot is the subtalar's zero (a trial without a static one may
             // start in motion, so only here).
