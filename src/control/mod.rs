@@ -6,7 +6,8 @@
 //! # How the step is computed (and why it is fast)
 //! With the tree-sparse factor A = Lᵀ D L of the mass matrix, the change of variables
 //! u = D^½ L q̈ turns the A-metric into the Euclidean one: a marker row j becomes
-//! k = j L⁻¹ D^-½ (one sparse triangular solve along the marker's path), J A⁻¹ Jᵀ = K Kᵀ,
+//! k = j L⁻¹ D^-½ (one pass up the marker's path with the factor in articulated-body form,
+//! `dynamics::factor_articulated`: L[k][j] = l_k · S_j), J A⁻¹ Jᵀ = K Kᵀ,
 //! the dynamically consistent projector N = I − A⁻¹JᵀΛJ becomes the symmetric (damped) projector
 //! I − KᵀΛK, and q̈ = L⁻¹ D^-½ u. Each level's rows are multiplied by the projector factors
 //! of the levels above (X = K P, as blocked matrix products), its Gram matrix G = X Xᵀ is
@@ -483,8 +484,9 @@ fn rows_in_u_space<const R: usize>(
 }
 
 /// The marker-space control law for one step: Γ = Σ_levels J̃ᵀ F + N_pᵀ A (posture), from
-/// the state in `data` (kinematics, velocities, bias forces, mass matrix and its factor, and
-/// marker Jacobians must be current). `levels[i]` lists the targets of level i; `q_ref` is
+/// the state in `data` (kinematics, velocities, bias forces, the mass matrix's factor in
+/// articulated-body form — `dynamics::factor_articulated` — and the markers' J̇q̇ must be
+/// current; the mass matrix and the marker Jacobians themselves are not read). `levels[i]` lists the targets of level i; `q_ref` is
 /// the posture reference. Writes Γ to `cd.torque` and the resulting q̈ to `cd.qacc`.
 ///
 /// Task order: the root's pose from its markers when they fix it ([`root_first_level`]),
