@@ -7,7 +7,7 @@
 //! With the tree-sparse factor A = Lᵀ D L of the mass matrix, the change of variables
 //! u = D^½ L q̈ turns the A-metric into the Euclidean one: a marker row j becomes
 //! k = j L⁻¹ D^-½ (one pass up the marker's path with the factor in articulated-body form,
-//! `dynamics::factor_articulated`: L[k][j] = l_k · S_j), J A⁻¹ Jᵀ = K Kᵀ,
+//! `dynamics::factor_articulated`: `L[k][j] = l_k · S_j`), J A⁻¹ Jᵀ = K Kᵀ,
 //! the dynamically consistent projector N = I − A⁻¹JᵀΛJ becomes the symmetric (damped) projector
 //! I − KᵀΛK, and q̈ = L⁻¹ D^-½ u. Each level's rows are multiplied by the projector factors
 //! of the levels above (X = K P, as blocked matrix products), its Gram matrix G = X Xᵀ is

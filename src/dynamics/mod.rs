@@ -58,7 +58,7 @@ pub struct Data {
     /// LTDL factor of the mass matrix (lower triangle: L, diagonal: D), row-major.
     pub qld: Vec<f64>,
     /// The same factor in articulated-body form ([`factor_articulated`]): per DOF k, D_k and
-    /// the force vector l_k = U_k / D_k (moment, force at `origin`) with L[k][j] = l_k · S_j
+    /// the force vector l_k = U_k / D_k (moment, force at `origin`) with `L[k][j] = l_k · S_j`
     /// for every ancestor j of k.
     pub factor_d: Vec<f64>,
     pub factor_l: Vec<[f64; 6]>,
@@ -369,7 +369,7 @@ pub fn ltdl_in_place(model: &Model, h: &mut [f64]) -> bool {
 /// [`ltdl_in_place`] does, is the articulated-body inertia recursion (RBDA §7.3, with a
 /// multi-DOF joint taken as a chain of one-DOF joints): at DOF k, with I_k the articulated
 /// inertia of everything it moves (its later DOFs and its descendants already eliminated),
-/// U_k = I_k S_k, D_k = S_kᵀ U_k, and every entry of row k of L is L[k][j] = U_kᵀ S_j / D_k
+/// U_k = I_k S_k, D_k = S_kᵀ U_k, and every entry of row k of L is `L[k][j] = U_kᵀ S_j / D_k`
 /// for the ancestors j; then I_k − U_k U_kᵀ / D_k passes on up the chain. Writes
 /// `factor_d` (D) and `factor_l` (l_k = U_k / D_k), which the control law's triangular
 /// solves use as O(path) recursions over 6-vectors. Equal to [`factor_ltdl`]'s to rounding
