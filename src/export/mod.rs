@@ -656,6 +656,9 @@ pub fn write_results_c3d(r: &Reconstruction, trial: &crate::c3d::C3d) -> Result<
         ));
     }
     let offset = offset as usize;
+    if src.xyz.len() != frames * n_src || src.residual.len() != frames * n_src {
+        return Err("the trial's point samples do not match its frames and labels".into());
+    }
     // Moments in N·mm as Plug-in Gait writes them, or in the unit the file already names.
     let moment_unit = trial
         .strings("POINT", "MOMENT_UNITS")
@@ -769,9 +772,10 @@ pub fn write_results_c3d(r: &Reconstruction, trial: &crate::c3d::C3d) -> Result<
         points
             .residual
             .extend_from_slice(&src.residual[base..base + n_src]);
-        points
-            .cameras
-            .extend_from_slice(&src.cameras[base..base + n_src]);
+        match src.cameras.get(base..base + n_src) {
+            Some(c) => points.cameras.extend_from_slice(c),
+            None => points.cameras.extend(std::iter::repeat_n(0, n_src)),
+        }
         let k = f.checked_sub(offset).filter(|&k| k < r.qpos.len());
         for (_, _, s) in &added {
             match k.map(|k| s[k]).filter(|v| v.iter().all(|x| x.is_finite())) {
