@@ -259,11 +259,12 @@ fn the_shared_gait_trials_reconstruct_without_divergence() {
         ("pig_gait.c3d", "pig_static.c3d"),
         ("cp_gait.c3d", "cp_static.c3d"),
     ] {
-        let read = |n: &str| {
-            c3d::read(&std::fs::read(common::shared_dir().join("c3d").join(n)).unwrap()).unwrap()
-        };
-        let r = run(&read(trial), Some(&read(stat)), &Settings::default())
-            .unwrap_or_else(|e| panic!("{trial}: {e}"));
+        let r = run(
+            &common::read_shared_c3d(trial),
+            Some(&common::read_shared_c3d(stat)),
+            &Settings::default(),
+        )
+        .unwrap_or_else(|e| panic!("{trial}: {e}"));
         let sm = &r.summary;
         println!(
             "{trial}: RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
@@ -300,10 +301,10 @@ fn force_platform_loads_are_applied_to_the_foot_on_the_plate() {
             ["calcaneus_l", "calcaneus_r"],
         ),
     ] {
-        let read = |n: &str| {
-            c3d::read(&std::fs::read(common::shared_dir().join("c3d").join(n)).unwrap()).unwrap()
-        };
-        let (t, st) = (read(trial), read(stat));
+        let (t, st) = (
+            common::read_shared_c3d(trial),
+            common::read_shared_c3d(stat),
+        );
         let with = run(&t, Some(&st), &Settings::default()).unwrap();
         let off = Settings {
             force_plates: false,
@@ -984,10 +985,10 @@ fn the_force_platforms_weigh_a_subject_whose_mass_is_not_given() {
         ("pig_gait.c3d", "pig_static.c3d"),
         ("cp_gait.c3d", "cp_static.c3d"),
     ] {
-        let read = |n: &str| {
-            c3d::read(&std::fs::read(common::shared_dir().join("c3d").join(n)).unwrap()).unwrap()
-        };
-        let (t, st) = (read(trial), read(stat));
+        let (t, st) = (
+            common::read_shared_c3d(trial),
+            common::read_shared_c3d(stat),
+        );
         let file_mass = st.subject.mass_kg.unwrap();
         let with_file = run(&t, Some(&st), &Settings::default()).unwrap();
         let s = &with_file.summary;
@@ -1065,10 +1066,10 @@ fn the_force_platforms_weigh_a_subject_whose_mass_is_not_given() {
 /// and powers (W, in Z) of the reconstruction, listed in POINT:ANGLES / MOMENTS / POWERS.
 #[test]
 fn the_results_c3d_is_the_trial_with_the_results_as_points() {
-    let read = |n: &str| {
-        c3d::read(&std::fs::read(common::shared_dir().join("c3d").join(n)).unwrap()).unwrap()
-    };
-    let (t, st) = (read("pig_gait.c3d"), read("pig_static.c3d"));
+    let (t, st) = (
+        common::read_shared_c3d("pig_gait.c3d"),
+        common::read_shared_c3d("pig_static.c3d"),
+    );
     let r = run(&t, Some(&st), &Settings::default()).unwrap();
     let bytes = markerspace::export::write_results_c3d(&r, &t).unwrap();
     let back = c3d::read(&bytes).unwrap();

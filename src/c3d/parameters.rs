@@ -194,23 +194,11 @@ impl Parameters {
         out
     }
 
-    /// Add or replace a parameter holding strings (each padded to the longest; at most 255
-    /// of them, as a C3D dimension allows — the rest are dropped).
+    /// Add or replace a parameter holding strings ([`char_data`]; at most 255 of them, as a
+    /// C3D dimension allows — the rest are dropped).
     pub fn set_strings(&mut self, group: &str, name: &str, values: &[String]) {
-        let values = &values[..values.len().min(255)];
-        let len = values
-            .iter()
-            .map(|s| s.len())
-            .max()
-            .unwrap_or(0)
-            .clamp(1, 255);
-        let mut bytes = Vec::with_capacity(len * values.len());
-        for s in values {
-            let mut b: Vec<u8> = s.bytes().take(len).collect();
-            b.resize(len, b' ');
-            bytes.extend(b);
-        }
-        self.set(group, name, vec![len, values.len()], ParamData::Char(bytes));
+        let (dims, data) = char_data(&values[..values.len().min(255)]);
+        self.set(group, name, dims, data);
     }
 
     /// Add or replace a parameter (used by the writer and by tests).
@@ -250,6 +238,25 @@ impl Parameters {
             None => self.params.push(param),
         }
     }
+}
+
+/// A character parameter's dimensions `[length, count]` and data for `values`: each string
+/// padded with blanks to the longest, which is at most 255 bytes (a dimension is one byte;
+/// longer strings are cut).
+pub(crate) fn char_data(values: &[String]) -> (Vec<usize>, ParamData) {
+    let len = values
+        .iter()
+        .map(|s| s.len())
+        .max()
+        .unwrap_or(0)
+        .clamp(1, 255);
+    let mut bytes = Vec::with_capacity(len * values.len());
+    for s in values {
+        let mut b: Vec<u8> = s.bytes().take(len).collect();
+        b.resize(len, b' ');
+        bytes.extend(b);
+    }
+    (vec![len, values.len()], ParamData::Char(bytes))
 }
 
 /// Bounds-checked reading of the section.

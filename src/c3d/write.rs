@@ -5,7 +5,7 @@
 //! …) is copied from [`C3d::parameters`], so a file read and written again reads back the
 //! same points, residuals, analog values, force platforms, events and subject.
 
-use super::parameters::{ParamData, Parameters};
+use super::parameters::{char_data, ParamData, Parameters};
 use super::processor::Processor;
 use super::{Analog, C3d, C3dError, Points, Subject};
 
@@ -50,17 +50,6 @@ fn invalid(msg: impl Into<String>) -> C3dError {
     C3dError::Invalid(msg.into())
 }
 
-fn strings_param(values: &[String]) -> (Vec<usize>, ParamData) {
-    let len = values.iter().map(|s| s.len()).max().unwrap_or(0).max(1);
-    let mut bytes = Vec::with_capacity(len * values.len());
-    for s in values {
-        let mut b = s.as_bytes().to_vec();
-        b.resize(len, b' ');
-        bytes.extend(b);
-    }
-    (vec![len, values.len()], ParamData::Char(bytes))
-}
-
 /// `base`, `base2`, … holding at most 255 strings each.
 fn set_string_list(params: &mut Parameters, group: &str, base: &str, values: &[String]) {
     let chunks: Vec<&[String]> = if values.is_empty() {
@@ -74,7 +63,7 @@ fn set_string_list(params: &mut Parameters, group: &str, base: &str, values: &[S
         } else {
             format!("{base}{}", k + 1)
         };
-        let (dims, data) = strings_param(chunk);
+        let (dims, data) = char_data(chunk);
         params.set(group, &name, dims, data);
     }
 }
@@ -158,7 +147,7 @@ fn parameters_for(c: &C3d, data_start_block: usize) -> Result<Parameters, C3dErr
     );
     let frames_word = u16::try_from(pts.frames).unwrap_or(u16::MAX) as i16;
     params.set("POINT", "FRAMES", vec![], ParamData::Int(vec![frames_word]));
-    let (d, v) = strings_param(std::slice::from_ref(&pts.units));
+    let (d, v) = char_data(std::slice::from_ref(&pts.units));
     params.set("POINT", "UNITS", vec![d[0]], v);
     set_string_list(&mut params, "POINT", "LABELS", &pts.labels);
     set_string_list(&mut params, "POINT", "DESCRIPTIONS", &pts.descriptions);
@@ -183,7 +172,7 @@ fn parameters_for(c: &C3d, data_start_block: usize) -> Result<Parameters, C3dErr
     set_string_list(&mut params, "ANALOG", "UNITS", &an.units);
     for (name, axis) in [("X_SCREEN", &pts.x_screen), ("Y_SCREEN", &pts.y_screen)] {
         if let Some(axis) = axis {
-            let (d, v) = strings_param(std::slice::from_ref(axis));
+            let (d, v) = char_data(std::slice::from_ref(axis));
             params.set("POINT", name, vec![d[0]], v);
         }
     }

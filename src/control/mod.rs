@@ -446,6 +446,20 @@ fn axpy6(y: &mut [f64; 6], s: f64, x: &[f64; 6]) {
     }
 }
 
+/// One step of a leaf-first pass over the articulated factor: DOF i's accumulated force
+/// F_i plus its own y_i l_i goes to its parent DOF (the sum over each DOF's descendants that
+/// Lᵀ's solves and products need).
+#[inline]
+fn carry_to_parent(acc6: &mut [[f64; 6]], parent: Option<usize>, i: usize, y: f64, l: &[f64; 6]) {
+    if let Some(p) = parent {
+        let mut f = acc6[i];
+        axpy6(&mut f, y, l);
+        for k in 0..6 {
+            acc6[p][k] += f[k];
+        }
+    }
+}
+
 /// Rows k = x L⁻¹ D^-½ in u-space (`rows`: `R` rows of stride n = `dinv_sqrt.len()`, all
 /// DOFs, zero off the path), for rows x supported on one body's `path` (ascending, a chain
 /// from the root) with x_j = Φ · S_j — a spatial row Φ (moment, force coefficients against
@@ -529,13 +543,7 @@ pub fn marker_space_step(
     for i in (0..n).rev() {
         let z = -data.bias[i] - dot6(&ws.s6[i], &ws.acc6[i]);
         ws.u[i] = z * ws.dinv_sqrt[i];
-        if let Some(p) = model.dof_parent[i] {
-            let mut f = ws.acc6[i];
-            axpy6(&mut f, z, &l6[i]);
-            for k in 0..6 {
-                ws.acc6[p][k] += f[k];
-            }
-        }
+        carry_to_parent(&mut ws.acc6, model.dof_parent[i], i, z, &l6[i]);
     }
     configuration_difference(model, &data.qpos, q_ref, &mut ws.dq_ref);
     let count_rank = cd.count_ranks;
@@ -701,12 +709,8 @@ pub fn marker_space_step(
     // (L v)_i = v_i + l_i · Σ_{ancestors j} S_j v_j, root first.
     for i in 0..n {
         let vi = -p.kp * ws.dq_ref[i] - p.kv * data.qvel[i];
-        let mut a = [0.0; 6];
-        let mut s = vi;
-        if let Some(pj) = model.dof_parent[i] {
-            a = ws.acc6[pj];
-            s += dot6(&l6[i], &a);
-        }
+        let mut a = model.dof_parent[i].map_or([0.0; 6], |pj| ws.acc6[pj]);
+        let s = vi + dot6(&l6[i], &a);
         axpy6(&mut a, vi, &ws.s6[i]);
         ws.acc6[i] = a;
         ws.v[i] = s * ws.d_sqrt[i];
@@ -737,12 +741,8 @@ pub fn marker_space_step(
     }
     // q̈ = L⁻¹ D^-½ u, root first: x_i = y_i − l_i · Σ_{ancestors j} S_j x_j.
     for i in 0..n {
-        let mut x = ws.u[i] * ws.dinv_sqrt[i];
-        let mut a = [0.0; 6];
-        if let Some(pj) = model.dof_parent[i] {
-            a = ws.acc6[pj];
-            x -= dot6(&l6[i], &a);
-        }
+        let mut a = model.dof_parent[i].map_or([0.0; 6], |pj| ws.acc6[pj]);
+        let x = ws.u[i] * ws.dinv_sqrt[i] - dot6(&l6[i], &a);
         axpy6(&mut a, x, &ws.s6[i]);
         ws.acc6[i] = a;
         cd.qacc[i] = x;
@@ -752,13 +752,7 @@ pub fn marker_space_step(
     for i in (0..n).rev() {
         let t = ws.u[i] * ws.d_sqrt[i];
         cd.torque[i] = t + dot6(&ws.s6[i], &ws.acc6[i]) + data.bias[i];
-        if let Some(pj) = model.dof_parent[i] {
-            let mut f = ws.acc6[i];
-            axpy6(&mut f, t, &l6[i]);
-            for k in 0..6 {
-                ws.acc6[pj][k] += f[k];
-            }
-        }
+        carry_to_parent(&mut ws.acc6, model.dof_parent[i], i, t, &l6[i]);
     }
 }
 
@@ -861,7 +855,7 @@ fn solve_by_subtree(
 }
 
 /// One level's rows in u-space: per target F* − J̇q̇, markers of one body compressed to at most
-/// six rows (see below), each row k = j L⁻¹ D^-½ ([`row_in_u_space`]). Returns the row count.
+/// six rows (see below), each row k = j L⁻¹ D^-½ ([`rows_in_u_space`]). Returns the row count.
 ///
 /// The rows of markers on one rigid body span at most its six spatial velocity components:
 /// J_b = G S_b with G (3k × 6) the markers' lever arms and S_b the body's motion subspace

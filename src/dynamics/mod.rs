@@ -296,14 +296,20 @@ pub fn bias_forces(model: &Model, data: &mut Data) {
     data.bias.copy_from_slice(&data.qfrc_inverse);
 }
 
+/// Body b's rotational inertia about the spatial origin (world axes): its inertia about
+/// its centre of mass plus the parallel-axis term m (|c|² I − c cᵀ).
+fn inertia_about_origin(model: &Model, data: &Data, b: usize) -> Matrix3<f64> {
+    let (m, c) = (model.body_mass[b], data.com[b]);
+    data.inertia[b] + m * (Matrix3::identity() * c.norm_squared() - c * c.transpose())
+}
+
 /// Composite-rigid-body algorithm (RBDA §6.2): the joint-space inertia matrix A(q) into
 /// `data.mass_matrix` (after [`kinematics`]).
 pub fn crba(model: &Model, data: &mut Data) {
     let nv = model.nv;
     for b in 0..model.nbody {
         let (m, c) = (model.body_mass[b], data.com[b]);
-        let j = data.inertia[b] + m * (Matrix3::identity() * c.norm_squared() - c * c.transpose());
-        data.crb[b] = (m, m * c, j);
+        data.crb[b] = (m, m * c, inertia_about_origin(model, data, b));
     }
     for b in (1..model.nbody).rev() {
         if let Some(p) = model.body_parent[b] {
@@ -378,7 +384,7 @@ pub fn factor_articulated(model: &Model, data: &mut Data) {
     for b in 0..model.nbody {
         let (m, c) = (model.body_mass[b], data.com[b]);
         // Spatial inertia about the origin: n = J ω + h × v, f = m v − h × ω (h = m c).
-        let j = data.inertia[b] + m * (Matrix3::identity() * c.norm_squared() - c * c.transpose());
+        let j = inertia_about_origin(model, data, b);
         let h = (m * c).cross_matrix();
         let i = &mut data.articulated[b];
         i.fixed_view_mut::<3, 3>(0, 0).copy_from(&j);

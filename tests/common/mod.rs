@@ -18,6 +18,13 @@ pub fn shared_dir() -> PathBuf {
     dir
 }
 
+/// One shared C3D file (`../shared/c3d/NAME`), read.
+pub fn read_shared_c3d(name: &str) -> markerspace::c3d::C3d {
+    let path = shared_dir().join("c3d").join(name);
+    let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    markerspace::c3d::read(&bytes).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
 /// All shared C3D files, sorted by name: (stem, bytes).
 pub fn shared_c3d_files() -> Vec<(String, Vec<u8>)> {
     let dir = shared_dir().join("c3d");
