@@ -29,7 +29,25 @@ pub fn gemm(
     ldc: usize,
     accumulate: bool,
 ) {
-    gemm_dispatch(m, k, p, alpha, a, b, c, ldc, accumulate, false);
+    gemm_dispatch::<false>(m, k, p, alpha, a, b, c, ldc, accumulate, false);
+}
+
+/// C (m × p) ← (C if `accumulate`, else 0) + α Aᵀ B, for A stored k × m (its transpose is
+/// read in place) and B k × p. With `upper`, the blocks of C wholly below its diagonal are
+/// left alone (for an update of which only the upper triangle is read).
+pub fn gemm_tn(
+    m: usize,
+    k: usize,
+    p: usize,
+    alpha: f64,
+    a: Mat,
+    b: Mat,
+    c: &mut [f64],
+    ldc: usize,
+    accumulate: bool,
+    upper: bool,
+) {
+    gemm_dispatch::<true>(m, k, p, alpha, a, b, c, ldc, accumulate, upper);
 }
 
 /// C (m × m) ← A (m × k) B (k × m) for a product known to be symmetric — B = Aᵀ (a Gram
@@ -37,7 +55,7 @@ pub fn gemm(
 /// are computed (about half the work), then mirrored. Entry (r, c) and (c, r) are the same
 /// products summed in the same order, so the result equals [`gemm`]'s exactly.
 pub fn gemm_symmetric(m: usize, k: usize, a: Mat, b: Mat, c: &mut [f64], ldc: usize) {
-    gemm_dispatch(m, k, m, 1.0, a, b, c, ldc, false, true);
+    gemm_dispatch::<false>(m, k, m, 1.0, a, b, c, ldc, false, true);
     for r in 0..m {
         for col in 0..r {
             c[r * ldc + col] = c[col * ldc + r];
@@ -45,7 +63,7 @@ pub fn gemm_symmetric(m: usize, k: usize, a: Mat, b: Mat, c: &mut [f64], ldc: us
     }
 }
 
-fn gemm_dispatch(
+fn gemm_dispatch<const TA: bool>(
     m: usize,
     k: usize,
     p: usize,
@@ -72,16 +90,16 @@ fn gemm_dispatch(
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { gemm_avx2(m, k, p, alpha, a, b, c, ldc, accumulate, upper) };
+            unsafe { gemm_avx2::<TA>(m, k, p, alpha, a, b, c, ldc, accumulate, upper) };
             return;
         }
     }
-    gemm_blocked(m, k, p, alpha, a, b, c, ldc, accumulate, upper);
+    gemm_blocked::<TA>(m, k, p, alpha, a, b, c, ldc, accumulate, upper);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn gemm_avx2(
+unsafe fn gemm_avx2<const TA: bool>(
     m: usize,
     k: usize,
     p: usize,
@@ -93,7 +111,7 @@ unsafe fn gemm_avx2(
     accumulate: bool,
     upper: bool,
 ) {
-    gemm_blocked(m, k, p, alpha, a, b, c, ldc, accumulate, upper);
+    gemm_blocked::<TA>(m, k, p, alpha, a, b, c, ldc, accumulate, upper);
 }
 
 const MR: usize = 4;
@@ -105,7 +123,7 @@ const NR: usize = 8;
 const NR: usize = 4;
 
 #[inline(always)]
-fn gemm_blocked(
+fn gemm_blocked<const TA: bool>(
     m: usize,
     k: usize,
     p: usize,
@@ -137,17 +155,22 @@ fn gemm_blocked(
                 j += cols;
                 continue;
             }
-            let a_blk = &a.data[i * a.stride..];
+            // A's rows i.. (or, transposed, its columns i..).
+            let a_blk = if TA {
+                &a.data[i..]
+            } else {
+                &a.data[i * a.stride..]
+            };
             let b_blk = &b.data[j..];
             let c_blk = &mut c[i * ldc + j..];
             let args = (
                 k, alpha, a_blk, a.stride, b_blk, b.stride, c_blk, ldc, accumulate,
             );
             match rows {
-                4 => block_cols::<4>(cols, args),
-                3 => block_cols::<3>(cols, args),
-                2 => block_cols::<2>(cols, args),
-                _ => block_cols::<1>(cols, args),
+                4 => block_cols::<4, TA>(cols, args),
+                3 => block_cols::<3, TA>(cols, args),
+                2 => block_cols::<2, TA>(cols, args),
+                _ => block_cols::<1, TA>(cols, args),
             }
             j += cols;
         }
@@ -168,18 +191,22 @@ type BlockArgs<'a> = (
 );
 
 #[inline(always)]
-fn block_cols<const R: usize>(cols: usize, (k, alpha, a, lda, b, ldb, c, ldc, acc): BlockArgs) {
+fn block_cols<const R: usize, const TA: bool>(
+    cols: usize,
+    (k, alpha, a, lda, b, ldb, c, ldc, acc): BlockArgs,
+) {
     match cols {
-        8 => block::<R, 8>(k, alpha, a, lda, b, ldb, c, ldc, acc),
-        4 => block::<R, 4>(k, alpha, a, lda, b, ldb, c, ldc, acc),
-        2 => block::<R, 2>(k, alpha, a, lda, b, ldb, c, ldc, acc),
-        _ => block::<R, 1>(k, alpha, a, lda, b, ldb, c, ldc, acc),
+        8 => block::<R, 8, TA>(k, alpha, a, lda, b, ldb, c, ldc, acc),
+        4 => block::<R, 4, TA>(k, alpha, a, lda, b, ldb, c, ldc, acc),
+        2 => block::<R, 2, TA>(k, alpha, a, lda, b, ldb, c, ldc, acc),
+        _ => block::<R, 1, TA>(k, alpha, a, lda, b, ldb, c, ldc, acc),
     }
 }
 
-/// One R × W block of C, its accumulators in registers.
+/// One R × W block of C, its accumulators in registers (A's R rows, or with `TA` its R
+/// columns).
 #[inline(always)]
-fn block<const R: usize, const W: usize>(
+fn block<const R: usize, const W: usize, const TA: bool>(
     k: usize,
     alpha: f64,
     a: &[f64],
@@ -190,12 +217,17 @@ fn block<const R: usize, const W: usize>(
     ldc: usize,
     accumulate: bool,
 ) {
-    let ar: [&[f64]; R] = std::array::from_fn(|r| &a[r * lda..r * lda + k]);
+    let ar: [&[f64]; R] = std::array::from_fn(|r| if TA { a } else { &a[r * lda..r * lda + k] });
     let mut acc = [[0.0f64; W]; R];
     for q in 0..k {
         let bq: &[f64; W] = b[q * ldb..q * ldb + W].try_into().expect("block width");
+        let aq: [f64; R] = if TA {
+            a[q * lda..q * lda + R].try_into().expect("block height")
+        } else {
+            std::array::from_fn(|r| ar[r][q])
+        };
         for r in 0..R {
-            let x = ar[r][q];
+            let x = aq[r];
             for j in 0..W {
                 acc[r][j] += x * bq[j];
             }
@@ -250,74 +282,156 @@ pub fn axpy(y: &mut [f64], s: f64, x: &[f64]) {
     }
 }
 
+/// Rows per block of the blocked Cholesky factor and solves: the product's block height.
+const NB: usize = MR;
+
 /// Cholesky factor of the SPD k × k matrix `a` (stride k) in place: a = Uᵀ U with U upper
-/// triangular in the upper triangle (the strict lower triangle is left as scratch). Its
-/// upper triangle is read. Right-looking: each step updates the trailing rows with
-/// contiguous vector operations. A pivot that rounding made non-positive is floored, so the
-/// solves stay finite.
+/// triangular in the upper triangle, its diagonal stored as the reciprocals 1/u_ii (the
+/// solves multiply instead of dividing); the strict lower triangle is left as scratch. Its
+/// upper triangle is read. Blocked right-looking: `NB` rows are factored with vector row
+/// operations, then the trailing rows take their update as one product ([`gemm_tn`]), so
+/// most of the work runs in the register-blocked kernel. A pivot that rounding made
+/// non-positive is floored, so the solves stay finite.
 pub fn cholesky_in_place(a: &mut [f64], k: usize) {
-    for j in 0..k {
-        let (head, tail) = a.split_at_mut((j + 1) * k);
-        let rowj = &mut head[j * k..(j + 1) * k];
-        let d = rowj[j].max(1e-300).sqrt();
-        rowj[j] = d;
-        let inv = 1.0 / d;
-        rowj[j + 1..].iter_mut().for_each(|x| *x *= inv);
-        for i in j + 1..k {
-            let uji = rowj[i];
-            if uji != 0.0 {
-                let rowi = &mut tail[(i - j - 1) * k..(i - j) * k];
-                axpy(&mut rowi[i..], -uji, &rowj[i..]);
+    let mut i0 = 0;
+    while i0 < k {
+        let e = (i0 + NB).min(k);
+        for j in i0..e {
+            let (head, tail) = a.split_at_mut((j + 1) * k);
+            let rowj = &mut head[j * k..(j + 1) * k];
+            let inv = 1.0 / rowj[j].max(1e-300).sqrt();
+            rowj[j] = inv;
+            rowj[j + 1..].iter_mut().for_each(|x| *x *= inv);
+            for i in j + 1..e {
+                let uji = rowj[i];
+                if uji != 0.0 {
+                    let rowi = &mut tail[(i - j - 1) * k..(i - j) * k];
+                    axpy(&mut rowi[i..], -uji, &rowj[i..]);
+                }
             }
         }
+        if e < k {
+            // Rows e.. ← − U[i0..e, e..]ᵀ U[i0..e, e..] (their upper triangle).
+            let (head, tail) = a.split_at_mut(e * k);
+            let blk = Mat {
+                data: &head[i0 * k + e..],
+                stride: k,
+            };
+            gemm_tn(
+                k - e,
+                e - i0,
+                k - e,
+                -1.0,
+                blk,
+                blk,
+                &mut tail[e..],
+                k,
+                true,
+                true,
+            );
+        }
+        i0 = e;
     }
 }
 
 /// Solve (Uᵀ U) X = B in place for the k × p right-hand sides `x` (stride `ldx`), with the
-/// factor from [`cholesky_in_place`]: row operations, each a vector of length p.
+/// factor from [`cholesky_in_place`]: blocked as the factor is (row operations within `NB`
+/// rows, the rest as products).
 pub fn cholesky_solve_many(u: &[f64], k: usize, x: &mut [f64], p: usize, ldx: usize) {
-    // Uᵀ Y = B: row i is final once the rows above have been subtracted.
-    for i in 0..k {
-        let (head, rest) = x.split_at_mut((i + 1) * ldx);
-        let xi = &mut head[i * ldx..i * ldx + p];
-        let d = 1.0 / u[i * k + i];
-        xi.iter_mut().for_each(|v| *v *= d);
-        for j in i + 1..k {
-            let uij = u[i * k + j];
-            if uij != 0.0 {
-                let off = (j - i - 1) * ldx;
-                axpy(&mut rest[off..off + p], -uij, xi);
+    // Uᵀ Y = B, top block first.
+    let mut i0 = 0;
+    while i0 < k {
+        let e = (i0 + NB).min(k);
+        for i in i0..e {
+            let (head, rest) = x.split_at_mut((i + 1) * ldx);
+            let xi = &mut head[i * ldx..i * ldx + p];
+            let d = u[i * k + i];
+            xi.iter_mut().for_each(|v| *v *= d);
+            for j in i + 1..e {
+                let uij = u[i * k + j];
+                if uij != 0.0 {
+                    let off = (j - i - 1) * ldx;
+                    axpy(&mut rest[off..off + p], -uij, xi);
+                }
             }
         }
+        if e < k {
+            // Rows e.. ← − U[i0..e, e..]ᵀ Y[i0..e].
+            let (head, tail) = x.split_at_mut(e * ldx);
+            let ub = Mat {
+                data: &u[i0 * k + e..],
+                stride: k,
+            };
+            let yb = Mat {
+                data: &head[i0 * ldx..],
+                stride: ldx,
+            };
+            gemm_tn(k - e, e - i0, p, -1.0, ub, yb, tail, ldx, true, false);
+        }
+        i0 = e;
     }
-    // U X = Y: the last row first.
-    for i in (0..k).rev() {
-        let (head, rest) = x.split_at_mut((i + 1) * ldx);
-        let xi = &mut head[i * ldx..i * ldx + p];
-        for j in i + 1..k {
-            let uij = u[i * k + j];
-            if uij != 0.0 {
-                let off = (j - i - 1) * ldx;
-                axpy(xi, -uij, &rest[off..off + p]);
-            }
+    // U X = Y, bottom block first.
+    let mut e = k;
+    while e > 0 {
+        let i0 = e.saturating_sub(NB);
+        if e < k {
+            // Rows i0..e ← − U[i0..e, e..] X[e..].
+            let (head, tail) = x.split_at_mut(e * ldx);
+            let ub = Mat {
+                data: &u[i0 * k + e..],
+                stride: k,
+            };
+            let xb = Mat {
+                data: tail,
+                stride: ldx,
+            };
+            gemm(
+                e - i0,
+                k - e,
+                p,
+                -1.0,
+                ub,
+                xb,
+                &mut head[i0 * ldx..],
+                ldx,
+                true,
+            );
         }
-        let d = 1.0 / u[i * k + i];
-        xi.iter_mut().for_each(|v| *v *= d);
+        for i in (i0..e).rev() {
+            let (head, rest) = x.split_at_mut((i + 1) * ldx);
+            let xi = &mut head[i * ldx..i * ldx + p];
+            for j in i + 1..e {
+                let uij = u[i * k + j];
+                if uij != 0.0 {
+                    let off = (j - i - 1) * ldx;
+                    axpy(xi, -uij, &rest[off..off + p]);
+                }
+            }
+            let d = u[i * k + i];
+            xi.iter_mut().for_each(|v| *v *= d);
+        }
+        e = i0;
     }
 }
 
-/// Solve (Uᵀ U) x = b in place for one vector.
+/// Solve (Uᵀ U) x = b in place for one vector. Both passes subtract the newly solved
+/// unknown from the rest (a row of U, then a column), so each step waits on one product,
+/// not on a sum.
 pub fn cholesky_solve(u: &[f64], k: usize, x: &mut [f64]) {
     for i in 0..k {
-        let xi = x[i] / u[i * k + i];
+        let xi = x[i] * u[i * k + i];
         x[i] = xi;
-        for j in i + 1..k {
-            x[j] -= u[i * k + j] * xi;
+        let row = &u[i * k + i + 1..(i + 1) * k];
+        for (xj, &uij) in x[i + 1..k].iter_mut().zip(row) {
+            *xj -= uij * xi;
         }
     }
     for i in (0..k).rev() {
-        let s = x[i] - dot(&u[i * k + i + 1..(i + 1) * k], &x[i + 1..k]);
-        x[i] = s / u[i * k + i];
+        let xi = x[i] * u[i * k + i];
+        x[i] = xi;
+        for j in 0..i {
+            x[j] -= u[j * k + i] * xi;
+        }
     }
 }
 
@@ -432,28 +546,64 @@ mod tests {
     }
 
     #[test]
+    fn the_transposed_product_matches_the_naive_one() {
+        let val = |i: usize| ((i as f64) * 0.5113).sin();
+        for (m, k, p) in [(1, 1, 1), (3, 4, 5), (4, 1, 8), (9, 7, 13), (16, 4, 20)] {
+            // A stored k × m: Aᵀ is m × k.
+            let a: Vec<f64> = (0..k * m).map(val).collect();
+            let b: Vec<f64> = (0..k * p).map(|i| val(i + 500)).collect();
+            let mut at = vec![0.0; m * k];
+            transpose(k, m, &a, m, &mut at, k);
+            let want = naive(m, k, p, &at, &b);
+            let mut c = vec![0.5; m * p];
+            let (am, bm) = (
+                Mat {
+                    data: &a,
+                    stride: m,
+                },
+                Mat {
+                    data: &b,
+                    stride: p,
+                },
+            );
+            gemm_tn(m, k, p, -1.0, am, bm, &mut c, p, true, false);
+            for i in 0..m * p {
+                assert!((c[i] - (0.5 - want[i])).abs() < 1e-12, "{m}×{k}×{p}");
+            }
+        }
+    }
+
+    #[test]
     fn cholesky_solves_with_many_right_hand_sides() {
-        let k = 7;
-        let p = 5;
-        let mut a = vec![0.0; k * k];
-        for i in 0..k {
-            for j in 0..k {
-                a[i * k + j] = 1.0 / (1.0 + (i + j) as f64) + if i == j { 2.0 } else { 0.0 };
+        // Sizes below, at and across the block height.
+        for k in [1, 3, 4, 5, 7, 8, 13, 21] {
+            let p = 5;
+            let mut a = vec![0.0; k * k];
+            for i in 0..k {
+                for j in 0..k {
+                    a[i * k + j] = 1.0 / (1.0 + (i + j) as f64) + if i == j { 2.0 } else { 0.0 };
+                }
             }
-        }
-        let b: Vec<f64> = (0..k * p).map(|i| (i as f64).cos()).collect();
-        let mut l = a.clone();
-        cholesky_in_place(&mut l, k);
-        let mut x = b.clone();
-        cholesky_solve_many(&l, k, &mut x, p, p);
-        for i in 0..k {
-            for j in 0..p {
-                let ax: f64 = (0..k).map(|q| a[i * k + q] * x[q * p + j]).sum();
-                assert!((ax - b[i * p + j]).abs() < 1e-12);
+            let b: Vec<f64> = (0..k * p).map(|i| (i as f64).cos()).collect();
+            let mut l = a.clone();
+            cholesky_in_place(&mut l, k);
+            let mut x = b.clone();
+            cholesky_solve_many(&l, k, &mut x, p, p);
+            for i in 0..k {
+                for j in 0..p {
+                    let ax: f64 = (0..k).map(|q| a[i * k + q] * x[q * p + j]).sum();
+                    assert!((ax - b[i * p + j]).abs() < 1e-12, "k = {k}");
+                }
             }
+            // One right-hand side: the same solution.
+            let mut x1: Vec<f64> = (0..k).map(|i| b[i * p + 2]).collect();
+            cholesky_solve(&l, k, &mut x1);
+            for i in 0..k {
+                assert!((x1[i] - x[i * p + 2]).abs() < 1e-12, "k = {k}");
+            }
+            let mut w = vec![0.0; k * k];
+            assert_eq!(count_above(&a, k, 0.0, &mut w), k);
+            assert_eq!(count_above(&a, k, 1e6, &mut w), 0);
         }
-        let mut w = vec![0.0; k * k];
-        assert_eq!(count_above(&a, k, 0.0, &mut w), k);
-        assert_eq!(count_above(&a, k, 1e6, &mut w), 0);
     }
 }

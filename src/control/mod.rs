@@ -240,6 +240,11 @@ struct Workspace {
     /// accumulator of the factor's recursions.
     s6: Vec<[f64; 6]>,
     acc6: Vec<[f64; 6]>,
+    /// Per body b and DOF j on its path (in path order, from `ujac_off[b]`): the 6-vector
+    /// t_bj with which a spatial row Φ on b has the u-space entry (Φ · t_bj) / √D_j
+    /// ([`body_u_jacobians`]).
+    ujac: Vec<[f64; 6]>,
+    ujac_off: Vec<usize>,
     /// Largest squared row norm of the first level (the reference for rounding noise).
     noise_ref: f64,
     /// Per body: the subtree of the root it lies in (`ROOT` for the root itself), and each
@@ -273,6 +278,15 @@ impl ControlData {
         let total = n + 3 * nm;
         let paths: Vec<Vec<usize>> = (0..model.nbody).map(|b| model.path_dofs(b)).collect();
         let (subtree_of_body, subtrees) = root_subtrees(model).unwrap_or_default();
+        let ujac_off: Vec<usize> = paths
+            .iter()
+            .scan(0, |acc, p| {
+                let o = *acc;
+                *acc += p.len();
+                Some(o)
+            })
+            .collect();
+        let ujac_len = paths.iter().map(Vec::len).sum();
         ControlData {
             torque: vec![0.0; n],
             qacc: vec![0.0; n],
@@ -312,6 +326,8 @@ impl ControlData {
                 target_rhs: vec![0.0; 3 * nm],
                 s6: vec![[0.0; 6]; n],
                 acc6: vec![[0.0; 6]; n],
+                ujac: vec![[0.0; 6]; ujac_len],
+                ujac_off,
                 noise_ref: 0.0,
                 subtree_last: vec![usize::MAX; subtrees.len()],
                 subtree_of_body,
@@ -460,6 +476,47 @@ fn carry_to_parent(acc6: &mut [[f64; 6]], parent: Option<usize>, i: usize, y: f6
     }
 }
 
+/// Every body's u-space Jacobian, as the 6-vectors t_bj of `ws.ujac`: a row x supported on
+/// body b's path with x_j = Φ · S_j (a spatial row Φ, as a marker's row is) has the u-space
+/// row k = x L⁻¹ D^-½ with k_j = (Φ · t_bj) / √D_j. With the factor in articulated-body form,
+/// L[i][j] = l_i · S_j, the solve y L = x runs up the path carrying Φ M, with M ← M (I − S_j
+/// l_jᵀ) at each DOF j. Over b's own joint (its last DOF first) that makes
+/// M_b = I − Σ_own t_bj l_jᵀ with t_bj = M S_j, the M before DOF j; and t_bk = M_b t_pk for
+/// each DOF k on the parent p's path. Applied as that sum, M_b costs a hinge 12 operations
+/// per DOF above it instead of 36. Parents come before children in the model's order. No
+/// step waits on a chain of dependent operations, where solving each row up its path is one
+/// such chain per row.
+fn body_u_jacobians(model: &Model, l6: &[[f64; 6]], ws: &mut Workspace) {
+    // t ← t − Σ_own t_bj (l_j · t), over b's own DOFs solved so far (from `from`).
+    fn minus_own(t: &mut [f64; 6], own: &[[f64; 6]], l6: &[[f64; 6]], d0: usize, from: usize) {
+        for (i, ti) in own.iter().enumerate().skip(from) {
+            let c = dot6(&l6[d0 + i], t);
+            axpy6(t, -c, ti);
+        }
+    }
+    for b in 0..model.nbody {
+        let nd = model.joint_kind[b].sizes().1;
+        let d0 = model.dof_adr[b];
+        let off = ws.ujac_off[b];
+        let np = ws.paths[b].len() - nd;
+        let (head, own) = ws.ujac.split_at_mut(off + np);
+        let own = &mut own[..nd];
+        for j in (0..nd).rev() {
+            let mut t = ws.s6[d0 + j];
+            minus_own(&mut t, own, l6, d0, j + 1);
+            own[j] = t;
+        }
+        if let Some(p) = model.body_parent[b] {
+            let poff = ws.ujac_off[p];
+            for k in 0..np {
+                let mut t = head[poff + k];
+                minus_own(&mut t, own, l6, d0, 0);
+                head[off + k] = t;
+            }
+        }
+    }
+}
+
 /// Rows k = x L⁻¹ D^-½ in u-space (`rows`: `R` rows of stride n = `dinv_sqrt.len()`, all
 /// DOFs, zero off the path), for rows x supported on one body's `path` (ascending, a chain
 /// from the root) with x_j = Φ · S_j — a spatial row Φ (moment, force coefficients against
@@ -537,6 +594,7 @@ pub fn marker_space_step(
         let (w, v) = data.cdof[i];
         ws.s6[i] = [w.x, w.y, w.z, v.x, v.y, v.z];
     }
+    body_u_jacobians(model, l6, ws);
     // Free fall: u₀ = D^-½ L⁻ᵀ (0 − b − g). Lᵀ z = f leaf first: z_j = f_j − S_j · F_j, F_j
     // the sum of z_i l_i over j's descendants.
     ws.acc6.fill([0.0; 6]);
@@ -965,15 +1023,15 @@ fn level_rows(
             ws.rhs[m + count] = z[i];
             count += 1;
         }
-        let path = &ws.paths[body];
-        let rows = &mut ws.rows[m * n..];
-        let args = (&ws.s6[..], &data.factor_l[..], &ws.dinv_sqrt[..]);
-        if count == 3 {
-            let phi3 = [phi[0], phi[1], phi[2]];
-            rows_in_u_space::<3>(path, args.0, args.1, args.2, &phi3, (0, 0, [0.0; 3]), rows);
-        } else {
-            // Up to six rows together; unused ones are zero and left out of the count.
-            rows_in_u_space::<6>(path, args.0, args.1, args.2, &phi, (0, 0, [0.0; 3]), rows);
+        let rows = &mut ws.rows[m * n..(m + count) * n];
+        rows.fill(0.0);
+        let off = ws.ujac_off[body];
+        for (k, &j) in ws.paths[body].iter().enumerate() {
+            let t = &ws.ujac[off + k];
+            let dj = ws.dinv_sqrt[j];
+            for (r, ph) in phi[..count].iter().enumerate() {
+                rows[r * n + j] = dot6(ph, t) * dj;
+            }
         }
         m += count;
         ws.groups.push((first_row, m, k));
