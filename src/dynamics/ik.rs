@@ -6,11 +6,9 @@
 //! initial pose of a reconstruction; not part of the control loop (its workspace is
 //! allocated once per solve).
 
-use super::{
-    integrate_positions, kinematics, ltdl_in_place, ltdl_solve, marker_jacobians, velocities, Data,
-};
+use super::{integrate_positions, kinematics, ltdl_in_place, ltdl_solve, Data};
 use crate::model::{JointKind, Model};
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 /// One target: model marker index, where it should be (m, world), weight.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,16 +58,7 @@ pub fn solve_pose(
     let mut trial = vec![0.0; model.nq];
     let mut iterations = 0;
     let mut offset = vec![0.0; nv]; // accumulated step from the start, for the posture term
-                                    // Each target's row is zero off its body's path: JᵀWJ and JᵀW r are accumulated over
-                                    // those columns only.
-    let mut paths: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
-    for t in targets {
-        let b = model.marker_body[t.marker];
-        if paths[b].is_empty() {
-            paths[b] = model.path_dofs(b);
-        }
-    }
-    // Hinges with a range: (DOF, lower, upper, qpos address), kept in it by each step.
+                                    // Hinges with a range: (DOF, lower, upper, qpos address), kept in it by each step.
     let hinges: Vec<(usize, f64, f64, usize)> = (0..model.nbody)
         .filter_map(|b| match (model.joint_kind[b], model.joint_range[b]) {
             (JointKind::Hinge, Some([lo, hi])) => {
@@ -83,35 +72,57 @@ pub fn solve_pose(
     let mut jtr = vec![0.0; nv];
     let mut step = vec![0.0; nv];
     let mut saved = vec![0.0; model.nq];
-    let mut row = vec![0.0; nv];
+    // Per body: its targets as point masses (weight, first moment, rotational inertia about
+    // the origin) and their weighted residuals as a spatial force; then summed over subtrees.
+    let mut composite = vec![(0.0, Vector3::zeros(), Matrix3::zeros()); model.nbody];
+    let mut pull = vec![(Vector3::zeros(), Vector3::zeros()); model.nbody];
     for it in 0..max_iterations {
         iterations = it + 1;
-        velocities(model, data);
-        marker_jacobians(model, data);
-        // JᵀWJ's lower triangle (row j, its ancestors' columns i ≤ j along the path): the
-        // tree's sparsity, which the LTDL factorisation keeps without fill-in.
-        jtj.fill(0.0);
-        jtr.fill(0.0);
+        // JᵀWJ and JᵀW r as the composite-rigid-body algorithm forms the mass matrix: a
+        // marker's Jacobian column of DOF k is v_k + ω_k × r, so Σ w J_kᵀ J_j = S_kᵀ I S_j
+        // with I the spatial inertia of the targets as point masses w at their markers, summed
+        // over the subtree of k's body; and JᵀW r is S_k · the subtree's (Σ w r × res, Σ w res).
+        // The lower triangle (row k, its ancestors' columns): the tree's sparsity, which the
+        // LTDL factorisation keeps without fill-in. O(nv · depth) instead of O(targets · path²).
+        composite.fill((0.0, Vector3::zeros(), Matrix3::zeros()));
+        pull.fill((Vector3::zeros(), Vector3::zeros()));
         for t in targets {
-            let r = t.position - data.marker_pos[t.marker];
-            let path = &paths[model.marker_body[t.marker]];
-            let base = 3 * nv * t.marker;
-            for ax in 0..3 {
-                let full = &data.marker_jac[base + ax * nv..base + (ax + 1) * nv];
-                for (k, &i) in path.iter().enumerate() {
-                    row[k] = full[i];
-                }
-                for (k, &i) in path.iter().enumerate() {
-                    let wi = t.weight * row[k];
-                    if wi == 0.0 {
-                        continue;
-                    }
-                    jtr[i] += wi * r[ax];
-                    for (kk, &j) in path.iter().enumerate().skip(k) {
-                        jtj[j * nv + i] += wi * row[kk];
-                    }
-                }
+            let b = model.marker_body[t.marker];
+            let r = data.marker_pos[t.marker] - data.origin;
+            let res = t.position - data.marker_pos[t.marker];
+            let w = t.weight;
+            let c = &mut composite[b];
+            c.0 += w;
+            c.1 += w * r;
+            c.2 += w * (Matrix3::identity() * r.norm_squared() - r * r.transpose());
+            let f = &mut pull[b];
+            f.0 += w * r.cross(&res);
+            f.1 += w * res;
+        }
+        for b in (1..model.nbody).rev() {
+            if let Some(p) = model.body_parent[b] {
+                let (c, f) = (composite[b], pull[b]);
+                let e = &mut composite[p];
+                e.0 += c.0;
+                e.1 += c.1;
+                e.2 += c.2;
+                pull[p].0 += f.0;
+                pull[p].1 += f.1;
             }
+        }
+        jtj.fill(0.0);
+        for k in 0..nv {
+            let body = model.dof_body[k];
+            let (m, h, j) = composite[body];
+            let (w, v) = data.cdof[k];
+            // The composite inertia times the column: f = m v + ω × h, n = J ω + h × v.
+            let (fn_, ff) = (j * w + h.cross(&v), m * v + w.cross(&h));
+            for &jj in std::iter::once(&k).chain(&model.dof_ancestors[k]) {
+                let (wj, vj) = data.cdof[jj];
+                jtj[k * nv + jj] = wj.dot(&fn_) + vj.dot(&ff);
+            }
+            let (pn, pf) = pull[body];
+            jtr[k] = w.dot(&pn) + v.dot(&pf);
         }
         for i in 0..nv {
             jtr[i] -= posture * offset[i];

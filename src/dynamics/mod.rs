@@ -354,16 +354,16 @@ pub fn ltdl_in_place(model: &Model, h: &mut [f64]) -> bool {
     for k in (0..nv).rev() {
         let d = h[k * nv + k];
         positive &= d > 0.0 && d.is_finite();
-        let mut i = model.dof_parent[k];
-        while let Some(ii) = i {
-            let a = h[k * nv + ii] / d;
-            let mut j = Some(ii);
-            while let Some(jj) = j {
+        let inv = 1.0 / d;
+        let anc = &model.dof_ancestors[k];
+        for (idx, &ii) in anc.iter().enumerate() {
+            let a = h[k * nv + ii] * inv;
+            // Row ii's entries on ii's own path: ii itself, then the ancestors after it.
+            h[ii * nv + ii] -= a * h[k * nv + ii];
+            for &jj in &anc[idx + 1..] {
                 h[ii * nv + jj] -= a * h[k * nv + jj];
-                j = model.dof_parent[jj];
             }
             h[k * nv + ii] = a;
-            i = model.dof_parent[ii];
         }
     }
     positive
@@ -421,21 +421,20 @@ pub fn solve_ltdl(model: &Model, data: &Data, x: &mut [f64]) {
 pub fn ltdl_solve(model: &Model, h: &[f64], x: &mut [f64]) {
     let nv = model.nv;
     for i in (0..nv).rev() {
-        let mut j = model.dof_parent[i];
-        while let Some(jj) = j {
-            x[jj] -= h[i * nv + jj] * x[i];
-            j = model.dof_parent[jj];
+        let xi = x[i];
+        for &jj in &model.dof_ancestors[i] {
+            x[jj] -= h[i * nv + jj] * xi;
         }
     }
     for i in 0..nv {
         x[i] /= h[i * nv + i];
     }
     for i in 0..nv {
-        let mut j = model.dof_parent[i];
-        while let Some(jj) = j {
-            x[i] -= h[i * nv + jj] * x[jj];
-            j = model.dof_parent[jj];
+        let mut s = x[i];
+        for &jj in &model.dof_ancestors[i] {
+            s -= h[i * nv + jj] * x[jj];
         }
+        x[i] = s;
     }
 }
 

@@ -180,6 +180,9 @@ pub struct Model {
     pub dof_body: Vec<usize>,
     /// Previous degree of freedom on the path to the root (`None` at the root's first).
     pub dof_parent: Vec<Option<usize>>,
+    /// Every DOF's ancestors on the path to the root, nearest first (the `dof_parent`
+    /// chain, stored so that the tree-sparse factorisations do not chase it).
+    pub dof_ancestors: Vec<Vec<usize>>,
     /// Body masses.
     pub body_mass: Vec<f64>,
     /// Centres of mass (body frame).
@@ -240,6 +243,7 @@ impl Model {
             dof_adr: Vec::with_capacity(n),
             dof_body: Vec::new(),
             dof_parent: Vec::new(),
+            dof_ancestors: Vec::new(),
             body_mass: Vec::with_capacity(n),
             body_com: Vec::with_capacity(n),
             body_inertia: Vec::with_capacity(n),
@@ -371,6 +375,13 @@ impl Model {
                     parent.map(|p| m.dof_adr[p] + m.joint_kind[p].sizes().1 - 1)
                 };
                 m.dof_parent.push(prev);
+                let mut chain = Vec::new();
+                let mut a = prev;
+                while let Some(d) = a {
+                    chain.push(d);
+                    a = m.dof_parent[d];
+                }
+                m.dof_ancestors.push(chain);
             }
             m.nq += nq;
             m.nv += nv;
