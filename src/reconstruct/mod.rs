@@ -922,9 +922,11 @@ fn reconstruct_pass(
             for l in targets.iter_mut() {
                 l.clear();
             }
-            for &(m, p, l) in &tracked {
-                if let Some(x) = traj.sample(p, t) {
-                    targets[l].push(MarkerTarget { marker: m, x });
+            if let Some(at) = traj.sample_time(t) {
+                for &(m, p, l) in &tracked {
+                    if let Some(x) = traj.sample_at(p, &at) {
+                        targets[l].push(MarkerTarget { marker: m, x });
+                    }
                 }
             }
             let c0 = clock();

@@ -47,29 +47,58 @@ pub fn quintic_hermite(
     h: f64,
     s: f64,
 ) -> (f64, f64, f64) {
-    let (s2, s3) = (s * s, s * s * s);
-    let (s4, s5) = (s3 * s, s3 * s2);
-    // Basis functions and their derivatives in s.
-    let h00 = 1.0 - 10.0 * s3 + 15.0 * s4 - 6.0 * s5;
-    let h01 = 10.0 * s3 - 15.0 * s4 + 6.0 * s5;
-    let h10 = s - 6.0 * s3 + 8.0 * s4 - 3.0 * s5;
-    let h11 = -4.0 * s3 + 7.0 * s4 - 3.0 * s5;
-    let h20 = 0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5;
-    let h21 = 0.5 * s3 - s4 + 0.5 * s5;
-    let d00 = -30.0 * s2 + 60.0 * s3 - 30.0 * s4;
-    let d10 = 1.0 - 18.0 * s2 + 32.0 * s3 - 15.0 * s4;
-    let d11 = -12.0 * s2 + 28.0 * s3 - 15.0 * s4;
-    let d20 = s - 4.5 * s2 + 6.0 * s3 - 2.5 * s4;
-    let d21 = 1.5 * s2 - 4.0 * s3 + 2.5 * s4;
-    let e00 = -60.0 * s + 180.0 * s2 - 120.0 * s3;
-    let e10 = -36.0 * s + 96.0 * s2 - 60.0 * s3;
-    let e11 = -24.0 * s + 84.0 * s2 - 60.0 * s3;
-    let e20 = 1.0 - 9.0 * s + 18.0 * s2 - 10.0 * s3;
-    let e21 = 3.0 * s - 12.0 * s2 + 10.0 * s3;
-    let p = h00 * p0 + h01 * p1 + h * (h10 * v0 + h11 * v1) + h * h * (h20 * a0 + h21 * a1);
-    let v = (d00 * (p0 - p1)) / h + d10 * v0 + d11 * v1 + h * (d20 * a0 + d21 * a1);
-    let a = (e00 * (p0 - p1)) / (h * h) + (e10 * v0 + e11 * v1) / h + e20 * a0 + e21 * a1;
-    (p, v, a)
+    QuinticBasis::new(h, s).eval([p0, v0, a0, p1, v1, a1])
+}
+
+/// [`quintic_hermite`]'s weights at one `s` and `h`: the weights of (p0, v0, a0, p1, v1, a1)
+/// in the position, the velocity and the acceleration. They depend on the time alone, so
+/// every coordinate of every marker sampled at that time shares them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QuinticBasis {
+    w: [[f64; 6]; 3],
+}
+
+impl QuinticBasis {
+    /// The weights at fraction `s` of an interval of length `h`.
+    pub fn new(h: f64, s: f64) -> QuinticBasis {
+        let (s2, s3) = (s * s, s * s * s);
+        let (s4, s5) = (s3 * s, s3 * s2);
+        // Basis functions and their derivatives in s.
+        let h00 = 1.0 - 10.0 * s3 + 15.0 * s4 - 6.0 * s5;
+        let h01 = 10.0 * s3 - 15.0 * s4 + 6.0 * s5;
+        let h10 = s - 6.0 * s3 + 8.0 * s4 - 3.0 * s5;
+        let h11 = -4.0 * s3 + 7.0 * s4 - 3.0 * s5;
+        let h20 = 0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5;
+        let h21 = 0.5 * s3 - s4 + 0.5 * s5;
+        let d00 = -30.0 * s2 + 60.0 * s3 - 30.0 * s4;
+        let d10 = 1.0 - 18.0 * s2 + 32.0 * s3 - 15.0 * s4;
+        let d11 = -12.0 * s2 + 28.0 * s3 - 15.0 * s4;
+        let d20 = s - 4.5 * s2 + 6.0 * s3 - 2.5 * s4;
+        let d21 = 1.5 * s2 - 4.0 * s3 + 2.5 * s4;
+        let e00 = -60.0 * s + 180.0 * s2 - 120.0 * s3;
+        let e10 = -36.0 * s + 96.0 * s2 - 60.0 * s3;
+        let e11 = -24.0 * s + 84.0 * s2 - 60.0 * s3;
+        let e20 = 1.0 - 9.0 * s + 18.0 * s2 - 10.0 * s3;
+        let e21 = 3.0 * s - 12.0 * s2 + 10.0 * s3;
+        let (dp, ep) = (d00 / h, e00 / (h * h));
+        QuinticBasis {
+            w: [
+                [h00, h * h10, h * h * h20, h01, h * h11, h * h * h21],
+                [dp, d10, h * d20, -dp, d11, h * d21],
+                [ep, e10 / h, e20, -ep, e11 / h, e21],
+            ],
+        }
+    }
+
+    /// Position, velocity and acceleration from the end values (p0, v0, a0, p1, v1, a1).
+    #[inline]
+    pub fn eval(&self, ends: [f64; 6]) -> (f64, f64, f64) {
+        let row = |w: &[f64; 6]| {
+            (w[0] * ends[0] + w[1] * ends[1] + w[2] * ends[2])
+                + (w[3] * ends[3] + w[4] * ends[4] + w[5] * ends[5])
+        };
+        (row(&self.w[0]), row(&self.w[1]), row(&self.w[2]))
+    }
 }
 
 #[cfg(test)]

@@ -182,19 +182,35 @@ impl Trajectories {
     /// Position, velocity and acceleration of `point` at time `t` (s from the first frame),
     /// interpolated C²-continuously (quintic Hermite) between the two frames around `t`;
     /// `None` where either is missing or `t` is outside the trial.
-    #[allow(clippy::needless_range_loop)] // one axis index across position, velocity, acceleration
     pub fn sample(&self, point: usize, t: f64) -> Option<[[f64; 3]; 3]> {
+        self.sample_at(point, &self.sample_time(t)?)
+    }
+
+    /// Where time `t` falls (its interval and the interpolation weights there), for
+    /// [`Trajectories::sample_at`]: computed once for every point sampled at `t`. `None`
+    /// outside the trial.
+    pub fn sample_time(&self, t: f64) -> Option<SampleTime> {
         let h = 1.0 / self.rate;
         let u = t * self.rate;
-        if u.is_nan()
-            || u < 0.0
-            || u > (self.frames.saturating_sub(1)) as f64
-            || point >= self.count()
-        {
+        if u.is_nan() || u < 0.0 || u > (self.frames.saturating_sub(1)) as f64 {
             return None;
         }
         let f0 = (u.floor() as usize).min(self.frames.saturating_sub(2));
         let s = u - f0 as f64;
+        Some(SampleTime {
+            u,
+            f0,
+            basis: derivatives::QuinticBasis::new(h, s),
+        })
+    }
+
+    /// [`Trajectories::sample`] of `point` at a time from [`Trajectories::sample_time`].
+    #[allow(clippy::needless_range_loop)] // one axis index across position, velocity, acceleration
+    pub fn sample_at(&self, point: usize, at: &SampleTime) -> Option<[[f64; 3]; 3]> {
+        if point >= self.count() {
+            return None;
+        }
+        let (u, f0) = (at.u, at.f0);
         if self.frames == 1 {
             let i = point;
             return self
@@ -213,22 +229,29 @@ impl Trajectories {
         let (i, j) = (f0 * self.count() + point, (f0 + 1) * self.count() + point);
         let mut out = [[0.0; 3]; 3];
         for a in 0..3 {
-            let (p, v, acc) = derivatives::quintic_hermite(
+            let (p, v, acc) = at.basis.eval([
                 self.pos[i][a],
                 self.vel[i][a],
                 self.acc[i][a],
                 self.pos[j][a],
                 self.vel[j][a],
                 self.acc[j][a],
-                h,
-                s,
-            );
+            ]);
             out[0][a] = p;
             out[1][a] = v;
             out[2][a] = acc;
         }
         Some(out)
     }
+}
+
+/// A time inside a trial, as [`Trajectories::sample_at`] needs it: its frame position `u`
+/// (fractional), the interval's first frame, and the interpolation weights there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleTime {
+    u: f64,
+    f0: usize,
+    basis: derivatives::QuinticBasis,
 }
 
 fn gap(first_frame: u32, (start, len): (usize, usize)) -> Gap {
