@@ -123,16 +123,23 @@ impl Butterworth {
         3 * self.a.len().max(self.b.len())
     }
 
-    /// Direct form II transposed filter over `x` in place, starting from state `z`.
-    fn lfilter_in_place(&self, x: &mut [f64], z: &mut [f64]) {
+    /// Direct form II transposed filter over `x` in place, starting from state `z` (one
+    /// state per lane): `L` independent signals filtered in step, so their recursions
+    /// overlap in the processor. Each lane's operations are those of a one-signal filter.
+    fn lfilter_in_place<const L: usize>(&self, x: &mut [[f64; L]], z: &mut [[f64; L]]) {
         let (b, a) = (&self.b, &self.a);
         let n = z.len();
         for v in x.iter_mut() {
             let xi = *v;
-            let y = b[0] * xi + z[0];
+            let mut y = [0.0; L];
+            for l in 0..L {
+                y[l] = b[0] * xi[l] + z[0][l];
+            }
             for i in 0..n {
-                let next = if i + 1 < n { z[i + 1] } else { 0.0 };
-                z[i] = b[i + 1] * xi + next - a[i + 1] * y;
+                let next = if i + 1 < n { z[i + 1] } else { [0.0; L] };
+                for l in 0..L {
+                    z[i][l] = b[i + 1] * xi[l] + next[l] - a[i + 1] * y[l];
+                }
             }
             *v = y;
         }
@@ -146,6 +153,25 @@ impl Butterworth {
         out: &mut [f64],
         work: &mut Vec<f64>,
     ) -> Result<(), SignalError> {
+        let lanes: Vec<[f64; 1]> = x.iter().map(|&v| [v]).collect();
+        let mut filtered = vec![[0.0]; x.len()];
+        let mut scratch = Vec::new();
+        self.filtfilt_lanes(&lanes, &mut filtered, &mut scratch)?;
+        for (o, f) in out.iter_mut().zip(&filtered) {
+            *o = f[0];
+        }
+        work.clear();
+        Ok(())
+    }
+
+    /// [`Butterworth::filtfilt_into`] of `L` signals sampled together (a marker's three
+    /// coordinates), each lane filtered exactly as alone.
+    pub fn filtfilt_lanes<const L: usize>(
+        &self,
+        x: &[[f64; L]],
+        out: &mut [[f64; L]],
+        work: &mut Vec<[f64; L]>,
+    ) -> Result<(), SignalError> {
         let pad = self.padlen();
         let n = x.len();
         if n <= pad {
@@ -154,18 +180,25 @@ impl Butterworth {
                 needed: pad + 1,
             });
         }
+        let odd = |edge: &[f64; L], v: &[f64; L]| -> [f64; L] {
+            std::array::from_fn(|l| 2.0 * edge[l] - v[l])
+        };
         work.clear();
         work.reserve(n + 2 * pad);
         // Odd extension: 2·x[0] − x[pad..1], x, 2·x[n−1] − x[n−2..n−pad−1].
-        work.extend((1..=pad).rev().map(|i| 2.0 * x[0] - x[i]));
+        work.extend((1..=pad).rev().map(|i| odd(&x[0], &x[i])));
         work.extend_from_slice(x);
-        work.extend((1..=pad).map(|i| 2.0 * x[n - 1] - x[n - 1 - i]));
-        let mut z: Vec<f64> = self.zi.iter().map(|v| v * work[0]).collect();
+        work.extend((1..=pad).map(|i| odd(&x[n - 1], &x[n - 1 - i])));
+        let scaled = |w: &[f64; L]| -> Vec<[f64; L]> {
+            self.zi
+                .iter()
+                .map(|v| std::array::from_fn(|l| v * w[l]))
+                .collect()
+        };
+        let mut z = scaled(&work[0]);
         self.lfilter_in_place(work, &mut z);
         work.reverse();
-        for (zi, s) in z.iter_mut().zip(&self.zi) {
-            *zi = s * work[0];
-        }
+        z = scaled(&work[0]);
         self.lfilter_in_place(work, &mut z);
         work.reverse();
         out.copy_from_slice(&work[pad..pad + n]);

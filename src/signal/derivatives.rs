@@ -12,24 +12,48 @@
 /// Velocity and acceleration of one coordinate sampled every `h` seconds (at least 4
 /// samples), written into `vel` and `acc`.
 pub fn central_differences(x: &[f64], h: f64, vel: &mut [f64], acc: &mut [f64]) {
+    let lanes: Vec<[f64; 1]> = x.iter().map(|&v| [v]).collect();
+    let (mut v, mut a) = (vec![[0.0]; x.len()], vec![[0.0]; x.len()]);
+    central_differences_lanes(&lanes, h, &mut v, &mut a);
+    for i in 0..x.len() {
+        vel[i] = v[i][0];
+        acc[i] = a[i][0];
+    }
+}
+
+/// [`central_differences`] of `L` coordinates sampled together (a marker's three).
+pub fn central_differences_lanes<const L: usize>(
+    x: &[[f64; L]],
+    h: f64,
+    vel: &mut [[f64; L]],
+    acc: &mut [[f64; L]],
+) {
     let n = x.len();
     debug_assert!(n >= 4 && vel.len() == n && acc.len() == n);
     let (h2, hh) = (2.0 * h, h * h);
     let (h12, hh12) = (12.0 * h, 12.0 * hh);
     for i in 1..n - 1 {
+        let (xm, x0, xp) = (&x[i - 1], &x[i], &x[i + 1]);
         if i >= 2 && i + 2 < n {
-            vel[i] = (x[i - 2] - 8.0 * x[i - 1] + 8.0 * x[i + 1] - x[i + 2]) / h12;
-            acc[i] =
-                (-x[i - 2] + 16.0 * x[i - 1] - 30.0 * x[i] + 16.0 * x[i + 1] - x[i + 2]) / hh12;
+            let (xmm, xpp) = (&x[i - 2], &x[i + 2]);
+            for l in 0..L {
+                vel[i][l] = (xmm[l] - 8.0 * xm[l] + 8.0 * xp[l] - xpp[l]) / h12;
+                acc[i][l] = (-xmm[l] + 16.0 * xm[l] - 30.0 * x0[l] + 16.0 * xp[l] - xpp[l]) / hh12;
+            }
         } else {
-            vel[i] = (x[i + 1] - x[i - 1]) / h2;
-            acc[i] = (x[i + 1] - 2.0 * x[i] + x[i - 1]) / hh;
+            for l in 0..L {
+                vel[i][l] = (xp[l] - xm[l]) / h2;
+                acc[i][l] = (xp[l] - 2.0 * x0[l] + xm[l]) / hh;
+            }
         }
     }
-    vel[0] = (-3.0 * x[0] + 4.0 * x[1] - x[2]) / h2;
-    vel[n - 1] = (3.0 * x[n - 1] - 4.0 * x[n - 2] + x[n - 3]) / h2;
-    acc[0] = (2.0 * x[0] - 5.0 * x[1] + 4.0 * x[2] - x[3]) / hh;
-    acc[n - 1] = (2.0 * x[n - 1] - 5.0 * x[n - 2] + 4.0 * x[n - 3] - x[n - 4]) / hh;
+    for l in 0..L {
+        vel[0][l] = (-3.0 * x[0][l] + 4.0 * x[1][l] - x[2][l]) / h2;
+        vel[n - 1][l] = (3.0 * x[n - 1][l] - 4.0 * x[n - 2][l] + x[n - 3][l]) / h2;
+        acc[0][l] = (2.0 * x[0][l] - 5.0 * x[1][l] + 4.0 * x[2][l] - x[3][l]) / hh;
+        acc[n - 1][l] =
+            (2.0 * x[n - 1][l] - 5.0 * x[n - 2][l] + 4.0 * x[n - 3][l] - x[n - 4][l]) / hh;
+    }
 }
 
 /// Position, velocity and acceleration at fraction `s` ∈ [0, 1] of an interval of length `h`

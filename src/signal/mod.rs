@@ -342,7 +342,7 @@ pub fn condition_points(
     let mut xyz = vec![[0.0f64; 3]; frames];
     let mut valid = vec![false; frames];
     let mut measured = vec![false; frames];
-    let (mut col, mut out, mut work) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut out, mut work) = (Vec::new(), Vec::new());
     let (mut dv, mut da) = (Vec::new(), Vec::new());
     for pt in 0..n {
         for f in 0..frames {
@@ -372,23 +372,21 @@ pub fn condition_points(
                 dropped.push(gap(p.first_frame, (start, len)));
                 continue;
             }
-            for a in 0..3 {
-                col.clear();
-                col.extend(xyz[start..start + len].iter().map(|x| x[a]));
-                out.resize(len, 0.0);
-                match &filter {
-                    Some((bw, _)) => bw.filtfilt_into(&col, &mut out, &mut work)?,
-                    None => out.copy_from_slice(&col),
-                }
-                dv.resize(len, 0.0);
-                da.resize(len, 0.0);
-                derivatives::central_differences(&out, h, &mut dv, &mut da);
-                for k in 0..len {
-                    let i = (start + k) * n + pt;
-                    pos[i][a] = out[k];
-                    vel[i][a] = dv[k];
-                    acc[i][a] = da[k];
-                }
+            // The three coordinates together, each as alone.
+            let run = &xyz[start..start + len];
+            out.resize(len, [0.0; 3]);
+            match &filter {
+                Some((bw, _)) => bw.filtfilt_lanes(run, &mut out, &mut work)?,
+                None => out.copy_from_slice(run),
+            }
+            dv.resize(len, [0.0; 3]);
+            da.resize(len, [0.0; 3]);
+            derivatives::central_differences_lanes(&out, h, &mut dv, &mut da);
+            for k in 0..len {
+                let i = (start + k) * n + pt;
+                pos[i] = out[k];
+                vel[i] = dv[k];
+                acc[i] = da[k];
             }
             for f in start..start + len {
                 state[f * n + pt] = if measured[f] {
