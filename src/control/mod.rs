@@ -844,7 +844,7 @@ fn solve_level(
     options: LevelOptions,
 ) -> usize {
     if split {
-        return solve_by_subtree(ws, m, noise, cutoff, options);
+        return solve_by_subtree(ws, noise, cutoff, options);
     }
     let whole = Block {
         n: ws.u.len(),
@@ -861,14 +861,15 @@ fn solve_level(
 /// The groups' bodies are in `ws.group_body`. Returns the summed rank.
 fn solve_by_subtree(
     ws: &mut Workspace,
-    m: usize,
     noise: f64,
     cutoff: Option<f64>,
     options: LevelOptions,
 ) -> usize {
     let n = ws.u.len();
-    ws.frows[..m * n].copy_from_slice(&ws.rows[..m * n]);
-    ws.frhs[..m].copy_from_slice(&ws.rhs[..m]);
+    // The level's rows move to `frows` (a swap of equal buffers, not a copy); `rows` takes
+    // each subtree's in turn.
+    std::mem::swap(&mut ws.frows, &mut ws.rows);
+    std::mem::swap(&mut ws.frhs, &mut ws.rhs);
     ws.fgroups.clear();
     for gi in 0..ws.groups.len() {
         let (start, end, markers) = ws.groups[gi];
