@@ -132,6 +132,65 @@ fn mass_and_height_come_from_the_user_or_the_markers() {
     assert!(s.warnings.iter().any(|w| w.contains("75 kg is assumed")));
 }
 
+/// A second pass at the force platforms' mass rescales the first pass's model instead of
+/// scaling again: for both variants, that is the model scaling at that mass gives (masses and
+/// inertias to 1e-12 relative, centres of mass to rounding; the geometry, the markers and the
+/// static pose exactly), without the assumed-mass warning.
+#[test]
+fn rescaling_the_mass_equals_scaling_at_that_mass() {
+    let (mut c, t) = load("pig_static.c3d");
+    c.subject.mass_kg = None;
+    for variant in [Variant::Default, Variant::Paper] {
+        let assumed = scale_to_static(&c, &t, 0..t.frames, &opts(variant)).unwrap();
+        assert_eq!(assumed.mass_source, "default");
+        let o = ScaleOptions {
+            mass_kg: Some(52.5),
+            ..opts(variant)
+        };
+        let direct = scale_to_static(&c, &t, 0..t.frames, &o).unwrap();
+        let again = assumed.with_mass(52.5, "user");
+        assert_eq!((again.mass_kg, again.mass_source), (52.5, "user"));
+        assert_eq!(again.warnings, direct.warnings);
+        assert_eq!(again.static_qpos, direct.static_qpos);
+        assert_eq!(again.description.markers, direct.description.markers);
+        assert_eq!(
+            again.description.bodies.len(),
+            direct.description.bodies.len()
+        );
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-9);
+        for (a, d) in again
+            .description
+            .bodies
+            .iter()
+            .zip(&direct.description.bodies)
+        {
+            assert_eq!((&a.name, a.pos), (&d.name, d.pos));
+            // A centre of mass is a mass-weighted mean: the same to rounding.
+            assert!(
+                (0..3).all(|k| (a.com[k] - d.com[k]).abs() < 1e-15),
+                "{}",
+                a.name
+            );
+            assert!(
+                close(a.mass, d.mass),
+                "{}: {} vs {} kg",
+                a.name,
+                a.mass,
+                d.mass
+            );
+            for k in 0..6 {
+                assert!(
+                    close(a.inertia[k], d.inertia[k]),
+                    "{} inertia[{k}]: {} vs {}",
+                    a.name,
+                    a.inertia[k],
+                    d.inertia[k]
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn missing_pelvis_markers_are_a_clear_error() {
     let (c, mut t) = load("pig_static.c3d");

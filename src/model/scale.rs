@@ -88,6 +88,28 @@ pub struct Scaled {
     pub attached: Vec<Attachment>,
 }
 
+/// The warning scaling gives when it assumes the body mass.
+pub const ASSUMED_MASS_WARNING: &str =
+    "no body mass given or in the file: 75 kg is assumed (joint torques scale with it)";
+
+impl Scaled {
+    /// The same scaled model at body mass `mass_kg` (from `source`): every segment's mass is
+    /// a fraction of the body mass and its inertia that mass times fixed lengths (de Leva),
+    /// so both scale with it; the geometry, the marker placement and the static pose stay.
+    /// Equal to scaling again at that mass, to rounding (a test checks it).
+    pub fn with_mass(mut self, mass_kg: f64, source: &'static str) -> Scaled {
+        let k = mass_kg / self.mass_kg;
+        for b in &mut self.description.bodies {
+            b.mass *= k;
+            b.inertia.iter_mut().for_each(|i| *i *= k);
+        }
+        self.mass_kg = mass_kg;
+        self.mass_source = source;
+        self.warnings.retain(|w| w != ASSUMED_MASS_WARNING);
+        self
+    }
+}
+
 /// Why scaling failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("scaling: {0}")]
@@ -215,10 +237,7 @@ pub fn scale_to_static(
         (Some(m), _) => (m, "user"),
         (None, Some(m)) => (m, "file"),
         _ => {
-            warnings.push(
-                "no body mass given or in the file: 75 kg is assumed (joint torques scale with it)"
-                    .into(),
-            );
+            warnings.push(ASSUMED_MASS_WARNING.into());
             (75.0, "default")
         }
     };

@@ -397,10 +397,13 @@ pub fn reconstruct_observed(
         && subject.is_none()
         && settings.force_plates
         && !trial.force_platforms.is_empty();
+    let prepared = prepare(trial, static_trial, settings)?;
+    // Kept for a second pass at the platforms' mass, when there may be one.
+    let kept = may_weigh.then(|| prepared.clone());
     let mut first = {
         let mut half =
             |done: usize, total: usize| progress(if may_weigh { done / 2 } else { done }, total);
-        reconstruct_pass(trial, static_trial, settings, &mut half, clock, on_frame)?
+        simulate(trial, settings, prepared, t0, &mut half, clock, on_frame)?
     };
     let Some(pm) = first.summary.mass_from_platforms else {
         return Ok(first);
@@ -431,7 +434,14 @@ pub fn reconstruct_observed(
     };
     let mut second = {
         let mut rest = |done: usize, total: usize| progress((total + done) / 2, total);
-        match reconstruct_pass(trial, static_trial, &weighed, &mut rest, clock, on_frame) {
+        // The first pass's preparation at the new mass: conditioning, scaling and the
+        // marker placement do not depend on it.
+        let t1 = clock();
+        let again = match kept {
+            Some(p) => p.with_mass(pm.mass_kg, "user"),
+            None => prepare(trial, static_trial, &weighed),
+        };
+        match again.and_then(|p| simulate(trial, &weighed, p, t1, &mut rest, clock, on_frame)) {
             Ok(r) => r,
             Err(e @ ReconstructError::Cancelled(_)) => return Err(e),
             Err(e) => {
@@ -464,17 +474,49 @@ pub fn reconstruct_observed(
     Ok(second)
 }
 
-/// One reconstruction at the settings' mass (see [`reconstruct_observed`]).
-#[allow(clippy::needless_range_loop)] // frames index several per-frame arrays
-fn reconstruct_pass(
+/// What a reconstruction computes before it simulates that does not depend on the body
+/// mass: the conditioned trajectories, the scaled model with its markers attached and their
+/// placement refined, and the label mapping. A second pass at another mass (the force
+/// platforms' estimate) starts from it ([`Prepared::with_mass`]) instead of from the file.
+#[derive(Debug, Clone)]
+struct Prepared {
+    warnings: Vec<String>,
+    traj: Trajectories,
+    scaled: Scaled,
+    scaled_from: &'static str,
+    model: Model,
+    mapping: crate::signal::mapping::Mapping,
+    tracked_markers: Vec<(usize, usize)>,
+    own_points: Vec<bool>,
+}
+
+impl Prepared {
+    /// The same preparation at body mass `mass_kg` (the segments' masses and inertias
+    /// scale with it; [`Scaled::with_mass`]).
+    fn with_mass(self, mass_kg: f64, source: &'static str) -> Result<Prepared, ReconstructError> {
+        let scaled = self.scaled.with_mass(mass_kg, source);
+        let model = Model::build(&scaled.description)
+            .map_err(|e| ReconstructError::Input(e.to_string()))?;
+        let warnings = self
+            .warnings
+            .into_iter()
+            .filter(|w| w != crate::model::scale::ASSUMED_MASS_WARNING)
+            .collect();
+        Ok(Prepared {
+            warnings,
+            scaled,
+            model,
+            ..self
+        })
+    }
+}
+
+/// The mass-independent part of a pass ([`Prepared`]).
+fn prepare(
     trial: &C3d,
     static_trial: Option<&C3d>,
     settings: &Settings,
-    progress: &mut dyn FnMut(usize, usize) -> bool,
-    clock: &dyn Fn() -> f64,
-    on_frame: &mut dyn FnMut(FrameView<'_>),
-) -> Result<Reconstruction, ReconstructError> {
-    let t0 = clock();
+) -> Result<Prepared, ReconstructError> {
     let input = |e: String| ReconstructError::Input(e);
     // Label swaps and mislabelled samples, found on the raw samples (before the filter
     // spreads them) by the distances within the model's segments.
@@ -663,6 +705,41 @@ fn reconstruct_pass(
         scaled.description = desc;
         scaled.refinement = Some(refinement);
     }
+    Ok(Prepared {
+        warnings,
+        traj,
+        scaled,
+        scaled_from,
+        model,
+        mapping,
+        tracked_markers,
+        own_points,
+    })
+}
+
+/// The rest of a pass from its preparation (`t0`: when the pass began): the hierarchy, the
+/// span reconstructed, the initial pose, the ground reactions and the simulation.
+#[allow(clippy::needless_range_loop)] // frames index several per-frame arrays
+fn simulate(
+    trial: &C3d,
+    settings: &Settings,
+    prepared: Prepared,
+    t0: f64,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+    clock: &dyn Fn() -> f64,
+    on_frame: &mut dyn FnMut(FrameView<'_>),
+) -> Result<Reconstruction, ReconstructError> {
+    let input = |e: String| ReconstructError::Input(e);
+    let Prepared {
+        mut warnings,
+        traj,
+        scaled,
+        scaled_from,
+        model,
+        mapping,
+        tracked_markers,
+        own_points,
+    } = prepared;
     // Levels.
     let marker_ids: Vec<usize> = tracked_markers.iter().map(|t| t.0).collect();
     let levels: Vec<Vec<usize>> = match &settings.hierarchy {
