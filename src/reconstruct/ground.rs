@@ -170,23 +170,22 @@ impl GroundReactions {
             warnings.extend(data.warnings.iter().cloned());
             let c = &trial.force_platforms[k].corners;
             let centre = (0..4).fold(V3::zeros(), |s, i| s + V3::from(c[i])) / 4.0;
-            // Force and moment channels, filtered at the analog rate.
-            let mut channels: Vec<Vec<f64>> = (0..6)
-                .map(|a| {
-                    (0..data.force.len())
-                        .map(|s| {
-                            let v = if a < 3 {
-                                data.force[s][a]
-                            } else {
-                                data.moment[s][a - 3]
-                            };
-                            if v.is_finite() {
-                                v
-                            } else {
-                                0.0
-                            }
-                        })
-                        .collect()
+            // Force and moment channels, filtered at the analog rate (the six together, each
+            // as alone).
+            let mut channels: Vec<[f64; 6]> = (0..data.force.len())
+                .map(|s| {
+                    std::array::from_fn(|a| {
+                        let v = if a < 3 {
+                            data.force[s][a]
+                        } else {
+                            data.moment[s][a - 3]
+                        };
+                        if v.is_finite() {
+                            v
+                        } else {
+                            0.0
+                        }
+                    })
                 })
                 .collect();
             if let Some(spec) = filter {
@@ -196,14 +195,11 @@ impl GroundReactions {
                 } else {
                     spec.cutoff_hz
                 };
-                let filtered = Butterworth::low_pass(order, cutoff, data.rate).and_then(|bw| {
-                    channels
-                        .iter()
-                        .map(|ch| bw.filtfilt(ch))
-                        .collect::<Result<Vec<_>, _>>()
-                });
-                match filtered {
-                    Ok(f) => channels = f,
+                let mut filtered = vec![[0.0; 6]; channels.len()];
+                let done = Butterworth::low_pass(order, cutoff, data.rate)
+                    .and_then(|bw| bw.filtfilt_lanes(&channels, &mut filtered, &mut Vec::new()));
+                match done {
+                    Ok(()) => channels = filtered,
                     Err(e) => warnings.push(format!(
                         "force platform {}: not filtered ({e}); applied as recorded",
                         k + 1
@@ -285,8 +281,8 @@ impl GroundReactions {
                     .fold(0.0, f64::max);
                 let wrench = |s: usize| {
                     (
-                        V3::new(channels[0][s], channels[1][s], channels[2][s]),
-                        V3::new(channels[3][s], channels[4][s], channels[5][s]),
+                        V3::new(channels[s][0], channels[s][1], channels[s][2]),
+                        V3::new(channels[s][3], channels[s][4], channels[s][5]),
                     )
                 };
                 let finite = run.clone().all(|g| {
