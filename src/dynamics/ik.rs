@@ -57,8 +57,9 @@ pub fn solve_pose(
     let mut current = cost(model, data, targets);
     let mut trial = vec![0.0; model.nq];
     let mut iterations = 0;
-    let mut offset = vec![0.0; nv]; // accumulated step from the start, for the posture term
-                                    // Hinges with a range: (DOF, lower, upper, qpos address), kept in it by each step.
+    // The step accumulated from the start, for the posture term.
+    let mut offset = vec![0.0; nv];
+    // Hinges with a range: (DOF, lower, upper, qpos address), kept in it by each step.
     let hinges: Vec<(usize, f64, f64, usize)> = (0..model.nbody)
         .filter_map(|b| match (model.joint_kind[b], model.joint_range[b]) {
             (JointKind::Hinge, Some([lo, hi])) => {

@@ -145,27 +145,10 @@ impl Butterworth {
         }
     }
 
-    /// Zero-lag filtering of `x` (`scipy.signal.filtfilt(b, a, x)`), using `work` as scratch
-    /// (resized, reused across calls). `x` must be longer than [`Butterworth::padlen`].
-    pub fn filtfilt_into(
-        &self,
-        x: &[f64],
-        out: &mut [f64],
-        work: &mut Vec<f64>,
-    ) -> Result<(), SignalError> {
-        let lanes: Vec<[f64; 1]> = x.iter().map(|&v| [v]).collect();
-        let mut filtered = vec![[0.0]; x.len()];
-        let mut scratch = Vec::new();
-        self.filtfilt_lanes(&lanes, &mut filtered, &mut scratch)?;
-        for (o, f) in out.iter_mut().zip(&filtered) {
-            *o = f[0];
-        }
-        work.clear();
-        Ok(())
-    }
-
-    /// [`Butterworth::filtfilt_into`] of `L` signals sampled together (a marker's three
-    /// coordinates), each lane filtered exactly as alone.
+    /// Zero-lag filtering (`scipy.signal.filtfilt(b, a, x)`) of `L` signals sampled together
+    /// (a marker's three coordinates, a platform's six channels), each lane filtered exactly
+    /// as alone; `work` is scratch (resized, reused across calls). The signals must be longer
+    /// than [`Butterworth::padlen`].
     pub fn filtfilt_lanes<const L: usize>(
         &self,
         x: &[[f64; L]],
@@ -205,12 +188,12 @@ impl Butterworth {
         Ok(())
     }
 
-    /// Zero-lag filtering into a new vector.
+    /// Zero-lag filtering of one signal into a new vector.
     pub fn filtfilt(&self, x: &[f64]) -> Result<Vec<f64>, SignalError> {
-        let mut out = vec![0.0; x.len()];
-        let mut work = Vec::new();
-        self.filtfilt_into(x, &mut out, &mut work)?;
-        Ok(out)
+        let lanes: Vec<[f64; 1]> = x.iter().map(|&v| [v]).collect();
+        let mut out = vec![[0.0]; x.len()];
+        self.filtfilt_lanes(&lanes, &mut out, &mut Vec::new())?;
+        Ok(out.into_iter().map(|[v]| v).collect())
     }
 }
 
@@ -264,4 +247,33 @@ fn lfilter_zi(b: &[f64], a: &[f64]) -> Vec<f64> {
 pub fn winter_corrected_cutoff(cutoff_hz: f64, order: usize, passes: usize) -> f64 {
     let c = (2f64.powf(1.0 / passes as f64) - 1.0).powf(1.0 / (2.0 * order as f64));
     cutoff_hz / c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Lanes filtered together give each signal's own filtering, bit for bit.
+    #[test]
+    fn signals_filtered_in_lanes_equal_each_filtered_alone() {
+        let bw = Butterworth::low_pass(2, 6.0, 120.0).unwrap();
+        let x: Vec<[f64; 3]> = (0..200)
+            .map(|i| {
+                let t = i as f64 / 120.0;
+                [
+                    (7.0 * t).sin(),
+                    (3.0 * t).cos() + 0.1 * (40.0 * t).sin(),
+                    t * t,
+                ]
+            })
+            .collect();
+        let mut out = vec![[0.0; 3]; x.len()];
+        bw.filtfilt_lanes(&x, &mut out, &mut Vec::new()).unwrap();
+        for l in 0..3 {
+            let alone = bw
+                .filtfilt(&x.iter().map(|v| v[l]).collect::<Vec<_>>())
+                .unwrap();
+            assert!(alone.iter().zip(&out).all(|(a, o)| *a == o[l]), "lane {l}");
+        }
+    }
 }

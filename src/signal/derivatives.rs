@@ -129,6 +129,29 @@ impl QuinticBasis {
 mod tests {
     use super::*;
 
+    /// Coordinates differenced in lanes give each one's own differences, bit for bit.
+    #[test]
+    fn coordinates_differenced_in_lanes_equal_each_alone() {
+        let n = 40;
+        let x: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.01;
+                [t.sin(), (2.0 * t).cos(), t * t * t]
+            })
+            .collect();
+        let (mut v, mut a) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+        central_differences_lanes(&x, 0.01, &mut v, &mut a);
+        for l in 0..3 {
+            let xl: Vec<f64> = x.iter().map(|p| p[l]).collect();
+            let (mut vl, mut al) = (vec![0.0; n], vec![0.0; n]);
+            central_differences(&xl, 0.01, &mut vl, &mut al);
+            assert!(
+                (0..n).all(|i| vl[i] == v[i][l] && al[i] == a[i][l]),
+                "lane {l}"
+            );
+        }
+    }
+
     #[test]
     fn central_differences_on_a_2_hz_sine() {
         let (f, rate) = (2.0, 120.0);
