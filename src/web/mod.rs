@@ -548,16 +548,22 @@ impl ChunkBuffer {
     }
 }
 
+/// Seconds from `performance.now()` (0 where there is none). The object and its function are
+/// looked up once: the reconstruction reads the clock several times per control step, and each
+/// lookup by name costs more than the call.
 fn performance_now() -> impl Fn() -> f64 {
-    || {
-        js_sys::Reflect::get(&js_sys::global(), &JsValue::from_str("performance"))
+    let perf = js_sys::Reflect::get(&js_sys::global(), &JsValue::from_str("performance")).ok();
+    let now: Option<js_sys::Function> = perf
+        .as_ref()
+        .and_then(|p| js_sys::Reflect::get(p, &JsValue::from_str("now")).ok())
+        .and_then(|f| f.dyn_into().ok());
+    move || match (&perf, &now) {
+        (Some(p), Some(f)) => f
+            .call0(p)
             .ok()
-            .and_then(|p| {
-                let now = js_sys::Reflect::get(&p, &JsValue::from_str("now")).ok()?;
-                let f: js_sys::Function = now.dyn_into().ok()?;
-                f.call0(&p).ok()?.as_f64()
-            })
-            .map_or(0.0, |ms| ms / 1000.0)
+            .and_then(|v| v.as_f64())
+            .map_or(0.0, |ms| ms / 1000.0),
+        _ => 0.0,
     }
 }
 
