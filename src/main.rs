@@ -1067,8 +1067,14 @@ mod cli {
                             )
                         })
                         .collect();
+                    let supported = s.root_residual.single_support.map_or(String::new(), |r| {
+                        format!(
+                            ", {:.0} % over the {} frames of single support on the plates",
+                            r.force_rms_percent_weight, r.frames
+                        )
+                    });
                     eprintln!(
-                        "ground reactions applied: {}; pelvis residual force {:.0} % of the weight (RMS)",
+                        "ground reactions applied: {}; pelvis residual force {:.0} % of the weight (RMS){supported}",
                         list.join(", "),
                         s.root_residual.force_rms_percent_weight
                     );

@@ -284,7 +284,7 @@ fn the_shared_gait_trials_reconstruct_without_divergence() {
 
 /// The shared gait trials' force platforms: each contact goes to the foot standing on the
 /// plate; in single support on a plate the root's residual force falls from about the body's
-/// weight to a small part of it; and the ankle's moment, which the ground reaction dominates,
+/// weight to a small part of it (and the summary reports it there); and the ankle's moment, which the ground reaction dominates,
 /// follows Vicon Plug-in Gait's own ankle moment in the same file (|r| > 0.99; without the
 /// platforms about 0.1). A plate with implausible loads is left out, with a warning.
 #[test]
@@ -334,6 +334,19 @@ fn force_platform_loads_are_applied_to_the_foot_on_the_plate() {
             f.summary.warnings
         );
         assert!(without.summary.ground_reactions.is_empty());
+        // The summary's residual over single support on the plates: a small part of the
+        // weight, where the whole trial's (mostly off the plates) is about the weight; none
+        // without the platforms.
+        let rr = &with.summary.root_residual;
+        let ss = rr.single_support.expect("single-support frames");
+        println!(
+            "{trial}: pelvis residual {:.0} % of the weight, {:.0} % over {} frames of single support",
+            rr.force_rms_percent_weight, ss.force_rms_percent_weight, ss.frames
+        );
+        assert!(ss.frames >= 30, "{trial}: {ss:?}");
+        assert!(ss.force_rms_percent_weight < 20.0, "{trial}: {ss:?}");
+        assert!(rr.force_rms_percent_weight > 60.0, "{trial}: {rr:?}");
+        assert!(without.summary.root_residual.single_support.is_none());
         let m = &with.model;
         let weight = with.summary.mass_kg * 9.81;
         for (c, foot) in contacts.iter().zip(feet) {

@@ -460,8 +460,14 @@ function showResults(res) {
   // Ground reactions applied (saved results from before they were recorded have none).
   const contacts = s.ground_reactions || [];
   const residual = s.root_residual?.force_rms_percent_weight;
+  // Over single support on the plates the platforms measure the whole support: the residual
+  // there is the one that says how far the torques can be trusted.
+  const supported = s.root_residual?.single_support;
+  const supportText = supported && Number.isFinite(supported.force_rms_percent_weight)
+    ? `, ${supported.force_rms_percent_weight.toFixed(0)} % in single support on the plates (${supported.frames} frames)`
+    : '';
   $('summary-ground').textContent = contacts.length
-    ? `ground reactions: ${contacts.length} contact${contacts.length === 1 ? '' : 's'} (plate${new Set(contacts.map((c) => c.platform)).size === 1 ? '' : 's'} ${[...new Set(contacts.map((c) => c.platform))].join(', ')})${Number.isFinite(residual) ? ` · pelvis residual ${residual.toFixed(0)} % of the weight` : ''}`
+    ? `ground reactions: ${contacts.length} contact${contacts.length === 1 ? '' : 's'} (plate${new Set(contacts.map((c) => c.platform)).size === 1 ? '' : 's'} ${[...new Set(contacts.map((c) => c.platform))].join(', ')})${Number.isFinite(residual) ? ` · pelvis residual ${residual.toFixed(0)} % of the weight${supportText}` : ''}`
     : '';
   if (s.mass_source === 'force platforms') {
     $('summary-ground').textContent += ` · mass ${fmt(s.mass_kg, 1)} kg, weighed by the plates`;

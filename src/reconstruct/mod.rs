@@ -293,6 +293,25 @@ pub struct RootResidual {
     pub moment_max_nm: f64,
     /// `force_rms_n` as a percentage of the body's weight.
     pub force_rms_percent_weight: f64,
+    /// The same over the frames of single support on the force platforms (every loaded
+    /// plate applied to one foot, the other in the air): there the platforms measure the
+    /// whole support, so what is left is the model's and the motion's inconsistency with the
+    /// measured loads — the figure that says how far the torques can be trusted. `None`
+    /// without such frames.
+    pub single_support: Option<SupportResidual>,
+}
+
+/// The root's residual over the frames where the platforms measure the whole support.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct SupportResidual {
+    /// How many frames.
+    pub frames: usize,
+    /// RMS of the residual force (N) and moment (N·m) there.
+    pub force_rms_n: f64,
+    /// See `force_rms_n`.
+    pub moment_rms_nm: f64,
+    /// `force_rms_n` as a percentage of the body's weight.
+    pub force_rms_percent_weight: f64,
 }
 
 /// A reconstruction.
@@ -1134,6 +1153,12 @@ fn simulate(
             + cost.integration_us);
     cost.finish();
     let platform_mass = mass_from_platforms(&model, &out, &traj, &ground, first);
+    let single_support: Vec<usize> = ground
+        .single_support(&traj)
+        .into_iter()
+        .map(|(f, _)| f)
+        .filter(|&f| f >= first)
+        .collect();
     let mut summary = summarise(
         &model,
         &tracked,
@@ -1148,6 +1173,7 @@ fn simulate(
         warnings,
         cost,
         &ground.report,
+        &single_support,
     );
     summary.mass_from_platforms = platform_mass;
     // Frames before the first with three tracked markers were not reconstructed: the
@@ -1434,6 +1460,7 @@ fn summarise(
     warnings: Vec<String>,
     step_cost: StepCost,
     ground: &ground::GroundReport,
+    single_support: &[usize],
 ) -> Summary {
     let variant = settings.variant;
     let mut markers = BTreeMap::new();
@@ -1475,25 +1502,41 @@ fn summarise(
     // What was reconstructed: from the first frame with three tracked markers.
     let duration = (traj.frames - first) as f64 / traj.rate;
     let norm3 = |v: &[f64]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let residual_at = |f: usize| (norm3(&out.torque[f][0..3]), norm3(&out.torque[f][3..6]));
     let residual: Vec<(f64, f64)> = (first..traj.frames)
         .filter(|&f| out.torque[f].len() >= 6)
-        .map(|f| (norm3(&out.torque[f][0..3]), norm3(&out.torque[f][3..6])))
+        .map(residual_at)
         .collect();
-    let rms = |k: fn(&(f64, f64)) -> f64| {
-        (residual.iter().map(|r| k(r).powi(2)).sum::<f64>() / residual.len().max(1) as f64).sqrt()
+    let rms = |r: &[(f64, f64)], k: fn(&(f64, f64)) -> f64| {
+        (r.iter().map(|r| k(r).powi(2)).sum::<f64>() / r.len().max(1) as f64).sqrt()
     };
     let weight = scaled.mass_kg * Vector3::from(traj.gravity).norm();
-    let force_rms = rms(|r| r.0);
+    let percent = |n: f64| {
+        if weight > 0.0 {
+            100.0 * n / weight
+        } else {
+            f64::NAN
+        }
+    };
+    let force_rms = rms(&residual, |r| r.0);
+    let supported: Vec<(f64, f64)> = single_support
+        .iter()
+        .copied()
+        .filter(|&f| f < traj.frames && out.torque[f].len() >= 6)
+        .map(residual_at)
+        .collect();
     let root_residual = RootResidual {
         force_rms_n: force_rms,
         force_max_n: residual.iter().map(|r| r.0).fold(0.0, f64::max),
-        moment_rms_nm: rms(|r| r.1),
+        moment_rms_nm: rms(&residual, |r| r.1),
         moment_max_nm: residual.iter().map(|r| r.1).fold(0.0, f64::max),
-        force_rms_percent_weight: if weight > 0.0 {
-            100.0 * force_rms / weight
-        } else {
-            f64::NAN
-        },
+        force_rms_percent_weight: percent(force_rms),
+        single_support: (!supported.is_empty()).then(|| SupportResidual {
+            frames: supported.len(),
+            force_rms_n: rms(&supported, |r| r.0),
+            moment_rms_nm: rms(&supported, |r| r.1),
+            force_rms_percent_weight: percent(rms(&supported, |r| r.0)),
+        }),
     };
     Summary {
         frames: traj.frames - first,
