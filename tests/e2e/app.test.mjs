@@ -78,8 +78,9 @@ describe('the browser app', () => {
     assert.ok(await notes.isVisible(), 'run notes shown');
     const texts = await notes.locator('li').allTextContents();
     assert.ok(texts.some((t) => /male table/.test(t)), texts.join(' | '));
-    // Its two force platforms are applied to the feet.
-    assert.match(await page.getByTestId('summary-ground').textContent(), /ground reactions: 2 contacts \(plates 1, 2\) · pelvis residual \d+ % of the weight/);
+    // Its two force platforms are applied to the feet, and the residual is also given over
+    // single support on them.
+    assert.match(await page.getByTestId('summary-ground').textContent(), /ground reactions: 2 contacts \(plates 1, 2\) · pelvis residual \d+ % of the weight, \d+ % in single support on the plates \(\d+ frames\)/);
     const rows = await markerRows(page);
     assert.ok(rows.length >= 30, `${rows.length} markers`);
     for (const r of rows) {
