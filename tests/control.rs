@@ -353,3 +353,39 @@ fn joint_limits_stop_hinges_and_ball_coordinates_at_their_margins() {
         "knee flexion θ̈ {got} vs {want}"
     );
 }
+
+/// The root's task comes first only where its markers fix its pose: at least three of them,
+/// their second principal spread above 5 mm. Three pelvis markers moved onto a line with the
+/// third 2 mm off it do not (spread ≈ 0.9 mm); 20 mm off it they do; two never do.
+#[test]
+fn the_root_goes_first_only_where_its_markers_fix_its_pose() {
+    use markerspace::control::root_first_level;
+    let (m, mut d, _) = setup(Variant::Default, 7);
+    let settings = ControlSettings::default();
+    let on_root: Vec<usize> = ["LASI", "RASI", "SACR"]
+        .iter()
+        .map(|n| m.marker(n).unwrap())
+        .collect();
+    let target = |mk: usize| MarkerTarget {
+        marker: mk,
+        x: [[0.0; 3]; 3],
+    };
+    let three = vec![on_root.iter().map(|&k| target(k)).collect::<Vec<_>>()];
+    let two = vec![on_root[..2].iter().map(|&k| target(k)).collect::<Vec<_>>()];
+    let place = |d: &mut Data, off: f64| {
+        // LASI and RASI 0.2 m apart along x, SACR midway and `off` beside the line.
+        d.marker_pos[on_root[0]] = nalgebra::Vector3::new(0.0, 0.0, 1.0);
+        d.marker_pos[on_root[1]] = nalgebra::Vector3::new(0.2, 0.0, 1.0);
+        d.marker_pos[on_root[2]] = nalgebra::Vector3::new(0.1, off, 1.0);
+    };
+    place(&mut d, 0.002);
+    assert_eq!(root_first_level(&m, &d, &settings, &three), None);
+    place(&mut d, 0.02);
+    assert_eq!(root_first_level(&m, &d, &settings, &three), Some(0));
+    assert_eq!(root_first_level(&m, &d, &settings, &two), None);
+    let off = ControlSettings {
+        root_first: false,
+        ..ControlSettings::default()
+    };
+    assert_eq!(root_first_level(&m, &d, &off, &three), None);
+}

@@ -421,9 +421,10 @@ pub fn root_first_level(
         let d = p - mean;
         a + d * d.transpose()
     }) / k as f64;
-    let mut ev = nalgebra::SymmetricEigen::new(scatter).eigenvalues;
-    ev.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
-    (ev[1] > 0.005 * 0.005).then_some(li)
+    // The second principal spread above 5 mm: two eigenvalues of the scatter above 25 mm²,
+    // counted by Sylvester's inertia (no eigen-decomposition: this runs every step).
+    let mut w = [0.0; 9];
+    (count_above(scatter.as_slice(), 3, 0.005 * 0.005, &mut w) >= 2).then_some(li)
 }
 
 /// The marker level whose rows, before any projection, set the singularity-robust cutoff's
