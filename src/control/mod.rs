@@ -518,40 +518,33 @@ fn body_u_jacobians(model: &Model, l6: &[[f64; 6]], ws: &mut Workspace) {
     }
 }
 
-/// Rows k = x L⁻¹ D^-½ in u-space (`rows`: `R` rows of stride n = `dinv_sqrt.len()`, all
-/// DOFs, zero off the path), for rows x supported on one body's `path` (ascending, a chain
-/// from the root) with x_j = Φ · S_j — a spatial row Φ (moment, force coefficients against
-/// (ω, v_o)), as a marker's row is — plus `joint`'s coefficients (first DOF, count,
-/// coefficients; count 0 for none). With the factor in articulated-body form,
-/// L[i][j] = l_i · S_j, the solve y L = x is one pass up the path carrying a 6-vector per
-/// row: y_j = Ψ · S_j (+ the joint's coefficient), Ψ ← Ψ − y_j l_j, from Ψ = Φ at the
-/// body — O(path) instead of a triangular solve on the path. A body's rows go up together:
-/// their chains are independent, so the processor overlaps them.
-#[allow(clippy::too_many_arguments)]
-fn rows_in_u_space<const R: usize>(
+/// A joint-task row in u-space, k = x L⁻¹ D^-½ (`row`: stride n = `dinv_sqrt.len()`, all DOFs,
+/// zero off the path), for x = the `joint`'s coefficients (first DOF, count, coefficients) on
+/// one body's `path` (ascending, a chain from the root). With the factor in articulated-body
+/// form, L[i][j] = l_i · S_j, the solve y L = x is one pass up the path carrying a 6-vector:
+/// y_j = Ψ · S_j + x_j, Ψ ← Ψ − y_j l_j, from Ψ = 0 at the body. (A marker's rows, whose x is
+/// a spatial row on the body, come from the bodies' u-space Jacobians instead:
+/// [`body_u_jacobians`].)
+fn joint_row_in_u_space(
     path: &[usize],
     s6: &[[f64; 6]],
     l6: &[[f64; 6]],
     dinv_sqrt: &[f64],
-    phi: &[[f64; 6]; R],
     joint: (usize, usize, [f64; 3]),
-    rows: &mut [f64],
+    row: &mut [f64],
 ) {
-    let n = dinv_sqrt.len();
-    rows[..R * n].fill(0.0);
-    let mut psi = *phi;
+    row.fill(0.0);
+    let mut psi = [0.0; 6];
     let (j0, nj, coef) = joint;
     for &j in path.iter().rev() {
-        let extra = if j >= j0 && j < j0 + nj {
+        let x = if j >= j0 && j < j0 + nj {
             coef[j - j0]
         } else {
             0.0
         };
-        for r in 0..R {
-            let y = dot6(&psi[r], &s6[j]) + extra;
-            axpy6(&mut psi[r], -y, &l6[j]);
-            rows[r * n + j] = y * dinv_sqrt[j];
-        }
+        let y = dot6(&psi, &s6[j]) + x;
+        axpy6(&mut psi, -y, &l6[j]);
+        row[j] = y * dinv_sqrt[j];
     }
 }
 
@@ -698,12 +691,11 @@ pub fn marker_space_step(
             let body = model.dof_body[d];
             // The joint's DOFs from d (a hinge's one, a ball joint's three).
             let nj = model.dof_adr[body] + model.joint_kind[body].sizes().1 - d;
-            rows_in_u_space::<1>(
+            joint_row_in_u_space(
                 &ws.paths[body],
                 &ws.s6,
                 l6,
                 &ws.dinv_sqrt,
-                &[[0.0; 6]],
                 (d, nj.min(3), coef),
                 &mut ws.rows[r * n..(r + 1) * n],
             );
@@ -915,7 +907,7 @@ fn solve_by_subtree(
 }
 
 /// One level's rows in u-space: per target F* − J̇q̇, markers of one body compressed to at most
-/// six rows (see below), each row k = j L⁻¹ D^-½ ([`rows_in_u_space`]). Returns the row count.
+/// six rows (see below), each row k = j L⁻¹ D^-½ (from [`body_u_jacobians`]). Returns the row count.
 ///
 /// The rows of markers on one rigid body span at most its six spatial velocity components:
 /// J_b = G S_b with G (3k × 6) the markers' lever arms and S_b the body's motion subspace
