@@ -1,10 +1,14 @@
 //! Cost of one prioritised control step (µs): the fast u-space law against the dense
 //! reference (n × n projectors, eigen-decompositions), on the default and paper models with
-//! every Plug-in Gait marker in the automatic hierarchy, and in one level:
+//! every Plug-in Gait marker in the automatic hierarchy, and in one level; then the law's
+//! small dense kernels at the sizes of the trunk's levels (12, 16 and 20 rows on 24 columns):
 //! `cargo bench --bench control`. (The whole pipeline: `markerspace bench`.)
 
 use markerspace::control::dense::{marker_space_step_dense, DenseControlData};
 use markerspace::control::hierarchy::assign_levels;
+use markerspace::control::linalg::{
+    cholesky_in_place, cholesky_solve, cholesky_solve_many, gemm, gemm_symmetric, Mat,
+};
 use markerspace::control::{marker_space_step, ControlData, ControlSettings, MarkerTarget};
 use markerspace::dynamics::{self, Data};
 use markerspace::model::default::{generic, Subject, Variant};
@@ -94,5 +98,82 @@ fn main() {
                 dense / fast
             );
         }
+    }
+    kernels();
+}
+
+/// The kernels at the trunk's sizes: µs per call and multiply-adds per ns.
+fn kernels() {
+    println!();
+    println!("kernel                    µs    G multiply-adds/s");
+    let val = |i: usize| ((i * 7919) % 1000) as f64 * 1e-3 - 0.5;
+    let a: Vec<f64> = (0..2000).map(val).collect();
+    let mut c = vec![0.0; 2000];
+    let report = |name: String, madds: f64, us: f64| {
+        println!("{name:24} {us:6.3}  {:6.2}", madds / us * 1e-3);
+    };
+    // The projections of a level by the one above (rows × 24 columns × the other's rows).
+    for (m, k, p) in [(20, 24, 12), (16, 24, 20), (16, 20, 24)] {
+        let us = time(20000, || {
+            let (x, y) = (
+                Mat {
+                    data: black_box(&a),
+                    stride: k,
+                },
+                Mat {
+                    data: &a[500..],
+                    stride: p,
+                },
+            );
+            gemm(m, k, p, 1.0, x, y, &mut c, p, false);
+            black_box(&c);
+        });
+        report(format!("product {m}×{k}×{p}"), (m * k * p) as f64, us);
+    }
+    for m in [12usize, 16, 20] {
+        let us = time(20000, || {
+            let (x, xt) = (
+                Mat {
+                    data: black_box(&a),
+                    stride: 24,
+                },
+                Mat {
+                    data: &a[500..],
+                    stride: m,
+                },
+            );
+            gemm_symmetric(m, 24, x, xt, &mut c, m);
+            black_box(&c);
+        });
+        report(format!("Gram {m}×24"), (m * m * 24) as f64 / 2.0, us);
+        // An SPD matrix of that size.
+        let mut h = vec![0.0; m * m];
+        for i in 0..m {
+            for j in 0..m {
+                h[i * m + j] = 0.1 * a[i * m + j] * a[j * m + i];
+            }
+            h[i * m + i] += m as f64;
+        }
+        let mut f = h.clone();
+        let us = time(20000, || {
+            f.copy_from_slice(black_box(&h));
+            cholesky_in_place(&mut f, m);
+            black_box(&f);
+        });
+        report(format!("Cholesky {m}"), (m * m * m) as f64 / 6.0, us);
+        let mut w = vec![0.0; m * m];
+        let us = time(20000, || {
+            w.copy_from_slice(black_box(&h));
+            cholesky_solve_many(&f, m, &mut w, m, m);
+            black_box(&w);
+        });
+        report(format!("solve, {m} right sides"), (m * m * m) as f64, us);
+        let mut x = vec![0.0; m];
+        let us = time(20000, || {
+            x.copy_from_slice(black_box(&a[..m]));
+            cholesky_solve(&f, m, &mut x);
+            black_box(&x);
+        });
+        report(format!("solve, one vector {m}"), (m * m) as f64, us);
     }
 }
