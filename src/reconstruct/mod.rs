@@ -215,15 +215,16 @@ pub struct PlatformMass {
 /// Fewest frames of single support (and at least 0.1 s of them) for [`PlatformMass`].
 const PLATFORM_MASS_FRAMES: usize = 10;
 
-/// [`PlatformMass`] from the reconstructed frames (`None` without enough single support).
+/// [`PlatformMass`] from the reconstructed frames and the frames of single support on the
+/// plates with their vertical reactions (`all`, from `GroundReactions::single_support`;
+/// `None` without enough of them).
 fn mass_from_platforms(
     model: &Model,
     out: &Recorder,
     traj: &Trajectories,
-    ground: &ground::GroundReactions,
+    all: &[(usize, f64)],
     first: usize,
 ) -> Option<PlatformMass> {
-    let all = ground.single_support(traj);
     let need = PLATFORM_MASS_FRAMES.max((0.1 * traj.rate).ceil() as usize);
     if all.len() < need {
         return None;
@@ -1152,11 +1153,12 @@ fn simulate(
             + cost.control_us
             + cost.integration_us);
     cost.finish();
-    let platform_mass = mass_from_platforms(&model, &out, &traj, &ground, first);
-    let single_support: Vec<usize> = ground
-        .single_support(&traj)
-        .into_iter()
-        .map(|(f, _)| f)
+    // Single support on the plates: it weighs the subject and bounds the residual.
+    let support = ground.single_support(&traj);
+    let platform_mass = mass_from_platforms(&model, &out, &traj, &support, first);
+    let single_support: Vec<usize> = support
+        .iter()
+        .map(|&(f, _)| f)
         .filter(|&f| f >= first)
         .collect();
     let mut summary = summarise(
