@@ -1,5 +1,6 @@
-//! Cost of one prioritised control step (µs): the fast u-space law against the dense
-//! reference (n × n projectors, eigen-decompositions), on the default and paper models with
+//! Cost of one prioritised control step (µs): the fast u-space law (forming its task
+//! structure; and solving the structure formed, as a step between formations does) against
+//! the dense reference (n × n projectors, eigen-decompositions), on the default and paper models with
 //! every Plug-in Gait marker in the automatic hierarchy, and in one level; then the law's
 //! small dense kernels at the sizes of the trunk's levels (12, 16 and 20 rows on 24 columns):
 //! `cargo bench --bench control`. (The whole pipeline: `markerspace bench`.)
@@ -32,7 +33,7 @@ fn time(iters: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn main() {
-    println!("model    hierarchy  DOF  rows  fast µs  dense µs  ratio");
+    println!("model    hierarchy  DOF  rows  fast µs  (solve only)  dense µs  ratio");
     for v in [Variant::Default, Variant::Paper] {
         let m = Model::build(&generic(v, &Subject::default())).unwrap();
         let mut d = Data::new(&m);
@@ -76,10 +77,20 @@ fn main() {
                         .collect()
                 })
                 .collect();
-            let s = ControlSettings::default();
+            // The fast law forming its task structure at every step, and solving the one
+            // formed (a step between formations: the same state again).
+            let s = ControlSettings {
+                refresh_m: 0.0,
+                ..ControlSettings::default()
+            };
+            let two_rates = ControlSettings::default();
             let mut cd = ControlData::new(&m);
             let fast = time(2000, || {
                 marker_space_step(&m, &d, &mut cd, &s, black_box(&targets), &q_ref);
+                black_box(&cd.torque);
+            });
+            let solve = time(2000, || {
+                marker_space_step(&m, &d, &mut cd, &two_rates, black_box(&targets), &q_ref);
                 black_box(&cd.torque);
             });
             let mut dd = DenseControlData::new(&m);
@@ -88,12 +99,13 @@ fn main() {
                 black_box(&dd.torque);
             });
             println!(
-                "{:8} {:10} {:4} {:5} {:8.1} {:9.1} {:6.1}×",
+                "{:8} {:10} {:4} {:5} {:8.1} {:13.1} {:9.1} {:6.1}×",
                 format!("{v:?}").to_lowercase(),
                 name,
                 m.nv,
                 3 * all.len(),
                 fast,
+                solve,
                 dense,
                 dense / fast
             );

@@ -187,6 +187,11 @@ mod cli {
         /// Largest marker travel per control step (mm), when --substeps is not given.
         #[arg(long, value_name = "MM", default_value_t = 10.0)]
         max_step_mm: f64,
+        /// Two-rate control: the task structure (rows, projections, damped inverses) is
+        /// formed again once a tracked model marker has moved this far (mm) since it was
+        /// formed; 0 forms it every step.
+        #[arg(long, value_name = "MM", default_value_t = 10.0)]
+        refresh_mm: f64,
         /// Marker stiffness kp (1/s²) for every level (critically damped).
         #[arg(long, value_name = "KP")]
         kp: Option<f64>,
@@ -653,6 +658,13 @@ mod cli {
                     self.max_step_mm
                 ));
             }
+            if !(self.refresh_mm.is_finite() && (0.0..=1000.0).contains(&self.refresh_mm)) {
+                return Err(format!(
+                    "--refresh-mm {}: expected 0 to 1000",
+                    self.refresh_mm
+                ));
+            }
+            settings.control.refresh_m = self.refresh_mm / 1000.0;
             if let Some(kp) = self.kp {
                 if !(kp.is_finite() && kp > 0.0 && kp < 1e6) {
                     return Err(format!(
@@ -1049,8 +1061,8 @@ mod cli {
                 bar.finish_and_clear();
                 let c = &s.step_cost;
                 eprintln!(
-                    "set-up (conditioning, scaling, initial pose) {:.1} ms; per control step: kinematics + bias {:.1} µs, mass-matrix factor {:.1} µs, markers' J̇q̇ {:.1} µs, control law {:.1} µs, integration {:.1} µs, the rest (sampling, recording) {:.1} µs",
-                    c.setup_ms, c.kinematics_us, c.factor_us, c.marker_bias_us, c.control_us, c.integration_us, c.other_us
+                    "set-up (conditioning, scaling, initial pose) {:.1} ms; per control step: kinematics + bias {:.1} µs, mass-matrix factor {:.1} µs, markers' J̇q̇ {:.1} µs, control law {:.1} µs ({:.1} µs forming the task structure, at {} of {} steps; {:.1} µs solving the one formed before), integration {:.1} µs, the rest (sampling, recording) {:.1} µs",
+                    c.setup_ms, c.kinematics_us, c.factor_us, c.marker_bias_us, c.control_us, c.control_formed_us, c.formations, c.steps, c.control_reused_us, c.integration_us, c.other_us
                 );
                 eprintln!(
                     "{} frames ({:.2} s) in {:.2} s: {:.1}× real time, {} substeps; marker RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
@@ -1147,29 +1159,34 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
     let t0 = std::time::Instant::now();
     let clock = move || t0.elapsed().as_secs_f64();
     let mut rows = Vec::new();
-    for (v, root_first) in [
-        (Variant::Default, true),
-        (Variant::Default, false),
-        (Variant::Paper, true),
+    // The default; the task structure formed at every step (one rate); the root inside
+    // level 1's solve; the paper's model.
+    for (v, root_first, refresh) in [
+        (Variant::Default, true, None),
+        (Variant::Default, true, Some(0.0)),
+        (Variant::Default, false, None),
+        (Variant::Paper, true, None),
     ] {
         let mut best: Option<markerspace::reconstruct::Summary> = None;
         for _ in 0..repeat {
-            let s = markerspace::reconstruct::benchmark_throw(duration, v, root_first, &clock)
-                .map_err(|e| e.to_string())?;
+            let s =
+                markerspace::reconstruct::benchmark_throw(duration, v, root_first, refresh, &clock)
+                    .map_err(|e| e.to_string())?;
             if best.as_ref().is_none_or(|b| s.wall_s < b.wall_s) {
                 best = Some(s);
             }
         }
-        rows.push((v, root_first, best.expect("at least one run")));
+        rows.push((v, root_first, refresh, best.expect("at least one run")));
     }
-    let (fast_us, dense_us) = control_step_costs();
+    let (fast_us, solve_us, dense_us) = control_step_costs();
     if json {
         let out: Vec<serde_json::Value> = rows
             .iter()
-            .map(|(v, root_first, s)| {
+            .map(|(v, root_first, refresh, s)| {
                 serde_json::json!({
                     "variant": v,
                     "root_first": root_first,
+                    "formed_every_step": refresh.is_some(),
                     "duration_s": s.duration_s,
                     "wall_s": s.wall_s,
                     "realtime_factor": s.realtime_factor,
@@ -1183,7 +1200,7 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
             "{}",
             serde_json::json!({
                 "throw": out,
-                "control_step_us": { "fast": fast_us, "dense_reference": dense_us },
+                "control_step_us": { "fast": fast_us, "solve_formed": solve_us, "dense_reference": dense_us },
             })
         );
         return Ok(());
@@ -1191,8 +1208,8 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
     println!(
         "Synthetic throw, {duration} s at 120 Hz, 40 markers, one thread (conditioning + scaling + simulation), fastest of {repeat} runs:"
     );
-    println!("model                DOF  wall s  real time  set-up ms  steps  µs/step: kin  factor  J̇q̇  control  integ  rest  | RMS mm  max mm");
-    for (v, root_first, s) in &rows {
+    println!("model                DOF  wall s  real time  set-up ms  steps  µs/step: kin  factor  J̇q̇  control (formed / solved, formed at %)  integ  rest  | RMS mm  max mm");
+    for (v, root_first, refresh, s) in &rows {
         let c = &s.step_cost;
         let dof = markerspace::model::Model::build(&markerspace::model::default::generic(
             *v,
@@ -1201,8 +1218,13 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
         .map(|m| m.nv)
         .unwrap_or(0);
         println!(
-            "{:20} {:3} {:7.3} {:8.1}×  {:9.1}  {:5}  {:12.1} {:7.1} {:4.1} {:8.1} {:6.1} {:5.1}  | {:6.2} {:7.2}",
-            format!("{v:?}{}", if *root_first { "" } else { " no root 1st" }).to_lowercase(),
+            "{:20} {:3} {:7.3} {:8.1}×  {:9.1}  {:5}  {:12.1} {:7.1} {:4.1} {:8.1} ({:5.1} / {:4.1}, {:3.0} %)  {:21.1} {:5.1}  | {:6.2} {:7.2}",
+            format!(
+                "{v:?}{}{}",
+                if *root_first { "" } else { " no root 1st" },
+                if refresh.is_some() { " every step" } else { "" }
+            )
+            .to_lowercase(),
             dof,
             s.wall_s,
             s.realtime_factor,
@@ -1212,6 +1234,9 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
             c.factor_us,
             c.marker_bias_us,
             c.control_us,
+            c.control_formed_us,
+            c.control_reused_us,
+            100.0 * c.formations as f64 / c.steps.max(1) as f64,
             c.integration_us,
             c.other_us,
             s.rms_mm,
@@ -1219,16 +1244,17 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
         );
     }
     println!(
-        "One control step, default model, automatic hierarchy: fast law {fast_us:.1} µs, dense reference (n×n projectors, eigen-decompositions) {dense_us:.1} µs: {:.1}× faster",
+        "One control step, default model, automatic hierarchy: fast law {fast_us:.1} µs (of which solving the formed task structure {solve_us:.1} µs: a step between formations), dense reference (n×n projectors, eigen-decompositions) {dense_us:.1} µs: {:.1}× faster",
         dense_us / fast_us
     );
     Ok(())
 }
 
-/// One control step of the fast law and of the dense reference at the neutral pose of the default
-/// model with every marker in the automatic hierarchy (µs, best of 5 runs).
+/// One control step of the fast law (forming its task structure) and of the dense reference
+/// at the neutral pose of the default model with every marker in the automatic hierarchy,
+/// and the fast law's solve alone of the structure formed (µs, best of 5 runs).
 #[cfg(not(target_arch = "wasm32"))]
-fn control_step_costs() -> (f64, f64) {
+fn control_step_costs() -> (f64, f64, f64) {
     use markerspace::control::dense::{marker_space_step_dense, DenseControlData};
     use markerspace::control::{hierarchy::assign_levels, marker_space_step, ControlData};
     use markerspace::control::{ControlSettings, MarkerTarget};
@@ -1236,7 +1262,7 @@ fn control_step_costs() -> (f64, f64) {
     use markerspace::model::default::{generic, Subject, Variant};
     let Ok(m) = markerspace::model::Model::build(&generic(Variant::Default, &Subject::default()))
     else {
-        return (f64::NAN, f64::NAN);
+        return (f64::NAN, f64::NAN, f64::NAN);
     };
     let mut d = Data::new(&m);
     d.qpos[2] = 1.0;
@@ -1260,6 +1286,10 @@ fn control_step_costs() -> (f64, f64) {
                 .collect()
         })
         .collect();
+    let every = ControlSettings {
+        refresh_m: 0.0,
+        ..ControlSettings::default()
+    };
     let s = ControlSettings::default();
     let time = |iters: usize, f: &mut dyn FnMut()| {
         let mut best = f64::MAX;
@@ -1274,11 +1304,22 @@ fn control_step_costs() -> (f64, f64) {
     };
     let mut cd = ControlData::new(&m);
     let fast = time(500, &mut || {
+        marker_space_step(
+            &m,
+            &d,
+            &mut cd,
+            &every,
+            std::hint::black_box(&targets),
+            &q_ref,
+        )
+    });
+    // The same state again: the structure formed holds.
+    let solve = time(500, &mut || {
         marker_space_step(&m, &d, &mut cd, &s, std::hint::black_box(&targets), &q_ref)
     });
     let mut dd = DenseControlData::new(&m);
     let dense = time(50, &mut || {
         marker_space_step_dense(&m, &d, &mut dd, &s, std::hint::black_box(&targets), &q_ref)
     });
-    (fast, dense)
+    (fast, solve, dense)
 }

@@ -205,6 +205,135 @@ fn the_reported_accelerations_are_those_the_torques_produce() {
     assert!(e < 1e-10, "A q̈ + b + g differs from Γ by {e:.2e}");
 }
 
+/// The state of `d` with the joints moved by `dq` (hinges and the first ball coordinate
+/// turned a little, the root translated by `shift`), all quantities current.
+fn moved(m: &Model, d: &Data, dq: f64, shift: [f64; 3]) -> Data {
+    let mut e = d.clone();
+    for (q, s) in e.qpos.iter_mut().zip(shift) {
+        *q += s;
+    }
+    for b in 1..m.nbody {
+        let a = m.qpos_adr[b];
+        match m.joint_kind[b] {
+            JointKind::Hinge => e.qpos[a] += dq,
+            JointKind::Ball => {
+                let (c, s) = ((dq / 2.0).cos(), (dq / 2.0).sin());
+                let q = [e.qpos[a], e.qpos[a + 1], e.qpos[a + 2], e.qpos[a + 3]];
+                // q ⊗ (c, s, 0, 0): a turn about the child's x axis.
+                e.qpos[a..a + 4].copy_from_slice(&[
+                    q[0] * c - q[1] * s,
+                    q[0] * s + q[1] * c,
+                    q[2] * c + q[3] * s,
+                    q[3] * c - q[2] * s,
+                ]);
+            }
+            JointKind::Free => {}
+        }
+    }
+    dynamics::state_for_control(m, &mut e);
+    e
+}
+
+/// Two rates: a step between formations solves the structure formed before for its own
+/// state. At the state it was formed in, that is the formed step itself; the structure is
+/// formed again when the targets change or a marker moves `refresh_m` relative to the root,
+/// not when the whole body moves along; and its torques are those of its own state's
+/// dynamics, A q̈ + b + g = Γ.
+#[test]
+fn a_structure_formed_before_serves_until_the_markers_move() {
+    let (m, d, q_ref) = setup(Variant::Default, 4);
+    let all: Vec<usize> = (0..m.marker_name.len()).collect();
+    let levels = assign_levels(&m, &all);
+    let t = targets(&d, &levels, 4);
+    let s = ControlSettings::default();
+    assert!(s.refresh_m > 0.0);
+    let every = ControlSettings {
+        refresh_m: 0.0,
+        ..s.clone()
+    };
+    let mut cd = ControlData::new(&m);
+    marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
+    assert_eq!(cd.formations, 1);
+    let formed = (cd.qacc.clone(), cd.torque.clone());
+    marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
+    assert_eq!(cd.formations, 1, "the same state formed it again");
+    assert_eq!(
+        cd.qacc, formed.0,
+        "q̈ from the formed structure at its own state"
+    );
+    let e = rel_diff(&cd.torque, &formed.1);
+    assert!(
+        e < 1e-12,
+        "Γ differs by {e:.2e} at the state it was formed in"
+    );
+
+    // The whole body carried 0.5 m along: the same structure, and the result of forming it
+    // there (the law's quantities are about the root's origin).
+    let along = moved(&m, &d, 0.0, [0.5, -0.3, 0.0]);
+    let t_along: Vec<Vec<MarkerTarget>> = t
+        .iter()
+        .map(|l| {
+            l.iter()
+                .map(|tg| {
+                    let mut x = tg.x;
+                    x[0][0] += 0.5;
+                    x[0][1] -= 0.3;
+                    MarkerTarget { x, ..*tg }
+                })
+                .collect()
+        })
+        .collect();
+    marker_space_step(&m, &along, &mut cd, &s, &t_along, &q_ref);
+    assert_eq!(cd.formations, 1, "a translation formed it again");
+    let fresh = run_fast(&m, &along, &every, &t_along, &q_ref);
+    let e = rel_diff(&cd.torque, &fresh.torque);
+    assert!(
+        e < 1e-9,
+        "translated: Γ differs from the formed step's by {e:.2e}"
+    );
+
+    // Bent a little (markers move < 10 mm): solved with the old structure, close to the
+    // formed step, and consistent with this state's dynamics.
+    let bent = moved(&m, &d, 0.002, [0.0; 3]);
+    let most = (0..m.marker_name.len())
+        .map(|k| (bent.marker_pos[k] - bent.origin - (d.marker_pos[k] - d.origin)).norm())
+        .fold(0.0, f64::max);
+    assert!(
+        most > 1e-4 && most < s.refresh_m,
+        "markers moved {most:.4} m"
+    );
+    marker_space_step(&m, &bent, &mut cd, &s, &t, &q_ref);
+    assert_eq!(cd.formations, 1);
+    let n = m.nv;
+    let a_qacc: Vec<f64> = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|k| bent.mass_matrix[i * n + k] * cd.qacc[k])
+                .sum::<f64>()
+                + bent.bias[i]
+        })
+        .collect();
+    let e = rel_diff(&a_qacc, &cd.torque);
+    assert!(e < 1e-10, "A q̈ + b + g differs from Γ by {e:.2e}");
+    let fresh = run_fast(&m, &bent, &every, &t, &q_ref);
+    let e = rel_diff(&cd.qacc, &fresh.qacc);
+    assert!(
+        e > 1e-9 && e < 0.05,
+        "q̈ differs from the formed step's by {e:.2e}"
+    );
+
+    // Bent further (markers move more than `refresh_m`), or a target dropped: formed again.
+    let far = moved(&m, &d, 0.05, [0.0; 3]);
+    marker_space_step(&m, &far, &mut cd, &s, &t, &q_ref);
+    assert_eq!(cd.formations, 2, "markers moved far, not formed again");
+    let mut fewer = t.clone();
+    fewer[1].pop();
+    marker_space_step(&m, &far, &mut cd, &s, &fewer, &q_ref);
+    assert_eq!(cd.formations, 3, "a target dropped, not formed again");
+    let fresh = run_fast(&m, &far, &every, &fewer, &q_ref);
+    assert_eq!(cd.qacc, fresh.qacc);
+}
+
 #[test]
 fn lower_levels_and_posture_do_not_disturb_higher_levels() {
     // With a negligible damping threshold the projections are exact: what level 1's markers
@@ -281,15 +410,25 @@ fn the_step_allocates_nothing() {
     let (m, d, q_ref) = setup(Variant::Default, 2);
     let all: Vec<usize> = (0..m.marker_name.len()).collect();
     let t = targets(&d, &assign_levels(&m, &all), 2);
-    let s = ControlSettings::default();
-    let mut cd = ControlData::new(&m);
-    marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
-    let n = common::alloc::allocations_in(|| {
-        for _ in 0..3 {
-            marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
-        }
-    });
-    assert_eq!(n, 0, "allocations in the control step");
+    // Steps that form the task structure, and steps that solve the one formed before.
+    for refresh_m in [0.0, 0.01] {
+        let s = ControlSettings {
+            refresh_m,
+            ..ControlSettings::default()
+        };
+        let mut cd = ControlData::new(&m);
+        marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
+        let n = common::alloc::allocations_in(|| {
+            for _ in 0..3 {
+                marker_space_step(&m, &d, &mut cd, &s, &t, &q_ref);
+            }
+        });
+        assert_eq!(
+            n, 0,
+            "allocations in the control step (refresh {refresh_m} m)"
+        );
+        assert_eq!(cd.formations, if refresh_m > 0.0 { 1 } else { 4 });
+    }
 }
 
 /// With joint limits on: a hinge (the elbow) and a ball joint's coordinate (the knee's

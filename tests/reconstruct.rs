@@ -251,6 +251,53 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
             100.0 * e
         );
     }
+
+    // Two rates against the structure formed at every step: about half the formations,
+    // the same tracking, angles and torques.
+    let mut every = Settings::default();
+    every.control.refresh_m = 0.0;
+    let one = run(&trial, Some(&st), &every).unwrap();
+    let (c2, c1) = (&sm.step_cost, &one.summary.step_cost);
+    println!(
+        "formed at {} of {} steps (one rate: {}); RMS {:.3} / {:.3} mm, max {:.2} / {:.2} mm",
+        c2.formations,
+        c2.steps,
+        c1.formations,
+        sm.rms_mm,
+        one.summary.rms_mm,
+        sm.max_mm,
+        one.summary.max_mm
+    );
+    assert_eq!(c1.formations, c1.steps);
+    assert!(
+        c2.formations * 10 < c2.steps * 7,
+        "formed at {} of {} steps",
+        c2.formations,
+        c2.steps
+    );
+    assert!((sm.rms_mm - one.summary.rms_mm).abs() < 0.02);
+    assert!((sm.max_mm - one.summary.max_mm).abs() < 0.5);
+    let rmse_one = coordinate_rmse(&one, &s.truth);
+    for ((name, e2), (_, e1)) in rmse.iter().zip(&rmse_one) {
+        assert!(
+            (e2 - e1).abs() < 0.05,
+            "{name}: {e2:.3}° / {e1:.3}° one rate"
+        );
+    }
+    let tq_one = torque_errors(&one, &s.truth, 10.0);
+    for ((name, e2, _), (_, e1, _)) in torque_errors(&r, &s.truth, 10.0).iter().zip(&tq_one) {
+        println!(
+            "  {name} torque: {:.2} % / {:.2} % one rate",
+            100.0 * e2,
+            100.0 * e1
+        );
+        assert!(
+            (e2 - e1).abs() < 0.005,
+            "{name}: torque {:.2} % / {:.2} % one rate",
+            100.0 * e2,
+            100.0 * e1
+        );
+    }
 }
 
 #[test]

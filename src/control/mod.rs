@@ -112,10 +112,23 @@ pub struct ControlSettings {
     /// ~2× faster per step (on by default; docs/decisions.md for its effect on accuracy).
     #[serde(default = "yes")]
     pub root_first: bool,
+    /// Two-rate control (m): the task structure — the levels' rows in u-space, their
+    /// projections and damped inverses, which depend on the configuration only — is formed
+    /// again once a tracked model marker has moved this far since it was formed (and when
+    /// the targets or the joints held change); the steps between solve the formed structure
+    /// for their own targets, velocities and bias forces, with Γ from their own mass
+    /// matrix ([`marker_space_step`]). 0 forms it every step. docs/decisions.md for the
+    /// default's effect on accuracy.
+    #[serde(default = "default_refresh_m")]
+    pub refresh_m: f64,
 }
 
 fn yes() -> bool {
     true
+}
+
+fn default_refresh_m() -> f64 {
+    0.01
 }
 
 impl Default for ControlSettings {
@@ -130,6 +143,7 @@ impl Default for ControlSettings {
             limit_margin: None,
             limit_gains: Gains::critical(400.0),
             root_first: true,
+            refresh_m: default_refresh_m(),
         }
     }
 }
@@ -188,6 +202,15 @@ pub struct ControlData {
     /// Whether to split the levels below the root task by the root's subtrees (on by
     /// default; off evaluates the same law on all DOFs at once, for tests).
     pub split_subtrees: bool,
+    /// Steps that formed the task structure (the others solved the one formed before:
+    /// `ControlSettings::refresh_m`).
+    pub formations: usize,
+    /// Whether a structure is formed, for which targets (level, marker) in order, and the
+    /// model markers' positions when it was.
+    formed: bool,
+    formed_targets: Vec<(usize, usize)>,
+    formed_pos: Vec<Vector3<f64>>,
+    formed_origin: Vector3<f64>,
     /// The first marker level's targets on the root body, and the others (scratch).
     root_targets: Vec<MarkerTarget>,
     rest_targets: Vec<MarkerTarget>,
@@ -227,8 +250,12 @@ struct Workspace {
     u: Vec<f64>,
     v: Vec<f64>,
     dq_ref: Vec<f64>,
+    /// The joint task's rows as formed: the hinges and ball coordinates at a limit (the
+    /// first `limit_rows`), then the hinges no marker observes; and this step's limit rows
+    /// (scratch).
     limits: Vec<JointRow>,
-    order: Vec<usize>,
+    limit_rows: usize,
+    limits_now: Vec<JointRow>,
     /// The current level's rows per body: (first row, end row, markers); for the joint
     /// task one group per row.
     groups: Vec<(usize, usize, usize)>,
@@ -253,14 +280,35 @@ struct Workspace {
     subtrees: Vec<(usize, usize)>,
     /// Per subtree: the last marker level with rows in it (scratch; `usize::MAX`: none).
     subtree_last: Vec<usize>,
-    /// One level's rows over all DOFs (stride n), right-hand sides, and groups
-    /// (first row, end row, markers, subtree), while they are split by subtree.
+    /// One level's rows over all DOFs (stride n) and groups (first row, end row, markers,
+    /// subtree), while they are split by subtree; per subtree row, its row in the level
+    /// and its root columns (scratch).
     frows: Vec<f64>,
-    frhs: Vec<f64>,
     fgroups: Vec<(usize, usize, usize, usize)>,
-    /// Elements of `xrows`/`xt` and of `wmat` in use by the solved levels.
+    row_map: Vec<usize>,
+    root_map: Vec<[f64; 6]>,
+    /// The factor's l_k as formed (the solve's factor: `data.factor_l` may be newer).
+    l6: Vec<[f64; 6]>,
+    /// Per formed level: its rows K before projection, where each row's right-hand side
+    /// comes from, and (levels split by subtree) the rows' root columns.
+    krows: Vec<f64>,
+    row_src: Vec<usize>,
+    kroot: Vec<[f64; 6]>,
+    /// The tasks' right-hand sides (per source, at `Source::srhs_off`), the sources, and
+    /// the marker sources' groups, target order and offsets from the groups' centroids.
+    srhs: Vec<f64>,
+    sources: Vec<Source>,
+    src_groups: Vec<RowGroup>,
+    src_order: Vec<usize>,
+    src_d: Vec<Vector3<f64>>,
+    /// Elements of `xrows`/`xt`, `wmat`, `krows`, `row_src`/`kroot`, `srhs` and `src_order`
+    /// in use by the formed levels.
     x_used: usize,
     w_used: usize,
+    k_used: usize,
+    map_used: usize,
+    srhs_used: usize,
+    order_used: usize,
 }
 
 /// The subtree index of the root body itself.
@@ -274,8 +322,9 @@ impl ControlData {
         let n = model.nv;
         let nm = model.marker_name.len();
         let cap = (3 * nm).max(n).max(1);
-        // Rows over all tasks: the joint task (at most one per DOF) and every marker's three.
-        let total = n + 3 * nm;
+        // Rows over all tasks: the joint task (limit rows and unobserved hinges, at most two
+        // per DOF) and every marker's three.
+        let total = 2 * n + 3 * nm;
         let paths: Vec<Vec<usize>> = (0..model.nbody).map(|b| model.path_dofs(b)).collect();
         let (subtree_of_body, subtrees) = root_subtrees(model).unwrap_or_default();
         let ujac_off: Vec<usize> = paths
@@ -294,6 +343,11 @@ impl ControlData {
             count_ranks: false,
             limits_active: 0,
             split_subtrees: true,
+            formations: 0,
+            formed: false,
+            formed_targets: Vec::with_capacity(nm),
+            formed_pos: vec![Vector3::zeros(); nm],
+            formed_origin: Vector3::zeros(),
             root_targets: Vec::with_capacity(nm),
             rest_targets: Vec::with_capacity(nm),
             ws: Workspace {
@@ -320,7 +374,8 @@ impl ControlData {
                 v: vec![0.0; n],
                 dq_ref: vec![0.0; n],
                 limits: Vec::with_capacity(2 * n),
-                order: Vec::with_capacity(nm.max(n)),
+                limit_rows: 0,
+                limits_now: Vec::with_capacity(2 * n),
                 groups: Vec::with_capacity(model.nbody.max(n).max(1)),
                 group_body: Vec::with_capacity(model.nbody.max(1)),
                 target_rhs: vec![0.0; 3 * nm],
@@ -333,10 +388,24 @@ impl ControlData {
                 subtree_of_body,
                 subtrees,
                 frows: vec![0.0; cap * n],
-                frhs: vec![0.0; cap],
                 fgroups: Vec::with_capacity(nm + n),
+                row_map: vec![0; cap],
+                root_map: vec![[0.0; 6]; cap],
+                l6: vec![[0.0; 6]; n],
+                krows: vec![0.0; total * n],
+                row_src: vec![0; total],
+                kroot: vec![[0.0; 6]; total],
+                srhs: vec![0.0; total],
+                sources: Vec::with_capacity(nm + 2),
+                src_groups: Vec::with_capacity(nm.max(1)),
+                src_order: vec![0; nm],
+                src_d: vec![Vector3::zeros(); nm],
                 x_used: 0,
                 w_used: 0,
+                k_used: 0,
+                map_used: 0,
+                srhs_used: 0,
+                order_used: 0,
             },
         }
     }
@@ -551,8 +620,9 @@ fn joint_row_in_u_space(
 /// The marker-space control law for one step: Γ = Σ_levels J̃ᵀ F + N_pᵀ A (posture), from
 /// the state in `data` (kinematics, velocities, bias forces, the mass matrix's factor in
 /// articulated-body form — `dynamics::factor_articulated` — and the markers' J̇q̇ must be
-/// current; the mass matrix and the marker Jacobians themselves are not read). `levels[i]` lists the targets of level i; `q_ref` is
-/// the posture reference. Writes Γ to `cd.torque` and the resulting q̈ to `cd.qacc`.
+/// current; the mass matrix and the marker Jacobians themselves are not read). `levels[i]`
+/// lists the targets of level i; `q_ref` is the posture reference. Writes Γ to `cd.torque`
+/// and the resulting q̈ to `cd.qacc`.
 ///
 /// Task order: the root's pose from its markers when they fix it ([`root_first_level`]),
 /// exactly; the joint task (hinges at a limit, hinges no marker observes), exactly; then the
@@ -561,6 +631,14 @@ fn joint_row_in_u_space(
 /// root (the legs, the trunk with arms and head) share no column: the levels below are then
 /// solved per subtree (`split_subtrees`) — the same law, with matrices a half to a fifth the
 /// size.
+///
+/// Two rates (`ControlSettings::refresh_m`): the task structure — every level's rows in
+/// u-space, their projections and damped inverses, which depend on the configuration only —
+/// is formed ([`form_levels`]) when a tracked model marker has moved `refresh_m` since it was
+/// last formed, when the targets or the joints held change, and at the first step; every
+/// step solves it ([`solve_levels`]) for the current targets, velocities and bias forces,
+/// and takes Γ from the current mass matrix, so Γ and q̈ always satisfy A q̈ + b + g = Γ.
+/// `cd.formations` counts the steps that formed it.
 pub fn marker_space_step(
     model: &Model,
     data: &Data,
@@ -569,8 +647,75 @@ pub fn marker_space_step(
     levels: &[Vec<MarkerTarget>],
     q_ref: &[f64],
 ) {
+    let reuse = settings.refresh_m > 0.0 && structure_holds(model, data, cd, settings, levels);
+    if !reuse {
+        form_levels(model, data, cd, settings, levels);
+        cd.formations += 1;
+    }
+    solve_levels(model, data, cd, settings, levels, q_ref, !reuse);
+}
+
+/// Whether the structure formed last still serves this step: formed at all, for the same
+/// targets level by level, the same joints held at their limits (their rows' right-hand
+/// sides are then taken from this step), and no tracked model marker moved `refresh_m` or
+/// more since, relative to the root's origin (the law's spatial quantities are taken
+/// about it, so a translation of the whole body leaves the structure as it is).
+fn structure_holds(
+    model: &Model,
+    data: &Data,
+    cd: &mut ControlData,
+    settings: &ControlSettings,
+    levels: &[Vec<MarkerTarget>],
+) -> bool {
+    if !cd.formed {
+        return false;
+    }
+    let now = levels
+        .iter()
+        .enumerate()
+        .flat_map(|(li, l)| l.iter().map(move |t| (li, t.marker)));
+    if !now.eq(cd.formed_targets.iter().copied()) {
+        return false;
+    }
+    // Relative to the root's origin: the structure does not change when the whole body
+    // moves along (a walk), only when it bends or turns. (A NaN distance reads as moved.)
+    let r2 = settings.refresh_m * settings.refresh_m;
+    let shift = data.origin - cd.formed_origin;
+    let moved = cd.formed_targets.iter().any(|&(_, m)| {
+        let d2 = (data.marker_pos[m] - cd.formed_pos[m] - shift).norm_squared();
+        d2.is_nan() || d2 >= r2
+    });
+    if moved {
+        return false;
+    }
+    let ws = &mut cd.ws;
+    joint_limit_rows_into(model, data, settings, &mut ws.limits_now);
+    let same = ws.limits_now.len() == ws.limit_rows
+        && ws
+            .limits_now
+            .iter()
+            .zip(&ws.limits)
+            .all(|(a, b)| a.dof == b.dof && a.coord == b.coord);
+    if same {
+        for r in 0..ws.limit_rows {
+            ws.limits[r].acc = ws.limits_now[r].acc;
+        }
+    }
+    same
+}
+
+/// The configuration-dependent half of [`marker_space_step`]: every level's rows K in
+/// u-space (kept, with how each row's right-hand side is made from the targets), the rows
+/// projected by the levels above, X = K P, and their damped inverses W, in `cd.ws.levels`
+/// in the order they are solved. Reads no velocity, bias force or target.
+fn form_levels(
+    model: &Model,
+    data: &Data,
+    cd: &mut ControlData,
+    settings: &ControlSettings,
+    levels: &[Vec<MarkerTarget>],
+) {
     let n = model.nv;
-    let l6 = &data.factor_l;
     let ControlData {
         ws,
         rank: ranks,
@@ -580,24 +725,23 @@ pub fn marker_space_step(
     } = cd;
     ranks.clear();
     ws.levels.clear();
+    ws.sources.clear();
+    ws.src_groups.clear();
     ws.x_used = 0;
     ws.w_used = 0;
+    ws.k_used = 0;
+    ws.map_used = 0;
+    ws.srhs_used = 0;
+    ws.order_used = 0;
+    ws.l6.copy_from_slice(&data.factor_l);
     for i in 0..n {
         ws.d_sqrt[i] = data.factor_d[i].sqrt();
         ws.dinv_sqrt[i] = 1.0 / ws.d_sqrt[i];
         let (w, v) = data.cdof[i];
         ws.s6[i] = [w.x, w.y, w.z, v.x, v.y, v.z];
     }
+    let l6 = &data.factor_l;
     body_u_jacobians(model, l6, ws);
-    // Free fall: u₀ = D^-½ L⁻ᵀ (0 − b − g). Lᵀ z = f leaf first: z_j = f_j − S_j · F_j, F_j
-    // the sum of z_i l_i over j's descendants.
-    ws.acc6.fill([0.0; 6]);
-    for i in (0..n).rev() {
-        let z = -data.bias[i] - dot6(&ws.s6[i], &ws.acc6[i]);
-        ws.u[i] = z * ws.dinv_sqrt[i];
-        carry_to_parent(&mut ws.acc6, model.dof_parent[i], i, z, &l6[i]);
-    }
-    configuration_difference(model, &data.qpos, q_ref, &mut ws.dq_ref);
     let count_rank = cd.count_ranks;
     let exact = LevelOptions {
         last: false,
@@ -621,8 +765,7 @@ pub fn marker_space_step(
                 rest_targets.push(*t);
             }
         }
-        let gains = settings.levels[li.min(settings.levels.len() - 1)];
-        let m = level_rows(model, data, ws, &root_targets[..], gains);
+        let m = level_rows(model, data, ws, &root_targets[..], TargetSet::Root(li));
         let (r, noise_ref) = group_norms(ws, n);
         ws.noise_ref = noise_ref;
         if reference_level == root_level {
@@ -636,7 +779,7 @@ pub fn marker_space_step(
             subtree: if split { ROOT } else { 0 },
         };
         let noise = 1e-12 * ws.noise_ref;
-        let rank = prioritised_level(ws, block, m, noise, None, exact);
+        let rank = prioritised_level(ws, block, m, noise, None, exact, false);
         if count_rank {
             ranks.push(rank);
         }
@@ -645,6 +788,7 @@ pub fn marker_space_step(
     // Hinges at a limit, and hinges no tracked marker observes (e.g. the toes without toe
     // markers), which would otherwise drift: held at the reference pose, exactly.
     joint_limit_rows_into(model, data, settings, &mut ws.limits);
+    ws.limit_rows = ws.limits.len();
     ws.observed.fill(false);
     ws.body_seen.fill(false);
     for t in levels.iter().flatten() {
@@ -674,11 +818,8 @@ pub fn marker_space_step(
         }
         let d = model.dof_adr[b];
         if !ws.observed[d] && !ws.limits.iter().any(|l| l.dof == d) {
-            let g = settings.limit_gains;
-            ws.limits.push(JointRow::hinge(
-                d,
-                -g.kp * ws.dq_ref[d] - g.kv * data.qvel[d],
-            ));
+            // Its right-hand side, toward the reference pose, is the solve's.
+            ws.limits.push(JointRow::hinge(d, 0.0));
         }
     }
     cd.limits_active = ws.limits.len();
@@ -687,7 +828,7 @@ pub fn marker_space_step(
         ws.groups.clear();
         ws.group_body.clear();
         for r in 0..m {
-            let JointRow { dof: d, coef, acc } = ws.limits[r];
+            let JointRow { dof: d, coef, .. } = ws.limits[r];
             let body = model.dof_body[d];
             // The joint's DOFs from d (a hinge's one, a ball joint's three).
             let nj = model.dof_adr[body] + model.joint_kind[body].sizes().1 - d;
@@ -699,10 +840,10 @@ pub fn marker_space_step(
                 (d, nj.min(3), coef),
                 &mut ws.rows[r * n..(r + 1) * n],
             );
-            ws.rhs[r] = acc;
             ws.groups.push((r, r + 1, 1));
             ws.group_body.push(model.dof_body[d]);
         }
+        new_source(ws, TargetSet::Limits, m);
         let noise = 1e-12 * group_norms(ws, n).1;
         // Rows on distinct joints, or a ball joint's rows of E⁻¹, are independent: solved
         // exactly.
@@ -727,16 +868,15 @@ pub fn marker_space_step(
     }
     let last_level = levels.iter().rposition(|t| !t.is_empty());
     for (li, targets) in levels.iter().enumerate() {
-        let targets: &[MarkerTarget] = if Some(li) == root_level {
-            &rest_targets[..]
+        let (targets, set): (&[MarkerTarget], _) = if Some(li) == root_level {
+            (&rest_targets[..], TargetSet::Rest(li))
         } else {
-            targets
+            (targets, TargetSet::Level(li))
         };
         if targets.is_empty() {
             continue;
         }
-        let gains = settings.levels[li.min(settings.levels.len() - 1)];
-        let m = level_rows(model, data, ws, targets, gains);
+        let m = level_rows(model, data, ws, targets, set);
         if Some(li) == reference_level {
             let (r, noise_ref) = group_norms(ws, n);
             reference = reference.max(r);
@@ -754,9 +894,126 @@ pub fn marker_space_step(
             ranks.push(rank);
         }
     }
+    cd.formed_targets.clear();
+    cd.formed_targets.extend(
+        levels
+            .iter()
+            .enumerate()
+            .flat_map(|(li, l)| l.iter().map(move |t| (li, t.marker))),
+    );
+    cd.formed_pos.copy_from_slice(&data.marker_pos);
+    cd.formed_origin = data.origin;
+    cd.formed = true;
+}
+
+/// The state-dependent half of [`marker_space_step`], on the structure in `cd.ws`: the free
+/// fall, each level's right-hand side from this step's targets and state (rhs − K u with the
+/// levels above solved), u += Xᵀ W rhs level by level, the posture task in what is left,
+/// q̈ = L⁻¹ D^-½ u, and Γ. With the structure formed this step, Γ = Lᵀ D^½ u + b + g; with
+/// an earlier one (`formed_now` false: q̈ comes from its factor), Γ = A q̈ + b + g with the
+/// current factor.
+fn solve_levels(
+    model: &Model,
+    data: &Data,
+    cd: &mut ControlData,
+    settings: &ControlSettings,
+    levels: &[Vec<MarkerTarget>],
+    q_ref: &[f64],
+    formed_now: bool,
+) {
+    let n = model.nv;
+    let ControlData {
+        ws,
+        root_targets,
+        rest_targets,
+        ..
+    } = cd;
+    // Free fall: u₀ = D^-½ L⁻ᵀ (0 − b − g). Lᵀ z = f leaf first: z_j = f_j − S_j · F_j, F_j
+    // the sum of z_i l_i over j's descendants.
+    ws.acc6.fill([0.0; 6]);
+    for i in (0..n).rev() {
+        let z = -data.bias[i] - dot6(&ws.s6[i], &ws.acc6[i]);
+        ws.u[i] = z * ws.dinv_sqrt[i];
+        carry_to_parent(&mut ws.acc6, model.dof_parent[i], i, z, &ws.l6[i]);
+    }
+    configuration_difference(model, &data.qpos, q_ref, &mut ws.dq_ref);
+
+    // Every task's right-hand sides, from this step's targets and state.
+    if !formed_now {
+        // The same split of the root level as when formed (its targets are the same).
+        root_targets.clear();
+        rest_targets.clear();
+        if let Some(&Source {
+            set: TargetSet::Root(li),
+            ..
+        }) = ws.sources.first()
+        {
+            for t in &levels[li] {
+                if model.marker_body[t.marker] == 0 {
+                    root_targets.push(*t);
+                } else {
+                    rest_targets.push(*t);
+                }
+            }
+        }
+    }
+    for si in 0..ws.sources.len() {
+        let s = ws.sources[si];
+        let out = s.srhs_off;
+        match s.set {
+            TargetSet::Limits => {
+                let g = settings.limit_gains;
+                for r in 0..s.m {
+                    let l = ws.limits[r];
+                    ws.srhs[out + r] = if r < ws.limit_rows {
+                        l.acc
+                    } else {
+                        -g.kp * ws.dq_ref[l.dof] - g.kv * data.qvel[l.dof]
+                    };
+                }
+            }
+            TargetSet::Root(li) | TargetSet::Rest(li) | TargetSet::Level(li) => {
+                let targets: &[MarkerTarget] = match s.set {
+                    TargetSet::Root(_) => root_targets,
+                    TargetSet::Rest(_) => rest_targets,
+                    _ => &levels[li],
+                };
+                let gains = settings.levels[li.min(settings.levels.len() - 1)];
+                level_rhs(model, data, ws, targets, gains, s);
+            }
+        }
+    }
+
+    // The levels in order: rhs − K u, then u += Xᵀ W rhs.
+    for li in 0..ws.levels.len() {
+        let l = ws.levels[li];
+        let Block { n: w, col0, .. } = l.block;
+        let m = l.m;
+        let src = ws.sources[l.src].srhs_off;
+        for r in 0..m {
+            let mut x = ws.srhs[src + ws.row_src[l.map_off + r]];
+            if l.split_rows {
+                x -= dot(&ws.kroot[l.map_off + r], &ws.u[..ROOT_DOFS]);
+            }
+            let k = &ws.krows[l.k_off + r * w..l.k_off + (r + 1) * w];
+            ws.rhs[r] = x - dot(k, &ws.u[col0..col0 + w]);
+        }
+        let wm = &ws.wmat[l.w_off..];
+        for i in 0..m {
+            ws.z[i] = dot(&wm[i * m..(i + 1) * m], &ws.rhs[..m]);
+        }
+        if l.factored {
+            cholesky_solve(&wm[m * m..2 * m * m], m, &mut ws.z[..m]);
+        }
+        let x = &ws.xrows[l.x_off..];
+        for i in 0..m {
+            axpy(&mut ws.u[col0..col0 + w], ws.z[i], &x[i * w..(i + 1) * w]);
+        }
+    }
 
     // Posture and damping: Δu = Pᵀ D^½ L (−kp (q ⊖ q_ref) − kv q̇).
     let p = settings.posture;
+    let l6 = &ws.l6;
     // (L v)_i = v_i + l_i · Σ_{ancestors j} S_j v_j, root first.
     for i in 0..n {
         let vi = -p.kp * ws.dq_ref[i] - p.kv * data.qvel[i];
@@ -798,13 +1055,48 @@ pub fn marker_space_step(
         ws.acc6[i] = a;
         cd.qacc[i] = x;
     }
-    // Γ = Lᵀ D^½ u + b + g, leaf first: (Lᵀ t)_j = t_j + S_j · Σ_{descendants i} t_i l_i.
-    ws.acc6.fill([0.0; 6]);
-    for i in (0..n).rev() {
-        let t = ws.u[i] * ws.d_sqrt[i];
-        cd.torque[i] = t + dot6(&ws.s6[i], &ws.acc6[i]) + data.bias[i];
-        carry_to_parent(&mut ws.acc6, model.dof_parent[i], i, t, &l6[i]);
+    if formed_now {
+        // Γ = Lᵀ D^½ u + b + g, leaf first: (Lᵀ t)_j = t_j + S_j · Σ_{descendants i} t_i l_i.
+        ws.acc6.fill([0.0; 6]);
+        for i in (0..n).rev() {
+            let t = ws.u[i] * ws.d_sqrt[i];
+            cd.torque[i] = t + dot6(&ws.s6[i], &ws.acc6[i]) + data.bias[i];
+            carry_to_parent(&mut ws.acc6, model.dof_parent[i], i, t, &l6[i]);
+        }
+    } else {
+        // Γ = Lᵀ D L q̈ + b + g with this step's factor: L q̈ root first, then Lᵀ leaf first.
+        let (lf, s6) = (&data.factor_l, |i: usize| {
+            let (w, v) = data.cdof[i];
+            [w.x, w.y, w.z, v.x, v.y, v.z]
+        });
+        for i in 0..n {
+            let x = cd.qacc[i];
+            let mut a = model.dof_parent[i].map_or([0.0; 6], |pj| ws.acc6[pj]);
+            let s = x + dot6(&lf[i], &a);
+            axpy6(&mut a, x, &s6(i));
+            ws.acc6[i] = a;
+            ws.v[i] = s * data.factor_d[i];
+        }
+        ws.acc6.fill([0.0; 6]);
+        for i in (0..n).rev() {
+            let t = ws.v[i];
+            cd.torque[i] = t + dot6(&s6(i), &ws.acc6[i]) + data.bias[i];
+            carry_to_parent(&mut ws.acc6, model.dof_parent[i], i, t, &lf[i]);
+        }
     }
+}
+
+/// Register a task's right-hand sides (`m` rows, made from `set` by the solve) as the
+/// source of the levels formed next.
+fn new_source(ws: &mut Workspace, set: TargetSet, m: usize) {
+    let group0 = ws.src_groups.len();
+    ws.sources.push(Source {
+        set,
+        srhs_off: ws.srhs_used,
+        m,
+        groups: (group0, group0),
+    });
+    ws.srhs_used += m;
 }
 
 /// From the level's rows in `ws` (before projection, stride n): the cutoff's reference — the
@@ -826,8 +1118,8 @@ fn group_norms(ws: &Workspace, n: usize) -> (f64, f64) {
     (reference, largest)
 }
 
-/// Solve the level in `ws.rows` (all DOFs): per subtree of the root when `split`, else on
-/// all columns at once.
+/// Form the level in `ws.rows` (all DOFs; the latest source's rows): per subtree of the
+/// root when `split`, else on all columns at once.
 fn solve_level(
     ws: &mut Workspace,
     split: bool,
@@ -844,14 +1136,15 @@ fn solve_level(
         col0: 0,
         subtree: 0,
     };
-    prioritised_level(ws, whole, m, noise, cutoff, options)
+    prioritised_level(ws, whole, m, noise, cutoff, options, false)
 }
 
-/// Solve the level in `ws.rows` (all DOFs, stride nv, groups in `ws.groups`) one subtree of
-/// the root at a time, below the root's exact task: the rows' root columns are left out
-/// (that task's projector zeroes them; their part of rhs − K u is taken here, with the
-/// root's coordinates of u final), and each subtree's rows go on its own chain of factors.
-/// The groups' bodies are in `ws.group_body`. Returns the summed rank.
+/// Form the level in `ws.rows` (all DOFs, stride nv, groups in `ws.groups`) one subtree of
+/// the root at a time, below the root's exact task: the rows' root columns are left out of
+/// the subtree's rows (that task's projector zeroes them) and kept apart, for the solve to
+/// take their part of rhs − K u with the root's coordinates of u final; each subtree's rows
+/// go on its own chain of factors. The groups' bodies are in `ws.group_body`. Returns the
+/// summed rank.
 fn solve_by_subtree(
     ws: &mut Workspace,
     noise: f64,
@@ -862,7 +1155,6 @@ fn solve_by_subtree(
     // The level's rows move to `frows` (a swap of equal buffers, not a copy); `rows` takes
     // each subtree's in turn.
     std::mem::swap(&mut ws.frows, &mut ws.rows);
-    std::mem::swap(&mut ws.frhs, &mut ws.rhs);
     ws.fgroups.clear();
     for gi in 0..ws.groups.len() {
         let (start, end, markers) = ws.groups[gi];
@@ -884,7 +1176,8 @@ fn solve_by_subtree(
             for r in start..end {
                 let full = &ws.frows[r * n..(r + 1) * n];
                 ws.rows[mc * w..(mc + 1) * w].copy_from_slice(&full[c0..c1]);
-                ws.rhs[mc] = ws.frhs[r] - dot(&full[..ROOT_DOFS], &ws.u[..ROOT_DOFS]);
+                ws.row_map[mc] = r;
+                ws.root_map[mc].copy_from_slice(&full[..ROOT_DOFS]);
                 mc += 1;
             }
             ws.groups.push((first, mc, markers));
@@ -901,13 +1194,14 @@ fn solve_by_subtree(
             last: options.level.is_some() && options.level == Some(ws.subtree_last[st]),
             ..options
         };
-        rank += prioritised_level(ws, block, mc, noise, cutoff, options);
+        rank += prioritised_level(ws, block, mc, noise, cutoff, options, true);
     }
     rank
 }
 
-/// One level's rows in u-space: per target F* − J̇q̇, markers of one body compressed to at most
-/// six rows (see below), each row k = j L⁻¹ D^-½ (from [`body_u_jacobians`]). Returns the row count.
+/// One level's rows in u-space, markers of one body compressed to at most six rows (see
+/// below), each row k = j L⁻¹ D^-½ (from [`body_u_jacobians`]); registers the level as a
+/// source, with each group's compression, for [`level_rhs`]. Returns the row count.
 ///
 /// The rows of markers on one rigid body span at most its six spatial velocity components:
 /// J_b = G S_b with G (3k × 6) the markers' lever arms and S_b the body's motion subspace
@@ -924,55 +1218,43 @@ fn level_rows(
     data: &Data,
     ws: &mut Workspace,
     targets: &[MarkerTarget],
-    g: Gains,
+    set: TargetSet,
 ) -> usize {
     let n = model.nv;
-    for (t, tg) in targets.iter().enumerate() {
-        let mk = tg.marker;
-        // ẋ = J q̇: the marker's velocity from its body's spatial velocity.
-        let (w, v) = data.cvel[model.marker_body[mk]];
-        let xdot = v + w.cross(&(data.marker_pos[mk] - data.origin));
-        for a in 0..3 {
-            let f_star = tg.x[2][a]
-                + g.kv * (tg.x[1][a] - xdot[a])
-                + g.kp * (tg.x[0][a] - data.marker_pos[mk][a]);
-            ws.target_rhs[3 * t + a] = f_star - data.marker_bias[mk][a];
-        }
+    let order0 = ws.order_used;
+    if order0 + targets.len() > ws.src_order.len() {
+        // Only when a marker is a target twice (the capacity is one per model marker).
+        ws.src_order.resize(order0 + targets.len(), 0);
+        ws.src_d.resize(order0 + targets.len(), Vector3::zeros());
     }
-    ws.order.clear();
-    ws.order.extend(0..targets.len());
-    ws.order
-        .sort_unstable_by_key(|&t| (model.marker_body[targets[t].marker], t));
+    let order = &mut ws.src_order[order0..order0 + targets.len()];
+    for (k, o) in order.iter_mut().enumerate() {
+        *o = k;
+    }
+    order.sort_unstable_by_key(|&t| (model.marker_body[targets[t].marker], t));
+    ws.order_used += targets.len();
+    let group0 = ws.src_groups.len();
     let mut m = 0;
-    let mut start = 0;
+    let mut start = order0;
     ws.groups.clear();
     ws.group_body.clear();
-    while start < ws.order.len() {
-        let body = model.marker_body[targets[ws.order[start]].marker];
+    while start < ws.order_used {
+        let body = model.marker_body[targets[ws.src_order[start]].marker];
         let mut end = start + 1;
-        while end < ws.order.len() && model.marker_body[targets[ws.order[end]].marker] == body {
+        while end < ws.order_used && model.marker_body[targets[ws.src_order[end]].marker] == body {
             end += 1;
         }
         let first_row = m;
         let k = end - start;
-        let group = &ws.order[start..end];
         let rel = |t: usize| data.marker_pos[targets[t].marker] - data.origin;
-        let rhs_of = |t: usize| {
-            Vector3::new(
-                ws.target_rhs[3 * t],
-                ws.target_rhs[3 * t + 1],
-                ws.target_rhs[3 * t + 2],
-            )
-        };
-        let c = group.iter().fold(Vector3::zeros(), |a, &t| a + rel(t)) / k as f64;
-        let mut sum_rhs = Vector3::zeros();
-        let mut moment = Vector3::zeros();
+        let c = ws.src_order[start..end]
+            .iter()
+            .fold(Vector3::zeros(), |a, &t| a + rel(t))
+            / k as f64;
         let mut ic = nalgebra::Matrix3::zeros();
-        for &t in group {
-            let d = rel(t) - c;
-            let r = rhs_of(t);
-            sum_rhs += r;
-            moment += d.cross(&r);
+        for o in start..end {
+            let d = rel(ws.src_order[o]) - c;
+            ws.src_d[o] = d;
             ic += nalgebra::Matrix3::identity() * d.norm_squared() - d * d.transpose();
         }
         // Translation at the centroid: rows √k e_a (Φ: moment c × √k e_a, force √k e_a).
@@ -982,14 +1264,12 @@ fn level_rows(
             let e = Vector3::ith(a, sk);
             let cm = c.cross(&e);
             phi[a] = [cm.x, cm.y, cm.z, e.x, e.y, e.z];
-            ws.rhs[m + a] = sum_rhs[a] / sk;
         }
         let mut count = 3;
-        // Rotation: I_c = Rᵀ R (upper R, unobserved pivots dropped), rows R_i (moment only),
-        // right-hand sides R⁻ᵀ Σ p̃ × rhs.
+        // Rotation: I_c = Rᵀ R (upper R, unobserved pivots dropped), rows R_i (moment only).
         let tol = 1e-10 * ic.trace();
         let mut r = [[0.0f64; 3]; 3];
-        let mut z = [0.0f64; 3];
+        let mut kept = [false; 3];
         for i in 0..3 {
             let mut piv = ic[(i, i)];
             for p in 0..i {
@@ -1008,13 +1288,8 @@ fn level_rows(
                 }
                 r[i][j] = x / rii;
             }
-            let mut zi = moment[i];
-            for p in 0..i {
-                zi -= r[p][i] * z[p];
-            }
-            z[i] = zi / rii;
+            kept[i] = true;
             phi[count] = [r[i][0], r[i][1], r[i][2], 0.0, 0.0, 0.0];
-            ws.rhs[m + count] = z[i];
             count += 1;
         }
         let rows = &mut ws.rows[m * n..(m + count) * n];
@@ -1027,28 +1302,99 @@ fn level_rows(
                 rows[r * n + j] = dot6(ph, t) * dj;
             }
         }
+        ws.src_groups.push(RowGroup {
+            first_row,
+            targets: (start, end),
+            sk,
+            r,
+            kept,
+        });
         m += count;
         ws.groups.push((first_row, m, k));
         ws.group_body.push(body);
         start = end;
     }
+    new_source(ws, set, m);
+    let s = ws.sources.last_mut().expect("just pushed");
+    s.groups = (group0, ws.src_groups.len());
     m
 }
 
-/// Solve one level in u-space and extend the projector chain.
+/// A marker source's right-hand sides from this step's targets and state: per target
+/// F* − J̇q̇ (F* = ẍ_d + kv (ẋ_d − ẋ) + kp (x_d − x)), compressed per body as its rows were
+/// ([`level_rows`]): Σ rhs_i / √k for the translation, R⁻ᵀ Σ p̃_i × rhs_i for the rotation.
+fn level_rhs(
+    model: &Model,
+    data: &Data,
+    ws: &mut Workspace,
+    targets: &[MarkerTarget],
+    g: Gains,
+    s: Source,
+) {
+    for (t, tg) in targets.iter().enumerate() {
+        let mk = tg.marker;
+        // ẋ = J q̇: the marker's velocity from its body's spatial velocity.
+        let (w, v) = data.cvel[model.marker_body[mk]];
+        let xdot = v + w.cross(&(data.marker_pos[mk] - data.origin));
+        for a in 0..3 {
+            let f_star = tg.x[2][a]
+                + g.kv * (tg.x[1][a] - xdot[a])
+                + g.kp * (tg.x[0][a] - data.marker_pos[mk][a]);
+            ws.target_rhs[3 * t + a] = f_star - data.marker_bias[mk][a];
+        }
+    }
+    let out = s.srhs_off;
+    for gi in s.groups.0..s.groups.1 {
+        let grp = ws.src_groups[gi];
+        let mut sum_rhs = Vector3::zeros();
+        let mut moment = Vector3::zeros();
+        for o in grp.targets.0..grp.targets.1 {
+            let t = ws.src_order[o];
+            let r = Vector3::new(
+                ws.target_rhs[3 * t],
+                ws.target_rhs[3 * t + 1],
+                ws.target_rhs[3 * t + 2],
+            );
+            sum_rhs += r;
+            moment += ws.src_d[o].cross(&r);
+        }
+        let row = out + grp.first_row;
+        for a in 0..3 {
+            ws.srhs[row + a] = sum_rhs[a] / grp.sk;
+        }
+        let mut count = 3;
+        let mut z = [0.0f64; 3];
+        for i in 0..3 {
+            if !grp.kept[i] {
+                continue;
+            }
+            let mut zi = moment[i];
+            for p in 0..i {
+                zi -= grp.r[p][i] * z[p];
+            }
+            z[i] = zi / grp.r[i][i];
+            ws.srhs[row + count] = z[i];
+            count += 1;
+        }
+    }
+}
+
+/// Form one level in u-space and extend the projector chain.
 ///
 /// The level's `m` rows in `ws.rows` cover `n` columns from `col0` (all DOFs, or one subtree
-/// of the root: stride n); `subtree` selects the solved levels whose factors apply (those of
-/// the same subtree). rhs ← rhs − K u; the rows are multiplied by the projector P of the
+/// of the root: stride n); `subtree` selects the formed levels whose factors apply (those of
+/// the same subtree). The rows K are kept (the solve takes rhs − K u) with their map to the
+/// latest source's right-hand sides (`split_rows`: `ws.row_map` and the root columns in
+/// `ws.root_map`; else row r is the source's r), then multiplied by the projector P of the
 /// levels above, X = K P, one level at a time as matrix products: X ← X − ((X X_jᵀ) W_j) X_j.
 /// With the level's Gram matrix G = X Xᵀ (the image of J̃ A⁻¹ J̃ᵀ) and the cutoff c, the
 /// damped inverse Λ = G (G² + c² I)⁻¹ = W — the eigenvalue map λ/(λ² + c²) without an
-/// eigen-decomposition, through one Cholesky factor of H = G² + c² I — gives u += Xᵀ W rhs
-/// and the level's factor I − Xᵀ W X: the image of the damped N = I − J̄ J̃, which leaves a
-/// near-singular direction to the levels below instead of blocking it. `cutoff` `None`
-/// solves exactly (W = G⁻¹, a hard projection). A level whose trace is at most `noise` lies
-/// in the range of the levels above and is skipped. Returns the number of eigenvalues of G
-/// above c (Sylvester's inertia of G − c I), when counted.
+/// eigen-decomposition, through one Cholesky factor of H = G² + c² I — gives the solve's
+/// u += Xᵀ W rhs and the level's factor I − Xᵀ W X: the image of the damped N = I − J̄ J̃,
+/// which leaves a near-singular direction to the levels below instead of blocking it.
+/// `cutoff` `None` solves exactly (W = G⁻¹, a hard projection). A level whose trace is at
+/// most `noise` lies in the range of the levels above and is skipped. Returns the number of
+/// eigenvalues of G above c (Sylvester's inertia of G − c I), when counted.
 fn prioritised_level(
     ws: &mut Workspace,
     block: Block,
@@ -1056,11 +1402,23 @@ fn prioritised_level(
     noise: f64,
     cutoff: Option<f64>,
     options: LevelOptions,
+    split_rows: bool,
 ) -> usize {
-    let Block { n, col0, subtree } = block;
+    let Block {
+        n,
+        col0: _,
+        subtree,
+    } = block;
+    let (k_off, map_off) = (ws.k_used, ws.map_used);
+    if k_off + m * n > ws.krows.len() || map_off + m > ws.row_src.len() {
+        return 0; // cannot happen with the capacity reserved in `ControlData::new`
+    }
+    ws.krows[k_off..k_off + m * n].copy_from_slice(&ws.rows[..m * n]);
     for r in 0..m {
-        let row = &ws.rows[r * n..(r + 1) * n];
-        ws.rhs[r] -= dot(row, &ws.u[col0..col0 + n]);
+        ws.row_src[map_off + r] = if split_rows { ws.row_map[r] } else { r };
+        if split_rows {
+            ws.kroot[map_off + r] = ws.root_map[r];
+        }
     }
     // X ← X P: the factors of the levels above, in order.
     for li in 0..ws.levels.len() {
@@ -1163,30 +1521,24 @@ fn prioritised_level(
             rank = count_above(gram, m, c, &mut ws.ldl);
         }
     }
-    // u += Xᵀ W rhs.
-    for i in 0..m {
-        ws.z[i] = dot(&w[i * m..(i + 1) * m], &ws.rhs[..m]);
-    }
     if factored {
-        cholesky_solve(h, m, &mut ws.z[..m]);
-        ws.wmat[w_off + m * m..w_off + 2 * m * m].copy_from_slice(h);
-    }
-    for i in 0..m {
-        axpy(
-            &mut ws.u[col0..col0 + n],
-            ws.z[i],
-            &ws.rows[i * n..(i + 1) * n],
-        );
+        ws.wmat[w_off + m * m..w_off + 2 * m * m].copy_from_slice(&ws.hmat[..m * m]);
     }
     ws.xrows[off..off + m * n].copy_from_slice(&ws.rows[..m * n]);
     ws.x_used += m * n;
     ws.w_used += if factored { 2 * m * m } else { m * m };
+    ws.k_used += m * n;
+    ws.map_used += m;
     ws.levels.push(LevelFactor {
         x_off: off,
         m,
         w_off,
         factored,
         block,
+        k_off,
+        map_off,
+        src: ws.sources.len() - 1,
+        split_rows,
     });
     rank
 }
@@ -1222,6 +1574,45 @@ struct LevelFactor {
     w_off: usize,
     factored: bool,
     block: Block,
+    /// Its rows K (m × block.n in `krows`), and from `map_off` in `row_src` (and, with
+    /// `split_rows`, in `kroot`: the rows' root columns) where each row's right-hand side
+    /// comes from in source `src`.
+    k_off: usize,
+    map_off: usize,
+    src: usize,
+    split_rows: bool,
+}
+
+/// Where a task's right-hand sides come from: the root level's targets on the root
+/// (`Root`) and the others (`Rest`), a marker level's (`Level`), or the joint task.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum TargetSet {
+    Root(usize),
+    Rest(usize),
+    Level(usize),
+    Limits,
+}
+
+/// One task's right-hand sides: `m` of them from `srhs_off` in `srhs`; a marker task's
+/// groups (one per body) in `src_groups`.
+#[derive(Debug, Clone, Copy)]
+struct Source {
+    set: TargetSet,
+    srhs_off: usize,
+    m: usize,
+    groups: (usize, usize),
+}
+
+/// How one body's marker rows compress the markers' right-hand sides ([`level_rows`]): the
+/// group's first row in its source, its targets' range in `src_order` (their offsets from
+/// the centroid in `src_d`), √k, and I_c's factor R with the pivots kept.
+#[derive(Debug, Clone, Copy)]
+struct RowGroup {
+    first_row: usize,
+    targets: (usize, usize),
+    sk: f64,
+    r: [[f64; 3]; 3],
+    kept: [bool; 3],
 }
 
 /// One row of the joint task: Σ_k `coef[k]` q̈[`dof` + k] = `acc`, over the joint's DOFs (one
@@ -1229,6 +1620,8 @@ struct LevelFactor {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct JointRow {
     pub dof: usize,
+    /// Which of the joint's coordinates (0 for a hinge).
+    pub coord: usize,
     pub coef: [f64; 3],
     pub acc: f64,
 }
@@ -1237,6 +1630,7 @@ impl JointRow {
     fn hinge(dof: usize, acc: f64) -> JointRow {
         JointRow {
             dof,
+            coord: 0,
             coef: [1.0, 0.0, 0.0],
             acc,
         }
@@ -1327,6 +1721,7 @@ fn joint_limit_rows_into(
                     if let Some(acc) = back(theta[i], rate, coords[i].range) {
                         rows.push(JointRow {
                             dof: d,
+                            coord: i,
                             coef: [r[0], r[1], r[2]],
                             acc,
                         });

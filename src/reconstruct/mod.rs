@@ -1121,9 +1121,16 @@ fn simulate(
                 }
             }
             let c4 = clock();
+            let formed = cd.formations;
             marker_space_step(&model, &data, &mut cd, &settings.control, &targets, &q_ref);
             let c5 = clock();
             cost.control_us += c5 - c4;
+            if cd.formations > formed {
+                cost.formations += 1;
+                cost.control_formed_us += c5 - c4;
+            } else {
+                cost.control_reused_us += c5 - c4;
+            }
             cost.steps += 1;
             data.qacc.copy_from_slice(&cd.qacc);
             if s == 0 {
@@ -1614,8 +1621,13 @@ pub struct StepCost {
     pub factor_us: f64,
     /// The markers' bias accelerations J̇q̇ (the law forms no Jacobian matrix).
     pub marker_bias_us: f64,
-    /// The prioritised control law (task projections).
+    /// The prioritised control law (task projections), over all steps.
     pub control_us: f64,
+    /// Steps that formed the task structure (`ControlSettings::refresh_m`), and the law's
+    /// mean cost on those steps and on the others, which solve the structure formed before.
+    pub formations: usize,
+    pub control_formed_us: f64,
+    pub control_reused_us: f64,
     /// Integration (the law gives q̈ itself).
     pub integration_us: f64,
     /// Once per run, before the first step: conditioning, scaling and the initial pose (ms).
@@ -1632,6 +1644,9 @@ impl StepCost {
         self.factor_us *= k;
         self.marker_bias_us *= k;
         self.control_us *= k;
+        self.control_formed_us *= 1e6 / self.formations.max(1) as f64;
+        self.control_reused_us *=
+            1e6 / (self.steps - self.formations.min(self.steps)).max(1) as f64;
         self.integration_us *= k;
         self.other_us *= k;
     }
@@ -1645,6 +1660,7 @@ pub fn benchmark_throw(
     duration_s: f64,
     variant: Variant,
     root_first: bool,
+    refresh_m: Option<f64>,
     clock: &dyn Fn() -> f64,
 ) -> Result<Summary, ReconstructError> {
     let s = crate::synth::synthesize(&crate::synth::SynthSpec {
@@ -1659,6 +1675,9 @@ pub fn benchmark_throw(
         ..Settings::default()
     };
     settings.control.root_first = root_first;
+    if let Some(r) = refresh_m {
+        settings.control.refresh_m = r;
+    }
     let r = reconstruct(
         &s.trial,
         Some(&s.static_trial),

@@ -98,9 +98,11 @@ pub fn bench_throw(duration_s: f64, variant: &str) -> Result<JsValue, JsError> {
         _ => Variant::Default,
     };
     let clock = performance_now();
-    // "default-no-root-first": the root task inside level 1's solve (slower).
+    // "default-no-root-first": the root task inside level 1's solve (slower);
+    // "default-every-step": the task structure formed at every step (no two rates).
     let root_first = variant != "default-no-root-first";
-    let s = crate::reconstruct::benchmark_throw(duration_s, v, root_first, &clock)
+    let refresh = (variant == "default-every-step").then_some(0.0);
+    let s = crate::reconstruct::benchmark_throw(duration_s, v, root_first, refresh, &clock)
         .map_err(|e| JsError::new(&e.to_string()))?;
     serde_wasm_bindgen::to_value(&s).map_err(|e| JsError::new(&e.to_string()))
 }
