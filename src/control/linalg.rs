@@ -435,6 +435,47 @@ pub fn cholesky_solve(u: &[f64], k: usize, x: &mut [f64]) {
     }
 }
 
+/// Copy the upper triangle of the k × k matrix `a` onto its strict lower one (a Cholesky
+/// factor's transpose beside it, for [`cholesky_solve_pair`]).
+pub fn mirror_upper(a: &mut [f64], k: usize) {
+    for i in 0..k {
+        for j in 0..i {
+            a[i * k + j] = a[j * k + i];
+        }
+    }
+}
+
+/// [`cholesky_solve`] for two vectors at once, with U's transpose in the strict lower
+/// triangle ([`mirror_upper`]): the backward pass reads rows instead of columns, and each
+/// load of U serves both vectors. Each vector gets exactly `cholesky_solve`'s operations in
+/// the same order.
+pub fn cholesky_solve_pair(u: &[f64], k: usize, x: &mut [f64], y: &mut [f64]) {
+    let (x, y) = (&mut x[..k], &mut y[..k]);
+    for i in 0..k {
+        let d = u[i * k + i];
+        let (xi, yi) = (x[i] * d, y[i] * d);
+        x[i] = xi;
+        y[i] = yi;
+        let row = &u[i * k + i + 1..(i + 1) * k];
+        for ((xj, yj), &uij) in x[i + 1..].iter_mut().zip(y[i + 1..].iter_mut()).zip(row) {
+            *xj -= uij * xi;
+            *yj -= uij * yi;
+        }
+    }
+    for i in (0..k).rev() {
+        let d = u[i * k + i];
+        let (xi, yi) = (x[i] * d, y[i] * d);
+        x[i] = xi;
+        y[i] = yi;
+        // Row i's strict lower part: U's column i above the diagonal.
+        let col = &u[i * k..i * k + i];
+        for ((xj, yj), &uji) in x[..i].iter_mut().zip(y[..i].iter_mut()).zip(col) {
+            *xj -= uji * xi;
+            *yj -= uji * yi;
+        }
+    }
+}
+
 /// The number of eigenvalues of the symmetric k × k matrix `a` above `c`: the positive
 /// pivots of an LDLᵀ factorisation of a − c I (Sylvester's law of inertia); `w` is k × k
 /// scratch.
@@ -601,6 +642,16 @@ mod tests {
             for i in 0..k {
                 assert!((x1[i] - x[i * p + 2]).abs() < 1e-12, "k = {k}");
             }
+            // Two at once on the mirrored factor: each exactly as alone.
+            let mut lm = l.clone();
+            mirror_upper(&mut lm, k);
+            let mut x2: Vec<f64> = (0..k).map(|i| b[i * p + 2]).collect();
+            let mut y2: Vec<f64> = (0..k).map(|i| b[i * p + 4]).collect();
+            cholesky_solve_pair(&lm, k, &mut x2, &mut y2);
+            let mut y1: Vec<f64> = (0..k).map(|i| b[i * p + 4]).collect();
+            cholesky_solve(&l, k, &mut y1);
+            assert_eq!(x2, x1, "k = {k}");
+            assert_eq!(y2, y1, "k = {k}");
             let mut w = vec![0.0; k * k];
             assert_eq!(count_above(&a, k, 0.0, &mut w), k);
             assert_eq!(count_above(&a, k, 1e6, &mut w), 0);

@@ -27,8 +27,8 @@ pub mod linalg;
 use crate::dynamics::Data;
 use crate::model::{JointKind, Model};
 use linalg::{
-    axpy, cholesky_in_place, cholesky_solve, cholesky_solve_many, count_above, dot, gemm,
-    gemm_symmetric, transpose, Mat,
+    cholesky_in_place, cholesky_solve_many, cholesky_solve_pair, count_above, dot, gemm,
+    gemm_symmetric, mirror_upper, transpose, Mat,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -246,6 +246,7 @@ struct Workspace {
     /// Scratch vectors of the row count.
     y: Vec<f64>,
     z: Vec<f64>,
+    zv: Vec<f64>,
     /// The solution in u-space, and scratch vectors of length nv.
     u: Vec<f64>,
     v: Vec<f64>,
@@ -370,6 +371,7 @@ impl ControlData {
                 ldl: vec![0.0; cap * cap],
                 y: vec![0.0; cap],
                 z: vec![0.0; cap],
+                zv: vec![0.0; cap],
                 u: vec![0.0; n],
                 v: vec![0.0; n],
                 dq_ref: vec![0.0; n],
@@ -984,34 +986,8 @@ fn solve_levels(
         }
     }
 
-    // The levels in order: rhs − K u, then u += Xᵀ W rhs.
-    for li in 0..ws.levels.len() {
-        let l = ws.levels[li];
-        let Block { n: w, col0, .. } = l.block;
-        let m = l.m;
-        let src = ws.sources[l.src].srhs_off;
-        for r in 0..m {
-            let mut x = ws.srhs[src + ws.row_src[l.map_off + r]];
-            if l.split_rows {
-                x -= dot(&ws.kroot[l.map_off + r], &ws.u[..ROOT_DOFS]);
-            }
-            let k = &ws.krows[l.k_off + r * w..l.k_off + (r + 1) * w];
-            ws.rhs[r] = x - dot(k, &ws.u[col0..col0 + w]);
-        }
-        let wm = &ws.wmat[l.w_off..];
-        for i in 0..m {
-            ws.z[i] = dot(&wm[i * m..(i + 1) * m], &ws.rhs[..m]);
-        }
-        if l.factored {
-            cholesky_solve(&wm[m * m..2 * m * m], m, &mut ws.z[..m]);
-        }
-        let x = &ws.xrows[l.x_off..];
-        for i in 0..m {
-            axpy(&mut ws.u[col0..col0 + w], ws.z[i], &x[i * w..(i + 1) * w]);
-        }
-    }
-
-    // Posture and damping: Δu = Pᵀ D^½ L (−kp (q ⊖ q_ref) − kv q̇).
+    // Posture and damping: Δu = Pᵀ D^½ L (−kp (q ⊖ q_ref) − kv q̇), with Pᵀ = F_L ⋯ F_1
+    // (each factor symmetric) applied level by level below, F_1 first.
     let p = settings.posture;
     let l6 = &ws.l6;
     // (L v)_i = v_i + l_i · Σ_{ancestors j} S_j v_j, root first.
@@ -1023,25 +999,42 @@ fn solve_levels(
         ws.acc6[i] = a;
         ws.v[i] = s * ws.d_sqrt[i];
     }
-    // Pᵀ = F_L ⋯ F_1 (each factor symmetric): F_1 first. Factors of different subtrees act
-    // on disjoint columns and commute.
+    // The levels in order: rhs − K u, then u += Xᵀ W rhs; and the posture's v ← v − Xᵀ W X v
+    // (the two are independent: one pass over each level's X and W serves both). Factors of
+    // different subtrees act on disjoint columns and commute. A factored level keeps G and
+    // H's factor: W = H⁻¹ G.
     for li in 0..ws.levels.len() {
         let l = ws.levels[li];
         let Block { n: w, col0, .. } = l.block;
-        let (x, wm) = (&ws.xrows[l.x_off..], &ws.wmat[l.w_off..]);
-        let v = &mut ws.v[col0..col0 + w];
-        // v ← v − Xᵀ W X v (W = H⁻¹ G; the last level keeps G and H's factor instead).
-        for i in 0..l.m {
-            ws.y[i] = dot(&x[i * w..(i + 1) * w], v);
+        let m = l.m;
+        let src = ws.sources[l.src].srhs_off;
+        let x = &ws.xrows[l.x_off..];
+        for r in 0..m {
+            let mut b = ws.srhs[src + ws.row_src[l.map_off + r]];
+            if l.split_rows {
+                b -= dot(&ws.kroot[l.map_off + r], &ws.u[..ROOT_DOFS]);
+            }
+            let k = &ws.krows[l.k_off + r * w..l.k_off + (r + 1) * w];
+            ws.rhs[r] = b - dot(k, &ws.u[col0..col0 + w]);
+            ws.y[r] = dot(&x[r * w..(r + 1) * w], &ws.v[col0..col0 + w]);
         }
-        for i in 0..l.m {
-            ws.z[i] = dot(&wm[i * l.m..(i + 1) * l.m], &ws.y[..l.m]);
+        let wm = &ws.wmat[l.w_off..];
+        for i in 0..m {
+            let wi = &wm[i * m..(i + 1) * m];
+            ws.z[i] = dot(wi, &ws.rhs[..m]);
+            ws.zv[i] = dot(wi, &ws.y[..m]);
         }
         if l.factored {
-            cholesky_solve(&wm[l.m * l.m..2 * l.m * l.m], l.m, &mut ws.z[..l.m]);
+            cholesky_solve_pair(&wm[m * m..2 * m * m], m, &mut ws.z, &mut ws.zv);
         }
-        for i in 0..l.m {
-            axpy(v, -ws.z[i], &x[i * w..(i + 1) * w]);
+        for i in 0..m {
+            let (a, c) = (ws.z[i], -ws.zv[i]);
+            let xi = &x[i * w..(i + 1) * w];
+            let (u, v) = (&mut ws.u[col0..col0 + w], &mut ws.v[col0..col0 + w]);
+            for j in 0..w {
+                u[j] += a * xi[j];
+                v[j] += c * xi[j];
+            }
         }
     }
     for k in 0..n {
@@ -1522,7 +1515,9 @@ fn prioritised_level(
         }
     }
     if factored {
-        ws.wmat[w_off + m * m..w_off + 2 * m * m].copy_from_slice(&ws.hmat[..m * m]);
+        let hf = &mut ws.wmat[w_off + m * m..w_off + 2 * m * m];
+        hf.copy_from_slice(&ws.hmat[..m * m]);
+        mirror_upper(hf, m);
     }
     ws.xrows[off..off + m * n].copy_from_slice(&ws.rows[..m * n]);
     ws.x_used += m * n;
