@@ -1161,22 +1161,27 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
     let mut rows = Vec::new();
     // The default; the task structure formed at every step (one rate); the root inside
     // level 1's solve; the paper's model.
-    for (v, root_first, refresh) in [
+    // The runs of the configurations alternate, so that a machine whose speed drifts
+    // (a shared one) slows them alike.
+    let configs = [
         (Variant::Default, true, None),
         (Variant::Default, true, Some(0.0)),
         (Variant::Default, false, None),
         (Variant::Paper, true, None),
-    ] {
-        let mut best: Option<markerspace::reconstruct::Summary> = None;
-        for _ in 0..repeat {
+    ];
+    let mut best: Vec<Option<markerspace::reconstruct::Summary>> = vec![None; configs.len()];
+    for _ in 0..repeat {
+        for (i, &(v, root_first, refresh)) in configs.iter().enumerate() {
             let s =
                 markerspace::reconstruct::benchmark_throw(duration, v, root_first, refresh, &clock)
                     .map_err(|e| e.to_string())?;
-            if best.as_ref().is_none_or(|b| s.wall_s < b.wall_s) {
-                best = Some(s);
+            if best[i].as_ref().is_none_or(|b| s.wall_s < b.wall_s) {
+                best[i] = Some(s);
             }
         }
-        rows.push((v, root_first, refresh, best.expect("at least one run")));
+    }
+    for (&(v, root_first, refresh), b) in configs.iter().zip(best) {
+        rows.push((v, root_first, refresh, b.expect("at least one run")));
     }
     let (fast_us, solve_us, dense_us) = control_step_costs();
     if json {

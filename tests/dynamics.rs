@@ -139,6 +139,34 @@ fn inverse_dynamics_inverts_forward_dynamics_and_ltdl_solves_like_dense() {
     }
 }
 
+/// A(q) v by RNEA without velocities or gravity (`mass_times`) is the CRBA's mass matrix
+/// times v, on both variants.
+#[test]
+fn the_mass_matrix_times_a_vector_by_rnea_is_the_crba_product() {
+    for v in [Variant::Default, Variant::Paper] {
+        let m = model(v);
+        let mut d = Data::new(&m);
+        let n = m.nv;
+        for seed in [5, 23] {
+            random_state(&m, &mut d, seed);
+            dynamics::state_for_control(&m, &mut d);
+            let x: Vec<f64> = (0..n).map(|k| ((k * 13 % 7) as f64 - 3.0) * 0.7).collect();
+            let mut scratch = vec![Default::default(); m.nbody];
+            let mut out = vec![0.0; n];
+            dynamics::mass_times(&m, &d, &x, &mut scratch, &mut out);
+            let scale = d.mass_matrix.iter().fold(0.0f64, |a, y| a.max(y.abs()));
+            for i in 0..n {
+                let want: f64 = (0..n).map(|j| d.mass_matrix[i * n + j] * x[j]).sum();
+                assert!(
+                    (out[i] - want).abs() < 1e-12 * scale,
+                    "{v:?} seed {seed}, DOF {i}: {} against {want}",
+                    out[i]
+                );
+            }
+        }
+    }
+}
+
 /// The articulated-body form of the factor (D, and L[k][j] = l_k · S_j) is the LTDL factor
 /// of the mass matrix the CRBA forms, on both variants and at several random states.
 #[test]

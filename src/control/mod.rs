@@ -302,6 +302,8 @@ struct Workspace {
     src_groups: Vec<RowGroup>,
     src_order: Vec<usize>,
     src_d: Vec<Vector3<f64>>,
+    /// One spatial vector per body (scratch).
+    spatial: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Elements of `xrows`/`xt`, `wmat`, `krows`, `row_src`/`kroot`, `srhs` and `src_order`
     /// in use by the formed levels.
     x_used: usize,
@@ -402,6 +404,7 @@ impl ControlData {
                 src_groups: Vec::with_capacity(nm.max(1)),
                 src_order: vec![0; nm],
                 src_d: vec![Vector3::zeros(); nm],
+                spatial: vec![(Vector3::zeros(), Vector3::zeros()); model.nbody],
                 x_used: 0,
                 w_used: 0,
                 k_used: 0,
@@ -649,7 +652,36 @@ pub fn marker_space_step(
     levels: &[Vec<MarkerTarget>],
     q_ref: &[f64],
 ) {
-    let reuse = settings.refresh_m > 0.0 && structure_holds(model, data, cd, settings, levels);
+    let reuse = formed_structure_holds(model, data, cd, settings, levels);
+    marker_space_step_reusing(model, data, cd, settings, levels, q_ref, reuse);
+}
+
+/// Whether this step may solve the task structure formed before (two rates: see
+/// [`marker_space_step`]; never with `refresh_m` 0). Needs the kinematics current; the
+/// joint task's right-hand sides are taken from this state when it holds.
+pub fn formed_structure_holds(
+    model: &Model,
+    data: &Data,
+    cd: &mut ControlData,
+    settings: &ControlSettings,
+    levels: &[Vec<MarkerTarget>],
+) -> bool {
+    settings.refresh_m > 0.0 && structure_holds(model, data, cd, settings, levels)
+}
+
+/// [`marker_space_step`] with the choice made by the caller: `reuse` only where
+/// [`formed_structure_holds`] said so for this state. A step that reuses reads neither the
+/// mass matrix nor its factor (Γ = A q̈ + b + g by RNEA), so the caller may leave
+/// `dynamics::factor_articulated` out of it.
+pub fn marker_space_step_reusing(
+    model: &Model,
+    data: &Data,
+    cd: &mut ControlData,
+    settings: &ControlSettings,
+    levels: &[Vec<MarkerTarget>],
+    q_ref: &[f64],
+    reuse: bool,
+) {
     if !reuse {
         form_levels(model, data, cd, settings, levels);
         cd.formations += 1;
@@ -1057,24 +1089,10 @@ fn solve_levels(
             carry_to_parent(&mut ws.acc6, model.dof_parent[i], i, t, &l6[i]);
         }
     } else {
-        // Γ = Lᵀ D L q̈ + b + g with this step's factor: L q̈ root first, then Lᵀ leaf first.
-        let (lf, s6) = (&data.factor_l, |i: usize| {
-            let (w, v) = data.cdof[i];
-            [w.x, w.y, w.z, v.x, v.y, v.z]
-        });
+        // Γ = A q̈ + b + g with this step's mass matrix (by RNEA: its factor is not needed).
+        crate::dynamics::mass_times(model, data, &cd.qacc, &mut ws.spatial, &mut cd.torque);
         for i in 0..n {
-            let x = cd.qacc[i];
-            let mut a = model.dof_parent[i].map_or([0.0; 6], |pj| ws.acc6[pj]);
-            let s = x + dot6(&lf[i], &a);
-            axpy6(&mut a, x, &s6(i));
-            ws.acc6[i] = a;
-            ws.v[i] = s * data.factor_d[i];
-        }
-        ws.acc6.fill([0.0; 6]);
-        for i in (0..n).rev() {
-            let t = ws.v[i];
-            cd.torque[i] = t + dot6(&s6(i), &ws.acc6[i]) + data.bias[i];
-            carry_to_parent(&mut ws.acc6, model.dof_parent[i], i, t, &lf[i]);
+            cd.torque[i] += data.bias[i];
         }
     }
 }

@@ -289,6 +289,43 @@ pub fn rnea(model: &Model, data: &mut Data, qacc: Option<&[f64]>, gravity: bool)
     }
 }
 
+/// out = A(q) v, the mass matrix times `v`, by RNEA without velocities or gravity (after
+/// [`kinematics`]; the matrix is not formed): body accelerations from v root first, their
+/// inertial forces summed leaf first. `scratch` holds one spatial vector per body.
+pub fn mass_times(
+    model: &Model,
+    data: &Data,
+    v: &[f64],
+    scratch: &mut [(V3, V3)],
+    out: &mut [f64],
+) {
+    let zero = (V3::zeros(), V3::zeros());
+    for b in 0..model.nbody {
+        let mut a = model.body_parent[b].map_or(zero, |p| scratch[p]);
+        let d = model.dof_adr[b];
+        for k in d..d + model.joint_kind[b].sizes().1 {
+            a = add(&a, &scale(&data.cdof[k], v[k]));
+        }
+        scratch[b] = a;
+    }
+    // scratch[b] turns from body b's acceleration into the force its subtree needs: a
+    // child's comes after (and is added to) its parent's own.
+    for b in 0..model.nbody {
+        let (m, c, ic) = (model.body_mass[b], data.com[b], data.inertia[b]);
+        scratch[b] = inertia_times(m, &c, &ic, &scratch[b]);
+    }
+    for b in (0..model.nbody).rev() {
+        let f = scratch[b];
+        let d = model.dof_adr[b];
+        for k in d..d + model.joint_kind[b].sizes().1 {
+            out[k] = dot(&data.cdof[k], &f);
+        }
+        if let Some(p) = model.body_parent[b] {
+            scratch[p] = add(&scratch[p], &f);
+        }
+    }
+}
+
 /// Bias forces b + g (Coriolis, centrifugal and gravity: MuJoCo's `qfrc_bias`) into
 /// `data.bias`: RNEA with q̈ = 0.
 pub fn bias_forces(model: &Model, data: &mut Data) {

@@ -8,7 +8,9 @@ pub mod ground;
 
 use crate::c3d::C3d;
 use crate::control::hierarchy::{assign_levels, Hierarchy};
-use crate::control::{marker_space_step, ControlData, ControlSettings, MarkerTarget};
+use crate::control::{
+    formed_structure_holds, marker_space_step_reusing, ControlData, ControlSettings, MarkerTarget,
+};
 use crate::dynamics::ik::{solve_pose, Target};
 use crate::dynamics::{self, Data};
 use crate::model::default::Variant;
@@ -1033,8 +1035,12 @@ fn simulate(
             ground.apply(&mut data, traj.rate, t);
             let c1 = clock();
             // The control law reads the mass matrix's factor only, in articulated-body
-            // form: the matrix itself is not formed.
-            dynamics::factor_articulated(&model, &mut data);
+            // form (the matrix itself is not formed), and only where it forms its task
+            // structure: a step solving the structure formed before does not read it.
+            let reuse = formed_structure_holds(&model, &data, &mut cd, &settings.control, &targets);
+            if !reuse {
+                dynamics::factor_articulated(&model, &mut data);
+            }
             let c2 = clock();
             dynamics::marker_bias_accelerations(&model, &mut data);
             let c3 = clock();
@@ -1122,7 +1128,15 @@ fn simulate(
             }
             let c4 = clock();
             let formed = cd.formations;
-            marker_space_step(&model, &data, &mut cd, &settings.control, &targets, &q_ref);
+            marker_space_step_reusing(
+                &model,
+                &data,
+                &mut cd,
+                &settings.control,
+                &targets,
+                &q_ref,
+                reuse,
+            );
             let c5 = clock();
             cost.control_us += c5 - c4;
             if cd.formations > formed {
