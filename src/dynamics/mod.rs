@@ -292,6 +292,7 @@ pub fn rnea(model: &Model, data: &mut Data, qacc: Option<&[f64]>, gravity: bool)
 /// out = A(q) v, the mass matrix times `v`, by RNEA without velocities or gravity (after
 /// [`kinematics`]; the matrix is not formed): body accelerations from v root first, their
 /// inertial forces summed leaf first. `scratch` holds one spatial vector per body.
+#[allow(clippy::needless_range_loop)] // bodies and DOFs index several arrays alike
 pub fn mass_times(
     model: &Model,
     data: &Data,
