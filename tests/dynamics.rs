@@ -155,12 +155,11 @@ fn the_mass_matrix_times_a_vector_by_rnea_is_the_crba_product() {
             let mut out = vec![0.0; n];
             dynamics::mass_times(&m, &d, &x, &mut scratch, &mut out);
             let scale = d.mass_matrix.iter().fold(0.0f64, |a, y| a.max(y.abs()));
-            for i in 0..n {
+            for (i, got) in out.iter().enumerate() {
                 let want: f64 = (0..n).map(|j| d.mass_matrix[i * n + j] * x[j]).sum();
                 assert!(
-                    (out[i] - want).abs() < 1e-12 * scale,
-                    "{v:?} seed {seed}, DOF {i}: {} against {want}",
-                    out[i]
+                    (got - want).abs() < 1e-12 * scale,
+                    "{v:?} seed {seed}, DOF {i}: {got} against {want}"
                 );
             }
         }
