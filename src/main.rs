@@ -190,7 +190,7 @@ mod cli {
         /// Two-rate control: the task structure (rows, projections, damped inverses) is
         /// formed again once a tracked model marker has moved this far (mm) since it was
         /// formed; 0 forms it every step.
-        #[arg(long, value_name = "MM", default_value_t = 10.0)]
+        #[arg(long, value_name = "MM", default_value_t = 20.0)]
         refresh_mm: f64,
         /// Marker stiffness kp (1/s²) for every level (critically damped).
         #[arg(long, value_name = "KP")]

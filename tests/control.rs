@@ -237,14 +237,32 @@ fn moved(m: &Model, d: &Data, dq: f64, shift: [f64; 3]) -> Data {
 /// Two rates: a step between formations solves the structure formed before for its own
 /// state. At the state it was formed in, that is the formed step itself; the structure is
 /// formed again when the targets change or a marker moves `refresh_m` relative to the root,
-/// not when the whole body moves along; and its torques are those of its own state's
-/// dynamics, A q̈ + b + g = Γ.
+/// not when the whole body moves along; its torques are those of its own state's dynamics,
+/// A q̈ + b + g = Γ; and a solve that would miss the first level's accelerations by more
+/// than the tolerance is rejected for a formed step.
 #[test]
 fn a_structure_formed_before_serves_until_the_markers_move() {
     let (m, d, q_ref) = setup(Variant::Default, 4);
     let all: Vec<usize> = (0..m.marker_name.len()).collect();
     let levels = assign_levels(&m, &all);
-    let t = targets(&d, &levels, 4);
+    // Targets the model is near, as in a tracked capture: its own markers where they are
+    // and as they move (moderate accelerations).
+    let t: Vec<Vec<MarkerTarget>> = levels
+        .iter()
+        .map(|l| {
+            l.iter()
+                .map(|&mk| {
+                    let p = d.marker_pos[mk];
+                    let (w, v) = d.cvel[m.marker_body[mk]];
+                    let pv = v + w.cross(&(p - d.origin));
+                    MarkerTarget {
+                        marker: mk,
+                        x: [[p.x, p.y, p.z], [pv.x, pv.y, pv.z], [0.0; 3]],
+                    }
+                })
+                .collect()
+        })
+        .collect();
     let s = ControlSettings::default();
     assert!(s.refresh_m > 0.0);
     let every = ControlSettings {
@@ -270,19 +288,21 @@ fn a_structure_formed_before_serves_until_the_markers_move() {
     // The whole body carried 0.5 m along: the same structure, and the result of forming it
     // there (the law's quantities are about the root's origin).
     let along = moved(&m, &d, 0.0, [0.5, -0.3, 0.0]);
-    let t_along: Vec<Vec<MarkerTarget>> = t
-        .iter()
-        .map(|l| {
-            l.iter()
-                .map(|tg| {
-                    let mut x = tg.x;
-                    x[0][0] += 0.5;
-                    x[0][1] -= 0.3;
-                    MarkerTarget { x, ..*tg }
-                })
-                .collect()
-        })
-        .collect();
+    let shift = |t: &[Vec<MarkerTarget>]| -> Vec<Vec<MarkerTarget>> {
+        t.iter()
+            .map(|l| {
+                l.iter()
+                    .map(|tg| {
+                        let mut x = tg.x;
+                        x[0][0] += 0.5;
+                        x[0][1] -= 0.3;
+                        MarkerTarget { x, ..*tg }
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let t_along = shift(&t);
     marker_space_step(&m, &along, &mut cd, &s, &t_along, &q_ref);
     assert_eq!(cd.formations, 1, "a translation formed it again");
     let fresh = run_fast(&m, &along, &every, &t_along, &q_ref);
@@ -292,18 +312,18 @@ fn a_structure_formed_before_serves_until_the_markers_move() {
         "translated: Γ differs from the formed step's by {e:.2e}"
     );
 
-    // Bent a little (markers move < 10 mm): solved with the old structure, close to the
-    // formed step, and consistent with this state's dynamics.
+    // Bent a little (the markers move well under `refresh_m`): solved with the old
+    // structure, close to the formed step, and consistent with this state's dynamics.
     let bent = moved(&m, &d, 0.002, [0.0; 3]);
     let most = (0..m.marker_name.len())
         .map(|k| (bent.marker_pos[k] - bent.origin - (d.marker_pos[k] - d.origin)).norm())
         .fold(0.0, f64::max);
     assert!(
-        most > 1e-4 && most < s.refresh_m,
+        most > 1e-3 && most < s.refresh_m,
         "markers moved {most:.4} m"
     );
     marker_space_step(&m, &bent, &mut cd, &s, &t, &q_ref);
-    assert_eq!(cd.formations, 1);
+    assert_eq!((cd.formations, cd.rejected), (1, 0));
     let n = m.nv;
     let a_qacc: Vec<f64> = (0..n)
         .map(|i| {
@@ -322,14 +342,23 @@ fn a_structure_formed_before_serves_until_the_markers_move() {
         "q̈ differs from the formed step's by {e:.2e}"
     );
 
+    // The same markers asked for large accelerations there: the old rows would miss the
+    // first level's by more than the tolerance, so that solve is rejected and the structure
+    // formed, with the formed step's result.
+    let hard = targets(&bent, &levels, 4);
+    marker_space_step(&m, &bent, &mut cd, &s, &hard, &q_ref);
+    assert_eq!((cd.formations, cd.rejected), (2, 1));
+    let fresh = run_fast(&m, &bent, &every, &hard, &q_ref);
+    assert_eq!(cd.qacc, fresh.qacc);
+
     // Bent further (markers move more than `refresh_m`), or a target dropped: formed again.
     let far = moved(&m, &d, 0.05, [0.0; 3]);
     marker_space_step(&m, &far, &mut cd, &s, &t, &q_ref);
-    assert_eq!(cd.formations, 2, "markers moved far, not formed again");
+    assert_eq!(cd.formations, 3, "markers moved far, not formed again");
     let mut fewer = t.clone();
     fewer[1].pop();
     marker_space_step(&m, &far, &mut cd, &s, &fewer, &q_ref);
-    assert_eq!(cd.formations, 3, "a target dropped, not formed again");
+    assert_eq!(cd.formations, 4, "a target dropped, not formed again");
     let fresh = run_fast(&m, &far, &every, &fewer, &q_ref);
     assert_eq!(cd.qacc, fresh.qacc);
 }

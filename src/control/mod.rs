@@ -128,7 +128,7 @@ fn yes() -> bool {
 }
 
 fn default_refresh_m() -> f64 {
-    0.01
+    0.02
 }
 
 impl Default for ControlSettings {
@@ -203,8 +203,10 @@ pub struct ControlData {
     /// default; off evaluates the same law on all DOFs at once, for tests).
     pub split_subtrees: bool,
     /// Steps that formed the task structure (the others solved the one formed before:
-    /// `ControlSettings::refresh_m`).
+    /// `ControlSettings::refresh_m`), and steps whose solve of the formed one was rejected
+    /// and formed instead.
     pub formations: usize,
+    pub rejected: usize,
     /// Whether a structure is formed, for which targets (level, marker) in order, and the
     /// model markers' positions when it was.
     formed: bool,
@@ -302,6 +304,9 @@ struct Workspace {
     src_groups: Vec<RowGroup>,
     src_order: Vec<usize>,
     src_d: Vec<Vector3<f64>>,
+    /// Per body Σ S_j q̈_j over its path, with this state's S_j and as formed (scratch).
+    body_acc: Vec<[f64; 6]>,
+    body_acc_formed: Vec<[f64; 6]>,
     /// One spatial vector per body (scratch).
     spatial: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Elements of `xrows`/`xt`, `wmat`, `krows`, `row_src`/`kroot`, `srhs` and `src_order`
@@ -347,6 +352,7 @@ impl ControlData {
             limits_active: 0,
             split_subtrees: true,
             formations: 0,
+            rejected: 0,
             formed: false,
             formed_targets: Vec::with_capacity(nm),
             formed_pos: vec![Vector3::zeros(); nm],
@@ -405,6 +411,8 @@ impl ControlData {
                 src_order: vec![0; nm],
                 src_d: vec![Vector3::zeros(); nm],
                 spatial: vec![(Vector3::zeros(), Vector3::zeros()); model.nbody],
+                body_acc: vec![[0.0; 6]; model.nbody],
+                body_acc_formed: vec![[0.0; 6]; model.nbody],
                 x_used: 0,
                 w_used: 0,
                 k_used: 0,
@@ -653,7 +661,9 @@ pub fn marker_space_step(
     q_ref: &[f64],
 ) {
     let reuse = formed_structure_holds(model, data, cd, settings, levels);
-    marker_space_step_reusing(model, data, cd, settings, levels, q_ref, reuse);
+    if !marker_space_step_reusing(model, data, cd, settings, levels, q_ref, reuse) {
+        marker_space_step_reusing(model, data, cd, settings, levels, q_ref, false);
+    }
 }
 
 /// Whether this step may solve the task structure formed before (two rates: see
@@ -672,7 +682,9 @@ pub fn formed_structure_holds(
 /// [`marker_space_step`] with the choice made by the caller: `reuse` only where
 /// [`formed_structure_holds`] said so for this state. A step that reuses reads neither the
 /// mass matrix nor its factor (Γ = A q̈ + b + g by RNEA), so the caller may leave
-/// `dynamics::factor_articulated` out of it.
+/// `dynamics::factor_articulated` out of it. Returns false when the formed structure failed
+/// this step after all ([`solve_holds`]): its results are to be discarded, and the caller must
+/// form it (with the factor current: `reuse` false).
 pub fn marker_space_step_reusing(
     model: &Model,
     data: &Data,
@@ -681,13 +693,67 @@ pub fn marker_space_step_reusing(
     levels: &[Vec<MarkerTarget>],
     q_ref: &[f64],
     reuse: bool,
-) {
+) -> bool {
     if !reuse {
         form_levels(model, data, cd, settings, levels);
         cd.formations += 1;
     }
     solve_levels(model, data, cd, settings, levels, q_ref, !reuse);
+    if reuse && !solve_holds(model, data, cd, settings) {
+        cd.formed = false;
+        cd.rejected += 1;
+        return false;
+    }
+    true
 }
+
+/// Every tracked marker gets J q̈ from the formed rows J_f where this state's rows J apply:
+/// its acceleration is off by (J − J_f) q̈. Where a level is near singular that is not small
+/// (a straight knee at heel strike, a straight elbow: the damped inverse turns with the
+/// configuration), and solving the same structure again would feed it back. The formed
+/// structure holds while every such error stays below what the first level's stiffness turns
+/// into 5 % of `refresh_m` (kp · 0.05 · refresh_m: 2.5 m/s² at the defaults), a lasting
+/// position error of that size.
+fn solve_holds(
+    model: &Model,
+    data: &Data,
+    cd: &mut ControlData,
+    settings: &ControlSettings,
+) -> bool {
+    let Some(&(first, _)) = cd.formed_targets.first() else {
+        return true;
+    };
+    let ws = &mut cd.ws;
+    for b in 0..model.nbody {
+        let (mut now, mut then) = model.body_parent[b].map_or(([0.0; 6], [0.0; 6]), |p| {
+            (ws.body_acc[p], ws.body_acc_formed[p])
+        });
+        let d0 = model.dof_adr[b];
+        for j in d0..d0 + model.joint_kind[b].sizes().1 {
+            let (w, v) = data.cdof[j];
+            axpy6(&mut now, cd.qacc[j], &[w.x, w.y, w.z, v.x, v.y, v.z]);
+            axpy6(&mut then, cd.qacc[j], &ws.s6[j]);
+        }
+        ws.body_acc[b] = now;
+        ws.body_acc_formed[b] = then;
+    }
+    let at = |c: &[f64; 6], p: Vector3<f64>| {
+        Vector3::new(c[3], c[4], c[5]) + Vector3::new(c[0], c[1], c[2]).cross(&p)
+    };
+    let kp = settings.levels[first.min(settings.levels.len() - 1)].kp;
+    let tol2 = (kp * REUSE_TOLERANCE * settings.refresh_m).powi(2);
+    cd.formed_targets.iter().all(|&(_, m)| {
+        let b = model.marker_body[m];
+        let now = at(&ws.body_acc[b], data.marker_pos[m] - data.origin);
+        let then = at(&ws.body_acc_formed[b], cd.formed_pos[m] - cd.formed_origin);
+        // (A NaN fails.)
+        (now - then).norm_squared() <= tol2
+    })
+}
+
+/// The lasting error a reused structure may leave a marker, as a fraction of
+/// `ControlSettings::refresh_m` ([`solve_holds`]).
+const REUSE_TOLERANCE: f64 = 0.05;
 
 /// Whether the structure formed last still serves this step: formed at all, for the same
 /// targets level by level, the same joints held at their limits (their rows' right-hand

@@ -1128,15 +1128,13 @@ fn simulate(
             }
             let c4 = clock();
             let formed = cd.formations;
-            marker_space_step_reusing(
-                &model,
-                &data,
-                &mut cd,
-                &settings.control,
-                &targets,
-                &q_ref,
-                reuse,
-            );
+            let control = &settings.control;
+            if !marker_space_step_reusing(&model, &data, &mut cd, control, &targets, &q_ref, reuse)
+            {
+                // The formed structure failed this step: form it, with the factor.
+                dynamics::factor_articulated(&model, &mut data);
+                marker_space_step_reusing(&model, &data, &mut cd, control, &targets, &q_ref, false);
+            }
             let c5 = clock();
             cost.control_us += c5 - c4;
             if cd.formations > formed {
