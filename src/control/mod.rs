@@ -666,19 +666,6 @@ pub fn marker_space_step(
     }
 }
 
-/// Whether this step may solve the task structure formed before (two rates: see
-/// [`marker_space_step`]; never with `refresh_m` 0). Needs the kinematics current; the
-/// joint task's right-hand sides are taken from this state when it holds.
-pub fn formed_structure_holds(
-    model: &Model,
-    data: &Data,
-    cd: &mut ControlData,
-    settings: &ControlSettings,
-    levels: &[Vec<MarkerTarget>],
-) -> bool {
-    settings.refresh_m > 0.0 && structure_holds(model, data, cd, settings, levels)
-}
-
 /// [`marker_space_step`] with the choice made by the caller: `reuse` only where
 /// [`formed_structure_holds`] said so for this state. A step that reuses reads neither the
 /// mass matrix nor its factor (Γ = A q̈ + b + g by RNEA), so the caller may leave
@@ -755,19 +742,22 @@ fn solve_holds(
 /// `ControlSettings::refresh_m` ([`solve_holds`]).
 const REUSE_TOLERANCE: f64 = 0.05;
 
-/// Whether the structure formed last still serves this step: formed at all, for the same
-/// targets level by level, the same joints held at their limits (their rows' right-hand
-/// sides are then taken from this step), and no tracked model marker moved `refresh_m` or
-/// more since, relative to the root's origin (the law's spatial quantities are taken
-/// about it, so a translation of the whole body leaves the structure as it is).
-fn structure_holds(
+/// Whether this step may solve the task structure formed before (two rates: see
+/// [`marker_space_step`]; never with `refresh_m` 0): formed at all, for the same targets
+/// level by level, the same joints held at their limits (their rows' right-hand sides are
+/// then taken from this step), and no tracked model marker moved `refresh_m` or more since,
+/// relative to the root's origin (the law's spatial quantities are taken about it, so a
+/// translation of the whole body leaves the structure as it is). Needs the kinematics
+/// current.
+pub fn formed_structure_holds(
     model: &Model,
     data: &Data,
     cd: &mut ControlData,
     settings: &ControlSettings,
     levels: &[Vec<MarkerTarget>],
 ) -> bool {
-    if !cd.formed {
+    // (A refresh that is not a positive finite distance forms every step.)
+    if !settings.refresh_m.is_finite() || settings.refresh_m <= 0.0 || !cd.formed {
         return false;
     }
     let now = levels
