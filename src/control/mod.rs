@@ -647,11 +647,12 @@ fn joint_row_in_u_space(
 ///
 /// Two rates (`ControlSettings::refresh_m`): the task structure — every level's rows in
 /// u-space, their projections and damped inverses, which depend on the configuration only —
-/// is formed ([`form_levels`]) when a tracked model marker has moved `refresh_m` since it was
-/// last formed, when the targets or the joints held change, and at the first step; every
-/// step solves it ([`solve_levels`]) for the current targets, velocities and bias forces,
-/// and takes Γ from the current mass matrix, so Γ and q̈ always satisfy A q̈ + b + g = Γ.
-/// `cd.formations` counts the steps that formed it.
+/// is formed ([`form_levels`]) at the first step, when a tracked model marker has moved
+/// `refresh_m` relative to the root since it was last formed, when the targets or the
+/// joints held change ([`formed_structure_holds`]), and when a solve of it fails its check
+/// ([`solve_holds`]); every step solves it ([`solve_levels`]) for the current targets,
+/// velocities and bias forces, and takes Γ from the current mass matrix, so Γ and q̈ always
+/// satisfy A q̈ + b + g = Γ. `cd.formations` counts the steps that formed it.
 pub fn marker_space_step(
     model: &Model,
     data: &Data,
