@@ -141,10 +141,12 @@ describe('the browser app', () => {
     // README), so the bound is 400 ms.
     assert.ok(gap < 400, `the main thread stalled for ${gap.toFixed(0)} ms during a run`);
     const before = await page.getByTestId('summary-rms-mm').textContent();
-    // Cancel: start a 40 s throw (about a second of work); once frames have streamed in (the
-    // plots fill and playback runs while it works), cancel.
+    // Cancel: start a 180 s throw (several seconds of work here, even at the two-rate law's
+    // speed: a 40 s throw ended in 0.7 s, before the software-rendered playback, which draws
+    // every 400 ms, had moved); once frames have streamed in (the plots fill and playback
+    // runs while it works), cancel.
     const stopped = await page.evaluate(async () => {
-      const files = await window.markerspace.demoBytes(40);
+      const files = await window.markerspace.demoBytes(180);
       const run = window.markerspace.openBytes(files);
       const text = document.querySelector('[data-testid="progress-text"]');
       const { state } = window.markerspace;
