@@ -273,6 +273,9 @@ struct WebSettings {
     posture: Option<String>,
     singular_threshold: Option<f64>,
     max_step_mm: Option<f64>,
+    /// Two rates: the task structure formed again after this much marker travel (0: every
+    /// step).
+    refresh_mm: Option<f64>,
     /// Refine the markers' placement on the trial (default on).
     refine_markers: Option<bool>,
     /// Look for label swaps by the distances within segments (default on).
@@ -360,6 +363,9 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     }
     if let Some(ms) = w.max_step_mm {
         s.max_step_mm = range("largest marker step (mm)", ms, 0.1, 1000.0)?;
+    }
+    if let Some(r) = w.refresh_mm {
+        s.control.refresh_m = range("task structure refresh (mm)", r, 0.0, 1000.0)? / 1000.0;
     }
     if let Some(r) = w.refine_markers {
         s.refine_markers = r;

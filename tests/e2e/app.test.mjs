@@ -225,6 +225,11 @@ describe('the browser app', () => {
     await page.getByTestId('error').waitFor({ state: 'visible' });
     assert.match(await page.getByTestId('error-text').textContent(), /label override "LASI L_ASIS"/);
     await page.locator('#mapping').fill('');
+    // An absurd structure refresh is named too (the page keeps working).
+    await page.locator('#refresh').fill('-5');
+    await page.getByTestId('run').click();
+    await page.waitForFunction(() => /task structure refresh \(mm\) -5: expected 0 to 1000/.test(document.querySelector('[data-testid="error-text"]').textContent));
+    await page.locator('#refresh').fill('');
     await page.getByTestId('reset-settings').click();
     assert.deepEqual(problems, []);
     await page.close();
