@@ -849,13 +849,7 @@ fn form_levels(
     let mut split = false;
     let mut reference = 0.0f64;
     if let Some(li) = root_level {
-        for t in &levels[li] {
-            if model.marker_body[t.marker] == 0 {
-                root_targets.push(*t);
-            } else {
-                rest_targets.push(*t);
-            }
-        }
+        split_root_targets(model, &levels[li], root_targets, rest_targets);
         let m = level_rows(model, data, ws, &root_targets[..], TargetSet::Root(li));
         let (r, noise_ref) = group_norms(ws, n);
         ws.noise_ref = noise_ref;
@@ -1032,20 +1026,12 @@ fn solve_levels(
     // Every task's right-hand sides, from this step's targets and state.
     if !formed_now {
         // The same split of the root level as when formed (its targets are the same).
-        root_targets.clear();
-        rest_targets.clear();
         if let Some(&Source {
             set: TargetSet::Root(li),
             ..
         }) = ws.sources.first()
         {
-            for t in &levels[li] {
-                if model.marker_body[t.marker] == 0 {
-                    root_targets.push(*t);
-                } else {
-                    rest_targets.push(*t);
-                }
-            }
+            split_root_targets(model, &levels[li], root_targets, rest_targets);
         }
     }
     for si in 0..ws.sources.len() {
@@ -1651,6 +1637,26 @@ struct LevelFactor {
     map_off: usize,
     src: usize,
     split_rows: bool,
+}
+
+/// The root level's targets split into those on the root body (`root`, the six rows that
+/// come first) and the others (`rest`), in the level's order; both lists are cleared first.
+/// Their capacity is the marker count, so nothing is allocated.
+fn split_root_targets(
+    model: &Model,
+    level: &[MarkerTarget],
+    root: &mut Vec<MarkerTarget>,
+    rest: &mut Vec<MarkerTarget>,
+) {
+    root.clear();
+    rest.clear();
+    for t in level {
+        if model.marker_body[t.marker] == 0 {
+            root.push(*t);
+        } else {
+            rest.push(*t);
+        }
+    }
 }
 
 /// Where a task's right-hand sides come from: the root level's targets on the root

@@ -1138,7 +1138,6 @@ fn simulate(
             let c5 = clock();
             cost.control_us += c5 - c4;
             if cd.formations > formed {
-                cost.formations += 1;
                 cost.control_formed_us += c5 - c4;
             } else {
                 cost.control_reused_us += c5 - c4;
@@ -1164,6 +1163,7 @@ fn simulate(
         out.torque[frames - 1] = out.torque[frames - 2].clone();
     }
     let wall = clock() - t0;
+    cost.formations = cd.formations;
     cost.setup_ms = (loop_start - t0) * 1e3;
     cost.other_us = (wall - cost.setup_ms * 1e-3)
         - (cost.kinematics_us

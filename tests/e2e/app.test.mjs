@@ -5,7 +5,7 @@
 // Cancel stops a run at once; the exported bundle opens again without recomputing; keys move
 // the time cursor; nothing leaves the origin. Prints the in-browser benchmark (the 10 s
 // throw from drop to summary) and the page's time to interactive.
-import { after, before, describe, test } from 'node:test';
+import { after, afterEach, before, describe, test } from 'node:test';
 import assert from 'node:assert/strict';
 import { existsSync, readFileSync, writeFileSync } from 'node:fs';
 import { foreignRequests, launch, openPage, shots, startServer, root } from './harness.mjs';
@@ -20,6 +20,11 @@ before(async () => {
 after(async () => {
   await browser?.close();
   await server?.stop();
+});
+// A test that failed before closing its page leaves it running (a reconstruction, software-
+// rendered playback): close whatever is left, so one failure does not starve the next tests.
+afterEach(async () => {
+  for (const context of browser?.contexts() ?? []) await context.close();
 });
 
 async function summaryRms(page, timeout = 60_000) {
