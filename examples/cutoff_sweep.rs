@@ -29,13 +29,37 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let trial = c3d::read(&c3d::write(&s.trial)?)?;
     let st = c3d::read(&c3d::write(&s.static_trial)?)?;
     for hz in &args[1..] {
-        let cutoff_hz: f64 = hz.parse()?;
+        // `auto15`: residual analysis per marker, at most 15 Hz.
+        let (residual_analysis, cutoff_hz) = match hz.strip_prefix("auto") {
+            Some(h) => (true, h.parse()?),
+            None => (false, hz.parse()?),
+        };
         let mut settings = Settings::default();
         settings.condition.filter = Some(FilterSpec {
             cutoff_hz,
+            residual_analysis,
             ..FilterSpec::default()
         });
         let r = reconstruct(&trial, Some(&st), &settings, &mut |_, _| true, &|| 0.0)?;
+        if residual_analysis {
+            let (_, report) = markerspace::signal::condition(&trial, &settings.condition)?;
+            let mut cut: Vec<(f64, &str)> = report
+                .markers
+                .iter()
+                .filter_map(|m| Some((m.cutoff_hz?, m.label.as_str())))
+                .collect();
+            cut.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let noise: Vec<f64> = report.markers.iter().filter_map(|m| m.noise_mm).collect();
+            println!(
+                "  cut-offs: {}; noise {:.2}–{:.2} mm",
+                cut.iter()
+                    .map(|(c, l)| format!("{l} {c:.1}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                noise.iter().cloned().fold(f64::INFINITY, f64::min),
+                noise.iter().cloned().fold(0.0, f64::max)
+            );
+        }
         let (m, n) = (&r.model, r.torque.len());
         let rms = |e: &dyn Fn(usize) -> f64| {
             ((0..n).map(|f| e(f).powi(2)).sum::<f64>() / n as f64).sqrt()

@@ -187,6 +187,14 @@ mod cli {
         /// Largest marker travel per control step (mm), when --substeps is not given.
         #[arg(long, value_name = "MM", default_value_t = 10.0)]
         max_step_mm: f64,
+        /// Low-pass cut-off (Hz) of the markers' zero-lag 4th-order Butterworth [default: 15];
+        /// with --residual-analysis, the highest cut-off a marker gets.
+        #[arg(long, value_name = "HZ", allow_hyphen_values = true)]
+        cutoff: Option<f64>,
+        /// Choose each marker's cut-off from its own data by Winter's residual analysis
+        /// (where the residual meets the noise line's intercept), at most --cutoff.
+        #[arg(long)]
+        residual_analysis: bool,
         /// Two-rate control: the task structure (rows, projections, damped inverses) is
         /// formed again once a tracked model marker has moved this far (mm) since it was
         /// formed; 0 forms it every step.
@@ -401,6 +409,7 @@ mod cli {
                     cutoff_hz: hz,
                     order: self.order,
                     winter_correction: self.winter,
+                    ..FilterSpec::default()
                 }),
                 (None, true) => Some(FilterSpec {
                     order: self.order,
@@ -665,6 +674,15 @@ mod cli {
                 ));
             }
             settings.control.refresh_m = self.refresh_mm / 1000.0;
+            if let Some(f) = settings.condition.filter.as_mut() {
+                if let Some(hz) = self.cutoff {
+                    if !(hz.is_finite() && hz > 0.0) {
+                        return Err(format!("--cutoff {hz}: expected a positive frequency (Hz)"));
+                    }
+                    f.cutoff_hz = hz;
+                }
+                f.residual_analysis = self.residual_analysis;
+            }
             if let Some(kp) = self.kp {
                 if !(kp.is_finite() && kp > 0.0 && kp < 1e6) {
                     return Err(format!(

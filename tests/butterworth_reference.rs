@@ -131,6 +131,7 @@ fn bad_filter_parameters_are_named() {
             cutoff_hz,
             order,
             winter_correction: false,
+            residual_analysis: false,
         }),
         ..ConditionSpec::default()
     };

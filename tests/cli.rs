@@ -385,6 +385,9 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "--posture",
         "16",
         "--no-swap-check",
+        "--cutoff",
+        "12",
+        "--residual-analysis",
         "--out",
         &p("gains"),
     ]);
@@ -396,15 +399,32 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
     assert_eq!(levels[1]["kv"], 70.0);
     assert_eq!(s["settings"]["control"]["posture"]["kv"], 8.0);
     assert_eq!(s["settings"]["check_swaps"], false);
-    for (bad, says) in [
-        ("0", "kp must be positive"),
-        ("900:x", "kv 'x'"),
-        (",", "at least one"),
+    // The cut-off, and each marker's by residual analysis, at most it.
+    let filter = &s["settings"]["condition"]["filter"];
+    assert_eq!(filter["cutoff_hz"], 12.0);
+    assert_eq!(filter["residual_analysis"], true);
+    let c = s["markers"]["LASI"]["cutoff_hz"].as_f64().unwrap();
+    assert!((1.0..=12.0).contains(&c), "LASI cut-off {c} Hz");
+    assert_eq!(summary["markers"]["LASI"]["cutoff_hz"], 15.0);
+    for (flag, bad, says) in [
+        ("--gains", "0", "kp must be positive"),
+        ("--gains", "900:x", "kv 'x'"),
+        ("--gains", ",", "at least one"),
+        (
+            "--cutoff",
+            "-3",
+            "--cutoff -3: expected a positive frequency",
+        ),
+        (
+            "--cutoff",
+            "70",
+            "filter cut-off 70 Hz: must be above 0 and below the Nyquist",
+        ),
     ] {
         let out = markerspace(&[
             "reconstruct",
             &p("reach.c3d"),
-            "--gains",
+            flag,
             bad,
             "--out",
             &p("bad"),
@@ -412,7 +432,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(
             !out.status.success() && err.contains(says),
-            "--gains {bad}: {err}"
+            "{flag} {bad}: {err}"
         );
         assert!(!err.contains("panicked"), "{err}");
     }

@@ -300,6 +300,74 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
     }
 }
 
+/// Winter's residual analysis per marker (`FilterSpec::residual_analysis`) on the noisy gait:
+/// each marker's noise found at the synthetic 1 mm, its cut-off lowered from 15 Hz where it
+/// moves slowly, and the angles and torques brought nearer the truth than with 15 Hz for all.
+/// The trunk's axial moment (lumbar[2], a light moment about the trunk's long axis seen by
+/// markers a few centimetres off it) stays noise-dominated either way and is left out.
+#[test]
+fn residual_analysis_takes_the_noise_out_of_the_noisy_gait() {
+    let (s, trial, st) = synthetic(Motion::Gait, 1.0);
+    let fixed = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let mut settings = Settings::default();
+    settings
+        .condition
+        .filter
+        .as_mut()
+        .unwrap()
+        .residual_analysis = true;
+    let r = run(&trial, Some(&st), &settings).unwrap();
+
+    let (_, report) = markerspace::signal::condition(&trial, &settings.condition).unwrap();
+    for m in &report.markers {
+        let (Some(c), Some(noise)) = (m.cutoff_hz, m.noise_mm) else {
+            panic!("{}: no cut-off chosen", m.label);
+        };
+        assert!((1.0..=15.0).contains(&c), "{}: {c} Hz", m.label);
+        assert!(
+            (0.9..1.3).contains(&noise),
+            "{}: noise {noise:.2} mm",
+            m.label
+        );
+    }
+    let cut: Vec<f64> = r
+        .summary
+        .markers
+        .values()
+        .map(|m| m.cutoff_hz.unwrap())
+        .collect();
+    assert!(fixed
+        .summary
+        .markers
+        .values()
+        .all(|m| m.cutoff_hz == Some(15.0)));
+    assert!(cut.iter().all(|&c| c < 10.0), "walking's cut-offs: {cut:?}");
+
+    let worst = |r: &markerspace::reconstruct::Reconstruction| {
+        let t = torque_errors(r, &s.truth, 10.0)
+            .into_iter()
+            .filter(|(name, _, _)| name != "lumbar[2]")
+            .map(|(_, e, _)| e)
+            .fold(0.0, f64::max);
+        let a = coordinate_rmse(r, &s.truth)
+            .into_iter()
+            .map(|(_, e)| e)
+            .fold(0.0, f64::max);
+        (t, a)
+    };
+    let ((t15, a15), (t, a)) = (worst(&fixed), worst(&r));
+    println!(
+        "gait, 1 mm noise: worst torque {:.1} % → {:.1} %, worst coordinate {a15:.2}° → {a:.2}°, markers max {:.2} → {:.2} mm",
+        100.0 * t15,
+        100.0 * t,
+        fixed.summary.max_mm,
+        r.summary.max_mm
+    );
+    assert!(t < 0.2 && t < 0.7 * t15, "worst torque {:.1} %", 100.0 * t);
+    assert!(a < 1.8 && a < 0.8 * a15, "worst coordinate {a:.2}°");
+    assert!(r.summary.rms_mm < 3.0 && r.summary.max_mm < 10.0);
+}
+
 #[test]
 fn the_shared_gait_trials_reconstruct_without_divergence() {
     for (trial, stat) in [

@@ -135,6 +135,10 @@ pub struct MarkerStats {
     pub max_mm: f64,
     /// Frames with a measured (or filled) sample.
     pub valid_frames: usize,
+    /// The low-pass cut-off its trajectory was filtered at (Hz; per marker with residual
+    /// analysis); absent where unfiltered.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cutoff_hz: Option<f64>,
 }
 
 /// The run's summary (`summary.json`).
@@ -1508,6 +1512,7 @@ fn summarise(
                 },
                 max_mm: mx * 1000.0,
                 valid_frames: errs.len(),
+                cutoff_hz: traj.cutoff_hz.get(p).copied().flatten(),
             },
         );
     }

@@ -7,6 +7,7 @@ pub mod butterworth;
 pub mod derivatives;
 pub mod gaps;
 pub mod mapping;
+pub mod residual;
 pub mod rigid;
 
 use crate::c3d::{C3d, C3dError, Points};
@@ -48,7 +49,14 @@ pub struct FilterSpec {
     pub order: usize,
     /// Raise the design cut-off so that the two passes keep −3 dB at `cutoff_hz` (Winter).
     pub winter_correction: bool,
+    /// Choose each marker's cut-off from its own data by Winter's residual analysis
+    /// ([`residual::residual_analysis_cutoff`]), at most `cutoff_hz` and at least
+    /// [`RESIDUAL_ANALYSIS_MIN_HZ`]; off, every marker gets `cutoff_hz`.
+    pub residual_analysis: bool,
 }
+
+/// The lowest cut-off residual analysis may choose (Hz).
+pub const RESIDUAL_ANALYSIS_MIN_HZ: f64 = 1.0;
 
 impl Default for FilterSpec {
     /// 4th-order zero-lag Butterworth at 15 Hz (2nd-order design, forward and backward).
@@ -57,6 +65,7 @@ impl Default for FilterSpec {
             cutoff_hz: 15.0,
             order: 4,
             winter_correction: false,
+            residual_analysis: false,
         }
     }
 }
@@ -122,6 +131,12 @@ pub struct MarkerReport {
     pub gaps: Vec<Gap>,
     /// Valid runs too short to filter or differentiate, dropped rather than guessed.
     pub dropped: Vec<Gap>,
+    /// The cut-off residual analysis chose for this marker (Hz), with its estimate of the
+    /// noise's RMS (mm); `None` when it was not asked for or had nothing to analyse.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cutoff_hz: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise_mm: Option<f64>,
 }
 
 /// The conditioning report.
@@ -160,6 +175,9 @@ pub struct Trajectories {
     pub acc: Vec<[f64; 3]>,
     /// Sample states.
     pub state: Vec<SampleState>,
+    /// Per point, the low-pass cut-off its samples were filtered at (Hz): the filter's, or
+    /// the one residual analysis chose; `None` where unfiltered.
+    pub cutoff_hz: Vec<Option<f64>>,
     /// Unit vector of the lab's up axis.
     pub up: [f64; 3],
     /// Gravity in the lab (m/s², along −up).
@@ -335,6 +353,7 @@ pub fn condition_points(
     let mut acc = vec![[0.0; 3]; n * frames];
     let mut state = vec![SampleState::Missing; n * frames];
     let mut markers = Vec::with_capacity(n);
+    let mut cutoffs = Vec::with_capacity(n);
     let mut no_data = Vec::new();
     let mut warnings = Vec::new();
     let mut short_runs = Vec::new();
@@ -361,13 +380,40 @@ pub fn condition_points(
                 filled: vec![],
                 gaps: vec![],
                 dropped: vec![],
+                cutoff_hz: None,
+                noise_mm: None,
             });
+            cutoffs.push(None);
             continue;
         }
         let (filled, left) = gaps::fill_gaps(&mut xyz, &mut valid, max_gap);
+        let min_run = filter.as_ref().map_or(4, |(_, u)| u.min_run.max(4));
+        // This marker's own cut-off, by residual analysis over its runs, when asked for.
+        let mut chosen = None;
+        if let (Some(f), Some((_, used))) = (&spec.filter, &filter) {
+            if f.residual_analysis {
+                let runs: Vec<&[[f64; 3]]> = gaps::valid_runs(&valid)
+                    .into_iter()
+                    .filter(|&(_, len)| len >= min_run)
+                    .map(|(start, len)| &xyz[start..start + len])
+                    .collect();
+                let design = residual::Design {
+                    order: used.design_order,
+                    winter_correction: f.winter_correction,
+                    rate,
+                };
+                let lo = RESIDUAL_ANALYSIS_MIN_HZ.min(f.cutoff_hz);
+                if let Some(c) =
+                    residual::residual_analysis_cutoff(&design, &runs, lo, f.cutoff_hz)?
+                {
+                    if let Some(bw) = design.filter(c.cutoff_hz)? {
+                        chosen = Some((bw, c));
+                    }
+                }
+            }
+        }
         let mut dropped = Vec::new();
         for (start, len) in gaps::valid_runs(&valid) {
-            let min_run = filter.as_ref().map_or(4, |(_, u)| u.min_run.max(4));
             if len < min_run {
                 dropped.push(gap(p.first_frame, (start, len)));
                 continue;
@@ -375,9 +421,11 @@ pub fn condition_points(
             // The three coordinates together, each as alone.
             let run = &xyz[start..start + len];
             out.resize(len, [0.0; 3]);
-            match &filter {
-                Some((bw, _)) => bw.filtfilt_lanes(run, &mut out, &mut work)?,
-                None => out.copy_from_slice(run),
+            match (&chosen, &filter) {
+                (Some((bw, _)), _) | (None, Some((bw, _))) => {
+                    bw.filtfilt_lanes(run, &mut out, &mut work)?
+                }
+                (None, None) => out.copy_from_slice(run),
             }
             dv.resize(len, [0.0; 3]);
             da.resize(len, [0.0; 3]);
@@ -414,6 +462,12 @@ pub fn condition_points(
             filled: filled.into_iter().map(|g| gap(p.first_frame, g)).collect(),
             gaps: left.into_iter().map(|g| gap(p.first_frame, g)).collect(),
             dropped,
+            cutoff_hz: chosen.as_ref().map(|(_, c)| c.cutoff_hz),
+            noise_mm: chosen.as_ref().map(|(_, c)| c.noise_m * 1e3),
+        });
+        cutoffs.push(match &chosen {
+            Some((_, c)) => Some(c.cutoff_hz),
+            None => spec.filter.as_ref().map(|f| f.cutoff_hz),
         });
     }
     if !short_runs.is_empty() {
@@ -466,6 +520,7 @@ pub fn condition_points(
         vel,
         acc,
         state,
+        cutoff_hz: cutoffs,
         up: up_vec,
         gravity: up_vec.map(|u| -GRAVITY * u),
     };

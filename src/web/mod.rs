@@ -266,6 +266,8 @@ struct WebSettings {
     height_m: Option<f64>,
     cutoff_hz: Option<f64>,
     filter: Option<bool>,
+    /// Each marker's cut-off by Winter's residual analysis, at most `cutoff_hz`.
+    residual_analysis: Option<bool>,
     kp: Option<f64>,
     /// Per level, `KP` or `KP:KV`, comma-separated (wins over `kp`).
     gains: Option<String>,
@@ -346,6 +348,9 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
         if let Some(f) = s.condition.filter.as_mut() {
             f.cutoff_hz = range("filter cut-off (Hz)", fc, 0.5, 200.0)?;
         }
+    }
+    if let (Some(f), Some(on)) = (s.condition.filter.as_mut(), w.residual_analysis) {
+        f.residual_analysis = on;
     }
     if let Some(kp) = w.kp {
         let kp = range("marker stiffness kp (1/s²)", kp, 1.0, 1e5)?;

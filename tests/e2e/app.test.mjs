@@ -235,6 +235,14 @@ describe('the browser app', () => {
     await page.getByTestId('run').click();
     await page.waitForFunction(() => /task structure refresh \(mm\) -5: expected 0 to 1000/.test(document.querySelector('[data-testid="error-text"]').textContent));
     await page.locator('#refresh').fill('');
+    // Each marker's cut-off by residual analysis: recorded with the run, shown per marker.
+    await page.locator('#percutoff').selectOption('residual');
+    await page.getByTestId('run').click();
+    await page.waitForFunction(() => window.markerspace.state.results?.summary?.settings?.condition?.filter?.residual_analysis === true, null, { timeout: 60_000 });
+    const cutoffs = await page.evaluate(() => Object.values(window.markerspace.state.results.summary.markers).map((m) => m.cutoff_hz));
+    assert.ok(cutoffs.length > 0 && cutoffs.every((c) => c >= 1 && c <= 15), `cut-offs ${cutoffs}`);
+    assert.ok(cutoffs.some((c) => c < 15), `the noisy demo's slow markers get lower cut-offs: ${cutoffs}`);
+    assert.match(await page.locator('[data-testid="marker-table"] tbody tr').first().getAttribute('title'), /low-passed at \d+\.\d Hz/);
     await page.getByTestId('reset-settings').click();
     assert.deepEqual(problems, []);
     await page.close();
