@@ -303,8 +303,9 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
 /// Winter's residual analysis per marker (`FilterSpec::residual_analysis`) on the noisy gait:
 /// each marker's noise found at the synthetic 1 mm, its cut-off lowered from 15 Hz where it
 /// moves slowly, and the angles and torques brought nearer the truth than with 15 Hz for all.
-/// The trunk's axial moment (lumbar[2], a light moment about the trunk's long axis seen by
-/// markers a few centimetres off it) stays noise-dominated either way and is left out.
+/// The trunk's axial moment (lumbar[2]) is left out: at 15 Hz the markers' noise dominates
+/// it, and with residual analysis the distortion of the slow head markers' low cut-off does
+/// (docs/decisions.md).
 #[test]
 fn residual_analysis_takes_the_noise_out_of_the_noisy_gait() {
     let (s, trial, st) = synthetic(Motion::Gait, 1.0);
