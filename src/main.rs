@@ -195,6 +195,10 @@ mod cli {
         /// (where the residual meets the noise line's intercept), at most --cutoff.
         #[arg(long)]
         residual_analysis: bool,
+        /// Pad each run as SciPy's filtfilt does (odd reflection) instead of continuing its
+        /// ends by their curvature (docs/decisions.md).
+        #[arg(long)]
+        odd_padding: bool,
         /// Two-rate control: the task structure (rows, projections, damped inverses) is
         /// formed again once a tracked model marker has moved this far (mm) since it was
         /// formed; 0 forms it every step.
@@ -386,6 +390,10 @@ mod cli {
         /// Apply Winter's cut-off correction (−3 dB stays at the cut-off after two passes).
         #[arg(long)]
         winter: bool,
+        /// Pad each run as SciPy's filtfilt does (odd reflection) instead of continuing its
+        /// ends by their curvature: SciPy's samples, the ends' acceleration pulled to zero.
+        #[arg(long)]
+        odd_padding: bool,
         /// Fill gaps up to this many frames with a cubic spline (default: 10 at 120 Hz, scaled).
         #[arg(long, value_name = "FRAMES")]
         fill_gaps: Option<usize>,
@@ -409,11 +417,13 @@ mod cli {
                     cutoff_hz: hz,
                     order: self.order,
                     winter_correction: self.winter,
+                    odd_padding: self.odd_padding,
                     ..FilterSpec::default()
                 }),
                 (None, true) => Some(FilterSpec {
                     order: self.order,
                     winter_correction: self.winter,
+                    odd_padding: self.odd_padding,
                     ..FilterSpec::default()
                 }),
                 (None, false) => None,
@@ -682,6 +692,7 @@ mod cli {
                     f.cutoff_hz = hz;
                 }
                 f.residual_analysis = self.residual_analysis;
+                f.odd_padding = self.odd_padding;
             }
             if let Some(kp) = self.kp {
                 if !(kp.is_finite() && kp > 0.0 && kp < 1e6) {

@@ -132,6 +132,7 @@ fn bad_filter_parameters_are_named() {
             order,
             winter_correction: false,
             residual_analysis: false,
+            odd_padding: false,
         }),
         ..ConditionSpec::default()
     };

@@ -303,9 +303,10 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
 /// Winter's residual analysis per marker (`FilterSpec::residual_analysis`) on the noisy gait:
 /// each marker's noise found at the synthetic 1 mm, its cut-off lowered from 15 Hz where it
 /// moves slowly, and the angles and torques brought nearer the truth than with 15 Hz for all.
-/// The trunk's axial moment (lumbar[2]) is left out: at 15 Hz the markers' noise dominates
-/// it, and with residual analysis the distortion of the slow head markers' low cut-off does
-/// (docs/decisions.md).
+/// Every torque counts, the trunk's axial moment (lumbar[2]) too: at 15 Hz the markers' noise
+/// puts it at 81 % of its peak; with residual analysis it is within 7 % because the runs'
+/// ends are continued by their curvature before the filter (`signal::ends`; with SciPy's odd
+/// padding the head markers' low cut-off made it 78 %, docs/decisions.md).
 #[test]
 fn residual_analysis_takes_the_noise_out_of_the_noisy_gait() {
     let (s, trial, st) = synthetic(Motion::Gait, 1.0);
@@ -347,7 +348,6 @@ fn residual_analysis_takes_the_noise_out_of_the_noisy_gait() {
     let worst = |r: &markerspace::reconstruct::Reconstruction| {
         let t = torque_errors(r, &s.truth, 10.0)
             .into_iter()
-            .filter(|(name, _, _)| name != "lumbar[2]")
             .map(|(_, e, _)| e)
             .fold(0.0, f64::max);
         let a = coordinate_rmse(r, &s.truth)
@@ -364,7 +364,7 @@ fn residual_analysis_takes_the_noise_out_of_the_noisy_gait() {
         fixed.summary.max_mm,
         r.summary.max_mm
     );
-    assert!(t < 0.2 && t < 0.7 * t15, "worst torque {:.1} %", 100.0 * t);
+    assert!(t < 0.1 && t < 0.2 * t15, "worst torque {:.1} %", 100.0 * t);
     assert!(a < 1.8 && a < 0.8 * a15, "worst coordinate {a:.2}°");
     assert!(r.summary.rms_mm < 3.0 && r.summary.max_mm < 10.0);
 }

@@ -116,6 +116,56 @@ fn velocity_and_acceleration_of_a_2_hz_sine_at_120_hz() {
     );
 }
 
+/// The run's ends: continued by their curvature before the filter (the default), the
+/// acceleration of a 2 Hz sine stays within 3 % of its amplitude up to the first and last
+/// frames; with `odd_padding` (SciPy's samples, exactly) it is pulled toward zero there.
+#[test]
+fn the_ends_of_a_run_keep_their_acceleration() {
+    use markerspace::signal::butterworth::Butterworth;
+    let w = 2.0 * std::f64::consts::PI * 2.0;
+    let amp = 100.0; // mm
+    let x = |t: f64| amp * (w * t + 0.9).sin();
+    let c = capture(120.0, 240, |_, t| Some([x(t) as f32, 0.0, 1000.0]), &["M"]);
+    let a_amp = amp / 1000.0 * w * w;
+    let worst_end_acc = |spec: &ConditionSpec| {
+        let (t, _) = condition(&c, spec).unwrap();
+        (2..30)
+            .chain(210..238)
+            .map(|f| {
+                let s = f as f64 / 120.0;
+                (t.acc[f][0] + amp / 1000.0 * w * w * (w * s + 0.9).sin()).abs() / a_amp
+            })
+            .fold(0.0, f64::max)
+    };
+    let continued = worst_end_acc(&ConditionSpec::default());
+    let mut odd = ConditionSpec::default();
+    odd.filter.as_mut().unwrap().odd_padding = true;
+    let scipy = worst_end_acc(&odd);
+    println!(
+        "ends' acceleration error: continued {:.2} %, odd padding {:.2} %",
+        100.0 * continued,
+        100.0 * scipy
+    );
+    assert!(continued < 0.03, "continued: {:.2} %", 100.0 * continued);
+    assert!(
+        scipy > 3.0 * continued,
+        "odd padding: {:.2} %",
+        100.0 * scipy
+    );
+    // With odd padding the positions are SciPy's filtfilt of the samples (in metres).
+    let (t, _) = condition(&c, &odd).unwrap();
+    let samples: Vec<f64> = (0..240)
+        .map(|f| f64::from(x(f as f64 / 120.0) as f32) / 1000.0)
+        .collect();
+    let want = Butterworth::low_pass(2, 15.0, 120.0)
+        .unwrap()
+        .filtfilt(&samples)
+        .unwrap();
+    for f in 0..240 {
+        assert!((t.pos[f][0] - want[f]).abs() < 1e-12, "frame {f}");
+    }
+}
+
 #[test]
 fn interpolation_between_frames_is_c2_continuous() {
     let bytes = std::fs::read(common::shared_dir().join("c3d/pig_gait.c3d")).unwrap();

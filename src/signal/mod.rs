@@ -5,6 +5,7 @@
 pub mod axes;
 pub mod butterworth;
 pub mod derivatives;
+pub mod ends;
 pub mod gaps;
 pub mod mapping;
 pub mod residual;
@@ -53,6 +54,10 @@ pub struct FilterSpec {
     /// ([`residual::residual_analysis_cutoff`]), at most `cutoff_hz` and at least
     /// [`RESIDUAL_ANALYSIS_MIN_HZ`]; off, every marker gets `cutoff_hz`.
     pub residual_analysis: bool,
+    /// Pad each run as SciPy's `filtfilt` does (odd reflection over 3·(order + 1) samples)
+    /// instead of continuing its ends by their curvature ([`ends`]): the same samples as
+    /// SciPy, with the acceleration pulled toward zero near each end.
+    pub odd_padding: bool,
 }
 
 /// The lowest cut-off residual analysis may choose (Hz).
@@ -66,6 +71,7 @@ impl Default for FilterSpec {
             order: 4,
             winter_correction: false,
             residual_analysis: false,
+            odd_padding: false,
         }
     }
 }
@@ -361,7 +367,8 @@ pub fn condition_points(
     let mut xyz = vec![[0.0f64; 3]; frames];
     let mut valid = vec![false; frames];
     let mut measured = vec![false; frames];
-    let (mut out, mut work) = (Vec::new(), Vec::new());
+    let mut out = Vec::new();
+    let mut scratch = ends::RunScratch::default();
     let (mut dv, mut da) = (Vec::new(), Vec::new());
     for pt in 0..n {
         for f in 0..frames {
@@ -401,6 +408,7 @@ pub fn condition_points(
                     order: used.design_order,
                     winter_correction: f.winter_correction,
                     rate,
+                    continue_ends: !f.odd_padding,
                 };
                 let lo = RESIDUAL_ANALYSIS_MIN_HZ.min(f.cutoff_hz);
                 if let Some(c) =
@@ -421,11 +429,16 @@ pub fn condition_points(
             // The three coordinates together, each as alone.
             let run = &xyz[start..start + len];
             out.resize(len, [0.0; 3]);
-            match (&chosen, &filter) {
-                (Some((bw, _)), _) | (None, Some((bw, _))) => {
-                    bw.filtfilt_lanes(run, &mut out, &mut work)?
-                }
-                (None, None) => out.copy_from_slice(run),
+            let odd = spec.filter.as_ref().is_some_and(|f| f.odd_padding);
+            let bw_cutoff = match (&chosen, &filter) {
+                (Some((bw, c)), _) => Some((bw, c.cutoff_hz)),
+                (None, Some((bw, used))) => Some((bw, used.cutoff_hz)),
+                (None, None) => None,
+            };
+            match bw_cutoff {
+                Some((bw, _)) if odd => bw.filtfilt_lanes(run, &mut out, &mut scratch.work)?,
+                Some((bw, c)) => ends::lowpass_run(bw, rate, c, run, &mut out, &mut scratch)?,
+                None => out.copy_from_slice(run),
             }
             dv.resize(len, [0.0; 3]);
             da.resize(len, [0.0; 3]);

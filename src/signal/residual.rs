@@ -8,6 +8,7 @@
 //! is where R(f) = a: the distortion of the signal then equals the noise let through.
 
 use super::butterworth::{winter_corrected_cutoff, Butterworth};
+use super::ends::{lowpass_run, RunScratch};
 use super::SignalError;
 use serde::Serialize;
 
@@ -37,6 +38,8 @@ pub struct Design {
     pub winter_correction: bool,
     /// Sampling rate (Hz).
     pub rate: f64,
+    /// Continue each run's ends before filtering (`ends`), else SciPy's odd padding.
+    pub continue_ends: bool,
 }
 
 impl Design {
@@ -63,7 +66,7 @@ fn residual(
     runs: &[&[[f64; 3]]],
     cutoff_hz: f64,
     out: &mut Vec<[f64; 3]>,
-    work: &mut Vec<[f64; 3]>,
+    scratch: &mut RunScratch,
 ) -> Result<Option<f64>, SignalError> {
     let Some(bw) = design.filter(cutoff_hz)? else {
         return Ok(None);
@@ -71,7 +74,12 @@ fn residual(
     let (mut sum, mut count) = (0.0, 0usize);
     for run in runs {
         out.resize(run.len(), [0.0; 3]);
-        bw.filtfilt_lanes(run, out, work)?;
+        // Filtered as the conditioning filters it.
+        if design.continue_ends {
+            lowpass_run(&bw, design.rate, cutoff_hz, run, out, scratch)?;
+        } else {
+            bw.filtfilt_lanes(run, out, &mut scratch.work)?;
+        }
         for (x, y) in run.iter().zip(out.iter()) {
             for l in 0..3 {
                 sum += (x[l] - y[l]).powi(2);
@@ -95,7 +103,7 @@ pub fn residual_analysis_cutoff(
     if runs.is_empty() || !(lo_hz > 0.0 && hi_hz >= lo_hz) {
         return Ok(None);
     }
-    let (mut out, mut work) = (Vec::new(), Vec::new());
+    let (mut out, mut work) = (Vec::new(), RunScratch::default());
     let nyquist = 0.5 * design.rate;
     // The noise line: least squares through the upper band's residuals.
     let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -124,7 +132,7 @@ pub fn residual_analysis_cutoff(
     }
     // The lowest cut-off whose residual is at or below the intercept: R falls as the
     // cut-off rises, so bisection between the bounds finds the crossing.
-    let at = |f: f64, out: &mut Vec<[f64; 3]>, work: &mut Vec<[f64; 3]>| {
+    let at = |f: f64, out: &mut Vec<[f64; 3]>, work: &mut RunScratch| {
         residual(design, runs, f, out, work)
     };
     let found = |cutoff_hz: f64| {
@@ -173,6 +181,7 @@ mod tests {
             order: 2,
             winter_correction: false,
             rate,
+            continue_ends: true,
         };
         // A deterministic uniform generator (xorshift), scaled to an RMS of `sigma`.
         let mut state = 0x2545_f491_4f6c_dd1du64;
