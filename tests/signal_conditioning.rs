@@ -161,8 +161,8 @@ fn the_ends_of_a_run_keep_their_acceleration() {
         .unwrap()
         .filtfilt(&samples)
         .unwrap();
-    for f in 0..240 {
-        assert!((t.pos[f][0] - want[f]).abs() < 1e-12, "frame {f}");
+    for (f, w) in want.iter().enumerate() {
+        assert!((t.pos[f][0] - w).abs() < 1e-12, "frame {f}");
     }
 }
 
