@@ -49,14 +49,20 @@ pub fn fit_window(rate_hz: f64, cutoff_hz: f64, run: usize) -> usize {
     w.max(5).min(run)
 }
 
+/// Fewer samples than this give no curvature (the plain odd reflection): a cubic through
+/// five or six noisy samples has a second derivative dominated by the noise, which the
+/// continuation would then grow with the square of the distance.
+const MIN_CURVATURE_FIT: usize = 8;
+
 /// The second derivative (per sample²) at sample 0 of the least-squares cubic through
-/// `x[0..w]`, for each of the three lanes, at sample positions 0, 1, …; zero when `w < 4`.
+/// `x[0..w]`, for each of the three lanes, at sample positions 0, 1, …; zero when
+/// `w < MIN_CURVATURE_FIT`.
 /// A cubic rather than a parabola: a one-sided parabola takes the signal's third derivative
 /// into its curvature (on a gait-like signal low-passed at 4 Hz, the ends' acceleration error
 /// was 1.8 m/s² RMS with a parabola, 1.7 with SciPy's odd padding, 0.6 with a cubic).
 fn end_curvature(x: impl Fn(usize) -> [f64; 3], w: usize) -> [f64; 3] {
     use nalgebra::{Matrix4, Vector4};
-    if w < 4 {
+    if w < MIN_CURVATURE_FIT {
         return [0.0; 3];
     }
     // Normal equations of x ≈ c₀ + c₁ u + c₂ u² + c₃ u³ over u = j / (w − 1) ∈ [0, 1]
