@@ -394,6 +394,10 @@ mod cli {
         /// ends by their curvature: SciPy's samples, the ends' acceleration pulled to zero.
         #[arg(long)]
         odd_padding: bool,
+        /// Choose each marker's cut-off by Winter's residual analysis, at most the filter's
+        /// (the report gives each marker's cut-off and noise estimate).
+        #[arg(long)]
+        residual_analysis: bool,
         /// Fill gaps up to this many frames with a cubic spline (default: 10 at 120 Hz, scaled).
         #[arg(long, value_name = "FRAMES")]
         fill_gaps: Option<usize>,
@@ -418,12 +422,13 @@ mod cli {
                     order: self.order,
                     winter_correction: self.winter,
                     odd_padding: self.odd_padding,
-                    ..FilterSpec::default()
+                    residual_analysis: self.residual_analysis,
                 }),
                 (None, true) => Some(FilterSpec {
                     order: self.order,
                     winter_correction: self.winter,
                     odd_padding: self.odd_padding,
+                    residual_analysis: self.residual_analysis,
                     ..FilterSpec::default()
                 }),
                 (None, false) => None,
@@ -544,8 +549,20 @@ mod cli {
             mapping::PLUG_IN_GAIT,
             &overrides,
         );
+        // Residual analysis's choice per point, when asked for.
+        let chosen: Vec<(&str, f64, f64)> = report
+            .markers
+            .iter()
+            .filter_map(|m| Some((m.label.as_str(), m.cutoff_hz?, m.noise_mm?)))
+            .collect();
         if json {
             let mut v = to_json(&c.summary())?;
+            if condition.residual_analysis {
+                v["residual_analysis"] = chosen
+                    .iter()
+                    .map(|(l, c, n)| serde_json::json!({"label": l, "cutoff_hz": c, "noise_mm": n}))
+                    .collect();
+            }
             let gaps: Vec<_> = report
                 .markers
                 .iter()
@@ -573,6 +590,20 @@ mod cli {
                 map.mapped.len(),
                 mapping::PLUG_IN_GAIT.len()
             );
+            if !chosen.is_empty() {
+                let mut cut: Vec<f64> = chosen.iter().map(|c| c.1).collect();
+                cut.sort_by(f64::total_cmp);
+                let noise = chosen.iter().map(|c| c.2);
+                println!(
+                    "residual analysis: cut-offs {:.1}–{:.1} Hz (median {:.1}) over {} points; noise {:.3}–{:.3} mm",
+                    cut[0],
+                    cut[cut.len() - 1],
+                    cut[cut.len() / 2],
+                    cut.len(),
+                    noise.clone().fold(f64::INFINITY, f64::min),
+                    noise.fold(0.0, f64::max)
+                );
+            }
             for w in &report.warnings {
                 println!("conditioning: {w}");
             }

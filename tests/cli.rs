@@ -195,6 +195,26 @@ fn inspect_json_carries_the_conditioning_report() {
     assert_eq!(j["up_axis"]["source"], "user");
     let bad = markerspace(&["inspect", &shared("pig_gait.c3d"), "--up", "W"]);
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--up W"));
+    // Winter's residual analysis per point: Vicon's processed markers carry hundredths of a
+    // millimetre of noise, so they keep the 15 Hz ceiling.
+    let out = markerspace(&[
+        "inspect",
+        &shared("pig_gait.c3d"),
+        "--json",
+        "--residual-analysis",
+    ]);
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ra = j["residual_analysis"].as_array().unwrap();
+    let lasi = ra.iter().find(|m| m["label"] == "LASI").unwrap();
+    let noise = lasi["noise_mm"].as_f64().unwrap();
+    assert!(noise > 0.0 && noise < 0.2, "LASI noise {noise} mm");
+    assert_eq!(lasi["cutoff_hz"], 15.0);
+    let text = markerspace_ok(&["inspect", &shared("pig_gait.c3d"), "--residual-analysis"]);
+    assert!(
+        String::from_utf8_lossy(&text.stdout).contains("residual analysis: cut-offs"),
+        "{}",
+        String::from_utf8_lossy(&text.stdout)
+    );
 }
 
 #[test]
