@@ -344,6 +344,15 @@ fn residual_analysis_takes_the_noise_out_of_the_noisy_gait() {
         .values()
         .all(|m| m.cutoff_hz == Some(15.0)));
     assert!(cut.iter().all(|&c| c < 10.0), "walking's cut-offs: {cut:?}");
+    // The run's notes say what it chose.
+    assert!(
+        r.summary
+            .warnings
+            .iter()
+            .any(|w| w.starts_with("residual analysis: the tracked markers' cut-offs are")),
+        "{:?}",
+        r.summary.warnings
+    );
 
     let worst = |r: &markerspace::reconstruct::Reconstruction| {
         let t = torque_errors(r, &s.truth, 10.0)

@@ -731,6 +731,32 @@ fn prepare(
         scaled.description = desc;
         scaled.refinement = Some(refinement);
     }
+    // What residual analysis chose for the tracked markers, as a note on the run.
+    if settings
+        .condition
+        .filter
+        .is_some_and(|f| f.residual_analysis)
+    {
+        let mut cut: Vec<f64> = tracked_markers
+            .iter()
+            .filter_map(|&(_, p)| traj.cutoff_hz.get(p).copied().flatten())
+            .collect();
+        let noise: Vec<f64> = tracked_markers
+            .iter()
+            .filter_map(|&(_, p)| report.markers.get(p).and_then(|m| m.noise_mm))
+            .collect();
+        if !cut.is_empty() && !noise.is_empty() {
+            cut.sort_by(f64::total_cmp);
+            warnings.push(format!(
+                "residual analysis: the tracked markers' cut-offs are {:.1}–{:.1} Hz (median {:.1} Hz), their noise {:.2}–{:.2} mm",
+                cut[0],
+                cut[cut.len() - 1],
+                cut[cut.len() / 2],
+                noise.iter().copied().fold(f64::INFINITY, f64::min),
+                noise.iter().copied().fold(0.0, f64::max)
+            ));
+        }
+    }
     Ok(Prepared {
         warnings,
         traj,
