@@ -243,6 +243,10 @@ describe('the browser app', () => {
     assert.ok(cutoffs.length > 0 && cutoffs.every((c) => c >= 1 && c <= 15), `cut-offs ${cutoffs}`);
     assert.ok(cutoffs.some((c) => c < 15), `the noisy demo's slow markers get lower cut-offs: ${cutoffs}`);
     assert.match(await page.locator('[data-testid="marker-table"] tbody tr').first().getAttribute('title'), /low-passed at \d+\.\d Hz/);
+    const notes = await page.getByTestId('run-warnings').locator('li').allTextContents();
+    assert.ok(notes.some((t) => /residual analysis: the tracked markers' cut-offs are/.test(t)), notes.join(' | '));
+    await page.getByTestId('run-warnings').locator('summary').click();
+    await page.screenshot({ path: `${shots}/app-residual-analysis.png` });
     await page.getByTestId('reset-settings').click();
     assert.deepEqual(problems, []);
     await page.close();
