@@ -440,6 +440,11 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
             "70",
             "filter cut-off 70 Hz: must be above 0 and below the Nyquist",
         ),
+        (
+            "--cutoff",
+            "1e-9",
+            "filter cut-off 0.000000001 Hz: below 0.1 Hz",
+        ),
     ] {
         let out = markerspace(&[
             "reconstruct",

@@ -63,6 +63,10 @@ pub struct FilterSpec {
 /// The lowest cut-off residual analysis may choose (Hz).
 pub const RESIDUAL_ANALYSIS_MIN_HZ: f64 = 1.0;
 
+/// The lowest cut-off the filter accepts (Hz): below it the design's coefficients lose their
+/// precision and a human motion is filtered out with the noise.
+pub const MIN_CUTOFF_HZ: f64 = 0.1;
+
 impl Default for FilterSpec {
     /// 4th-order zero-lag Butterworth at 15 Hz (2nd-order design, forward and backward).
     fn default() -> Self {
@@ -323,6 +327,12 @@ pub fn condition_points(
             }
             let design_order = f.order / 2;
             let nyquist = rate / 2.0;
+            if f.cutoff_hz.is_finite() && f.cutoff_hz > 0.0 && f.cutoff_hz < MIN_CUTOFF_HZ {
+                return Err(SignalError::Parameter(format!(
+                    "filter cut-off {} Hz: below {MIN_CUTOFF_HZ} Hz a low-pass takes out the motion itself",
+                    f.cutoff_hz
+                )));
+            }
             if !(f.cutoff_hz.is_finite() && f.cutoff_hz > 0.0 && f.cutoff_hz < nyquist) {
                 return Err(SignalError::Parameter(format!(
                     "filter cut-off {} Hz: must be above 0 and below the Nyquist frequency, {nyquist} Hz at {rate} Hz",
