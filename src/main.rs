@@ -1230,8 +1230,13 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
         (Variant::Paper, true, None),
     ];
     let mut best: Vec<Option<markerspace::reconstruct::Summary>> = vec![None; configs.len()];
-    for _ in 0..repeat {
-        for (i, &(v, root_first, refresh)) in configs.iter().enumerate() {
+    // The order rotates from one round to the next, so that no configuration always runs
+    // right after the same one (the default's set-up measured twice the others' when it
+    // always followed the paper's run).
+    for round in 0..repeat {
+        for k in 0..configs.len() {
+            let i = (k + round) % configs.len();
+            let (v, root_first, refresh) = configs[i];
             let s =
                 markerspace::reconstruct::benchmark_throw(duration, v, root_first, refresh, &clock)
                     .map_err(|e| e.to_string())?;
