@@ -114,21 +114,25 @@ pub fn continue_run(run: &[[f64; 3]], l: usize, w: usize, out: &mut Vec<[f64; 3]
 pub struct RunScratch {
     continued: Vec<[f64; 3]>,
     filtered: Vec<[f64; 3]>,
-    /// The filter's own scratch.
-    pub work: Vec<[f64; 3]>,
+    work: Vec<[f64; 3]>,
 }
 
 /// The zero-lag low-pass of one run of a marker's three coordinates (`bw`, of cut-off
-/// `cutoff_hz` at `rate_hz`), the run continued past its ends first ([`continue_run`]);
-/// `out` has the run's length. The run must be longer than the filter's own padding.
+/// `cutoff_hz` at `rate_hz`), the run continued past its ends first ([`continue_run`]), or
+/// with SciPy's odd padding alone where `continue_ends` is off; `out` has the run's length.
+/// The run must be longer than the filter's own padding.
 pub fn lowpass_run(
     bw: &Butterworth,
     rate_hz: f64,
     cutoff_hz: f64,
+    continue_ends: bool,
     run: &[[f64; 3]],
     out: &mut [[f64; 3]],
     scratch: &mut RunScratch,
 ) -> Result<(), SignalError> {
+    if !continue_ends {
+        return bw.filtfilt_lanes(run, out, &mut scratch.work);
+    }
     let n = run.len();
     let l = pad_length(rate_hz, cutoff_hz, n);
     let w = fit_window(rate_hz, cutoff_hz, n);
@@ -169,9 +173,10 @@ mod tests {
         let run: Vec<[f64; 3]> = (0..n).map(|i| [x(i as f64 / rate), 0.0, 0.0]).collect();
         let bw = Butterworth::low_pass(2, 4.0, rate).unwrap();
         let mut ours = vec![[0.0; 3]; n];
-        lowpass_run(&bw, rate, 4.0, &run, &mut ours, &mut RunScratch::default()).unwrap();
+        let mut scratch = RunScratch::default();
+        lowpass_run(&bw, rate, 4.0, true, &run, &mut ours, &mut scratch).unwrap();
         let mut odd = vec![[0.0; 3]; n];
-        bw.filtfilt_lanes(&run, &mut odd, &mut Vec::new()).unwrap();
+        lowpass_run(&bw, rate, 4.0, false, &run, &mut odd, &mut scratch).unwrap();
         // Second differences against the truth over the first and last 30 samples (m/s²).
         let edge_rms = |y: &[[f64; 3]]| {
             let e: Vec<f64> = (1..31)

@@ -13,7 +13,7 @@ pub mod rigid;
 
 use crate::c3d::{C3d, C3dError, Points};
 use axes::{decide_up, up_from_data, Axis, UpAxis};
-use butterworth::{winter_corrected_cutoff, Butterworth};
+use butterworth::Butterworth;
 use gaps::Gap;
 use serde::Serialize;
 
@@ -339,11 +339,14 @@ pub fn condition_points(
                     f.cutoff_hz
                 )));
             }
-            let design_cutoff = if f.winter_correction {
-                winter_corrected_cutoff(f.cutoff_hz, design_order, 2)
-            } else {
-                f.cutoff_hz
+            // The same design serves the fixed cut-off and residual analysis's.
+            let design = residual::Design {
+                order: design_order,
+                winter_correction: f.winter_correction,
+                rate,
+                continue_ends: !f.odd_padding,
             };
+            let design_cutoff = design.design_cutoff_hz(f.cutoff_hz);
             if design_cutoff >= nyquist {
                 return Err(SignalError::Parameter(format!(
                     "filter cut-off {} Hz: with Winter's correction each pass needs {design_cutoff:.2} Hz, at or above the Nyquist frequency ({nyquist} Hz)",
@@ -358,7 +361,7 @@ pub fn condition_points(
                 passes: 2,
                 min_run: bw.padlen() + 1,
             };
-            Some((bw, used))
+            Some((bw, used, design))
         }
     };
     let n = p.count();
@@ -404,25 +407,18 @@ pub fn condition_points(
             continue;
         }
         let (filled, left) = gaps::fill_gaps(&mut xyz, &mut valid, max_gap);
-        let min_run = filter.as_ref().map_or(4, |(_, u)| u.min_run.max(4));
+        let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
         // This marker's own cut-off, by residual analysis over its runs, when asked for.
         let mut chosen = None;
-        if let (Some(f), Some((_, used))) = (&spec.filter, &filter) {
+        if let (Some(f), Some((_, _, design))) = (&spec.filter, &filter) {
             if f.residual_analysis {
                 let runs: Vec<&[[f64; 3]]> = gaps::valid_runs(&valid)
                     .into_iter()
                     .filter(|&(_, len)| len >= min_run)
                     .map(|(start, len)| &xyz[start..start + len])
                     .collect();
-                let design = residual::Design {
-                    order: used.design_order,
-                    winter_correction: f.winter_correction,
-                    rate,
-                    continue_ends: !f.odd_padding,
-                };
                 let lo = RESIDUAL_ANALYSIS_MIN_HZ.min(f.cutoff_hz);
-                if let Some(c) =
-                    residual::residual_analysis_cutoff(&design, &runs, lo, f.cutoff_hz)?
+                if let Some(c) = residual::residual_analysis_cutoff(design, &runs, lo, f.cutoff_hz)?
                 {
                     if let Some(bw) = design.filter(c.cutoff_hz)? {
                         chosen = Some((bw, c));
@@ -439,15 +435,15 @@ pub fn condition_points(
             // The three coordinates together, each as alone.
             let run = &xyz[start..start + len];
             out.resize(len, [0.0; 3]);
-            let odd = spec.filter.as_ref().is_some_and(|f| f.odd_padding);
-            let bw_cutoff = match (&chosen, &filter) {
-                (Some((bw, c)), _) => Some((bw, c.cutoff_hz)),
-                (None, Some((bw, used))) => Some((bw, used.cutoff_hz)),
-                (None, None) => None,
-            };
-            match bw_cutoff {
-                Some((bw, _)) if odd => bw.filtfilt_lanes(run, &mut out, &mut scratch.work)?,
-                Some((bw, c)) => ends::lowpass_run(bw, rate, c, run, &mut out, &mut scratch)?,
+            // The marker's own filter where residual analysis chose one, else the fixed one.
+            let lowpass = filter.as_ref().map(|(bw, used, d)| match &chosen {
+                Some((own, c)) => (own, c.cutoff_hz, d.continue_ends),
+                None => (bw, used.cutoff_hz, d.continue_ends),
+            });
+            match lowpass {
+                Some((bw, c, ends)) => {
+                    ends::lowpass_run(bw, rate, c, ends, run, &mut out, &mut scratch)?
+                }
                 None => out.copy_from_slice(run),
             }
             dv.resize(len, [0.0; 3]);
@@ -494,7 +490,7 @@ pub fn condition_points(
         });
     }
     if !short_runs.is_empty() {
-        let min_run = filter.as_ref().map_or(4, |(_, u)| u.min_run.max(4));
+        let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
         warnings.push(format!(
             "valid runs shorter than {min_run} frames cannot be filtered and are left out, in {} marker(s): marker {}",
             short_runs.len(),
@@ -528,7 +524,7 @@ pub fn condition_points(
     let up_vec = Axis::parse(&up_axis.axis).map_or([0.0, 0.0, 1.0], Axis::vector);
     let report = ConditioningReport {
         max_gap_frames: max_gap,
-        filter: filter.map(|(_, u)| u),
+        filter: filter.map(|(_, u, _)| u),
         markers,
         no_data,
         up_axis,

@@ -43,14 +43,20 @@ pub struct Design {
 }
 
 impl Design {
-    /// The filter for the zero-lag cut-off `cutoff_hz`, or `None` when its design cut-off
-    /// reaches the Nyquist frequency.
-    pub fn filter(&self, cutoff_hz: f64) -> Result<Option<Butterworth>, SignalError> {
-        let design = if self.winter_correction {
+    /// Each pass's cut-off for the zero-lag cut-off `cutoff_hz` (raised by Winter's
+    /// correction where it is on).
+    pub fn design_cutoff_hz(&self, cutoff_hz: f64) -> f64 {
+        if self.winter_correction {
             winter_corrected_cutoff(cutoff_hz, self.order, 2)
         } else {
             cutoff_hz
-        };
+        }
+    }
+
+    /// The filter for the zero-lag cut-off `cutoff_hz`, or `None` when its design cut-off
+    /// reaches the Nyquist frequency.
+    pub fn filter(&self, cutoff_hz: f64) -> Result<Option<Butterworth>, SignalError> {
+        let design = self.design_cutoff_hz(cutoff_hz);
         if design >= 0.5 * self.rate {
             return Ok(None);
         }
@@ -75,11 +81,8 @@ fn residual(
     for run in runs {
         out.resize(run.len(), [0.0; 3]);
         // Filtered as the conditioning filters it.
-        if design.continue_ends {
-            lowpass_run(&bw, design.rate, cutoff_hz, run, out, scratch)?;
-        } else {
-            bw.filtfilt_lanes(run, out, &mut scratch.work)?;
-        }
+        let ends = design.continue_ends;
+        lowpass_run(&bw, design.rate, cutoff_hz, ends, run, out, scratch)?;
         for (x, y) in run.iter().zip(out.iter()) {
             for l in 0..3 {
                 sum += (x[l] - y[l]).powi(2);
