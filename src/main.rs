@@ -555,6 +555,7 @@ mod cli {
             .iter()
             .filter_map(|m| Some((m.label.as_str(), m.cutoff_hz?, m.noise_mm?)))
             .collect();
+        let pairs: Vec<(f64, f64)> = chosen.iter().map(|c| (c.1, c.2)).collect();
         if json {
             let mut v = to_json(&c.summary())?;
             if condition.residual_analysis {
@@ -590,19 +591,8 @@ mod cli {
                 map.mapped.len(),
                 mapping::PLUG_IN_GAIT.len()
             );
-            if !chosen.is_empty() {
-                let mut cut: Vec<f64> = chosen.iter().map(|c| c.1).collect();
-                cut.sort_by(f64::total_cmp);
-                let noise = chosen.iter().map(|c| c.2);
-                println!(
-                    "residual analysis: cut-offs {:.1}–{:.1} Hz (median {:.1}) over {} points; noise {:.3}–{:.3} mm",
-                    cut[0],
-                    cut[cut.len() - 1],
-                    cut[cut.len() / 2],
-                    cut.len(),
-                    noise.clone().fold(f64::INFINITY, f64::min),
-                    noise.fold(0.0, f64::max)
-                );
+            if let Some(text) = markerspace::signal::residual::describe_choices(&pairs) {
+                println!("residual analysis: {text} ({} points)", pairs.len());
             }
             for w in &report.warnings {
                 println!("conditioning: {w}");

@@ -737,24 +737,15 @@ fn prepare(
         .filter
         .is_some_and(|f| f.residual_analysis)
     {
-        let mut cut: Vec<f64> = tracked_markers
+        let chosen: Vec<(f64, f64)> = tracked_markers
             .iter()
-            .filter_map(|&(_, p)| traj.cutoff_hz.get(p).copied().flatten())
+            .filter_map(|&(_, p)| {
+                let m = report.markers.get(p)?;
+                Some((m.cutoff_hz?, m.noise_mm?))
+            })
             .collect();
-        let noise: Vec<f64> = tracked_markers
-            .iter()
-            .filter_map(|&(_, p)| report.markers.get(p).and_then(|m| m.noise_mm))
-            .collect();
-        if !cut.is_empty() && !noise.is_empty() {
-            cut.sort_by(f64::total_cmp);
-            warnings.push(format!(
-                "residual analysis: the tracked markers' cut-offs are {:.1}–{:.1} Hz (median {:.1} Hz), their noise {:.2}–{:.2} mm",
-                cut[0],
-                cut[cut.len() - 1],
-                cut[cut.len() / 2],
-                noise.iter().copied().fold(f64::INFINITY, f64::min),
-                noise.iter().copied().fold(0.0, f64::max)
-            ));
+        if let Some(text) = crate::signal::residual::describe_choices(&chosen) {
+            warnings.push(format!("residual analysis: the tracked markers' {text}"));
         }
     }
     Ok(Prepared {

@@ -170,6 +170,25 @@ pub fn residual_analysis_cutoff(
     found(f0 + (f1 - f0) * (r0 - intercept) / (r0 - r1).max(1e-300))
 }
 
+/// What residual analysis chose over several markers, `(cut-off Hz, noise mm)` each, in
+/// words: "cut-offs are 4.2–15.0 Hz (median 8.0 Hz), noise 1.036–1.168 mm"; `None` for none.
+pub fn describe_choices(choices: &[(f64, f64)]) -> Option<String> {
+    if choices.is_empty() {
+        return None;
+    }
+    let mut cut: Vec<f64> = choices.iter().map(|c| c.0).collect();
+    cut.sort_by(f64::total_cmp);
+    let noise = choices.iter().map(|c| c.1);
+    Some(format!(
+        "cut-offs are {:.1}–{:.1} Hz (median {:.1} Hz), noise {:.3}–{:.3} mm",
+        cut[0],
+        cut[cut.len() - 1],
+        cut[cut.len() / 2],
+        noise.clone().fold(f64::INFINITY, f64::min),
+        noise.fold(0.0, f64::max)
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
