@@ -54,6 +54,9 @@ for (const { name, webgpu, backend } of [
       // Playing moves the skeleton.
       await page.getByTestId('play').click();
       await page.waitForTimeout(600);
+      // A software rasteriser on a busy machine may not have drawn a frame yet after 600 ms
+      // (CI once saw frame 0 there): wait for the first one (up to 10 s) before pausing.
+      await page.waitForFunction(() => !/frame 0$/.test(document.querySelector('[data-testid="time"]').textContent), null, { timeout: 10_000 }).catch(() => {});
       await page.getByTestId('play').click();
       const frame = await page.getByTestId('time').textContent();
       assert.doesNotMatch(frame, /frame 0$/, 'playback advanced');
