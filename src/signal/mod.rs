@@ -382,6 +382,7 @@ pub fn condition_points(
     let mut measured = vec![false; frames];
     let mut out = Vec::new();
     let mut scratch = ends::RunScratch::default();
+    let mut spectra = residual::ResidualScratch::default();
     let (mut dv, mut da) = (Vec::new(), Vec::new());
     for pt in 0..n {
         for f in 0..frames {
@@ -418,7 +419,7 @@ pub fn condition_points(
                     .map(|(start, len)| &xyz[start..start + len])
                     .collect();
                 let lo = RESIDUAL_ANALYSIS_MIN_HZ.min(f.cutoff_hz);
-                if let Some(c) = residual::residual_analysis_cutoff(design, &runs, lo, f.cutoff_hz)?
+                if let Some(c) = residual::residual_analysis_cutoff(design, &runs, lo, f.cutoff_hz, &mut spectra)?
                 {
                     if let Some(bw) = design.filter(c.cutoff_hz)? {
                         chosen = Some((bw, c));
