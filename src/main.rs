@@ -187,14 +187,16 @@ mod cli {
         /// Largest marker travel per control step (mm), when --substeps is not given.
         #[arg(long, value_name = "MM", default_value_t = 10.0)]
         max_step_mm: f64,
-        /// Low-pass cut-off (Hz) of the markers' zero-lag 4th-order Butterworth [default: 15];
-        /// with --residual-analysis, the highest cut-off a marker gets.
+        /// Low-pass cut-off (Hz) of the markers' zero-lag 4th-order Butterworth [default: 15]:
+        /// the highest cut-off residual analysis gives a marker, or with --fixed-cutoff every
+        /// marker's.
         #[arg(long, value_name = "HZ", allow_hyphen_values = true)]
         cutoff: Option<f64>,
-        /// Choose each marker's cut-off from its own data by Winter's residual analysis
-        /// (where the residual meets the noise line's intercept), at most --cutoff.
+        /// Filter every marker at --cutoff, instead of choosing each marker's cut-off from its
+        /// own data by Winter's residual analysis (where the residual meets the noise line's
+        /// intercept, at most --cutoff).
         #[arg(long)]
-        residual_analysis: bool,
+        fixed_cutoff: bool,
         /// Pad each run as SciPy's filtfilt does (odd reflection) instead of continuing its
         /// ends by their curvature (docs/decisions.md).
         #[arg(long)]
@@ -712,7 +714,7 @@ mod cli {
                     }
                     f.cutoff_hz = hz;
                 }
-                f.residual_analysis = self.residual_analysis;
+                f.residual_analysis = !self.fixed_cutoff;
                 f.odd_padding = self.odd_padding;
             }
             if let Some(kp) = self.kp {

@@ -407,7 +407,7 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "--no-swap-check",
         "--cutoff",
         "12",
-        "--residual-analysis",
+        "--fixed-cutoff",
         "--out",
         &p("gains"),
     ]);
@@ -419,13 +419,17 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
     assert_eq!(levels[1]["kv"], 70.0);
     assert_eq!(s["settings"]["control"]["posture"]["kv"], 8.0);
     assert_eq!(s["settings"]["check_swaps"], false);
-    // The cut-off, and each marker's by residual analysis, at most it.
+    // By default each marker's cut-off by residual analysis, at most 15 Hz; with
+    // --fixed-cutoff every marker's is --cutoff.
+    let filter = &summary["settings"]["condition"]["filter"];
+    assert_eq!(filter["cutoff_hz"], 15.0);
+    assert_eq!(filter["residual_analysis"], true);
+    let c = summary["markers"]["LASI"]["cutoff_hz"].as_f64().unwrap();
+    assert!((1.0..15.0).contains(&c), "LASI cut-off {c} Hz");
     let filter = &s["settings"]["condition"]["filter"];
     assert_eq!(filter["cutoff_hz"], 12.0);
-    assert_eq!(filter["residual_analysis"], true);
-    let c = s["markers"]["LASI"]["cutoff_hz"].as_f64().unwrap();
-    assert!((1.0..=12.0).contains(&c), "LASI cut-off {c} Hz");
-    assert_eq!(summary["markers"]["LASI"]["cutoff_hz"], 15.0);
+    assert_eq!(filter["residual_analysis"], false);
+    assert_eq!(s["markers"]["LASI"]["cutoff_hz"], 12.0);
     for (flag, bad, says) in [
         ("--gains", "0", "kp must be positive"),
         ("--gains", "900:x", "kv 'x'"),

@@ -300,7 +300,7 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
     }
 }
 
-/// Winter's residual analysis per marker (`FilterSpec::residual_analysis`) on the noisy gait:
+/// Winter's residual analysis per marker (`FilterSpec::residual_analysis`, the default) on the noisy gait:
 /// each marker's noise found at the synthetic 1 mm, its cut-off lowered from 15 Hz where it
 /// moves slowly, and the angles and torques brought nearer the truth than with 15 Hz for all.
 /// Every torque counts, the trunk's axial moment (lumbar[2]) too: at 15 Hz the markers' noise
@@ -310,15 +310,18 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
 #[test]
 fn residual_analysis_takes_the_noise_out_of_the_noisy_gait() {
     let (s, trial, st) = synthetic(Motion::Gait, 1.0);
-    let fixed = run(&trial, Some(&st), &Settings::default()).unwrap();
-    let mut settings = Settings::default();
-    settings
+    // The default; and every marker at the 15 Hz ceiling.
+    let settings = Settings::default();
+    assert!(settings.condition.filter.unwrap().residual_analysis);
+    let r = run(&trial, Some(&st), &settings).unwrap();
+    let mut one_cutoff = Settings::default();
+    one_cutoff
         .condition
         .filter
         .as_mut()
         .unwrap()
-        .residual_analysis = true;
-    let r = run(&trial, Some(&st), &settings).unwrap();
+        .residual_analysis = false;
+    let fixed = run(&trial, Some(&st), &one_cutoff).unwrap();
 
     let (_, report) = markerspace::signal::condition(&trial, &settings.condition).unwrap();
     for m in &report.markers {

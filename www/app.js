@@ -146,7 +146,7 @@ function currentSettings() {
     else if (key === 'check_swaps') s.check_swaps = el.value !== 'keep';
     else if (key === 'extra_markers') s.extra_markers = el.value !== 'ignore';
     else if (key === 'force_plates') s.force_plates = el.value !== 'ignore';
-    else if (key === 'residual_analysis') s.residual_analysis = el.value === 'residual';
+    else if (key === 'residual_analysis') s.residual_analysis = el.value !== 'fixed';
     else s[key] = el.type === 'number' ? Number(el.value) : el.value;
   }
   return s;

@@ -74,7 +74,7 @@ impl Default for FilterSpec {
             cutoff_hz: 15.0,
             order: 4,
             winter_correction: false,
-            residual_analysis: false,
+            residual_analysis: true,
             odd_padding: false,
         }
     }

@@ -235,8 +235,14 @@ describe('the browser app', () => {
     await page.getByTestId('run').click();
     await page.waitForFunction(() => /task structure refresh \(mm\) -5: expected 0 to 1000/.test(document.querySelector('[data-testid="error-text"]').textContent));
     await page.locator('#refresh').fill('');
-    // Each marker's cut-off by residual analysis: recorded with the run, shown per marker.
-    await page.locator('#percutoff').selectOption('residual');
+    // One cut-off for all markers when asked: every marker at the cut-off above.
+    await page.locator('#percutoff').selectOption('fixed');
+    await page.getByTestId('run').click();
+    await page.waitForFunction(() => window.markerspace.state.results?.summary?.settings?.condition?.filter?.residual_analysis === false, null, { timeout: 60_000 });
+    const fixed = await page.evaluate(() => Object.values(window.markerspace.state.results.summary.markers).map((m) => m.cutoff_hz));
+    assert.ok(fixed.length > 0 && fixed.every((c) => c === 15), `fixed cut-offs ${fixed}`);
+    // By default each marker's cut-off by residual analysis: recorded with the run, shown per marker.
+    await page.locator('#percutoff').selectOption('');
     await page.getByTestId('run').click();
     await page.waitForFunction(() => window.markerspace.state.results?.summary?.settings?.condition?.filter?.residual_analysis === true, null, { timeout: 60_000 });
     const cutoffs = await page.evaluate(() => Object.values(window.markerspace.state.results.summary.markers).map((m) => m.cutoff_hz));
