@@ -419,8 +419,13 @@ pub fn condition_points(
                     .map(|(start, len)| &xyz[start..start + len])
                     .collect();
                 let lo = RESIDUAL_ANALYSIS_MIN_HZ.min(f.cutoff_hz);
-                if let Some(c) = residual::residual_analysis_cutoff(design, &runs, lo, f.cutoff_hz, &mut spectra)?
-                {
+                if let Some(c) = residual::residual_analysis_cutoff(
+                    design,
+                    &runs,
+                    lo,
+                    f.cutoff_hz,
+                    &mut spectra,
+                )? {
                     if let Some(bw) = design.filter(c.cutoff_hz)? {
                         chosen = Some((bw, c));
                     }

@@ -104,7 +104,9 @@ impl ResidualScratch {
         self.bin_inv_tan2.clear();
         self.bin_power.clear();
         let total: usize = runs.iter().map(|r| r.len()).sum();
-        let planner = self.planner.get_or_insert_with(realfft::RealFftPlanner::new);
+        let planner = self
+            .planner
+            .get_or_insert_with(realfft::RealFftPlanner::new);
         for run in runs.iter().filter(|r| r.len() >= 3) {
             let n = run.len();
             let m = 2 * (n - 1);

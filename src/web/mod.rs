@@ -266,7 +266,8 @@ struct WebSettings {
     height_m: Option<f64>,
     cutoff_hz: Option<f64>,
     filter: Option<bool>,
-    /// Each marker's cut-off by Winter's residual analysis, at most `cutoff_hz`.
+    /// Each marker's cut-off by Winter's residual analysis, at most `cutoff_hz` (the
+    /// default); `false` filters every marker at `cutoff_hz`.
     residual_analysis: Option<bool>,
     kp: Option<f64>,
     /// Per level, `KP` or `KP:KV`, comma-separated (wins over `kp`).
