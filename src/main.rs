@@ -1126,8 +1126,15 @@ mod cli {
                         .iter()
                         .map(|c| {
                             format!(
-                                "plate {} on {} frames {}–{} (peak {:.0} N)",
-                                c.platform, c.body, c.frames[0], c.frames[1], c.peak_n
+                                "plate {} on {} frames {}–{} (peak {:.0} N{})",
+                                c.platform,
+                                c.body,
+                                c.frames[0],
+                                c.frames[1],
+                                c.peak_n,
+                                c.cutoff_hz.map_or(String::new(), |f| format!(
+                                    ", low-passed at {f:.1} Hz"
+                                ))
                             )
                         })
                         .collect();

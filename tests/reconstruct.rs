@@ -584,6 +584,61 @@ fn force_platform_loads_are_applied_to_the_foot_on_the_plate() {
     }
 }
 
+/// Each load is low-passed at its foot's cut-off, as residual analysis chose it for the foot's
+/// markers (their median), so that the loads and the feet's kinematics carry the same band;
+/// with one cut-off for all, at that one. gait_pig_dec's markers get 8–11 Hz.
+#[test]
+fn force_platform_loads_are_filtered_at_their_foots_cutoff() {
+    let t = common::read_shared_c3d("gait_pig_dec.c3d");
+    let r = run(&t, None, &Settings::default()).unwrap();
+    let contacts = &r.summary.ground_reactions;
+    assert_eq!(contacts.len(), 2, "{contacts:?}");
+    for c in contacts {
+        let side = if c.body.ends_with("_l") { "L" } else { "R" };
+        let foot: Vec<f64> = ["ANK", "HEE", "TOE"]
+            .iter()
+            .filter_map(|m| r.summary.markers.get(&format!("{side}{m}")))
+            .filter_map(|m| m.cutoff_hz)
+            .collect();
+        let (lo, hi) = foot
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &c| (a.min(c), b.max(c)));
+        let cutoff = c.cutoff_hz.expect("filtered");
+        println!(
+            "{} on plate {}: {cutoff:.2} Hz; its foot's markers {foot:?}",
+            c.body, c.platform
+        );
+        assert!(!foot.is_empty() && hi < 15.0, "{c:?}: {foot:?}");
+        assert!(
+            (lo..=hi).contains(&cutoff),
+            "{c:?}: the foot's markers' cut-offs {foot:?}"
+        );
+    }
+    let mut fixed = Settings::default();
+    if let Some(f) = fixed.condition.filter.as_mut() {
+        f.residual_analysis = false;
+        f.cutoff_hz = 12.0;
+    }
+    let r = run(&t, None, &fixed).unwrap();
+    assert_eq!(r.summary.ground_reactions.len(), 2);
+    for c in &r.summary.ground_reactions {
+        assert_eq!(c.cutoff_hz, Some(12.0), "{c:?}");
+    }
+    let off = Settings {
+        condition: markerspace::signal::ConditionSpec {
+            filter: None,
+            ..Settings::default().condition
+        },
+        ..Settings::default()
+    };
+    let r = run(&t, None, &off).unwrap();
+    assert!(r
+        .summary
+        .ground_reactions
+        .iter()
+        .all(|c| c.cutoff_hz.is_none()));
+}
+
 /// A marker stuck on again elsewhere between the static trial and the motion: STRN sits 25 mm
 /// lower along the sternum in the static trial (and RKNE 20 mm higher up the thigh) than in
 /// the motion. Placed from the static trial they keep a constant error that no pose removes;

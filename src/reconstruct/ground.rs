@@ -59,6 +59,9 @@ pub struct Contact {
     pub frames: [u32; 2],
     /// Largest force (N).
     pub peak_n: f64,
+    /// The low-pass cut-off its load was filtered at (Hz): its foot's markers' median;
+    /// `None` unfiltered.
+    pub cutoff_hz: Option<f64>,
 }
 
 /// The trial's ground reactions at its point frames.
@@ -80,9 +83,11 @@ pub struct GroundReactions {
 impl GroundReactions {
     /// From the trial's force platforms, for the model's feet (the `calcaneus_l` /
     /// `calcaneus_r` bodies), each seen by the tracked markers `feet` (model marker,
-    /// trajectory point) on its side's foot bodies. `filter` is the markers' (the same
-    /// cut-off for kinetics and kinematics, so that neither carries frequencies the other
-    /// lacks). Warnings name what could not be used.
+    /// trajectory point) on its side's foot bodies. `filter` is the markers': a load is
+    /// low-passed at the cut-off of the foot it is applied to, the median of its tracked
+    /// markers' (the same for kinetics and kinematics, so that neither carries frequencies
+    /// the other lacks: Bisseling & Hof 2006, Kristianslund et al. 2012). Warnings name what
+    /// could not be used.
     pub fn from_trial(
         trial: &C3d,
         traj: &Trajectories,
@@ -133,6 +138,22 @@ impl GroundReactions {
             out.loads.clear();
             return (out, warnings);
         }
+        // Each foot's cut-off: the median of its markers' (residual analysis gives each its
+        // own), else the filter's.
+        let foot_cutoff: Vec<Option<f64>> = feet
+            .iter()
+            .map(|(_, points)| {
+                let spec = filter?;
+                let mut c: Vec<f64> = points.iter().filter_map(|&p| traj.cutoff_hz[p]).collect();
+                c.sort_by(f64::total_cmp);
+                let median = match c.len() {
+                    0 => spec.cutoff_hz,
+                    n if n % 2 == 1 => c[n / 2],
+                    n => 0.5 * (c[n / 2 - 1] + c[n / 2]),
+                };
+                Some(median)
+            })
+            .collect();
         // The horizontal distance from a point to a foot at a frame: to the nearest of the
         // segments between its measured markers (or the marker, if only one is seen).
         let horizontal = |v: V3| v - up * v.dot(&up);
@@ -170,9 +191,9 @@ impl GroundReactions {
             warnings.extend(data.warnings.iter().cloned());
             let c = &trial.force_platforms[k].corners;
             let centre = (0..4).fold(V3::zeros(), |s, i| s + V3::from(c[i])) / 4.0;
-            // Force and moment channels, filtered at the analog rate (the six together, each
-            // as alone).
-            let mut channels: Vec<[f64; 6]> = (0..data.force.len())
+            // Force and moment channels as recorded (non-finite samples zeroed), then filtered
+            // at the analog rate (the six together, each as alone) at each foot's cut-off.
+            let raw: Vec<[f64; 6]> = (0..data.force.len())
                 .map(|s| {
                     std::array::from_fn(|a| {
                         let v = if a < 3 {
@@ -188,20 +209,29 @@ impl GroundReactions {
                     })
                 })
                 .collect();
-            if let Some(spec) = filter {
+            let mut by_foot: Vec<Option<Vec<[f64; 6]>>> = vec![None; feet.len()];
+            for i in 0..feet.len() {
+                let (Some(spec), Some(cutoff_hz)) = (filter, foot_cutoff[i]) else {
+                    continue;
+                };
+                // The other foot's, when its cut-off is the same.
+                if let Some(j) = (0..i).find(|&j| foot_cutoff[j] == Some(cutoff_hz)) {
+                    by_foot[i] = by_foot[j].clone();
+                    continue;
+                }
                 let order = (spec.order / 2).max(1);
                 let cutoff = if spec.winter_correction {
-                    winter_corrected_cutoff(spec.cutoff_hz, order, 2)
+                    winter_corrected_cutoff(cutoff_hz, order, 2)
                 } else {
-                    spec.cutoff_hz
+                    cutoff_hz
                 };
-                let mut filtered = vec![[0.0; 6]; channels.len()];
+                let mut filtered = vec![[0.0; 6]; raw.len()];
                 let done = Butterworth::low_pass(order, cutoff, data.rate)
-                    .and_then(|bw| bw.filtfilt_lanes(&channels, &mut filtered, &mut Vec::new()));
+                    .and_then(|bw| bw.filtfilt_lanes(&raw, &mut filtered, &mut Vec::new()));
                 match done {
-                    Ok(()) => channels = filtered,
+                    Ok(()) => by_foot[i] = Some(filtered),
                     Err(e) => warnings.push(format!(
-                        "force platform {}: not filtered ({e}); applied as recorded",
+                        "force platform {}: not filtered at {cutoff_hz:.1} Hz ({e}); applied as recorded",
                         k + 1
                     )),
                 }
@@ -279,6 +309,7 @@ impl GroundReactions {
                     .clone()
                     .map(|g| V3::from(data.force[at(g)]).norm())
                     .fold(0.0, f64::max);
+                let channels = by_foot[i].as_ref().unwrap_or(&raw);
                 let wrench = |s: usize| {
                     (
                         V3::new(channels[s][0], channels[s][1], channels[s][2]),
@@ -311,6 +342,7 @@ impl GroundReactions {
                     body: model.body_name[body].clone(),
                     frames: [first, last],
                     peak_n: peak,
+                    cutoff_hz: by_foot[i].as_ref().and(foot_cutoff[i]),
                 });
             }
         }
