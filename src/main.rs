@@ -214,7 +214,7 @@ mod cli {
         #[arg(long, value_name = "LIST", conflicts_with = "kp")]
         gains: Option<String>,
         /// Gains of the posture task (toward the initial pose, below every marker), KP or
-        /// KP:KV [default: 25, critically damped].
+        /// KP:KV [default: 5, critically damped].
         #[arg(long, value_name = "KP[:KV]")]
         posture: Option<String>,
         /// Singularity-robust inverse: damp task directions whose eigenvalue of J̃A⁻¹J̃ᵀ is

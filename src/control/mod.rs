@@ -136,7 +136,11 @@ impl Default for ControlSettings {
         ControlSettings {
             // kp = 2500 /s² (ω = 50 rad/s), critically damped: see docs/decisions.md.
             levels: vec![Gains::critical(2500.0)],
-            posture: Gains::critical(25.0),
+            // kp = 5 /s² (ω ≈ 2.2 rad/s, a third of a stride's frequency): weak enough that
+            // it no longer holds the weakly observed directions the damped inverse leaves to
+            // it (the thigh's axial rotation), strong enough to hold the unobserved ones
+            // (docs/decisions.md, session 14).
+            posture: Gains::critical(5.0),
             singular_threshold: 1e-2,
             // Off by default (it was unstable on the shared gait trials until session 5, and
             // still costs a little accuracy: docs/decisions.md); `--joint-limits` turns it on.
