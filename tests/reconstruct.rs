@@ -152,12 +152,9 @@ fn synthetic(motion: Motion, noise_mm: f64) -> (markerspace::synth::Synthetic, c
 /// within 5 % of it (RMS), markers RMS < 3 mm. The subject's sex comes from the file (the
 /// throw's subject is a woman).
 ///
-/// One exception, bounded at 2° and 7 %: the thigh's rotation about its own axis, shared by
-/// the hip's and the knee's rotation (coordinate and torque). Only the thigh wand sees it,
-/// and its eigenvalue of J A⁻¹ Jᵀ (a heavy segment turning about its long axis) sits near the
-/// singularity-robust cutoff, which is set relative to the first level's light hands: the
-/// controller damps it (gait: 1.6° RMS and 5.5 % at the default cutoff 1e-2, 0.3° at 3e-3 —
-/// where the real gait trials lose stability).
+/// No exception since session 14: the thigh's rotation about its own axis (the hip's and the
+/// knee's rotation, seen by the thigh wand alone) was 1.6° and 6.5 % while the posture task
+/// (kp 25) pulled it toward the static pose; at kp 5 it is 0.45° and 2.2 % (docs/decisions.md).
 #[test]
 fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
     let mut bad = Vec::new();
@@ -182,8 +179,7 @@ fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
         );
         for (name, e) in coordinate_rmse(&r, &s.truth) {
             println!("  {name}: {e:.2}°");
-            let axial = name.starts_with("hip_rotation") || name.starts_with("knee_rotation");
-            if e >= if axial { 2.0 } else { 1.0 } {
+            if e >= 1.0 {
                 bad.push(format!("{motion:?} {name}: {e:.2}° RMS from the truth"));
             }
         }
@@ -195,9 +191,7 @@ fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
                 "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
                 100.0 * e
             );
-            let axial =
-                (name.starts_with("hip_") || name.starts_with("knee_")) && name.ends_with("[2]");
-            if e >= if axial { 0.07 } else { 0.05 } {
+            if e >= 0.05 {
                 bad.push(format!(
                     "{motion:?} {name}: torque RMSE {:.1} % of its peak",
                     100.0 * e
