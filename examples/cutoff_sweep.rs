@@ -3,7 +3,9 @@
 //! exceeds 5 % of their peak, and the coordinates (hinges; each ball joint's three axes)
 //! over 1° RMS. Numbers for docs/decisions.md ("the noisy synthetic torques").
 //!
-//! `cargo run --release --example cutoff_sweep -- gait 15 10 8 6` (or `throw …`).
+//! `cargo run --release --example cutoff_sweep -- gait 15 10 8 6` (or `throw …`); `auto15` is
+//! residual analysis at most 15 Hz. Options before the cut-offs: `noise=MM` (default 1),
+//! `posture=KP[:KV]` (the posture task's gains; default the controller's).
 
 use markerspace::c3d;
 use markerspace::model::JointKind;
@@ -13,15 +15,21 @@ use markerspace::synth::{synthesize, Motion, SynthSpec};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let motion = match args.first().map(String::as_str) {
+    let all: Vec<String> = std::env::args().skip(1).collect();
+    let option = |key: &str| all.iter().find_map(|a| a.strip_prefix(key));
+    let noise_mm: f64 = option("noise=").map_or(Ok(1.0), str::parse)?;
+    let posture = option("posture=")
+        .map(markerspace::control::Gains::parse)
+        .transpose()?;
+    let args: Vec<&String> = all.iter().filter(|a| !a.contains('=')).collect();
+    let motion = match args.first().map(|a| a.as_str()) {
         Some("gait") => Motion::Gait,
         Some("throw") => Motion::Throw,
         _ => return Err("usage: cutoff_sweep gait|throw HZ…".into()),
     };
     let s = synthesize(&SynthSpec {
         motion,
-        noise_mm: 1.0,
+        noise_mm,
         gaps: 3,
         seed: 4,
         ..SynthSpec::default()
@@ -40,6 +48,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             residual_analysis,
             ..FilterSpec::default()
         });
+        if let Some(g) = posture {
+            settings.control.posture = g;
+        }
         let r = reconstruct(&trial, Some(&st), &settings, &mut |_, _| true, &|| 0.0)?;
         if residual_analysis {
             let (_, report) = markerspace::signal::condition(&trial, &settings.condition)?;
