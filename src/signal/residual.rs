@@ -103,7 +103,7 @@ impl ResidualScratch {
     fn spectrum(&mut self, runs: &[&[[f64; 3]]]) -> Result<(), SignalError> {
         self.bin_inv_tan2.clear();
         self.bin_power.clear();
-        let total: usize = runs.iter().map(|r| r.len()).sum();
+        let total: usize = runs.iter().map(|r| r.len()).filter(|&n| n >= 3).sum();
         let planner = self
             .planner
             .get_or_insert_with(realfft::RealFftPlanner::new);
