@@ -450,11 +450,14 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
             "filter cut-off 0.000000001 Hz: below 0.1 Hz",
         ),
     ] {
+        // One fixed cut-off: residual analysis would lower a ceiling above the Nyquist
+        // frequency instead (with a note).
         let out = markerspace(&[
             "reconstruct",
             &p("reach.c3d"),
             flag,
             bad,
+            "--fixed-cutoff",
             "--out",
             &p("bad"),
         ]);

@@ -1332,3 +1332,63 @@ fn the_results_c3d_is_the_trial_with_the_results_as_points() {
         .unwrap_err()
         .contains("Hz"));
 }
+
+/// A capture at a low rate (here the synthetic gait kept at every fourth frame: 30 Hz, as
+/// video-based captures are) runs on the default settings: residual analysis's ceiling is
+/// lowered below the Nyquist frequency, and a note says so; one fixed cut-off at or above the
+/// Nyquist frequency is refused with a message that names it.
+#[test]
+fn a_capture_at_a_low_rate_gets_a_ceiling_it_can_filter_at() {
+    let (_, trial, st) = synthetic(Motion::Gait, 0.0);
+    let mut low = trial.clone();
+    let p = &mut low.points;
+    let n = p.labels.len();
+    let keep: Vec<usize> = (0..p.frames).step_by(4).collect();
+    let per_sample = |v: &[u8]| v.len() == p.frames * n;
+    let cameras = per_sample(&p.cameras);
+    p.xyz = keep
+        .iter()
+        .flat_map(|&f| p.xyz[f * n..(f + 1) * n].to_vec())
+        .collect();
+    p.residual = keep
+        .iter()
+        .flat_map(|&f| p.residual[f * n..(f + 1) * n].to_vec())
+        .collect();
+    if cameras {
+        p.cameras = keep
+            .iter()
+            .flat_map(|&f| p.cameras[f * n..(f + 1) * n].to_vec())
+            .collect();
+    }
+    p.frames = keep.len();
+    p.rate = 30.0;
+    let low = c3d::read(&c3d::write(&low).unwrap()).unwrap();
+    let r = run(&low, Some(&st), &Settings::default()).unwrap();
+    let sm = &r.summary;
+    println!(
+        "30 Hz gait: RMS {:.2} mm, max {:.2} mm; {:?}",
+        sm.rms_mm, sm.max_mm, sm.warnings
+    );
+    assert!(
+        sm.warnings
+            .iter()
+            .any(|w| w
+                .starts_with("residual analysis's highest cut-off lowered from 15 Hz to 12.0 Hz")),
+        "{:?}",
+        sm.warnings
+    );
+    assert!(sm
+        .markers
+        .values()
+        .all(|m| m.cutoff_hz.is_some_and(|c| c <= 12.0 + 1e-9)));
+    assert!(sm.rms_mm < 5.0, "RMS {:.2} mm", sm.rms_mm);
+    let mut fixed = Settings::default();
+    if let Some(f) = fixed.condition.filter.as_mut() {
+        f.residual_analysis = false;
+    }
+    let e = run(&low, Some(&st), &fixed).unwrap_err().to_string();
+    assert!(
+        e.contains("below the Nyquist frequency, 15 Hz at 30 Hz"),
+        "{e}"
+    );
+}

@@ -63,6 +63,11 @@ pub struct FilterSpec {
 /// The lowest cut-off residual analysis may choose (Hz).
 pub const RESIDUAL_ANALYSIS_MIN_HZ: f64 = 1.0;
 
+/// Residual analysis's ceiling is at most this fraction of the Nyquist frequency (each pass's
+/// design cut-off): a capture at a low rate (25–30 Hz video) gets a ceiling it can filter at
+/// instead of an error.
+pub const CEILING_OF_NYQUIST: f64 = 0.8;
+
 /// The lowest cut-off the filter accepts (Hz): below it the design's coefficients lose their
 /// precision and a human motion is filtered out with the noise.
 pub const MIN_CUTOFF_HZ: f64 = 0.1;
@@ -316,9 +321,28 @@ pub fn condition_points(
     let max_gap = spec
         .max_gap_frames
         .unwrap_or_else(|| ((10.0 * rate / 120.0).round() as usize).max(1));
+    // Residual analysis's ceiling, lowered below the Nyquist frequency where the rate is too
+    // low for it (a note says so); a fixed cut-off there is an error.
+    let mut ceiling_lowered = None;
     let filter = match &spec.filter {
         None => None,
         Some(f) => {
+            let mut f = *f;
+            if f.residual_analysis && f.cutoff_hz.is_finite() && f.order >= 2 {
+                let limit = CEILING_OF_NYQUIST * rate / 2.0;
+                let design = residual::Design {
+                    order: (f.order / 2).max(1),
+                    winter_correction: f.winter_correction,
+                    rate,
+                    continue_ends: true,
+                };
+                // The design cut-off grows with the cut-off (Winter's correction raises it).
+                let ratio = design.design_cutoff_hz(1.0);
+                if f.cutoff_hz * ratio > limit {
+                    ceiling_lowered = Some((f.cutoff_hz, limit / ratio));
+                    f.cutoff_hz = limit / ratio;
+                }
+            }
             if f.order < 2 || f.order % 2 != 0 || f.order > 32 {
                 return Err(SignalError::Parameter(format!(
                     "filter order {}: the zero-lag order must be even, from 2 to 32 (4 = a 2nd-order design run forward and backward)",
@@ -411,21 +435,19 @@ pub fn condition_points(
         let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
         // This marker's own cut-off, by residual analysis over its runs, when asked for.
         let mut chosen = None;
-        if let (Some(f), Some((_, _, design))) = (&spec.filter, &filter) {
+        if let (Some(f), Some((_, used, design))) = (&spec.filter, &filter) {
             if f.residual_analysis {
+                // The ceiling as used (lowered at a low rate).
+                let ceiling = used.cutoff_hz;
                 let runs: Vec<&[[f64; 3]]> = gaps::valid_runs(&valid)
                     .into_iter()
                     .filter(|&(_, len)| len >= min_run)
                     .map(|(start, len)| &xyz[start..start + len])
                     .collect();
-                let lo = RESIDUAL_ANALYSIS_MIN_HZ.min(f.cutoff_hz);
-                if let Some(c) = residual::residual_analysis_cutoff(
-                    design,
-                    &runs,
-                    lo,
-                    f.cutoff_hz,
-                    &mut spectra,
-                )? {
+                let lo = RESIDUAL_ANALYSIS_MIN_HZ.min(ceiling);
+                if let Some(c) =
+                    residual::residual_analysis_cutoff(design, &runs, lo, ceiling, &mut spectra)?
+                {
                     if let Some(bw) = design.filter(c.cutoff_hz)? {
                         chosen = Some((bw, c));
                     }
@@ -492,8 +514,14 @@ pub fn condition_points(
         });
         cutoffs.push(match &chosen {
             Some((_, c)) => Some(c.cutoff_hz),
-            None => spec.filter.as_ref().map(|f| f.cutoff_hz),
+            None => filter.as_ref().map(|(_, used, _)| used.cutoff_hz),
         });
+    }
+    if let Some((asked, ceiling)) = ceiling_lowered {
+        warnings.push(format!(
+            "residual analysis's highest cut-off lowered from {asked} Hz to {ceiling:.1} Hz: {:.0} % of the Nyquist frequency at {rate} Hz is the most this rate can be filtered at",
+            100.0 * CEILING_OF_NYQUIST
+        ));
     }
     if !short_runs.is_empty() {
         let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
