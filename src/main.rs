@@ -197,6 +197,10 @@ mod cli {
         /// intercept, at most --cutoff).
         #[arg(long)]
         fixed_cutoff: bool,
+        /// Residual analysis, the default since it became cheap; accepted so that earlier
+        /// command lines keep working.
+        #[arg(long, hide = true, conflicts_with = "fixed_cutoff")]
+        residual_analysis: bool,
         /// Pad each run as SciPy's filtfilt does (odd reflection) instead of continuing its
         /// ends by their curvature (docs/decisions.md).
         #[arg(long)]
