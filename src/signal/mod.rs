@@ -328,21 +328,6 @@ pub fn condition_points(
         None => None,
         Some(f) => {
             let mut f = *f;
-            if f.residual_analysis && f.cutoff_hz.is_finite() && f.order >= 2 {
-                let limit = CEILING_OF_NYQUIST * rate / 2.0;
-                let design = residual::Design {
-                    order: (f.order / 2).max(1),
-                    winter_correction: f.winter_correction,
-                    rate,
-                    continue_ends: true,
-                };
-                // The design cut-off grows with the cut-off (Winter's correction raises it).
-                let ratio = design.design_cutoff_hz(1.0);
-                if f.cutoff_hz * ratio > limit {
-                    ceiling_lowered = Some((f.cutoff_hz, limit / ratio));
-                    f.cutoff_hz = limit / ratio;
-                }
-            }
             if f.order < 2 || f.order % 2 != 0 || f.order > 32 {
                 return Err(SignalError::Parameter(format!(
                     "filter order {}: the zero-lag order must be even, from 2 to 32 (4 = a 2nd-order design run forward and backward)",
@@ -351,6 +336,22 @@ pub fn condition_points(
             }
             let design_order = f.order / 2;
             let nyquist = rate / 2.0;
+            // The same design serves the fixed cut-off and residual analysis's.
+            let design = residual::Design {
+                order: design_order,
+                winter_correction: f.winter_correction,
+                rate,
+                continue_ends: !f.odd_padding,
+            };
+            if f.residual_analysis && f.cutoff_hz.is_finite() {
+                // The design cut-off grows with the cut-off (Winter's correction raises it).
+                let ratio = design.design_cutoff_hz(1.0);
+                let limit = CEILING_OF_NYQUIST * nyquist / ratio;
+                if f.cutoff_hz > limit {
+                    ceiling_lowered = Some((f.cutoff_hz, limit));
+                    f.cutoff_hz = limit;
+                }
+            }
             if f.cutoff_hz.is_finite() && f.cutoff_hz > 0.0 && f.cutoff_hz < MIN_CUTOFF_HZ {
                 return Err(SignalError::Parameter(format!(
                     "filter cut-off {} Hz: below {MIN_CUTOFF_HZ} Hz a low-pass takes out the motion itself",
@@ -363,13 +364,6 @@ pub fn condition_points(
                     f.cutoff_hz
                 )));
             }
-            // The same design serves the fixed cut-off and residual analysis's.
-            let design = residual::Design {
-                order: design_order,
-                winter_correction: f.winter_correction,
-                rate,
-                continue_ends: !f.odd_padding,
-            };
             let design_cutoff = design.design_cutoff_hz(f.cutoff_hz);
             if design_cutoff >= nyquist {
                 return Err(SignalError::Parameter(format!(
