@@ -116,7 +116,11 @@ function loadSettings() {
   try { saved = JSON.parse(localStorage.getItem(SETTINGS_KEY) || '{}'); } catch { saved = {}; }
   for (const el of document.querySelectorAll('[data-setting]')) {
     const v = saved[el.dataset.setting];
-    if (v !== undefined && v !== null) el.value = String(v);
+    if (v === undefined || v === null) continue;
+    // A choice an earlier version offered (the per-marker cut-off's "residual", now the
+    // default) would leave the list blank: the default is kept instead.
+    if (el.tagName === 'SELECT' && ![...el.options].some((o) => o.value === String(v))) continue;
+    el.value = String(v);
   }
 }
 function saveSettings() {

@@ -254,6 +254,16 @@ describe('the browser app', () => {
     await page.getByTestId('run-warnings').locator('summary').click();
     await page.screenshot({ path: `${shots}/app-residual-analysis.png` });
     await page.getByTestId('reset-settings').click();
+    // A choice saved by an earlier version ("residual", before it became the default) does
+    // not leave the list blank: the default shows.
+    await page.evaluate(() => localStorage.setItem('markerspace.settings.v1', JSON.stringify({ residual_analysis: 'residual', max_step_mm: '8' })));
+    await page.reload();
+    await page.locator('#maxstep').waitFor({ state: 'attached' });
+    await page.waitForFunction(() => document.querySelector('#maxstep').value === '8');
+    assert.equal(await page.locator('#percutoff').evaluate((el) => el.selectedIndex), 0);
+    assert.equal(await page.locator('#percutoff option:checked').textContent(), 'by residual analysis');
+    await page.locator('details.settings summary').click();
+    await page.getByTestId('reset-settings').click();
     assert.deepEqual(problems, []);
     await page.close();
   });
