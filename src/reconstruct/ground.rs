@@ -10,8 +10,8 @@
 use crate::c3d::C3d;
 use crate::dynamics::Data;
 use crate::model::Model;
-use crate::signal::butterworth::{winter_corrected_cutoff, Butterworth};
-use crate::signal::{FilterSpec, Trajectories};
+use crate::signal::residual::Design;
+use crate::signal::{FilterSpec, SignalError, Trajectories};
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -219,15 +219,23 @@ impl GroundReactions {
                     by_foot[i] = by_foot[j].clone();
                     continue;
                 }
-                let order = (spec.order / 2).max(1);
-                let cutoff = if spec.winter_correction {
-                    winter_corrected_cutoff(cutoff_hz, order, 2)
-                } else {
-                    cutoff_hz
+                // The markers' filter design (order, Winter's correction) at the analog rate.
+                let design = Design {
+                    order: (spec.order / 2).max(1),
+                    winter_correction: spec.winter_correction,
+                    rate: data.rate,
+                    continue_ends: false,
                 };
                 let mut filtered = vec![[0.0; 6]; raw.len()];
-                let done = Butterworth::low_pass(order, cutoff, data.rate)
-                    .and_then(|bw| bw.filtfilt_lanes(&raw, &mut filtered, &mut Vec::new()));
+                let done = design.filter(cutoff_hz).and_then(|bw| {
+                    let bw = bw.ok_or_else(|| {
+                        SignalError::Parameter(format!(
+                            "its design cut-off reaches the Nyquist frequency at {} Hz",
+                            data.rate
+                        ))
+                    })?;
+                    bw.filtfilt_lanes(&raw, &mut filtered, &mut Vec::new())
+                });
                 match done {
                     Ok(()) => by_foot[i] = Some(filtered),
                     Err(e) => warnings.push(format!(
