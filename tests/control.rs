@@ -522,6 +522,59 @@ fn joint_limits_stop_hinges_and_ball_coordinates_at_their_margins() {
     );
 }
 
+/// A joint swung fast at its range (the elbow at 20 rad/s, a throwing arm's speed, driven
+/// toward a reference pose beyond the range) is braked before the margin's edge and stops
+/// there, at either end of the range; the spring–damper alone, started at the edge, let it
+/// through by 0.18 rad (10°, past the range itself). The rest of the body is held meanwhile (no marker task here).
+#[test]
+fn joint_limits_hold_a_fast_joint_within_its_range() {
+    let (m, mut d, _) = setup(Variant::Default, 5);
+    let elbow = m.body("ulna_l").unwrap();
+    let (a, k) = (m.qpos_adr[elbow], m.dof_adr[elbow]);
+    let [lo, hi] = m.joint_range[elbow].unwrap();
+    let margin = 0.05;
+    let s = ControlSettings {
+        limit_margin: Some(margin),
+        ..Default::default()
+    };
+    let no_markers: Vec<Vec<MarkerTarget>> = vec![Vec::new()];
+    let dt = 2e-4;
+    for (start, speed, beyond) in [(lo + 0.6, -20.0, lo - 0.5), (hi - 0.6, 20.0, hi + 0.5)] {
+        d.qpos[a] = start;
+        d.qvel.fill(0.0);
+        d.qvel[k] = speed;
+        let mut q_ref = d.qpos.clone();
+        q_ref[a] = beyond;
+        let mut cd = ControlData::new(&m);
+        let (mut lowest, mut highest) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut qtmp = d.qpos.clone();
+        for _ in 0..1000 {
+            dynamics::state_for_control(&m, &mut d);
+            marker_space_step(&m, &d, &mut cd, &s, &no_markers, &q_ref);
+            for j in 0..m.nv {
+                d.qvel[j] += cd.qacc[j] * dt;
+            }
+            qtmp.copy_from_slice(&d.qpos);
+            dynamics::integrate_positions(&m, &qtmp, &d.qvel, dt, &mut d.qpos);
+            lowest = lowest.min(d.qpos[a]);
+            highest = highest.max(d.qpos[a]);
+        }
+        // Stopped at the margin's edge (within 0.02 rad, 1.1°: the braking's last
+        // stretch is capped), inside the range, and held there.
+        let (lo_m, hi_m) = (lo + margin, hi - margin);
+        assert!(
+            lowest > lo_m - 0.02 && highest < hi_m + 0.02,
+            "elbow from {start:.2} rad at {speed} rad/s: reached {lowest:.3}…{highest:.3} rad, range with margin {lo_m:.3}…{hi_m:.3}"
+        );
+        let end = d.qpos[a];
+        let edge = if speed < 0.0 { lo_m } else { hi_m };
+        assert!(
+            (end - edge).abs() < 0.02,
+            "elbow at {end:.3} rad after 0.2 s, not held at the margin's edge {edge:.3}"
+        );
+    }
+}
+
 /// The root's task comes first only where its markers fix its pose: at least three of them,
 /// their second principal spread above 5 mm. Three pelvis markers moved onto a line with the
 /// third 2 mm off it do not (spread ≈ 0.9 mm); 20 mm off it they do; two never do.

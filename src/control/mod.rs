@@ -99,8 +99,9 @@ pub struct ControlSettings {
     pub levels: Vec<Gains>,
     /// Posture task gains (toward the reference pose, in the null space of all markers).
     pub posture: Gains,
-    /// Joint limits: a hinge within this margin (rad) of a limit and moving toward it gets a
-    /// top-priority task that stops it at the margin; `None` turns the task off.
+    /// Joint limits: a coordinate moving toward a limit gets a top-priority task that stops
+    /// it this far (rad) inside it — braked from a distance that grows with its speed,
+    /// then held at the margin's edge; `None` turns the task off.
     pub limit_margin: Option<f64>,
     /// Gains of the joint-limit task.
     pub limit_gains: Gains,
@@ -1717,6 +1718,22 @@ impl JointRow {
     }
 }
 
+/// The deceleration that stops a coordinate `dist` (> 0) inside its margin's edge, moving
+/// toward it at `speed` (> 0), exactly at the edge — v²/(2d), constant — once that is more
+/// than the limit task's damping gives at this speed (kv·|v|): from `speed`/(2 kv) before
+/// the edge, a distance that grows with the speed (22 rad/s, a wrist at ball release:
+/// 16° at kv = 40 /s). Without it the task began at the edge, and the spring–damper let
+/// a fast joint overshoot its range by far more than the margin (the test
+/// `joint_limits_hold_a_fast_joint_within_its_range`). At most the deceleration that stops
+/// it in a twentieth of the margin; with kv = 0 the zone is that of critical damping.
+fn braking(dist: f64, speed: f64, g: Gains, margin: f64) -> Option<f64> {
+    let kv = if g.kv > 0.0 { g.kv } else { 2.0 * g.kp.sqrt() };
+    if !(dist > 0.0 && speed > 0.0) || 2.0 * kv * dist >= speed {
+        return None;
+    }
+    Some(speed * speed / (2.0 * dist.max(margin / 20.0)))
+}
+
 /// Joint coordinates beyond `limit_margin` inside their range and moving further out, with
 /// the desired acceleration back to the margin: hinge angles, and each ball joint's reported
 /// angles (`ball_angles`), whose rate is a row of E⁻¹ applied to the joint's angular velocity
@@ -1745,12 +1762,21 @@ fn joint_limit_rows_into(
     let Some(margin) = settings.limit_margin else {
         return;
     };
-    let back = |q: f64, v: f64, [lo, hi]: [f64; 2]| {
+    let back = |q: f64, v: f64, [lo, hi]: [f64; 2], brake: bool| {
         let (lo_m, hi_m) = (lo + margin, hi - margin);
+        // Past the edge and moving out: the spring–damper back to it. Inside, a hinge is
+        // braked where that is due; a ball joint's coordinates are not (their rates grow
+        // without bound near gimbal lock; braking them too, fp_type3 diverged at frame 315).
         if q < lo_m && v < 0.0 {
             Some(g.kp * (lo_m - q) - g.kv * v)
         } else if q > hi_m && v > 0.0 {
             Some(g.kp * (hi_m - q) - g.kv * v)
+        } else if !brake {
+            None
+        } else if v < 0.0 {
+            braking(q - lo_m, -v, g, margin)
+        } else if v > 0.0 {
+            braking(hi_m - q, v, g, margin).map(|a| -a)
         } else {
             None
         }
@@ -1759,7 +1785,7 @@ fn joint_limit_rows_into(
         let (a, d) = (model.qpos_adr[b], model.dof_adr[b]);
         match (model.joint_kind[b], model.joint_range[b]) {
             (JointKind::Hinge, Some(range)) => {
-                if let Some(acc) = back(data.qpos[a], data.qvel[d], range) {
+                if let Some(acc) = back(data.qpos[a], data.qvel[d], range, true) {
                     rows.push(JointRow::hinge(d, acc));
                 }
             }
@@ -1798,7 +1824,7 @@ fn joint_limit_rows_into(
                 for i in 0..3 {
                     let r = e_inv.row(i);
                     let rate = r.dot(&w.transpose());
-                    if let Some(acc) = back(theta[i], rate, coords[i].range) {
+                    if let Some(acc) = back(theta[i], rate, coords[i].range, false) {
                         rows.push(JointRow {
                             dof: d,
                             coord: i,
