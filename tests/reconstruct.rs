@@ -1435,3 +1435,125 @@ fn a_capture_at_a_low_rate_gets_a_ceiling_it_can_filter_at() {
         "{e}"
     );
 }
+
+/// A lower-body marker set (the synthetic gait with every marker above the pelvis removed,
+/// from the trial and the static trial): nothing observes the trunk, head and arms, and
+/// their ball joints are held at the reference pose like unobserved hinges — before, only
+/// hinges were, and the real lower-body trials' trunks bent 100–124° past the lumbar range
+/// (fp_type3, gait_pig_dec, bigparlove). The legs are still tracked, no coordinate leaves
+/// its range, and every unobserved coordinate stays within 1° of where it started.
+#[test]
+fn a_lower_body_marker_set_holds_the_unobserved_trunk_and_arms() {
+    let (_, mut trial, mut st) = synthetic(Motion::Gait, 0.0);
+    let upper = [
+        "C7", "T10", "CLAV", "STRN", "RBAK", "LFHD", "RFHD", "LBHD", "RBHD", "LSHO", "LUPA",
+        "LELB", "LFRM", "LWRA", "LWRB", "LFIN", "RSHO", "RUPA", "RELB", "RFRM", "RWRA", "RWRB",
+        "RFIN",
+    ];
+    for c in [&mut trial, &mut st] {
+        let p = &mut c.points;
+        let n = p.labels.len();
+        let hide: Vec<usize> = (0..n)
+            .filter(|&i| upper.contains(&p.labels[i].as_str()))
+            .collect();
+        assert_eq!(hide.len(), upper.len());
+        for f in 0..p.frames {
+            for &i in &hide {
+                p.residual[f * n + i] = -1.0;
+            }
+        }
+    }
+    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    assert!(
+        r.summary.rms_mm < 3.0,
+        "lower-body markers {:.2} mm RMS",
+        r.summary.rms_mm
+    );
+    assert!(
+        r.summary.range_excursions.is_empty(),
+        "past the ranges: {:?}",
+        r.summary.range_excursions
+    );
+    let m = &r.model;
+    for name in ["lumbar", "neck", "shoulder_l", "shoulder_r"] {
+        let b = m.joint_name.iter().position(|j| j == name).unwrap();
+        let a = m.qpos_adr[b];
+        let quat = |q: &[f64]| {
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                q[a],
+                q[a + 1],
+                q[a + 2],
+                q[a + 3],
+            ))
+        };
+        let start = quat(&r.qpos[0]);
+        let moved = r
+            .qpos
+            .iter()
+            .map(|q| start.angle_to(&quat(q)).to_degrees())
+            .fold(0.0, f64::max);
+        assert!(moved < 1.0, "{name} turned {moved:.2}° from its start");
+    }
+}
+
+/// `range_excursions` names each coordinate past its range, how far, when and for how many
+/// frames: a hinge (the elbow over-extended) and a ball joint's reported angle (the knee
+/// hyperextended), nothing within a degree of a range.
+#[test]
+fn coordinates_past_their_ranges_are_reported() {
+    use markerspace::model::default::{generic, Subject, Variant};
+    use markerspace::model::{ball_quat, Model};
+    use markerspace::reconstruct::range_excursions;
+    let m = Model::build(&generic(Variant::Default, &Subject::default())).unwrap();
+    let mut q0 = vec![0.0; m.nq];
+    for b in 0..m.nbody {
+        let a = m.qpos_adr[b];
+        match m.joint_kind[b] {
+            markerspace::model::JointKind::Free => q0[a + 3] = 1.0,
+            markerspace::model::JointKind::Ball => q0[a] = 1.0,
+            markerspace::model::JointKind::Hinge => {
+                let [lo, hi] = m.joint_range[b].unwrap();
+                q0[a] = 0.0f64.clamp(lo, hi);
+            }
+        }
+    }
+    let elbow = m
+        .joint_name
+        .iter()
+        .position(|j| j == "elbow_flex_l")
+        .unwrap();
+    let knee = m.joint_name.iter().position(|j| j == "knee_r").unwrap();
+    let coords = &m.ball_coordinates[knee];
+    let flexion = coords
+        .iter()
+        .position(|c| c.name == "knee_angle_r")
+        .unwrap();
+    let lo = coords[flexion].range[0];
+    let mut frames = vec![q0.clone(); 20];
+    // The elbow 17.2° past 0° over frames 3–6 (worst at 5), 0.5° past at frame 8 (not
+    // reported); the knee 12° past its flexion limit at frames 10–11.
+    for (f, deg) in [(3, 5.0), (4, 10.0), (5, 17.2), (6, 2.0), (8, 0.5)] {
+        frames[f][m.qpos_adr[elbow]] = -f64::to_radians(deg);
+    }
+    let mut angles = [0.0; 3];
+    angles[flexion] = lo - 12f64.to_radians();
+    let a = m.qpos_adr[knee];
+    for f in [10, 11] {
+        frames[f][a..a + 4].copy_from_slice(&ball_quat(coords, angles));
+    }
+    let e = range_excursions(&m, &frames, 1.0, 100.0);
+    assert_eq!(e.len(), 2, "{e:?}");
+    assert_eq!(e[0].coordinate, "elbow_flex_l");
+    assert!(
+        (e[0].max_past_deg - 17.2).abs() < 1e-9 && e[0].frames == 4,
+        "{:?}",
+        e[0]
+    );
+    assert!((e[0].at_s - 1.05).abs() < 1e-12, "{:?}", e[0]);
+    assert_eq!(e[1].coordinate, "knee_angle_r");
+    assert!(
+        (e[1].max_past_deg - 12.0).abs() < 1e-6 && e[1].frames == 2,
+        "{:?}",
+        e[1]
+    );
+}

@@ -112,21 +112,31 @@ pub fn marker_space_step_dense(
     // them at the reference pose with the same top-priority mechanism.
     let mut dq_ref = vec![0.0; n];
     configuration_difference(model, &data.qpos, q_ref, &mut dq_ref);
-    for b in 0..model.nbody {
-        if model.joint_kind[b] != JointKind::Hinge {
-            continue;
-        }
-        let d = model.dof_adr[b];
-        let observed = levels.iter().flatten().any(|t| {
+    // So would ball joints no marker observes (a lower-body marker set's trunk and arms):
+    // held the same way, one row per axis, unless a limit row holds one of their coordinates.
+    let observed = |d: usize| {
+        levels.iter().flatten().any(|t| {
             let base = 3 * n * t.marker;
             (0..3).any(|a| data.marker_jac[base + a * n + d] != 0.0)
-        });
-        if !observed && !limits.iter().any(|l| l.dof == d) {
-            let g = settings.limit_gains;
-            limits.push(super::JointRow::hinge(
-                d,
-                -g.kp * dq_ref[d] - g.kv * data.qvel[d],
-            ));
+        })
+    };
+    let limited = limits.len();
+    for b in 0..model.nbody {
+        let d = model.dof_adr[b];
+        let g = settings.limit_gains;
+        let hold = |k: usize| super::JointRow::hinge(k, -g.kp * dq_ref[k] - g.kv * data.qvel[k]);
+        match model.joint_kind[b] {
+            JointKind::Hinge => {
+                if !observed(d) && !limits.iter().any(|l| l.dof == d) {
+                    limits.push(hold(d));
+                }
+            }
+            JointKind::Ball => {
+                if !(d..d + 3).any(observed) && !limits[..limited].iter().any(|l| l.dof == d) {
+                    limits.extend((d..d + 3).map(hold));
+                }
+            }
+            JointKind::Free => {}
         }
     }
     if !limits.is_empty() {

@@ -202,7 +202,8 @@ pub struct ControlData {
     pub rank: Vec<usize>,
     /// Whether to count `rank` (off by default; diagnostics and tests).
     pub count_ranks: bool,
-    /// Hinges held at the last step: at a limit, or not observed by any tracked marker.
+    /// Joint rows held at the last step: coordinates at a limit, hinges not observed by any
+    /// tracked marker, and three per ball joint not observed.
     pub limits_active: usize,
     /// Whether to split the levels below the root task by the root's subtrees (on by
     /// default; off evaluates the same law on all DOFs at once, for tests).
@@ -259,7 +260,8 @@ struct Workspace {
     v: Vec<f64>,
     dq_ref: Vec<f64>,
     /// The joint task's rows as formed: the hinges and ball coordinates at a limit (the
-    /// first `limit_rows`), then the hinges no marker observes; and this step's limit rows
+    /// first `limit_rows`), then the hinges and ball joints (a row per axis) no marker
+    /// observes; and this step's limit rows
     /// (scratch).
     limits: Vec<JointRow>,
     limit_rows: usize,
@@ -903,13 +905,27 @@ fn form_levels(
         ws.body_seen[b] = all;
     }
     for b in 0..model.nbody {
-        if model.joint_kind[b] != JointKind::Hinge {
-            continue;
-        }
         let d = model.dof_adr[b];
-        if !ws.observed[d] && !ws.limits.iter().any(|l| l.dof == d) {
-            // Its right-hand side, toward the reference pose, is the solve's.
-            ws.limits.push(JointRow::hinge(d, 0.0));
+        match model.joint_kind[b] {
+            JointKind::Hinge => {
+                if !ws.observed[d] && !ws.limits.iter().any(|l| l.dof == d) {
+                    // Its right-hand side, toward the reference pose, is the solve's.
+                    ws.limits.push(JointRow::hinge(d, 0.0));
+                }
+            }
+            // A ball joint no marker observes (the trunk, head and arms of a lower-body
+            // marker set) is held the same way, one row per axis — unless a limit row
+            // holds one of its coordinates.
+            JointKind::Ball => {
+                if !ws.observed[d..d + 3].iter().any(|&o| o)
+                    && !ws.limits[..ws.limit_rows].iter().any(|l| l.dof == d)
+                {
+                    for k in 0..3 {
+                        ws.limits.push(JointRow::hinge(d + k, 0.0));
+                    }
+                }
+            }
+            JointKind::Free => {}
         }
     }
     cd.limits_active = ws.limits.len();

@@ -141,6 +141,115 @@ pub struct MarkerStats {
     pub cutoff_hz: Option<f64>,
 }
 
+/// A joint coordinate that the reconstructed motion takes past the model's range of
+/// motion ([`range_excursions`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RangeExcursion {
+    /// The coordinate (a hinge's joint name, or a ball joint's coordinate name, as in
+    /// `joint_angles.mot`).
+    pub coordinate: String,
+    /// Its range (°).
+    pub range_deg: [f64; 2],
+    /// How far past the range it went (°), and when (s, the results' `time`).
+    pub max_past_deg: f64,
+    pub at_s: f64,
+    /// Frames more than [`EXCURSION_DEG`] past the range.
+    pub frames: usize,
+}
+
+/// Excursions up to this far past a range (°) are not reported.
+pub const EXCURSION_DEG: f64 = 1.0;
+
+/// The coordinates that `qpos` (one configuration per frame, the first at `t0` s, `rate`
+/// frames per second) takes more than [`EXCURSION_DEG`] past their ranges: hinges and each
+/// ball joint's three reported angles ([`crate::model::ball_angles`]), the farthest first.
+/// Nothing in the control law keeps a coordinate inside its range unless joint limits are
+/// on (`ControlSettings::limit_margin`), so a reconstruction that needs a joint past it —
+/// markers the model cannot otherwise fit, a segment turned the wrong way round — says so.
+pub fn range_excursions(
+    model: &Model,
+    qpos: &[Vec<f64>],
+    t0: f64,
+    rate: f64,
+) -> Vec<RangeExcursion> {
+    use std::f64::consts::{PI, TAU};
+    let tol = EXCURSION_DEG.to_radians();
+    let mut out = Vec::new();
+    // How far past [lo, hi] an angle is; `wrap`: the nearest of its turns (a ball joint's
+    // reported angles are defined modulo a turn; a hinge's are not).
+    let past = |q: f64, [lo, hi]: [f64; 2], wrap: bool| {
+        let d = |q: f64| (lo - q).max(q - hi).max(0.0);
+        if wrap {
+            let r = q.rem_euclid(TAU);
+            d(r - TAU).min(d(r)).min(d(r + TAU))
+        } else {
+            d(q)
+        }
+    };
+    // Per coordinate, how far past its range at each frame.
+    let mut track = |name: &str, range: [f64; 2], values: &mut dyn Iterator<Item = f64>| {
+        let (mut worst, mut at, mut frames) = (0.0f64, 0usize, 0usize);
+        for (f, past) in values.enumerate() {
+            if past > tol {
+                frames += 1;
+                if past > worst {
+                    worst = past;
+                    at = f;
+                }
+            }
+        }
+        if frames > 0 {
+            out.push(RangeExcursion {
+                coordinate: name.to_string(),
+                range_deg: range.map(f64::to_degrees),
+                max_past_deg: worst.to_degrees(),
+                at_s: t0 + at as f64 / rate,
+                frames,
+            });
+        }
+    };
+    for b in 0..model.nbody {
+        let a = model.qpos_adr[b];
+        match (model.joint_kind[b], model.joint_range[b]) {
+            (crate::model::JointKind::Hinge, Some(range)) => track(
+                &model.joint_name[b],
+                range,
+                &mut qpos.iter().map(|q| past(q[a], range, false)),
+            ),
+            (crate::model::JointKind::Ball, _) if model.ball_coordinates[b].len() == 3 => {
+                let coords = &model.ball_coordinates[b];
+                // The rotation R₁(a) R₂(b) R₃(c) is also R₁(a + π) R₂(π − b) R₃(c + π): of the
+                // two, the one nearer the ranges is judged (a middle range wider than ±90°,
+                // the shoulder's adduction, needs the second). Within 6° of gimbal lock the
+                // first and last angles split their sum arbitrarily: not judged.
+                let judged: Vec<Option<[f64; 3]>> = qpos
+                    .iter()
+                    .map(|q| {
+                        let t =
+                            crate::model::ball_angles(coords, [q[a], q[a + 1], q[a + 2], q[a + 3]]);
+                        if t[1].cos().abs() < 0.1 {
+                            return None;
+                        }
+                        let alt = [t[0] + PI, PI - t[1], t[2] + PI];
+                        let each =
+                            |t: [f64; 3]| [0, 1, 2].map(|i| past(t[i], coords[i].range, true));
+                        let (p, q) = (each(t), each(alt));
+                        let worst = |e: [f64; 3]| e.iter().copied().fold(0.0, f64::max);
+                        Some(if worst(q) < worst(p) { q } else { p })
+                    })
+                    .collect();
+                for (i, c) in coords.iter().enumerate() {
+                    let mut values = judged.iter().map(|e| e.map_or(0.0, |e| e[i]));
+                    track(&c.name, c.range, &mut values);
+                }
+            }
+            _ => {}
+        }
+    }
+    out.sort_by(|a, b| b.max_past_deg.total_cmp(&a.max_past_deg));
+    out
+}
+
 /// The run's summary (`summary.json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
@@ -198,6 +307,9 @@ pub struct Summary {
     /// The body mass the force platforms weigh, where the trial has enough single support
     /// on them.
     pub mass_from_platforms: Option<PlatformMass>,
+    /// Coordinates the motion takes past the model's ranges, the farthest first (also
+    /// named in a warning).
+    pub range_excursions: Vec<RangeExcursion>,
 }
 
 /// The body mass the force platforms weigh: over the frames of single support on them
@@ -1216,6 +1328,38 @@ fn simulate(
         &single_support,
     );
     summary.mass_from_platforms = platform_mass;
+    summary.range_excursions = range_excursions(
+        &model,
+        &out.qpos[first..],
+        first as f64 / traj.rate,
+        traj.rate,
+    );
+    if !summary.range_excursions.is_empty() {
+        let list: Vec<String> = summary
+            .range_excursions
+            .iter()
+            .take(4)
+            .map(|e| {
+                format!(
+                    "{} {:.0}° past {:.0}…{:.0}° at {:.2} s ({} frames)",
+                    e.coordinate, e.max_past_deg, e.range_deg[0], e.range_deg[1], e.at_s, e.frames
+                )
+            })
+            .collect();
+        let more = summary.range_excursions.len().saturating_sub(4);
+        summary.warnings.push(format!(
+            "the motion takes {} coordinate{} past the model's range of motion: {}{}{}",
+            summary.range_excursions.len(),
+            if summary.range_excursions.len() == 1 { "" } else { "s" },
+            list.join(", "),
+            if more > 0 { format!(" and {more} more (summary.json)") } else { String::new() },
+            if settings.control.limit_margin.is_none() {
+                "; --joint-limits holds the joints to their ranges, at some cost in marker error (docs/decisions.md)"
+            } else {
+                ""
+            }
+        ));
+    }
     // Frames before the first with three tracked markers were not reconstructed: the
     // results (and the trajectories they pair with) start at that frame; times stay the
     // trial's (s from its first frame).
@@ -1634,6 +1778,7 @@ fn summarise(
         ground_reactions: ground.contacts.clone(),
         root_residual,
         mass_from_platforms: None,
+        range_excursions: Vec::new(),
     }
 }
 
