@@ -4,8 +4,10 @@
 //! most between the two. Numbers for docs/decisions.md (pitch_obp's wrist at release).
 //!
 //! `cargo run --release --example pose_against_simulation -- TRIAL.c3d [STATIC.c3d]
-//! FIRST:LAST:STEP MARKER…`, e.g. `… ../shared/c3d/pitch_obp.c3d 470:560:6 RWRA RWRB RFIN
-//! RELB RFRM RSHO`.
+//! [weights=W1,W2,…] FIRST:LAST:STEP MARKER…`, e.g. `… ../shared/c3d/pitch_obp.c3d 470:560:6
+//! RWRA RWRB RFIN RELB RFRM RSHO`. `weights=`: the pose solve's weight per marker level
+//! (the last reused below; default 1 for all), e.g. `weights=1e4,1e2,1` for a solve close to
+//! the controller's strict priorities.
 
 use markerspace::c3d;
 use markerspace::dynamics::ik::solve_pose;
@@ -15,12 +17,25 @@ use nalgebra::Vector3;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: pose_against_simulation TRIAL.c3d [STATIC.c3d] FIRST:LAST:STEP MARKER…";
+    let usage = "usage: pose_against_simulation TRIAL.c3d [STATIC.c3d] [weights=W1,W2,…] FIRST:LAST:STEP MARKER…";
     let trial = c3d::read(&std::fs::read(args.first().ok_or(usage)?)?)?;
     let (static_trial, rest) = match args.get(1) {
         Some(p) if p.ends_with(".c3d") => (Some(c3d::read(&std::fs::read(p)?)?), &args[2..]),
         _ => (None, &args[1..]),
     };
+    let (weights, rest): (Vec<f64>, &[String]) = match rest.first() {
+        Some(w) if w.starts_with("weights=") => (
+            w["weights=".len()..]
+                .split(',')
+                .map(str::parse)
+                .collect::<Result<_, _>>()?,
+            &rest[1..],
+        ),
+        _ => (vec![1.0], rest),
+    };
+    if weights.is_empty() || weights.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
+        return Err("weights: positive numbers, one per marker level".into());
+    }
     let range: Vec<usize> = rest
         .first()
         .ok_or(usage)?
@@ -70,7 +85,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 })
                 .collect()
         };
-        let targets = frame_targets(&r.tracked, t, f);
+        let mut targets = frame_targets(&r.tracked, t, f);
+        for tg in &mut targets {
+            let level = r
+                .tracked
+                .iter()
+                .find(|&&(mk, _, _)| mk == tg.marker)
+                .map_or(0, |&(_, _, l)| l);
+            tg.weight = weights[level.min(weights.len() - 1)];
+        }
         data.qpos.copy_from_slice(&r.qpos[f]);
         let simulated = errors(&mut data);
         solve_pose(m, &mut data, &targets, 300, 1e-6);
