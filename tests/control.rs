@@ -610,3 +610,75 @@ fn the_root_goes_first_only_where_its_markers_fix_its_pose() {
     };
     assert_eq!(root_first_level(&m, &d, &off, &three), None);
 }
+
+/// A ball joint's angles are judged against its ranges in the representation nearer them:
+/// the shoulder abducted to 120° (adduction −120°, inside its −180°…45° range) with 30° of
+/// flexion reads as flexion −150°, 60° past its −90° limit, in `ball_angles`' own
+/// representation (|middle angle| ≤ 90°), and the
+/// joint-limit task held that arm as if it were past its limit (upper_limb_box with
+/// `--joint-limits`: 8.79 / 40.24 mm, 5.52 / 33.30 mm without the false rows). The same arm
+/// flexing away from its range at 1 rad/s gets no row; past its real flexion range it does.
+#[test]
+fn joint_limits_judge_a_ball_joint_in_the_representation_nearer_its_ranges() {
+    use markerspace::model::{ball_angles, ball_quat};
+    let (m, mut d, _) = setup(Variant::Default, 6);
+    // Every other coordinate inside its range and at rest.
+    for b in 0..m.nbody {
+        let a = m.qpos_adr[b];
+        match m.joint_kind[b] {
+            JointKind::Free => {}
+            JointKind::Ball => d.qpos[a..a + 4].copy_from_slice(&[1.0, 0.0, 0.0, 0.0]),
+            JointKind::Hinge => {
+                let [lo, hi] = m.joint_range[b].unwrap();
+                d.qpos[a] = 0.5 * (lo + hi);
+            }
+        }
+    }
+    d.qvel.fill(0.0);
+    let shoulder = m.joint_name.iter().position(|j| j == "shoulder_l").unwrap();
+    let coords = m.ball_coordinates[shoulder].clone();
+    assert_eq!(coords[0].name, "arm_flex_l");
+    assert_eq!(coords[1].name, "arm_add_l");
+    let q_ref = d.qpos.clone();
+    let all: Vec<usize> = (0..m.marker_name.len()).collect();
+    let s = ControlSettings {
+        limit_margin: Some(0.05),
+        ..Default::default()
+    };
+    let rows_with = |flex: f64, d: &mut Data| {
+        let angles = [flex, -120f64.to_radians(), 0.0];
+        let (a, k) = (m.qpos_adr[shoulder], m.dof_adr[shoulder]);
+        d.qpos[a..a + 4].copy_from_slice(&ball_quat(&coords, angles));
+        // Flexing toward its lower limit at 1 rad/s: ω = E θ̇ with θ̇ = (−1, 0, 0), E's first
+        // column R₃ᵀR₂ᵀa₁ (θ₃ = 0).
+        let r2 = nalgebra::Rotation3::from_axis_angle(
+            &nalgebra::Unit::new_normalize(nalgebra::Vector3::from(coords[1].axis)),
+            angles[1],
+        );
+        let w = -(r2.inverse() * nalgebra::Vector3::from(coords[0].axis));
+        d.qvel[k..k + 3].copy_from_slice(w.as_slice());
+        dynamics::state_for_control(&m, d);
+        let t = targets(d, &assign_levels(&m, &all), 6);
+        run_fast(&m, d, &s, &t, &q_ref).limits_active
+    };
+    // The joint rows besides: the toes, which no marker observes.
+    let mut rest = d.clone();
+    dynamics::state_for_control(&m, &mut rest);
+    let t = targets(&rest, &assign_levels(&m, &all), 6);
+    let toes = run_fast(&m, &rest, &s, &t, &q_ref).limits_active;
+    assert_eq!(toes, 2);
+    // Flexion 30°: inside its range (−90°…180°), though `ball_angles` reads it past.
+    let raw = ball_angles(&coords, {
+        let a = m.qpos_adr[shoulder];
+        rows_with(30f64.to_radians(), &mut d);
+        [d.qpos[a], d.qpos[a + 1], d.qpos[a + 2], d.qpos[a + 3]]
+    });
+    assert!(
+        raw[0] < coords[0].range[0] - 0.5,
+        "the first representation's flexion {:.0}°",
+        raw[0].to_degrees()
+    );
+    assert_eq!(rows_with(30f64.to_radians(), &mut d), toes);
+    // Flexion −100°: past its range (−90°) and moving out: held.
+    assert_eq!(rows_with(-100f64.to_radians(), &mut d), toes + 1);
+}

@@ -1837,10 +1837,15 @@ fn joint_limit_rows_into(
                     continue;
                 };
                 let w = Vector3::new(data.qvel[d], data.qvel[d + 1], data.qvel[d + 2]);
+                // Judged in the representation nearer the ranges, each angle at its turn
+                // nearest its range (an arm raised past 90° is not 89° past its flexion
+                // range); the second representation's middle angle turns the other way.
+                let (judged, _, second) = crate::model::ball_angles_in_ranges(coords, q);
                 for i in 0..3 {
-                    let r = e_inv.row(i);
+                    let sign = if second && i == 1 { -1.0 } else { 1.0 };
+                    let r = e_inv.row(i) * sign;
                     let rate = r.dot(&w.transpose());
-                    if let Some(acc) = back(theta[i], rate, coords[i].range, false) {
+                    if let Some(acc) = back(judged[i], rate, coords[i].range, false) {
                         rows.push(JointRow {
                             dof: d,
                             coord: i,

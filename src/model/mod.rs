@@ -548,6 +548,43 @@ pub fn ball_angles(coords: &[BallCoordinate], q: [f64; 4]) -> [f64; 3] {
     [a * sign[0], b * sign[1], c * sign[2]]
 }
 
+/// The turn of an angle (rad, defined modulo 2π) nearest a range, and how far past the range
+/// it is there (0 inside).
+pub fn nearest_turn(angle: f64, [lo, hi]: [f64; 2]) -> (f64, f64) {
+    use std::f64::consts::TAU;
+    let past = |q: f64| (lo - q).max(q - hi).max(0.0);
+    let r = angle.rem_euclid(TAU);
+    [r - TAU, r, r + TAU]
+        .into_iter()
+        .map(|q| (q, past(q)))
+        .fold((angle, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a })
+}
+
+/// A ball joint's reported angles as judged against its coordinates' ranges: the rotation
+/// R₁(θ₁) R₂(θ₂) R₃(θ₃) is also R₁(θ₁ + π) R₂(π − θ₂) R₃(θ₃ + π), and of the two the one
+/// nearer the ranges (its largest excursion the smaller) is taken, each angle at its turn
+/// nearest its range ([`nearest_turn`]). [`ball_angles`] alone gives |θ₂| ≤ 90°, so a middle
+/// range wider than that (the shoulder's adduction, −180°…45°) needs the second: without it
+/// an arm raised past 90° read as 89° past its flexion range. Returns the angles, how far
+/// past each range they are, and whether it is the second representation (whose θ₂ has the
+/// rate −θ̇₂ of [`ball_angle_rates`]'s).
+pub fn ball_angles_in_ranges(coords: &[BallCoordinate], q: [f64; 4]) -> ([f64; 3], [f64; 3], bool) {
+    use std::f64::consts::PI;
+    let t = ball_angles(coords, q);
+    let judge = |t: [f64; 3]| {
+        let n = [0, 1, 2].map(|i| nearest_turn(t[i], coords[i].range));
+        (n.map(|x| x.0), n.map(|x| x.1))
+    };
+    let (a, pa) = judge(t);
+    let (b, pb) = judge([t[0] + PI, PI - t[1], t[2] + PI]);
+    let worst = |p: [f64; 3]| p.iter().copied().fold(0.0, f64::max);
+    if worst(pb) < worst(pa) {
+        (b, pb, true)
+    } else {
+        (a, pa, false)
+    }
+}
+
 /// Rates of the reported angles of a ball joint (rad/s, rad/s²) from its quaternion
 /// `[w, x, y, z]` and its angular velocity and acceleration in the child frame (MuJoCo's
 /// ball-joint q̇ and q̈). With R = R₁(θ₁) R₂(θ₂) R₃(θ₃) about the signed axes aᵢ, the

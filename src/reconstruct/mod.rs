@@ -172,20 +172,8 @@ pub fn range_excursions(
     t0: f64,
     rate: f64,
 ) -> Vec<RangeExcursion> {
-    use std::f64::consts::{PI, TAU};
     let tol = EXCURSION_DEG.to_radians();
     let mut out = Vec::new();
-    // How far past [lo, hi] an angle is; `wrap`: the nearest of its turns (a ball joint's
-    // reported angles are defined modulo a turn; a hinge's are not).
-    let past = |q: f64, [lo, hi]: [f64; 2], wrap: bool| {
-        let d = |q: f64| (lo - q).max(q - hi).max(0.0);
-        if wrap {
-            let r = q.rem_euclid(TAU);
-            d(r - TAU).min(d(r)).min(d(r + TAU))
-        } else {
-            d(q)
-        }
-    };
     // Per coordinate, how far past its range at each frame.
     let mut track = |name: &str, range: [f64; 2], values: &mut dyn Iterator<Item = f64>| {
         let (mut worst, mut at, mut frames) = (0.0f64, 0usize, 0usize);
@@ -214,28 +202,23 @@ pub fn range_excursions(
             (crate::model::JointKind::Hinge, Some(range)) => track(
                 &model.joint_name[b],
                 range,
-                &mut qpos.iter().map(|q| past(q[a], range, false)),
+                &mut qpos
+                    .iter()
+                    .map(|q| (range[0] - q[a]).max(q[a] - range[1]).max(0.0)),
             ),
             (crate::model::JointKind::Ball, _) if model.ball_coordinates[b].len() == 3 => {
                 let coords = &model.ball_coordinates[b];
-                // The rotation R₁(a) R₂(b) R₃(c) is also R₁(a + π) R₂(π − b) R₃(c + π): of the
-                // two, the one nearer the ranges is judged (a middle range wider than ±90°,
-                // the shoulder's adduction, needs the second). Within 6° of gimbal lock the
+                // In the representation nearer the ranges, each angle at its turn nearest
+                // its range (`model::ball_angles_in_ranges`). Within 6° of gimbal lock the
                 // first and last angles split their sum arbitrarily: not judged.
                 let judged: Vec<Option<[f64; 3]>> = qpos
                     .iter()
                     .map(|q| {
-                        let t =
-                            crate::model::ball_angles(coords, [q[a], q[a + 1], q[a + 2], q[a + 3]]);
-                        if t[1].cos().abs() < 0.1 {
+                        let q = [q[a], q[a + 1], q[a + 2], q[a + 3]];
+                        if crate::model::ball_angles(coords, q)[1].cos().abs() < 0.1 {
                             return None;
                         }
-                        let alt = [t[0] + PI, PI - t[1], t[2] + PI];
-                        let each =
-                            |t: [f64; 3]| [0, 1, 2].map(|i| past(t[i], coords[i].range, true));
-                        let (p, q) = (each(t), each(alt));
-                        let worst = |e: [f64; 3]| e.iter().copied().fold(0.0, f64::max);
-                        Some(if worst(q) < worst(p) { q } else { p })
+                        Some(crate::model::ball_angles_in_ranges(coords, q).1)
                     })
                     .collect();
                 for (i, c) in coords.iter().enumerate() {
