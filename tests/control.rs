@@ -682,3 +682,46 @@ fn joint_limits_judge_a_ball_joint_in_the_representation_nearer_its_ranges() {
     // Flexion −100°: past its range (−90°) and moving out: held.
     assert_eq!(rows_with(-100f64.to_radians(), &mut d), toes + 1);
 }
+
+/// A lower-body marker set: the trunk's, head's and arms' ball joints (and hinges) that no
+/// marker observes are held by the joint task, each held axis's acceleration the one asked
+/// (−kp (q ⊖ q_ref) − kv q̇ at the limit gains), and the fast law equals the dense reference.
+#[test]
+fn unobserved_ball_joints_are_held_and_the_fast_law_equals_the_dense_one() {
+    let (m, d, q_ref) = setup(Variant::Default, 8);
+    let lower: Vec<usize> = (0..m.marker_name.len())
+        .filter(|&k| {
+            let n = &m.marker_name[k];
+            [
+                "ASI", "PSI", "SACR", "THI", "KNE", "TIB", "ANK", "HEE", "TOE",
+            ]
+            .iter()
+            .any(|s| n.ends_with(s))
+        })
+        .collect();
+    assert!(lower.len() >= 15, "{} lower-body markers", lower.len());
+    let t = targets(&d, &assign_levels(&m, &lower), 8);
+    let s = ControlSettings::default();
+    let fast = run_fast(&m, &d, &s, &t, &q_ref);
+    let mut dense = DenseControlData::new(&m);
+    marker_space_step_dense(&m, &d, &mut dense, &s, &t, &q_ref);
+    let e = rel_diff(&fast.torque, &dense.torque);
+    assert!(e < 1e-10, "torques differ by {e:.2e} (relative)");
+    let mut dq = vec![0.0; m.nv];
+    markerspace::control::configuration_difference(&m, &d.qpos, &q_ref, &mut dq);
+    let g = s.limit_gains;
+    for name in ["lumbar", "neck", "shoulder_l", "shoulder_r"] {
+        let b = m.joint_name.iter().position(|j| j == name).unwrap();
+        assert_eq!(m.joint_kind[b], JointKind::Ball);
+        let k = m.dof_adr[b];
+        for j in k..k + 3 {
+            let want = -g.kp * dq[j] - g.kv * d.qvel[j];
+            let got = fast.qacc[j];
+            assert!(
+                (got - want).abs() < 1e-6 * (1.0 + want.abs()),
+                "{name} axis {}: q̈ {got} vs {want}",
+                j - k
+            );
+        }
+    }
+}
