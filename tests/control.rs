@@ -714,13 +714,12 @@ fn unobserved_ball_joints_are_held_and_the_fast_law_equals_the_dense_one() {
         let b = m.joint_name.iter().position(|j| j == name).unwrap();
         assert_eq!(m.joint_kind[b], JointKind::Ball);
         let k = m.dof_adr[b];
-        for j in k..k + 3 {
-            let want = -g.kp * dq[j] - g.kv * d.qvel[j];
-            let got = fast.qacc[j];
+        let held = dq[k..k + 3].iter().zip(&d.qvel[k..k + 3]);
+        for (axis, ((dq, v), got)) in held.zip(&fast.qacc[k..k + 3]).enumerate() {
+            let want = -g.kp * dq - g.kv * v;
             assert!(
                 (got - want).abs() < 1e-6 * (1.0 + want.abs()),
-                "{name} axis {}: q̈ {got} vs {want}",
-                j - k
+                "{name} axis {axis}: q̈ {got} vs {want}"
             );
         }
     }
