@@ -7,11 +7,14 @@
 //! [weights=W1,W2,…] FIRST:LAST:STEP MARKER…`, e.g. `… ../shared/c3d/pitch_obp.c3d 470:560:6
 //! RWRA RWRB RFIN RELB RFRM RSHO`. `weights=`: the pose solve's weight per marker level
 //! (the last reused below; default 1 for all), e.g. `weights=1e4,1e2,1` for a solve close to
-//! the controller's strict priorities.
+//! the controller's strict priorities. `coords=NAME,…` (after the markers, e.g.
+//! `coords=pro_sup_r,wrist_flex_r,shoulder_prot_r`): those coordinates (°), simulated / solved,
+//! on a second line per frame (a ball joint's in the representation nearer its ranges).
 
 use markerspace::c3d;
 use markerspace::dynamics::ik::solve_pose;
 use markerspace::dynamics::{self, Data};
+use markerspace::model::{ball_angles_in_ranges, JointKind};
 use markerspace::reconstruct::{frame_targets, reconstruct, Settings};
 use nalgebra::Vector3;
 
@@ -55,6 +58,43 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (m, t) = (&r.model, &r.trajectories);
     let n = t.labels.len();
     // (model marker, trajectory point) of each chosen marker.
+    let coords: Vec<String> = rest[1..]
+        .iter()
+        .find_map(|a| a.strip_prefix("coords="))
+        .map(|c| c.split(',').map(str::to_string).collect())
+        .unwrap_or_default();
+    let rest: Vec<String> = rest
+        .iter()
+        .filter(|a| !a.starts_with("coords="))
+        .cloned()
+        .collect();
+    // (body, axis) of each chosen coordinate: a hinge's joint name, or a ball joint's
+    // coordinate name.
+    let coord_at: Vec<(usize, usize)> = coords
+        .iter()
+        .map(|name| {
+            (0..m.nbody)
+                .find_map(|b| {
+                    if m.joint_name[b] == *name && m.joint_kind[b] == JointKind::Hinge {
+                        return Some((b, 0));
+                    }
+                    m.ball_coordinates[b]
+                        .iter()
+                        .position(|c| c.name == *name)
+                        .map(|k| (b, k))
+                })
+                .ok_or_else(|| format!("{name} is not a coordinate of the model"))
+        })
+        .collect::<Result<_, _>>()?;
+    let coordinate = |q: &[f64], (b, k): (usize, usize)| -> f64 {
+        let a = m.qpos_adr[b];
+        if m.joint_kind[b] == JointKind::Hinge {
+            q[a].to_degrees()
+        } else {
+            let quat = [q[a], q[a + 1], q[a + 2], q[a + 3]];
+            ball_angles_in_ranges(&m.ball_coordinates[b], quat).0[k].to_degrees()
+        }
+    };
     let chosen: Vec<(usize, usize)> = rest[1..]
         .iter()
         .map(|name| {
@@ -117,6 +157,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             t.first_frame as usize + f,
             joints.join(", ")
         );
+        if !coord_at.is_empty() {
+            let values: Vec<String> = coords
+                .iter()
+                .zip(&coord_at)
+                .map(|(name, &c)| {
+                    format!(
+                        "{name} {:.0}° / {:.0}°",
+                        coordinate(&r.qpos[f], c),
+                        coordinate(&data.qpos, c)
+                    )
+                })
+                .collect();
+            println!("    simulated / solved: {}", values.join(", "));
+        }
     }
     Ok(())
 }
