@@ -14,7 +14,7 @@
 use markerspace::c3d;
 use markerspace::dynamics::ik::solve_pose;
 use markerspace::dynamics::{self, Data};
-use markerspace::model::{ball_angles_in_ranges, JointKind};
+use markerspace::model::{ball_angles, ball_angles_in_ranges, JointKind};
 use markerspace::reconstruct::{frame_targets, reconstruct, Settings};
 use nalgebra::Vector3;
 
@@ -92,7 +92,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             q[a].to_degrees()
         } else {
             let quat = [q[a], q[a + 1], q[a + 2], q[a + 3]];
-            ball_angles_in_ranges(&m.ball_coordinates[b], quat).0[k].to_degrees()
+            let coords = &m.ball_coordinates[b];
+            ball_angles_in_ranges(coords, ball_angles(coords, quat)).0[k].to_degrees()
         }
     };
     let chosen: Vec<(usize, usize)> = rest[1..]

@@ -15,6 +15,16 @@ fn run(
     reconstruct(trial, st, settings, &mut |_, _| true, &|| 0.0)
 }
 
+/// The ball joint's rotation whose quaternion `[w, x, y, z]` starts at `a` in `q`.
+fn joint_quat(q: &[f64], a: usize) -> nalgebra::UnitQuaternion<f64> {
+    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q[a],
+        q[a + 1],
+        q[a + 2],
+        q[a + 3],
+    ))
+}
+
 /// RMS difference (deg) of every joint coordinate against the truth, over all frames: hinge
 /// angles, and each ball joint's rotation error about its three coordinate axes (named like
 /// the OpenSim coordinates, e.g. `hip_flexion_l`). The unobserved toes (no marker beyond the MTP) are left out.
@@ -39,14 +49,7 @@ fn coordinate_rmse(
                 // Per coordinate axis, the component of the rotation from the truth to the
                 // estimate (child frame): the reported Tait–Bryan angles themselves are
                 // ill-defined near gimbal lock (the throwing arm at 90° elevation).
-                let quat = |q: &[f64]| {
-                    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                        q[a],
-                        q[a + 1],
-                        q[a + 2],
-                        q[a + 3],
-                    ))
-                };
+                let quat = |q: &[f64]| joint_quat(q, a);
                 let coords = &m.ball_coordinates[b];
                 let mut s = [0.0; 3];
                 for f in 0..n {
@@ -1478,14 +1481,7 @@ fn a_lower_body_marker_set_holds_the_unobserved_trunk_and_arms() {
     for name in ["lumbar", "neck", "shoulder_l", "shoulder_r"] {
         let b = m.joint_name.iter().position(|j| j == name).unwrap();
         let a = m.qpos_adr[b];
-        let quat = |q: &[f64]| {
-            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                q[a],
-                q[a + 1],
-                q[a + 2],
-                q[a + 3],
-            ))
-        };
+        let quat = |q: &[f64]| joint_quat(q, a);
         let start = quat(&r.qpos[0]);
         let moved = r
             .qpos

@@ -121,10 +121,10 @@ pub fn marker_space_step_dense(
         })
     };
     let limited = limits.len();
+    let g = settings.limit_gains;
+    let hold = |k: usize| super::JointRow::hinge(k, -g.kp * dq_ref[k] - g.kv * data.qvel[k]);
     for b in 0..model.nbody {
         let d = model.dof_adr[b];
-        let g = settings.limit_gains;
-        let hold = |k: usize| super::JointRow::hinge(k, -g.kp * dq_ref[k] - g.kv * data.qvel[k]);
         match model.joint_kind[b] {
             JointKind::Hinge => {
                 if !observed(d) && !limits.iter().any(|l| l.dof == d) {

@@ -1840,7 +1840,7 @@ fn joint_limit_rows_into(
                 // Judged in the representation nearer the ranges, each angle at its turn
                 // nearest its range (an arm raised past 90° is not 89° past its flexion
                 // range); the second representation's middle angle turns the other way.
-                let (judged, _, second) = crate::model::ball_angles_in_ranges(coords, q);
+                let (judged, _, second) = crate::model::ball_angles_in_ranges(coords, theta);
                 for i in 0..3 {
                     let sign = if second && i == 1 { -1.0 } else { 1.0 };
                     let r = e_inv.row(i) * sign;

@@ -560,7 +560,8 @@ pub fn nearest_turn(angle: f64, [lo, hi]: [f64; 2]) -> (f64, f64) {
         .fold((angle, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a })
 }
 
-/// A ball joint's reported angles as judged against its coordinates' ranges: the rotation
+/// A ball joint's reported angles ([`ball_angles`]'s) as judged against its coordinates'
+/// ranges: the rotation
 /// R₁(θ₁) R₂(θ₂) R₃(θ₃) is also R₁(θ₁ + π) R₂(π − θ₂) R₃(θ₃ + π), and of the two the one
 /// nearer the ranges (its largest excursion the smaller) is taken, each angle at its turn
 /// nearest its range ([`nearest_turn`]). [`ball_angles`] alone gives |θ₂| ≤ 90°, so a middle
@@ -568,9 +569,8 @@ pub fn nearest_turn(angle: f64, [lo, hi]: [f64; 2]) -> (f64, f64) {
 /// an arm raised past 90° read as 89° past its flexion range. Returns the angles, how far
 /// past each range they are, and whether it is the second representation (whose θ₂ has the
 /// rate −θ̇₂ of [`ball_angle_rates`]'s).
-pub fn ball_angles_in_ranges(coords: &[BallCoordinate], q: [f64; 4]) -> ([f64; 3], [f64; 3], bool) {
+pub fn ball_angles_in_ranges(coords: &[BallCoordinate], t: [f64; 3]) -> ([f64; 3], [f64; 3], bool) {
     use std::f64::consts::PI;
-    let t = ball_angles(coords, q);
     let judge = |t: [f64; 3]| {
         let n = [0, 1, 2].map(|i| nearest_turn(t[i], coords[i].range));
         (n.map(|x| x.0), n.map(|x| x.1))

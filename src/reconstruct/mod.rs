@@ -162,7 +162,8 @@ pub const EXCURSION_DEG: f64 = 1.0;
 
 /// The coordinates that `qpos` (one configuration per frame, the first at `t0` s, `rate`
 /// frames per second) takes more than [`EXCURSION_DEG`] past their ranges: hinges and each
-/// ball joint's three reported angles ([`crate::model::ball_angles`]), the farthest first.
+/// ball joint's three reported angles ([`crate::model::ball_angles_in_ranges`]), the
+/// farthest first.
 /// Nothing in the control law keeps a coordinate inside its range unless joint limits are
 /// on (`ControlSettings::limit_margin`), so a reconstruction that needs a joint past it —
 /// markers the model cannot otherwise fit, a segment turned the wrong way round — says so.
@@ -214,11 +215,12 @@ pub fn range_excursions(
                 let judged: Vec<Option<[f64; 3]>> = qpos
                     .iter()
                     .map(|q| {
-                        let q = [q[a], q[a + 1], q[a + 2], q[a + 3]];
-                        if crate::model::ball_angles(coords, q)[1].cos().abs() < 0.1 {
+                        let t =
+                            crate::model::ball_angles(coords, [q[a], q[a + 1], q[a + 2], q[a + 3]]);
+                        if t[1].cos().abs() < 0.1 {
                             return None;
                         }
-                        Some(crate::model::ball_angles_in_ranges(coords, q).1)
+                        Some(crate::model::ball_angles_in_ranges(coords, t).1)
                     })
                     .collect();
                 for (i, c) in coords.iter().enumerate() {
