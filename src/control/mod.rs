@@ -1112,9 +1112,38 @@ fn solve_levels(
             }
             let k = &ws.krows[l.k_off + r * w..l.k_off + (r + 1) * w];
             ws.rhs[r] = b - dot(k, &ws.u[col0..col0 + w]);
-            ws.y[r] = dot(&x[r * w..(r + 1) * w], &ws.v[col0..col0 + w]);
+            if !l.columns {
+                ws.y[r] = dot(&x[r * w..(r + 1) * w], &ws.v[col0..col0 + w]);
+            }
         }
         let wm = &ws.wmat[l.w_off..];
+        if l.columns {
+            // u += M H⁻¹ (Xᵀ rhs), v −= M H⁻¹ (M v) (see `columns_level`): H⁻¹ first, then
+            // M, which takes out what H⁻¹ made of the rounding in the directions the levels
+            // above hold (M's near-zero eigenvalues, over c²) — in the other order it would
+            // reach the levels above.
+            let t = &mut ws.z[..w];
+            t.fill(0.0);
+            for r in 0..m {
+                let a = ws.rhs[r];
+                let xr = &x[r * w..(r + 1) * w];
+                for j in 0..w {
+                    t[j] += a * xr[j];
+                }
+            }
+            let v = &ws.v[col0..col0 + w];
+            for i in 0..w {
+                ws.zv[i] = dot(&wm[i * w..(i + 1) * w], v);
+            }
+            cholesky_solve_pair(&wm[w * w..2 * w * w], w, &mut ws.z, &mut ws.zv);
+            let (u, v) = (&mut ws.u[col0..col0 + w], &mut ws.v[col0..col0 + w]);
+            for i in 0..w {
+                let mi = &wm[i * w..(i + 1) * w];
+                u[i] += dot(mi, &ws.z[..w]);
+                v[i] -= dot(mi, &ws.zv[..w]);
+            }
+            continue;
+        }
         for i in 0..m {
             let wi = &wm[i * m..(i + 1) * m];
             ws.z[i] = dot(wi, &ws.rhs[..m]);
@@ -1545,12 +1574,21 @@ fn prioritised_level(
         data: &ws.xt[off..],
         stride: m,
     };
+    let c = cutoff.unwrap_or(0.0);
+    // A last level with more rows than columns (pelvis first, then every other marker:
+    // 48 rows on the trunk's 24 columns) is solved in its columns: with M = Xᵀ X, which has
+    // G's nonzero eigenvalues, Xᵀ g(G) = g(M) Xᵀ for any function g, so the solve's
+    // Xᵀ W rhs is M H⁻¹ (Xᵀ rhs) and the posture's Xᵀ W X v is M H⁻¹ M v with
+    // H = M² + c² I: n × n work instead of m × m.
+    let columns = options.last && c != 0.0 && m > n;
+    if columns {
+        return columns_level(ws, block, m, noise, c, options.count_rank, split_rows);
+    }
     gemm_symmetric(m, n, x, xt, &mut ws.gram, m);
     let trace: f64 = (0..m).map(|i| ws.gram[i * m + i]).sum();
     if trace <= noise {
         return 0; // entirely in the range of the levels above: rounding noise only
     }
-    let c = cutoff.unwrap_or(0.0);
     let gram = &ws.gram[..m * m];
     let h = &mut ws.hmat[..m * m];
     let w = &mut ws.wmat[w_off..w_off + m * m];
@@ -1611,6 +1649,85 @@ fn prioritised_level(
         m,
         w_off,
         factored,
+        columns: false,
+        block,
+        k_off,
+        map_off,
+        src: ws.sources.len() - 1,
+        split_rows,
+    });
+    rank
+}
+
+/// [`prioritised_level`] for a last level with more rows than columns: the rows X
+/// (m × n, projected, in `ws.rows`, Xᵀ at `ws.x_used` in `ws.xt`) are kept, and with
+/// M = Xᵀ X, H = M² + c² I (c at least 1e-6 of the largest diagonal of G = X Xᵀ, as there)
+/// its factor; the level is skipped when trace M = trace G is at most `noise`. The rank
+/// counted is M's eigenvalues above c, which are G's.
+fn columns_level(
+    ws: &mut Workspace,
+    block: Block,
+    m: usize,
+    noise: f64,
+    c: f64,
+    count_rank: bool,
+    split_rows: bool,
+) -> usize {
+    let n = block.n;
+    let (off, w_off) = (ws.x_used, ws.w_used);
+    let (k_off, map_off) = (ws.k_used, ws.map_used);
+    let x = Mat {
+        data: &ws.rows,
+        stride: n,
+    };
+    let xt = Mat {
+        data: &ws.xt[off..],
+        stride: m,
+    };
+    // M = Xᵀ X: the transpose (n × m) times its transpose.
+    gemm_symmetric(n, m, xt, x, &mut ws.gram, n);
+    let trace: f64 = (0..n).map(|i| ws.gram[i * n + i]).sum();
+    if trace <= noise {
+        return 0;
+    }
+    let diag = (0..m)
+        .map(|r| {
+            let row = &ws.rows[r * n..(r + 1) * n];
+            dot(row, row)
+        })
+        .fold(0.0, f64::max);
+    let c = c.max(1e-6 * diag);
+    let gram = &ws.gram[..n * n];
+    let h = &mut ws.hmat[..n * n];
+    let g = Mat {
+        data: gram,
+        stride: n,
+    };
+    gemm_symmetric(n, n, g, g, h, n);
+    for i in 0..n {
+        h[i * n + i] += c * c;
+    }
+    cholesky_in_place(h, n);
+    ws.wmat[w_off..w_off + n * n].copy_from_slice(gram);
+    let hf = &mut ws.wmat[w_off + n * n..w_off + 2 * n * n];
+    hf.copy_from_slice(&ws.hmat[..n * n]);
+    mirror_upper(hf, n);
+    let rank = if count_rank {
+        count_above(&ws.gram[..n * n], n, c, &mut ws.ldl)
+    } else {
+        0
+    };
+    ws.xrows[off..off + m * n].copy_from_slice(&ws.rows[..m * n]);
+    ws.x_used += m * n;
+    ws.w_used += 2 * n * n;
+    ws.k_used += m * n;
+    ws.map_used += m;
+    ws.levels.push(LevelFactor {
+        x_off: off,
+        m,
+        w_off,
+        factored: true,
+        columns: true,
         block,
         k_off,
         map_off,
@@ -1650,6 +1767,9 @@ struct LevelFactor {
     m: usize,
     w_off: usize,
     factored: bool,
+    /// Solved in its columns ([`columns_level`]): `w_off` holds M = Xᵀ X (n × n, n =
+    /// block.n) and, n² further, the Cholesky factor of H = M² + c² I.
+    columns: bool,
     block: Block,
     /// Its rows K (m × block.n in `krows`), and from `map_off` in `row_src` (and, with
     /// `split_rows`, in `kroot`: the rows' root columns) where each row's right-hand side
