@@ -1,12 +1,13 @@
 //! Cost of one prioritised control step (µs): the fast u-space law (forming its task
 //! structure; and solving the structure formed, as a step between formations does) against
 //! the dense reference (n × n projectors, eigen-decompositions), on the default and paper models with
-//! every Plug-in Gait marker in the automatic hierarchy, and in one level; then the law's
-//! small dense kernels at the sizes of the trunk's levels (12, 16 and 20 rows on 24 columns):
+//! every Plug-in Gait marker in the default hierarchy (the root first, then all others), in
+//! the paper's rule's levels, and in one level; then the law's small dense kernels at the
+//! sizes of the paper's rule's trunk levels (12, 16 and 20 rows on 24 columns):
 //! `cargo bench --bench control`. (The whole pipeline: `markerspace bench`.)
 
 use markerspace::control::dense::{marker_space_step_dense, DenseControlData};
-use markerspace::control::hierarchy::assign_levels;
+use markerspace::control::hierarchy::{assign_levels, root_first_levels};
 use markerspace::control::linalg::{
     cholesky_in_place, cholesky_solve, cholesky_solve_many, gemm, gemm_symmetric, Mat,
 };
@@ -33,7 +34,7 @@ fn time(iters: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn main() {
-    println!("model    hierarchy  DOF  rows  fast µs  (solve only)  dense µs  ratio");
+    println!("model    hierarchy            DOF  rows  fast µs  (solve only)  dense µs  ratio");
     for v in [Variant::Default, Variant::Paper] {
         let m = Model::build(&generic(v, &Subject::default())).unwrap();
         let mut d = Data::new(&m);
@@ -56,7 +57,8 @@ fn main() {
         dynamics::state_for_control(&m, &mut d);
         let all: Vec<usize> = (0..m.marker_name.len()).collect();
         for (name, levels) in [
-            ("automatic", assign_levels(&m, &all)),
+            ("root first (default)", root_first_levels(&m, &all)),
+            ("paper's rule", assign_levels(&m, &all)),
             ("one level", vec![all.clone()]),
         ] {
             let targets: Vec<Vec<MarkerTarget>> = levels
@@ -99,7 +101,7 @@ fn main() {
                 black_box(&dd.torque);
             });
             println!(
-                "{:8} {:10} {:4} {:5} {:8.1} {:13.1} {:9.1} {:6.1}×",
+                "{:8} {:20} {:4} {:5} {:8.1} {:13.1} {:9.1} {:6.1}×",
                 format!("{v:?}").to_lowercase(),
                 name,
                 m.nv,

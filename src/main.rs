@@ -180,6 +180,12 @@ mod cli {
         /// Marker levels as JSON: `{"levels": [["LASI", …], …]}`.
         #[arg(long, value_name = "FILE.json")]
         hierarchy: Option<PathBuf>,
+        /// The automatic marker levels: `root-first` (the pelvis markers, then every other
+        /// marker in one level; the default model's default) or `paper` (the seed paper's
+        /// rule: the pelvis and the leaves first, then the segments between; the paper
+        /// model's default). A --hierarchy file wins.
+        #[arg(long, value_enum)]
+        levels: Option<LevelsArg>,
         /// Control steps per frame, fixed (default: per frame, enough that its fastest marker
         /// moves at most --max-step-mm per step).
         #[arg(long, value_name = "N")]
@@ -283,6 +289,12 @@ mod cli {
     #[derive(Clone, Copy, ValueEnum)]
     enum VariantArg {
         Default,
+        Paper,
+    }
+
+    #[derive(Clone, Copy, ValueEnum)]
+    enum LevelsArg {
+        RootFirst,
         Paper,
     }
 
@@ -753,6 +765,10 @@ mod cli {
                 }
                 settings.control.singular_threshold = eps;
             }
+            settings.level_rule = self.levels.map(|l| match l {
+                LevelsArg::RootFirst => markerspace::control::hierarchy::LevelRule::RootFirst,
+                LevelsArg::Paper => markerspace::control::hierarchy::LevelRule::Paper,
+            });
             if let Some(h) = &self.hierarchy {
                 let text = std::fs::read_to_string(h)
                     .map_err(|e| format!("cannot read {}: {e}", h.display()))?;
@@ -1317,19 +1333,21 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
         );
     }
     println!(
-        "One control step, default model, automatic hierarchy: fast law {fast_us:.1} µs (of which solving the formed task structure {solve_us:.1} µs: a step between formations), dense reference (n×n projectors, eigen-decompositions) {dense_us:.1} µs: {:.1}× faster",
+        "One control step, default model, automatic hierarchy (root first): fast law {fast_us:.1} µs (of which solving the formed task structure {solve_us:.1} µs: a step between formations), dense reference (n×n projectors, eigen-decompositions) {dense_us:.1} µs: {:.1}× faster",
         dense_us / fast_us
     );
     Ok(())
 }
 
 /// One control step of the fast law (forming its task structure) and of the dense reference
-/// at the neutral pose of the default model with every marker in the automatic hierarchy,
+/// at the neutral pose of the default model with every marker in its automatic hierarchy
+/// (the root first),
 /// and the fast law's solve alone of the structure formed (µs, best of 5 runs).
 #[cfg(not(target_arch = "wasm32"))]
 fn control_step_costs() -> (f64, f64, f64) {
     use markerspace::control::dense::{marker_space_step_dense, DenseControlData};
-    use markerspace::control::{hierarchy::assign_levels, marker_space_step, ControlData};
+    use markerspace::control::hierarchy::{levels_by_rule, LevelRule};
+    use markerspace::control::{marker_space_step, ControlData};
     use markerspace::control::{ControlSettings, MarkerTarget};
     use markerspace::dynamics::{self, Data};
     use markerspace::model::default::{generic, Subject, Variant};
@@ -1345,7 +1363,7 @@ fn control_step_costs() -> (f64, f64, f64) {
     let q_ref = d.qpos.clone();
     dynamics::state_for_control(&m, &mut d);
     let all: Vec<usize> = (0..m.marker_name.len()).collect();
-    let targets: Vec<Vec<MarkerTarget>> = assign_levels(&m, &all)
+    let targets: Vec<Vec<MarkerTarget>> = levels_by_rule(&m, &all, LevelRule::RootFirst)
         .iter()
         .map(|l| {
             l.iter()

@@ -4,6 +4,7 @@
 mod common;
 
 use markerspace::c3d;
+use markerspace::control::hierarchy::LevelRule;
 use markerspace::reconstruct::{reconstruct, ReconstructError, Settings};
 use markerspace::synth::{synthesize, Motion, SynthSpec};
 
@@ -417,7 +418,12 @@ fn residual_analysis_takes_the_noise_out_of_the_noisy_gait() {
         r.summary.max_mm
     );
     assert!(t < 0.1 && t < 0.2 * t15, "worst torque {:.1} %", 100.0 * t);
-    assert!(a < 1.8 && a < 0.8 * a15, "worst coordinate {a:.2}°");
+    // Angles gain less (0.68° → 0.60° with the pelvis first, then every marker: the
+    // levels no longer pass one cluster's noise down the chain); still under the issue's 1°.
+    assert!(
+        a < 1.0 && a < a15,
+        "worst coordinate {a:.2}° (15 Hz: {a15:.2}°)"
+    );
     assert!(r.summary.rms_mm < 3.0 && r.summary.max_mm < 10.0);
 }
 
@@ -447,6 +453,55 @@ fn the_shared_gait_trials_reconstruct_without_divergence() {
         assert!(sm.max_mm < 25.0, "{trial}: marker max {:.2} mm", sm.max_mm);
         assert!(r.qpos.iter().flatten().all(|v| v.is_finite()));
         assert!(r.torque.iter().flatten().all(|v| v.is_finite()));
+        // The paper's model, with its own hierarchy (the paper's rule), beside it (README's
+        // table): no shoulder girdle or neck, a hinge knee.
+        let paper = Settings {
+            variant: markerspace::model::default::Variant::Paper,
+            ..Settings::default()
+        };
+        let p = run(
+            &common::read_shared_c3d(trial),
+            Some(&common::read_shared_c3d(stat)),
+            &paper,
+        )
+        .unwrap_or_else(|e| panic!("{trial}, paper model: {e}"));
+        println!(
+            "{trial}, paper model: RMS {:.2} mm, max {:.2} mm",
+            p.summary.rms_mm, p.summary.max_mm
+        );
+        assert_eq!(p.summary.settings.level_rule, LevelRule::Paper);
+        assert!(p.summary.markers.values().any(|m| m.level == 3));
+        assert!(p.torque.iter().flatten().all(|v| v.is_finite()));
+    }
+}
+
+/// The issue's bounds on the shared trials without a static trial that the default model
+/// meets since the pelvis comes first and every other marker follows in one level
+/// (`LevelRule::RootFirst`; with the paper's rule fp_type3's tibia wands reached 51 mm and
+/// walking2's heels 23.5 mm): every tracked marker under 10 mm RMS and 25 mm in every frame.
+/// pitch_obp and xsens_basketball do not (README), nor upper_limb_box's sternum (10.4 mm
+/// RMS, 7 of its 43 markers on the model).
+#[test]
+fn trials_without_a_static_trial_meet_the_issues_bounds() {
+    for trial in [
+        "fp_type3.c3d",
+        "walking2.c3d",
+        "gait_pig_dec.c3d",
+        "bigparlove.c3d",
+    ] {
+        let r = run(&common::read_shared_c3d(trial), None, &Settings::default())
+            .unwrap_or_else(|e| panic!("{trial}: {e}"));
+        let sm = &r.summary;
+        println!(
+            "{trial}: RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
+            sm.rms_mm, sm.max_mm, sm.frames_over_20mm
+        );
+        assert_eq!(sm.settings.level_rule, LevelRule::RootFirst);
+        for (name, m) in &sm.markers {
+            assert!(m.rms_mm < 10.0, "{trial}: {name} RMS {:.2} mm", m.rms_mm);
+            assert!(m.max_mm < 25.0, "{trial}: {name} max {:.2} mm", m.max_mm);
+            assert!(m.level <= 2, "{trial}: {name} on level {}", m.level);
+        }
     }
 }
 

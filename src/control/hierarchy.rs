@@ -5,6 +5,11 @@
 //! independent when at least three degrees of freedom separate their segments. Markers on
 //! the same segment share its level. For the paper's 22-marker set on the paper model this
 //! yields its Table 1 (`tests::the_papers_table_1`).
+//!
+//! The default model's automatic hierarchy is [`LevelRule::RootFirst`] instead: the root's
+//! markers first, every other marker in one level in its null space (docs/decisions.md,
+//! "Session 17: the root first, then every marker": the leaves' priority forced their
+//! markers' errors onto the segments between, on every trial measured).
 
 use crate::model::Model;
 use serde::{Deserialize, Serialize};
@@ -14,6 +19,47 @@ use serde::{Deserialize, Serialize};
 pub struct Hierarchy {
     /// Levels of marker names.
     pub levels: Vec<Vec<String>>,
+}
+
+/// How the automatic hierarchy is made from the model and the marker set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LevelRule {
+    /// The seed paper's rule ([`assign_levels`]): the root and the leaves first, then the
+    /// intermediate segments, deepest first, by independence.
+    Paper,
+    /// The root's markers first, then every other marker in one level
+    /// ([`root_first_levels`]).
+    RootFirst,
+}
+
+impl LevelRule {
+    /// The rule named `paper` or `root-first`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "root-first" => Ok(Self::RootFirst),
+            _ => Err(format!(
+                "levels {s:?}: expected \"root-first\" or \"paper\""
+            )),
+        }
+    }
+}
+
+/// Levels by `rule` for the model markers `markers` (indices into the model's markers).
+pub fn levels_by_rule(model: &Model, markers: &[usize], rule: LevelRule) -> Vec<Vec<usize>> {
+    match rule {
+        LevelRule::Paper => assign_levels(model, markers),
+        LevelRule::RootFirst => root_first_levels(model, markers),
+    }
+}
+
+/// The markers on the root body (body 0) in level 1, every other one in level 2, each in
+/// the order given; an empty level is left out.
+pub fn root_first_levels(model: &Model, markers: &[usize]) -> Vec<Vec<usize>> {
+    let (root, rest): (Vec<usize>, Vec<usize>) =
+        markers.iter().partition(|&&m| model.marker_body[m] == 0);
+    [root, rest].into_iter().filter(|l| !l.is_empty()).collect()
 }
 
 /// Degrees of freedom on the tree path between two bodies.
@@ -107,6 +153,31 @@ mod tests {
     use super::*;
     use crate::model::default::{generic, Subject, Variant};
     use crate::model::MarkerDesc;
+
+    #[test]
+    fn root_first_puts_the_pelvis_markers_above_all_others() {
+        let m = Model::build(&generic(Variant::Default, &Subject::default())).unwrap();
+        let all: Vec<usize> = (0..m.marker_name.len()).collect();
+        let levels = levels_by_rule(&m, &all, LevelRule::RootFirst);
+        assert_eq!(levels.len(), 2);
+        let names =
+            |l: &[usize]| -> Vec<&str> { l.iter().map(|&i| m.marker_name[i].as_str()).collect() };
+        for name in ["LASI", "RASI", "LPSI", "RPSI"] {
+            assert!(names(&levels[0]).contains(&name), "{name} not in level 1");
+        }
+        assert!(levels[0].iter().all(|&i| m.marker_body[i] == 0));
+        assert!(levels[1].iter().all(|&i| m.marker_body[i] != 0));
+        assert_eq!(levels[0].len() + levels[1].len(), all.len());
+        // Without a marker on the root: one level.
+        let off_root: Vec<usize> = levels[1].clone();
+        assert_eq!(root_first_levels(&m, &off_root), vec![off_root.clone()]);
+        assert_eq!(
+            levels_by_rule(&m, &all, LevelRule::Paper),
+            assign_levels(&m, &all)
+        );
+        assert_eq!(LevelRule::parse("root-first"), Ok(LevelRule::RootFirst));
+        assert!(LevelRule::parse("leaves").is_err());
+    }
 
     #[test]
     fn the_papers_table_1() {

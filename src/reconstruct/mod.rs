@@ -7,7 +7,7 @@
 pub mod ground;
 
 use crate::c3d::C3d;
-use crate::control::hierarchy::{assign_levels, Hierarchy};
+use crate::control::hierarchy::{levels_by_rule, Hierarchy, LevelRule};
 use crate::control::{
     formed_structure_holds, marker_space_step_reusing, ControlData, ControlSettings, MarkerTarget,
 };
@@ -51,6 +51,8 @@ pub struct Settings {
     pub control: ControlSettings,
     /// A user hierarchy (marker names per level); `None`: the automatic one.
     pub hierarchy: Option<Hierarchy>,
+    /// The automatic hierarchy's rule; `None`: the variant's ([`Settings::level_rule`]).
+    pub level_rule: Option<LevelRule>,
     /// Control steps per frame; `None`: chosen so the fastest marker moves at most
     /// `max_step_mm` per step.
     pub substeps: Option<usize>,
@@ -76,6 +78,17 @@ pub struct Settings {
     pub force_plates: bool,
 }
 
+impl Settings {
+    /// The automatic hierarchy's rule: the one set, else the root first for the default
+    /// model and the paper's rule for the paper's model (its Table 1).
+    pub fn level_rule(&self) -> LevelRule {
+        self.level_rule.unwrap_or(match self.variant {
+            Variant::Default => LevelRule::RootFirst,
+            Variant::Paper => LevelRule::Paper,
+        })
+    }
+}
+
 impl Default for Settings {
     fn default() -> Self {
         Settings {
@@ -86,6 +99,7 @@ impl Default for Settings {
             condition: ConditionSpec::default(),
             control: ControlSettings::default(),
             hierarchy: None,
+            level_rule: None,
             substeps: None,
             max_step_mm: 10.0,
             divergence_error_m: 0.15,
@@ -904,7 +918,7 @@ fn simulate(
             }
             out
         }
-        None => assign_levels(&model, &marker_ids),
+        None => levels_by_rule(&model, &marker_ids, settings.level_rule()),
     };
     let level_of = |m: usize| levels.iter().position(|l| l.contains(&m));
     let tracked: Vec<(usize, usize, usize)> = tracked_markers
@@ -1756,6 +1770,7 @@ fn summarise(
             extra_markers: settings.extra_markers,
             force_plates: settings.force_plates,
             user_hierarchy: settings.hierarchy.is_some(),
+            level_rule: settings.level_rule(),
         },
         variant,
         warnings,
@@ -1789,6 +1804,8 @@ pub struct RunSettings {
     pub force_plates: bool,
     /// The user's hierarchy was used (else the automatic one).
     pub user_hierarchy: bool,
+    /// The automatic hierarchy's rule (unused when `user_hierarchy`).
+    pub level_rule: LevelRule,
 }
 
 /// Mean cost of one control step (µs) by stage, from the run's clock.

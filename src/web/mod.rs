@@ -287,7 +287,8 @@ struct WebSettings {
     extra_markers: Option<bool>,
     /// Apply the force platforms' loads to the feet (default on).
     force_plates: Option<bool>,
-    /// `"auto"`, `"one-level"`, or `{ "levels": [[names…], …] }`.
+    /// `"auto"` (the model's rule), `"root-first"`, `"paper"`, `"one-level"`, or
+    /// `{ "levels": [[names…], …] }`.
     hierarchy: Option<serde_json::Value>,
     /// Model marker → C3D label.
     mapping: std::collections::BTreeMap<String, String>,
@@ -388,6 +389,11 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     match &w.hierarchy {
         None => {}
         Some(serde_json::Value::String(h)) if h == "auto" => {}
+        Some(serde_json::Value::String(h)) if h == "root-first" || h == "paper" => {
+            s.level_rule = Some(
+                crate::control::hierarchy::LevelRule::parse(h).map_err(|e| JsError::new(&e))?,
+            );
+        }
         Some(serde_json::Value::String(h)) if h == "one-level" => {
             s.hierarchy = Some(crate::control::hierarchy::Hierarchy {
                 levels: vec![crate::model::default::generic(
@@ -408,7 +414,7 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
         }
         Some(other) => {
             return Err(JsError::new(&format!(
-                "hierarchy {other}: expected \"auto\", \"one-level\" or {{\"levels\": [[…]]}}"
+                "hierarchy {other}: expected \"auto\", \"root-first\", \"paper\", \"one-level\" or {{\"levels\": [[…]]}}"
             )))
         }
     }
