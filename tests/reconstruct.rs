@@ -262,32 +262,28 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
         "throw: RMS {:.2} mm, max {:.2} mm, {} substeps",
         sm.rms_mm, sm.max_mm, sm.substeps
     );
+    // The issue's targets (with the paper's levels the level-3 elbow marker reached 11.6 mm
+    // at the throw's release: docs/decisions.md).
     assert!(sm.rms_mm < 3.0, "marker RMS {:.2} mm", sm.rms_mm);
-    // The issue's target is 10 mm; the remaining gap is in the level-3 elbow marker at the
-    // throw's release (docs/decisions.md).
-    assert!(sm.max_mm < 15.0, "marker max {:.2} mm", sm.max_mm);
+    assert!(sm.max_mm < 10.0, "marker max {:.2} mm", sm.max_mm);
     assert_eq!(sm.markers.len(), 40);
     assert_eq!(sm.scaled_from, "static");
     let rmse = coordinate_rmse(&r, &s.truth);
     for (name, e) in &rmse {
         println!("  {name}: {e:.2}°");
-        assert!(*e < 2.5, "{name}: {e:.2}° RMS from the truth");
+        // The issue's 1° for every coordinate the markers observe (worst: the right hip's
+        // rotation, 0.91°; with the paper's levels three were over, to 1.3°).
+        assert!(*e < 1.0, "{name}: {e:.2}° RMS from the truth");
     }
-    let within_1 = rmse.iter().filter(|(_, e)| *e < 1.0).count();
-    assert!(
-        within_1 * 10 >= rmse.len() * 8,
-        "{within_1} of {} coordinates within 1°",
-        rmse.len()
-    );
     for (name, e, peak) in torque_errors(&r, &s.truth, 10.0) {
         println!(
             "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
             100.0 * e
         );
-        // Up to 9 % on the legs and the left arm; the lightly loaded right shoulder girdle
-        // (peak 13 N·m), which the back marker RBAK on the scapula also moves, reaches 15 %.
+        // The issue asks 5 %: 5 of 25 are over, to 7.1 % (the right hip's adduction, peak
+        // 16 N·m; the pelvis markers' cut-offs of 4.2–4.8 Hz: docs/decisions.md).
         assert!(
-            e < 0.20,
+            e < 0.08,
             "{name}: torque RMSE {:.1} % of its peak",
             100.0 * e
         );
