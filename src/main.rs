@@ -232,11 +232,18 @@ mod cli {
         /// diagonal: the inverse effective mass of its most mobile markers).
         #[arg(long, value_name = "EPS")]
         singular_threshold: Option<f64>,
-        /// Hold hinges inside their ranges of motion with a top-priority task (experimental).
-        #[arg(long)]
+        /// Hold the joints 0.05 rad inside their ranges of motion with a top-priority task (by
+        /// default they are stopped 0.5 rad past them; costs marker error: docs/decisions.md).
+        #[arg(long, conflicts_with = "no_joint_limits")]
         joint_limits: bool,
-        /// Solve the root (pelvis) task together with the rest of level 1 instead of exactly
-        /// ahead of it (the root then gives a little to the leaves; slower; docs/decisions.md).
+        /// No joint-limit task at all: by default coordinates are stopped 0.5 rad (29°) past
+        /// their ranges of motion (a backstop against a wrist turned a full revolution or a
+        /// forearm turned round; docs/decisions.md).
+        #[arg(long)]
+        no_joint_limits: bool,
+        /// Solve the first level's pelvis markers with the damped inverse, together with the
+        /// rest of that level, instead of exactly ahead of it (with the paper's levels the
+        /// root then gives a little to the leaves; slower; docs/decisions.md).
         #[arg(long)]
         no_root_first: bool,
         /// Keep the markers where the static trial placed them instead of refining their
@@ -751,6 +758,9 @@ mod cli {
             }
             if self.joint_limits {
                 settings.control.limit_margin = Some(0.05);
+            }
+            if self.no_joint_limits {
+                settings.control.limit_margin = None;
             }
             settings.control.root_first = !self.no_root_first;
             settings.refine_markers = !self.no_refine_markers;

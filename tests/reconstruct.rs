@@ -1604,3 +1604,34 @@ fn coordinates_past_their_ranges_are_reported() {
         e[1]
     );
 }
+
+/// The default joint-limit backstop (`control::BACKSTOP_MARGIN`, 0.5 rad past each range):
+/// without it pitch_obp's throwing wrist turns a full revolution after ball release and
+/// xsens_basketball's right forearm ends 169° past its rotation range; with it every
+/// coordinate of both stays within 0.5 rad of its range, plus what braking lets a fast
+/// joint overshoot (a few degrees), and their markers are as close (RMS within 1 mm).
+#[test]
+fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
+    for trial in ["pitch_obp.c3d", "xsens_basketball.c3d"] {
+        let t = common::read_shared_c3d(trial);
+        let with = run(&t, None, &Settings::default()).unwrap_or_else(|e| panic!("{trial}: {e}"));
+        let mut off = Settings::default();
+        off.control.limit_margin = None;
+        let without = run(&t, None, &off).unwrap_or_else(|e| panic!("{trial}: {e}"));
+        let worst = |r: &markerspace::reconstruct::Reconstruction| {
+            r.summary
+                .range_excursions
+                .iter()
+                .map(|e| (e.max_past_deg, e.coordinate.clone()))
+                .fold((0.0, String::new()), |a, b| if b.0 > a.0 { b } else { a })
+        };
+        let (w, wo) = (worst(&with), worst(&without));
+        println!(
+            "{trial}: worst excursion {:.0}° ({}) with the backstop, {:.0}° ({}) without; RMS {:.2} / {:.2} mm",
+            w.0, w.1, wo.0, wo.1, with.summary.rms_mm, without.summary.rms_mm
+        );
+        assert!(wo.0 > 90.0, "{trial}: without the backstop {wo:?}");
+        assert!(w.0 < 0.5f64.to_degrees() + 8.0, "{trial}: {w:?}");
+        assert!((with.summary.rms_mm - without.summary.rms_mm).abs() < 1.0);
+    }
+}

@@ -101,7 +101,8 @@ pub struct ControlSettings {
     pub posture: Gains,
     /// Joint limits: a coordinate moving toward a limit gets a top-priority task that stops
     /// it this far (rad) inside it — braked from a distance that grows with its speed,
-    /// then held at the margin's edge; `None` turns the task off.
+    /// then held at the margin's edge; a negative margin lets it that far past the limit
+    /// (the default, [`BACKSTOP_MARGIN`]); `None` turns the task off.
     pub limit_margin: Option<f64>,
     /// Gains of the joint-limit task.
     pub limit_gains: Gains,
@@ -124,6 +125,10 @@ pub struct ControlSettings {
     pub refresh_m: f64,
 }
 
+/// The default joint-limit margin (rad): coordinates are stopped 0.5 rad (29°) past their
+/// ranges.
+pub const BACKSTOP_MARGIN: f64 = -0.5;
+
 fn yes() -> bool {
     true
 }
@@ -143,9 +148,12 @@ impl Default for ControlSettings {
             // (docs/decisions.md, session 14).
             posture: Gains::critical(5.0),
             singular_threshold: 1e-2,
-            // Off by default (it was unstable on the shared gait trials until session 5, and
-            // still costs a little accuracy: docs/decisions.md); `--joint-limits` turns it on.
-            limit_margin: None,
+            // A backstop by default: a coordinate may go past its range by up to 0.5 rad
+            // (measurement and model errors do, by up to ~30° on the shared trials) but no
+            // further — no wrist turned a full revolution, no forearm the wrong way round
+            // (docs/decisions.md, session 17). Held inside the range (`--joint-limits`) it
+            // costs marker error.
+            limit_margin: Some(BACKSTOP_MARGIN),
             limit_gains: Gains::critical(400.0),
             root_first: true,
             refresh_m: default_refresh_m(),
@@ -1867,7 +1875,9 @@ fn braking(dist: f64, speed: f64, g: Gains, margin: f64) -> Option<f64> {
     if !(dist > 0.0 && speed > 0.0) || 2.0 * kv * dist >= speed {
         return None;
     }
-    Some(speed * speed / (2.0 * dist.max(margin / 20.0)))
+    // The floor on the distance: a twentieth of the margin either way (a backstop's margin
+    // is negative), so the deceleration stays bounded.
+    Some(speed * speed / (2.0 * dist.max(margin.abs().max(0.02) / 20.0)))
 }
 
 /// Joint coordinates beyond `limit_margin` inside their range and moving further out, with

@@ -530,15 +530,11 @@ pub fn ball_angles(coords: &[BallCoordinate], q: [f64; 4]) -> [f64; 3] {
         q[0], q[1], q[2], q[3],
     ));
     let r = uq.to_rotation_matrix().into_inner();
-    let idx: Vec<usize> = coords
-        .iter()
-        .map(|c| axis_index(&c.axis).unwrap_or(0))
-        .collect();
-    let sign: Vec<f64> = coords
-        .iter()
-        .zip(&idx)
-        .map(|(c, &k)| c.axis[k].signum())
-        .collect();
+    // Arrays, not vectors: the control step's joint limits call this (no allocation there).
+    let idx: [usize; 3] =
+        std::array::from_fn(|n| coords.get(n).and_then(|c| axis_index(&c.axis)).unwrap_or(0));
+    let sign: [f64; 3] =
+        std::array::from_fn(|n| coords.get(n).map_or(1.0, |c| c.axis[idx[n]].signum()));
     let (i, j, k) = (idx[0], idx[1], idx[2]);
     // Parity of (i, j, k): +1 for cyclic orders.
     let eps = if (i + 1) % 3 == j { 1.0 } else { -1.0 };

@@ -146,12 +146,13 @@ describe('the browser app', () => {
     // README), so the bound is 400 ms.
     assert.ok(gap < 400, `the main thread stalled for ${gap.toFixed(0)} ms during a run`);
     const before = await page.getByTestId('summary-rms-mm').textContent();
-    // Cancel: start a 180 s throw (several seconds of work here, even at the two-rate law's
+    // Cancel: start a 360 s throw (several seconds of work here, even at the two-rate law's
     // speed: a 40 s throw ended in 0.7 s, before the software-rendered playback, which draws
-    // every 400 ms, had moved); once frames have streamed in (the plots fill and playback
-    // runs while it works), cancel.
+    // every 400 ms, had moved; a 180 s one, since session 17's faster trunk level, once
+    // ended while a loaded machine's page waited for playback to move); once frames have
+    // streamed in (the plots fill and playback runs while it works), cancel.
     const stopped = await page.evaluate(async () => {
-      const files = await window.markerspace.demoBytes(180);
+      const files = await window.markerspace.demoBytes(360);
       const run = window.markerspace.openBytes(files);
       const text = document.querySelector('[data-testid="progress-text"]');
       const { state } = window.markerspace;
