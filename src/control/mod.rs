@@ -1647,24 +1647,41 @@ fn prioritised_level(
         hf.copy_from_slice(&ws.hmat[..m * m]);
         mirror_upper(hf, m);
     }
+    let w_len = if factored { 2 * m * m } else { m * m };
+    keep_level(ws, block, m, w_len, (factored, false), split_rows);
+    rank
+}
+
+/// Keep the level just solved from `ws.rows` (m × block.n, projected): its X in `xrows`, its
+/// `LevelFactor` (`factored`, `columns`; its rows K and row map were kept before the
+/// projection, at the current `k_used` and `map_used`), and the buffers' use, `w_len` of
+/// `wmat` from `w_used`.
+fn keep_level(
+    ws: &mut Workspace,
+    block: Block,
+    m: usize,
+    w_len: usize,
+    (factored, columns): (bool, bool),
+    split_rows: bool,
+) {
+    let (n, off) = (block.n, ws.x_used);
     ws.xrows[off..off + m * n].copy_from_slice(&ws.rows[..m * n]);
-    ws.x_used += m * n;
-    ws.w_used += if factored { 2 * m * m } else { m * m };
-    ws.k_used += m * n;
-    ws.map_used += m;
     ws.levels.push(LevelFactor {
         x_off: off,
         m,
-        w_off,
+        w_off: ws.w_used,
         factored,
-        columns: false,
+        columns,
         block,
-        k_off,
-        map_off,
+        k_off: ws.k_used,
+        map_off: ws.map_used,
         src: ws.sources.len() - 1,
         split_rows,
     });
-    rank
+    ws.x_used += m * n;
+    ws.w_used += w_len;
+    ws.k_used += m * n;
+    ws.map_used += m;
 }
 
 /// [`prioritised_level`] for a last level with more rows than columns: the rows X
@@ -1683,7 +1700,6 @@ fn columns_level(
 ) -> usize {
     let n = block.n;
     let (off, w_off) = (ws.x_used, ws.w_used);
-    let (k_off, map_off) = (ws.k_used, ws.map_used);
     let x = Mat {
         data: &ws.rows,
         stride: n,
@@ -1725,23 +1741,7 @@ fn columns_level(
     } else {
         0
     };
-    ws.xrows[off..off + m * n].copy_from_slice(&ws.rows[..m * n]);
-    ws.x_used += m * n;
-    ws.w_used += 2 * n * n;
-    ws.k_used += m * n;
-    ws.map_used += m;
-    ws.levels.push(LevelFactor {
-        x_off: off,
-        m,
-        w_off,
-        factored: true,
-        columns: true,
-        block,
-        k_off,
-        map_off,
-        src: ws.sources.len() - 1,
-        split_rows,
-    });
+    keep_level(ws, block, m, 2 * n * n, (true, true), split_rows);
     rank
 }
 
