@@ -1624,15 +1624,7 @@ fn prioritised_level(
         // diagonal): a smaller cutoff would only damp rounding noise, and H must stay
         // positive definite.
         let c = c.max(1e-6 * diag);
-        let g = Mat {
-            data: gram,
-            stride: m,
-        };
-        gemm_symmetric(m, m, g, g, h, m);
-        for i in 0..m {
-            h[i * m + i] += c * c;
-        }
-        cholesky_in_place(h, m);
+        damped_square_factor(gram, m, c, h);
         w.copy_from_slice(gram);
         if !factored {
             // Levels below need W itself, applied to all their rows.
@@ -1650,6 +1642,20 @@ fn prioritised_level(
     let w_len = if factored { 2 * m * m } else { m * m };
     keep_level(ws, block, m, w_len, (factored, false), split_rows);
     rank
+}
+
+/// H = G² + c² I for the symmetric k × k `gram` G, factored in place in `h` (Cholesky): the
+/// damped inverse's G (G² + c² I)⁻¹ without an eigen-decomposition.
+fn damped_square_factor(gram: &[f64], k: usize, c: f64, h: &mut [f64]) {
+    let g = Mat {
+        data: gram,
+        stride: k,
+    };
+    gemm_symmetric(k, k, g, g, h, k);
+    for i in 0..k {
+        h[i * k + i] += c * c;
+    }
+    cholesky_in_place(h, k);
 }
 
 /// Keep the level just solved from `ws.rows` (m × block.n, projected): its X in `xrows`, its
@@ -1722,16 +1728,7 @@ fn columns_level(
         .fold(0.0, f64::max);
     let c = c.max(1e-6 * diag);
     let gram = &ws.gram[..n * n];
-    let h = &mut ws.hmat[..n * n];
-    let g = Mat {
-        data: gram,
-        stride: n,
-    };
-    gemm_symmetric(n, n, g, g, h, n);
-    for i in 0..n {
-        h[i * n + i] += c * c;
-    }
-    cholesky_in_place(h, n);
+    damped_square_factor(gram, n, c, &mut ws.hmat[..n * n]);
     ws.wmat[w_off..w_off + n * n].copy_from_slice(gram);
     let hf = &mut ws.wmat[w_off + n * n..w_off + 2 * n * n];
     hf.copy_from_slice(&ws.hmat[..n * n]);
