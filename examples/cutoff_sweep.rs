@@ -8,7 +8,9 @@
 //! `posture=KP[:KV]` (the posture task's gains; default the controller's), `static_noise=MM`
 //! (the static trial's noise, if not the trial's), `refine=0|1` (the placement refinement),
 //! `hierarchy=FILE.json` (a user hierarchy, as `reconstruct --hierarchy` reads it),
-//! `trim=N` (angle and torque errors over the frames at least N from either end).
+//! `trim=N` (angle and torque errors over the frames at least N from either end), `seed=S`
+//! (the noise's and the gaps' seed; default 4), `steady=1` (each marker's residual-analysis
+//! cut-off through the whole trial, without the time-varying low-pass).
 
 use markerspace::c3d;
 use markerspace::model::JointKind;
@@ -21,6 +23,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let all: Vec<String> = std::env::args().skip(1).collect();
     let option = |key: &str| all.iter().find_map(|a| a.strip_prefix(key));
     let noise_mm: f64 = option("noise=").map_or(Ok(1.0), str::parse)?;
+    let seed: u64 = option("seed=").map_or(Ok(4), str::parse)?;
+    let steady = option("steady=").is_some_and(|v| v != "0");
     let posture = option("posture=")
         .map(markerspace::control::Gains::parse)
         .transpose()?;
@@ -34,7 +38,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         motion,
         noise_mm,
         gaps: 3,
-        seed: 4,
+        seed,
         ..SynthSpec::default()
     };
     let s = synthesize(&spec(noise_mm))?;
@@ -57,6 +61,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         settings.condition.filter = Some(FilterSpec {
             cutoff_hz,
             residual_analysis,
+            time_varying: !steady,
             ..FilterSpec::default()
         });
         if let Some(r) = refine {
@@ -78,14 +83,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .collect();
             cut.sort_by(|a, b| a.0.total_cmp(&b.0));
             let noise: Vec<f64> = report.markers.iter().filter_map(|m| m.noise_mm).collect();
+            let raised: Vec<String> = report
+                .markers
+                .iter()
+                .filter_map(|m| {
+                    let r = m.raised?;
+                    Some(format!("{} {:.1} ({})", m.label, r.max_cutoff_hz, r.frames))
+                })
+                .collect();
             println!(
-                "  cut-offs: {}; noise {:.2}–{:.2} mm",
+                "  cut-offs: {}; noise {:.2}–{:.2} mm\n  raised to (frames): {}",
                 cut.iter()
                     .map(|(c, l)| format!("{l} {c:.1}"))
                     .collect::<Vec<_>>()
                     .join(", "),
                 noise.iter().cloned().fold(f64::INFINITY, f64::min),
-                noise.iter().cloned().fold(0.0, f64::max)
+                noise.iter().cloned().fold(0.0, f64::max),
+                raised.join(", ")
             );
         }
         let (m, n) = (&r.model, r.torque.len());

@@ -207,6 +207,11 @@ mod cli {
         /// command lines keep working.
         #[arg(long, hide = true, conflicts_with = "fixed_cutoff")]
         residual_analysis: bool,
+        /// Keep each marker's residual-analysis cut-off through the whole trial, instead of
+        /// raising it where a burst (a throw's release, an impact) needs less smoothing: the
+        /// time-varying low-pass, by the intersection-of-confidence-intervals rule.
+        #[arg(long, conflicts_with = "fixed_cutoff")]
+        steady_cutoff: bool,
         /// Pad each run as SciPy's filtfilt does (odd reflection) instead of continuing its
         /// ends by their curvature (docs/decisions.md).
         #[arg(long)]
@@ -423,6 +428,10 @@ mod cli {
         /// (the report gives each marker's cut-off and noise estimate).
         #[arg(long)]
         residual_analysis: bool,
+        /// With --residual-analysis, keep each marker's cut-off through the whole trial
+        /// instead of raising it through bursts (the time-varying low-pass).
+        #[arg(long)]
+        steady_cutoff: bool,
         /// Fill gaps up to this many frames with a cubic spline (default: 10 at 120 Hz, scaled).
         #[arg(long, value_name = "FRAMES")]
         fill_gaps: Option<usize>,
@@ -448,12 +457,14 @@ mod cli {
                     winter_correction: self.winter,
                     odd_padding: self.odd_padding,
                     residual_analysis: self.residual_analysis,
+                    time_varying: !self.steady_cutoff,
                 }),
                 (None, true) => Some(FilterSpec {
                     order: self.order,
                     winter_correction: self.winter,
                     odd_padding: self.odd_padding,
                     residual_analysis: self.residual_analysis,
+                    time_varying: !self.steady_cutoff,
                     ..FilterSpec::default()
                 }),
                 (None, false) => None,
@@ -738,6 +749,7 @@ mod cli {
                     f.cutoff_hz = hz;
                 }
                 f.residual_analysis = !self.fixed_cutoff;
+                f.time_varying = !self.steady_cutoff;
                 f.odd_padding = self.odd_padding;
             }
             if let Some(kp) = self.kp {

@@ -133,6 +133,7 @@ fn bad_filter_parameters_are_named() {
             winter_correction: false,
             residual_analysis: false,
             odd_padding: false,
+            time_varying: false,
         }),
         ..ConditionSpec::default()
     };

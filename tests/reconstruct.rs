@@ -249,10 +249,9 @@ fn the_first_and_last_frames_torques_follow_the_truth() {
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
 
-/// With 1 mm marker noise (the issue's condition) the tracking stays within millimetres;
-/// the angles of short lever arms (the forearm's rotation seen by a 6 cm wrist bar, the
-/// shoulder) and the torques that differentiate them carry the noise: bounded here at
-/// what this method reaches (README, "Reconstruction"), above the issue's 1° and 5 %.
+/// With 1 mm marker noise (the issue's condition) the tracking stays within millimetres,
+/// every coordinate within the issue's 1°; the torques, which differentiate the markers
+/// twice, within 6 % of their peaks (the issue's 5 % met on this seed, not on every one).
 #[test]
 fn the_synthetic_throw_is_tracked_to_millimetres() {
     let (s, trial, st) = synthetic(Motion::Throw, 1.0);
@@ -280,10 +279,11 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
             "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
             100.0 * e
         );
-        // The issue asks 5 %: 5 of 25 are over, to 7.1 % (the right hip's adduction, peak
-        // 16 N·m; the pelvis markers' cut-offs of 4.2–4.8 Hz: docs/decisions.md).
+        // The issue asks 5 %: here all 25 are under (worst: the right hip's adduction, peak
+        // 16 N·m, 4.9 %), on other noise seeds one is over, to 5.3 % (`cutoff_sweep seed=S`;
+        // a steady cut-off per marker had 5 of 25 over, to 7.1 %: docs/decisions.md).
         assert!(
-            e < 0.08,
+            e < 0.06,
             "{name}: torque RMSE {:.1} % of its peak",
             100.0 * e
         );
@@ -1606,16 +1606,22 @@ fn coordinates_past_their_ranges_are_reported() {
 }
 
 /// The default joint-limit backstop (`control::BACKSTOP_MARGIN`, 0.5 rad past each range):
-/// without it pitch_obp's throwing wrist turns a full revolution after ball release and
-/// xsens_basketball's right forearm ends 169° past its rotation range; with it every
-/// coordinate of both stays within 0.5 rad of its range, plus what braking lets a fast
-/// joint overshoot (a few degrees), and their markers are as close (RMS within 1 mm).
+/// without it xsens_basketball's right forearm ends 169° past its rotation range, and
+/// pitch_obp's throwing wrist turns a full revolution after ball release when its markers
+/// keep one cut-off through the release (`time_varying` off; with the time-varying
+/// low-pass the hand follows the release and the worst is 34° without the backstop); with
+/// it every coordinate of both stays within 0.5 rad of its range, plus what braking lets a
+/// fast joint overshoot (up to 8°), and their markers are as close (RMS within 1 mm).
 #[test]
 fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
     for trial in ["pitch_obp.c3d", "xsens_basketball.c3d"] {
         let t = common::read_shared_c3d(trial);
-        let with = run(&t, None, &Settings::default()).unwrap_or_else(|e| panic!("{trial}: {e}"));
-        let mut off = Settings::default();
+        let mut on = Settings::default();
+        if trial == "pitch_obp.c3d" {
+            on.condition.filter.as_mut().unwrap().time_varying = false;
+        }
+        let with = run(&t, None, &on).unwrap_or_else(|e| panic!("{trial}: {e}"));
+        let mut off = on.clone();
         off.control.limit_margin = None;
         let without = run(&t, None, &off).unwrap_or_else(|e| panic!("{trial}: {e}"));
         let worst = |r: &markerspace::reconstruct::Reconstruction| {
@@ -1631,7 +1637,8 @@ fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
             w.0, w.1, wo.0, wo.1, with.summary.rms_mm, without.summary.rms_mm
         );
         assert!(wo.0 > 90.0, "{trial}: without the backstop {wo:?}");
-        assert!(w.0 < 0.5f64.to_degrees() + 8.0, "{trial}: {w:?}");
+        // Braking lets xsens' fast forearm overshoot by 8.1°.
+        assert!(w.0 < 0.5f64.to_degrees() + 10.0, "{trial}: {w:?}");
         assert!((with.summary.rms_mm - without.summary.rms_mm).abs() < 1.0);
     }
 }

@@ -150,7 +150,10 @@ function currentSettings() {
     else if (key === 'check_swaps') s.check_swaps = el.value !== 'keep';
     else if (key === 'extra_markers') s.extra_markers = el.value !== 'ignore';
     else if (key === 'force_plates') s.force_plates = el.value !== 'ignore';
-    else if (key === 'residual_analysis') s.residual_analysis = el.value !== 'fixed';
+    else if (key === 'residual_analysis') {
+      s.residual_analysis = el.value !== 'fixed';
+      if (el.value === 'steady') s.time_varying = false;
+    }
     else s[key] = el.type === 'number' ? Number(el.value) : el.value;
   }
   return s;
@@ -519,6 +522,7 @@ function fillTable() {
     const moved = s.placement_refinement?.moved_mm?.[r.name];
     tr.title = `${r.name} (C3D label ${r.label}): RMS ${fmt(r.rms_mm, 2)} mm, max ${fmt(r.max_mm, 1)} mm over ${r.valid_frames} frames`
       + (r.cutoff_hz === undefined ? '' : `; low-passed at ${fmt(r.cutoff_hz, 1)} Hz`)
+      + (r.raised === undefined ? '' : `, raised up to ${fmt(r.raised.max_cutoff_hz, 1)} Hz over ${r.raised.frames} frames`)
       + (moved === undefined ? '' : `; its placement refined on the trial moved it ${fmt(moved)} mm`);
     const cells = [r.name, r.level, fmt(r.rms_mm), `${errMark[Number(cls[1])]} ${fmt(r.max_mm)}`, r.valid_frames];
     for (const c of cells) {

@@ -153,6 +153,9 @@ pub struct MarkerStats {
     /// analysis); absent where unfiltered.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cutoff_hz: Option<f64>,
+    /// Where the time-varying low-pass smoothed it less (frames, highest cut-off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub raised: Option<crate::signal::Raised>,
 }
 
 /// A joint coordinate that the reconstructed motion takes past the model's range of
@@ -1690,6 +1693,7 @@ fn summarise(
                 max_mm: mx * 1000.0,
                 valid_frames: errs.len(),
                 cutoff_hz: traj.cutoff_hz.get(p).copied().flatten(),
+                raised: traj.raised.get(p).copied().flatten(),
             },
         );
     }

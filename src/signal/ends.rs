@@ -110,7 +110,7 @@ pub fn continue_run(run: &[[f64; 3]], l: usize, w: usize, out: &mut Vec<[f64; 3]
 }
 
 /// Scratch for [`lowpass_run`], reused across runs.
-#[derive(Default)]
+#[derive(Default, Debug)]
 pub struct RunScratch {
     continued: Vec<[f64; 3]>,
     filtered: Vec<[f64; 3]>,

@@ -2,6 +2,7 @@
 //! filtering of each contiguous valid run, velocities and accelerations, C²-continuous
 //! interpolation between frames, label mapping and the lab's up axis. Output in metres.
 
+pub mod adaptive;
 pub mod axes;
 pub mod butterworth;
 pub mod derivatives;
@@ -58,6 +59,10 @@ pub struct FilterSpec {
     /// instead of continuing its ends by their curvature ([`ends`]): the same samples as
     /// SciPy, with the acceleration pulled toward zero near each end.
     pub odd_padding: bool,
+    /// With residual analysis, smooth each sample as little as its data require: a marker's
+    /// own cut-off where it holds, raised (up to twice the ceiling) through bursts such as a
+    /// throw's release, by the intersection-of-confidence-intervals rule ([`adaptive`]).
+    pub time_varying: bool,
 }
 
 /// The lowest cut-off residual analysis may choose (Hz).
@@ -73,7 +78,8 @@ pub const CEILING_OF_NYQUIST: f64 = 0.8;
 pub const MIN_CUTOFF_HZ: f64 = 0.1;
 
 impl Default for FilterSpec {
-    /// 4th-order zero-lag Butterworth at 15 Hz (2nd-order design, forward and backward).
+    /// 4th-order zero-lag Butterworth (2nd-order design, forward and backward), each
+    /// marker's cut-off by residual analysis at most 15 Hz, raised through bursts.
     fn default() -> Self {
         Self {
             cutoff_hz: 15.0,
@@ -81,6 +87,7 @@ impl Default for FilterSpec {
             winter_correction: false,
             residual_analysis: true,
             odd_padding: false,
+            time_varying: true,
         }
     }
 }
@@ -152,6 +159,19 @@ pub struct MarkerReport {
     pub cutoff_hz: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub noise_mm: Option<f64>,
+    /// Where the time-varying low-pass ([`adaptive`]) smoothed samples less than `cutoff_hz`:
+    /// how many, and the highest cut-off any was given (Hz).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub raised: Option<Raised>,
+}
+
+/// The samples of one marker the time-varying low-pass smoothed less than its cut-off.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Raised {
+    /// Samples given a higher cut-off.
+    pub frames: usize,
+    /// The highest cut-off given (Hz).
+    pub max_cutoff_hz: f64,
 }
 
 /// The conditioning report.
@@ -193,6 +213,8 @@ pub struct Trajectories {
     /// Per point, the low-pass cut-off its samples were filtered at (Hz): the filter's, or
     /// the one residual analysis chose; `None` where unfiltered.
     pub cutoff_hz: Vec<Option<f64>>,
+    /// Per point, where the time-varying low-pass raised its cut-off; `None` where it did not.
+    pub raised: Vec<Option<Raised>>,
     /// Unit vector of the lab's up axis.
     pub up: [f64; 3],
     /// Gravity in the lab (m/s², along −up).
@@ -401,6 +423,22 @@ pub fn condition_points(
     let mut out = Vec::new();
     let mut scratch = ends::RunScratch::default();
     let mut spectra = residual::ResidualScratch::default();
+    let mut ici = adaptive::IciScratch::default();
+    // The time-varying low-pass's rungs, shared by the markers: from a multiple of the
+    // ceiling (within the share of the Nyquist frequency the ceiling is held to) down to the
+    // lowest cut-off residual analysis may choose.
+    let ladder = match (&spec.filter, &filter) {
+        (Some(f), Some((_, used, design))) if f.residual_analysis && f.time_varying => {
+            let cap = CEILING_OF_NYQUIST * 0.5 * rate / design.design_cutoff_hz(1.0);
+            let top = (adaptive::TOP_OF_CEILING * used.cutoff_hz).min(cap);
+            Some(adaptive::Ladder::new(
+                design,
+                top,
+                RESIDUAL_ANALYSIS_MIN_HZ,
+            )?)
+        }
+        _ => None,
+    };
     let (mut dv, mut da) = (Vec::new(), Vec::new());
     for pt in 0..n {
         for f in 0..frames {
@@ -421,6 +459,7 @@ pub fn condition_points(
                 dropped: vec![],
                 cutoff_hz: None,
                 noise_mm: None,
+                raised: None,
             });
             cutoffs.push(None);
             continue;
@@ -429,6 +468,7 @@ pub fn condition_points(
         let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
         // This marker's own cut-off, by residual analysis over its runs, when asked for.
         let mut chosen = None;
+        let mut own_rung = None;
         if let (Some(f), Some((_, used, design))) = (&spec.filter, &filter) {
             if f.residual_analysis {
                 // The ceiling as used (lowered at a low rate).
@@ -443,12 +483,19 @@ pub fn condition_points(
                     residual::residual_analysis_cutoff(design, &runs, lo, ceiling, &mut spectra)?
                 {
                     if let Some(bw) = design.filter(c.cutoff_hz)? {
+                        if ladder.is_some() {
+                            own_rung = adaptive::Rung::new(design, c.cutoff_hz)?;
+                        }
                         chosen = Some((bw, c));
                     }
                 }
             }
         }
         let mut dropped = Vec::new();
+        let mut raised = Raised {
+            frames: 0,
+            max_cutoff_hz: 0.0,
+        };
         for (start, len) in gaps::valid_runs(&valid) {
             if len < min_run {
                 dropped.push(gap(p.first_frame, (start, len)));
@@ -459,11 +506,25 @@ pub fn condition_points(
             out.resize(len, [0.0; 3]);
             // The marker's own filter where residual analysis chose one, else the fixed one.
             let lowpass = filter.as_ref().map(|(bw, used, d)| match &chosen {
-                Some((own, c)) => (own, c.cutoff_hz, d.continue_ends),
-                None => (bw, used.cutoff_hz, d.continue_ends),
+                Some((own, c)) => (
+                    own,
+                    c.cutoff_hz,
+                    d.continue_ends,
+                    ladder
+                        .as_ref()
+                        .zip(own_rung.as_ref())
+                        .map(|(l, own)| (l, own, d, c.noise_m)),
+                ),
+                None => (bw, used.cutoff_hz, d.continue_ends, None),
             });
             match lowpass {
-                Some((bw, c, ends)) => {
+                // The time-varying low-pass where residual analysis gave the noise.
+                Some((_, _, _, Some((l, own, d, noise)))) => {
+                    let r = adaptive::ici_lowpass_run(l, own, d, noise, run, &mut out, &mut ici)?;
+                    raised.frames += r.raised;
+                    raised.max_cutoff_hz = raised.max_cutoff_hz.max(r.max_cutoff_hz);
+                }
+                Some((bw, c, ends, None)) => {
                     ends::lowpass_run(bw, rate, c, ends, run, &mut out, &mut scratch)?
                 }
                 None => out.copy_from_slice(run),
@@ -505,6 +566,7 @@ pub fn condition_points(
             dropped,
             cutoff_hz: chosen.as_ref().map(|(_, c)| c.cutoff_hz),
             noise_mm: chosen.as_ref().map(|(_, c)| c.noise_m * 1e3),
+            raised: (raised.frames > 0).then_some(raised),
         });
         cutoffs.push(match &chosen {
             Some((_, c)) => Some(c.cutoff_hz),
@@ -550,6 +612,7 @@ pub fn condition_points(
         warnings.push(w.clone());
     }
     let up_vec = Axis::parse(&up_axis.axis).map_or([0.0, 0.0, 1.0], Axis::vector);
+    let raised = markers.iter().map(|m| m.raised).collect();
     let report = ConditioningReport {
         max_gap_frames: max_gap,
         filter: filter.map(|(_, u, _)| u),
@@ -568,6 +631,7 @@ pub fn condition_points(
         acc,
         state,
         cutoff_hz: cutoffs,
+        raised,
         up: up_vec,
         gravity: up_vec.map(|u| -GRAVITY * u),
     };

@@ -269,6 +269,9 @@ struct WebSettings {
     /// Each marker's cut-off by Winter's residual analysis, at most `cutoff_hz` (the
     /// default); `false` filters every marker at `cutoff_hz`.
     residual_analysis: Option<bool>,
+    /// With residual analysis, raise a marker's cut-off through bursts (the default);
+    /// `false` keeps each marker's one cut-off through the trial.
+    time_varying: Option<bool>,
     kp: Option<f64>,
     /// Per level, `KP` or `KP:KV`, comma-separated (wins over `kp`).
     gains: Option<String>,
@@ -353,6 +356,9 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     }
     if let (Some(f), Some(on)) = (s.condition.filter.as_mut(), w.residual_analysis) {
         f.residual_analysis = on;
+    }
+    if let (Some(f), Some(on)) = (s.condition.filter.as_mut(), w.time_varying) {
+        f.time_varying = on;
     }
     if let Some(kp) = w.kp {
         let kp = range("marker stiffness kp (1/s²)", kp, 1.0, 1e5)?;

@@ -1,0 +1,475 @@
+//! A time-varying low-pass: each sample smoothed as little as its own data require, by the
+//! intersection-of-confidence-intervals (ICI) rule (Goldenshluger & Nemirovski 1997;
+//! Katkovnik 1999) over a ladder of zero-lag Butterworth cut-offs.
+//!
+//! One cut-off for a whole trial trades a burst's peak against the quiet phases' noise: a
+//! throw's release or a foot's impact lasts 50–100 ms and has content well above the cut-off
+//! residual analysis finds for the rest of the trial, so a fixed low-pass flattens exactly the
+//! accelerations (and joint torques) that matter most there (docs/decisions.md, "a
+//! time-varying low-pass for bursts").
+//!
+//! The ladder runs from the marker's residual-analysis cut-off `f₀` (the most smoothing) up
+//! to a top cut-off in steps of [`LADDER_STEP`]. Each rung's acceleration (the second
+//! difference of its output) has a noise standard deviation σ_j = σ·s(f_j) that follows from
+//! the noise σ residual analysis estimated and the filter's gain (white noise through the
+//! second difference and the zero-lag Butterworth). Going down the ladder from the top, a
+//! sample keeps the lowest cut-off whose interval a_j ± Γσ_j still intersects every interval
+//! above it, in all three coordinates: while the lower rungs only remove noise their
+//! estimates stay within each other's intervals, and where the smoothing starts to cut into
+//! the signal the estimate leaves them. The chosen rung, an index per sample, is spread by a
+//! minimum (the least smoothing) over a window of half a period of `f₀` and smoothed by a
+//! moving average of the same width, so that the rungs are blended with weights that change
+//! gradually and the blend adds no steps to the trajectory's derivatives.
+//!
+//! Where the data hold no burst every sample keeps `f₀`, and the output is the fixed
+//! low-pass's.
+
+use super::butterworth::Butterworth;
+use super::ends::{self, RunScratch};
+use super::residual::Design;
+use super::SignalError;
+
+/// The ratio of successive cut-offs on the ladder.
+pub const LADDER_STEP: f64 = 1.3;
+
+/// The intervals' half-width in noise standard deviations (Γ). Each sample is tested against
+/// up to a dozen rungs in three coordinates; at 3.5 σ a false alarm (noise alone raising the
+/// cut-off) is rare over the whole test, where 3 σ raised the quiet parts of a gait trial's
+/// cut-offs enough to let through more noise than it removed bias (docs/decisions.md).
+pub const ICI_THRESHOLD: f64 = 3.5;
+
+/// The top of the ladder is this multiple of the ceiling residual analysis searched under.
+pub const TOP_OF_CEILING: f64 = 2.0;
+
+/// One rung of the ladder: a zero-lag low-pass and its acceleration's noise.
+#[derive(Debug, Clone)]
+pub struct Rung {
+    /// The zero-lag cut-off (Hz).
+    pub cutoff_hz: f64,
+    filter: Butterworth,
+    /// The acceleration's noise SD per metre of white position noise (1/s²).
+    accel_noise: f64,
+}
+
+impl Rung {
+    /// The rung at `cutoff_hz`; `None` when the design cannot reach it (Nyquist).
+    pub fn new(design: &Design, cutoff_hz: f64) -> Result<Option<Self>, SignalError> {
+        Ok(design.filter(cutoff_hz)?.map(|filter| Rung {
+            cutoff_hz,
+            filter,
+            accel_noise: accel_noise_gain(design, cutoff_hz),
+        }))
+    }
+}
+
+/// The standard deviation of the second difference (per s², at `rate`) of unit white noise
+/// after the forward–backward Butterworth of `design` at the zero-lag cut-off `cutoff_hz`: the
+/// square root of the mean over frequency of (second difference gain × |H|²)², integrated
+/// over ln ω (the integrand grows as ω⁴ from 0, so the low end is negligible) so that a low
+/// cut-off is resolved as well as a high one.
+pub fn accel_noise_gain(design: &Design, cutoff_hz: f64) -> f64 {
+    const POINTS: usize = 400;
+    let fd = design.design_cutoff_hz(cutoff_hz);
+    let tc = (std::f64::consts::PI * fd / design.rate).tan();
+    let (lo, hi) = ((1e-6f64).ln(), std::f64::consts::PI.ln());
+    let step = (hi - lo) / POINTS as f64;
+    let mut sum = 0.0;
+    for k in 0..POINTS {
+        // The midpoint rule in ln ω: ∫ f dω = ∫ f ω d ln ω.
+        let w = (lo + step * (k as f64 + 0.5)).exp();
+        let d2 = 4.0 * (0.5 * w).sin().powi(2);
+        let t = (0.5 * w).tan() / tc;
+        let gain = 1.0 / (1.0 + t.powi(2 * design.order as i32));
+        sum += (d2 * gain).powi(2) * w * step;
+    }
+    (sum / std::f64::consts::PI).sqrt() * design.rate * design.rate
+}
+
+/// The rungs above the markers' own cut-offs, shared by every marker of a trial: from the
+/// top down in steps of [`LADDER_STEP`] to the lowest cut-off residual analysis may choose.
+#[derive(Debug, Clone, Default)]
+pub struct Ladder {
+    /// Highest first.
+    pub rungs: Vec<Rung>,
+}
+
+impl Ladder {
+    /// The ladder from `top_hz` down to `lowest_hz`.
+    pub fn new(design: &Design, top_hz: f64, lowest_hz: f64) -> Result<Self, SignalError> {
+        let mut rungs = Vec::new();
+        let mut c = top_hz;
+        while c >= lowest_hz && rungs.len() < 64 {
+            if let Some(r) = Rung::new(design, c)? {
+                rungs.push(r);
+            }
+            c /= LADDER_STEP;
+        }
+        Ok(Ladder { rungs })
+    }
+}
+
+/// A rung counts as above a marker's own cut-off when it is this much higher.
+const ABOVE_BASE: f64 = 1.05;
+
+/// Scratch of [`ici_lowpass_run`], reused across runs and markers.
+#[derive(Debug, Default)]
+pub struct IciScratch {
+    rungs: Vec<Vec<[f64; 3]>>,
+    chosen: Vec<f64>,
+    spread: Vec<f64>,
+    queue: std::collections::VecDeque<usize>,
+    run: RunScratch,
+}
+
+/// What [`ici_lowpass_run`] did to one run.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct IciRun {
+    /// The highest cut-off any sample was given (Hz).
+    pub max_cutoff_hz: f64,
+    /// Samples smoothed less than the base cut-off.
+    pub raised: usize,
+}
+
+/// The time-varying low-pass of one run (module documentation): `noise_m` is the noise's
+/// standard deviation per coordinate (m), `out` has the run's length.
+pub fn ici_lowpass_run(
+    ladder: &Ladder,
+    own: &Rung,
+    design: &Design,
+    noise_m: f64,
+    run: &[[f64; 3]],
+    out: &mut [[f64; 3]],
+    scratch: &mut IciScratch,
+) -> Result<IciRun, SignalError> {
+    let n = run.len();
+    let above = ladder
+        .rungs
+        .iter()
+        .take_while(|r| r.cutoff_hz > own.cutoff_hz * ABOVE_BASE)
+        .count();
+    let rung = |j: usize| if j < above { &ladder.rungs[j] } else { own };
+    let rungs = above + 1;
+    let base = above;
+    scratch.rungs.resize_with(rungs, Vec::new);
+    for j in 0..rungs {
+        let r = rung(j);
+        let o = &mut scratch.rungs[j];
+        o.resize(n, [0.0; 3]);
+        ends::lowpass_run(
+            &r.filter,
+            design.rate,
+            r.cutoff_hz,
+            design.continue_ends,
+            run,
+            o,
+            &mut scratch.run,
+        )?;
+    }
+    let rate2 = design.rate * design.rate;
+    scratch.chosen.clear();
+    scratch.chosen.resize(n, base as f64);
+    // Near the ends each rung's continuation extrapolates the end's curvature, and the
+    // rungs differ there by more than their noise: those samples keep the base cut-off.
+    let guard = ends::fit_window(design.rate, own.cutoff_hz, n).max(1);
+    if rungs > 1 && n > 2 * guard && noise_m.is_finite() && noise_m > 0.0 {
+        for k in guard..n - guard {
+            let mut lo = [f64::NEG_INFINITY; 3];
+            let mut hi = [f64::INFINITY; 3];
+            let mut keep = 0;
+            'rungs: for j in 0..rungs {
+                let o = &scratch.rungs[j];
+                let half = ICI_THRESHOLD * noise_m * rung(j).accel_noise;
+                for l in 0..3 {
+                    let a = (o[k + 1][l] - 2.0 * o[k][l] + o[k - 1][l]) * rate2;
+                    lo[l] = lo[l].max(a - half);
+                    hi[l] = hi[l].min(a + half);
+                    if lo[l] > hi[l] {
+                        break 'rungs;
+                    }
+                }
+                keep = j;
+            }
+            scratch.chosen[k] = keep as f64;
+        }
+    }
+    // Spread the least smoothing over half a period of the base cut-off, then smooth the
+    // index over the same width (both windows clipped at the run's ends).
+    let half = ((0.25 * design.rate / own.cutoff_hz).round() as usize).min(n);
+    // The sliding minimum by a monotone queue of sample indices (O(n) at any width).
+    scratch.spread.clear();
+    let (chosen, queue) = (&scratch.chosen, &mut scratch.queue);
+    queue.clear();
+    let mut next = 0;
+    for k in 0..n {
+        let last = (k + half).min(n - 1);
+        while next <= last {
+            while queue.back().is_some_and(|&b| chosen[b] >= chosen[next]) {
+                queue.pop_back();
+            }
+            queue.push_back(next);
+            next += 1;
+        }
+        let first = k.saturating_sub(half);
+        while queue.front().is_some_and(|&f| f < first) {
+            queue.pop_front();
+        }
+        scratch
+            .spread
+            .push(queue.front().map_or(base as f64, |&f| chosen[f]));
+    }
+    // A running sum for the moving average.
+    let mut sum: f64 = scratch.spread[..(half + 1).min(n)].iter().sum();
+    let mut report = IciRun::default();
+    for (k, o) in out.iter_mut().enumerate() {
+        let (a, b) = (k.saturating_sub(half), (k + half + 1).min(n));
+        let j = sum / (b - a) as f64;
+        // Slide the window: add the sample entering at the right, drop the one leaving.
+        if k + half + 1 < n {
+            sum += scratch.spread[k + half + 1];
+        }
+        if k >= half {
+            sum -= scratch.spread[k - half];
+        }
+        let j = j.clamp(0.0, base as f64);
+        let j0 = (j.floor() as usize).min(base);
+        let j1 = (j0 + 1).min(base);
+        let w = j - j0 as f64;
+        let (o0, o1) = (&scratch.rungs[j0][k], &scratch.rungs[j1][k]);
+        for l in 0..3 {
+            o[l] = o0[l] * (1.0 - w) + o1[l] * w;
+        }
+        if j < base as f64 - 1e-9 {
+            report.raised += 1;
+            let c = rung(j0).cutoff_hz * (1.0 - w) + rung(j1).cutoff_hz * w;
+            report.max_cutoff_hz = report.max_cutoff_hz.max(c);
+        }
+    }
+    if report.raised == 0 {
+        report.max_cutoff_hz = own.cutoff_hz;
+    }
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RATE: f64 = 120.0;
+
+    fn design() -> Design {
+        Design {
+            order: 2,
+            winter_correction: false,
+            rate: RATE,
+            continue_ends: true,
+        }
+    }
+
+    /// Uniform white noise of RMS `sigma` (xorshift), deterministic.
+    fn noise(seed: u64) -> impl FnMut(f64) -> f64 {
+        let mut state = seed | 1;
+        move |sigma: f64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * sigma * 12f64.sqrt()
+        }
+    }
+
+    fn second_difference(x: &[[f64; 3]], k: usize, l: usize) -> f64 {
+        (x[k + 1][l] - 2.0 * x[k][l] + x[k - 1][l]) * RATE * RATE
+    }
+
+    /// The noise the intervals are built on: white noise through the filter and the second
+    /// difference has the standard deviation `accel_noise_gain` predicts, at a low and a
+    /// high cut-off.
+    #[test]
+    fn the_accelerations_noise_is_the_filters_gain() {
+        let d = design();
+        let mut e = noise(0x9e37_79b9_7f4a_7c15);
+        let run: Vec<[f64; 3]> = (0..24_000).map(|_| [e(1.0), e(1.0), e(1.0)]).collect();
+        let mut out = vec![[0.0; 3]; run.len()];
+        let mut scratch = RunScratch::default();
+        for cutoff in [3.0, 8.0, 25.0] {
+            let bw = d.filter(cutoff).unwrap().unwrap();
+            ends::lowpass_run(&bw, RATE, cutoff, true, &run, &mut out, &mut scratch).unwrap();
+            let (mut sum, mut count) = (0.0, 0.0);
+            for k in 500..run.len() - 500 {
+                for l in 0..3 {
+                    sum += second_difference(&out, k, l).powi(2);
+                    count += 1.0;
+                }
+            }
+            let measured = (sum / count).sqrt();
+            let predicted = accel_noise_gain(&d, cutoff);
+            assert!(
+                (measured / predicted - 1.0).abs() < 0.03,
+                "{cutoff} Hz: measured {measured:.1}, predicted {predicted:.1} /s² per m"
+            );
+        }
+    }
+
+    /// A smooth motion (a gait-like cycle) with 1 mm noise: the time-varying low-pass keeps
+    /// the marker's own cut-off nearly everywhere, so its output is the fixed filter's.
+    #[test]
+    fn a_motion_without_bursts_keeps_its_cutoff() {
+        let d = design();
+        let mut e = noise(0x2545_f491_4f6c_dd1d);
+        let n = 1200;
+        let run: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                let w = 2.0 * std::f64::consts::PI * 0.9 * i as f64 / RATE;
+                [
+                    0.3 * w.sin() + 0.04 * (3.0 * w).sin() + e(1e-3),
+                    0.05 * (2.0 * w).cos() + e(1e-3),
+                    0.9 + 0.02 * (2.0 * w).sin() + e(1e-3),
+                ]
+            })
+            .collect();
+        // The marker's own cut-off and noise, as conditioning has them.
+        let chosen = super::super::residual::residual_analysis_cutoff(
+            &d,
+            &[&run],
+            1.0,
+            15.0,
+            &mut Default::default(),
+        )
+        .unwrap()
+        .unwrap();
+        let base = chosen.cutoff_hz;
+        let ladder = Ladder::new(&d, 30.0, 1.0).unwrap();
+        let own = Rung::new(&d, base).unwrap().unwrap();
+        let mut out = vec![[0.0; 3]; n];
+        let mut scratch = IciScratch::default();
+        let r = ici_lowpass_run(
+            &ladder,
+            &own,
+            &d,
+            chosen.noise_m,
+            &run,
+            &mut out,
+            &mut scratch,
+        )
+        .unwrap();
+        let mut fixed = vec![[0.0; 3]; n];
+        let bw = d.filter(base).unwrap().unwrap();
+        ends::lowpass_run(
+            &bw,
+            RATE,
+            base,
+            true,
+            &run,
+            &mut fixed,
+            &mut RunScratch::default(),
+        )
+        .unwrap();
+        assert!(
+            r.raised < n / 50,
+            "{} of {n} samples raised above {base:.1} Hz (to {:.1} Hz)",
+            r.raised,
+            r.max_cutoff_hz
+        );
+        let worst = (0..n)
+            .flat_map(|k| (0..3).map(move |l| (k, l)))
+            .map(|(k, l)| (out[k][l] - fixed[k][l]).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 1e-3,
+            "{:.2} mm from the fixed low-pass",
+            worst * 1e3
+        );
+    }
+
+    /// A burst (a 60 ms acceleration pulse of 60 m/s², a throw's release) in a slow motion
+    /// with 1 mm noise: the time-varying low-pass follows the burst's acceleration much
+    /// closer than the fixed cut-off, and is no noisier away from it.
+    #[test]
+    fn a_burst_is_smoothed_less() {
+        let d = design();
+        let mut e = noise(0x5851_f42d_4c95_7f2d);
+        let n = 720;
+        let (t0, width, peak) = (3.0, 0.03, 60.0);
+        // The pulse's position: the double integral of peak·exp(−((t − t0)/width)²/2).
+        let pulse = |t: f64| {
+            let u = (t - t0) / (width * std::f64::consts::SQRT_2);
+            let erf = |x: f64| {
+                // Abramowitz & Stegun 7.1.26 (|error| < 1.5e-7).
+                let s = x.signum();
+                let x = x.abs();
+                let k = 1.0 / (1.0 + 0.327_591_1 * x);
+                let p = k
+                    * (0.254_829_592
+                        + k * (-0.284_496_736
+                            + k * (1.421_413_741 + k * (-1.453_152_027 + k * 1.061_405_429))));
+                s * (1.0 - p * (-x * x).exp())
+            };
+            let c = peak * width * (std::f64::consts::PI / 2.0).sqrt();
+            let s = width * std::f64::consts::SQRT_2;
+            // ∫∫ of the Gaussian: c·[(t − t0)(1 + erf u) + s e^{−u²}/√π].
+            c * ((t - t0) * (1.0 + erf(u)) + s * (-u * u).exp() / std::f64::consts::PI.sqrt())
+        };
+        let accel = |t: f64| peak * (-0.5 * ((t - t0) / width).powi(2)).exp();
+        let truth: Vec<f64> = (0..n).map(|i| 0.1 * (i as f64 / RATE).sin()).collect();
+        let run: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                let t = i as f64 / RATE;
+                [truth[i] + pulse(t) + e(1e-3), e(1e-3), e(1e-3)]
+            })
+            .collect();
+        let base = 5.0;
+        let ladder = Ladder::new(&d, 30.0, 1.0).unwrap();
+        let own = Rung::new(&d, base).unwrap().unwrap();
+        let mut out = vec![[0.0; 3]; n];
+        let r = ici_lowpass_run(
+            &ladder,
+            &own,
+            &d,
+            1e-3,
+            &run,
+            &mut out,
+            &mut IciScratch::default(),
+        )
+        .unwrap();
+        let mut fixed = vec![[0.0; 3]; n];
+        let bw = d.filter(base).unwrap().unwrap();
+        ends::lowpass_run(
+            &bw,
+            RATE,
+            base,
+            true,
+            &run,
+            &mut fixed,
+            &mut RunScratch::default(),
+        )
+        .unwrap();
+        let rms = |x: &[[f64; 3]], frames: &mut dyn Iterator<Item = usize>| {
+            let (mut s, mut c) = (0.0, 0.0);
+            for k in frames {
+                let t = k as f64 / RATE;
+                let a = accel(t) - 0.1 * t.sin();
+                s += (second_difference(x, k, 0) - a).powi(2);
+                c += 1.0;
+            }
+            (s / c).sqrt()
+        };
+        let burst = |k: usize| (k as f64 / RATE - t0).abs() < 0.1;
+        let quiet = |k: usize| (k as f64 / RATE - t0).abs() > 0.5;
+        let (b_ici, b_fixed) = (
+            rms(&out, &mut (20..n - 20).filter(|&k| burst(k))),
+            rms(&fixed, &mut (20..n - 20).filter(|&k| burst(k))),
+        );
+        let (q_ici, q_fixed) = (
+            rms(&out, &mut (20..n - 20).filter(|&k| quiet(k))),
+            rms(&fixed, &mut (20..n - 20).filter(|&k| quiet(k))),
+        );
+        assert!(r.raised > 0 && r.max_cutoff_hz > 1.5 * base, "{r:?}");
+        assert!(
+            b_ici < 0.5 * b_fixed,
+            "over the burst: {b_ici:.2} m/s² against the fixed cut-off's {b_fixed:.2}"
+        );
+        assert!(
+            q_ici < 1.1 * q_fixed,
+            "away from it: {q_ici:.3} m/s² against {q_fixed:.3}"
+        );
+    }
+}
