@@ -681,12 +681,14 @@ fn prepare(
         Some(st) => {
             let (points, swaps) = checked_points(st, settings)?;
             warnings.extend(swaps.into_iter().map(|w| format!("static trial: {w}")));
-            let (straj, _) = condition_points(
-                &points,
-                &st.subject.label_prefixes,
-                &ConditionSpec::default(),
-            )
-            .map_err(|e| input(format!("static trial: {e}")))?;
+            // A static trial has no bursts: its markers keep their cut-offs (the
+            // time-varying low-pass would only cost time).
+            let mut static_spec = ConditionSpec::default();
+            if let Some(f) = static_spec.filter.as_mut() {
+                f.time_varying = false;
+            }
+            let (straj, _) = condition_points(&points, &st.subject.label_prefixes, &static_spec)
+                .map_err(|e| input(format!("static trial: {e}")))?;
             // The subject's mass and height as the static trial's file gives them, else as
             // the motion trial's (a lab may store them with the trial only).
             let subject = crate::c3d::Subject {
