@@ -242,10 +242,19 @@ describe('the browser app', () => {
     await page.waitForFunction(() => window.markerspace.state.results?.summary?.settings?.condition?.filter?.residual_analysis === false, null, { timeout: 60_000 });
     const fixed = await page.evaluate(() => Object.values(window.markerspace.state.results.summary.markers).map((m) => m.cutoff_hz));
     assert.ok(fixed.length > 0 && fixed.every((c) => c === 15), `fixed cut-offs ${fixed}`);
-    // By default each marker's cut-off by residual analysis: recorded with the run, shown per marker.
+    // Residual analysis with one cut-off per marker: nothing raised.
+    await page.locator('#percutoff').selectOption('steady');
+    await page.getByTestId('run').click();
+    await page.waitForFunction(() => window.markerspace.state.results?.summary?.settings?.condition?.filter?.time_varying === false, null, { timeout: 60_000 });
+    const steady = await page.evaluate(() => Object.values(window.markerspace.state.results.summary.markers));
+    assert.ok(steady.every((m) => m.raised === undefined && m.cutoff_hz <= 15), JSON.stringify(steady.slice(0, 3)));
+    // By default each marker's cut-off by residual analysis, raised through the throw's
+    // release: recorded with the run, shown per marker.
     await page.locator('#percutoff').selectOption('');
     await page.getByTestId('run').click();
-    await page.waitForFunction(() => window.markerspace.state.results?.summary?.settings?.condition?.filter?.residual_analysis === true, null, { timeout: 60_000 });
+    await page.waitForFunction(() => window.markerspace.state.results?.summary?.settings?.condition?.filter?.time_varying === true, null, { timeout: 60_000 });
+    const raised = await page.evaluate(() => Object.values(window.markerspace.state.results.summary.markers).filter((m) => m.raised).map((m) => m.raised.max_cutoff_hz / m.cutoff_hz));
+    assert.ok(raised.length > 0 && raised.every((r) => r > 1), `raised: ${raised}`);
     const cutoffs = await page.evaluate(() => Object.values(window.markerspace.state.results.summary.markers).map((m) => m.cutoff_hz));
     assert.ok(cutoffs.length > 0 && cutoffs.every((c) => c >= 1 && c <= 15), `cut-offs ${cutoffs}`);
     assert.ok(cutoffs.some((c) => c < 15), `the noisy demo's slow markers get lower cut-offs: ${cutoffs}`);
@@ -262,7 +271,7 @@ describe('the browser app', () => {
     await page.locator('#maxstep').waitFor({ state: 'attached' });
     await page.waitForFunction(() => document.querySelector('#maxstep').value === '8');
     assert.equal(await page.locator('#percutoff').evaluate((el) => el.selectedIndex), 0);
-    assert.equal(await page.locator('#percutoff option:checked').textContent(), 'by residual analysis');
+    assert.equal(await page.locator('#percutoff option:checked').textContent(), 'by residual analysis, raised in bursts');
     await page.locator('details.settings summary').click();
     await page.getByTestId('reset-settings').click();
     assert.deepEqual(problems, []);
