@@ -268,3 +268,64 @@ fn short_gaps_are_filled_and_flagged() {
         assert!((t.pos[f][0] - truth).abs() < 1e-4, "frame {f}");
     }
 }
+
+/// The time-varying low-pass (`FilterSpec::time_varying`, the default with residual
+/// analysis) on the noisy synthetic throw: the throwing (left) hand's markers are raised
+/// through the release, well above their own cut-offs; nothing is raised with it off; and
+/// every marker the rule left alone has the steady filter's samples exactly.
+#[test]
+fn the_throws_release_is_smoothed_less_than_its_quiet_phases() {
+    use markerspace::synth::{synthesize, Motion, SynthSpec};
+    let s = synthesize(&SynthSpec {
+        motion: Motion::Throw,
+        noise_mm: 1.0,
+        seed: 3,
+        ..SynthSpec::default()
+    })
+    .unwrap();
+    let trial = c3d::read(&c3d::write(&s.trial).unwrap()).unwrap();
+    let on = ConditionSpec::default();
+    assert!(on.filter.unwrap().time_varying && on.filter.unwrap().residual_analysis);
+    let mut off = on.clone();
+    off.filter.as_mut().unwrap().time_varying = false;
+    let (t_on, r_on) = condition(&trial, &on).unwrap();
+    let (t_off, r_off) = condition(&trial, &off).unwrap();
+    assert!(r_off.markers.iter().all(|m| m.raised.is_none()));
+    for (a, b) in r_on.markers.iter().zip(&r_off.markers) {
+        // The rule changes the samples, never the cut-off residual analysis chose.
+        assert_eq!(a.cutoff_hz, b.cutoff_hz, "{}", a.label);
+    }
+    // The pelvis, whose residual-analysis cut-offs are 4.2–4.4 Hz for the slow walk-up, gets
+    // 6.2–8.1 Hz through its fast turn; the throwing hand, at the 15 Hz ceiling, 17.8 Hz; and
+    // the raise is local: under a third of the trial for every marker.
+    let raise = |label: &str| {
+        let m = r_on.markers.iter().find(|m| m.label == label).unwrap();
+        let r = m.raised.unwrap_or_else(|| panic!("{label} not raised"));
+        println!(
+            "{label}: {:.1} Hz, raised to {:.1} Hz over {} frames",
+            m.cutoff_hz.unwrap(),
+            r.max_cutoff_hz,
+            r.frames
+        );
+        r.max_cutoff_hz / m.cutoff_hz.unwrap()
+    };
+    for label in ["LASI", "RASI", "LPSI", "RPSI", "SACR"] {
+        assert!(raise(label) > 1.3, "{label}");
+    }
+    for label in ["LWRA", "LWRB", "LFIN"] {
+        assert!(raise(label) > 1.1, "{label}");
+    }
+    for m in &r_on.markers {
+        if let Some(r) = m.raised {
+            assert!(r.frames < trial.points.frames / 3, "{}: {r:?}", m.label);
+        }
+    }
+    let n = t_on.labels.len();
+    for (p, m) in r_on.markers.iter().enumerate() {
+        if m.raised.is_none() {
+            for f in 0..t_on.frames {
+                assert_eq!(t_on.pos[f * n + p], t_off.pos[f * n + p], "{}", m.label);
+            }
+        }
+    }
+}
