@@ -586,10 +586,10 @@ mod cli {
             &overrides,
         );
         // Residual analysis's choice per point, when asked for.
-        let chosen: Vec<(&str, f64, f64)> = report
+        let chosen: Vec<(&signal::MarkerReport, f64, f64)> = report
             .markers
             .iter()
-            .filter_map(|m| Some((m.label.as_str(), m.cutoff_hz?, m.noise_mm?)))
+            .filter_map(|m| Some((m, m.cutoff_hz?, m.noise_mm?)))
             .collect();
         let pairs: Vec<(f64, f64)> = chosen.iter().map(|c| (c.1, c.2)).collect();
         if json {
@@ -597,7 +597,14 @@ mod cli {
             if condition.residual_analysis {
                 v["residual_analysis"] = chosen
                     .iter()
-                    .map(|(l, c, n)| serde_json::json!({"label": l, "cutoff_hz": c, "noise_mm": n}))
+                    .map(|(m, c, n)| {
+                        let mut e =
+                            serde_json::json!({"label": m.label, "cutoff_hz": c, "noise_mm": n});
+                        if let Some(r) = m.raised {
+                            e["raised"] = serde_json::json!(r);
+                        }
+                        e
+                    })
                     .collect();
             }
             let gaps: Vec<_> = report
@@ -629,6 +636,19 @@ mod cli {
             );
             if let Some(text) = markerspace::signal::residual::describe_choices(&pairs) {
                 println!("residual analysis: {text} ({} points)", pairs.len());
+            }
+            let raised: Vec<String> = chosen
+                .iter()
+                .filter_map(|(m, c, _)| {
+                    let r = m.raised?;
+                    Some(format!(
+                        "{} {c:.1}→{:.1} Hz ({} frames)",
+                        m.label, r.max_cutoff_hz, r.frames
+                    ))
+                })
+                .collect();
+            if !raised.is_empty() {
+                println!("raised through bursts: {}", raised.join(", "));
             }
             for w in &report.warnings {
                 println!("conditioning: {w}");
