@@ -313,3 +313,102 @@ fn the_static_pose_is_the_subtalar_zero() {
     // Twice is the same as once: nothing is left to move.
     assert!(zero_at_static(&mut s).unwrap().is_empty());
 }
+
+/// Functional hip joint centres (`functional_hip_centres`, what `scale_to_trial` uses without
+/// a static trial): on the synthetic throw the thighs' markers (THI, KNE) lie on spheres about
+/// the model's own hips, whose centres the fit finds to a millimetre on exact markers; with
+/// 1 mm noise each is within the uncertainty the fit reports (the throw's left hip moves
+/// little: 8 mm off, 37 mm uncertain), and both are refused for that little motion;
+/// xsens_basketball's virtual landmarks are accepted, a gait trial's skin markers, which
+/// mostly flex the hip, refused.
+#[test]
+fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::scale::{functional_hip_centres, pelvis_axes};
+    use markerspace::model::Model;
+    use markerspace::signal::mapping::map_labels;
+    use markerspace::synth::{synthesize, Motion, SynthSpec};
+    use nalgebra::Vector3;
+    let names = [
+        "LASI", "RASI", "LPSI", "RPSI", "SACR", "LTHI", "LKNE", "RTHI", "RKNE",
+    ];
+    for noise_mm in [0.0, 1.0] {
+        let s = synthesize(&SynthSpec {
+            motion: Motion::Throw,
+            noise_mm,
+            ..SynthSpec::default()
+        })
+        .unwrap();
+        let c = c3d::read(&c3d::write(&s.trial).unwrap()).unwrap();
+        let (t, _) = condition(&c, &ConditionSpec::default()).unwrap();
+        let m = map_labels(
+            &t.labels,
+            &c.subject.label_prefixes,
+            &names,
+            &Default::default(),
+        );
+        let h = functional_hip_centres(&t, &m).unwrap();
+        // The truth: the model's hip centres in its pelvis markers' frame.
+        let model = Model::build(&s.model).unwrap();
+        let mut data = Data::new(&model);
+        data.qpos.copy_from_slice(&s.truth.qpos[0]);
+        kinematics(&model, &mut data);
+        let marker =
+            |n: &str| data.marker_pos[model.marker_name.iter().position(|x| x == n).unwrap()];
+        let body = |n: &str| data.xpos[model.body_name.iter().position(|x| x == n).unwrap()];
+        let (la, ra) = (marker("LASI"), marker("RASI"));
+        let back = (marker("LPSI") + marker("RPSI")) / 2.0;
+        let (x, y, z) = pelvis_axes(la, ra, back);
+        let o = (la + ra) / 2.0;
+        let local =
+            |p: Vector3<f64>| Vector3::new((p - o).dot(&x), (p - o).dot(&y), (p - o).dot(&z));
+        for (k, femur) in ["femur_l", "femur_r"].into_iter().enumerate() {
+            let err = (Vector3::from(h.centres[k]) - local(body(femur))).norm() * 1000.0;
+            println!(
+                "{noise_mm} mm noise, {femur}: {err:.2} mm from the model's hip; sphere residual {:.2} mm, uncertainty {:.1} mm, spread {:.1}°",
+                h.residual_mm[k], h.uncertainty_mm[k], h.spread_deg[k]
+            );
+            // Exact: found; noisy: no farther off than its own uncertainty says.
+            let bound = if noise_mm == 0.0 {
+                1.0
+            } else {
+                h.uncertainty_mm[k]
+            };
+            assert!(err < bound, "{femur}: {err:.2} mm");
+        }
+        // The throw's left thigh turns less than 1° RMS about one direction: refused, as
+        // a centre that little motion fixes would be with real markers.
+        assert!(!h.usable(), "{h:?}");
+    }
+    // Xsens MVN's virtual landmarks on a basketball player: accepted.
+    let (c, t) = load("xsens_basketball.c3d");
+    let m = map_labels(
+        &t.labels,
+        &c.subject.label_prefixes,
+        &names,
+        &Default::default(),
+    );
+    let h = functional_hip_centres(&t, &m).unwrap();
+    println!(
+        "xsens_basketball: residual {:?} mm, uncertainty {:?} mm, spread {:?}°",
+        h.residual_mm, h.uncertainty_mm, h.spread_deg
+    );
+    assert!(
+        h.usable() && h.residual_mm.iter().all(|&r| r < 1.0),
+        "{h:?}"
+    );
+    // pig_gait's thighs: wands and skin over a walk, refused.
+    let (c, t) = load("pig_gait.c3d");
+    let m = map_labels(
+        &t.labels,
+        &c.subject.label_prefixes,
+        &names,
+        &Default::default(),
+    );
+    let h = functional_hip_centres(&t, &m).unwrap();
+    println!(
+        "pig_gait: residual {:?} mm, uncertainty {:?} mm",
+        h.residual_mm, h.uncertainty_mm
+    );
+    assert!(!h.usable(), "{h:?}");
+}

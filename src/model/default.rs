@@ -168,6 +168,10 @@ pub struct Dimensions {
     pub trunk: f64,
     /// Half the distance between the hip joint centres.
     pub hip_half_width: f64,
+    /// The hip joint centres' midpoint relative to the pelvis origin, anterior and superior
+    /// (m): zero for the regression's centres (the origin is their midpoint), where
+    /// functional centres ([`crate::model::scale::functional_hip_centres`]) lie elsewhere.
+    pub hip_offset: [f64; 2],
     /// Sternoclavicular to glenohumeral joint centre, laterally.
     pub shoulder_half_width: f64,
     /// Overall size relative to de Leva's reference subject (for marker offsets).
@@ -190,6 +194,7 @@ impl Dimensions {
             lumbar_height: 0.8 * t.lower_trunk.length * s,
             trunk: (t.upper_trunk.length + t.middle_trunk.length) * s,
             hip_half_width: 0.085 * s,
+            hip_offset: [0.0, 0.0],
             shoulder_half_width: 0.17 * s,
             scale: s,
         }
@@ -507,7 +512,11 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
                     (&name("hip_rotation"), -45.0, 45.0),
                 ],
             ),
-            [0.0, 0.0, z * dims.hip_half_width],
+            [
+                dims.hip_offset[0],
+                dims.hip_offset[1],
+                z * dims.hip_half_width,
+            ],
             m_th,
             [0.0, -t.thigh.com * th, 0.0],
             inertia(&t.thigh, m_th, th),

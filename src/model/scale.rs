@@ -86,6 +86,190 @@ pub struct Scaled {
     /// The trial's markers the model does not name, attached to segments
     /// ([`attach_extra_markers`]).
     pub attached: Vec<Attachment>,
+    /// The hip joint centres found from the motion ([`functional_hip_centres`]), where they
+    /// replaced the regression's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub functional_hips: Option<FunctionalHips>,
+}
+
+/// Hip joint centres found from the motion: each thigh's markers (THI, KNE) expressed in the
+/// pelvis markers' frame move on spheres about the hip, whose common centre a least-squares
+/// fit finds (the sphere-fit method; Ehrig et al. 2006 compare it with SCoRE).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FunctionalHips {
+    /// The left and right centres in the pelvis markers' frame (origin mid-ASIS; x anterior,
+    /// y superior, z right; m).
+    pub centres: [[f64; 3]; 2],
+    /// RMS of the thigh markers' distances from their spheres (mm), left and right.
+    pub residual_mm: [f64; 2],
+    /// How well the centre is determined, left and right (mm): the residual over the
+    /// smallest spread of the markers' directions from it (a thigh that only flexes leaves
+    /// the centre free along the flexion axis).
+    pub uncertainty_mm: [f64; 2],
+    /// The markers' directions from the centre, their RMS spread in the direction they vary
+    /// least (degrees), left and right.
+    pub spread_deg: [f64; 2],
+    /// Frames fitted.
+    pub frames: usize,
+    /// The regression's centres in the same frame, for comparison (m).
+    pub regression: [[f64; 3]; 2],
+}
+
+/// A functional hip centre replaces the regression only when both sides fit this closely
+/// (mm): a ball joint seen through rigid markers (an inertial suit's landmarks: 0.4 mm);
+/// skin markers over a walking or pitching thigh stay 2.4–12 mm off any sphere.
+pub const FUNCTIONAL_HIP_MAX_RESIDUAL_MM: f64 = 2.0;
+/// … and are determined this well (mm; the residual taken as at least
+/// [`FUNCTIONAL_HIP_MIN_RESIDUAL_MM`]); a gait trial's thighs, which mostly flex, leave
+/// 100–280 mm.
+pub const FUNCTIONAL_HIP_MAX_UNCERTAINTY_MM: f64 = 10.0;
+/// No markers are taken as more precise than this (mm), however well they fit: exact data
+/// of a thigh that hardly moves would otherwise seem to determine its centre.
+pub const FUNCTIONAL_HIP_MIN_RESIDUAL_MM: f64 = 0.5;
+/// … and the thigh must turn at least this much (RMS, degrees) about the centre in every
+/// direction (xsens_basketball's: 6.4° and 7.4°).
+pub const FUNCTIONAL_HIP_MIN_SPREAD_DEG: f64 = 4.0;
+
+/// [`FunctionalHips`] from the trial's frames, or `None` without the pelvis markers, two
+/// markers on each thigh or 50 frames with all of them.
+pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<FunctionalHips> {
+    let index = |name: &str| {
+        mapping
+            .mapped
+            .iter()
+            .find(|m| m.model == name)
+            .map(|m| m.index)
+    };
+    let (la, ra) = (index("LASI")?, index("RASI")?);
+    let back: Vec<usize> = match (index("LPSI"), index("RPSI"), index("SACR")) {
+        (Some(l), Some(r), _) => vec![l, r],
+        (_, _, Some(s)) => vec![s],
+        _ => return None,
+    };
+    let n = traj.count();
+    let at = |f: usize, i: usize| traj.is_valid(f, i).then(|| V3::from(traj.pos[f * n + i]));
+    let mut centres = [[0.0; 3]; 2];
+    let mut residual_mm = [0.0; 2];
+    let mut uncertainty_mm = [0.0; 2];
+    let mut spread_deg = [0.0; 2];
+    let mut regression = [[0.0; 3]; 2];
+    let mut frames_used = usize::MAX;
+    for (k, side) in ["L", "R"].into_iter().enumerate() {
+        let thigh = [index(&format!("{side}THI"))?, index(&format!("{side}KNE"))?];
+        // Each frame's thigh markers in the pelvis frame.
+        let mut pts: [Vec<V3>; 2] = [Vec::new(), Vec::new()];
+        let mut reg = V3::zeros();
+        for f in 0..traj.frames {
+            let (Some(l), Some(r)) = (at(f, la), at(f, ra)) else {
+                continue;
+            };
+            let Some(b) = back
+                .iter()
+                .map(|&i| at(f, i))
+                .sum::<Option<V3>>()
+                .map(|s| s / back.len() as f64)
+            else {
+                continue;
+            };
+            let (Some(t0), Some(t1)) = (at(f, thigh[0]), at(f, thigh[1])) else {
+                continue;
+            };
+            let (x, y, z) = pelvis_axes(l, r, b);
+            let o = (l + r) / 2.0;
+            let local = |p: V3| V3::new((p - o).dot(&x), (p - o).dot(&y), (p - o).dot(&z));
+            pts[0].push(local(t0));
+            pts[1].push(local(t1));
+            let (hl, hr) = hip_joint_centres(l, r, b);
+            reg += local(if k == 0 { hl } else { hr });
+        }
+        let count = pts[0].len();
+        if count < 50 {
+            return None;
+        }
+        frames_used = frames_used.min(count);
+        regression[k] = (reg / count as f64).into();
+        // The algebraic fit, |p|² = 2 p·c + k_i (k_i = r_i² − |c|²), linear in (c, k₀, k₁)…
+        let mut ata = nalgebra::SMatrix::<f64, 5, 5>::zeros();
+        let mut atb = nalgebra::SVector::<f64, 5>::zeros();
+        for (i, set) in pts.iter().enumerate() {
+            for p in set {
+                let mut row = nalgebra::SVector::<f64, 5>::zeros();
+                row.fixed_rows_mut::<3>(0).copy_from(&(2.0 * p));
+                row[3 + i] = 1.0;
+                ata += row * row.transpose();
+                atb += row * p.norm_squared();
+            }
+        }
+        let sol = ata.lu().solve(&atb)?;
+        let mut c = V3::new(sol[0], sol[1], sol[2]);
+        let mut radius = [0.0; 2];
+        for (i, r) in radius.iter_mut().enumerate() {
+            *r = (sol[3 + i] + c.norm_squared()).max(0.0).sqrt();
+        }
+        // … then Gauss–Newton on the geometric residuals |p − c| − r_i.
+        let mut jtj = nalgebra::SMatrix::<f64, 5, 5>::zeros();
+        let mut sq = 0.0;
+        for _ in 0..8 {
+            jtj = nalgebra::SMatrix::<f64, 5, 5>::zeros();
+            let mut jtr = nalgebra::SVector::<f64, 5>::zeros();
+            sq = 0.0;
+            for (i, set) in pts.iter().enumerate() {
+                for p in set {
+                    let d = p - c;
+                    let len = d.norm().max(1e-9);
+                    let res = len - radius[i];
+                    let mut row = nalgebra::SVector::<f64, 5>::zeros();
+                    row.fixed_rows_mut::<3>(0).copy_from(&(-d / len));
+                    row[3 + i] = -1.0;
+                    jtj += row * row.transpose();
+                    jtr += row * res;
+                    sq += res * res;
+                }
+            }
+            let step = jtj.lu().solve(&(-jtr))?;
+            c += step.fixed_rows::<3>(0);
+            radius[0] += step[3];
+            radius[1] += step[4];
+            if step.norm() < 1e-9 {
+                break;
+            }
+        }
+        let rms = (sq / (2 * count) as f64).sqrt();
+        // The centre's spread: the smallest eigenvalue of its block of JᵀJ per residual, the
+        // radii eliminated (their Schur complement).
+        let a = jtj.fixed_view::<3, 3>(0, 0).into_owned();
+        let bmat = jtj.fixed_view::<3, 2>(0, 3).into_owned();
+        let dmat = jtj.fixed_view::<2, 2>(3, 3).into_owned();
+        let schur = a - bmat * dmat.try_inverse()? * bmat.transpose();
+        let spread = schur.symmetric_eigenvalues().min() / (2 * count) as f64;
+        if !(c.iter().all(|v| v.is_finite()) && spread.is_finite()) {
+            return None;
+        }
+        centres[k] = c.into();
+        residual_mm[k] = rms * 1000.0;
+        uncertainty_mm[k] =
+            rms.max(FUNCTIONAL_HIP_MIN_RESIDUAL_MM / 1000.0) / spread.max(1e-12).sqrt() * 1000.0;
+        spread_deg[k] = spread.max(0.0).sqrt().to_degrees();
+    }
+    Some(FunctionalHips {
+        centres,
+        residual_mm,
+        uncertainty_mm,
+        spread_deg,
+        frames: frames_used,
+        regression,
+    })
+}
+
+impl FunctionalHips {
+    /// Whether both sides are fitted well enough to replace the regression.
+    pub fn usable(&self) -> bool {
+        (0..2).all(|k| {
+            self.residual_mm[k] < FUNCTIONAL_HIP_MAX_RESIDUAL_MM
+                && self.uncertainty_mm[k] < FUNCTIONAL_HIP_MAX_UNCERTAINTY_MM
+                && self.spread_deg[k] >= FUNCTIONAL_HIP_MIN_SPREAD_DEG
+        })
+    }
 }
 
 /// The warning scaling gives when it assumes the body mass.
@@ -192,6 +376,29 @@ pub fn scale_to_static(
     range: std::ops::Range<usize>,
     opts: &ScaleOptions,
 ) -> Result<Scaled, ScaleError> {
+    scale(c3d, traj, range, opts, false)
+}
+
+/// [`scale_to_static`] on frames `range` of a motion trial (no static trial): the hip joint
+/// centres from the whole trial's motion ([`functional_hip_centres`]) where they fit as a
+/// ball joint seen through rigid markers would ([`FunctionalHips::usable`]), else the
+/// regression's.
+pub fn scale_to_trial(
+    c3d: &C3d,
+    traj: &Trajectories,
+    range: std::ops::Range<usize>,
+    opts: &ScaleOptions,
+) -> Result<Scaled, ScaleError> {
+    scale(c3d, traj, range, opts, true)
+}
+
+fn scale(
+    c3d: &C3d,
+    traj: &Trajectories,
+    range: std::ops::Range<usize>,
+    opts: &ScaleOptions,
+    functional_hips: bool,
+) -> Result<Scaled, ScaleError> {
     let mut warnings = Vec::new();
     let generic_model = Model::build(&super::default::generic(opts.variant, &Subject::default()))
         .map_err(|e| ScaleError(e.to_string()))?;
@@ -207,6 +414,17 @@ pub fn scale_to_static(
         &BTreeMap::new(),
     );
     let range = range.start.min(traj.frames)..range.end.min(traj.frames);
+    let hips = functional_hips
+        .then(|| functional_hip_centres(traj, &mapping))
+        .flatten()
+        .filter(FunctionalHips::usable);
+    if let Some(h) = &hips {
+        let moved = |k: usize| (V3::from(h.centres[k]) - V3::from(h.regression[k])).norm() * 1000.0;
+        warnings.push(format!(
+            "hip joint centres from the trial's motion (the thighs' markers lie on spheres about them within {:.1} and {:.1} mm RMS): {:.0} and {:.0} mm from the regression's (left, right)",
+            h.residual_mm[0], h.residual_mm[1], moved(0), moved(1)
+        ));
+    }
     let pos = mean_positions(traj, &mapping, range.clone());
     let get = |n: &str| pos.get(n).copied();
     let (Some(lasi), Some(rasi)) = (get("LASI"), get("RASI")) else {
@@ -229,8 +447,18 @@ pub fn scale_to_static(
             y.dot(&up).clamp(-1.0, 1.0).acos().to_degrees()
         ));
     }
-    let (hjc_l, hjc_r) = hip_joint_centres(lasi, rasi, back);
-    let mid_hjc = (hjc_l + hjc_r) / 2.0;
+    // The pelvis origin is the regression's mid hip centre either way (the trunk hangs on
+    // it); functional centres move the hip joints themselves (`Dimensions::hip_offset`).
+    let (reg_l, reg_r) = hip_joint_centres(lasi, rasi, back);
+    let mid_hjc = (reg_l + reg_r) / 2.0;
+    let (hjc_l, hjc_r) = match &hips {
+        Some(h) => {
+            let o = (lasi + rasi) / 2.0;
+            let at = |c: [f64; 3]| o + x * c[0] + y * c[1] + z * c[2];
+            (at(h.centres[0]), at(h.centres[1]))
+        }
+        None => (reg_l, reg_r),
+    };
 
     // Mass and height.
     let (mass_kg, mass_source) = match (opts.mass_kg, c3d.subject.mass_kg) {
@@ -499,6 +727,8 @@ pub fn scale_to_static(
         }
     }
     dims.hip_half_width = (hjc_r - hjc_l).norm() / 2.0;
+    let hip_mid = (hjc_l + hjc_r) / 2.0 - mid_hjc;
+    dims.hip_offset = [hip_mid.dot(&x), hip_mid.dot(&y)];
     if let (Some(clav), Some(l), Some(r)) = (
         get("CLAV"),
         centres.iter().find(|c| c.0 == "humerus_l"),
@@ -661,6 +891,7 @@ pub fn scale_to_static(
         warnings,
         refinement: None,
         attached: Vec::new(),
+        functional_hips: hips,
     })
 }
 

@@ -729,7 +729,7 @@ fn prepare(
                 ));
             }
             (
-                scale_to_static(
+                crate::model::scale::scale_to_trial(
                     trial,
                     &traj,
                     start..(start + frames).min(traj.frames),
