@@ -380,15 +380,18 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
         // a centre that little motion fixes would be with real markers.
         assert!(!h.usable(), "{h:?}");
     }
+    let fit = |file: &str| {
+        let (c, t) = load(file);
+        let m = map_labels(
+            &t.labels,
+            &c.subject.label_prefixes,
+            &names,
+            &Default::default(),
+        );
+        functional_hip_centres(&t, &m).unwrap()
+    };
     // Xsens MVN's virtual landmarks on a basketball player: accepted.
-    let (c, t) = load("xsens_basketball.c3d");
-    let m = map_labels(
-        &t.labels,
-        &c.subject.label_prefixes,
-        &names,
-        &Default::default(),
-    );
-    let h = functional_hip_centres(&t, &m).unwrap();
+    let h = fit("xsens_basketball.c3d");
     println!(
         "xsens_basketball: residual {:?} mm, uncertainty {:?} mm, spread {:?}°",
         h.residual_mm, h.uncertainty_mm, h.spread_deg
@@ -398,14 +401,7 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
         "{h:?}"
     );
     // pig_gait's thighs: wands and skin over a walk, refused.
-    let (c, t) = load("pig_gait.c3d");
-    let m = map_labels(
-        &t.labels,
-        &c.subject.label_prefixes,
-        &names,
-        &Default::default(),
-    );
-    let h = functional_hip_centres(&t, &m).unwrap();
+    let h = fit("pig_gait.c3d");
     println!(
         "pig_gait: residual {:?} mm, uncertainty {:?} mm",
         h.residual_mm, h.uncertainty_mm
