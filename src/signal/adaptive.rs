@@ -54,11 +54,19 @@ pub struct Rung {
 impl Rung {
     /// The rung at `cutoff_hz`; `None` when the design cannot reach it (Nyquist).
     pub fn new(design: &Design, cutoff_hz: f64) -> Result<Option<Self>, SignalError> {
-        Ok(design.filter(cutoff_hz)?.map(|filter| Rung {
+        Ok(design
+            .filter(cutoff_hz)?
+            .map(|filter| Rung::with_filter(design, cutoff_hz, filter)))
+    }
+
+    /// The rung of `filter`, `design`'s low-pass at `cutoff_hz` (a marker's own, designed
+    /// already).
+    pub fn with_filter(design: &Design, cutoff_hz: f64, filter: Butterworth) -> Self {
+        Rung {
             cutoff_hz,
-            filter,
             accel_noise: accel_noise_gain(design, cutoff_hz),
-        }))
+            filter,
+        }
     }
 }
 

@@ -484,7 +484,8 @@ pub fn condition_points(
                 {
                     if let Some(bw) = design.filter(c.cutoff_hz)? {
                         if ladder.is_some() {
-                            own_rung = adaptive::Rung::new(design, c.cutoff_hz)?;
+                            own_rung =
+                                Some(adaptive::Rung::with_filter(design, c.cutoff_hz, bw.clone()));
                         }
                         chosen = Some((bw, c));
                     }
