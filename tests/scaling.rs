@@ -330,7 +330,8 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
     use markerspace::synth::{synthesize, Motion, SynthSpec};
     use nalgebra::Vector3;
     let names = [
-        "LASI", "RASI", "LPSI", "RPSI", "SACR", "LTHI", "LKNE", "RTHI", "RKNE",
+        "LASI", "RASI", "LPSI", "RPSI", "SACR", "LTHI", "LKNE", "RTHI", "RKNE", "LTIB", "LANK",
+        "RTIB", "RANK",
     ];
     for noise_mm in [0.0, 1.0] {
         let s = synthesize(&SynthSpec {
@@ -400,6 +401,12 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
         h.usable() && h.residual_mm.iter().all(|&r| r < 1.0),
         "{h:?}"
     );
+    // Its knees too: the shank's landmarks on spheres about one point in each femur's frame.
+    let knees = h.knees.unwrap();
+    for (k, j) in knees.iter().enumerate() {
+        println!("xsens_basketball knee {k}: {j:?}");
+        assert!(j.usable() && j.residual_mm < 1.0, "{j:?}");
+    }
     // pig_gait's thighs: wands and skin over a walk, refused.
     let h = fit("pig_gait.c3d");
     println!(

@@ -113,6 +113,10 @@ pub struct FunctionalHips {
     pub frames: usize,
     /// The regression's centres in the same frame, for comparison (m).
     pub regression: [[f64; 3]; 2],
+    /// The knees' centres, left and right, fitted the same way from the shanks' markers
+    /// (TIB, ANK) in each femur's frame about these hips; `None` without those markers.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub knees: Option<[FunctionalJoint; 2]>,
 }
 
 /// A functional hip centre replaces the regression only when both sides fit this closely
@@ -154,10 +158,18 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
     let mut spread_deg = [0.0; 2];
     let mut regression = [[0.0; 3]; 2];
     let mut frames_used = usize::MAX;
+    let blank = FunctionalJoint {
+        centre: [0.0; 3],
+        residual_mm: f64::NAN,
+        uncertainty_mm: f64::NAN,
+        spread_deg: f64::NAN,
+    };
+    let mut knees = Some([blank; 2]);
     for (k, side) in ["L", "R"].into_iter().enumerate() {
         let thigh = [index(&format!("{side}THI"))?, index(&format!("{side}KNE"))?];
         // Each frame's thigh markers in the pelvis frame.
         let mut pts: [Vec<V3>; 2] = [Vec::new(), Vec::new()];
+        let mut frames = Vec::new();
         let mut reg = V3::zeros();
         for f in 0..traj.frames {
             let (Some(l), Some(r)) = (at(f, la), at(f, ra)) else {
@@ -179,6 +191,7 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
             let local = |p: V3| V3::new((p - o).dot(&x), (p - o).dot(&y), (p - o).dot(&z));
             pts[0].push(local(t0));
             pts[1].push(local(t1));
+            frames.push((f, o, x, y, z));
             let (hl, hr) = hip_joint_centres(l, r, b);
             reg += local(if k == 0 { hl } else { hr });
         }
@@ -188,68 +201,39 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
         }
         frames_used = frames_used.min(count);
         regression[k] = (reg / count as f64).into();
-        // The algebraic fit, |p|² = 2 p·c + k_i (k_i = r_i² − |c|²), linear in (c, k₀, k₁)…
-        let mut ata = nalgebra::SMatrix::<f64, 5, 5>::zeros();
-        let mut atb = nalgebra::SVector::<f64, 5>::zeros();
-        for (i, set) in pts.iter().enumerate() {
-            for p in set {
-                let mut row = nalgebra::SVector::<f64, 5>::zeros();
-                row.fixed_rows_mut::<3>(0).copy_from(&(2.0 * p));
-                row[3 + i] = 1.0;
-                ata += row * row.transpose();
-                atb += row * p.norm_squared();
+        let (c, rms, spread) = sphere_fit(&pts)?;
+        let j = FunctionalJoint::from_fit((c, rms, spread));
+        centres[k] = j.centre;
+        residual_mm[k] = j.residual_mm;
+        uncertainty_mm[k] = j.uncertainty_mm;
+        spread_deg[k] = j.spread_deg;
+        // The knee: the shank's markers (TIB, ANK) in the femur's frame about this hip.
+        if let (Some(tib), Some(ank), Some(kn)) = (
+            index(&format!("{side}TIB")),
+            index(&format!("{side}ANK")),
+            knees.as_mut(),
+        ) {
+            let mut shank: [Vec<V3>; 2] = [Vec::new(), Vec::new()];
+            for &(f, o, x, y, z) in &frames {
+                let (Some(t0), Some(t1), Some(a0), Some(a1)) =
+                    (at(f, thigh[0]), at(f, thigh[1]), at(f, tib), at(f, ank))
+                else {
+                    continue;
+                };
+                let hip = o + x * c[0] + y * c[1] + z * c[2];
+                let (fx, fy, fz) = femur_axes(hip, t1, t0);
+                let local =
+                    |p: V3| V3::new((p - hip).dot(&fx), (p - hip).dot(&fy), (p - hip).dot(&fz));
+                shank[0].push(local(a0));
+                shank[1].push(local(a1));
             }
-        }
-        let sol = ata.lu().solve(&atb)?;
-        let mut c = V3::new(sol[0], sol[1], sol[2]);
-        let mut radius = [0.0; 2];
-        for (i, r) in radius.iter_mut().enumerate() {
-            *r = (sol[3 + i] + c.norm_squared()).max(0.0).sqrt();
-        }
-        // … then Gauss–Newton on the geometric residuals |p − c| − r_i.
-        let mut jtj = nalgebra::SMatrix::<f64, 5, 5>::zeros();
-        let mut sq = 0.0;
-        for _ in 0..8 {
-            jtj = nalgebra::SMatrix::<f64, 5, 5>::zeros();
-            let mut jtr = nalgebra::SVector::<f64, 5>::zeros();
-            sq = 0.0;
-            for (i, set) in pts.iter().enumerate() {
-                for p in set {
-                    let d = p - c;
-                    let len = d.norm().max(1e-9);
-                    let res = len - radius[i];
-                    let mut row = nalgebra::SVector::<f64, 5>::zeros();
-                    row.fixed_rows_mut::<3>(0).copy_from(&(-d / len));
-                    row[3 + i] = -1.0;
-                    jtj += row * row.transpose();
-                    jtr += row * res;
-                    sq += res * res;
-                }
+            match (shank[0].len() >= 50).then(|| sphere_fit(&shank)).flatten() {
+                Some(fit) => kn[k] = FunctionalJoint::from_fit(fit),
+                None => knees = None,
             }
-            let step = jtj.lu().solve(&(-jtr))?;
-            c += step.fixed_rows::<3>(0);
-            radius[0] += step[3];
-            radius[1] += step[4];
-            if step.norm() < 1e-9 {
-                break;
-            }
+        } else {
+            knees = None;
         }
-        let rms = (sq / (2 * count) as f64).sqrt();
-        // The centre's spread: the smallest eigenvalue of its block of JᵀJ per residual, the
-        // radii eliminated (their Schur complement).
-        let a = jtj.fixed_view::<3, 3>(0, 0).into_owned();
-        let bmat = jtj.fixed_view::<3, 2>(0, 3).into_owned();
-        let dmat = jtj.fixed_view::<2, 2>(3, 3).into_owned();
-        let schur = a - bmat * dmat.try_inverse()? * bmat.transpose();
-        let spread = schur.symmetric_eigenvalues().min() / (2 * count) as f64;
-        if !(c.iter().all(|v| v.is_finite()) && spread.is_finite()) {
-            return None;
-        }
-        centres[k] = c.into();
-        residual_mm[k] = rms * 1000.0;
-        uncertainty_mm[k] =
-            rms.max(FUNCTIONAL_HIP_MIN_RESIDUAL_MM / 1000.0) / spread.max(1e-12).sqrt() * 1000.0;
-        spread_deg[k] = spread.max(0.0).sqrt().to_degrees();
     }
     Some(FunctionalHips {
         centres,
@@ -258,7 +242,111 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
         spread_deg,
         frames: frames_used,
         regression,
+        knees,
     })
+}
+
+/// The least-squares centre of two point sets on spheres about one point (a radius each):
+/// the algebraic fit |p|² = 2 p·c + k_i (k_i = r_i² − |c|²), linear in (c, k₀, k₁), then
+/// Gauss–Newton on the distances |p − c| − r_i. Returns the centre, the RMS residual (m) and
+/// the centre's spread: the smallest eigenvalue of its block of JᵀJ per residual with the
+/// radii eliminated (their Schur complement) — the squared RMS turn about the centre in the
+/// direction the points vary least.
+fn sphere_fit(pts: &[Vec<V3>; 2]) -> Option<(V3, f64, f64)> {
+    let count = pts[0].len() + pts[1].len();
+    let mut ata = nalgebra::SMatrix::<f64, 5, 5>::zeros();
+    let mut atb = nalgebra::SVector::<f64, 5>::zeros();
+    for (i, set) in pts.iter().enumerate() {
+        for p in set {
+            let mut row = nalgebra::SVector::<f64, 5>::zeros();
+            row.fixed_rows_mut::<3>(0).copy_from(&(2.0 * p));
+            row[3 + i] = 1.0;
+            ata += row * row.transpose();
+            atb += row * p.norm_squared();
+        }
+    }
+    let sol = ata.lu().solve(&atb)?;
+    let mut c = V3::new(sol[0], sol[1], sol[2]);
+    let mut radius = [0.0; 2];
+    for (i, r) in radius.iter_mut().enumerate() {
+        *r = (sol[3 + i] + c.norm_squared()).max(0.0).sqrt();
+    }
+    let mut jtj = nalgebra::SMatrix::<f64, 5, 5>::zeros();
+    let mut sq = 0.0;
+    for _ in 0..8 {
+        jtj = nalgebra::SMatrix::<f64, 5, 5>::zeros();
+        let mut jtr = nalgebra::SVector::<f64, 5>::zeros();
+        sq = 0.0;
+        for (i, set) in pts.iter().enumerate() {
+            for p in set {
+                let d = p - c;
+                let len = d.norm().max(1e-9);
+                let res = len - radius[i];
+                let mut row = nalgebra::SVector::<f64, 5>::zeros();
+                row.fixed_rows_mut::<3>(0).copy_from(&(-d / len));
+                row[3 + i] = -1.0;
+                jtj += row * row.transpose();
+                jtr += row * res;
+                sq += res * res;
+            }
+        }
+        let step = jtj.lu().solve(&(-jtr))?;
+        c += step.fixed_rows::<3>(0);
+        radius[0] += step[3];
+        radius[1] += step[4];
+        if step.norm() < 1e-9 {
+            break;
+        }
+    }
+    let rms = (sq / count as f64).sqrt();
+    let a = jtj.fixed_view::<3, 3>(0, 0).into_owned();
+    let b = jtj.fixed_view::<3, 2>(0, 3).into_owned();
+    let d = jtj.fixed_view::<2, 2>(3, 3).into_owned();
+    let schur = a - b * d.try_inverse()? * b.transpose();
+    let spread = schur.symmetric_eigenvalues().min() / count as f64;
+    (c.iter().all(|v| v.is_finite()) && spread.is_finite()).then_some((c, rms, spread))
+}
+
+/// A femur's axes from its hip centre and its KNE and THI markers: y from the knee marker to
+/// the hip, z across the plane of the three (right-handed with x), x = y × z.
+pub fn femur_axes(hip: V3, kne: V3, thi: V3) -> (V3, V3, V3) {
+    let y = (hip - kne).normalize();
+    let z = y.cross(&(thi - hip)).normalize();
+    (y.cross(&z), y, z)
+}
+
+/// One joint's centre fitted from the motion (a knee's, in its femur's [`femur_axes`] frame
+/// about the hip centre; m), with the fit's quality as in [`FunctionalHips`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FunctionalJoint {
+    /// The centre.
+    pub centre: [f64; 3],
+    /// RMS of the markers' distances from their spheres (mm).
+    pub residual_mm: f64,
+    /// How well the centre is determined (mm).
+    pub uncertainty_mm: f64,
+    /// The markers' RMS turn about it in the direction they vary least (degrees).
+    pub spread_deg: f64,
+}
+
+impl FunctionalJoint {
+    fn from_fit((c, rms, spread): (V3, f64, f64)) -> Self {
+        FunctionalJoint {
+            centre: c.into(),
+            residual_mm: rms * 1000.0,
+            uncertainty_mm: rms.max(FUNCTIONAL_HIP_MIN_RESIDUAL_MM / 1000.0)
+                / spread.max(1e-12).sqrt()
+                * 1000.0,
+            spread_deg: spread.max(0.0).sqrt().to_degrees(),
+        }
+    }
+
+    /// Whether it is fitted as well as [`FunctionalHips::usable`] asks of the hips.
+    pub fn usable(&self) -> bool {
+        self.residual_mm < FUNCTIONAL_HIP_MAX_RESIDUAL_MM
+            && self.uncertainty_mm < FUNCTIONAL_HIP_MAX_UNCERTAINTY_MM
+            && self.spread_deg >= FUNCTIONAL_HIP_MIN_SPREAD_DEG
+    }
 }
 
 impl FunctionalHips {
@@ -424,6 +512,14 @@ fn scale(
             "hip joint centres from the trial's motion (the thighs' markers lie on spheres about them within {:.1} and {:.1} mm RMS): {:.0} and {:.0} mm from the regression's (left, right)",
             h.residual_mm[0], h.residual_mm[1], moved(0), moved(1)
         ));
+        if let Some(k) = h.knees.filter(|k| k.iter().any(FunctionalJoint::usable)) {
+            warnings.push(format!(
+                "knee joint centres from the trial's motion where the shanks' markers fit spheres about them (left {}, right {}: within {:.1} and {:.1} mm RMS)",
+                if k[0].usable() { "used" } else { "not used" },
+                if k[1].usable() { "used" } else { "not used" },
+                k[0].residual_mm, k[1].residual_mm
+            ));
+        }
     }
     let pos = mean_positions(traj, &mapping, range.clone());
     let get = |n: &str| pos.get(n).copied();
@@ -607,15 +703,29 @@ fn scale(
                 width(param, default) / 2.0 + marker_radius,
             )
         };
-        let kjc = m("KNE").map(|k| {
-            centre(
-                "KNE",
-                k,
-                Some(hjc),
-                &format!("{sd}KneeWidth"),
-                0.10 * s,
-                [MEDIAL_KNEE, LATERAL_KNEE],
-            )
+        // The functional knee, where the hips are functional and this knee fits as well.
+        let knee = hips
+            .and_then(|h| h.knees)
+            .map(|k| k[if side < 0.0 { 0 } else { 1 }])
+            .filter(FunctionalJoint::usable);
+        let functional_kjc = match (knee, m("KNE"), m("THI")) {
+            (Some(j), Some(kne), Some(thi)) => {
+                let (fx, fy, fz) = femur_axes(hjc, kne, thi);
+                Some(hjc + fx * j.centre[0] + fy * j.centre[1] + fz * j.centre[2])
+            }
+            _ => None,
+        };
+        let kjc = functional_kjc.or_else(|| {
+            m("KNE").map(|k| {
+                centre(
+                    "KNE",
+                    k,
+                    Some(hjc),
+                    &format!("{sd}KneeWidth"),
+                    0.10 * s,
+                    [MEDIAL_KNEE, LATERAL_KNEE],
+                )
+            })
         });
         let ajc = m("ANK").map(|a| {
             centre(
