@@ -364,16 +364,16 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
         let local =
             |p: Vector3<f64>| Vector3::new((p - o).dot(&x), (p - o).dot(&y), (p - o).dot(&z));
         for (k, femur) in ["femur_l", "femur_r"].into_iter().enumerate() {
-            let err = (Vector3::from(h.centres[k]) - local(body(femur))).norm() * 1000.0;
+            let err = (Vector3::from(h.hips[k].centre) - local(body(femur))).norm() * 1000.0;
             println!(
                 "{noise_mm} mm noise, {femur}: {err:.2} mm from the model's hip; sphere residual {:.2} mm, uncertainty {:.1} mm, spread {:.1}°",
-                h.residual_mm[k], h.uncertainty_mm[k], h.spread_deg[k]
+                h.hips[k].residual_mm, h.hips[k].uncertainty_mm, h.hips[k].spread_deg
             );
             // Exact: found; noisy: no farther off than its own uncertainty says.
             let bound = if noise_mm == 0.0 {
                 1.0
             } else {
-                h.uncertainty_mm[k]
+                h.hips[k].uncertainty_mm
             };
             assert!(err < bound, "{femur}: {err:.2} mm");
         }
@@ -393,12 +393,9 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
     };
     // Xsens MVN's virtual landmarks on a basketball player: accepted.
     let h = fit("xsens_basketball.c3d");
-    println!(
-        "xsens_basketball: residual {:?} mm, uncertainty {:?} mm, spread {:?}°",
-        h.residual_mm, h.uncertainty_mm, h.spread_deg
-    );
+    println!("xsens_basketball: {:?}", h.hips);
     assert!(
-        h.usable() && h.residual_mm.iter().all(|&r| r < 1.0),
+        h.usable() && h.hips.iter().all(|j| j.residual_mm < 1.0),
         "{h:?}"
     );
     // Its knees too: the shank's landmarks on spheres about one point in each femur's frame.
@@ -409,9 +406,6 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
     }
     // pig_gait's thighs: wands and skin over a walk, refused.
     let h = fit("pig_gait.c3d");
-    println!(
-        "pig_gait: residual {:?} mm, uncertainty {:?} mm",
-        h.residual_mm, h.uncertainty_mm
-    );
+    println!("pig_gait: {:?}", h.hips);
     assert!(!h.usable(), "{h:?}");
 }

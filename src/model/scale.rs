@@ -97,18 +97,9 @@ pub struct Scaled {
 /// fit finds (the sphere-fit method; Ehrig et al. 2006 compare it with SCoRE).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct FunctionalHips {
-    /// The left and right centres in the pelvis markers' frame (origin mid-ASIS; x anterior,
-    /// y superior, z right; m).
-    pub centres: [[f64; 3]; 2],
-    /// RMS of the thigh markers' distances from their spheres (mm), left and right.
-    pub residual_mm: [f64; 2],
-    /// How well the centre is determined, left and right (mm): the residual over the
-    /// smallest spread of the markers' directions from it (a thigh that only flexes leaves
-    /// the centre free along the flexion axis).
-    pub uncertainty_mm: [f64; 2],
-    /// The markers' directions from the centre, their RMS spread in the direction they vary
-    /// least (degrees), left and right.
-    pub spread_deg: [f64; 2],
+    /// The left and right hips, their centres in the pelvis markers' frame (origin mid-ASIS;
+    /// x anterior, y superior, z right; m).
+    pub hips: [FunctionalJoint; 2],
     /// Frames fitted.
     pub frames: usize,
     /// The regression's centres in the same frame, for comparison (m).
@@ -152,10 +143,6 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
     };
     let n = traj.count();
     let at = |f: usize, i: usize| traj.is_valid(f, i).then(|| V3::from(traj.pos[f * n + i]));
-    let mut centres = [[0.0; 3]; 2];
-    let mut residual_mm = [0.0; 2];
-    let mut uncertainty_mm = [0.0; 2];
-    let mut spread_deg = [0.0; 2];
     let mut regression = [[0.0; 3]; 2];
     let mut frames_used = usize::MAX;
     let blank = FunctionalJoint {
@@ -164,6 +151,7 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
         uncertainty_mm: f64::NAN,
         spread_deg: f64::NAN,
     };
+    let mut hips = [blank; 2];
     let mut knees = Some([blank; 2]);
     for (k, side) in ["L", "R"].into_iter().enumerate() {
         let thigh = [index(&format!("{side}THI"))?, index(&format!("{side}KNE"))?];
@@ -202,11 +190,7 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
         frames_used = frames_used.min(count);
         regression[k] = (reg / count as f64).into();
         let (c, rms, spread) = sphere_fit(&pts)?;
-        let j = FunctionalJoint::from_fit((c, rms, spread));
-        centres[k] = j.centre;
-        residual_mm[k] = j.residual_mm;
-        uncertainty_mm[k] = j.uncertainty_mm;
-        spread_deg[k] = j.spread_deg;
+        hips[k] = FunctionalJoint::from_fit((c, rms, spread));
         // The knee: the shank's markers (TIB, ANK) in the femur's frame about this hip.
         if let (Some(tib), Some(ank), Some(kn)) = (
             index(&format!("{side}TIB")),
@@ -236,10 +220,7 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
         }
     }
     Some(FunctionalHips {
-        centres,
-        residual_mm,
-        uncertainty_mm,
-        spread_deg,
+        hips,
         frames: frames_used,
         regression,
         knees,
@@ -315,15 +296,17 @@ pub fn femur_axes(hip: V3, kne: V3, thi: V3) -> (V3, V3, V3) {
     (y.cross(&z), y, z)
 }
 
-/// One joint's centre fitted from the motion (a knee's, in its femur's [`femur_axes`] frame
-/// about the hip centre; m), with the fit's quality as in [`FunctionalHips`].
+/// One joint's centre fitted from the motion (a hip's in the pelvis markers' frame, a knee's
+/// in its femur's [`femur_axes`] frame about the hip centre; m), with the fit's quality.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct FunctionalJoint {
     /// The centre.
     pub centre: [f64; 3],
     /// RMS of the markers' distances from their spheres (mm).
     pub residual_mm: f64,
-    /// How well the centre is determined (mm).
+    /// How well the centre is determined (mm): the residual (at least
+    /// [`FUNCTIONAL_HIP_MIN_RESIDUAL_MM`]) over the spread below (a thigh that only flexes
+    /// leaves the centre free along the flexion axis).
     pub uncertainty_mm: f64,
     /// The markers' RMS turn about it in the direction they vary least (degrees).
     pub spread_deg: f64,
@@ -341,7 +324,8 @@ impl FunctionalJoint {
         }
     }
 
-    /// Whether it is fitted as well as [`FunctionalHips::usable`] asks of the hips.
+    /// Whether it fits as a ball joint seen through rigid markers would, well enough to
+    /// replace a regression or a marker-width rule.
     pub fn usable(&self) -> bool {
         self.residual_mm < FUNCTIONAL_HIP_MAX_RESIDUAL_MM
             && self.uncertainty_mm < FUNCTIONAL_HIP_MAX_UNCERTAINTY_MM
@@ -352,11 +336,7 @@ impl FunctionalJoint {
 impl FunctionalHips {
     /// Whether both sides are fitted well enough to replace the regression.
     pub fn usable(&self) -> bool {
-        (0..2).all(|k| {
-            self.residual_mm[k] < FUNCTIONAL_HIP_MAX_RESIDUAL_MM
-                && self.uncertainty_mm[k] < FUNCTIONAL_HIP_MAX_UNCERTAINTY_MM
-                && self.spread_deg[k] >= FUNCTIONAL_HIP_MIN_SPREAD_DEG
-        })
+        self.hips.iter().all(FunctionalJoint::usable)
     }
 }
 
@@ -507,10 +487,11 @@ fn scale(
         .flatten()
         .filter(FunctionalHips::usable);
     if let Some(h) = &hips {
-        let moved = |k: usize| (V3::from(h.centres[k]) - V3::from(h.regression[k])).norm() * 1000.0;
+        let moved =
+            |k: usize| (V3::from(h.hips[k].centre) - V3::from(h.regression[k])).norm() * 1000.0;
         warnings.push(format!(
             "hip joint centres from the trial's motion (the thighs' markers lie on spheres about them within {:.1} and {:.1} mm RMS): {:.0} and {:.0} mm from the regression's (left, right)",
-            h.residual_mm[0], h.residual_mm[1], moved(0), moved(1)
+            h.hips[0].residual_mm, h.hips[1].residual_mm, moved(0), moved(1)
         ));
         if let Some(k) = h.knees.filter(|k| k.iter().any(FunctionalJoint::usable)) {
             warnings.push(format!(
@@ -551,7 +532,7 @@ fn scale(
         Some(h) => {
             let o = (lasi + rasi) / 2.0;
             let at = |c: [f64; 3]| o + x * c[0] + y * c[1] + z * c[2];
-            (at(h.centres[0]), at(h.centres[1]))
+            (at(h.hips[0].centre), at(h.hips[1].centre))
         }
         None => (reg_l, reg_r),
     };
