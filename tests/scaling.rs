@@ -409,3 +409,86 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
     println!("pig_gait: {:?}", h.hips);
     assert!(!h.usable(), "{h:?}");
 }
+
+/// The functional lumbar joint (`functional_lumbar_centre`, used by `scale_to_trial` where
+/// the model's joint explains the trunk's motion much worse): on the exact synthetic throw
+/// the trunk's markers lie on spheres about the model's own lumbar joint, which the fit finds
+/// to a millimetre, and which it then has no reason to move; placed 10 cm off, the model's
+/// joint leaves a residual many times the fit's, and is replaced. xsens_basketball's suit,
+/// whose spine bends at four joints, is accepted; a walk's skin markers, whose trunk hardly
+/// turns on its pelvis, refused.
+#[test]
+fn functional_lumbar_centre_is_found_where_the_trunk_turns_on_the_pelvis() {
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::default::{lumbar_position, Dimensions};
+    use markerspace::model::scale::{functional_lumbar_centre, hip_joint_centres, pelvis_axes};
+    use markerspace::model::Model;
+    use markerspace::signal::mapping::map_labels;
+    use markerspace::synth::{synthesize, Motion, SynthSpec};
+    use nalgebra::Vector3;
+    let names = [
+        "LASI", "RASI", "LPSI", "RPSI", "SACR", "C7", "T10", "CLAV", "STRN",
+    ];
+    let s = synthesize(&SynthSpec {
+        motion: Motion::Throw,
+        noise_mm: 0.0,
+        ..SynthSpec::default()
+    })
+    .unwrap();
+    let c = c3d::read(&c3d::write(&s.trial).unwrap()).unwrap();
+    let (t, _) = condition(&c, &ConditionSpec::default()).unwrap();
+    let m = map_labels(
+        &t.labels,
+        &c.subject.label_prefixes,
+        &names,
+        &Default::default(),
+    );
+    // The truth: the model's lumbar joint in its pelvis markers' frame, and relative to the
+    // regression's mid hip joint centre there.
+    let model = Model::build(&s.model).unwrap();
+    let mut data = Data::new(&model);
+    data.qpos.copy_from_slice(&s.truth.qpos[0]);
+    kinematics(&model, &mut data);
+    let marker = |n: &str| data.marker_pos[model.marker_name.iter().position(|x| x == n).unwrap()];
+    let torso = data.xpos[model.body_name.iter().position(|x| x == "torso").unwrap()];
+    let (la, ra) = (marker("LASI"), marker("RASI"));
+    let back = (marker("LPSI") + marker("RPSI")) / 2.0;
+    let (x, y, z) = pelvis_axes(la, ra, back);
+    let o = (la + ra) / 2.0;
+    let local = |p: Vector3<f64>| Vector3::new((p - o).dot(&x), (p - o).dot(&y), (p - o).dot(&z));
+    let (hl, hr) = hip_joint_centres(la, ra, back);
+    let truth = local(torso);
+    let rel = truth - local((hl + hr) / 2.0);
+    let exact = functional_lumbar_centre(&t, &m, [rel.x, rel.y]).unwrap();
+    let err = (Vector3::from(exact.joint.centre) - truth).norm() * 1000.0;
+    println!("synthetic throw: {err:.2} mm from the model's lumbar joint; {exact:?}");
+    assert!(
+        err < 1.0 && exact.joint.residual_mm < 0.5,
+        "{err} mm, {exact:?}"
+    );
+    assert!(
+        exact.model_residual_mm < 0.5 && !exact.usable(),
+        "{exact:?}"
+    );
+    let off = functional_lumbar_centre(&t, &m, [rel.x, rel.y + 0.1]).unwrap();
+    println!("the model's joint 10 cm up: {off:?}");
+    assert!(off.model_residual_mm > 5.0 && off.usable(), "{off:?}");
+
+    let fit = |file: &str| {
+        let (c, t) = load(file);
+        let m = map_labels(
+            &t.labels,
+            &c.subject.label_prefixes,
+            &names,
+            &Default::default(),
+        );
+        let dims = Dimensions::from_height(markerspace::model::deleva::Sex::Male, 1.75);
+        functional_lumbar_centre(&t, &m, lumbar_position(&dims)).unwrap()
+    };
+    let l = fit("xsens_basketball.c3d");
+    println!("xsens_basketball: {l:?}");
+    assert!(l.usable() && l.joint.residual_mm < 8.0, "{l:?}");
+    let l = fit("pig_gait.c3d");
+    println!("pig_gait: {l:?}");
+    assert!(!l.usable(), "{l:?}");
+}

@@ -172,10 +172,23 @@ pub struct Dimensions {
     /// (m): zero for the regression's centres (the origin is their midpoint), where
     /// functional centres ([`crate::model::scale::functional_hip_centres`]) lie elsewhere.
     pub hip_offset: [f64; 2],
+    /// The lumbar joint relative to where the model puts it ([`lumbar_position`]), anterior
+    /// and superior (m): zero but where the trial's motion places it
+    /// ([`crate::model::scale::functional_lumbar_centre`]).
+    pub lumbar_offset: [f64; 2],
     /// Sternoclavicular to glenohumeral joint centre, laterally.
     pub shoulder_half_width: f64,
     /// Overall size relative to de Leva's reference subject (for marker offsets).
     pub scale: f64,
+}
+
+/// The lumbar joint in the pelvis frame (anterior, superior; m): 3 cm (scaled) behind and
+/// [`Dimensions::lumbar_height`] above the pelvis origin, plus [`Dimensions::lumbar_offset`].
+pub fn lumbar_position(dims: &Dimensions) -> [f64; 2] {
+    [
+        -0.03 * dims.scale + dims.lumbar_offset[0],
+        dims.lumbar_height + dims.lumbar_offset[1],
+    ]
 }
 
 impl Dimensions {
@@ -195,6 +208,7 @@ impl Dimensions {
             trunk: (t.upper_trunk.length + t.middle_trunk.length) * s,
             hip_half_width: 0.085 * s,
             hip_offset: [0.0, 0.0],
+            lumbar_offset: [0.0, 0.0],
             shoulder_half_width: 0.17 * s,
             scale: s,
         }
@@ -307,12 +321,15 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             "lumbar",
             1.0,
             [
-                ("lumbar_extension", -40.0, 30.0),
+                ("lumbar_extension", -90.0, 30.0),
                 ("lumbar_bending", -30.0, 30.0),
                 ("lumbar_rotation", -45.0, 45.0),
             ],
         ),
-        [-0.03 * s, dims.lumbar_height, 0.0],
+        {
+            let [a, b] = lumbar_position(dims);
+            [a, b, 0.0]
+        },
         torso_mass,
         [0.0, torso_com_y, 0.0],
         ti,

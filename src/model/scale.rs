@@ -4,7 +4,7 @@
 //! pose solve, then every model marker placed at its measured position in its segment's
 //! frame, and the fit's residuals reported.
 
-use super::default::{build, Dimensions, Subject, Variant};
+use super::default::{self, build, Dimensions, Subject, Variant};
 use super::deleva::Sex;
 use super::{Model, ModelDescription};
 use crate::c3d::C3d;
@@ -12,7 +12,7 @@ use crate::dynamics::ik::{solve_pose, Target};
 use crate::dynamics::{kinematics, Data};
 use crate::signal::mapping::{map_labels, Mapping};
 use crate::signal::Trajectories;
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -90,6 +90,10 @@ pub struct Scaled {
     /// replaced the regression's.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub functional_hips: Option<FunctionalHips>,
+    /// The lumbar joint found from the motion ([`functional_lumbar_centre`]), where it
+    /// replaced the model's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub functional_lumbar: Option<FunctionalLumbar>,
 }
 
 /// Hip joint centres found from the motion: each thigh's markers (THI, KNE) expressed in the
@@ -227,65 +231,196 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
     })
 }
 
-/// The least-squares centre of two point sets on spheres about one point (a radius each):
-/// the algebraic fit |p|² = 2 p·c + k_i (k_i = r_i² − |c|²), linear in (c, k₀, k₁), then
+/// The lumbar joint found from the motion: the trunk's markers (C7, T10, CLAV, STRN, those
+/// mapped) expressed in the pelvis markers' frame, fitted with spheres about one centre, as
+/// the thighs' are about the hips ([`functional_hip_centres`]). A spine bends at many joints,
+/// so no trunk fits a sphere as closely as a thigh does; the fit is used where it explains the
+/// trunk's motion much better than the model's lumbar joint does ([`FunctionalLumbar::usable`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FunctionalLumbar {
+    /// The fitted centre, in the pelvis markers' frame (origin mid-ASIS; x anterior, y
+    /// superior, z right; m), and its quality.
+    pub joint: FunctionalJoint,
+    /// The markers' RMS distance from their spheres about the model's own lumbar joint
+    /// (each radius its best), for comparison (mm).
+    pub model_residual_mm: f64,
+    /// Frames fitted.
+    pub frames: usize,
+}
+
+/// The functional lumbar joint is used only where the model's leaves at least this multiple
+/// of its residual (xsens_basketball, whose suit bends its spine at four joints: 5.6 mm
+/// about the fitted centre against 9.3 mm about the model's, 100 mm below it; a pitch's or a
+/// walk's skin markers: 1.1–1.2 times)…
+pub const FUNCTIONAL_LUMBAR_MIN_GAIN: f64 = 1.5;
+/// … and the trunk turns at least this much about it (RMS, degrees, in the direction it
+/// turns least; xsens_basketball's 4.0°, a walk's 0.8°, a seated reach's 0.2°). The centre's
+/// uncertainty is not gated as the hips' is: a trunk's turns leave it free along a line
+/// (xsens_basketball's residual rises from 5.6 to 6.5–7 mm 50 mm along it, against 9–14 mm
+/// as far across it), and the gain above already asks that the data reject the model's.
+pub const FUNCTIONAL_LUMBAR_MIN_SPREAD_DEG: f64 = 3.0;
+
+impl FunctionalLumbar {
+    /// Whether it should replace the model's lumbar joint.
+    pub fn usable(&self) -> bool {
+        let j = &self.joint;
+        j.spread_deg >= FUNCTIONAL_LUMBAR_MIN_SPREAD_DEG
+            && self.model_residual_mm >= FUNCTIONAL_LUMBAR_MIN_GAIN * j.residual_mm
+    }
+}
+
+/// [`FunctionalLumbar`] from the trial's frames, `model_lumbar` the model's lumbar joint
+/// relative to the regression's mid hip joint centre (anterior, superior; m); `None`
+/// without the pelvis markers, two trunk markers or 50 frames with them.
+pub fn functional_lumbar_centre(
+    traj: &Trajectories,
+    mapping: &Mapping,
+    model_lumbar: [f64; 2],
+) -> Option<FunctionalLumbar> {
+    let index = |name: &str| {
+        mapping
+            .mapped
+            .iter()
+            .find(|m| m.model == name)
+            .map(|m| m.index)
+    };
+    let (la, ra) = (index("LASI")?, index("RASI")?);
+    let back: Vec<usize> = match (index("LPSI"), index("RPSI"), index("SACR")) {
+        (Some(l), Some(r), _) => vec![l, r],
+        (_, _, Some(s)) => vec![s],
+        _ => return None,
+    };
+    let trunk: Vec<usize> = ["C7", "T10", "CLAV", "STRN"]
+        .iter()
+        .filter_map(|n| index(n))
+        .collect();
+    if trunk.len() < 2 {
+        return None;
+    }
+    let n = traj.count();
+    let at = |f: usize, i: usize| traj.is_valid(f, i).then(|| V3::from(traj.pos[f * n + i]));
+    let mut sets: Vec<Vec<V3>> = vec![Vec::new(); trunk.len()];
+    let (mut reg_mid, mut frames) = (V3::zeros(), 0usize);
+    for f in 0..traj.frames {
+        let (Some(l), Some(r)) = (at(f, la), at(f, ra)) else {
+            continue;
+        };
+        let Some(b) = back
+            .iter()
+            .map(|&i| at(f, i))
+            .sum::<Option<V3>>()
+            .map(|s| s / back.len() as f64)
+        else {
+            continue;
+        };
+        let (x, y, z) = pelvis_axes(l, r, b);
+        let o = (l + r) / 2.0;
+        let local = |p: V3| V3::new((p - o).dot(&x), (p - o).dot(&y), (p - o).dot(&z));
+        let mut any = false;
+        for (set, &i) in sets.iter_mut().zip(&trunk) {
+            if let Some(p) = at(f, i) {
+                set.push(local(p));
+                any = true;
+            }
+        }
+        if any {
+            let (hl, hr) = hip_joint_centres(l, r, b);
+            reg_mid += local((hl + hr) / 2.0);
+            frames += 1;
+        }
+    }
+    sets.retain(|s| s.len() >= 50);
+    if sets.len() < 2 || frames == 0 {
+        return None;
+    }
+    let reg_mid = reg_mid / frames as f64;
+    let joint = FunctionalJoint::from_fit(sphere_fit(&sets)?);
+    let model = reg_mid + V3::new(model_lumbar[0], model_lumbar[1], 0.0);
+    Some(FunctionalLumbar {
+        joint,
+        model_residual_mm: sphere_residual_about(&sets, model) * 1000.0,
+        frames,
+    })
+}
+
+/// The least-squares centre of point sets on spheres about one point (a radius each):
+/// the algebraic fit |p|² = 2 p·c + k_i (k_i = r_i² − |c|²), linear in (c, k₀, k₁, …), then
 /// Gauss–Newton on the distances |p − c| − r_i. Returns the centre, the RMS residual (m) and
 /// the centre's spread: the smallest eigenvalue of its block of JᵀJ per residual with the
 /// radii eliminated (their Schur complement) — the squared RMS turn about the centre in the
 /// direction the points vary least.
-fn sphere_fit(pts: &[Vec<V3>; 2]) -> Option<(V3, f64, f64)> {
-    let count = pts[0].len() + pts[1].len();
-    let mut ata = nalgebra::SMatrix::<f64, 5, 5>::zeros();
-    let mut atb = nalgebra::SVector::<f64, 5>::zeros();
+fn sphere_fit(pts: &[Vec<V3>]) -> Option<(V3, f64, f64)> {
+    let sets = pts.len();
+    let count: usize = pts.iter().map(Vec::len).sum();
+    if sets == 0 || count < 3 + sets {
+        return None;
+    }
+    let n = 3 + sets;
+    let mut ata = DMatrix::<f64>::zeros(n, n);
+    let mut atb = DVector::<f64>::zeros(n);
+    let mut row = DVector::<f64>::zeros(n);
     for (i, set) in pts.iter().enumerate() {
         for p in set {
-            let mut row = nalgebra::SVector::<f64, 5>::zeros();
+            row.fill(0.0);
             row.fixed_rows_mut::<3>(0).copy_from(&(2.0 * p));
             row[3 + i] = 1.0;
-            ata += row * row.transpose();
-            atb += row * p.norm_squared();
+            ata.ger(1.0, &row, &row, 1.0);
+            atb.axpy(p.norm_squared(), &row, 1.0);
         }
     }
     let sol = ata.lu().solve(&atb)?;
     let mut c = V3::new(sol[0], sol[1], sol[2]);
-    let mut radius = [0.0; 2];
-    for (i, r) in radius.iter_mut().enumerate() {
-        *r = (sol[3 + i] + c.norm_squared()).max(0.0).sqrt();
-    }
-    let mut jtj = nalgebra::SMatrix::<f64, 5, 5>::zeros();
+    let mut radius: Vec<f64> = (0..sets)
+        .map(|i| (sol[3 + i] + c.norm_squared()).max(0.0).sqrt())
+        .collect();
+    let mut jtj = DMatrix::<f64>::zeros(n, n);
     let mut sq = 0.0;
     for _ in 0..8 {
-        jtj = nalgebra::SMatrix::<f64, 5, 5>::zeros();
-        let mut jtr = nalgebra::SVector::<f64, 5>::zeros();
+        jtj.fill(0.0);
+        let mut jtr = DVector::<f64>::zeros(n);
         sq = 0.0;
         for (i, set) in pts.iter().enumerate() {
             for p in set {
                 let d = p - c;
                 let len = d.norm().max(1e-9);
                 let res = len - radius[i];
-                let mut row = nalgebra::SVector::<f64, 5>::zeros();
+                row.fill(0.0);
                 row.fixed_rows_mut::<3>(0).copy_from(&(-d / len));
                 row[3 + i] = -1.0;
-                jtj += row * row.transpose();
-                jtr += row * res;
+                jtj.ger(1.0, &row, &row, 1.0);
+                jtr.axpy(res, &row, 1.0);
                 sq += res * res;
             }
         }
-        let step = jtj.lu().solve(&(-jtr))?;
+        let step = jtj.clone().lu().solve(&(-jtr))?;
         c += step.fixed_rows::<3>(0);
-        radius[0] += step[3];
-        radius[1] += step[4];
+        for (i, r) in radius.iter_mut().enumerate() {
+            *r += step[3 + i];
+        }
         if step.norm() < 1e-9 {
             break;
         }
     }
     let rms = (sq / count as f64).sqrt();
-    let a = jtj.fixed_view::<3, 3>(0, 0).into_owned();
-    let b = jtj.fixed_view::<3, 2>(0, 3).into_owned();
-    let d = jtj.fixed_view::<2, 2>(3, 3).into_owned();
-    let schur = a - b * d.try_inverse()? * b.transpose();
+    let a = jtj.view((0, 0), (3, 3)).into_owned();
+    let b = jtj.view((0, 3), (3, sets)).into_owned();
+    let d = jtj.view((3, 3), (sets, sets)).into_owned();
+    let schur = a - &b * d.try_inverse()? * b.transpose();
     let spread = schur.symmetric_eigenvalues().min() / count as f64;
     (c.iter().all(|v| v.is_finite()) && spread.is_finite()).then_some((c, rms, spread))
+}
+
+/// RMS distance (m) of point sets from spheres about a given centre, each set's radius its
+/// mean distance (the best radius for that centre).
+fn sphere_residual_about(pts: &[Vec<V3>], c: V3) -> f64 {
+    let (mut sq, mut count) = (0.0, 0usize);
+    for set in pts.iter().filter(|s| !s.is_empty()) {
+        let d: Vec<f64> = set.iter().map(|p| (p - c).norm()).collect();
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        sq += d.iter().map(|x| (x - mean).powi(2)).sum::<f64>();
+        count += d.len();
+    }
+    (sq / count.max(1) as f64).sqrt()
 }
 
 /// A femur's axes from its hip centre and its KNE and THI markers: y from the knee marker to
@@ -465,7 +600,7 @@ fn scale(
     traj: &Trajectories,
     range: std::ops::Range<usize>,
     opts: &ScaleOptions,
-    functional_hips: bool,
+    from_motion: bool,
 ) -> Result<Scaled, ScaleError> {
     let mut warnings = Vec::new();
     let generic_model = Model::build(&super::default::generic(opts.variant, &Subject::default()))
@@ -482,7 +617,7 @@ fn scale(
         &BTreeMap::new(),
     );
     let range = range.start.min(traj.frames)..range.end.min(traj.frames);
-    let hips = functional_hips
+    let hips = from_motion
         .then(|| functional_hip_centres(traj, &mapping))
         .flatten()
         .filter(FunctionalHips::usable);
@@ -820,12 +955,31 @@ fn scale(
     dims.hip_half_width = (hjc_r - hjc_l).norm() / 2.0;
     let hip_mid = (hjc_l + hjc_r) / 2.0 - mid_hjc;
     dims.hip_offset = [hip_mid.dot(&x), hip_mid.dot(&y)];
+    // The lumbar joint from the trial's motion, where it explains the trunk's much better.
+    let model_lumbar = default::lumbar_position(&dims);
+    let lumbar = from_motion
+        .then(|| functional_lumbar_centre(traj, &mapping, model_lumbar))
+        .flatten()
+        .filter(FunctionalLumbar::usable);
+    if let Some(l) = &lumbar {
+        let c = l.joint.centre;
+        let at = (lasi + rasi) / 2.0 + x * c[0] + y * c[1] + z * c[2] - mid_hjc;
+        dims.lumbar_offset = [at.dot(&x) - model_lumbar[0], at.dot(&y) - model_lumbar[1]];
+        warnings.push(format!(
+            "lumbar joint from the trial's motion (the trunk's markers lie on spheres about it within {:.1} mm RMS, against {:.1} mm about the model's): {:.0} mm from the model's ({:+.0} mm anterior, {:+.0} mm superior)",
+            l.joint.residual_mm,
+            l.model_residual_mm,
+            (dims.lumbar_offset[0].powi(2) + dims.lumbar_offset[1].powi(2)).sqrt() * 1000.0,
+            dims.lumbar_offset[0] * 1000.0,
+            dims.lumbar_offset[1] * 1000.0
+        ));
+    }
     if let (Some(clav), Some(l), Some(r)) = (
         get("CLAV"),
         centres.iter().find(|c| c.0 == "humerus_l"),
         centres.iter().find(|c| c.0 == "humerus_r"),
     ) {
-        let trunk = (clav - mid_hjc).dot(&y) - dims.lumbar_height + 0.01 * s;
+        let trunk = (clav - mid_hjc).dot(&y) - default::lumbar_position(&dims)[1] + 0.01 * s;
         if (0.2..0.8).contains(&trunk) {
             dims.trunk = trunk;
         }
@@ -983,6 +1137,7 @@ fn scale(
         refinement: None,
         attached: Vec::new(),
         functional_hips: hips,
+        functional_lumbar: lumbar,
     })
 }
 

@@ -161,12 +161,15 @@ describe('the browser app', () => {
         if (performance.now() > deadline) throw new Error('no frames streamed in 30 s');
         await new Promise((r) => setTimeout(r, 5));
       }
-      // Playback starts with the first frames while the worker goes on.
+      // Playback starts with the first frames while the worker goes on; the wait ends by
+      // 60 % of the run at the latest, so that Cancel always meets a running worker (on a
+      // loaded machine the first chunks can come late in the run: session 19's CI saw the
+      // run end during a 2 s wait for playback).
       const playDeadline = performance.now() + 2000;
-      while (state.live && state.frame === 0 && performance.now() < playDeadline) {
+      while (state.live && state.frame === 0 && state.live.done < 0.6 * state.live.frames && performance.now() < playDeadline) {
         await new Promise((r) => setTimeout(r, 5));
       }
-      const streamed = { done: state.live?.done, frames: state.live?.frames, plot: !!document.querySelector('[data-testid="plot-error"] canvas'), playing: state.playing, frame: state.frame };
+      const streamed = { live: !!state.live, done: state.live?.done, frames: state.live?.frames, plot: !!document.querySelector('[data-testid="plot-error"] canvas'), playing: state.playing, frame: state.frame };
       const t0 = performance.now();
       document.querySelector('[data-testid="cancel"]').click();
       await run;
