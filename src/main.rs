@@ -267,6 +267,10 @@ mod cli {
         /// (the root's residual then carries them).
         #[arg(long)]
         no_force_plates: bool,
+        /// Map a model marker to a C3D label, overriding the automatic mapping
+        /// (repeatable), e.g. `--map CLAV=STER`: for scaling, levels and tracking alike.
+        #[arg(long = "map", value_name = "MARKER=LABEL")]
+        map: Vec<String>,
     }
 
     #[derive(Args)]
@@ -350,6 +354,7 @@ mod cli {
                 mass_kg: explicit.0,
                 height_m: explicit.1,
                 sex: SexArg::table(self.sex),
+                mapping: Default::default(),
             };
             let mut scaled = model::scale::scale_to_static(&c, &traj, 0..traj.frames, &opts)
                 .map_err(|e| format!("{}: {e}", path.display()))?;
@@ -562,19 +567,26 @@ mod cli {
         serde_json::to_value(v).map_err(|e| e.to_string())
     }
 
+    /// `--map MARKER=LABEL` arguments as mapping overrides.
+    fn parse_map(map: &[String]) -> Result<std::collections::BTreeMap<String, String>, String> {
+        let mut overrides = std::collections::BTreeMap::new();
+        for m in map {
+            let (marker, label) = m
+                .split_once('=')
+                .filter(|(a, b)| !a.trim().is_empty() && !b.trim().is_empty())
+                .ok_or_else(|| format!("--map {m}: expected MARKER=LABEL"))?;
+            overrides.insert(marker.trim().to_string(), label.trim().to_string());
+        }
+        Ok(overrides)
+    }
+
     fn inspect(
         file: &Path,
         json: bool,
         map: &[String],
         condition: &ConditionArgs,
     ) -> Result<(), String> {
-        let mut overrides = std::collections::BTreeMap::new();
-        for m in map {
-            let (marker, label) = m
-                .split_once('=')
-                .ok_or_else(|| format!("--map {m}: expected MARKER=LABEL"))?;
-            overrides.insert(marker.trim().to_string(), label.trim().to_string());
-        }
+        let overrides = parse_map(map)?;
         let c = read_c3d(file)?;
         let spec = condition.spec(true)?;
         let (_, report) =
@@ -799,6 +811,7 @@ mod cli {
             settings.check_swaps = !self.no_swap_check;
             settings.extra_markers = !self.no_extra_markers;
             settings.force_plates = !self.no_force_plates;
+            settings.mapping = parse_map(&self.map)?;
             if let Some(eps) = self.singular_threshold {
                 if !(eps.is_finite() && eps > 0.0 && eps < 1.0) {
                     return Err(format!(

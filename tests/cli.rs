@@ -332,6 +332,16 @@ fn mapping_overrides_win() {
     );
     let bad = markerspace(&["inspect", &shared("pig_gait.c3d"), "--map", "LASI"]);
     assert!(String::from_utf8_lossy(&bad.stderr).contains("expected MARKER=LABEL"));
+    // reconstruct and batch take the same overrides (scaling uses them too:
+    // `mapping_overrides_reach_scaling` in tests/reconstruct.rs).
+    for command in ["reconstruct", "batch"] {
+        let bad = markerspace(&[command, &shared("pig_gait.c3d"), "--map", "LASI="]);
+        assert!(
+            String::from_utf8_lossy(&bad.stderr).contains("expected MARKER=LABEL"),
+            "{command}: {}",
+            String::from_utf8_lossy(&bad.stderr)
+        );
+    }
 }
 
 #[test]

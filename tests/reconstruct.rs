@@ -1642,3 +1642,40 @@ fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
         assert!((with.summary.rms_mm - without.summary.rms_mm).abs() < 1.0);
     }
 }
+
+/// A user's mapping override reaches scaling as well as tracking: a trial whose pelvis labels
+/// no alias knows stops with a message naming the missing pelvis markers, and runs once
+/// `Settings::mapping` (the CLI's `--map`, the page's mapping field) names them, with the
+/// same result as the trial labelled as the model's markers.
+#[test]
+fn mapping_overrides_reach_scaling() {
+    let s = synthesize(&SynthSpec {
+        motion: Motion::Reach,
+        ..SynthSpec::default()
+    })
+    .unwrap();
+    let mut renamed = s.trial.clone();
+    for l in renamed.points.labels.iter_mut() {
+        if l == "LASI" || l == "RASI" {
+            *l = format!("pelvis front {}", &l[..1]);
+        }
+    }
+    let e = run(&renamed, None, &Settings::default()).unwrap_err();
+    assert!(e.to_string().contains("LASI and RASI"), "{e}");
+    let settings = Settings {
+        mapping: [("LASI", "pelvis front L"), ("RASI", "pelvis front R")]
+            .into_iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect(),
+        ..Settings::default()
+    };
+    let mapped = run(&renamed, None, &settings).unwrap();
+    let plain = run(&s.trial, None, &Settings::default()).unwrap();
+    assert_eq!(mapped.summary.frames, plain.summary.frames);
+    assert!(
+        (mapped.summary.rms_mm - plain.summary.rms_mm).abs() < 1e-9,
+        "{} against {} mm",
+        mapped.summary.rms_mm,
+        plain.summary.rms_mm
+    );
+}

@@ -23,6 +23,7 @@ fn opts(variant: Variant) -> ScaleOptions {
         mass_kg: None,
         height_m: None,
         sex: None,
+        mapping: Default::default(),
     }
 }
 

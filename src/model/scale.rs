@@ -20,7 +20,7 @@ type V3 = Vector3<f64>;
 
 /// What the user says about the subject (values from the file are used where these are
 /// `None`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ScaleOptions {
     /// Skeleton variant.
     pub variant: Variant,
@@ -30,6 +30,9 @@ pub struct ScaleOptions {
     pub height_m: Option<f64>,
     /// Anthropometric table; `None`: the file's GENDER, else de Leva's male table.
     pub sex: Option<Sex>,
+    /// Marker mapping overrides, model marker → C3D label (as the reconstruction's own:
+    /// a pelvis marker the automatic mapping missed must scale too).
+    pub mapping: BTreeMap<String, String>,
 }
 
 /// The static fit of one marker.
@@ -614,7 +617,7 @@ fn scale(
         &traj.labels,
         &c3d.subject.label_prefixes,
         &names,
-        &BTreeMap::new(),
+        &opts.mapping,
     );
     let range = range.start.min(traj.frames)..range.end.min(traj.frames);
     let hips = from_motion

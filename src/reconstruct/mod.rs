@@ -676,6 +676,7 @@ fn prepare(
         mass_kg: settings.mass_kg,
         height_m: settings.height_m,
         sex: settings.sex,
+        mapping: settings.mapping.clone(),
     };
     let (mut scaled, scaled_from) = match static_trial {
         Some(st) => {
