@@ -247,27 +247,40 @@ pub struct FunctionalLumbar {
     /// The markers' RMS distance from their spheres about the model's own lumbar joint
     /// (each radius its best), for comparison (mm).
     pub model_residual_mm: f64,
+    /// The fitted centre less the model's lumbar joint, in the same frame (mm).
+    pub from_model_mm: [f64; 3],
     /// Frames fitted.
     pub frames: usize,
 }
 
 /// The functional lumbar joint is used only where the model's leaves at least this multiple
-/// of its residual (xsens_basketball, whose suit bends its spine at four joints: 5.6 mm
-/// about the fitted centre against 9.3 mm about the model's, 100 mm below it; a pitch's or a
-/// walk's skin markers: 1.1–1.2 times)…
-pub const FUNCTIONAL_LUMBAR_MIN_GAIN: f64 = 1.5;
-/// … and the trunk turns at least this much about it (RMS, degrees, in the direction it
-/// turns least; xsens_basketball's 4.0°, a walk's 0.8°, a seated reach's 0.2°). The centre's
-/// uncertainty is not gated as the hips' is: a trunk's turns leave it free along a line
-/// (xsens_basketball's residual rises from 5.6 to 6.5–7 mm 50 mm along it, against 9–14 mm
-/// as far across it), and the gain above already asks that the data reject the model's.
+/// of its residual — where the trunk's motion rejects the model's joint (xsens_basketball,
+/// whose suit bends its spine at four joints: 5.6 mm about the fitted centre against 8.8 mm
+/// about the model's, 103 mm away; pitch_obp's skin markers over a pitching trunk 12.8
+/// against 14.3 mm, 44 mm away; a walk's 1.05–1.15 times, but its trunk hardly turns)…
+pub const FUNCTIONAL_LUMBAR_MIN_GAIN: f64 = 1.1;
+/// … the trunk turns at least this much about it (RMS, degrees, in the direction it turns
+/// least; xsens_basketball's 4.0°, pitch_obp's 4.9°, a walk's 0.8–0.9°, a seated reach's
+/// 0.2°). The centre's uncertainty is not gated as the hips' is: a trunk's turns leave it
+/// free along a line (xsens_basketball's residual rises from 5.6 to 6.5–7 mm 50 mm along it,
+/// against 9–14 mm as far across it), and the gain above already asks that the data reject
+/// the model's joint…
 pub const FUNCTIONAL_LUMBAR_MIN_SPREAD_DEG: f64 = 3.0;
+/// … and the centre lies within this distance of the model's joint (mm; a spine is where the
+/// model puts it to within a vertebra or two, ~10 cm for an inertial suit's single-joint
+/// equivalent of its four)…
+pub const FUNCTIONAL_LUMBAR_MAX_SHIFT_MM: f64 = 150.0;
+/// … and this near the midline (mm).
+pub const FUNCTIONAL_LUMBAR_MAX_LATERAL_MM: f64 = 50.0;
 
 impl FunctionalLumbar {
     /// Whether it should replace the model's lumbar joint.
     pub fn usable(&self) -> bool {
         let j = &self.joint;
+        let d = V3::from(self.from_model_mm);
         j.spread_deg >= FUNCTIONAL_LUMBAR_MIN_SPREAD_DEG
+            && d.norm() <= FUNCTIONAL_LUMBAR_MAX_SHIFT_MM
+            && d.z.abs() <= FUNCTIONAL_LUMBAR_MAX_LATERAL_MM
             && self.model_residual_mm >= FUNCTIONAL_LUMBAR_MIN_GAIN * j.residual_mm
     }
 }
@@ -342,6 +355,7 @@ pub fn functional_lumbar_centre(
     Some(FunctionalLumbar {
         joint,
         model_residual_mm: sphere_residual_about(&sets, model) * 1000.0,
+        from_model_mm: ((V3::from(joint.centre) - model) * 1000.0).into(),
         frames,
     })
 }
