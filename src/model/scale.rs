@@ -132,22 +132,80 @@ pub const FUNCTIONAL_HIP_MIN_RESIDUAL_MM: f64 = 0.5;
 /// direction (xsens_basketball's: 6.4° and 7.4°).
 pub const FUNCTIONAL_HIP_MIN_SPREAD_DEG: f64 = 4.0;
 
+/// The trajectory point a model marker is mapped to.
+fn mapped_index(mapping: &Mapping, name: &str) -> Option<usize> {
+    mapping
+        .mapped
+        .iter()
+        .find(|m| m.model == name)
+        .map(|m| m.index)
+}
+
+/// The pelvis markers' points (LASI, RASI, and LPSI/RPSI or else SACR behind), from which
+/// the functional fits take each frame's pelvis frame.
+struct PelvisPoints {
+    la: usize,
+    ra: usize,
+    back: Vec<usize>,
+}
+
+/// One frame's pelvis markers' frame (origin mid-ASIS; x anterior, y superior, z right)
+/// and the regression's hip joint centres there.
+struct PelvisFrame {
+    o: V3,
+    axes: (V3, V3, V3),
+    hips: (V3, V3),
+}
+
+impl PelvisFrame {
+    /// `p` in this frame.
+    fn local(&self, p: V3) -> V3 {
+        let (x, y, z) = self.axes;
+        let d = p - self.o;
+        V3::new(d.dot(&x), d.dot(&y), d.dot(&z))
+    }
+
+    /// `c`, given in this frame, in the lab.
+    fn world(&self, c: V3) -> V3 {
+        let (x, y, z) = self.axes;
+        self.o + x * c.x + y * c.y + z * c.z
+    }
+}
+
+impl PelvisPoints {
+    fn find(mapping: &Mapping) -> Option<Self> {
+        let index = |name: &str| mapped_index(mapping, name);
+        let back = match (index("LPSI"), index("RPSI"), index("SACR")) {
+            (Some(l), Some(r), _) => vec![l, r],
+            (_, _, Some(s)) => vec![s],
+            _ => return None,
+        };
+        Some(PelvisPoints {
+            la: index("LASI")?,
+            ra: index("RASI")?,
+            back,
+        })
+    }
+
+    /// Frame `f`'s pelvis frame, where its markers are seen.
+    fn frame(&self, traj: &Trajectories, f: usize) -> Option<PelvisFrame> {
+        let n = traj.count();
+        let at = |i: usize| traj.is_valid(f, i).then(|| V3::from(traj.pos[f * n + i]));
+        let (l, r) = (at(self.la)?, at(self.ra)?);
+        let b = self.back.iter().map(|&i| at(i)).sum::<Option<V3>>()? / self.back.len() as f64;
+        Some(PelvisFrame {
+            o: (l + r) / 2.0,
+            axes: pelvis_axes(l, r, b),
+            hips: hip_joint_centres(l, r, b),
+        })
+    }
+}
+
 /// [`FunctionalHips`] from the trial's frames, or `None` without the pelvis markers, two
 /// markers on each thigh or 50 frames with all of them.
 pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<FunctionalHips> {
-    let index = |name: &str| {
-        mapping
-            .mapped
-            .iter()
-            .find(|m| m.model == name)
-            .map(|m| m.index)
-    };
-    let (la, ra) = (index("LASI")?, index("RASI")?);
-    let back: Vec<usize> = match (index("LPSI"), index("RPSI"), index("SACR")) {
-        (Some(l), Some(r), _) => vec![l, r],
-        (_, _, Some(s)) => vec![s],
-        _ => return None,
-    };
+    let index = |name: &str| mapped_index(mapping, name);
+    let pelvis = PelvisPoints::find(mapping)?;
     let n = traj.count();
     let at = |f: usize, i: usize| traj.is_valid(f, i).then(|| V3::from(traj.pos[f * n + i]));
     let mut regression = [[0.0; 3]; 2];
@@ -167,28 +225,16 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
         let mut frames = Vec::new();
         let mut reg = V3::zeros();
         for f in 0..traj.frames {
-            let (Some(l), Some(r)) = (at(f, la), at(f, ra)) else {
-                continue;
-            };
-            let Some(b) = back
-                .iter()
-                .map(|&i| at(f, i))
-                .sum::<Option<V3>>()
-                .map(|s| s / back.len() as f64)
-            else {
-                continue;
-            };
             let (Some(t0), Some(t1)) = (at(f, thigh[0]), at(f, thigh[1])) else {
                 continue;
             };
-            let (x, y, z) = pelvis_axes(l, r, b);
-            let o = (l + r) / 2.0;
-            let local = |p: V3| V3::new((p - o).dot(&x), (p - o).dot(&y), (p - o).dot(&z));
-            pts[0].push(local(t0));
-            pts[1].push(local(t1));
-            frames.push((f, o, x, y, z));
-            let (hl, hr) = hip_joint_centres(l, r, b);
-            reg += local(if k == 0 { hl } else { hr });
+            let Some(pf) = pelvis.frame(traj, f) else {
+                continue;
+            };
+            pts[0].push(pf.local(t0));
+            pts[1].push(pf.local(t1));
+            reg += pf.local(if k == 0 { pf.hips.0 } else { pf.hips.1 });
+            frames.push((f, pf));
         }
         let count = pts[0].len();
         if count < 50 {
@@ -205,13 +251,14 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
             knees.as_mut(),
         ) {
             let mut shank: [Vec<V3>; 2] = [Vec::new(), Vec::new()];
-            for &(f, o, x, y, z) in &frames {
+            for (f, pf) in &frames {
+                let f = *f;
                 let (Some(t0), Some(t1), Some(a0), Some(a1)) =
                     (at(f, thigh[0]), at(f, thigh[1]), at(f, tib), at(f, ank))
                 else {
                     continue;
                 };
-                let hip = o + x * c[0] + y * c[1] + z * c[2];
+                let hip = pf.world(c);
                 let (fx, fy, fz) = femur_axes(hip, t1, t0);
                 let local =
                     |p: V3| V3::new((p - hip).dot(&fx), (p - hip).dot(&fy), (p - hip).dot(&fz));
@@ -293,22 +340,10 @@ pub fn functional_lumbar_centre(
     mapping: &Mapping,
     model_lumbar: [f64; 2],
 ) -> Option<FunctionalLumbar> {
-    let index = |name: &str| {
-        mapping
-            .mapped
-            .iter()
-            .find(|m| m.model == name)
-            .map(|m| m.index)
-    };
-    let (la, ra) = (index("LASI")?, index("RASI")?);
-    let back: Vec<usize> = match (index("LPSI"), index("RPSI"), index("SACR")) {
-        (Some(l), Some(r), _) => vec![l, r],
-        (_, _, Some(s)) => vec![s],
-        _ => return None,
-    };
+    let pelvis = PelvisPoints::find(mapping)?;
     let trunk: Vec<usize> = ["C7", "T10", "CLAV", "STRN"]
         .iter()
-        .filter_map(|n| index(n))
+        .filter_map(|n| mapped_index(mapping, n))
         .collect();
     if trunk.len() < 2 {
         return None;
@@ -318,30 +353,18 @@ pub fn functional_lumbar_centre(
     let mut sets: Vec<Vec<V3>> = vec![Vec::new(); trunk.len()];
     let (mut reg_mid, mut frames) = (V3::zeros(), 0usize);
     for f in 0..traj.frames {
-        let (Some(l), Some(r)) = (at(f, la), at(f, ra)) else {
+        let Some(pf) = pelvis.frame(traj, f) else {
             continue;
         };
-        let Some(b) = back
-            .iter()
-            .map(|&i| at(f, i))
-            .sum::<Option<V3>>()
-            .map(|s| s / back.len() as f64)
-        else {
-            continue;
-        };
-        let (x, y, z) = pelvis_axes(l, r, b);
-        let o = (l + r) / 2.0;
-        let local = |p: V3| V3::new((p - o).dot(&x), (p - o).dot(&y), (p - o).dot(&z));
         let mut any = false;
         for (set, &i) in sets.iter_mut().zip(&trunk) {
             if let Some(p) = at(f, i) {
-                set.push(local(p));
+                set.push(pf.local(p));
                 any = true;
             }
         }
         if any {
-            let (hl, hr) = hip_joint_centres(l, r, b);
-            reg_mid += local((hl + hr) / 2.0);
+            reg_mid += pf.local((pf.hips.0 + pf.hips.1) / 2.0);
             frames += 1;
         }
     }
