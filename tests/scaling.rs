@@ -17,6 +17,58 @@ fn load(name: &str) -> (c3d::C3d, markerspace::signal::Trajectories) {
     (c, t)
 }
 
+/// Trajectories and their mapping onto `names`.
+fn mapped(
+    c: &c3d::C3d,
+    t: markerspace::signal::Trajectories,
+    names: &[&str],
+) -> (
+    markerspace::signal::Trajectories,
+    markerspace::signal::mapping::Mapping,
+) {
+    let m = markerspace::signal::mapping::map_labels(
+        &t.labels,
+        &c.subject.label_prefixes,
+        names,
+        &Default::default(),
+    );
+    (t, m)
+}
+
+/// The synthetic throw with `noise_mm`, conditioned and mapped onto `names`.
+fn synthetic_throw(
+    noise_mm: f64,
+    names: &[&str],
+) -> (
+    markerspace::synth::Synthetic,
+    markerspace::signal::Trajectories,
+    markerspace::signal::mapping::Mapping,
+) {
+    use markerspace::synth::{synthesize, Motion, SynthSpec};
+    let s = synthesize(&SynthSpec {
+        motion: Motion::Throw,
+        noise_mm,
+        ..SynthSpec::default()
+    })
+    .unwrap();
+    let c = c3d::read(&c3d::write(&s.trial).unwrap()).unwrap();
+    let (t, _) = condition(&c, &ConditionSpec::default()).unwrap();
+    let (t, m) = mapped(&c, t, names);
+    (s, t, m)
+}
+
+/// A shared trial mapped onto `names`.
+fn shared_mapped(
+    file: &str,
+    names: &[&str],
+) -> (
+    markerspace::signal::Trajectories,
+    markerspace::signal::mapping::Mapping,
+) {
+    let (c, t) = load(file);
+    mapped(&c, t, names)
+}
+
 fn opts(variant: Variant) -> ScaleOptions {
     ScaleOptions {
         variant,
@@ -327,28 +379,13 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
     use markerspace::dynamics::{kinematics, Data};
     use markerspace::model::scale::{functional_hip_centres, pelvis_axes};
     use markerspace::model::Model;
-    use markerspace::signal::mapping::map_labels;
-    use markerspace::synth::{synthesize, Motion, SynthSpec};
     use nalgebra::Vector3;
     let names = [
         "LASI", "RASI", "LPSI", "RPSI", "SACR", "LTHI", "LKNE", "RTHI", "RKNE", "LTIB", "LANK",
         "RTIB", "RANK",
     ];
     for noise_mm in [0.0, 1.0] {
-        let s = synthesize(&SynthSpec {
-            motion: Motion::Throw,
-            noise_mm,
-            ..SynthSpec::default()
-        })
-        .unwrap();
-        let c = c3d::read(&c3d::write(&s.trial).unwrap()).unwrap();
-        let (t, _) = condition(&c, &ConditionSpec::default()).unwrap();
-        let m = map_labels(
-            &t.labels,
-            &c.subject.label_prefixes,
-            &names,
-            &Default::default(),
-        );
+        let (s, t, m) = synthetic_throw(noise_mm, &names);
         let h = functional_hip_centres(&t, &m).unwrap();
         // The truth: the model's hip centres in its pelvis markers' frame.
         let model = Model::build(&s.model).unwrap();
@@ -383,13 +420,7 @@ fn functional_hip_centres_are_found_where_the_thighs_move_rigidly() {
         assert!(!h.usable(), "{h:?}");
     }
     let fit = |file: &str| {
-        let (c, t) = load(file);
-        let m = map_labels(
-            &t.labels,
-            &c.subject.label_prefixes,
-            &names,
-            &Default::default(),
-        );
+        let (t, m) = shared_mapped(file, &names);
         functional_hip_centres(&t, &m).unwrap()
     };
     // Xsens MVN's virtual landmarks on a basketball player: accepted.
@@ -424,26 +455,11 @@ fn functional_lumbar_centre_is_found_where_the_trunk_turns_on_the_pelvis() {
     use markerspace::model::default::{lumbar_position, Dimensions};
     use markerspace::model::scale::{functional_lumbar_centre, hip_joint_centres, pelvis_axes};
     use markerspace::model::Model;
-    use markerspace::signal::mapping::map_labels;
-    use markerspace::synth::{synthesize, Motion, SynthSpec};
     use nalgebra::Vector3;
     let names = [
         "LASI", "RASI", "LPSI", "RPSI", "SACR", "C7", "T10", "CLAV", "STRN",
     ];
-    let s = synthesize(&SynthSpec {
-        motion: Motion::Throw,
-        noise_mm: 0.0,
-        ..SynthSpec::default()
-    })
-    .unwrap();
-    let c = c3d::read(&c3d::write(&s.trial).unwrap()).unwrap();
-    let (t, _) = condition(&c, &ConditionSpec::default()).unwrap();
-    let m = map_labels(
-        &t.labels,
-        &c.subject.label_prefixes,
-        &names,
-        &Default::default(),
-    );
+    let (s, t, m) = synthetic_throw(0.0, &names);
     // The truth: the model's lumbar joint in its pelvis markers' frame, and relative to the
     // regression's mid hip joint centre there.
     let model = Model::build(&s.model).unwrap();
@@ -476,13 +492,7 @@ fn functional_lumbar_centre_is_found_where_the_trunk_turns_on_the_pelvis() {
     assert!(off.model_residual_mm > 5.0 && off.usable(), "{off:?}");
 
     let fit = |file: &str| {
-        let (c, t) = load(file);
-        let m = map_labels(
-            &t.labels,
-            &c.subject.label_prefixes,
-            &names,
-            &Default::default(),
-        );
+        let (t, m) = shared_mapped(file, &names);
         let dims = Dimensions::from_height(markerspace::model::deleva::Sex::Male, 1.75);
         functional_lumbar_centre(&t, &m, lumbar_position(&dims)).unwrap()
     };
