@@ -284,6 +284,42 @@ mod tests {
         }
     }
 
+    /// `run` through the time-varying low-pass (the ladder from 30 Hz down, the marker's own
+    /// cut-off `base`, noise `noise_m`) and through the fixed filter at `base`.
+    fn adaptive_and_fixed(
+        d: &Design,
+        base: f64,
+        noise_m: f64,
+        run: &[[f64; 3]],
+    ) -> (IciRun, Vec<[f64; 3]>, Vec<[f64; 3]>) {
+        let ladder = Ladder::new(d, 30.0, 1.0).unwrap();
+        let own = Rung::new(d, base).unwrap().unwrap();
+        let mut out = vec![[0.0; 3]; run.len()];
+        let r = ici_lowpass_run(
+            &ladder,
+            &own,
+            d,
+            noise_m,
+            run,
+            &mut out,
+            &mut IciScratch::default(),
+        )
+        .unwrap();
+        let mut fixed = vec![[0.0; 3]; run.len()];
+        let bw = d.filter(base).unwrap().unwrap();
+        ends::lowpass_run(
+            &bw,
+            RATE,
+            base,
+            true,
+            run,
+            &mut fixed,
+            &mut RunScratch::default(),
+        )
+        .unwrap();
+        (r, out, fixed)
+    }
+
     fn second_difference(x: &[[f64; 3]], k: usize, l: usize) -> f64 {
         (x[k + 1][l] - 2.0 * x[k][l] + x[k - 1][l]) * RATE * RATE
     }
@@ -345,32 +381,7 @@ mod tests {
         .unwrap()
         .unwrap();
         let base = chosen.cutoff_hz;
-        let ladder = Ladder::new(&d, 30.0, 1.0).unwrap();
-        let own = Rung::new(&d, base).unwrap().unwrap();
-        let mut out = vec![[0.0; 3]; n];
-        let mut scratch = IciScratch::default();
-        let r = ici_lowpass_run(
-            &ladder,
-            &own,
-            &d,
-            chosen.noise_m,
-            &run,
-            &mut out,
-            &mut scratch,
-        )
-        .unwrap();
-        let mut fixed = vec![[0.0; 3]; n];
-        let bw = d.filter(base).unwrap().unwrap();
-        ends::lowpass_run(
-            &bw,
-            RATE,
-            base,
-            true,
-            &run,
-            &mut fixed,
-            &mut RunScratch::default(),
-        )
-        .unwrap();
+        let (r, out, fixed) = adaptive_and_fixed(&d, base, chosen.noise_m, &run);
         assert!(
             r.raised < n / 50,
             "{} of {n} samples raised above {base:.1} Hz (to {:.1} Hz)",
@@ -425,31 +436,7 @@ mod tests {
             })
             .collect();
         let base = 5.0;
-        let ladder = Ladder::new(&d, 30.0, 1.0).unwrap();
-        let own = Rung::new(&d, base).unwrap().unwrap();
-        let mut out = vec![[0.0; 3]; n];
-        let r = ici_lowpass_run(
-            &ladder,
-            &own,
-            &d,
-            1e-3,
-            &run,
-            &mut out,
-            &mut IciScratch::default(),
-        )
-        .unwrap();
-        let mut fixed = vec![[0.0; 3]; n];
-        let bw = d.filter(base).unwrap().unwrap();
-        ends::lowpass_run(
-            &bw,
-            RATE,
-            base,
-            true,
-            &run,
-            &mut fixed,
-            &mut RunScratch::default(),
-        )
-        .unwrap();
+        let (r, out, fixed) = adaptive_and_fixed(&d, base, 1e-3, &run);
         let rms = |x: &[[f64; 3]], frames: &mut dyn Iterator<Item = usize>| {
             let (mut s, mut c) = (0.0, 0.0);
             for k in frames {
