@@ -225,7 +225,7 @@ fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
 /// The trial's first and last frames get torques of their own, near the truth's: the
 /// initial velocity is the second-order one-sided difference of the poses at frames 0–2
 /// (the forward difference, off by q̈h/2, had the controller spend the first frames taking
-/// that error out: the exact gait's left hip rotation moment was 25 N·m at frame 0 against
+/// that error out: the exact gait's left hip flexion moment was 25 N·m at frame 0 against
 /// the truth's 51), and the last frame runs its own control step (it had been a copy of the
 /// frame before). On the exact gait, whose trial is a window into a walk (every joint
 /// accelerating at both ends), each torque with a peak ≥ 10 N·m is within 20 % of its peak
@@ -279,7 +279,7 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
             "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
             100.0 * e
         );
-        // The issue asks 5 %: here all 25 are under (worst: the right hip's adduction, peak
+        // The issue asks 5 %: here all 25 are under (worst: the right hip's rotation moment, peak
         // 16 N·m, 4.9 %), on other noise seeds one is over, to 5.3 % (`cutoff_sweep seed=S`;
         // a steady cut-off per marker had 5 of 25 over, to 7.1 %: docs/decisions.md).
         assert!(
