@@ -285,7 +285,8 @@ pub fn functional_hip_centres(traj: &Trajectories, mapping: &Mapping) -> Option<
 /// mapped) expressed in the pelvis markers' frame, fitted with spheres about one centre, as
 /// the thighs' are about the hips ([`functional_hip_centres`]). A spine bends at many joints,
 /// so no trunk fits a sphere as closely as a thigh does; the fit is used where it explains the
-/// trunk's motion much better than the model's lumbar joint does ([`FunctionalLumbar::usable`]).
+/// trunk's motion better than the model's lumbar joint does, by the margins of
+/// [`FunctionalLumbar::usable`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct FunctionalLumbar {
     /// The fitted centre, in the pelvis markers' frame (origin mid-ASIS; x anterior, y
@@ -995,7 +996,7 @@ fn scale(
     dims.hip_half_width = (hjc_r - hjc_l).norm() / 2.0;
     let hip_mid = (hjc_l + hjc_r) / 2.0 - mid_hjc;
     dims.hip_offset = [hip_mid.dot(&x), hip_mid.dot(&y)];
-    // The lumbar joint from the trial's motion, where it explains the trunk's much better.
+    // The lumbar joint from the trial's motion, where it explains the trunk's motion better.
     let model_lumbar = default::lumbar_position(&dims);
     let lumbar = from_motion
         .then(|| functional_lumbar_centre(traj, &mapping, model_lumbar))
