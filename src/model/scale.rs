@@ -623,10 +623,12 @@ pub fn scale_to_static(
     scale(c3d, traj, range, opts, false)
 }
 
-/// [`scale_to_static`] on frames `range` of a motion trial (no static trial): the hip joint
-/// centres from the whole trial's motion ([`functional_hip_centres`]) where they fit as a
-/// ball joint seen through rigid markers would ([`FunctionalHips::usable`]), else the
-/// regression's.
+/// [`scale_to_static`] on frames `range` of a motion trial (no static trial): the hip and knee
+/// joint centres from the whole trial's motion ([`functional_hip_centres`]) where they fit as
+/// ball joints seen through rigid markers would ([`FunctionalHips::usable`]), else the
+/// regression's and the marker-width rule's; and the lumbar joint from the trunk's motion
+/// where it explains it better than the model's ([`functional_lumbar_centre`],
+/// [`FunctionalLumbar::usable`]).
 pub fn scale_to_trial(
     c3d: &C3d,
     traj: &Trajectories,
@@ -704,13 +706,18 @@ fn scale(
     // it); functional centres move the hip joints themselves (`Dimensions::hip_offset`).
     let (reg_l, reg_r) = hip_joint_centres(lasi, rasi, back);
     let mid_hjc = (reg_l + reg_r) / 2.0;
+    // The scaling frames' pelvis frame, in which the functional fits give their centres.
+    let pelvis = PelvisFrame {
+        o: (lasi + rasi) / 2.0,
+        axes: (x, y, z),
+        hips: (reg_l, reg_r),
+    };
     let (hjc_l, hjc_r) = match &hips {
-        Some(h) => {
-            let o = (lasi + rasi) / 2.0;
-            let at = |c: [f64; 3]| o + x * c[0] + y * c[1] + z * c[2];
-            (at(h.hips[0].centre), at(h.hips[1].centre))
-        }
-        None => (reg_l, reg_r),
+        Some(h) => (
+            pelvis.world(h.hips[0].centre.into()),
+            pelvis.world(h.hips[1].centre.into()),
+        ),
+        None => pelvis.hips,
     };
 
     // Mass and height.
@@ -1003,8 +1010,7 @@ fn scale(
         .flatten()
         .filter(FunctionalLumbar::usable);
     if let Some(l) = &lumbar {
-        let c = l.joint.centre;
-        let at = (lasi + rasi) / 2.0 + x * c[0] + y * c[1] + z * c[2] - mid_hjc;
+        let at = pelvis.world(l.joint.centre.into()) - mid_hjc;
         dims.lumbar_offset = [at.dot(&x) - model_lumbar[0], at.dot(&y) - model_lumbar[1]];
         warnings.push(format!(
             "lumbar joint from the trial's motion (the trunk's markers lie on spheres about it within {:.1} mm RMS, against {:.1} mm about the model's): {:.0} mm from the model's ({:+.0} mm anterior, {:+.0} mm superior)",
