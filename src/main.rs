@@ -89,6 +89,9 @@ mod cli {
             /// pose in 1 s between repetitions.
             #[arg(long, value_name = "SECONDS")]
             duration: Option<f64>,
+            /// The truth's trunk bends at a thoracic joint too (the throw moves it).
+            #[arg(long)]
+            thoracic: bool,
         },
         /// Benchmark: reconstruct the synthetic throw (default and paper models) on one thread
         /// and print real-time factors and the per-step cost breakdown, then one control
@@ -271,6 +274,18 @@ mod cli {
         /// (repeatable), e.g. `--map CLAV=STER`: for scaling, levels and tracking alike.
         #[arg(long = "map", value_name = "MARKER=LABEL")]
         map: Vec<String>,
+        /// The default model's trunk: one rigid torso (`rigid`), or an abdomen and a thorax
+        /// with a thoracic joint between them where the trial's trunk markers reject a rigid
+        /// trunk (`auto`) or always (`thoracic`); docs/decisions.md.
+        #[arg(long, value_enum, default_value = "rigid")]
+        spine: SpineArg,
+    }
+
+    #[derive(Clone, Copy, ValueEnum)]
+    enum SpineArg {
+        Auto,
+        Rigid,
+        Thoracic,
     }
 
     #[derive(Args)]
@@ -355,6 +370,7 @@ mod cli {
                 height_m: explicit.1,
                 sex: SexArg::table(self.sex),
                 mapping: Default::default(),
+                spine: Default::default(),
             };
             let mut scaled = model::scale::scale_to_static(&c, &traj, 0..traj.frames, &opts)
                 .map_err(|e| format!("{}: {e}", path.display()))?;
@@ -808,6 +824,11 @@ mod cli {
             }
             settings.control.root_first = !self.no_root_first;
             settings.refine_markers = !self.no_refine_markers;
+            settings.spine = match self.spine {
+                SpineArg::Auto => model::scale::Spine::Auto,
+                SpineArg::Rigid => model::scale::Spine::Rigid,
+                SpineArg::Thoracic => model::scale::Spine::Thoracic,
+            };
             settings.check_swaps = !self.no_swap_check;
             settings.extra_markers = !self.no_extra_markers;
             settings.force_plates = !self.no_force_plates;
@@ -1125,6 +1146,7 @@ mod cli {
                 gaps,
                 seed,
                 duration,
+                thoracic,
             } => {
                 let spec = markerspace::synth::SynthSpec {
                     motion: match motion {
@@ -1136,6 +1158,7 @@ mod cli {
                     gaps,
                     seed,
                     duration_s: duration,
+                    thoracic,
                     ..Default::default()
                 };
                 let s = markerspace::synth::synthesize(&spec)?;

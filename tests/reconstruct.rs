@@ -222,6 +222,100 @@ fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
 
+/// A trunk that bends at its thoracic spine too (the synthetic throw's truth with a thoracic
+/// joint, 1 mm noise, 3 gaps): the trunk's markers reject one rigid trunk (5 mm RMS against
+/// 0.8 mm on two joints), so the model gets the thoracic joint, and the targets hold
+/// for it as for the rigid trunk: markers RMS < 3 mm and max < 10 mm, every coordinate —
+/// the lumbar and thoracic ones too — within 1°, every torque with a peak of 10 N·m within
+/// 6 % of it (5 % asked, as `the_synthetic_throw_is_tracked_to_millimetres`). A rigid trunk
+/// (`Spine::Rigid`, the default) leaves the trunk's markers centimetres off; the rigid
+/// truth's trunk gets no thoracic joint (`Spine::Auto`).
+#[test]
+fn a_trunk_that_bends_at_the_thoracic_spine_gets_a_thoracic_joint() {
+    use markerspace::model::scale::Spine;
+    let s = synthesize(&SynthSpec {
+        motion: Motion::Throw,
+        noise_mm: 1.0,
+        gaps: 3,
+        seed: 4,
+        thoracic: true,
+        ..SynthSpec::default()
+    })
+    .unwrap();
+    let trial = c3d::read(&c3d::write(&s.trial).unwrap()).unwrap();
+    let st = c3d::read(&c3d::write(&s.static_trial).unwrap()).unwrap();
+    let trunk = |r: &markerspace::reconstruct::Reconstruction| {
+        ["C7", "T10", "CLAV", "STRN"]
+            .map(|m| r.summary.markers.get(m).map_or(f64::NAN, |s| s.rms_mm))
+    };
+    let auto = Settings {
+        spine: Spine::Auto,
+        ..Settings::default()
+    };
+    for st in [Some(&st), None] {
+        let r = run(&trial, st, &auto).unwrap();
+        let sm = &r.summary;
+        let fit = sm.thoracic_fit.expect("the trunk's markers were fitted");
+        println!(
+            "static {}: RMS {:.2} mm, max {:.2} mm; trunk on one joint {:.2} mm, on two {:?} mm; trunk markers {:.2?} mm",
+            st.is_some(),
+            sm.rms_mm,
+            sm.max_mm,
+            fit.one_joint_mm,
+            fit.two_joints_mm,
+            trunk(&r)
+        );
+        assert!(sm.thoracic_joint, "{fit:?}");
+        assert!(sm.rms_mm < 3.0, "marker RMS {:.2} mm", sm.rms_mm);
+        assert!(sm.max_mm < 10.0, "marker max {:.2} mm", sm.max_mm);
+        assert!(trunk(&r).iter().all(|&e| e < 2.0), "{:?}", trunk(&r));
+        if st.is_none() {
+            continue;
+        }
+        let mut bad = Vec::new();
+        for (name, e) in coordinate_rmse(&r, &s.truth) {
+            if name.starts_with("lumbar") || name.starts_with("thoracic") {
+                println!("  {name}: {e:.2}°");
+            }
+            if e >= 1.0 {
+                bad.push(format!("{name}: {e:.2}° RMS from the truth"));
+            }
+        }
+        for (name, e, peak) in torque_errors(&r, &s.truth, 10.0) {
+            if name.starts_with("lumbar") || name.starts_with("thoracic") {
+                println!(
+                    "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
+                    100.0 * e
+                );
+            }
+            if e >= 0.06 {
+                bad.push(format!(
+                    "{name}: torque RMSE {:.1} % of its peak",
+                    100.0 * e
+                ));
+            }
+        }
+        assert!(bad.is_empty(), "{}", bad.join("\n"));
+    }
+    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    println!("rigid trunk: trunk markers {:.2?} mm", trunk(&r));
+    assert!(!r.summary.thoracic_joint);
+    assert!(trunk(&r).iter().any(|&e| e > 5.0), "{:?}", trunk(&r));
+    // The rigid truth's trunk fits one rigid trunk within the noise: no thoracic joint.
+    let (_, trial, st) = synthetic(Motion::Throw, 1.0);
+    let r = run(&trial, Some(&st), &auto).unwrap();
+    let fit = r
+        .summary
+        .thoracic_fit
+        .expect("the trunk's markers were fitted");
+    println!("rigid truth: trunk on one joint {:.2} mm", fit.one_joint_mm);
+    assert!(
+        !r.summary.thoracic_joint && fit.one_joint_mm < 1.5,
+        "{fit:?}"
+    );
+    assert_eq!(fit.two_joints_mm, None);
+}
+
 /// The trial's first and last frames get torques of their own, near the truth's: the
 /// initial velocity is the second-order one-sided difference of the poses at frames 0–2
 /// (the forward difference, off by q̈h/2, had the controller spend the first frames taking

@@ -76,6 +76,7 @@ fn opts(variant: Variant) -> ScaleOptions {
         height_m: None,
         sex: None,
         mapping: Default::default(),
+        spine: Default::default(),
     }
 }
 

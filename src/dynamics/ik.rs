@@ -50,6 +50,25 @@ pub fn solve_pose(
     max_iterations: usize,
     posture: f64,
 ) -> Solution {
+    solve_pose_weighted(
+        model,
+        data,
+        targets,
+        max_iterations,
+        &vec![posture; model.nv],
+    )
+}
+
+/// [`solve_pose`] with a posture weight per degree of freedom: a large one holds that DOF
+/// where it starts (the thoracic joint in a static pose, which the trunk's markers do not
+/// tell from the lumbar joint's).
+pub fn solve_pose_weighted(
+    model: &Model,
+    data: &mut Data,
+    targets: &[Target],
+    max_iterations: usize,
+    posture: &[f64],
+) -> Solution {
     let nv = model.nv;
     let wsum: f64 = targets.iter().map(|t| t.weight).sum::<f64>().max(1e-12);
     data.qvel.iter_mut().for_each(|v| *v = 0.0);
@@ -126,14 +145,14 @@ pub fn solve_pose(
             jtr[k] = w.dot(&pn) + v.dot(&pf);
         }
         for i in 0..nv {
-            jtr[i] -= posture * offset[i];
+            jtr[i] -= posture[i] * offset[i];
         }
         let mut accepted = false;
         let mut converged = false;
         for _ in 0..10 {
             a.copy_from_slice(&jtj);
             for i in 0..nv {
-                a[i * nv + i] += posture + mu * (1.0 + jtj[i * nv + i]);
+                a[i * nv + i] += posture[i] + mu * (1.0 + jtj[i * nv + i]);
             }
             // Hinges held at a limit they are pushed against are left out of the step
             // (projected Gauss–Newton): a step clamped there afterwards is no longer the
@@ -163,9 +182,11 @@ pub fn solve_pose(
                 trial[adr] = trial[adr].clamp(lo, hi);
             }
             data.qpos.copy_from_slice(&trial);
-            let reg: f64 = (0..nv).map(|i| (offset[i] + step[i]).powi(2)).sum::<f64>() * posture;
+            let reg: f64 = (0..nv)
+                .map(|i| (offset[i] + step[i]).powi(2) * posture[i])
+                .sum::<f64>();
             let c = cost(model, data, targets);
-            let old_reg: f64 = offset.iter().map(|o| o * o).sum::<f64>() * posture;
+            let old_reg: f64 = (0..nv).map(|i| offset[i].powi(2) * posture[i]).sum::<f64>();
             if c + reg < current + old_reg {
                 for i in 0..nv {
                     offset[i] += step[i];

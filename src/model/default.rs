@@ -176,6 +176,12 @@ pub struct Dimensions {
     /// and superior (m): zero but where the trial's motion places it
     /// ([`crate::model::scale::functional_lumbar_centre`]).
     pub lumbar_offset: [f64; 2],
+    /// Whether the trunk bends at a thoracic joint too (the default variant only): an
+    /// abdomen (de Leva's middle trunk) on the lumbar joint and the thorax (his upper trunk)
+    /// on a thoracic joint (two hinges) [`THORACIC_JOINT_HEIGHT`] of the middle trunk above it, where
+    /// the trial's trunk markers reject one rigid trunk
+    /// ([`crate::model::scale::thoracic_joint_fit`]); otherwise one rigid torso.
+    pub thoracic_joint: bool,
     /// Sternoclavicular to glenohumeral joint centre, laterally.
     pub shoulder_half_width: f64,
     /// Overall size relative to de Leva's reference subject (for marker offsets).
@@ -189,6 +195,18 @@ pub fn lumbar_position(dims: &Dimensions) -> [f64; 2] {
         -0.03 * dims.scale + dims.lumbar_offset[0],
         dims.lumbar_height + dims.lumbar_offset[1],
     ]
+}
+
+/// The thoracic joint's height above the lumbar joint, as a fraction of the middle trunk
+/// (de Leva's omphalion to xiphion, the lumbar joint at its lower end): about the
+/// thoracolumbar junction (T12/L1), some 15 cm above the lumbar joint.
+pub const THORACIC_JOINT_HEIGHT: f64 = 0.7;
+
+/// The thoracic joint above the lumbar joint (m), for the trunk `dims` gives.
+pub fn thoracic_joint_height(sex: Sex, dims: &Dimensions) -> f64 {
+    let t = table(sex);
+    let (upt, mpt) = (t.upper_trunk.length, t.middle_trunk.length);
+    THORACIC_JOINT_HEIGHT * dims.trunk * mpt / (upt + mpt)
 }
 
 impl Dimensions {
@@ -209,6 +227,7 @@ impl Dimensions {
             hip_half_width: 0.085 * s,
             hip_offset: [0.0, 0.0],
             lumbar_offset: [0.0, 0.0],
+            thoracic_joint: false,
             shoulder_half_width: 0.17 * s,
             scale: s,
         }
@@ -284,20 +303,37 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
     let with_head = variant == Variant::Default;
     let cu = mpt + (1.0 - t.upper_trunk.com) * upt;
     let cm = (1.0 - t.middle_trunk.com) * mpt;
-    let mut torso_mass = mu + mm - if with_girdle { 2.0 * girdle_mass } else { 0.0 };
-    let mut torso_com_y = (mu * cu + mm * cm) / (mu + mm);
     let iu = inertia(&t.upper_trunk, mu, upt);
     let im = inertia(&t.middle_trunk, mm, mpt);
+    let thoracic = dims.thoracic_joint && variant == Variant::Default;
+    // Torso-frame points are given from the lumbar joint; with a thoracic joint the torso
+    // (the thorax) hangs from that joint, `oy` higher.
+    let oy = if thoracic {
+        thoracic_joint_height(subject.sex, dims)
+    } else {
+        0.0
+    };
+    let on_torso = |p: [f64; 3]| [p[0], p[1] - oy, p[2]];
+    let girdle = if with_girdle { 2.0 * girdle_mass } else { 0.0 };
     let parallel = |m: f64, dy: f64| m * dy * dy;
-    let mut ti = [
-        iu[0] + im[0] + parallel(mu, cu - torso_com_y) + parallel(mm, cm - torso_com_y),
-        iu[1] + im[1],
-        iu[2] + im[2] + parallel(mu, cu - torso_com_y) + parallel(mm, cm - torso_com_y),
-        0.0,
-        0.0,
-        0.0,
-    ];
-    let neck = [-0.02 * s, upt + mpt + 0.03 * s, 0.0];
+    let (mut torso_mass, mut torso_com_y, mut ti) = if thoracic {
+        (mu - girdle, cu - oy, [iu[0], iu[1], iu[2], 0.0, 0.0, 0.0])
+    } else {
+        let com = (mu * cu + mm * cm) / (mu + mm);
+        (
+            mu + mm - girdle,
+            com,
+            [
+                iu[0] + im[0] + parallel(mu, cu - com) + parallel(mm, cm - com),
+                iu[1] + im[1],
+                iu[2] + im[2] + parallel(mu, cu - com) + parallel(mm, cm - com),
+                0.0,
+                0.0,
+                0.0,
+            ],
+        )
+    };
+    let neck = on_torso([-0.02 * s, upt + mpt + 0.03 * s, 0.0]);
     let head_len = dims.head;
     let head_com_y = 0.05 * s + (1.0 - t.head.com) * head_len;
     if !with_head {
@@ -314,31 +350,71 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
         torso_mass = total;
         torso_com_y = new_y;
     }
-    b.body(
-        "torso",
-        "pelvis",
-        ball(
-            "lumbar",
-            1.0,
-            [
-                ("lumbar_extension", -90.0, 30.0),
-                ("lumbar_bending", -30.0, 30.0),
-                ("lumbar_rotation", -45.0, 45.0),
-            ],
-        ),
-        {
-            let [a, b] = lumbar_position(dims);
-            [a, b, 0.0]
-        },
-        torso_mass,
-        [0.0, torso_com_y, 0.0],
-        ti,
+    let lumbar = ball(
+        "lumbar",
+        1.0,
+        [
+            ("lumbar_extension", -90.0, 30.0),
+            ("lumbar_bending", -30.0, 30.0),
+            ("lumbar_rotation", -45.0, 45.0),
+        ],
     );
+    let lumbar_at = {
+        let [a, b] = lumbar_position(dims);
+        [a, b, 0.0]
+    };
+    if thoracic {
+        b.body(
+            "abdomen",
+            "pelvis",
+            lumbar,
+            lumbar_at,
+            mm,
+            [0.0, cm, 0.0],
+            im,
+        );
+        // The thorax on two hinges, extension then bending: with the lumbar joint's three
+        // rotations, the five DOFs of a thorax whose joint may move on a sphere about the
+        // lumbar joint. Axial rotation stays at the lumbar joint alone: the trunk's markers
+        // cannot tell the abdomen's twist from the thorax's (a third hinge would leave a
+        // direction no marker holds). A light intermediate body (5 % of the thorax; all of
+        // it there would not bend sideways with the thorax).
+        let light = 0.05;
+        let share = |i: [f64; 6], k: f64| [i[0] * k, i[1] * k, i[2] * k, 0.0, 0.0, 0.0];
+        b.body(
+            "thoracic_spine",
+            "abdomen",
+            hinge("thoracic_extension", [0.0, 0.0, 1.0], -45.0, 25.0),
+            [0.0, oy, 0.0],
+            light * torso_mass,
+            [0.0, torso_com_y, 0.0],
+            share(ti, light),
+        );
+        b.body(
+            "torso",
+            "thoracic_spine",
+            hinge("thoracic_bending", [1.0, 0.0, 0.0], -30.0, 30.0),
+            [0.0; 3],
+            (1.0 - light) * torso_mass,
+            [0.0, torso_com_y, 0.0],
+            share(ti, 1.0 - light),
+        );
+    } else {
+        b.body(
+            "torso",
+            "pelvis",
+            lumbar,
+            lumbar_at,
+            torso_mass,
+            [0.0, torso_com_y, 0.0],
+            ti,
+        );
+    }
     let top = upt + mpt;
-    b.marker("C7", "torso", [-0.09 * s, top + 0.04 * s, 0.0]);
-    b.marker("T10", "torso", [-0.12 * s, mpt + 0.02 * s, 0.0]);
-    b.marker("CLAV", "torso", [0.07 * s, top - 0.01 * s, 0.0]);
-    b.marker("STRN", "torso", [0.12 * s, mpt, 0.0]);
+    b.marker("C7", "torso", on_torso([-0.09 * s, top + 0.04 * s, 0.0]));
+    b.marker("T10", "torso", on_torso([-0.12 * s, mpt + 0.02 * s, 0.0]));
+    b.marker("CLAV", "torso", on_torso([0.07 * s, top - 0.01 * s, 0.0]));
+    b.marker("STRN", "torso", on_torso([0.12 * s, mpt, 0.0]));
     // RBAK sits on the right scapula (Plug-in Gait: "in the middle of the right scapula"),
     // so it moves with the shoulder girdle where the model has one. Its scapula-frame
     // position is the same point in the neutral pose (the girdle's joints at `sc` below).
@@ -350,7 +426,11 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             [-0.12 * s - sc[0], top - 0.08 * s - sc[1], 0.08 * s - sc[2]],
         );
     } else {
-        b.marker("RBAK", "torso", [-0.12 * s, top - 0.08 * s, 0.08 * s]);
+        b.marker(
+            "RBAK",
+            "torso",
+            on_torso([-0.12 * s, top - 0.08 * s, 0.08 * s]),
+        );
     }
     let head_parent = if with_head {
         b.body(
@@ -392,7 +472,7 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
         let up = |n: &str| format!("{}{n}", side.to_uppercase());
         let name = |n: &str| format!("{n}_{side}");
         // Shoulder girdle or not: where the humerus hangs from.
-        let sc = [0.03 * s, top - 0.02 * s, z * 0.025 * s];
+        let sc = on_torso([0.03 * s, top - 0.02 * s, z * 0.025 * s]);
         let gh_from_sc = [-0.035 * s, -0.01 * s, z * dims.shoulder_half_width];
         let arm_parent = if with_girdle {
             let cm = 0.0015 * bm;
@@ -663,5 +743,52 @@ mod tests {
                 "{name} missing in the paper variant"
             );
         }
+    }
+
+    /// The thoracic joint splits the torso without moving anything: in the neutral pose
+    /// every marker and the total mass are where the rigid torso has them, the whole-body
+    /// centre of mass within the girdle's share; the model gains the thoracic joint's two
+    /// DOFs.
+    #[test]
+    fn a_thoracic_joint_splits_the_torso_in_place() {
+        use crate::dynamics::{kinematics, Data};
+        let subject = Subject::default();
+        let mut dims = Dimensions::from_height(subject.sex, subject.height_m);
+        let rigid = Model::build(&build(Variant::Default, &subject, &dims)).unwrap();
+        dims.thoracic_joint = true;
+        let split = Model::build(&build(Variant::Default, &subject, &dims)).unwrap();
+        assert_eq!(split.nv, rigid.nv + 2);
+        let t = split.body("torso").unwrap();
+        let a = split.body("abdomen").unwrap();
+        let h = split.body("thoracic_spine").unwrap();
+        assert_eq!(split.body_parent[t], Some(h));
+        assert_eq!(split.body_parent[h], Some(a));
+        assert_eq!(split.joint_name[t], "thoracic_bending");
+        assert_eq!(split.joint_name[a], "lumbar");
+        // The paper variant keeps its one torso.
+        let paper = Model::build(&build(Variant::Paper, &subject, &dims)).unwrap();
+        assert!(paper.body("abdomen").is_none());
+        let pose = |m: &Model| {
+            let mut d = Data::new(m);
+            kinematics(m, &mut d);
+            let com = (0..m.nbody)
+                .map(|b| d.com[b] * m.body_mass[b])
+                .sum::<nalgebra::Vector3<f64>>()
+                / m.total_mass();
+            (d.marker_pos.clone(), com)
+        };
+        let ((mr, cr), (ms, cs)) = (pose(&rigid), pose(&split));
+        assert_eq!(rigid.marker_name, split.marker_name);
+        for (k, (a, b)) in mr.iter().zip(&ms).enumerate() {
+            assert!((a - b).norm() < 1e-12, "{} moved", rigid.marker_name[k]);
+        }
+        assert!((rigid.total_mass() - split.total_mass()).abs() < 1e-9);
+        // The shoulder girdle's 1 % of body mass now comes off the upper trunk, where the
+        // rigid torso took it off at the torso's centre of mass: 1.1 mm higher.
+        assert!(
+            (cr - cs).norm() < 2e-3,
+            "centre of mass moved {:.2e} m",
+            (cr - cs).norm()
+        );
     }
 }

@@ -8,7 +8,7 @@ use super::default::{self, build, Dimensions, Subject, Variant};
 use super::deleva::Sex;
 use super::{Model, ModelDescription};
 use crate::c3d::C3d;
-use crate::dynamics::ik::{solve_pose, Target};
+use crate::dynamics::ik::{solve_pose, solve_pose_weighted, Target};
 use crate::dynamics::{kinematics, Data};
 use crate::signal::mapping::{map_labels, Mapping};
 use crate::signal::Trajectories;
@@ -33,6 +33,38 @@ pub struct ScaleOptions {
     /// Marker mapping overrides, model marker → C3D label (as the reconstruction's own:
     /// a pelvis marker the automatic mapping missed must scale too).
     pub mapping: BTreeMap<String, String>,
+    /// Whether the trunk may bend at a thoracic joint.
+    pub spine: Spine,
+}
+
+/// The trunk of the default model: one rigid torso on the lumbar joint, or an abdomen and a
+/// thorax with a thoracic joint between them ([`Dimensions::thoracic_joint`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Spine {
+    /// One rigid torso (the default: on the shared trials the thoracic joint helped only the
+    /// pitch; docs/decisions.md).
+    #[default]
+    Rigid,
+    /// The thoracic joint where the motion trial's trunk markers reject a rigid trunk by
+    /// the margins of [`ThoracicFit::usable`].
+    Auto,
+    /// Always the thoracic joint (the default variant).
+    Thoracic,
+}
+
+impl Spine {
+    /// The spine named `auto`, `rigid` or `thoracic`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "rigid" => Ok(Self::Rigid),
+            "thoracic" => Ok(Self::Thoracic),
+            _ => Err(format!(
+                "spine {s:?}: expected \"auto\", \"rigid\" or \"thoracic\""
+            )),
+        }
+    }
 }
 
 /// The static fit of one marker.
@@ -97,6 +129,10 @@ pub struct Scaled {
     /// replaced the model's.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub functional_lumbar: Option<FunctionalLumbar>,
+    /// The trunk's fits with one joint and two ([`thoracic_joint_fit`]), where they were
+    /// made; `dimensions.thoracic_joint` says whether the second joint was added.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub thoracic: Option<ThoracicFit>,
 }
 
 /// Hip joint centres found from the motion: each thigh's markers (THI, KNE) expressed in the
@@ -333,6 +369,9 @@ impl FunctionalLumbar {
     }
 }
 
+/// How the warning of a functional lumbar joint begins.
+const FUNCTIONAL_LUMBAR_NOTE: &str = "lumbar joint from the trial's motion";
+
 /// [`FunctionalLumbar`] from the trial's frames, `model_lumbar` the model's lumbar joint
 /// relative to the regression's mid hip joint centre (anterior, superior; m); `None`
 /// without the pelvis markers, two trunk markers or 50 frames with them.
@@ -462,6 +501,266 @@ fn sphere_residual_about(pts: &[Vec<V3>], c: V3) -> f64 {
         count += d.len();
     }
     (sq / count.max(1) as f64).sqrt()
+}
+
+/// The thoracic joint from the motion: the trunk's markers (C7, T10, CLAV, STRN, those
+/// mapped) in the pelvis markers' frame, fitted by a rigid trunk on one midline ball joint
+/// (the model's lumbar joint, wherever the fit puts it) and by a thorax on two in series (the
+/// lumbar joint and a thoracic joint `height` above it, the abdomen between them). A trunk
+/// that bends along its spine (a seated reach over a box: its markers 7.5 mm RMS from any
+/// rigid trunk on one joint; a pitch 18 mm) or translates on the pelvis is followed by the
+/// second; a walk's trunk (2.4–2.9 mm) hardly needs it. Used where it explains the trunk's
+/// markers better by the margins of [`ThoracicFit::usable`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ThoracicFit {
+    /// RMS distance (mm) of the trunk's markers from the best rigid trunk on one midline
+    /// ball joint.
+    pub one_joint_mm: f64,
+    /// … and from the best thorax on two; not fitted (`None`) where one joint leaves less
+    /// than [`THORACIC_MIN_ONE_JOINT_MM`] and the joint is not asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub two_joints_mm: Option<f64>,
+    /// … and from the best thorax on two with the lumbar joint where the model has it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub two_joints_model_lumbar_mm: Option<f64>,
+    /// The lumbar joint for two joints in the pelvis markers' frame (origin mid-ASIS; x
+    /// anterior, y superior, z right; m): the fit's where it leaves the trunk's markers
+    /// [`FUNCTIONAL_LUMBAR_MIN_GAIN`] times nearer than the model's does, else the model's.
+    pub lumbar: [f64; 3],
+    /// That lumbar joint relative to the model's (mm).
+    pub from_model_mm: [f64; 3],
+    /// Trunk markers and frames fitted.
+    pub markers: usize,
+    /// Frames fitted (evenly spaced, at most [`THORACIC_FIT_FRAMES`]).
+    pub frames: usize,
+}
+
+/// The thoracic joint is added only where a rigid trunk on one joint leaves its markers at
+/// least this far off (RMS mm; the shared walks' 2.4–2.9 mm are skin and noise)…
+pub const THORACIC_MIN_ONE_JOINT_MM: f64 = 4.0;
+/// … and the thorax on two joints at most this fraction of it.
+pub const THORACIC_MAX_RATIO: f64 = 0.5;
+/// At most this many frames, evenly spaced, are fitted.
+pub const THORACIC_FIT_FRAMES: usize = 100;
+
+impl ThoracicFit {
+    /// Whether the model should bend at a thoracic joint.
+    pub fn usable(&self) -> bool {
+        let d = V3::from(self.from_model_mm);
+        self.one_joint_mm >= THORACIC_MIN_ONE_JOINT_MM
+            && self
+                .two_joints_mm
+                .is_some_and(|two| two <= THORACIC_MAX_RATIO * self.one_joint_mm)
+            && d.norm() <= FUNCTIONAL_LUMBAR_MAX_SHIFT_MM
+    }
+}
+
+/// [`ThoracicFit`] from the trial's frames, `model_lumbar` the model's lumbar joint relative
+/// to the regression's mid hip joint centre (anterior, superior; m), `height` the thoracic
+/// joint above it (m), `always`: fit two joints even where one fits within
+/// [`THORACIC_MIN_ONE_JOINT_MM`]; `None` without the pelvis markers, or two trunk markers seen
+/// together in 50 frames.
+pub fn thoracic_joint_fit(
+    traj: &Trajectories,
+    mapping: &Mapping,
+    model_lumbar: [f64; 2],
+    height: f64,
+    always: bool,
+) -> Option<ThoracicFit> {
+    let pelvis = PelvisPoints::find(mapping)?;
+    let n = traj.count();
+    let seen = |i: usize| (0..traj.frames).filter(|&f| traj.is_valid(f, i)).count();
+    let trunk: Vec<usize> = ["C7", "T10", "CLAV", "STRN"]
+        .iter()
+        .filter_map(|m| mapped_index(mapping, m))
+        .filter(|&i| seen(i) >= 50)
+        .collect();
+    if trunk.len() < 2 {
+        return None;
+    }
+    let usable: Vec<usize> = (0..traj.frames)
+        .filter(|&f| trunk.iter().all(|&i| traj.is_valid(f, i)) && pelvis.frame(traj, f).is_some())
+        .collect();
+    if usable.len() < 50 {
+        return None;
+    }
+    let step = usable.len().div_ceil(THORACIC_FIT_FRAMES);
+    let (mut reg_mid, mut sets) = (V3::zeros(), Vec::new());
+    for &f in usable.iter().step_by(step) {
+        let pf = pelvis.frame(traj, f)?;
+        reg_mid += pf.local((pf.hips.0 + pf.hips.1) / 2.0);
+        sets.push(
+            trunk
+                .iter()
+                .map(|&i| pf.local(V3::from(traj.pos[f * n + i])))
+                .collect::<Vec<V3>>(),
+        );
+    }
+    let reg_mid = reg_mid / sets.len() as f64;
+    let model = reg_mid + V3::new(model_lumbar[0], model_lumbar[1], 0.0);
+    let mut fit = TrunkFit::new(&sets, model);
+    let one = fit.converge(&sets, model, 0.0, FREE);
+    let two = (always || one * 1000.0 >= THORACIC_MIN_ONE_JOINT_MM).then(|| {
+        let free = fit.converge(&sets, model, height, FREE) * 1000.0;
+        // … and with the lumbar joint held where the model has it.
+        let mut held = TrunkFit::new(&sets, model);
+        held.converge(&sets, model, 0.0, HELD);
+        (free, held.converge(&sets, model, height, HELD) * 1000.0)
+    });
+    // The lumbar joint moves where the fit moves it enough to matter (a trunk's turns leave
+    // it free along a line: the synthetic throw's exact joint 11 mm off, for 0.75 against
+    // 0.76 mm).
+    let moved = two.is_some_and(|(free, held)| held >= FUNCTIONAL_LUMBAR_MIN_GAIN * free);
+    let lumbar = if moved { fit.centre } else { model };
+    Some(ThoracicFit {
+        one_joint_mm: one * 1000.0,
+        two_joints_mm: two.map(|t| t.0),
+        two_joints_model_lumbar_mm: two.map(|t| t.1),
+        lumbar: lumbar.into(),
+        from_model_mm: ((lumbar - model) * 1000.0).into(),
+        markers: trunk.len(),
+        frames: sets.len(),
+    })
+}
+
+/// [`TrunkFit::converge`]'s pull of the centre toward its prior (per point fitted): leaving it
+/// free but where the motion does not place it…
+const FREE: f64 = 1e-6;
+/// … and holding it there.
+const HELD: f64 = 1e6;
+
+/// The trunk's markers m_fk (frame f, marker k, in the pelvis frame) as
+/// c + ℓ u_f + R_f s_k: a joint at c on the midline, an abdomen of length ℓ pointing along
+/// the unit u_f (ℓ = 0: one rigid trunk on c), the thorax turned by R_f, its markers at s_k.
+/// Alternating least squares, each step exact for its block — per frame R_f (orthogonal
+/// Procrustes) and u_f, then c and the s_k together (linear) — so the residual never rises.
+struct TrunkFit {
+    centre: V3,
+    markers: Vec<V3>,
+    rot: Vec<Matrix3<f64>>,
+    dir: Vec<V3>,
+}
+
+impl TrunkFit {
+    fn new(sets: &[Vec<V3>], centre: V3) -> Self {
+        TrunkFit {
+            centre,
+            markers: sets[0].iter().map(|p| p - centre).collect(),
+            rot: vec![Matrix3::identity(); sets.len()],
+            dir: vec![V3::y(); sets.len()],
+        }
+    }
+
+    /// Fit with abdomen length `len`, starting from the current solution (a one-joint fit
+    /// is the two-joint one with the abdomen turned with the thorax: u_f = R_f ŷ, the markers
+    /// ℓ lower); returns the RMS residual (m). `prior` holds the centre where the motion
+    /// leaves it free (a trunk that hardly turns).
+    fn converge(&mut self, sets: &[Vec<V3>], prior: V3, len: f64, ridge: f64) -> f64 {
+        if len > 0.0 {
+            for (u, r) in self.dir.iter_mut().zip(&self.rot) {
+                *u = r * V3::y();
+            }
+            for s in self.markers.iter_mut() {
+                *s -= V3::y() * len;
+            }
+        }
+        let k = self.markers.len();
+        let count = (sets.len() * k) as f64;
+        let ridge = ridge * count;
+        let mut last = f64::INFINITY;
+        let mut rms = f64::INFINITY;
+        let mut b = vec![V3::zeros(); k];
+        for _ in 0..200 {
+            // Per frame: the thorax's turn, and the abdomen's direction.
+            let mut sq = 0.0;
+            for ((m, r), u) in sets
+                .iter()
+                .zip(self.rot.iter_mut())
+                .zip(self.dir.iter_mut())
+            {
+                for _ in 0..if len > 0.0 { 2 } else { 1 } {
+                    for (bk, mk) in b.iter_mut().zip(m) {
+                        *bk = mk - self.centre - *u * len;
+                    }
+                    *r = procrustes(&self.markers, &b);
+                    if len > 0.0 {
+                        let t = m
+                            .iter()
+                            .zip(&self.markers)
+                            .map(|(mk, sk)| mk - self.centre - *r * sk)
+                            .sum::<V3>();
+                        if t.norm() > 1e-12 {
+                            *u = t.normalize();
+                        }
+                    }
+                }
+            }
+            // The centre (x, y) and the markers' places, linear.
+            let nu = 2 + 3 * k;
+            let mut a = DMatrix::<f64>::zeros(nu, nu);
+            let mut rhs = DVector::<f64>::zeros(nu);
+            for ((m, r), u) in sets.iter().zip(&self.rot).zip(&self.dir) {
+                for (j, mk) in m.iter().enumerate() {
+                    let bk = mk - *u * len;
+                    let o = 2 + 3 * j;
+                    for p in 0..2 {
+                        a[(p, p)] += 1.0;
+                        rhs[p] += bk[p];
+                        for q in 0..3 {
+                            a[(p, o + q)] += r[(p, q)];
+                            a[(o + q, p)] += r[(p, q)];
+                        }
+                    }
+                    for q in 0..3 {
+                        a[(o + q, o + q)] += 1.0;
+                    }
+                    let rt = r.transpose() * bk;
+                    for q in 0..3 {
+                        rhs[o + q] += rt[q];
+                    }
+                }
+            }
+            for p in 0..2 {
+                a[(p, p)] += ridge;
+                rhs[p] += ridge * prior[p];
+            }
+            let Some(x) = a.cholesky().map(|c| c.solve(&rhs)) else {
+                break;
+            };
+            self.centre = V3::new(x[0], x[1], 0.0);
+            for (j, s) in self.markers.iter_mut().enumerate() {
+                *s = V3::new(x[2 + 3 * j], x[3 + 3 * j], x[4 + 3 * j]);
+            }
+            for ((m, r), u) in sets.iter().zip(&self.rot).zip(&self.dir) {
+                for (mk, sk) in m.iter().zip(&self.markers) {
+                    sq += (mk - self.centre - *u * len - r * sk).norm_squared();
+                }
+            }
+            rms = (sq / count).sqrt();
+            if last - rms < 1e-4 * last.max(1e-6) {
+                break;
+            }
+            last = rms;
+        }
+        rms
+    }
+}
+
+/// The rotation R minimising Σ |R s_k − b_k|² (orthogonal Procrustes, by the SVD of
+/// Σ b_k s_kᵀ).
+fn procrustes(s: &[V3], b: &[V3]) -> Matrix3<f64> {
+    let h = s
+        .iter()
+        .zip(b)
+        .fold(Matrix3::zeros(), |h, (s, b)| h + b * s.transpose());
+    let svd = h.svd(true, true);
+    match (svd.u, svd.v_t) {
+        (Some(u), Some(vt)) => {
+            let d = (u * vt).determinant().signum();
+            u * Matrix3::from_diagonal(&V3::new(1.0, 1.0, d)) * vt
+        }
+        _ => Matrix3::identity(),
+    }
 }
 
 /// A femur's axes from its hip centre and its KNE and THI markers: y from the knee marker to
@@ -620,7 +919,19 @@ pub fn scale_to_static(
     range: std::ops::Range<usize>,
     opts: &ScaleOptions,
 ) -> Result<Scaled, ScaleError> {
-    scale(c3d, traj, range, opts, false)
+    scale(c3d, traj, range, opts, false, None)
+}
+
+/// [`scale_to_static`] with the motion trial it is for (`trial`, its conditioned points):
+/// the trunk's joints are chosen from that motion ([`thoracic_joint_fit`]).
+pub fn scale_to_static_for_trial(
+    c3d: &C3d,
+    traj: &Trajectories,
+    range: std::ops::Range<usize>,
+    opts: &ScaleOptions,
+    trial: (&C3d, &Trajectories),
+) -> Result<Scaled, ScaleError> {
+    scale(c3d, traj, range, opts, false, Some(trial))
 }
 
 /// [`scale_to_static`] on frames `range` of a motion trial (no static trial): the hip and knee
@@ -635,7 +946,7 @@ pub fn scale_to_trial(
     range: std::ops::Range<usize>,
     opts: &ScaleOptions,
 ) -> Result<Scaled, ScaleError> {
-    scale(c3d, traj, range, opts, true)
+    scale(c3d, traj, range, opts, true, None)
 }
 
 fn scale(
@@ -644,6 +955,7 @@ fn scale(
     range: std::ops::Range<usize>,
     opts: &ScaleOptions,
     from_motion: bool,
+    trial: Option<(&C3d, &Trajectories)>,
 ) -> Result<Scaled, ScaleError> {
     let mut warnings = Vec::new();
     let generic_model = Model::build(&super::default::generic(opts.variant, &Subject::default()))
@@ -1005,7 +1317,7 @@ fn scale(
     dims.hip_offset = [hip_mid.dot(&x), hip_mid.dot(&y)];
     // The lumbar joint from the trial's motion, where it explains the trunk's motion better.
     let model_lumbar = default::lumbar_position(&dims);
-    let lumbar = from_motion
+    let mut lumbar = from_motion
         .then(|| functional_lumbar_centre(traj, &mapping, model_lumbar))
         .flatten()
         .filter(FunctionalLumbar::usable);
@@ -1013,7 +1325,7 @@ fn scale(
         let at = pelvis.world(l.joint.centre.into()) - mid_hjc;
         dims.lumbar_offset = [at.dot(&x) - model_lumbar[0], at.dot(&y) - model_lumbar[1]];
         warnings.push(format!(
-            "lumbar joint from the trial's motion (the trunk's markers lie on spheres about it within {:.1} mm RMS, against {:.1} mm about the model's): {:.0} mm from the model's ({:+.0} mm anterior, {:+.0} mm superior)",
+            "{FUNCTIONAL_LUMBAR_NOTE} (the trunk's markers lie on spheres about it within {:.1} mm RMS, against {:.1} mm about the model's): {:.0} mm from the model's ({:+.0} mm anterior, {:+.0} mm superior)",
             l.joint.residual_mm,
             l.model_residual_mm,
             (dims.lumbar_offset[0].powi(2) + dims.lumbar_offset[1].powi(2)).sqrt() * 1000.0,
@@ -1034,6 +1346,78 @@ fn scale(
         if (0.08..0.3).contains(&half) {
             dims.shoulder_half_width = half;
         }
+    }
+    // A thoracic joint where the trunk's markers reject one rigid trunk (the default
+    // variant; its lumbar joint then where that fit puts it).
+    let default_variant = opts.variant == Variant::Default;
+    if opts.spine == Spine::Thoracic && !default_variant {
+        warnings.push("the paper's model has one rigid torso: no thoracic joint".into());
+    }
+    // The motion the trunk's joints are fitted to: this trial's, or the motion trial's a
+    // static trial scales for.
+    let motion = match trial {
+        Some((c, t)) => Some((
+            t,
+            map_labels(&t.labels, &c.subject.label_prefixes, &names, &opts.mapping),
+        )),
+        None => from_motion.then(|| (traj, mapping.clone())),
+    };
+    let thoracic = motion
+        .as_ref()
+        .filter(|_| default_variant && opts.spine != Spine::Rigid)
+        .and_then(|(motion, motion_mapping)| {
+            let base = default::lumbar_position(&Dimensions {
+                lumbar_offset: [0.0, 0.0],
+                ..dims
+            });
+            thoracic_joint_fit(
+                motion,
+                motion_mapping,
+                base,
+                default::thoracic_joint_height(sex, &dims),
+                opts.spine == Spine::Thoracic,
+            )
+        });
+    let forced = opts.spine == Spine::Thoracic && default_variant;
+    let fitted = thoracic.filter(|t| forced || t.usable());
+    if forced || fitted.is_some() {
+        dims.thoracic_joint = true;
+    }
+    // The lumbar joint where the two-joint fit puts it (within the functional lumbar's
+    // margin of the model's), replacing a functional lumbar fitted for a rigid trunk.
+    if let Some(t) =
+        fitted.filter(|t| V3::from(t.from_model_mm).norm() <= FUNCTIONAL_LUMBAR_MAX_SHIFT_MM)
+    {
+        let base = default::lumbar_position(&Dimensions {
+            lumbar_offset: [0.0, 0.0],
+            ..dims
+        });
+        let at = pelvis.world(t.lumbar.into()) - mid_hjc;
+        dims.lumbar_offset = [at.dot(&x) - base[0], at.dot(&y) - base[1]];
+        lumbar = None;
+        warnings.retain(|w| !w.starts_with(FUNCTIONAL_LUMBAR_NOTE));
+        if let Some(clav) = get("CLAV") {
+            let trunk = (clav - mid_hjc).dot(&y) - default::lumbar_position(&dims)[1] + 0.01 * s;
+            if (0.2..0.8).contains(&trunk) {
+                dims.trunk = trunk;
+            }
+        }
+    }
+    match (dims.thoracic_joint, &thoracic) {
+        (true, Some(t)) => warnings.push(format!(
+            "a thoracic joint{}: the trunk's {} markers lie {:.1} mm RMS from a thorax on two joints, against {:.1} mm from a rigid trunk on one; the lumbar joint {:.0} mm from the model's ({:+.0} mm anterior, {:+.0} mm superior)",
+            if forced { " (--spine thoracic)" } else { ", from the trial's motion" },
+            t.markers,
+            t.two_joints_mm.unwrap_or(f64::NAN),
+            t.one_joint_mm,
+            (dims.lumbar_offset[0].powi(2) + dims.lumbar_offset[1].powi(2)).sqrt() * 1000.0,
+            dims.lumbar_offset[0] * 1000.0,
+            dims.lumbar_offset[1] * 1000.0
+        )),
+        (true, None) => warnings.push(
+            "a thoracic joint (--spine thoracic), where the model puts it: no trial motion of the trunk's markers to fit".into(),
+        ),
+        _ => {}
     }
     for k in ["thigh", "shank", "upper_arm", "forearm"] {
         if mean(k).is_none() {
@@ -1091,7 +1475,18 @@ fn scale(
             weight: 10.0,
         });
     }
-    solve_pose(&model, &mut data, &targets, 200, 1e-6);
+    // The thoracic joint is held straight in the static pose: the trunk's markers do not
+    // tell its bend from the lumbar joint's, and standing is the neutral of both.
+    let mut posture = vec![1e-6; model.nv];
+    if dims.thoracic_joint {
+        for b in ["thoracic_spine", "torso"]
+            .iter()
+            .filter_map(|n| model.body(n))
+        {
+            posture[model.dof_adr[b]] = 1e3;
+        }
+    }
+    solve_pose_weighted(&model, &mut data, &targets, 200, &posture);
     let static_qpos = data.qpos.clone();
     kinematics(&model, &mut data);
 
@@ -1185,6 +1580,7 @@ fn scale(
         attached: Vec::new(),
         functional_hips: hips,
         functional_lumbar: lumbar,
+        thoracic,
     })
 }
 

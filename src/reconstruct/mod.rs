@@ -16,8 +16,8 @@ use crate::dynamics::{self, Data};
 use crate::model::default::Variant;
 use crate::model::deleva::Sex;
 use crate::model::scale::{
-    attach_extra_markers, refine_marker_placement, root_pose_from_pelvis, scale_to_static,
-    Refinement, ScaleOptions, Scaled, REFINE_FRAMES,
+    attach_extra_markers, refine_marker_placement, root_pose_from_pelvis,
+    scale_to_static_for_trial, Refinement, ScaleOptions, Scaled, Spine, REFINE_FRAMES,
 };
 
 /// Rounds of [`refine_marker_placement`] (pose solves, then placements).
@@ -76,6 +76,8 @@ pub struct Settings {
     /// Apply the trial's force-platform loads to the feet ([`ground`]): joint torques with
     /// the ground reactions, the root's residual what they do not explain.
     pub force_plates: bool,
+    /// Whether the trunk may bend at a thoracic joint (the default model).
+    pub spine: Spine,
 }
 
 impl Settings {
@@ -109,6 +111,7 @@ impl Default for Settings {
             check_swaps: true,
             extra_markers: true,
             force_plates: true,
+            spine: Spine::Rigid,
         }
     }
 }
@@ -294,6 +297,12 @@ pub struct Summary {
     pub settings: RunSettings,
     /// Static fit RMS (mm).
     pub static_fit_rms_mm: f64,
+    /// Whether the model's trunk bends at a thoracic joint.
+    pub thoracic_joint: bool,
+    /// The trunk's fits with one joint and two, where the trial's motion was fitted
+    /// ([`crate::model::scale::thoracic_joint_fit`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub thoracic_fit: Option<crate::model::scale::ThoracicFit>,
     /// Model variant.
     pub variant: Variant,
     /// Warnings from conditioning, scaling and mapping.
@@ -677,6 +686,7 @@ fn prepare(
         height_m: settings.height_m,
         sex: settings.sex,
         mapping: settings.mapping.clone(),
+        spine: settings.spine,
     };
     let (mut scaled, scaled_from) = match static_trial {
         Some(st) => {
@@ -707,8 +717,14 @@ fn prepare(
             } else {
                 st
             };
-            let mut scaled = scale_to_static(st_scaled, &straj, 0..straj.frames, &opts)
-                .map_err(|e| input(format!("static trial: {e}")))?;
+            let mut scaled = scale_to_static_for_trial(
+                st_scaled,
+                &straj,
+                0..straj.frames,
+                &opts,
+                (trial, &traj),
+            )
+            .map_err(|e| input(format!("static trial: {e}")))?;
             // The standing foot is the subtalar's zero (a trial without a static one may
             // start in motion, so only here).
             crate::model::scale::zero_at_static(&mut scaled)
@@ -1766,6 +1782,8 @@ fn summarise(
         sex_source: scaled.sex_source,
         scaled_from,
         static_fit_rms_mm: scaled.rms_mm,
+        thoracic_joint: scaled.dimensions.thoracic_joint,
+        thoracic_fit: scaled.thoracic,
         placement_refinement: scaled.refinement.clone(),
         settings: RunSettings {
             control: settings.control.clone(),
@@ -1776,6 +1794,7 @@ fn summarise(
             check_swaps: settings.check_swaps,
             extra_markers: settings.extra_markers,
             force_plates: settings.force_plates,
+            spine: settings.spine,
             user_hierarchy: settings.hierarchy.is_some(),
             level_rule: settings.level_rule(),
         },
@@ -1809,6 +1828,8 @@ pub struct RunSettings {
     pub extra_markers: bool,
     /// Whether force-platform loads were applied (where the trial has any).
     pub force_plates: bool,
+    /// Whether the trunk could bend at a thoracic joint.
+    pub spine: Spine,
     /// The user's hierarchy was used (else the automatic one).
     pub user_hierarchy: bool,
     /// The automatic hierarchy's rule (unused when `user_hierarchy`).

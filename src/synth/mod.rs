@@ -10,7 +10,7 @@
 
 use crate::c3d::{Analog, C3d, Points};
 use crate::dynamics::{self, Data};
-use crate::model::default::{generic, Subject, Variant};
+use crate::model::default::{build, Dimensions, Subject, Variant};
 use crate::model::deleva::Sex;
 use crate::model::{ball_quat, JointKind, Model, ModelDescription};
 use crate::signal::gaps::NaturalSpline;
@@ -46,6 +46,10 @@ pub struct SynthSpec {
     /// Longer trials repeat the motion, returning to its first pose in 1 s between
     /// repetitions (a pitcher stepping back to the mound).
     pub duration_s: Option<f64>,
+    /// The truth's trunk bends at a thoracic joint too
+    /// ([`crate::model::default::Dimensions::thoracic_joint`]); the throw's thoracic
+    /// channels then move it.
+    pub thoracic: bool,
 }
 
 impl Default for SynthSpec {
@@ -57,6 +61,7 @@ impl Default for SynthSpec {
             seed: 1,
             rate: 120.0,
             duration_s: None,
+            thoracic: false,
         }
     }
 }
@@ -154,6 +159,20 @@ fn throw_script() -> Script {
                 "lumbar_bending",
                 &[
                     0.0, 0.0, 0.0, 0.0, -10.0, -15.0, -20.0, -25.0, -20.0, -10.0, 0.0,
+                ],
+            ),
+            // Only where the truth has a thoracic joint (`SynthSpec::thoracic`): the trunk's
+            // flexion and side bend shared with the thoracic spine.
+            c(
+                "thoracic_extension",
+                &[
+                    0.0, 5.0, 10.0, 10.0, 10.0, 5.0, 0.0, -10.0, -20.0, -25.0, -10.0,
+                ],
+            ),
+            c(
+                "thoracic_bending",
+                &[
+                    0.0, 0.0, 0.0, 5.0, -5.0, -10.0, -15.0, -15.0, -10.0, -5.0, 0.0,
                 ],
             ),
             c(
@@ -553,7 +572,12 @@ pub fn synthesize(spec: &SynthSpec) -> Result<Synthetic, String> {
         Some(d) if d.is_finite() && (0.1..=600.0).contains(&d) => repeated(script, d),
         Some(d) => return Err(format!("duration {d} s: expected 0.1 to 600")),
     };
-    let description = generic(Variant::Default, &script.subject);
+    let description = {
+        let subject = &script.subject;
+        let mut dims = Dimensions::from_height(subject.sex, subject.height_m);
+        dims.thoracic_joint = spec.thoracic;
+        build(Variant::Default, subject, &dims)
+    };
     let model = Model::build(&description).map_err(|e| e.to_string())?;
     let frames = (script.duration * spec.rate).round() as usize + 1;
     let h = 1e-4;

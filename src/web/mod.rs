@@ -284,6 +284,8 @@ struct WebSettings {
     refresh_mm: Option<f64>,
     /// Refine the markers' placement on the trial (default on).
     refine_markers: Option<bool>,
+    /// The trunk: `rigid` (default), `auto` or `thoracic`.
+    spine: Option<String>,
     /// Look for label swaps by the distances within segments (default on).
     check_swaps: Option<bool>,
     /// Attach the trial's other markers to segments (default on).
@@ -382,6 +384,9 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     }
     if let Some(r) = w.refine_markers {
         s.refine_markers = r;
+    }
+    if let Some(sp) = &w.spine {
+        s.spine = crate::model::scale::Spine::parse(sp).map_err(|e| JsError::new(&e))?;
     }
     if let Some(c) = w.check_swaps {
         s.check_swaps = c;
@@ -605,6 +610,7 @@ fn settings_json(s: &crate::reconstruct::Settings) -> String {
         "substeps": s.substeps,
         "max_step_mm": s.max_step_mm,
         "refine_markers": s.refine_markers,
+        "spine": s.spine,
         "check_swaps": s.check_swaps,
         "extra_markers": s.extra_markers,
         "force_plates": s.force_plates,
