@@ -48,10 +48,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let [first, last, step] = range[..] else {
         return Err(usage.into());
     };
+    // `spine=rigid|auto|thoracic` anywhere after the trial: the model's trunk.
+    let mut settings = Settings::default();
+    if let Some(sp) = args.iter().find_map(|a| a.strip_prefix("spine=")) {
+        settings.spine = markerspace::model::scale::Spine::parse(sp)?;
+    }
+    let rest: Vec<String> = rest
+        .iter()
+        .filter(|a| !a.starts_with("spine="))
+        .cloned()
+        .collect();
+    let rest = &rest[..];
     let r = reconstruct(
         &trial,
         static_trial.as_ref(),
-        &Settings::default(),
+        &settings,
         &mut |_, _| true,
         &|| 0.0,
     )?;

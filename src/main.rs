@@ -274,10 +274,10 @@ mod cli {
         /// (repeatable), e.g. `--map CLAV=STER`: for scaling, levels and tracking alike.
         #[arg(long = "map", value_name = "MARKER=LABEL")]
         map: Vec<String>,
-        /// The default model's trunk: one rigid torso (`rigid`), or an abdomen and a thorax
-        /// with a thoracic joint between them where the trial's trunk markers reject a rigid
-        /// trunk (`auto`) or always (`thoracic`); docs/decisions.md.
-        #[arg(long, value_enum, default_value = "rigid")]
+        /// The default model's trunk: an abdomen and a thorax with a thoracic joint between
+        /// them where the trial's trunk markers reject one rigid trunk (`auto`), always
+        /// (`thoracic`), or never (`rigid`); docs/decisions.md.
+        #[arg(long, value_enum, default_value = "auto")]
         spine: SpineArg,
     }
 

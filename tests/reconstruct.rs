@@ -228,8 +228,8 @@ fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
 /// for it as for the rigid trunk: markers RMS < 3 mm and max < 10 mm, every coordinate —
 /// the lumbar and thoracic ones too — within 1°, every torque with a peak of 10 N·m within
 /// 6 % of it (5 % asked, as `the_synthetic_throw_is_tracked_to_millimetres`). A rigid trunk
-/// (`Spine::Rigid`, the default) leaves the trunk's markers centimetres off; the rigid
-/// truth's trunk gets no thoracic joint (`Spine::Auto`).
+/// (`Spine::Rigid`) leaves the trunk's markers centimetres off; the rigid truth's trunk gets
+/// no thoracic joint.
 #[test]
 fn a_trunk_that_bends_at_the_thoracic_spine_gets_a_thoracic_joint() {
     use markerspace::model::scale::Spine;
@@ -297,7 +297,11 @@ fn a_trunk_that_bends_at_the_thoracic_spine_gets_a_thoracic_joint() {
         }
         assert!(bad.is_empty(), "{}", bad.join("\n"));
     }
-    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let rigid = Settings {
+        spine: Spine::Rigid,
+        ..Settings::default()
+    };
+    let r = run(&trial, Some(&st), &rigid).unwrap();
     println!("rigid trunk: trunk markers {:.2?} mm", trunk(&r));
     assert!(!r.summary.thoracic_joint);
     assert!(trunk(&r).iter().any(|&e| e > 5.0), "{:?}", trunk(&r));
@@ -1705,7 +1709,7 @@ fn coordinates_past_their_ranges_are_reported() {
 /// keep one cut-off through the release (`time_varying` off; with the time-varying
 /// low-pass the hand follows the release and the worst is 34° without the backstop); with
 /// it every coordinate of both stays within 0.5 rad of its range, plus what braking lets a
-/// fast joint overshoot (up to 8°), and their markers are as close (RMS within 1 mm).
+/// fast joint overshoot (up to 11°), and their markers are as close (RMS within 1 mm).
 #[test]
 fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
     for trial in ["pitch_obp.c3d", "xsens_basketball.c3d"] {
@@ -1731,8 +1735,9 @@ fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
             w.0, w.1, wo.0, wo.1, with.summary.rms_mm, without.summary.rms_mm
         );
         assert!(wo.0 > 90.0, "{trial}: without the backstop {wo:?}");
-        // Braking lets xsens' fast forearm overshoot by 8.1°.
-        assert!(w.0 < 0.5f64.to_degrees() + 10.0, "{trial}: {w:?}");
+        // Braking lets xsens' fast forearm overshoot by 10.9° (8.1° with a rigid trunk and
+        // the cutoff of 1e-2 rather than the thoracic joint's 1e-3).
+        assert!(w.0 < 0.5f64.to_degrees() + 12.0, "{trial}: {w:?}");
         assert!((with.summary.rms_mm - without.summary.rms_mm).abs() < 1.0);
     }
 }

@@ -42,13 +42,12 @@ pub struct ScaleOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Spine {
-    /// One rigid torso (the default: on the shared trials the thoracic joint helped only the
-    /// pitch; docs/decisions.md).
-    #[default]
-    Rigid,
     /// The thoracic joint where the motion trial's trunk markers reject a rigid trunk by
-    /// the margins of [`ThoracicFit::usable`].
+    /// the margins of [`ThoracicFit::usable`] (the default).
+    #[default]
     Auto,
+    /// Always one rigid torso.
+    Rigid,
     /// Always the thoracic joint (the default variant).
     Thoracic,
 }
@@ -539,7 +538,7 @@ pub struct ThoracicFit {
 /// least this far off (RMS mm; the shared walks' 2.4–2.9 mm are skin and noise)…
 pub const THORACIC_MIN_ONE_JOINT_MM: f64 = 4.0;
 /// … and the thorax on two joints at most this fraction of it.
-pub const THORACIC_MAX_RATIO: f64 = 0.5;
+pub const THORACIC_MAX_RATIO: f64 = 0.75;
 /// At most this many frames, evenly spaced, are fitted.
 pub const THORACIC_FIT_FRAMES: usize = 100;
 

@@ -34,6 +34,10 @@ use nalgebra::Vector3;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+/// The singularity-robust cutoff (of the most mobile markers' inverse effective mass) at
+/// most, where the model has a thoracic joint.
+pub const THORACIC_SINGULAR_THRESHOLD: f64 = 1e-3;
+
 /// Everything a reconstruction can be told.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
@@ -111,7 +115,7 @@ impl Default for Settings {
             check_swaps: true,
             extra_markers: true,
             force_plates: true,
-            spine: Spine::Rigid,
+            spine: Spine::Auto,
         }
     }
 }
@@ -916,6 +920,24 @@ fn simulate(
         tracked_markers,
         own_points,
     } = prepared;
+    // A thoracic joint moves the thorax across the abdomen's lever: a direction some 1/100
+    // as mobile as the hands', which the default singularity-robust cutoff (1e-2 of theirs)
+    // would drop (docs/decisions.md).
+    let capped;
+    let settings = if scaled.dimensions.thoracic_joint
+        && settings.control.singular_threshold > THORACIC_SINGULAR_THRESHOLD
+    {
+        warnings.push(format!(
+            "with the thoracic joint the singularity-robust cutoff is {THORACIC_SINGULAR_THRESHOLD:e} (not {:e}): the thorax's sway across the abdomen is some 1/100 as mobile as the hands",
+            settings.control.singular_threshold
+        ));
+        let mut c = settings.clone();
+        c.control.singular_threshold = THORACIC_SINGULAR_THRESHOLD;
+        capped = c;
+        &capped
+    } else {
+        settings
+    };
     // Levels.
     let marker_ids: Vec<usize> = tracked_markers.iter().map(|t| t.0).collect();
     let levels: Vec<Vec<usize>> = match &settings.hierarchy {
