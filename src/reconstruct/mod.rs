@@ -922,9 +922,12 @@ fn simulate(
     } = prepared;
     // A thoracic joint moves the thorax across the abdomen's lever: a direction some 1/100
     // as mobile as the hands', which the default singularity-robust cutoff (1e-2 of theirs)
-    // would drop (docs/decisions.md).
+    // would drop (docs/decisions.md). Only with the automatic root-first levels, with which
+    // 1e-3 was measured safe (the paper's levels diverge with it).
     let capped;
     let settings = if scaled.dimensions.thoracic_joint
+        && settings.hierarchy.is_none()
+        && settings.level_rule() == LevelRule::RootFirst
         && settings.control.singular_threshold > THORACIC_SINGULAR_THRESHOLD
     {
         warnings.push(format!(
