@@ -197,29 +197,43 @@ fn the_synthetic_throw_and_gait_recover_the_truth_from_exact_markers() {
             "{motion:?}: marker max {:.2} mm",
             sm.max_mm
         );
-        for (name, e) in coordinate_rmse(&r, &s.truth) {
-            println!("  {name}: {e:.2}°");
-            if e >= 1.0 {
-                bad.push(format!("{motion:?} {name}: {e:.2}° RMS from the truth"));
-            }
-        }
+        bad.extend(truth_failures(&r, &s.truth, 0.05, &format!("{motion:?}")));
         if motion == Motion::Gait {
             bad.extend(angle_rate_errors(&r, &s.truth, 0.12));
         }
-        for (name, e, peak) in torque_errors(&r, &s.truth, 10.0) {
-            println!(
-                "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
-                100.0 * e
-            );
-            if e >= 0.05 {
-                bad.push(format!(
-                    "{motion:?} {name}: torque RMSE {:.1} % of its peak",
-                    100.0 * e
-                ));
-            }
-        }
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
+
+/// The bounds against the truth, printed: every coordinate within 1° RMS, every joint
+/// torque with a peak of at least 10 N·m within `torque` of it (RMS). Failures as messages,
+/// each starting with `label`.
+fn truth_failures(
+    r: &markerspace::reconstruct::Reconstruction,
+    truth: &markerspace::synth::Truth,
+    torque: f64,
+    label: &str,
+) -> Vec<String> {
+    let mut bad = Vec::new();
+    for (name, e) in coordinate_rmse(r, truth) {
+        println!("  {name}: {e:.2}°");
+        if e >= 1.0 {
+            bad.push(format!("{label} {name}: {e:.2}° RMS from the truth"));
+        }
+    }
+    for (name, e, peak) in torque_errors(r, truth, 10.0) {
+        println!(
+            "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
+            100.0 * e
+        );
+        if e >= torque {
+            bad.push(format!(
+                "{label} {name}: torque RMSE {:.1} % of its peak",
+                100.0 * e
+            ));
+        }
+    }
+    bad
 }
 
 /// A trunk that bends at its thoracic spine too (the synthetic throw's truth with a thoracic
@@ -272,29 +286,7 @@ fn a_trunk_that_bends_at_the_thoracic_spine_gets_a_thoracic_joint() {
         if st.is_none() {
             continue;
         }
-        let mut bad = Vec::new();
-        for (name, e) in coordinate_rmse(&r, &s.truth) {
-            if name.starts_with("lumbar") || name.starts_with("thoracic") {
-                println!("  {name}: {e:.2}°");
-            }
-            if e >= 1.0 {
-                bad.push(format!("{name}: {e:.2}° RMS from the truth"));
-            }
-        }
-        for (name, e, peak) in torque_errors(&r, &s.truth, 10.0) {
-            if name.starts_with("lumbar") || name.starts_with("thoracic") {
-                println!(
-                    "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
-                    100.0 * e
-                );
-            }
-            if e >= 0.06 {
-                bad.push(format!(
-                    "{name}: torque RMSE {:.1} % of its peak",
-                    100.0 * e
-                ));
-            }
-        }
+        let bad = truth_failures(&r, &s.truth, 0.06, "thoracic throw");
         assert!(bad.is_empty(), "{}", bad.join("\n"));
     }
     let rigid = Settings {

@@ -577,16 +577,16 @@ pub fn thoracic_joint_fit(
     if trunk.len() < 2 {
         return None;
     }
-    let usable: Vec<usize> = (0..traj.frames)
-        .filter(|&f| trunk.iter().all(|&i| traj.is_valid(f, i)) && pelvis.frame(traj, f).is_some())
+    let usable: Vec<(usize, PelvisFrame)> = (0..traj.frames)
+        .filter(|&f| trunk.iter().all(|&i| traj.is_valid(f, i)))
+        .filter_map(|f| Some((f, pelvis.frame(traj, f)?)))
         .collect();
     if usable.len() < 50 {
         return None;
     }
     let step = usable.len().div_ceil(THORACIC_FIT_FRAMES);
     let (mut reg_mid, mut sets) = (V3::zeros(), Vec::new());
-    for &f in usable.iter().step_by(step) {
-        let pf = pelvis.frame(traj, f)?;
+    for (f, pf) in usable.iter().step_by(step) {
         reg_mid += pf.local((pf.hips.0 + pf.hips.1) / 2.0);
         sets.push(
             trunk
