@@ -565,8 +565,8 @@ fn the_shared_gait_trials_reconstruct_without_divergence() {
 /// meets since the pelvis comes first and every other marker follows in one level
 /// (`LevelRule::RootFirst`; with the paper's rule fp_type3's tibia wands reached 51 mm and
 /// walking2's heels 23.5 mm): every tracked marker under 10 mm RMS and 25 mm in every frame.
-/// pitch_obp and xsens_basketball do not (README), nor upper_limb_box's sternum (10.4 mm
-/// RMS, 7 of its 43 markers on the model).
+/// upper_limb_box since its trunk gets the thoracic joint (`Spine::Auto`; on a rigid trunk its
+/// sternum was 10.4 mm RMS). pitch_obp and xsens_basketball do not (README).
 #[test]
 fn trials_without_a_static_trial_meet_the_issues_bounds() {
     for trial in [
@@ -574,6 +574,7 @@ fn trials_without_a_static_trial_meet_the_issues_bounds() {
         "walking2.c3d",
         "gait_pig_dec.c3d",
         "bigparlove.c3d",
+        "upper_limb_box.c3d",
     ] {
         let r = run(&common::read_shared_c3d(trial), None, &Settings::default())
             .unwrap_or_else(|e| panic!("{trial}: {e}"));
@@ -583,6 +584,7 @@ fn trials_without_a_static_trial_meet_the_issues_bounds() {
             sm.rms_mm, sm.max_mm, sm.frames_over_20mm
         );
         assert_eq!(sm.settings.level_rule, LevelRule::RootFirst);
+        assert_eq!(sm.thoracic_joint, trial == "upper_limb_box.c3d", "{trial}");
         for (name, m) in &sm.markers {
             assert!(m.rms_mm < 10.0, "{trial}: {name} RMS {:.2} mm", m.rms_mm);
             assert!(m.max_mm < 25.0, "{trial}: {name} max {:.2} mm", m.max_mm);
