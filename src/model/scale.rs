@@ -1332,13 +1332,19 @@ fn scale(
             dims.lumbar_offset[1] * 1000.0
         ));
     }
-    if let (Some(clav), Some(l), Some(r)) = (
+    // The trunk from the lumbar joint to the sternoclavicular joints (CLAV 1 cm × size
+    // above them), where plausible.
+    let trunk_length = |dims: &Dimensions| {
+        get("CLAV")
+            .map(|clav| (clav - mid_hjc).dot(&y) - default::lumbar_position(dims)[1] + 0.01 * s)
+            .filter(|t| (0.2..0.8).contains(t))
+    };
+    if let (Some(_), Some(l), Some(r)) = (
         get("CLAV"),
         centres.iter().find(|c| c.0 == "humerus_l"),
         centres.iter().find(|c| c.0 == "humerus_r"),
     ) {
-        let trunk = (clav - mid_hjc).dot(&y) - default::lumbar_position(&dims)[1] + 0.01 * s;
-        if (0.2..0.8).contains(&trunk) {
+        if let Some(trunk) = trunk_length(&dims) {
             dims.trunk = trunk;
         }
         let half = (r.1 - l.1).norm() / 2.0 - 0.025 * s;
@@ -1361,14 +1367,15 @@ fn scale(
         )),
         None => from_motion.then(|| (traj, mapping.clone())),
     };
+    // The model's own lumbar joint (without a functional one's offset).
+    let base = default::lumbar_position(&Dimensions {
+        lumbar_offset: [0.0, 0.0],
+        ..dims
+    });
     let thoracic = motion
         .as_ref()
         .filter(|_| default_variant && opts.spine != Spine::Rigid)
         .and_then(|(motion, motion_mapping)| {
-            let base = default::lumbar_position(&Dimensions {
-                lumbar_offset: [0.0, 0.0],
-                ..dims
-            });
             thoracic_joint_fit(
                 motion,
                 motion_mapping,
@@ -1387,19 +1394,12 @@ fn scale(
     if let Some(t) =
         fitted.filter(|t| V3::from(t.from_model_mm).norm() <= FUNCTIONAL_LUMBAR_MAX_SHIFT_MM)
     {
-        let base = default::lumbar_position(&Dimensions {
-            lumbar_offset: [0.0, 0.0],
-            ..dims
-        });
         let at = pelvis.world(t.lumbar.into()) - mid_hjc;
         dims.lumbar_offset = [at.dot(&x) - base[0], at.dot(&y) - base[1]];
         lumbar = None;
         warnings.retain(|w| !w.starts_with(FUNCTIONAL_LUMBAR_NOTE));
-        if let Some(clav) = get("CLAV") {
-            let trunk = (clav - mid_hjc).dot(&y) - default::lumbar_position(&dims)[1] + 0.01 * s;
-            if (0.2..0.8).contains(&trunk) {
-                dims.trunk = trunk;
-            }
+        if let Some(trunk) = trunk_length(&dims) {
+            dims.trunk = trunk;
         }
     }
     match (dims.thoracic_joint, &thoracic) {
