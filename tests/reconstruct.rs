@@ -357,6 +357,14 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
     assert!(sm.max_mm < 10.0, "marker max {:.2} mm", sm.max_mm);
     assert_eq!(sm.markers.len(), 40);
     assert_eq!(sm.scaled_from, "static");
+    // The synthetic markers sit rigidly on their segments: the soft-tissue floor of each
+    // segment is its 1 mm noise less what a rigid fit absorbs, and no warning names one.
+    assert!(!sm.rigid_floor.is_empty());
+    for f in &sm.rigid_floor {
+        assert!(f.rms_mm < 1.0, "{}: floor {:.2} mm", f.body, f.rms_mm);
+        assert!(f.reconstruction_rms_mm >= f.rms_mm, "{f:?}");
+    }
+    assert!(!sm.warnings.iter().any(|w| w.contains("rigid_floor")));
     let rmse = coordinate_rmse(&r, &s.truth);
     for (name, e) in &rmse {
         println!("  {name}: {e:.2}°");
@@ -1704,6 +1712,7 @@ fn coordinates_past_their_ranges_are_reported() {
 /// low-pass the hand follows the release and the worst is 34° without the backstop); with
 /// it every coordinate of both stays within 0.5 rad of its range, plus what braking lets a
 /// fast joint overshoot (up to 11°), and their markers are as close (RMS within 1 mm).
+/// Their segments' soft-tissue floors (`Summary::rigid_floor`) are checked on the same runs.
 #[test]
 fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
     for trial in ["pitch_obp.c3d", "xsens_basketball.c3d"] {
@@ -1733,6 +1742,31 @@ fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
         // the cutoff of 1e-2 rather than the thoracic joint's 1e-3).
         assert!(w.0 < 0.5f64.to_degrees() + 12.0, "{trial}: {w:?}");
         assert!((with.summary.rms_mm - without.summary.rms_mm).abs() < 1.0);
+        // Why neither meets the per-marker bounds, in part: markers that move
+        // against each other on one segment. The floor is a floor (the reconstruction's
+        // error over each segment's markers is never below it), and pitch_obp's four trunk
+        // markers move so on the thorax that no rigid thorax keeps all of them within
+        // 10 mm RMS (11.2 mm: C7 13.0, T10 11.5).
+        for f in &with.summary.rigid_floor {
+            println!(
+                "  {} ({}): floor {:.1} mm RMS, worst ≥ {:.0} mm; tracked at {:.1}",
+                f.body,
+                f.markers.join(" "),
+                f.rms_mm,
+                f.max_mm,
+                f.reconstruction_rms_mm
+            );
+            assert!(f.reconstruction_rms_mm >= f.rms_mm, "{trial}: {f:?}");
+        }
+        if trial == "pitch_obp.c3d" {
+            let torso = with.summary.rigid_floor.iter().find(|f| f.body == "torso");
+            assert!(torso.is_some_and(|f| f.rms_mm > 10.0), "{torso:?}");
+            assert!(with
+                .summary
+                .warnings
+                .iter()
+                .any(|w| w.contains("rigid_floor") && w.contains("torso (C7")));
+        }
     }
 }
 

@@ -325,6 +325,89 @@ pub struct Summary {
     /// Coordinates the motion takes past the model's ranges, the farthest first (also
     /// named in a warning).
     pub range_excursions: Vec<RangeExcursion>,
+    /// Per segment with two or more tracked markers, the soft-tissue floor: how closely any
+    /// rigid segment can carry its markers, against the reconstruction's error there
+    /// ([`SegmentFloor`]), the highest first.
+    pub rigid_floor: Vec<SegmentFloor>,
+}
+
+/// The soft-tissue floor of one segment's tracked markers ([`segment_floors`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SegmentFloor {
+    /// The model body that carries them.
+    pub body: String,
+    /// Its tracked markers (model names).
+    pub markers: Vec<String>,
+    /// Frames where all of them were valid.
+    pub frames: usize,
+    /// RMS distance of those markers from their best rigid fit over those frames (mm): no
+    /// rigid segment, however the model is scaled or posed, tracks them closer on average
+    /// ([`crate::signal::rigid::rigid_floor`]).
+    pub rms_mm: f64,
+    /// Some frame has one of them at least this far off in any rigid-segment model (mm).
+    pub max_mm: f64,
+    /// Per marker, its RMS distance from the best rigid fit (mm).
+    pub marker_rms_mm: BTreeMap<String, f64>,
+    /// The reconstruction's RMS error over the same markers and frames (mm), which
+    /// cannot be below `rms_mm`.
+    pub reconstruction_rms_mm: f64,
+}
+
+/// A segment whose markers' rigid floor is at least this (mm) is named in a warning.
+pub const FLOOR_WARN_MM: f64 = 5.0;
+
+/// Per model body with two or more tracked markers, how closely any rigid segment can
+/// carry them over the reconstructed frames (`first..`), the highest floor first.
+fn segment_floors(
+    model: &Model,
+    tracked: &[(usize, usize, usize)],
+    out: &Recorder,
+    traj: &Trajectories,
+    first: usize,
+) -> Vec<SegmentFloor> {
+    let mut by_body: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for (k, &(m, _, _)) in tracked.iter().enumerate() {
+        by_body.entry(model.marker_body[m]).or_default().push(k);
+    }
+    let mut floors: Vec<SegmentFloor> = by_body
+        .into_iter()
+        .filter_map(|(b, ks)| {
+            let points: Vec<usize> = ks.iter().map(|&k| tracked[k].1).collect();
+            let floor = crate::signal::rigid::rigid_floor(traj, &points, first..traj.frames)?;
+            let names: Vec<String> = ks
+                .iter()
+                .map(|&k| model.marker_name[tracked[k].0].clone())
+                .collect();
+            // The reconstruction over the frames the floor used.
+            let (mut sq, mut n) = (0.0, 0usize);
+            for f in first..traj.frames {
+                if points.iter().all(|&p| traj.is_valid(f, p)) {
+                    for &k in &ks {
+                        let e = out.errors[f][k];
+                        if e.is_finite() {
+                            sq += e * e;
+                            n += 1;
+                        }
+                    }
+                }
+            }
+            Some(SegmentFloor {
+                body: model.body_name[b].clone(),
+                marker_rms_mm: names
+                    .iter()
+                    .cloned()
+                    .zip(floor.point_rms_m.iter().map(|r| r * 1000.0))
+                    .collect(),
+                markers: names,
+                frames: floor.frames,
+                rms_mm: floor.rms_m * 1000.0,
+                max_mm: floor.max_m * 1000.0,
+                reconstruction_rms_mm: (sq / n.max(1) as f64).sqrt() * 1000.0,
+            })
+        })
+        .collect();
+    floors.sort_by(|a, b| b.rms_mm.total_cmp(&a.rms_mm));
+    floors
 }
 
 /// The body mass the force platforms weigh: over the frames of single support on them
@@ -1374,6 +1457,28 @@ fn simulate(
         &single_support,
     );
     summary.mass_from_platforms = platform_mass;
+    summary.rigid_floor = segment_floors(&model, &tracked, &out, &traj, first);
+    let over: Vec<String> = summary
+        .rigid_floor
+        .iter()
+        .filter(|s| s.rms_mm >= FLOOR_WARN_MM)
+        .map(|s| {
+            format!(
+                "{} ({}) {:.1} mm RMS, worst ≥ {:.0} mm (tracked at {:.1})",
+                s.body,
+                s.markers.join(", "),
+                s.rms_mm,
+                s.max_mm,
+                s.reconstruction_rms_mm
+            )
+        })
+        .collect();
+    if !over.is_empty() {
+        summary.warnings.push(format!(
+            "markers that move against each other on one segment (soft tissue, a wobbling wand, a marker knocked, or a joint the model lacks): no rigid segment can carry them closer than {} (summary.json rigid_floor)",
+            over.join("; ")
+        ));
+    }
     summary.range_excursions = range_excursions(
         &model,
         &out.qpos[first..],
@@ -1830,6 +1935,7 @@ fn summarise(
         root_residual,
         mass_from_platforms: None,
         range_excursions: Vec::new(),
+        rigid_floor: Vec::new(),
     }
 }
 

@@ -470,6 +470,149 @@ fn consistent_runs(d: &[f64], tol: &dyn Fn(usize) -> f64) -> Vec<bool> {
     ok
 }
 
+/// How closely any rigid segment can carry one set of markers ([`rigid_floor`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RigidFloor {
+    /// The points (trajectory indices) analysed, in the order given.
+    #[serde(skip)]
+    pub points: Vec<usize>,
+    /// Frames where all of them were valid (the analysis' frames).
+    pub frames: usize,
+    /// RMS distance of the markers from the best rigid fit over those frames (m): no rigid
+    /// body that carries all of them, in whatever pose per frame, fits them closer on
+    /// average (to the fit's convergence), so at least one of them has at least this RMS
+    /// error in any rigid-segment reconstruction.
+    pub rms_m: f64,
+    /// Per point, its RMS distance from that fit (m).
+    pub point_rms_m: Vec<f64>,
+    /// A bound on the worst error (m): the largest range of a pair's distance, over four.
+    /// At every frame a rigid body's two markers are off by at least the difference
+    /// between the measured and the body's (constant) distance together, so some frame
+    /// has one of them at least this far off.
+    pub max_m: f64,
+}
+
+/// Fewest frames with every marker of a set valid for [`rigid_floor`] to judge it.
+pub const FLOOR_MIN_FRAMES: usize = 10;
+/// Rounds of generalised Procrustes analysis at most (it stops when the mean shape moves
+/// less than 1 µm).
+const GPA_ROUNDS: usize = 50;
+
+/// The soft-tissue floor of a set of markers meant to sit on one rigid segment: their
+/// least-squares rigid fit over `frames` of `traj`, by generalised Procrustes analysis
+/// (Gower 1975: the mean shape and each frame's rotation alternately; the rotation by the
+/// polar decomposition of the frame's cross-covariance, iterated from the previous frame's,
+/// Müller et al. 2016), over the frames where all `points` are valid. Markers that move
+/// against each other (skin over bone, a wobbling wand, a marker knocked, a segment the
+/// model does not have) leave a residual that no rigid model, however scaled or posed,
+/// removes. `None` for fewer than two points or [`FLOOR_MIN_FRAMES`] frames.
+pub fn rigid_floor(
+    traj: &super::Trajectories,
+    points: &[usize],
+    frames: std::ops::Range<usize>,
+) -> Option<RigidFloor> {
+    use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+    let n = points.len();
+    if n < 2 {
+        return None;
+    }
+    let np = traj.count();
+    let used: Vec<usize> = frames
+        .filter(|&f| points.iter().all(|&p| traj.is_valid(f, p)))
+        .collect();
+    if used.len() < FLOOR_MIN_FRAMES {
+        return None;
+    }
+    // Each frame's markers about their centroid.
+    let mut x: Vec<Vector3<f64>> = Vec::with_capacity(used.len() * n);
+    for &f in &used {
+        let at = |p: usize| Vector3::from(traj.pos[f * np + p]);
+        let c = points.iter().map(|&p| at(p)).sum::<Vector3<f64>>() / n as f64;
+        x.extend(points.iter().map(|&p| at(p) - c));
+    }
+    let mut shape: Vec<Vector3<f64>> = x[..n].to_vec();
+    let mut rot = vec![UnitQuaternion::identity(); used.len()];
+    // The rotation that best turns `from` onto `to`, from `q`: R = polar factor of
+    // Σ to·fromᵀ, by Müller's fixed-point iteration.
+    let fit = |q: &mut UnitQuaternion<f64>, from: &[Vector3<f64>], to: &[Vector3<f64>]| {
+        let a: Matrix3<f64> = from.iter().zip(to).map(|(s, t)| t * s.transpose()).sum();
+        for _ in 0..100 {
+            let r = q.to_rotation_matrix();
+            let r = r.matrix();
+            let mut w = Vector3::zeros();
+            let mut d = 0.0;
+            for k in 0..3 {
+                w += r.column(k).cross(&a.column(k));
+                d += r.column(k).dot(&a.column(k));
+            }
+            let w = w / (d.abs() + 1e-12);
+            let angle = w.norm();
+            if angle < 1e-12 {
+                break;
+            }
+            *q = UnitQuaternion::from_scaled_axis(w) * *q;
+            if angle < 1e-10 {
+                break;
+            }
+        }
+    };
+    for _ in 0..GPA_ROUNDS {
+        // Each frame turned onto the shape: R_fᵀ x_f ≈ s.
+        let mut mean = vec![Vector3::zeros(); n];
+        let mut q = rot[0];
+        for (k, r) in rot.iter_mut().enumerate() {
+            let xf = &x[k * n..(k + 1) * n];
+            fit(&mut q, &shape, xf);
+            *r = q;
+            for (m, v) in mean.iter_mut().zip(xf) {
+                *m += q.inverse_transform_vector(v);
+            }
+        }
+        let moved = mean
+            .iter()
+            .zip(&shape)
+            .map(|(m, s)| (m / used.len() as f64 - s).norm())
+            .fold(0.0, f64::max);
+        for (s, m) in shape.iter_mut().zip(&mean) {
+            *s = m / used.len() as f64;
+        }
+        if moved < 1e-6 {
+            break;
+        }
+    }
+    // Residuals with the final shape, each frame's rotation fitted to it.
+    let mut sq = vec![0.0; n];
+    let mut q = rot[0];
+    for k in 0..used.len() {
+        let xf = &x[k * n..(k + 1) * n];
+        fit(&mut q, &shape, xf);
+        for (j, (s, v)) in shape.iter().zip(xf).enumerate() {
+            sq[j] += (q.inverse_transform_vector(v) - s).norm_squared();
+        }
+    }
+    let point_rms_m: Vec<f64> = sq.iter().map(|s| (s / used.len() as f64).sqrt()).collect();
+    let rms_m = (sq.iter().sum::<f64>() / (used.len() * n) as f64).sqrt();
+    let mut max_m = 0.0f64;
+    for a in 0..n {
+        for b in a + 1..n {
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for k in 0..used.len() {
+                let d = (x[k * n + a] - x[k * n + b]).norm();
+                lo = lo.min(d);
+                hi = hi.max(d);
+            }
+            max_m = max_m.max((hi - lo) / 4.0);
+        }
+    }
+    Some(RigidFloor {
+        points: points.to_vec(),
+        frames: used.len(),
+        rms_m,
+        point_rms_m,
+        max_m,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -567,5 +710,130 @@ mod tests {
         let labels = p.labels.clone();
         let w = r.warnings(&labels, 1);
         assert!(w[0].contains("A3 7 frame(s) from frame 121"), "{w:?}");
+    }
+}
+
+#[cfg(test)]
+mod floor_tests {
+    use super::super::{SampleState, Trajectories};
+    use super::*;
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    /// `frames` frames of `shape(f)` (per marker, body frame), turned fast and far per frame
+    /// and moved, plus `noise` (m) of a deterministic pseudo-random kind.
+    fn moving(
+        frames: usize,
+        shape: impl Fn(usize) -> Vec<Vector3<f64>>,
+        noise: f64,
+    ) -> Trajectories {
+        let n = shape(0).len();
+        let mut pos = Vec::with_capacity(frames * n);
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for f in 0..frames {
+            let t = f as f64 * 0.37;
+            let q = UnitQuaternion::from_euler_angles(2.0 * t, 1.3 * t.sin(), 0.7 * t);
+            let o = Vector3::new(t.cos(), 0.5 * t, 1.0);
+            for s in shape(f) {
+                let p = q * s + o + Vector3::new(rnd(), rnd(), rnd()) * noise;
+                pos.push([p.x, p.y, p.z]);
+            }
+        }
+        Trajectories {
+            labels: (0..n).map(|i| format!("M{i}")).collect(),
+            rate: 100.0,
+            first_frame: 1,
+            frames,
+            vel: vec![[0.0; 3]; pos.len()],
+            acc: vec![[0.0; 3]; pos.len()],
+            state: vec![SampleState::Measured; pos.len()],
+            pos,
+            cutoff_hz: vec![None; n],
+            raised: vec![None; n],
+            up: [0.0, 0.0, 1.0],
+            gravity: [0.0, 0.0, -9.81],
+        }
+    }
+
+    fn cluster() -> Vec<Vector3<f64>> {
+        vec![
+            Vector3::new(0.1, 0.0, 0.0),
+            Vector3::new(0.0, 0.12, 0.02),
+            Vector3::new(-0.05, -0.03, 0.09),
+            Vector3::new(0.02, -0.08, -0.04),
+        ]
+    }
+
+    #[test]
+    fn a_rigid_cluster_turned_fast_has_no_floor_but_its_noise() {
+        let exact = moving(300, |_| cluster(), 0.0);
+        let r = rigid_floor(&exact, &[0, 1, 2, 3], 0..300).unwrap();
+        assert_eq!(r.frames, 300);
+        assert!(r.rms_m < 1e-9 && r.max_m < 1e-9, "{r:?}");
+        // Uniform noise of ±1 mm: 0.58 mm RMS per coordinate, 1 mm in 3D; a rigid fit
+        // absorbs the share of its six DOFs in the twelve coordinates: √(1 − 6/12) mm.
+        let noisy = moving(300, |_| cluster(), 1e-3);
+        let r = rigid_floor(&noisy, &[0, 1, 2, 3], 0..300).unwrap();
+        assert!((0.62e-3..0.8e-3).contains(&r.rms_m), "{r:?}");
+    }
+
+    #[test]
+    fn a_pair_whose_distance_swings_has_the_pairs_bound() {
+        // The second marker slides ±10 mm along the pair's line: distance 0.2 ± 0.01 m.
+        let a = 0.01;
+        let t = moving(
+            400,
+            |f| {
+                let d = 0.2 + a * (f as f64 * 0.1).sin();
+                vec![Vector3::zeros(), Vector3::new(d, 0.0, 0.0)]
+            },
+            0.0,
+        );
+        let r = rigid_floor(&t, &[0, 1], 0..400).unwrap();
+        // The best rigid pair splits each frame's difference from the mean distance: each
+        // marker off by |d − d̄| / 2, RMS a / (2√2); the worst bound (2a) / 4.
+        let want = a / (2.0 * 2f64.sqrt());
+        assert!((r.rms_m - want).abs() < 0.02 * want, "{r:?} against {want}");
+        assert!((r.point_rms_m[1] - want).abs() < 0.02 * want, "{r:?}");
+        assert!((r.max_m - a / 2.0).abs() < 1e-4, "{r:?}");
+    }
+
+    #[test]
+    fn one_marker_moving_on_its_cluster_is_found_and_bounded_by_the_truth() {
+        // The third marker slides ±15 mm on the cluster: the truth's rigid shape (the
+        // cluster) leaves exactly that marker's displacement, and the best fit can only
+        // do better — but not much, since three markers hold the cluster.
+        let a = 0.015;
+        let t = moving(
+            500,
+            |f| {
+                let mut c = cluster();
+                c[2] += Vector3::new(0.3, 1.0, -0.5).normalize() * a * (f as f64 * 0.05).sin();
+                c
+            },
+            0.0,
+        );
+        let r = rigid_floor(&t, &[0, 1, 2, 3], 0..500).unwrap();
+        let truth = (a * a / 2.0 / 4.0).sqrt();
+        assert!(r.rms_m <= truth, "{r:?} against the truth's {truth}");
+        assert!(r.rms_m > 0.7 * truth, "{r:?} against the truth's {truth}");
+        let worst = (0..4).max_by(|&i, &j| r.point_rms_m[i].total_cmp(&r.point_rms_m[j]));
+        assert_eq!(worst, Some(2), "{r:?}");
+    }
+
+    #[test]
+    fn too_few_points_or_frames_are_not_judged() {
+        let mut t = moving(50, |_| cluster(), 0.0);
+        assert!(rigid_floor(&t, &[1], 0..50).is_none());
+        for f in 0..45 {
+            t.state[f * 4 + 3] = SampleState::Missing;
+        }
+        assert!(rigid_floor(&t, &[0, 1, 2, 3], 0..50).is_none());
+        assert_eq!(rigid_floor(&t, &[0, 1, 2], 0..50).unwrap().frames, 50);
     }
 }
