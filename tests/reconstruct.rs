@@ -545,6 +545,7 @@ fn the_shared_gait_trials_reconstruct_without_divergence() {
             assert!(m.rms_mm < 10.0, "{trial}: {name} RMS {:.2} mm", m.rms_mm);
         }
         assert!(sm.max_mm < 25.0, "{trial}: marker max {:.2} mm", sm.max_mm);
+        assert!(sm.toe_markers_on_toes.is_empty(), "{trial}");
         assert!(r.qpos.iter().flatten().all(|v| v.is_finite()));
         assert!(r.torque.iter().flatten().all(|v| v.is_finite()));
         // The paper's model, with its own hierarchy (the paper's rule), beside it (README's
@@ -593,6 +594,7 @@ fn trials_without_a_static_trial_meet_the_issues_bounds() {
         );
         assert_eq!(sm.settings.level_rule, LevelRule::RootFirst);
         assert_eq!(sm.thoracic_joint, trial == "upper_limb_box.c3d", "{trial}");
+        assert!(sm.toe_markers_on_toes.is_empty(), "{trial}");
         for (name, m) in &sm.markers {
             assert!(m.rms_mm < 10.0, "{trial}: {name} RMS {:.2} mm", m.rms_mm);
             assert!(m.max_mm < 25.0, "{trial}: {name} max {:.2} mm", m.max_mm);
@@ -1758,6 +1760,15 @@ fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
             );
             assert!(f.reconstruction_rms_mm >= f.rms_mm, "{trial}: {f:?}");
         }
+        // The toe markers that move against their heel markers more than a rigid foot
+        // allows: pitch_obp's dragged back foot, both of xsens_basketball's (MVN's toe
+        // points on its toe segments).
+        let toes = if trial == "pitch_obp.c3d" {
+            vec!["RTOE"]
+        } else {
+            vec!["LTOE", "RTOE"]
+        };
+        assert_eq!(with.summary.toe_markers_on_toes, toes, "{trial}");
         if trial == "pitch_obp.c3d" {
             let torso = with.summary.rigid_floor.iter().find(|f| f.body == "torso");
             assert!(torso.is_some_and(|f| f.rms_mm > 10.0), "{torso:?}");
@@ -1805,4 +1816,87 @@ fn mapping_overrides_reach_scaling() {
         mapped.summary.rms_mm,
         plain.summary.rms_mm
     );
+}
+
+/// A toe marker that the toes carry, on toes that bend far (a marker on the toes' tip, the
+/// toes dorsiflexed up to 75° over 0.6 s of the synthetic gait: the heel-to-toe distance
+/// shrinks by some 50 mm): a rigid foot cannot carry it with the heel marker, so the
+/// reconstruction puts it on the toes, and tracks it and the toes' flexion as it tracks the
+/// other markers. The left foot, whose toe marker stays on the forefoot, keeps it there.
+#[test]
+fn a_toe_marker_that_bends_with_the_toes_rides_on_them() {
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::Model;
+    let (s, mut trial, _) = synthetic(Motion::Gait, 1.0);
+    // The truth with RTOE 9 cm ahead of the MTP joint on the toes, and its toes bent.
+    let mut desc = s.model.clone();
+    let toe = desc.markers.iter_mut().find(|m| m.name == "RTOE").unwrap();
+    toe.body = "toes_r".into();
+    toe.pos = [0.09, 0.005, 0.0];
+    let model = Model::build(&desc).unwrap();
+    let mtp = model.qpos_adr[model.body("toes_r").unwrap()];
+    let (rate, frames) = (s.truth.rate, s.truth.qpos.len());
+    let bend = |f: usize| {
+        let t = (f as f64 / rate - 0.7) / 0.6;
+        if (0.0..1.0).contains(&t) {
+            75f64.to_radians() * (std::f64::consts::PI * t).sin().powi(2)
+        } else {
+            0.0
+        }
+    };
+    let generated = Model::build(&s.model).unwrap();
+    let p = &mut trial.points;
+    let (n, k) = (p.labels.len(), p.index_of("RTOE").unwrap());
+    let exact = |model: &Model, q: &[f64], mtp_angle: f64| {
+        let mut data = Data::new(model);
+        data.qpos.copy_from_slice(q);
+        data.qpos[mtp] = mtp_angle;
+        kinematics(model, &mut data);
+        data.marker_pos[model.marker("RTOE").unwrap()] * 1000.0
+    };
+    for f in 0..frames {
+        if p.residual[f * n + k] < 0.0 {
+            continue; // a gap
+        }
+        let flat = exact(&generated, &s.truth.qpos[f], s.truth.qpos[f][mtp]);
+        let bent = exact(&model, &s.truth.qpos[f], bend(f));
+        // The file's sample is the generating model's marker plus its noise.
+        for c in 0..3 {
+            let noise = p.xyz[f * n + k][c] as f64 - flat[c];
+            assert!(noise.abs() < 6.0, "frame {f}: {noise} mm off the truth");
+            p.xyz[f * n + k][c] = (bent[c] + noise) as _;
+        }
+    }
+    let r = run(&trial, None, &Settings::default()).unwrap();
+    let sm = &r.summary;
+    let rtoe = &sm.markers["RTOE"];
+    let on = r.model.qpos_adr[r.model.body("toes_r").unwrap()];
+    let mtp_rmse = ((0..r.qpos.len())
+        .map(|f| (r.qpos[f][on] - bend(f)).powi(2))
+        .sum::<f64>()
+        / r.qpos.len() as f64)
+        .sqrt()
+        .to_degrees();
+    println!(
+        "RTOE {:.2} / {:.2} mm; all {:.2} / {:.2} mm; the toes' flexion {mtp_rmse:.2}° RMS; {:?}",
+        rtoe.rms_mm, rtoe.max_mm, sm.rms_mm, sm.max_mm, sm.toe_markers_on_toes
+    );
+    assert_eq!(sm.toe_markers_on_toes, vec!["RTOE".to_string()]);
+    assert!(sm
+        .warnings
+        .iter()
+        .any(|w| w.starts_with("RTOE rides on the toes")));
+    // The issue's synthetic bounds, for it and for all.
+    assert!(rtoe.rms_mm < 3.0 && rtoe.max_mm < 10.0, "{rtoe:?}");
+    assert!(sm.rms_mm < 3.0 && sm.max_mm < 10.0);
+    // The toes' flexion follows the bend (its peak within 3°); scaled without a static
+    // trial, the flat toes read a few degrees off (−3° to −9° from exact markers: the MTP
+    // joint put from the heel-to-toe distance, 7 mm from the truth's).
+    let peak = r.qpos.iter().map(|q| q[on]).fold(f64::MIN, f64::max);
+    assert!(
+        (peak.to_degrees() - 75.0).abs() < 3.0,
+        "peak {:.1}°",
+        peak.to_degrees()
+    );
+    assert!(mtp_rmse < 5.0, "the toes' flexion {mtp_rmse:.2}° RMS");
 }

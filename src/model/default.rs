@@ -182,6 +182,12 @@ pub struct Dimensions {
     /// the trial's trunk markers reject one rigid trunk
     /// ([`crate::model::scale::thoracic_joint_fit`]); otherwise one rigid torso.
     pub thoracic_joint: bool,
+    /// Per side (left, right), whether the toe marker (TOE) rides on the toes (beyond the
+    /// MTP joint) rather than on the foot: where the trial's heel and toe markers move
+    /// against each other as a toe marker does when the toes bend
+    /// ([`crate::model::scale::TOE_BEND_MM`]); generically at the toes' tip, the foot's
+    /// length from the heel marker.
+    pub toe_on_toes: [bool; 2],
     /// Sternoclavicular to glenohumeral joint centre, laterally.
     pub shoulder_half_width: f64,
     /// Overall size relative to de Leva's reference subject (for marker offsets).
@@ -228,6 +234,7 @@ impl Dimensions {
             hip_offset: [0.0, 0.0],
             lumbar_offset: [0.0, 0.0],
             thoracic_joint: false,
+            toe_on_toes: [false, false],
             shoulder_half_width: 0.17 * s,
             scale: s,
         }
@@ -693,12 +700,24 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
             foot_inertia(0.8 * m_ft),
         );
         b.marker(&up("HEE"), &name("calcaneus"), [-0.06 * s, -0.005 * s, 0.0]);
-        b.marker(&up("TOE"), &name("calcaneus"), [0.6 * ft, -0.015 * s, 0.0]);
+        let toe = [0.6 * ft, -0.015 * s, 0.0];
+        let mtp = [0.7 * ft - 0.06 * s, -0.02 * s, 0.0];
+        // In the markers' usual order either way; on the toes at their tip, the foot's
+        // length from the heel marker.
+        if dims.toe_on_toes[usize::from(side == "r")] {
+            b.marker(
+                &up("TOE"),
+                &name("toes"),
+                [ft - 0.06 * s - mtp[0], toe[1] - mtp[1], 0.0],
+            );
+        } else {
+            b.marker(&up("TOE"), &name("calcaneus"), toe);
+        }
         b.body(
             &name("toes"),
             &name("calcaneus"),
             hinge(&name("mtp_angle"), [0.0, 0.0, 1.0], -40.0, 80.0),
-            [0.7 * ft, -0.02 * s, 0.0],
+            mtp,
             0.1 * m_ft,
             [0.04 * s, 0.0, 0.0],
             foot_inertia(0.1 * m_ft),
@@ -790,5 +809,34 @@ mod tests {
             "centre of mass moved {:.2e} m",
             (cr - cs).norm()
         );
+    }
+
+    #[test]
+    fn a_toe_marker_on_the_toes_sits_at_their_tip_and_turns_with_them() {
+        use crate::dynamics::{kinematics, Data};
+        let subject = Subject::default();
+        let mut dims = Dimensions::from_height(subject.sex, subject.height_m);
+        let foot = Model::build(&build(Variant::Default, &subject, &dims)).unwrap();
+        dims.toe_on_toes = [false, true];
+        let toes = Model::build(&build(Variant::Default, &subject, &dims)).unwrap();
+        assert_eq!(foot.marker_name, toes.marker_name);
+        let body = |m: &Model, n: &str| m.body_name[m.marker_body[m.marker(n).unwrap()]].clone();
+        assert_eq!(body(&toes, "RTOE"), "toes_r");
+        assert_eq!(body(&toes, "LTOE"), "calcaneus_l");
+        let at = |m: &Model, mtp: f64, marker: &str| {
+            let mut d = Data::new(m);
+            let b = m.body("toes_r").unwrap();
+            d.qpos[m.qpos_adr[b]] = mtp;
+            kinematics(m, &mut d);
+            d.marker_pos[m.marker(marker).unwrap()]
+        };
+        let heel = at(&toes, 0.0, "RHEE");
+        assert!(((at(&toes, 0.0, "RTOE") - heel).norm() - dims.foot).abs() < 0.005);
+        assert!((at(&foot, 0.5, "RTOE") - at(&foot, 0.0, "RTOE")).norm() < 1e-12);
+        // Beyond the MTP joint it moves with the toes' flexion, and nearer the heel when
+        // they bend up.
+        assert!((at(&toes, 0.5, "RTOE") - at(&toes, 0.0, "RTOE")).norm() > 0.005);
+        let bent = (at(&toes, 0.5, "RTOE") - heel).norm();
+        assert!(bent < dims.foot - 0.001, "{bent} against {}", dims.foot);
     }
 }

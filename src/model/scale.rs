@@ -541,6 +541,13 @@ pub const THORACIC_MIN_ONE_JOINT_MM: f64 = 4.0;
 pub const THORACIC_MAX_RATIO: f64 = 0.75;
 /// At most this many frames, evenly spaced, are fitted.
 pub const THORACIC_FIT_FRAMES: usize = 100;
+/// The toe marker rides on the toes ([`Dimensions::toe_on_toes`]) where the heel and toe
+/// markers' distance varies over the motion so that a rigid foot would leave one of them at
+/// least this far off in some frame (mm; [`crate::signal::rigid::RigidFloor::max_m`], a
+/// quarter of the distance's range): the shared gait trials' feet 2.1–5.3 mm (skin, shoe),
+/// xsens_basketball's 14 and 28 mm (MVN's toe point on its toe segment), pitch_obp's
+/// dragged back foot 23 mm.
+pub const TOE_BEND_MM: f64 = 10.0;
 
 impl ThoracicFit {
     /// Whether the model should bend at a thoracic joint.
@@ -1090,6 +1097,40 @@ fn scale(
     let mut medial_used: Vec<String> = Vec::new();
     // Model markers (KNE, ANK, ELB) whose label sits on the medial side of its joint's pair.
     let mut medial_labels: Vec<(String, String)> = Vec::new();
+    // The motion the toes and the trunk's joints are judged on: this trial's, or the motion trial's a
+    // static trial scales for.
+    let motion = match trial {
+        Some((c, t)) => Some((
+            t,
+            map_labels(&t.labels, &c.subject.label_prefixes, &names, &opts.mapping),
+        )),
+        None => from_motion.then(|| (traj, mapping.clone())),
+    };
+    // A toe marker that moves against the heel marker as one beyond the MTP joint does
+    // rides on the toes.
+    if let Some((motion, motion_mapping)) = &motion {
+        for (k, side) in ["L", "R"].iter().enumerate() {
+            let (Some(hee), Some(toe)) = (
+                motion_mapping.index_of(&format!("{side}HEE")),
+                motion_mapping.index_of(&format!("{side}TOE")),
+            ) else {
+                continue;
+            };
+            let Some(floor) =
+                crate::signal::rigid::rigid_floor(motion, &[hee, toe], 0..motion.frames)
+            else {
+                continue;
+            };
+            if floor.max_m * 1000.0 >= TOE_BEND_MM {
+                dims.toe_on_toes[k] = true;
+                warnings.push(format!(
+                    "{side}TOE rides on the toes (beyond the MTP joint): its distance to {side}HEE varies by {:.0} mm, as the toes bend (a rigid foot would leave one of them {:.0} mm off)",
+                    floor.max_m * 4000.0,
+                    floor.max_m * 1000.0
+                ));
+            }
+        }
+    }
     let mut lengths: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for (side, sd, hjc) in [(-1.0, "L", hjc_l), (1.0, "R", hjc_r)] {
         let lo = if side < 0.0 { "l" } else { "r" };
@@ -1250,7 +1291,12 @@ fn scale(
             lengths
                 .entry("foot")
                 .or_default()
-                .push((((h - t).norm()) - 0.06 * s).max(0.05) / 0.6);
+                .push(if dims.toe_on_toes[usize::from(sd == "R")] {
+                    // TOE at the toes' tip.
+                    (h - t).norm()
+                } else {
+                    (((h - t).norm()) - 0.06 * s).max(0.05) / 0.6
+                });
         }
         for (b, c) in [
             ("tibia", kjc),
@@ -1358,15 +1404,6 @@ fn scale(
     if opts.spine == Spine::Thoracic && !default_variant {
         warnings.push("the paper's model has one rigid torso: no thoracic joint".into());
     }
-    // The motion the trunk's joints are fitted to: this trial's, or the motion trial's a
-    // static trial scales for.
-    let motion = match trial {
-        Some((c, t)) => Some((
-            t,
-            map_labels(&t.labels, &c.subject.label_prefixes, &names, &opts.mapping),
-        )),
-        None => from_motion.then(|| (traj, mapping.clone())),
-    };
     // The model's own lumbar joint (without a functional one's offset).
     let base = default::lumbar_position(&Dimensions {
         lumbar_offset: [0.0, 0.0],

@@ -303,6 +303,10 @@ pub struct Summary {
     pub static_fit_rms_mm: f64,
     /// Whether the model's trunk bends at a thoracic joint.
     pub thoracic_joint: bool,
+    /// The toe markers that ride on the toes, where the trial's heel and toe markers move
+    /// against each other more than one rigid foot allows
+    /// ([`crate::model::default::Dimensions::toe_on_toes`]).
+    pub toe_markers_on_toes: Vec<String>,
     /// The trunk's fits with one joint and two, where the trial's motion was fitted
     /// ([`crate::model::scale::thoracic_joint_fit`]).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -1913,6 +1917,12 @@ fn summarise(
         scaled_from,
         static_fit_rms_mm: scaled.rms_mm,
         thoracic_joint: scaled.dimensions.thoracic_joint,
+        toe_markers_on_toes: ["LTOE", "RTOE"]
+            .iter()
+            .zip(scaled.dimensions.toe_on_toes)
+            .filter(|(_, on)| *on)
+            .map(|(m, _)| m.to_string())
+            .collect(),
         thoracic_fit: scaled.thoracic,
         placement_refinement: scaled.refinement.clone(),
         settings: RunSettings {
