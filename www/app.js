@@ -503,6 +503,14 @@ function showResults(res) {
   }, 0);
 }
 
+// How closely any rigid segment can carry this marker with its segment's others (the
+// summary's rigid_floor): what no model of rigid segments can do better than.
+function floorNote(s, name) {
+  const f = (s.rigid_floor || []).find((g) => g.markers.includes(name));
+  if (!f) return '';
+  return `; on ${f.body} with ${f.markers.filter((m) => m !== name).join(', ')}: no rigid segment carries them closer than ${fmt(f.rms_mm, 1)} mm RMS (this marker ${fmt(f.marker_rms_mm[name], 1)} mm in the best rigid fit; tracked at ${fmt(f.reconstruction_rms_mm, 1)})`;
+}
+
 function fillTable() {
   const s = state.results.summary;
   const rows = Object.entries(s.markers).map(([name, m]) => ({ name, ...m }));
@@ -523,7 +531,8 @@ function fillTable() {
     tr.title = `${r.name} (C3D label ${r.label}): RMS ${fmt(r.rms_mm, 2)} mm, max ${fmt(r.max_mm, 1)} mm over ${r.valid_frames} frames`
       + (r.cutoff_hz === undefined ? '' : `; low-passed at ${fmt(r.cutoff_hz, 1)} Hz`)
       + (r.raised === undefined ? '' : `, raised up to ${fmt(r.raised.max_cutoff_hz, 1)} Hz over ${r.raised.frames} frames`)
-      + (moved === undefined ? '' : `; its placement refined on the trial moved it ${fmt(moved)} mm`);
+      + (moved === undefined ? '' : `; its placement refined on the trial moved it ${fmt(moved)} mm`)
+      + floorNote(s, r.name);
     const cells = [r.name, r.level, fmt(r.rms_mm), `${errMark[Number(cls[1])]} ${fmt(r.max_mm)}`, r.valid_frames];
     for (const c of cells) {
       const td = document.createElement('td');

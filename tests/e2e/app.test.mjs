@@ -262,6 +262,10 @@ describe('the browser app', () => {
     assert.ok(cutoffs.length > 0 && cutoffs.every((c) => c >= 1 && c <= 15), `cut-offs ${cutoffs}`);
     assert.ok(cutoffs.some((c) => c < 15), `the noisy demo's slow markers get lower cut-offs: ${cutoffs}`);
     assert.match(await page.locator('[data-testid="marker-table"] tbody tr').first().getAttribute('title'), /low-passed at \d+\.\d Hz/);
+    // Each marker's segment floor: the demo's markers are rigid on their segments (noise only).
+    const lasi = await page.locator('[data-testid="marker-table"] tbody tr[data-marker="LASI"]').getAttribute('title');
+    const floor = lasi.match(/on pelvis with [^:]+: no rigid segment carries them closer than (\d+\.\d) mm RMS/);
+    assert.ok(floor && Number(floor[1]) < 2, lasi);
     const notes = await page.getByTestId('run-warnings').locator('li').allTextContents();
     assert.ok(notes.some((t) => /residual analysis: the tracked markers' cut-offs are/.test(t)), notes.join(' | '));
     await page.getByTestId('run-warnings').locator('summary').click();
