@@ -541,13 +541,6 @@ pub const THORACIC_MIN_ONE_JOINT_MM: f64 = 4.0;
 pub const THORACIC_MAX_RATIO: f64 = 0.75;
 /// At most this many frames, evenly spaced, are fitted.
 pub const THORACIC_FIT_FRAMES: usize = 100;
-/// The toe marker rides on the toes ([`Dimensions::toe_on_toes`]) where the heel and toe
-/// markers' distance varies over the motion so that a rigid foot would leave one of them at
-/// least this far off in some frame (mm; [`crate::signal::rigid::RigidFloor::max_m`], a
-/// quarter of the distance's range): the shared gait trials' feet 2.1–5.3 mm (skin, shoe),
-/// xsens_basketball's 14 and 28 mm (MVN's toe point on its toe segment), pitch_obp's
-/// dragged back foot 23 mm.
-pub const TOE_BEND_MM: f64 = 10.0;
 
 impl ThoracicFit {
     /// Whether the model should bend at a thoracic joint.
@@ -1619,6 +1612,14 @@ fn scale(
         thoracic,
     })
 }
+
+/// The toe marker rides on the toes ([`Dimensions::toe_on_toes`]) where the heel and toe
+/// markers' distance varies over the motion so that a rigid foot would leave one of them at
+/// least this far off in some frame (mm; [`crate::signal::rigid::RigidFloor::max_m`], a
+/// quarter of the distance's range): the shared gait trials' feet 2.1–5.3 mm (skin, shoe),
+/// xsens_basketball's 14 and 28 mm (MVN's toe point on its toe segment), pitch_obp's
+/// dragged back foot 23 mm.
+pub const TOE_BEND_MM: f64 = 10.0;
 
 /// The coordinates a static trial defines the zero of: the subtalar joints. Two foot
 /// markers (heel, toe) and the ankle's on the shank do not tell the foot's eversion from its
