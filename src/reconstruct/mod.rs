@@ -342,17 +342,19 @@ pub struct SegmentFloor {
     pub body: String,
     /// Its tracked markers (model names).
     pub markers: Vec<String>,
-    /// Frames where all of them were valid.
+    /// Frames fitted: where all of them were valid, at most
+    /// [`crate::signal::rigid::FLOOR_FRAMES`] evenly spaced.
     pub frames: usize,
     /// RMS distance of those markers from their best rigid fit over those frames (mm): no
     /// rigid segment, however the model is scaled or posed, tracks them closer on average
     /// ([`crate::signal::rigid::rigid_floor`]).
     pub rms_mm: f64,
-    /// Some frame has one of them at least this far off in any rigid-segment model (mm).
+    /// Some frame (of all where they are valid) has one of them at least this far off in
+    /// any rigid-segment model (mm).
     pub max_mm: f64,
     /// Per marker, its RMS distance from the best rigid fit (mm).
     pub marker_rms_mm: BTreeMap<String, f64>,
-    /// The reconstruction's RMS error over the same markers and frames (mm), which
+    /// The reconstruction's RMS error over the same markers and fitted frames (mm), which
     /// cannot be below `rms_mm`.
     pub reconstruction_rms_mm: f64,
 }
@@ -382,16 +384,14 @@ fn segment_floors(
                 .iter()
                 .map(|&k| model.marker_name[tracked[k].0].clone())
                 .collect();
-            // The reconstruction over the frames the floor used.
+            // The reconstruction over the frames the floor fitted.
             let (mut sq, mut n) = (0.0, 0usize);
-            for f in first..traj.frames {
-                if points.iter().all(|&p| traj.is_valid(f, p)) {
-                    for &k in &ks {
-                        let e = out.errors[f][k];
-                        if e.is_finite() {
-                            sq += e * e;
-                            n += 1;
-                        }
+            for &f in &floor.fitted {
+                for &k in &ks {
+                    let e = out.errors[f][k];
+                    if e.is_finite() {
+                        sq += e * e;
+                        n += 1;
                     }
                 }
             }

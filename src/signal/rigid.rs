@@ -476,7 +476,11 @@ pub struct RigidFloor {
     /// The points (trajectory indices) analysed, in the order given.
     #[serde(skip)]
     pub points: Vec<usize>,
-    /// Frames where all of them were valid (the analysis' frames).
+    /// The frames fitted: where all of them were valid, at most [`FLOOR_FRAMES`] evenly
+    /// spaced.
+    #[serde(skip)]
+    pub fitted: Vec<usize>,
+    /// How many.
     pub frames: usize,
     /// RMS distance of the markers from the best rigid fit over those frames (m): no rigid
     /// body that carries all of them, in whatever pose per frame, fits them closer on
@@ -485,7 +489,8 @@ pub struct RigidFloor {
     pub rms_m: f64,
     /// Per point, its RMS distance from that fit (m).
     pub point_rms_m: Vec<f64>,
-    /// A bound on the worst error (m): the largest range of a pair's distance, over four.
+    /// A bound on the worst error (m): the largest range of a pair's distance over every
+    /// frame where all are valid, over four.
     /// At every frame a rigid body's two markers are off by at least the difference
     /// between the measured and the body's (constant) distance together, so some frame
     /// has one of them at least this far off.
@@ -494,9 +499,14 @@ pub struct RigidFloor {
 
 /// Fewest frames with every marker of a set valid for [`rigid_floor`] to judge it.
 pub const FLOOR_MIN_FRAMES: usize = 10;
+/// Most frames [`rigid_floor`] fits (evenly spaced): the RMS of a long trial's 36 000
+/// frames fitted all took half as long as reconstructing them.
+pub const FLOOR_FRAMES: usize = 1000;
 /// Rounds of generalised Procrustes analysis at most (it stops when the mean shape moves
 /// less than 1 µm).
 const GPA_ROUNDS: usize = 50;
+/// The analysis converges first on at most this many frames, evenly spaced, then on all.
+const GPA_SAMPLE: usize = 200;
 
 /// The soft-tissue floor of a set of markers meant to sit on one rigid segment: their
 /// least-squares rigid fit over `frames` of `traj`, by generalised Procrustes analysis
@@ -523,15 +533,29 @@ pub fn rigid_floor(
     if used.len() < FLOOR_MIN_FRAMES {
         return None;
     }
-    // Each frame's markers about their centroid.
+    // The worst-frame bound over every usable frame: each pair's distance range.
+    let at = |f: usize, p: usize| Vector3::from(traj.pos[f * np + p]);
+    let mut max_m = 0.0f64;
+    for a in 0..n {
+        for b in a + 1..n {
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for &f in &used {
+                let d = (at(f, points[a]) - at(f, points[b])).norm();
+                lo = lo.min(d);
+                hi = hi.max(d);
+            }
+            max_m = max_m.max((hi - lo) / 4.0);
+        }
+    }
+    let step = used.len().div_ceil(FLOOR_FRAMES);
+    let used: Vec<usize> = used.into_iter().step_by(step).collect();
+    // Each fitted frame's markers about their centroid.
     let mut x: Vec<Vector3<f64>> = Vec::with_capacity(used.len() * n);
     for &f in &used {
-        let at = |p: usize| Vector3::from(traj.pos[f * np + p]);
-        let c = points.iter().map(|&p| at(p)).sum::<Vector3<f64>>() / n as f64;
-        x.extend(points.iter().map(|&p| at(p) - c));
+        let c = points.iter().map(|&p| at(f, p)).sum::<Vector3<f64>>() / n as f64;
+        x.extend(points.iter().map(|&p| at(f, p) - c));
     }
     let mut shape: Vec<Vector3<f64>> = x[..n].to_vec();
-    let mut rot = vec![UnitQuaternion::identity(); used.len()];
     // The rotation that best turns `from` onto `to`, from `q`: R = polar factor of
     // Σ to·fromᵀ, by Müller's fixed-point iteration.
     let fit = |q: &mut UnitQuaternion<f64>, from: &[Vector3<f64>], to: &[Vector3<f64>]| {
@@ -556,33 +580,46 @@ pub fn rigid_floor(
             }
         }
     };
-    for _ in 0..GPA_ROUNDS {
-        // Each frame turned onto the shape: R_fᵀ x_f ≈ s.
+    // One round over every `step`-th frame: each turned onto the shape (R_fᵀ x_f ≈ s), the
+    // shape their mean; how far the shape moved. Each frame's rotation starts from the
+    // previous frame's.
+    let mut q0 = UnitQuaternion::identity();
+    let frames_used = used.len();
+    let mut round = |shape: &mut Vec<Vector3<f64>>, step: usize| {
         let mut mean = vec![Vector3::zeros(); n];
-        let mut q = rot[0];
-        for (k, r) in rot.iter_mut().enumerate() {
+        let mut q = q0;
+        let mut count = 0usize;
+        for k in (0..frames_used).step_by(step) {
             let xf = &x[k * n..(k + 1) * n];
-            fit(&mut q, &shape, xf);
-            *r = q;
+            fit(&mut q, shape, xf);
+            if k == 0 {
+                q0 = q;
+            }
             for (m, v) in mean.iter_mut().zip(xf) {
                 *m += q.inverse_transform_vector(v);
             }
+            count += 1;
         }
-        let moved = mean
-            .iter()
-            .zip(&shape)
-            .map(|(m, s)| (m / used.len() as f64 - s).norm())
-            .fold(0.0, f64::max);
+        let mut moved = 0.0f64;
         for (s, m) in shape.iter_mut().zip(&mean) {
-            *s = m / used.len() as f64;
+            let m = m / count as f64;
+            moved = moved.max((m - *s).norm());
+            *s = m;
         }
-        if moved < 1e-6 {
-            break;
+        moved
+    };
+    // Converged on at most GPA_SAMPLE frames evenly spaced, then on all of them (from
+    // there, a round or two).
+    for step in [frames_used.div_ceil(GPA_SAMPLE), 1] {
+        for _ in 0..GPA_ROUNDS {
+            if round(&mut shape, step) < 1e-6 {
+                break;
+            }
         }
     }
     // Residuals with the final shape, each frame's rotation fitted to it.
     let mut sq = vec![0.0; n];
-    let mut q = rot[0];
+    let mut q = q0;
     for k in 0..used.len() {
         let xf = &x[k * n..(k + 1) * n];
         fit(&mut q, &shape, xf);
@@ -592,21 +629,10 @@ pub fn rigid_floor(
     }
     let point_rms_m: Vec<f64> = sq.iter().map(|s| (s / used.len() as f64).sqrt()).collect();
     let rms_m = (sq.iter().sum::<f64>() / (used.len() * n) as f64).sqrt();
-    let mut max_m = 0.0f64;
-    for a in 0..n {
-        for b in a + 1..n {
-            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-            for k in 0..used.len() {
-                let d = (x[k * n + a] - x[k * n + b]).norm();
-                lo = lo.min(d);
-                hi = hi.max(d);
-            }
-            max_m = max_m.max((hi - lo) / 4.0);
-        }
-    }
     Some(RigidFloor {
         points: points.to_vec(),
         frames: used.len(),
+        fitted: used,
         rms_m,
         point_rms_m,
         max_m,
@@ -824,6 +850,24 @@ mod floor_tests {
         assert!(r.rms_m > 0.7 * truth, "{r:?} against the truth's {truth}");
         let worst = (0..4).max_by(|&i, &j| r.point_rms_m[i].total_cmp(&r.point_rms_m[j]));
         assert_eq!(worst, Some(2), "{r:?}");
+    }
+
+    #[test]
+    fn a_long_trial_is_fitted_on_a_sample_and_bounded_on_every_frame() {
+        // One frame off the sample (every third of 3000) has the pair 40 mm longer.
+        let t = moving(
+            3000,
+            |f| {
+                let d = if f == 1501 { 0.24 } else { 0.2 };
+                vec![Vector3::zeros(), Vector3::new(d, 0.0, 0.0)]
+            },
+            0.0,
+        );
+        let r = rigid_floor(&t, &[0, 1], 0..3000).unwrap();
+        assert_eq!(r.frames, FLOOR_FRAMES);
+        assert!(r.fitted.iter().all(|&f| f % 3 == 0) && !r.fitted.contains(&1501));
+        assert!(r.rms_m < 1e-9, "{}", r.rms_m);
+        assert!((r.max_m - 0.01).abs() < 1e-9, "{}", r.max_m);
     }
 
     #[test]
