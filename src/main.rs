@@ -994,9 +994,17 @@ mod cli {
                     })
                     .collect()
             });
+        // Beside each trial's errors, its worst marker (by its largest error, with its RMS
+        // and max) and its segment with the highest rigid floor: what no rigid model beats.
         println!(
-            "{:30} {:>7} {:>9} {:>9} {:>9}  status",
-            "trial", "frames", "RMS mm", "max mm", "× real"
+            "{:30} {:>7} {:>9} {:>9} {:>9}  {:24} {:20}  status",
+            "trial",
+            "frames",
+            "RMS mm",
+            "max mm",
+            "× real",
+            "worst marker (RMS/max)",
+            "rigid floor (RMS)"
         );
         let mut failed = 0;
         for (trial, r) in &results {
@@ -1005,13 +1013,29 @@ mod cli {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default();
             match r {
-                Ok(s) => println!(
-                    "{name:30} {:>7} {:>9.2} {:>9.2} {:>9.1}  ok",
-                    s.frames, s.rms_mm, s.max_mm, s.realtime_factor
-                ),
+                Ok(s) => {
+                    let worst = s
+                        .markers
+                        .iter()
+                        .max_by(|a, b| a.1.max_mm.total_cmp(&b.1.max_mm))
+                        .map_or("-".to_string(), |(n, m)| {
+                            format!("{n} {:.1}/{:.1}", m.rms_mm, m.max_mm)
+                        });
+                    let floor = s
+                        .rigid_floor
+                        .first()
+                        .map_or("-".to_string(), |f| format!("{} {:.1}", f.body, f.rms_mm));
+                    println!(
+                        "{name:30} {:>7} {:>9.2} {:>9.2} {:>9.1}  {worst:24} {floor:20}  ok",
+                        s.frames, s.rms_mm, s.max_mm, s.realtime_factor
+                    )
+                }
                 Err(e) => {
                     failed += 1;
-                    println!("{name:30} {:>7} {:>9} {:>9} {:>9}  {e}", "-", "-", "-", "-");
+                    println!(
+                        "{name:30} {:>7} {:>9} {:>9} {:>9}  {:24} {:20}  {e}",
+                        "-", "-", "-", "-", "-", "-"
+                    );
                 }
             }
         }

@@ -501,6 +501,33 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         table.contains("reach.c3d") && table.contains(" ok"),
         "{table}"
     );
+    // Its row names its worst marker and its segment with the highest rigid floor, as its
+    // summary has them.
+    let summary: Value =
+        serde_json::from_slice(&std::fs::read(dir.join("batch/reach/summary.json")).unwrap())
+            .unwrap();
+    let row = table.lines().find(|l| l.starts_with("reach.c3d")).unwrap();
+    let floor = &summary["rigid_floor"][0];
+    assert!(
+        row.contains(&format!(
+            "{} {:.1}",
+            floor["body"].as_str().unwrap(),
+            floor["rms_mm"].as_f64().unwrap()
+        )),
+        "{row}"
+    );
+    let worst = summary["markers"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .max_by(|a, b| {
+            a.1["max_mm"]
+                .as_f64()
+                .unwrap()
+                .total_cmp(&b.1["max_mm"].as_f64().unwrap())
+        })
+        .unwrap();
+    assert!(row.contains(&format!("{} ", worst.0)), "{row}");
     assert!(
         table.contains("broken.c3d") && table.contains("not a C3D file"),
         "{table}"
