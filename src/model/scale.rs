@@ -11,6 +11,7 @@ use crate::c3d::C3d;
 use crate::dynamics::ik::{solve_pose, solve_pose_weighted, Target};
 use crate::dynamics::{kinematics, Data};
 use crate::signal::mapping::{map_labels, Mapping};
+use crate::signal::rigid::procrustes;
 use crate::signal::Trajectories;
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
@@ -742,23 +743,6 @@ impl TrunkFit {
             last = rms;
         }
         rms
-    }
-}
-
-/// The rotation R minimising Σ |R s_k − b_k|² (orthogonal Procrustes, by the SVD of
-/// Σ b_k s_kᵀ).
-fn procrustes(s: &[V3], b: &[V3]) -> Matrix3<f64> {
-    let h = s
-        .iter()
-        .zip(b)
-        .fold(Matrix3::zeros(), |h, (s, b)| h + b * s.transpose());
-    let svd = h.svd(true, true);
-    match (svd.u, svd.v_t) {
-        (Some(u), Some(vt)) => {
-            let d = (u * vt).determinant().signum();
-            u * Matrix3::from_diagonal(&V3::new(1.0, 1.0, d)) * vt
-        }
-        _ => Matrix3::identity(),
     }
 }
 

@@ -470,12 +470,30 @@ fn consistent_runs(d: &[f64], tol: &dyn Fn(usize) -> f64) -> Vec<bool> {
     ok
 }
 
+/// The rotation R minimising Σ |R s_k − b_k|² (orthogonal Procrustes, by the SVD of
+/// Σ b_k s_kᵀ).
+pub fn procrustes(
+    s: &[nalgebra::Vector3<f64>],
+    b: &[nalgebra::Vector3<f64>],
+) -> nalgebra::Matrix3<f64> {
+    use nalgebra::{Matrix3, Vector3};
+    let h = s
+        .iter()
+        .zip(b)
+        .fold(Matrix3::zeros(), |h, (s, b)| h + b * s.transpose());
+    let svd = h.svd(true, true);
+    match (svd.u, svd.v_t) {
+        (Some(u), Some(vt)) => {
+            let d = (u * vt).determinant().signum();
+            u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt
+        }
+        _ => Matrix3::identity(),
+    }
+}
+
 /// How closely any rigid segment can carry one set of markers ([`rigid_floor`]).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RigidFloor {
-    /// The points (trajectory indices) analysed, in the order given.
-    #[serde(skip)]
-    pub points: Vec<usize>,
     /// The frames fitted: where all of them were valid, at most [`FLOOR_FRAMES`] evenly
     /// spaced.
     #[serde(skip)]
@@ -499,8 +517,8 @@ pub struct RigidFloor {
 
 /// Fewest frames with every marker of a set valid for [`rigid_floor`] to judge it.
 pub const FLOOR_MIN_FRAMES: usize = 10;
-/// Most frames [`rigid_floor`] fits (evenly spaced): the RMS of a long trial's 36 000
-/// frames fitted all took half as long as reconstructing them.
+/// Most frames [`rigid_floor`] fits (evenly spaced), so that a long trial's analysis stays
+/// a small part of its reconstruction.
 pub const FLOOR_FRAMES: usize = 1000;
 /// Rounds of generalised Procrustes analysis at most (it stops when the mean shape moves
 /// less than 1 µm).
@@ -510,9 +528,8 @@ const GPA_SAMPLE: usize = 200;
 
 /// The soft-tissue floor of a set of markers meant to sit on one rigid segment: their
 /// least-squares rigid fit over `frames` of `traj`, by generalised Procrustes analysis
-/// (Gower 1975: the mean shape and each frame's rotation alternately; the rotation by the
-/// polar decomposition of the frame's cross-covariance, iterated from the previous frame's,
-/// Müller et al. 2016), over the frames where all `points` are valid. Markers that move
+/// (Gower 1975: the mean shape and each frame's rotation alternately, the rotation by
+/// [`procrustes`]), over the frames where all `points` are valid. Markers that move
 /// against each other (skin over bone, a wobbling wand, a marker knocked, a segment the
 /// model does not have) leave a residual that no rigid model, however scaled or posed,
 /// removes. `None` for fewer than two points or [`FLOOR_MIN_FRAMES`] frames.
@@ -521,7 +538,7 @@ pub fn rigid_floor(
     points: &[usize],
     frames: std::ops::Range<usize>,
 ) -> Option<RigidFloor> {
-    use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+    use nalgebra::Vector3;
     let n = points.len();
     if n < 2 {
         return None;
@@ -556,47 +573,17 @@ pub fn rigid_floor(
         x.extend(points.iter().map(|&p| at(f, p) - c));
     }
     let mut shape: Vec<Vector3<f64>> = x[..n].to_vec();
-    // The rotation that best turns `from` onto `to`, from `q`: R = polar factor of
-    // Σ to·fromᵀ, by Müller's fixed-point iteration.
-    let fit = |q: &mut UnitQuaternion<f64>, from: &[Vector3<f64>], to: &[Vector3<f64>]| {
-        let a: Matrix3<f64> = from.iter().zip(to).map(|(s, t)| t * s.transpose()).sum();
-        for _ in 0..100 {
-            let r = q.to_rotation_matrix();
-            let r = r.matrix();
-            let mut w = Vector3::zeros();
-            let mut d = 0.0;
-            for k in 0..3 {
-                w += r.column(k).cross(&a.column(k));
-                d += r.column(k).dot(&a.column(k));
-            }
-            let w = w / (d.abs() + 1e-12);
-            let angle = w.norm();
-            if angle < 1e-12 {
-                break;
-            }
-            *q = UnitQuaternion::from_scaled_axis(w) * *q;
-            if angle < 1e-10 {
-                break;
-            }
-        }
-    };
-    // One round over every `step`-th frame: each turned onto the shape (R_fᵀ x_f ≈ s), the
-    // shape their mean; how far the shape moved. Each frame's rotation starts from the
-    // previous frame's.
-    let mut q0 = UnitQuaternion::identity();
+    // One round over every `step`-th frame: each turned onto the shape (R_fᵀ x_f ≈ s,
+    // R_f by orthogonal Procrustes), the shape their mean; how far the shape moved.
     let frames_used = used.len();
-    let mut round = |shape: &mut Vec<Vector3<f64>>, step: usize| {
+    let round = |shape: &mut Vec<Vector3<f64>>, step: usize| {
         let mut mean = vec![Vector3::zeros(); n];
-        let mut q = q0;
         let mut count = 0usize;
         for k in (0..frames_used).step_by(step) {
             let xf = &x[k * n..(k + 1) * n];
-            fit(&mut q, shape, xf);
-            if k == 0 {
-                q0 = q;
-            }
+            let r = procrustes(shape, xf);
             for (m, v) in mean.iter_mut().zip(xf) {
-                *m += q.inverse_transform_vector(v);
+                *m += r.transpose() * v;
             }
             count += 1;
         }
@@ -619,18 +606,16 @@ pub fn rigid_floor(
     }
     // Residuals with the final shape, each frame's rotation fitted to it.
     let mut sq = vec![0.0; n];
-    let mut q = q0;
     for k in 0..used.len() {
         let xf = &x[k * n..(k + 1) * n];
-        fit(&mut q, &shape, xf);
+        let r = procrustes(&shape, xf);
         for (j, (s, v)) in shape.iter().zip(xf).enumerate() {
-            sq[j] += (q.inverse_transform_vector(v) - s).norm_squared();
+            sq[j] += (r.transpose() * v - s).norm_squared();
         }
     }
     let point_rms_m: Vec<f64> = sq.iter().map(|s| (s / used.len() as f64).sqrt()).collect();
     let rms_m = (sq.iter().sum::<f64>() / (used.len() * n) as f64).sqrt();
     Some(RigidFloor {
-        points: points.to_vec(),
         frames: used.len(),
         fitted: used,
         rms_m,
