@@ -1074,8 +1074,8 @@ fn scale(
     let mut medial_used: Vec<String> = Vec::new();
     // Model markers (KNE, ANK, ELB) whose label sits on the medial side of its joint's pair.
     let mut medial_labels: Vec<(String, String)> = Vec::new();
-    // The motion the toes and the trunk's joints are judged on: this trial's, or the motion trial's a
-    // static trial scales for.
+    // The motion the toes and the trunk's joints are judged on: this trial's, or that of
+    // the motion trial a static trial scales for.
     let motion = match trial {
         Some((c, t)) => Some((
             t,

@@ -403,7 +403,7 @@ fn segment_floors(
                     .zip(floor.point_rms_m.iter().map(|r| r * 1000.0))
                     .collect(),
                 markers: names,
-                frames: floor.frames,
+                frames: floor.fitted.len(),
                 rms_mm: floor.rms_m * 1000.0,
                 max_mm: floor.max_m * 1000.0,
                 reconstruction_rms_mm: (sq / n.max(1) as f64).sqrt() * 1000.0,

@@ -492,14 +492,11 @@ pub fn procrustes(
 }
 
 /// How closely any rigid segment can carry one set of markers ([`rigid_floor`]).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RigidFloor {
     /// The frames fitted: where all of them were valid, at most [`FLOOR_FRAMES`] evenly
     /// spaced.
-    #[serde(skip)]
     pub fitted: Vec<usize>,
-    /// How many.
-    pub frames: usize,
     /// RMS distance of the markers from the best rigid fit over those frames (m): no rigid
     /// body that carries all of them, in whatever pose per frame, fits them closer on
     /// average (to the fit's convergence), so at least one of them has at least this RMS
@@ -616,7 +613,6 @@ pub fn rigid_floor(
     let point_rms_m: Vec<f64> = sq.iter().map(|s| (s / used.len() as f64).sqrt()).collect();
     let rms_m = (sq.iter().sum::<f64>() / (used.len() * n) as f64).sqrt();
     Some(RigidFloor {
-        frames: used.len(),
         fitted: used,
         rms_m,
         point_rms_m,
@@ -784,7 +780,7 @@ mod floor_tests {
     fn a_rigid_cluster_turned_fast_has_no_floor_but_its_noise() {
         let exact = moving(300, |_| cluster(), 0.0);
         let r = rigid_floor(&exact, &[0, 1, 2, 3], 0..300).unwrap();
-        assert_eq!(r.frames, 300);
+        assert_eq!(r.fitted.len(), 300);
         assert!(r.rms_m < 1e-9 && r.max_m < 1e-9, "{r:?}");
         // Uniform noise of ±1 mm: 0.58 mm RMS per coordinate, 1 mm in 3D; a rigid fit
         // absorbs the share of its six DOFs in the twelve coordinates: √(1 − 6/12) mm.
@@ -849,7 +845,7 @@ mod floor_tests {
             0.0,
         );
         let r = rigid_floor(&t, &[0, 1], 0..3000).unwrap();
-        assert_eq!(r.frames, FLOOR_FRAMES);
+        assert_eq!(r.fitted.len(), FLOOR_FRAMES);
         assert!(r.fitted.iter().all(|&f| f % 3 == 0) && !r.fitted.contains(&1501));
         assert!(r.rms_m < 1e-9, "{}", r.rms_m);
         assert!((r.max_m - 0.01).abs() < 1e-9, "{}", r.max_m);
@@ -863,6 +859,6 @@ mod floor_tests {
             t.state[f * 4 + 3] = SampleState::Missing;
         }
         assert!(rigid_floor(&t, &[0, 1, 2, 3], 0..50).is_none());
-        assert_eq!(rigid_floor(&t, &[0, 1, 2], 0..50).unwrap().frames, 50);
+        assert_eq!(rigid_floor(&t, &[0, 1, 2], 0..50).unwrap().fitted.len(), 50);
     }
 }
