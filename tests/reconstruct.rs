@@ -546,6 +546,8 @@ fn the_shared_gait_trials_reconstruct_without_divergence() {
         }
         assert!(sm.max_mm < 25.0, "{trial}: marker max {:.2} mm", sm.max_mm);
         assert!(sm.toe_markers_on_toes.is_empty(), "{trial}");
+        // Heel and toe markers do not ask for the ankle's third rotation.
+        assert!(sm.ankle_rotation.is_empty(), "{trial}: {:?}", sm.ankle_fit);
         assert!(r.qpos.iter().flatten().all(|v| v.is_finite()));
         assert!(r.torque.iter().flatten().all(|v| v.is_finite()));
         // The paper's model, with its own hierarchy (the paper's rule), beside it (README's
@@ -595,6 +597,7 @@ fn trials_without_a_static_trial_meet_the_issues_bounds() {
         assert_eq!(sm.settings.level_rule, LevelRule::RootFirst);
         assert_eq!(sm.thoracic_joint, trial == "upper_limb_box.c3d", "{trial}");
         assert!(sm.toe_markers_on_toes.is_empty(), "{trial}");
+        assert!(sm.ankle_rotation.is_empty(), "{trial}: {:?}", sm.ankle_fit);
         for (name, m) in &sm.markers {
             assert!(m.rms_mm < 10.0, "{trial}: {name} RMS {:.2} mm", m.rms_mm);
             assert!(m.max_mm < 25.0, "{trial}: {name} max {:.2} mm", m.max_mm);
@@ -1769,6 +1772,19 @@ fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
             vec!["LTOE", "RTOE"]
         };
         assert_eq!(with.summary.toe_markers_on_toes, toes, "{trial}");
+        // xsens_basketball's right foot turns on its shank as MVN's ball-jointed ankle lets
+        // it (its markers 12.2 mm RMS from the best poses with two rotations, 7.5 with
+        // three); pitch_obp's feet do not ask for it.
+        let third: Vec<String> = if trial == "pitch_obp.c3d" {
+            Vec::new()
+        } else {
+            vec!["ankle_rotation_r".into()]
+        };
+        assert_eq!(
+            with.summary.ankle_rotation, third,
+            "{trial}: {:?}",
+            with.summary.ankle_fit
+        );
         if trial == "pitch_obp.c3d" {
             let torso = with.summary.rigid_floor.iter().find(|f| f.body == "torso");
             assert!(torso.is_some_and(|f| f.rms_mm > 10.0), "{torso:?}");
@@ -1899,4 +1915,135 @@ fn a_toe_marker_that_bends_with_the_toes_rides_on_them() {
         peak.to_degrees()
     );
     assert!(mtp_rmse < 5.0, "the toes' flexion {mtp_rmse:.2}° RMS");
+}
+
+/// A foot that turns on its shank as no flexion and subtalar joint do (the synthetic gait's
+/// truth with a third rotation at the right ankle, the foot turned inward about the shank's
+/// long axis by 25° sin²(πt/T) over the trial; 1 mm noise, 3 gaps), seen by a third marker
+/// on the forefoot (RMT5, lateral, as foot models place one): the pose fits on the trial tell
+/// that side's ankle from the left's, so the right ankle — only it — gets the rotation, which
+/// follows the truth's turn (its range within 3°, within 2° RMS about the means), and the
+/// issue's synthetic bounds hold for its markers and for all.
+#[test]
+fn a_foot_that_turns_on_its_shank_gets_a_third_ankle_rotation() {
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::{default::with_ankle_rotation, Model};
+    let (s, mut trial, _) = synthetic(Motion::Gait, 1.0);
+    // The truth with RMT5 on the forefoot: 90 % of the way to the toe marker, 35 mm lateral.
+    let mut desc = s.model.clone();
+    let toe = desc
+        .markers
+        .iter()
+        .find(|m| m.name == "RTOE")
+        .unwrap()
+        .clone();
+    assert_eq!(toe.body, "calcaneus_r");
+    desc.markers.push(markerspace::model::MarkerDesc {
+        name: "RMT5".into(),
+        body: toe.body.clone(),
+        pos: [0.9 * toe.pos[0], toe.pos[1], 0.035],
+    });
+    let generated = Model::build(&desc).unwrap();
+    let turned = Model::build(&with_ankle_rotation(&desc, "r").unwrap()).unwrap();
+    let rot = turned.qpos_adr[turned.body("talus_r").unwrap()];
+    assert_eq!(
+        turned.joint_name[turned.body("talus_r").unwrap()],
+        "ankle_rotation_r"
+    );
+    let rate = s.truth.rate;
+    let duration = s.truth.qpos.len() as f64 / rate;
+    let turn = |f: usize| {
+        let t = f as f64 / rate / duration;
+        25f64.to_radians() * (std::f64::consts::PI * t).sin().powi(2)
+    };
+    let exact = |model: &Model, q: &[f64], name: &str| {
+        let mut data = Data::new(model);
+        data.qpos.copy_from_slice(q);
+        kinematics(model, &mut data);
+        data.marker_pos[model.marker(name).unwrap()] * 1000.0
+    };
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    for name in ["RHEE", "RTOE"] {
+        let k = p.index_of(name).unwrap();
+        for f in 0..s.truth.qpos.len() {
+            if p.residual[f * n + k] < 0.0 {
+                continue; // a gap
+            }
+            let mut q = turned.qpos_from(&generated, &s.truth.qpos[f]);
+            q[rot] = turn(f);
+            let flat = exact(&generated, &s.truth.qpos[f], name);
+            let moved = exact(&turned, &q, name);
+            for c in 0..3 {
+                let noise = p.xyz[f * n + k][c] as f64 - flat[c];
+                assert!(noise.abs() < 6.0, "frame {f}: {noise} mm off the truth");
+                p.xyz[f * n + k][c] = (moved[c] + noise) as _;
+            }
+        }
+    }
+    let added = {
+        let truth = |f: usize| {
+            let mut q = turned.qpos_from(&generated, &s.truth.qpos[f]);
+            q[rot] = turn(f);
+            exact(&turned, &q, "RMT5")
+        };
+        common::with_point(&trial.points, "RMT5", |f| {
+            let x = truth(f);
+            [x[0] as f32, x[1] as f32, x[2] as f32]
+        })
+    };
+    trial.points = added;
+    let r = run(&trial, None, &Settings::default()).unwrap();
+    let sm = &r.summary;
+    assert!(
+        sm.warnings
+            .iter()
+            .any(|w| w.contains("attached") && w.contains("RMT5 (calcaneus_r")),
+        "{:?}",
+        sm.warnings
+    );
+    for f in &sm.ankle_fit {
+        println!(
+            "{}: {:.2} mm with two rotations, {:.2} with three ({} frames)",
+            f.side, f.two_rotations_mm, f.three_rotations_mm, f.frames
+        );
+    }
+    assert_eq!(sm.ankle_rotation, vec!["ankle_rotation_r".to_string()]);
+    assert!(sm
+        .warnings
+        .iter()
+        .any(|w| w.starts_with("a third rotation at the ankle")));
+    let b = r.model.body("talus_r").unwrap();
+    assert_eq!(r.model.joint_name[b], "ankle_rotation_r");
+    assert!(r.model.body("ankle_l").is_none());
+    // The rotation as it changes: scaled without a static trial, from the markers' places
+    // fitted on the trial itself, the foot's roll on its markers is the trial's to choose
+    // (the subtalar 12° inverted, the rotation 12° outward at the start, where the truth has
+    // both at 0), so the turn is compared about each one's mean.
+    let on = r.model.qpos_adr[b];
+    let n = r.qpos.len();
+    let mean_r = r.qpos.iter().map(|q| q[on]).sum::<f64>() / n as f64;
+    let mean_t = (0..n).map(turn).sum::<f64>() / n as f64;
+    let rmse = ((0..n)
+        .map(|f| (r.qpos[f][on] - mean_r - turn(f) + mean_t).powi(2))
+        .sum::<f64>()
+        / n as f64)
+        .sqrt()
+        .to_degrees();
+    let (lo, hi) = r.qpos.iter().fold((f64::MAX, f64::MIN), |(lo, hi), q| {
+        (lo.min(q[on]), hi.max(q[on]))
+    });
+    let peak = (hi - lo).to_degrees();
+    for name in ["RHEE", "RTOE", "RMT5", "RANK"] {
+        let m = &sm.markers[name];
+        println!("{name}: {:.2} / {:.2} mm", m.rms_mm, m.max_mm);
+        assert!(m.rms_mm < 3.0 && m.max_mm < 10.0, "{name}: {m:?}");
+    }
+    println!(
+        "all {:.2} / {:.2} mm; the rotation {rmse:.2}° RMS from the truth's about their means, its range {peak:.1}° (the truth's 25°)",
+        sm.rms_mm, sm.max_mm
+    );
+    assert!(sm.rms_mm < 3.0 && sm.max_mm < 10.0);
+    assert!((peak - 25.0).abs() < 3.0, "range {peak:.1}°");
+    assert!(rmse < 2.0, "{rmse:.2}° RMS");
 }

@@ -733,10 +733,124 @@ pub fn build(variant: Variant, subject: &Subject, dims: &Dimensions) -> ModelDes
     }
 }
 
+/// The range of the ankle's third rotation ([`with_ankle_rotation`]), degrees: the foot's
+/// ab/adduction at the ankle complex (Greene & Heckman: some 20° each way), widened by 10°.
+pub const ANKLE_ROTATION_RANGE_DEG: f64 = 30.0;
+
+/// `desc` with a third rotation at the ankle of `side` (`"l"` or `"r"`): the foot turning
+/// about the shank's long axis (`ankle_rotation_<side>`, internal positive on both sides, as
+/// the knee's rotation), after the flexion and before the subtalar joint — three
+/// independent axes, so the foot's orientation on the shank is free, as it is on a suit's
+/// ball-jointed ankle. The talus (`talus_<side>`, flexion) becomes `ankle_<side>`, and a new
+/// `talus_<side>` on it carries the rotation; the two share the talus's mass as the wrist's
+/// two bodies share the hand's. `None` where the description has no such talus on a flexion
+/// hinge, or has the rotation already. Everything else, markers included, is unchanged: at
+/// zero rotation the model is the same.
+pub fn with_ankle_rotation(desc: &ModelDescription, side: &str) -> Option<ModelDescription> {
+    let (talus, ankle) = (format!("talus_{side}"), format!("ankle_{side}"));
+    if desc.bodies.iter().any(|b| b.name == ankle) {
+        return None;
+    }
+    let k = desc.bodies.iter().position(|b| {
+        b.name == talus
+            && matches!(&b.joint, JointDesc::Hinge { name, .. } if *name == format!("ankle_angle_{side}"))
+    })?;
+    let z = if side == "l" { -1.0 } else { 1.0 };
+    let mut out = desc.clone();
+    let half = |b: &mut BodyDesc| {
+        b.mass *= 0.5;
+        for i in b.inertia.iter_mut() {
+            *i *= 0.5;
+        }
+    };
+    let mut flexion = out.bodies[k].clone();
+    flexion.name = ankle.clone();
+    half(&mut flexion);
+    let mut rotation = out.bodies[k].clone();
+    rotation.parent = Some(ankle);
+    rotation.joint = hinge(
+        &format!("ankle_rotation_{side}"),
+        [0.0, z, 0.0],
+        -ANKLE_ROTATION_RANGE_DEG,
+        ANKLE_ROTATION_RANGE_DEG,
+    );
+    rotation.pos = [0.0; 3];
+    rotation.quat = None;
+    half(&mut rotation);
+    out.bodies[k] = flexion;
+    out.bodies.insert(k + 1, rotation);
+    Some(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::model::Model;
+
+    #[test]
+    fn the_ankles_third_rotation_turns_the_foot_about_the_shank_and_changes_nothing_at_zero() {
+        use crate::dynamics::{kinematics, Data};
+        let desc = generic(Variant::Default, &Subject::default());
+        let two = Model::build(&desc).unwrap();
+        let d = with_ankle_rotation(&desc, "r").unwrap();
+        assert!(with_ankle_rotation(&d, "r").is_none(), "only once");
+        assert!(with_ankle_rotation(&generic(Variant::Paper, &Subject::default()), "x").is_none());
+        let three = Model::build(&d).unwrap();
+        assert_eq!(three.nv, two.nv + 1);
+        assert!((three.total_mass() - two.total_mass()).abs() < 1e-12);
+        let b = three.body("talus_r").unwrap();
+        assert_eq!(three.joint_name[b], "ankle_rotation_r");
+        assert_eq!(three.body_parent[b], three.body("ankle_r"));
+        assert_eq!(
+            three.joint_name[three.body("ankle_r").unwrap()],
+            "ankle_angle_r"
+        );
+        // The same pose, the same markers, at zero rotation…
+        let mut q2 = two.neutral_qpos();
+        for (name, v) in [
+            ("ankle_angle_r", -0.3),
+            ("subtalar_angle_r", 0.2),
+            ("mtp_angle_r", 0.5),
+        ] {
+            let j = two.joint_name.iter().position(|j| j == name).unwrap();
+            q2[two.qpos_adr[j]] = v;
+        }
+        let q3 = three.qpos_from(&two, &q2);
+        let pos = |m: &Model, q: &[f64]| {
+            let mut data = Data::new(m);
+            data.qpos.copy_from_slice(q);
+            kinematics(m, &mut data);
+            data.marker_pos.clone()
+        };
+        let (p2, p3) = (pos(&two, &q2), pos(&three, &q3));
+        for (k, name) in two.marker_name.iter().enumerate() {
+            let m = three.marker(name).unwrap();
+            assert!((p2[k] - p3[m]).norm() < 1e-12, "{name}");
+        }
+        // … and turned 20° inward, the right foot's markers swing medially (−Z) about the
+        // shank's long axis (at the ankle joint centre), the shank's stay.
+        let mut q = q3.clone();
+        q[three.qpos_adr[b]] = 20f64.to_radians();
+        let turned = pos(&three, &q);
+        let mut data = Data::new(&three);
+        data.qpos.copy_from_slice(&q);
+        kinematics(&three, &mut data);
+        let (ajc, shank) = (data.xpos[b], data.xrot[three.body("tibia_r").unwrap()]);
+        for name in ["RTOE", "RHEE", "RANK"] {
+            let m = three.marker(name).unwrap();
+            // In the shank's frame (X anterior, Y superior, Z right).
+            let moved = shank.transpose() * (turned[m] - p3[m]);
+            if name == "RANK" {
+                assert!(moved.norm() < 1e-12);
+                continue;
+            }
+            // The same distance from the ankle, the same height over the ankle's axis.
+            assert!(((turned[m] - ajc).norm() - (p3[m] - ajc).norm()).abs() < 1e-9);
+            if name == "RTOE" {
+                assert!(moved.z < -0.03, "{name}: {moved:?}");
+            }
+        }
+    }
 
     #[test]
     fn both_variants_build_with_the_documented_degrees_of_freedom() {

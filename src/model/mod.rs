@@ -429,6 +429,31 @@ impl Model {
         p
     }
 
+    /// `q`, a configuration of `from`, as one of this model: each joint's coordinates copied
+    /// from `from`'s joint of the same name and kind, the others (joints `from` lacks) at
+    /// their neutral values.
+    pub fn qpos_from(&self, from: &Model, q: &[f64]) -> Vec<f64> {
+        let mut out = self.neutral_qpos();
+        for b in 0..self.nbody {
+            let Some(a) = from
+                .joint_name
+                .iter()
+                .position(|j| *j == self.joint_name[b])
+            else {
+                continue;
+            };
+            if from.joint_kind[a] != self.joint_kind[b] {
+                continue;
+            }
+            let n = self.joint_kind[b].sizes().0;
+            let (i, j) = (self.qpos_adr[b], from.qpos_adr[a]);
+            if let Some(src) = q.get(j..j + n) {
+                out[i..i + n].copy_from_slice(src);
+            }
+        }
+        out
+    }
+
     /// The neutral configuration (MuJoCo's qpos0): the bodies as described — identity
     /// quaternions, hinges at their reference angles (zero unless scaling set one), the root at
     /// its described position.

@@ -133,6 +133,9 @@ pub struct Scaled {
     /// made; `dimensions.thoracic_joint` says whether the second joint was added.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub thoracic: Option<ThoracicFit>,
+    /// Each side's ankle fits with two rotations and three ([`ankle_rotation_fit`]), where
+    /// they were made (after the placement's refinement).
+    pub ankle: Vec<AnkleFit>,
 }
 
 /// Hip joint centres found from the motion: each thigh's markers (THI, KNE) expressed in the
@@ -1594,6 +1597,7 @@ fn scale(
         functional_hips: hips,
         functional_lumbar: lumbar,
         thoracic,
+        ankle: Vec::new(),
     })
 }
 
@@ -1710,6 +1714,10 @@ pub struct Refinement {
     pub rms_after_mm: f64,
     /// How far each marker moved from its static-trial placement (mm), model marker name.
     pub moved_mm: BTreeMap<String, f64>,
+    /// The frames' best poses with the refined placement (frame, qpos), for the fits that
+    /// follow ([`ankle_rotation_fit`]).
+    #[serde(skip)]
+    pub poses: Vec<(usize, Vec<f64>)>,
 }
 
 /// The best pose for targets `t` at a frame far from the others: solved from the previous
@@ -2048,6 +2056,168 @@ pub fn attach_extra_markers(
     Ok((out, attached, left))
 }
 
+/// How one side's shank and foot markers fit the trial with the ankle's two rotations and
+/// with a third ([`ankle_rotation_fit`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AnkleFit {
+    /// `"l"` or `"r"`.
+    pub side: String,
+    /// The side's markers on the shank and the foot, fitted.
+    pub markers: Vec<String>,
+    /// Frames fitted.
+    pub frames: usize,
+    /// Their RMS distance (mm) from the best pose with flexion and the subtalar joint…
+    pub two_rotations_mm: f64,
+    /// … and with the foot's rotation about the shank too.
+    pub three_rotations_mm: f64,
+    /// Whether the model got the third rotation.
+    pub added: bool,
+}
+
+/// The ankle gets its third rotation ([`default::with_ankle_rotation`]) where that takes the
+/// side's shank and foot markers to at most this fraction of their RMS distance with two
+/// rotations (three quarters of their squared distance explained: the synthetic gait's foot
+/// turned 25° on its shank 0.37; skin markers' soft tissue on the shared gait trials
+/// 0.68–0.98 of the way, fp_type3's right foot and pig_gait's the lowest, from 16 frames;
+/// a gate at 0.7 took fp_type3's right foot on one sampling and not on another)…
+pub const ANKLE_ROTATION_MAX_RATIO: f64 = 0.5;
+/// … and at least this much nearer (RMS mm; not a difference within the noise)…
+pub const ANKLE_ROTATION_MIN_GAIN_MM: f64 = 0.3;
+/// … or, whatever the fraction, this much nearer (RMS mm): more than the skin's motion over
+/// a foot's bones leaves (the shared gait trials' feet come 0.1–1.1 mm nearer; an inertial
+/// suit's ball-jointed ankle, xsens_basketball's right foot, 5.2 mm: 14.3 → 9.1).
+pub const ANKLE_ROTATION_CLEAR_GAIN_MM: f64 = 3.0;
+/// Frames, evenly spaced, [`pose_frames`] poses for [`ankle_rotation_fit`] where the
+/// placement's refinement did not (as many as it poses).
+pub const ANKLE_FIT_FRAMES: usize = REFINE_FRAMES;
+/// Gauss–Newton iterations of the three-rotation pose from the two-rotation one.
+const ANKLE_FIT_ITERATIONS: usize = 20;
+
+/// Whether the trial's feet turn on their shanks in a way the ankle's flexion and subtalar
+/// joint cannot follow: with the model's best `poses` (frame, qpos: the placement
+/// refinement's, or [`pose_frames`]) by its own `markers` (model marker, point), and the
+/// model with the third rotation at both ankles posed from them, each side's markers on the
+/// shank and the foot compared. A side gets the rotation where it takes them to
+/// [`ANKLE_ROTATION_MAX_RATIO`] of their distance (and [`ANKLE_ROTATION_MIN_GAIN_MM`]
+/// nearer), or [`ANKLE_ROTATION_CLEAR_GAIN_MM`] nearer: an inertial suit's ball-jointed
+/// ankle (xsens_basketball's right foot, 14.3 → 9.1 mm), not a heel and a toe marker's soft
+/// tissue (the shared gait trials come 0.1–1.1 mm nearer, and there, with a rotation their
+/// two foot markers hardly tell from the subtalar's, the two wound up against each other
+/// past 70° in pig_gait when every ankle had it). Frames either
+/// pose leaves in a local minimum do not count. Returns the description (with the rotation
+/// where it was added), `start` (a qpos of `desc`) for it, and the fits.
+pub fn ankle_rotation_fit(
+    desc: &ModelDescription,
+    start: &[f64],
+    traj: &Trajectories,
+    markers: &[(usize, usize)],
+    poses: &[(usize, Vec<f64>)],
+) -> Result<(ModelDescription, Vec<f64>, Vec<AnkleFit>), ScaleError> {
+    let err = |e: super::ModelError| ScaleError(e.to_string());
+    let two = Model::build(desc).map_err(err)?;
+    let Some(both) =
+        default::with_ankle_rotation(desc, "l").and_then(|d| default::with_ankle_rotation(&d, "r"))
+    else {
+        return Ok((desc.clone(), start.to_vec(), Vec::new()));
+    };
+    let three = Model::build(&both).map_err(err)?;
+    let markers3: Vec<(usize, usize)> = markers
+        .iter()
+        .filter_map(|&(m, p)| three.marker(&two.marker_name[m]).map(|i| (i, p)))
+        .collect();
+    if poses.len() < 3
+        || markers3.len() != markers.len()
+        || poses.iter().any(|(_, q)| q.len() != two.nq)
+    {
+        return Ok((desc.clone(), start.to_vec(), Vec::new()));
+    }
+    // Per model and frame, the fit's RMS and each marker's distance (NaN where unseen): the
+    // two-rotation model as posed (converged: solving on leaves the shared trials' fits
+    // unchanged), the three-rotation one solved from that pose (at zero rotation the same,
+    // so its fit can only come nearer).
+    let distances = |model: &Model, t: &[Target], s: &crate::dynamics::ik::Solution| {
+        let mut d = vec![f64::NAN; model.marker_name.len()];
+        for (tg, dist) in t.iter().zip(&s.distances) {
+            d[tg.marker] = *dist;
+        }
+        (s.rms, d)
+    };
+    let (mut data2, mut data3) = (Data::new(&two), Data::new(&three));
+    data2.gravity = V3::from(traj.gravity);
+    data3.gravity = data2.gravity;
+    let (mut fit2, mut fit3) = (Vec::new(), Vec::new());
+    for (f, q) in poses {
+        let t = frame_targets(&two, traj, markers, *f);
+        data2.qpos.copy_from_slice(q);
+        let s = solve_pose(&two, &mut data2, &t, 0, 1e-6);
+        fit2.push(distances(&two, &t, &s));
+        let t3 = frame_targets(&three, traj, &markers3, *f);
+        data3.qpos = three.qpos_from(&two, &data2.qpos);
+        let s3 = solve_pose(&three, &mut data3, &t3, ANKLE_FIT_ITERATIONS, 1e-6);
+        fit3.push(distances(&three, &t3, &s3));
+    }
+    let cut2 = local_minimum_cutoff(&fit2.iter().map(|x| x.0).collect::<Vec<_>>());
+    let cut3 = local_minimum_cutoff(&fit3.iter().map(|x| x.0).collect::<Vec<_>>());
+    let good: Vec<usize> = (0..poses.len())
+        .filter(|&k| fit2[k].0 <= cut2 && fit3[k].0 <= cut3)
+        .collect();
+    let mut out = desc.clone();
+    let mut fits = Vec::new();
+    for side in ["l", "r"] {
+        let on_leg = |b: &str| {
+            ["tibia", "ankle", "talus", "calcaneus", "toes"]
+                .iter()
+                .any(|s| b == format!("{s}_{side}"))
+        };
+        let leg: Vec<(usize, usize)> = markers
+            .iter()
+            .zip(&markers3)
+            .filter(|(&(m, _), _)| on_leg(&two.body_name[two.marker_body[m]]))
+            .map(|(&(m, _), &(m3, _))| (m, m3))
+            .collect();
+        let (mut s2, mut s3, mut n) = (0.0, 0.0, 0usize);
+        for &k in &good {
+            for &(m, m3) in &leg {
+                let (a, b) = (fit2[k].1[m], fit3[k].1[m3]);
+                if a.is_finite() && b.is_finite() {
+                    s2 += a * a;
+                    s3 += b * b;
+                    n += 1;
+                }
+            }
+        }
+        if n == 0 || leg.is_empty() {
+            continue;
+        }
+        let (rms2, rms3) = (
+            (s2 / n as f64).sqrt() * 1000.0,
+            (s3 / n as f64).sqrt() * 1000.0,
+        );
+        let gain = rms2 - rms3;
+        let added = (gain >= ANKLE_ROTATION_MIN_GAIN_MM && rms3 <= ANKLE_ROTATION_MAX_RATIO * rms2)
+            || gain >= ANKLE_ROTATION_CLEAR_GAIN_MM;
+        if added {
+            if let Some(d) = default::with_ankle_rotation(&out, side) {
+                out = d;
+            }
+        }
+        fits.push(AnkleFit {
+            side: side.into(),
+            markers: leg
+                .iter()
+                .map(|&(m, _)| two.marker_name[m].clone())
+                .collect(),
+            frames: good.len(),
+            two_rotations_mm: rms2,
+            three_rotations_mm: rms3,
+            added,
+        });
+    }
+    let model = Model::build(&out).map_err(err)?;
+    let start = model.qpos_from(&two, start);
+    Ok((out, start, fits))
+}
+
 /// Largest number of trial frames [`refine_marker_placement`] fits.
 pub const REFINE_FRAMES: usize = 16;
 
@@ -2154,5 +2324,31 @@ pub fn refine_marker_placement(
             );
         }
     }
+    out.poses = picked.into_iter().zip(poses).collect();
     Ok((placed, out))
+}
+
+/// The best pose of the model `desc` on `frames` evenly spaced frames of `traj` by its
+/// `markers` (model marker, point; `start` the first frame's seed), as (frame, qpos): what
+/// [`ankle_rotation_fit`] starts from where no placement refinement posed the frames.
+pub fn pose_frames(
+    desc: &ModelDescription,
+    start: &[f64],
+    traj: &Trajectories,
+    markers: &[(usize, usize)],
+    frames: usize,
+) -> Result<Vec<(usize, Vec<f64>)>, ScaleError> {
+    let model = Model::build(desc).map_err(|e| ScaleError(e.to_string()))?;
+    let mut data = Data::new(&model);
+    data.gravity = V3::from(traj.gravity);
+    let mut previous: Option<Vec<f64>> = None;
+    let mut out = Vec::new();
+    for f in evenly_spaced_usable(traj, markers, frames) {
+        let t = frame_targets(&model, traj, markers, f);
+        let root = frame_root(&model, traj, markers, f);
+        pose_far_frame(&model, &mut data, start, previous.as_ref(), root, &t);
+        previous = Some(data.qpos.clone());
+        out.push((f, data.qpos.clone()));
+    }
+    Ok(out)
 }

@@ -307,6 +307,13 @@ pub struct Summary {
     /// against each other more than one rigid foot allows
     /// ([`crate::model::default::Dimensions::toe_on_toes`]).
     pub toe_markers_on_toes: Vec<String>,
+    /// The ankles that got a third rotation (their coordinates), where the trial's feet turn
+    /// on their shanks as flexion and the subtalar joint cannot follow
+    /// ([`crate::model::scale::ankle_rotation_fit`]).
+    pub ankle_rotation: Vec<String>,
+    /// Each side's fits with two ankle rotations and three, where they were made.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub ankle_fit: Vec<crate::model::scale::AnkleFit>,
     /// The trunk's fits with one joint and two, where the trial's motion was fitted
     /// ([`crate::model::scale::thoracic_joint_fit`]).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -954,6 +961,59 @@ fn prepare(
         model = Model::build(&desc).map_err(|e| input(e.to_string()))?;
         scaled.description = desc;
         scaled.refinement = Some(refinement);
+    }
+    // A third rotation at an ankle whose foot turns on its shank as no flexion and subtalar
+    // joint do (the default variant; after the placement's refinement, which the two-rotation
+    // model's fit was made with).
+    if settings.variant == Variant::Default {
+        // The frames the placement's refinement posed, or as many posed here.
+        let posed = match &scaled.refinement {
+            Some(r) if !r.poses.is_empty() => r.poses.clone(),
+            _ => crate::model::scale::pose_frames(
+                &scaled.description,
+                &scaled.static_qpos,
+                &traj,
+                &tracked_markers,
+                crate::model::scale::ANKLE_FIT_FRAMES,
+            )
+            .map_err(|e| input(e.to_string()))?,
+        };
+        let (desc, start, fits) = crate::model::scale::ankle_rotation_fit(
+            &scaled.description,
+            &scaled.static_qpos,
+            &traj,
+            &tracked_markers,
+            &posed,
+        )
+        .map_err(|e| input(e.to_string()))?;
+        let added: Vec<&crate::model::scale::AnkleFit> = fits.iter().filter(|f| f.added).collect();
+        if !added.is_empty() {
+            let new_model = Model::build(&desc).map_err(|e| input(e.to_string()))?;
+            tracked_markers = tracked_markers
+                .iter()
+                .filter_map(|&(m, p)| new_model.marker(&model.marker_name[m]).map(|i| (i, p)))
+                .collect();
+            let list: Vec<String> = added
+                .iter()
+                .map(|f| {
+                    format!(
+                        "{} ({} markers {:.1} mm RMS from the best poses with three rotations, {:.1} mm with two)",
+                        if f.side == "l" { "left" } else { "right" },
+                        f.markers.join(", "),
+                        f.three_rotations_mm,
+                        f.two_rotations_mm
+                    )
+                })
+                .collect();
+            warnings.push(format!(
+                "a third rotation at the ankle (the foot about the shank's long axis: ankle_rotation), from the trial's motion: {}",
+                list.join("; ")
+            ));
+            model = new_model;
+            scaled.description = desc;
+            scaled.static_qpos = start;
+        }
+        scaled.ankle = fits;
     }
     // What residual analysis chose for the tracked markers, as a note on the run.
     if settings
@@ -1924,6 +1984,13 @@ fn summarise(
             .map(|(m, _)| m.to_string())
             .collect(),
         thoracic_fit: scaled.thoracic,
+        ankle_rotation: scaled
+            .ankle
+            .iter()
+            .filter(|f| f.added)
+            .map(|f| format!("ankle_rotation_{}", f.side))
+            .collect(),
+        ankle_fit: scaled.ankle.clone(),
         placement_refinement: scaled.refinement.clone(),
         settings: RunSettings {
             control: settings.control.clone(),
