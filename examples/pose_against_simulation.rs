@@ -1,6 +1,7 @@
 //! Where a reconstruction's markers are far off, could the model have been there? For each
 //! chosen frame: the simulated pose's marker errors, then those of a per-frame least-squares
-//! pose solve (every tracked marker, weight 1) started from it, and the joints that differ
+//! pose solve (every tracked marker, weight 1) started from it, with the hinges' ranges
+//! widened by the joint limits' backstop as the simulation's are, and the joints that differ
 //! most between the two. Numbers for docs/decisions.md (pitch_obp's wrist at release).
 //!
 //! `cargo run --release --example pose_against_simulation -- TRIAL.c3d [STATIC.c3d]
@@ -121,6 +122,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "frame: errors (mm) of {} — simulated | per-frame pose solve",
         rest[1..].join(" ")
     );
+    // The solve gets the simulation's freedom: the hinges' ranges widened by the joint
+    // limits' backstop (a coordinate may go that far past its range), where the solve keeps
+    // the ranges themselves.
+    let mut wide = m.clone();
+    let margin = markerspace::control::BACKSTOP_MARGIN.abs();
+    for (b, range) in wide.joint_range.iter_mut().enumerate() {
+        if let (JointKind::Hinge, Some([lo, hi])) = (m.joint_kind[b], range.as_mut()) {
+            *lo -= margin;
+            *hi += margin;
+        }
+    }
     let mut data = Data::new(m);
     for f in (first..=last.min(r.qpos.len().saturating_sub(1))).step_by(step.max(1)) {
         let errors = |data: &mut Data| -> String {
@@ -148,7 +160,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         data.qpos.copy_from_slice(&r.qpos[f]);
         let simulated = errors(&mut data);
-        solve_pose(m, &mut data, &targets, 300, 1e-6);
+        solve_pose(&wide, &mut data, &targets, 300, 1e-6);
         let solved = errors(&mut data);
         let mut d = vec![0.0; m.nv];
         markerspace::control::configuration_difference(m, &data.qpos, &r.qpos[f], &mut d);

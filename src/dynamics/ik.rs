@@ -72,12 +72,6 @@ pub fn solve_pose_weighted(
     let nv = model.nv;
     let wsum: f64 = targets.iter().map(|t| t.weight).sum::<f64>().max(1e-12);
     data.qvel.iter_mut().for_each(|v| *v = 0.0);
-    let mut mu = 1e-3;
-    let mut current = cost(model, data, targets);
-    let mut trial = vec![0.0; model.nq];
-    let mut iterations = 0;
-    // The step accumulated from the start, for the posture term.
-    let mut offset = vec![0.0; nv];
     // Hinges with a range: (DOF, lower, upper, qpos address), kept in it by each step.
     let hinges: Vec<(usize, f64, f64, usize)> = (0..model.nbody)
         .filter_map(|b| match (model.joint_kind[b], model.joint_range[b]) {
@@ -87,6 +81,19 @@ pub fn solve_pose_weighted(
             _ => None,
         })
         .collect();
+    // A start past a range (a simulated pose the joint limits' backstop let go there) is
+    // first put back into it: every step is clamped into the ranges, so from outside each
+    // one would also carry that jump, and where the jump costs more than the step gains no
+    // step is ever accepted (the solve returned its start unchanged).
+    for &(_, lo, hi, adr) in &hinges {
+        data.qpos[adr] = data.qpos[adr].clamp(lo, hi);
+    }
+    let mut mu = 1e-3;
+    let mut current = cost(model, data, targets);
+    let mut trial = vec![0.0; model.nq];
+    let mut iterations = 0;
+    // The step accumulated from the start, for the posture term.
+    let mut offset = vec![0.0; nv];
     let mut jtj = vec![0.0; nv * nv];
     let mut a = vec![0.0; nv * nv];
     let mut jtr = vec![0.0; nv];
@@ -263,5 +270,43 @@ mod tests {
             sol.rms * 1e3,
             worst * 1e3
         );
+    }
+
+    /// A start with a hinge past its range (the elbow 20° hyperextended, where the targets
+    /// want it) and the ankle 5° from the targets' pose: the solve puts the elbow at its
+    /// limit and still finds the ankle — before, every step carried the elbow's clamp back
+    /// into its range, cost more than the ankle gained and was rejected, and the solve
+    /// returned its start.
+    #[test]
+    fn a_start_past_a_range_is_put_back_into_it_and_the_rest_is_solved() {
+        let model = Model::build(&generic(Variant::Default, &Subject::default())).unwrap();
+        let mut data = Data::new(&model);
+        let hinge = |name: &str| {
+            let b = (0..model.nbody)
+                .find(|&b| model.joint_name[b] == name)
+                .unwrap();
+            (model.qpos_adr[b], model.joint_range[b].unwrap())
+        };
+        let (elbow, [lo, _]) = hinge("elbow_flex_l");
+        let (ankle, _) = hinge("ankle_angle_l");
+        data.qpos[elbow] = lo - 20f64.to_radians();
+        data.qpos[ankle] = -0.4;
+        kinematics(&model, &mut data);
+        let targets: Vec<Target> = (0..model.marker_name.len())
+            .map(|m| Target {
+                marker: m,
+                position: data.marker_pos[m],
+                weight: 1.0,
+            })
+            .collect();
+        data.qpos[ankle] = -0.4 + 5f64.to_radians();
+        let sol = solve_pose(&model, &mut data, &targets, 100, 1e-6);
+        assert_eq!(data.qpos[elbow], lo);
+        assert!(
+            (data.qpos[ankle] + 0.4).abs() < 0.2f64.to_radians(),
+            "ankle {:.2}° from the targets' pose",
+            (data.qpos[ankle] + 0.4).to_degrees()
+        );
+        assert!(sol.iterations > 1);
     }
 }
