@@ -548,6 +548,11 @@ fn the_shared_gait_trials_reconstruct_without_divergence() {
         assert!(sm.toe_markers_on_toes.is_empty(), "{trial}");
         // Heel and toe markers do not ask for the ankle's third rotation.
         assert!(sm.ankle_rotation.is_empty(), "{trial}: {:?}", sm.ankle_fit);
+        assert!(
+            sm.shoulder_centres.iter().all(|f| !f.used),
+            "{trial}: {:?}",
+            sm.shoulder_centres
+        );
         assert!(r.qpos.iter().flatten().all(|v| v.is_finite()));
         assert!(r.torque.iter().flatten().all(|v| v.is_finite()));
         // The paper's model, with its own hierarchy (the paper's rule), beside it (README's
@@ -598,6 +603,11 @@ fn trials_without_a_static_trial_meet_the_issues_bounds() {
         assert_eq!(sm.thoracic_joint, trial == "upper_limb_box.c3d", "{trial}");
         assert!(sm.toe_markers_on_toes.is_empty(), "{trial}");
         assert!(sm.ankle_rotation.is_empty(), "{trial}: {:?}", sm.ankle_fit);
+        assert!(
+            sm.shoulder_centres.iter().all(|f| !f.used),
+            "{trial}: {:?}",
+            sm.shoulder_centres
+        );
         for (name, m) in &sm.markers {
             assert!(m.rms_mm < 10.0, "{trial}: {name} RMS {:.2} mm", m.rms_mm);
             assert!(m.max_mm < 25.0, "{trial}: {name} max {:.2} mm", m.max_mm);
@@ -1773,8 +1783,10 @@ fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
         };
         assert_eq!(with.summary.toe_markers_on_toes, toes, "{trial}");
         // xsens_basketball's right foot turns on its shank as MVN's ball-jointed ankle lets
-        // it (its markers 12.2 mm RMS from the best poses with two rotations, 7.5 with
-        // three); pitch_obp's feet do not ask for it.
+        // it (its markers 14.3 mm RMS from the best poses with two rotations, 9.1 with
+        // three), and its acromions on spheres about MVN's shoulder joints, near the spine
+        // (1.8 and 2.0 mm RMS, against 10.2 and 8.9 about the model's clavicle joints);
+        // pitch_obp's feet and shoulders do not ask for either.
         let third: Vec<String> = if trial == "pitch_obp.c3d" {
             Vec::new()
         } else {
@@ -1784,6 +1796,23 @@ fn the_joint_limit_backstop_keeps_coordinates_near_their_ranges() {
             with.summary.ankle_rotation, third,
             "{trial}: {:?}",
             with.summary.ankle_fit
+        );
+        let girdles: Vec<&str> = with
+            .summary
+            .shoulder_centres
+            .iter()
+            .filter(|f| f.used)
+            .map(|f| f.side.as_str())
+            .collect();
+        let expected: Vec<&str> = if trial == "pitch_obp.c3d" {
+            Vec::new()
+        } else {
+            vec!["l", "r"]
+        };
+        assert_eq!(
+            girdles, expected,
+            "{trial}: {:?}",
+            with.summary.shoulder_centres
         );
         if trial == "pitch_obp.c3d" {
             let torso = with.summary.rigid_floor.iter().find(|f| f.body == "torso");
@@ -2046,4 +2075,108 @@ fn a_foot_that_turns_on_its_shank_gets_a_third_ankle_rotation() {
     assert!(sm.rms_mm < 3.0 && sm.max_mm < 10.0);
     assert!((peak - 25.0).abs() < 3.0, "range {peak:.1}°");
     assert!(rmse < 2.0, "{rmse:.2}° RMS");
+}
+
+/// A shoulder girdle that turns about another point of the thorax than the model's
+/// clavicle joint (the synthetic throw's truth with its left girdle's joint 70 mm posterior,
+/// 10 mm lower and 20 mm medial, the girdle's bodies and markers moved back so that the
+/// model at zero is the same; 1 mm noise, 3 gaps): the acromion marker's sphere on the
+/// thorax (20 mm RMS from one about the model's joint) finds the joint on that side only,
+/// within 15 mm, and the markers follow.
+#[test]
+fn a_shoulder_girdle_turning_about_another_point_gets_its_joint_there() {
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::Model;
+    let (s, mut trial, _) = synthetic(Motion::Throw, 1.0);
+    let truth = Model::build(&s.model).unwrap();
+    let delta = nalgebra::Vector3::new(-0.07, -0.01, 0.02);
+    let mut desc = s.model.clone();
+    for b in desc.bodies.iter_mut() {
+        if b.name == "clavicle_l" {
+            b.pos = (nalgebra::Vector3::from(b.pos) + delta).into();
+        }
+        if b.name == "clavicle_l" || b.name == "scapula_l" {
+            b.com = (nalgebra::Vector3::from(b.com) - delta).into();
+        }
+        if b.parent.as_deref() == Some("scapula_l") {
+            b.pos = (nalgebra::Vector3::from(b.pos) - delta).into();
+        }
+    }
+    for m in desc.markers.iter_mut() {
+        if m.body == "clavicle_l" || m.body == "scapula_l" {
+            m.pos = (nalgebra::Vector3::from(m.pos) - delta).into();
+        }
+    }
+    let moved = Model::build(&desc).unwrap();
+    let place = |model: &Model, q: &[f64]| {
+        let mut data = Data::new(model);
+        data.qpos.copy_from_slice(q);
+        kinematics(model, &mut data);
+        data.marker_pos.clone()
+    };
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    let mut changed = 0.0f64;
+    for f in 0..s.truth.qpos.len() {
+        let (before, after) = (
+            place(&truth, &s.truth.qpos[f]),
+            place(&moved, &s.truth.qpos[f]),
+        );
+        for (m, name) in truth.marker_name.iter().enumerate() {
+            let Some(k) = p.index_of(name) else { continue };
+            if p.residual[f * n + k] < 0.0 {
+                continue;
+            }
+            let d = (after[m] - before[m]) * 1000.0;
+            changed = changed.max(d.norm());
+            for c in 0..3 {
+                p.xyz[f * n + k][c] += d[c] as f32;
+            }
+        }
+    }
+    assert!(
+        changed > 10.0,
+        "the truth's girdle moved its markers {changed:.1} mm"
+    );
+    let r = run(&trial, None, &Settings::default()).unwrap();
+    let sm = &r.summary;
+    for f in &sm.shoulder_centres {
+        println!(
+            "{}: SHO {:.2} mm from the model's sphere, {:.2} from the fitted one, spread {:.2}°, moved {:.0} {:.0} {:.0} mm, used {}",
+            f.side, f.model_mm, f.fitted_mm, f.spread_deg, f.moved_mm[0], f.moved_mm[1], f.moved_mm[2], f.used
+        );
+    }
+    let used: Vec<&str> = sm
+        .shoulder_centres
+        .iter()
+        .filter(|f| f.used)
+        .map(|f| f.side.as_str())
+        .collect();
+    assert_eq!(used, vec!["l"]);
+    let left = sm.shoulder_centres.iter().find(|f| f.side == "l").unwrap();
+    let off = (nalgebra::Vector3::from(left.moved_mm) - delta * 1000.0).norm();
+    assert!(off < 15.0, "the fitted joint {off:.1} mm from the truth's");
+    for name in [
+        "LSHO", "LUPA", "LELB", "LFRM", "LWRA", "LWRB", "LFIN", "RSHO", "RELB",
+    ] {
+        let m = &sm.markers[name];
+        println!("{name}: {:.2} / {:.2} mm", m.rms_mm, m.max_mm);
+    }
+    // The acromion and the hand within the synthetic bounds; the humerus's markers within
+    // 5 mm RMS: the fitted centre is some 8 mm off the truth's along the cap SHO covers (its
+    // least determined direction), and the shoulder joint on the girdle with it.
+    for name in ["LSHO", "LWRA", "LWRB", "LFIN"] {
+        let m = &sm.markers[name];
+        assert!(m.rms_mm < 3.0 && m.max_mm < 10.0, "{name}: {m:?}");
+    }
+    for name in ["LUPA", "LELB"] {
+        let m = &sm.markers[name];
+        assert!(m.rms_mm < 5.0 && m.max_mm < 10.0, "{name}: {m:?}");
+    }
+    println!("all {:.2} / {:.2} mm", sm.rms_mm, sm.max_mm);
+    assert!(sm.rms_mm < 3.0 && sm.max_mm < 10.0);
+    assert!(sm
+        .warnings
+        .iter()
+        .any(|w| w.starts_with("the shoulder girdle's joint from the trial's motion")));
 }

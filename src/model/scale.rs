@@ -136,6 +136,8 @@ pub struct Scaled {
     /// Each side's ankle fits with two rotations and three ([`ankle_rotation_fit`]), where
     /// they were made (after the placement's refinement).
     pub ankle: Vec<AnkleFit>,
+    /// Each side's shoulder girdle fit ([`functional_shoulder_centres`]), where made.
+    pub shoulder: Vec<ShoulderFit>,
 }
 
 /// Hip joint centres found from the motion: each thigh's markers (THI, KNE) expressed in the
@@ -1598,6 +1600,7 @@ fn scale(
         functional_lumbar: lumbar,
         thoracic,
         ankle: Vec::new(),
+        shoulder: Vec::new(),
     })
 }
 
@@ -2216,6 +2219,175 @@ pub fn ankle_rotation_fit(
     let model = Model::build(&out).map_err(err)?;
     let start = model.qpos_from(&two, start);
     Ok((out, start, fits))
+}
+
+/// Where the shoulder girdle turns, from the trial's motion: the acromion marker (SHO) of
+/// one side in the frame of the segment the clavicle hangs on (the thorax, placed per frame
+/// on its own markers by orthogonal Procrustes), and the sphere it lies on. The model's
+/// girdle (elevation and protraction, both at the clavicle's joint) keeps SHO on a sphere
+/// about that joint: where the trial's sphere is centred elsewhere (an inertial suit's
+/// shoulder, turning about a point near the spine: xsens_basketball's acromions lie on
+/// spheres within 0.2 mm in MVN's T8 frame), the joint moves there.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShoulderFit {
+    /// `"l"` or `"r"`.
+    pub side: String,
+    /// Frames fitted.
+    pub frames: usize,
+    /// RMS distance (mm) of SHO from the best sphere about the model's clavicle joint…
+    pub model_mm: f64,
+    /// … and from the best sphere about any centre.
+    pub fitted_mm: f64,
+    /// The least spread of SHO's directions from the fitted centre (°): how well the motion
+    /// pins the centre down.
+    pub spread_deg: f64,
+    /// The fitted centre's offset from the model's joint (mm, in the thorax's frame).
+    pub moved_mm: [f64; 3],
+    /// SHO's mean distance (mm) from the model's joint and from the fitted centre.
+    pub radius_mm: [f64; 2],
+    /// Whether the joint was moved there.
+    pub used: bool,
+}
+
+/// A shoulder girdle's joint moves to the fitted centre where SHO lies at most this
+/// fraction of its distance from the model's sphere…
+pub const SHOULDER_CENTRE_MAX_RATIO: f64 = 0.5;
+/// … at least this much nearer (mm RMS)…
+pub const SHOULDER_CENTRE_MIN_GAIN_MM: f64 = 2.0;
+/// … with SHO's directions from it spread at least this much (°) in the direction they vary
+/// least (the shared gait trials' arm swing: 0.03–0.31°, the centre then anywhere along the
+/// cap's axis; xsens_basketball 0.94 and 0.95; pitch_obp 0.55 and 3.0)…
+pub const SHOULDER_CENTRE_MIN_SPREAD_DEG: f64 = 0.6;
+/// … the centre within this distance of the model's joint (m)…
+pub const SHOULDER_CENTRE_MAX_MOVE: f64 = 0.15;
+/// … and SHO's distance from it within this fraction of its distance from the model's
+/// joint.
+pub const SHOULDER_CENTRE_MAX_RADIUS_CHANGE: f64 = 0.25;
+/// Frames, evenly spaced, that [`functional_shoulder_centres`] fits at most.
+const SHOULDER_FIT_FRAMES: usize = 300;
+
+/// [`ShoulderFit`] for each side whose clavicle, scapula and SHO the model has and whose
+/// thorax carries three or more tracked markers (`markers`: model marker, trajectory point).
+/// Where the fit qualifies (the `SHOULDER_CENTRE_*` limits) the clavicle's joint moves to
+/// the fitted centre, the girdle's bodies, markers and the shoulder joint moving the other
+/// way in their frames (the model at zero the same), and SHO onto the fitted sphere.
+pub fn functional_shoulder_centres(
+    desc: &ModelDescription,
+    traj: &Trajectories,
+    markers: &[(usize, usize)],
+) -> Result<(ModelDescription, Vec<ShoulderFit>), ScaleError> {
+    let model = Model::build(desc).map_err(|e| ScaleError(e.to_string()))?;
+    let n = traj.count();
+    let mut out = desc.clone();
+    let mut fits = Vec::new();
+    for side in ["l", "r"] {
+        let (Some(clav), Some(scap), Some(sho)) = (
+            model.body(&format!("clavicle_{side}")),
+            model.body(&format!("scapula_{side}")),
+            model.marker(&format!("{}SHO", side.to_uppercase())),
+        ) else {
+            continue;
+        };
+        let Some(thorax) = model.body_parent[clav] else {
+            continue;
+        };
+        if model.body_parent[scap] != Some(clav)
+            || model.marker_body[sho] != scap
+            || model.body_pos[scap].norm() > 1e-12
+        {
+            continue;
+        }
+        let Some(&(_, sho_point)) = markers.iter().find(|&&(m, _)| m == sho) else {
+            continue;
+        };
+        let on_thorax: Vec<(V3, usize)> = markers
+            .iter()
+            .filter(|&&(m, _)| model.marker_body[m] == thorax)
+            .map(|&(m, p)| (model.marker_pos[m], p))
+            .collect();
+        if on_thorax.len() < 3 {
+            continue;
+        }
+        let usable: Vec<usize> = (0..traj.frames)
+            .filter(|&f| {
+                traj.is_valid(f, sho_point) && on_thorax.iter().all(|&(_, p)| traj.is_valid(f, p))
+            })
+            .collect();
+        let step = usable.len().div_ceil(SHOULDER_FIT_FRAMES).max(1);
+        let local: Vec<V3> = usable
+            .iter()
+            .step_by(step)
+            .map(|&f| {
+                let s: Vec<V3> = on_thorax.iter().map(|&(r, _)| r).collect();
+                let b: Vec<V3> = on_thorax
+                    .iter()
+                    .map(|&(_, p)| V3::from(traj.pos[f * n + p]))
+                    .collect();
+                let (sm, bm) = (
+                    s.iter().sum::<V3>() / s.len() as f64,
+                    b.iter().sum::<V3>() / b.len() as f64,
+                );
+                let sc: Vec<V3> = s.iter().map(|x| x - sm).collect();
+                let bc: Vec<V3> = b.iter().map(|x| x - bm).collect();
+                let rot = procrustes(&sc, &bc);
+                let origin = bm - rot * sm;
+                rot.transpose() * (V3::from(traj.pos[f * n + sho_point]) - origin)
+            })
+            .collect();
+        if local.len() < 50 {
+            continue;
+        }
+        let c0 = model.body_pos[clav];
+        let model_m = sphere_residual_about(std::slice::from_ref(&local), c0);
+        let Some((c, rms, spread)) = sphere_fit(std::slice::from_ref(&local)) else {
+            continue;
+        };
+        let moved = c - c0;
+        let spread_deg = spread.max(0.0).sqrt().asin().to_degrees();
+        let mean_distance =
+            |c: V3| local.iter().map(|p| (p - c).norm()).sum::<f64>() / local.len() as f64;
+        let (radius0, radius) = (mean_distance(c0), mean_distance(c));
+        let used = rms <= SHOULDER_CENTRE_MAX_RATIO * model_m
+            && (model_m - rms) * 1000.0 >= SHOULDER_CENTRE_MIN_GAIN_MM
+            && spread_deg >= SHOULDER_CENTRE_MIN_SPREAD_DEG
+            && moved.norm() <= SHOULDER_CENTRE_MAX_MOVE
+            && (radius / radius0 - 1.0).abs() <= SHOULDER_CENTRE_MAX_RADIUS_CHANGE;
+        if used {
+            let (clav_name, scap_name) = (&model.body_name[clav], &model.body_name[scap]);
+            let sho_name = &model.marker_name[sho];
+            for b in out.bodies.iter_mut() {
+                if b.name == *clav_name {
+                    b.pos = [c.x, c.y, c.z];
+                }
+                if b.name == *clav_name || b.name == *scap_name {
+                    b.com = (V3::from(b.com) - moved).into();
+                }
+                if b.parent.as_deref() == Some(scap_name.as_str()) {
+                    b.pos = (V3::from(b.pos) - moved).into();
+                }
+            }
+            for m in out.markers.iter_mut() {
+                if m.body == *clav_name || m.body == *scap_name {
+                    let mut p = V3::from(m.pos) - moved;
+                    if m.name == *sho_name && p.norm() > 1e-9 {
+                        p *= radius / p.norm();
+                    }
+                    m.pos = p.into();
+                }
+            }
+        }
+        fits.push(ShoulderFit {
+            side: side.into(),
+            frames: local.len(),
+            model_mm: model_m * 1000.0,
+            fitted_mm: rms * 1000.0,
+            spread_deg,
+            moved_mm: (moved * 1000.0).into(),
+            radius_mm: [radius0 * 1000.0, radius * 1000.0],
+            used,
+        });
+    }
+    Ok((out, fits))
 }
 
 /// Largest number of trial frames [`refine_marker_placement`] fits.

@@ -314,6 +314,10 @@ pub struct Summary {
     /// Each side's fits with two ankle rotations and three, where they were made.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub ankle_fit: Vec<crate::model::scale::AnkleFit>,
+    /// Each side's shoulder girdle fit: the acromion marker's sphere on the thorax about the
+    /// model's joint and about the fitted centre ([`crate::model::scale::functional_shoulder_centres`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub shoulder_centres: Vec<crate::model::scale::ShoulderFit>,
     /// The trunk's fits with one joint and two, where the trial's motion was fitted
     /// ([`crate::model::scale::thoracic_joint_fit`]).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -1014,6 +1018,39 @@ fn prepare(
             scaled.static_qpos = start;
         }
         scaled.ankle = fits;
+        // The shoulder girdles' joints where the acromion markers turn about another point
+        // of the thorax (no new coordinates: the same pose layout).
+        let (desc, fits) = crate::model::scale::functional_shoulder_centres(
+            &scaled.description,
+            &traj,
+            &tracked_markers,
+        )
+        .map_err(|e| input(e.to_string()))?;
+        let used: Vec<String> = fits
+            .iter()
+            .filter(|f| f.used)
+            .map(|f| {
+                format!(
+                    "{} ({}SHO {:.1} mm RMS from a sphere about the fitted centre, {:.1} mm about the model's; moved {:.0}, {:.0}, {:.0} mm)",
+                    if f.side == "l" { "left" } else { "right" },
+                    f.side.to_uppercase(),
+                    f.fitted_mm,
+                    f.model_mm,
+                    f.moved_mm[0],
+                    f.moved_mm[1],
+                    f.moved_mm[2]
+                )
+            })
+            .collect();
+        if !used.is_empty() {
+            warnings.push(format!(
+                "the shoulder girdle's joint from the trial's motion (the acromion marker turns about it on the thorax): {}",
+                used.join("; ")
+            ));
+            model = Model::build(&desc).map_err(|e| input(e.to_string()))?;
+            scaled.description = desc;
+        }
+        scaled.shoulder = fits;
     }
     // What residual analysis chose for the tracked markers, as a note on the run.
     if settings
@@ -1991,6 +2028,7 @@ fn summarise(
             .map(|f| format!("ankle_rotation_{}", f.side))
             .collect(),
         ankle_fit: scaled.ankle.clone(),
+        shoulder_centres: scaled.shoulder.clone(),
         placement_refinement: scaled.refinement.clone(),
         settings: RunSettings {
             control: settings.control.clone(),
