@@ -2314,20 +2314,18 @@ pub fn functional_shoulder_centres(
             })
             .collect();
         let step = usable.len().div_ceil(SHOULDER_FIT_FRAMES).max(1);
+        // The thorax's markers as the model places them, about their mean.
+        let sm = on_thorax.iter().map(|&(r, _)| r).sum::<V3>() / on_thorax.len() as f64;
+        let sc: Vec<V3> = on_thorax.iter().map(|&(r, _)| r - sm).collect();
         let local: Vec<V3> = usable
             .iter()
             .step_by(step)
             .map(|&f| {
-                let s: Vec<V3> = on_thorax.iter().map(|&(r, _)| r).collect();
                 let b: Vec<V3> = on_thorax
                     .iter()
                     .map(|&(_, p)| V3::from(traj.pos[f * n + p]))
                     .collect();
-                let (sm, bm) = (
-                    s.iter().sum::<V3>() / s.len() as f64,
-                    b.iter().sum::<V3>() / b.len() as f64,
-                );
-                let sc: Vec<V3> = s.iter().map(|x| x - sm).collect();
+                let bm = b.iter().sum::<V3>() / b.len() as f64;
                 let bc: Vec<V3> = b.iter().map(|x| x - bm).collect();
                 let rot = procrustes(&sc, &bc);
                 let origin = bm - rot * sm;
