@@ -232,6 +232,17 @@ mod tests {
     use super::*;
     use crate::model::default::{generic, Subject, Variant};
 
+    /// Every marker as a target of weight 1 where the posed `data` has it.
+    fn every_marker_where_it_is(model: &Model, data: &Data) -> Vec<Target> {
+        (0..model.marker_name.len())
+            .map(|m| Target {
+                marker: m,
+                position: data.marker_pos[m],
+                weight: 1.0,
+            })
+            .collect()
+    }
+
     /// Targets from a pose with the left elbow hyperextended 20° past its range: the fit
     /// holds the elbow at its limit and converges in a few steps (each step leaves the
     /// pinned hinge out instead of being clamped there and rejected), to the markers within
@@ -247,13 +258,7 @@ mod tests {
         let [lo, _] = model.joint_range[b].unwrap();
         data.qpos[adr] = lo - 20f64.to_radians();
         kinematics(&model, &mut data);
-        let targets: Vec<Target> = (0..model.marker_name.len())
-            .map(|m| Target {
-                marker: m,
-                position: data.marker_pos[m],
-                weight: 1.0,
-            })
-            .collect();
+        let targets = every_marker_where_it_is(&model, &data);
         data.qpos[adr] = lo + 30f64.to_radians();
         let sol = solve_pose(&model, &mut data, &targets, 100, 1e-6);
         assert_eq!(
@@ -292,13 +297,7 @@ mod tests {
         data.qpos[elbow] = lo - 20f64.to_radians();
         data.qpos[ankle] = -0.4;
         kinematics(&model, &mut data);
-        let targets: Vec<Target> = (0..model.marker_name.len())
-            .map(|m| Target {
-                marker: m,
-                position: data.marker_pos[m],
-                weight: 1.0,
-            })
-            .collect();
+        let targets = every_marker_where_it_is(&model, &data);
         data.qpos[ankle] = -0.4 + 5f64.to_radians();
         let sol = solve_pose(&model, &mut data, &targets, 100, 1e-6);
         assert_eq!(data.qpos[elbow], lo);

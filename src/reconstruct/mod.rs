@@ -971,23 +971,27 @@ fn prepare(
     // model's fit was made with).
     if settings.variant == Variant::Default {
         // The frames the placement's refinement posed, or as many posed here.
+        let posed_here;
         let posed = match &scaled.refinement {
-            Some(r) if !r.poses.is_empty() => r.poses.clone(),
-            _ => crate::model::scale::pose_frames(
-                &scaled.description,
-                &scaled.static_qpos,
-                &traj,
-                &tracked_markers,
-                crate::model::scale::ANKLE_FIT_FRAMES,
-            )
-            .map_err(|e| input(e.to_string()))?,
+            Some(r) if !r.poses.is_empty() => &r.poses,
+            _ => {
+                posed_here = crate::model::scale::pose_frames(
+                    &scaled.description,
+                    &scaled.static_qpos,
+                    &traj,
+                    &tracked_markers,
+                    crate::model::scale::ANKLE_FIT_FRAMES,
+                )
+                .map_err(|e| input(e.to_string()))?;
+                &posed_here
+            }
         };
         let (desc, start, fits) = crate::model::scale::ankle_rotation_fit(
             &scaled.description,
             &scaled.static_qpos,
             &traj,
             &tracked_markers,
-            &posed,
+            posed,
         )
         .map_err(|e| input(e.to_string()))?;
         let added: Vec<&crate::model::scale::AnkleFit> = fits.iter().filter(|f| f.added).collect();
