@@ -76,21 +76,38 @@ impl Rung {
 /// over ln ω (the integrand grows as ω⁴ from 0, so the low end is negligible) so that a low
 /// cut-off is resolved as well as a high one.
 pub fn accel_noise_gain(design: &Design, cutoff_hz: f64) -> f64 {
-    const POINTS: usize = 400;
     let fd = design.design_cutoff_hz(cutoff_hz);
     let tc = (std::f64::consts::PI * fd / design.rate).tan();
-    let (lo, hi) = ((1e-6f64).ln(), std::f64::consts::PI.ln());
-    let step = (hi - lo) / POINTS as f64;
+    let (grid, step) = accel_noise_grid();
     let mut sum = 0.0;
-    for k in 0..POINTS {
-        // The midpoint rule in ln ω: ∫ f dω = ∫ f ω d ln ω.
-        let w = (lo + step * (k as f64 + 0.5)).exp();
-        let d2 = 4.0 * (0.5 * w).sin().powi(2);
-        let t = (0.5 * w).tan() / tc;
+    for &(w, d2, tan_half) in grid {
+        let t = tan_half / tc;
         let gain = 1.0 / (1.0 + t.powi(2 * design.order as i32));
         sum += (d2 * gain).powi(2) * w * step;
     }
     (sum / std::f64::consts::PI).sqrt() * design.rate * design.rate
+}
+
+/// The points of [`accel_noise_gain`]'s integral over ln ω, from 10⁻⁶ to π rad/sample: per
+/// point ω, the second difference's gain 4 sin²(ω/2) and tan(ω/2), the same for every
+/// cut-off (computed once); and the step in ln ω.
+fn accel_noise_grid() -> (&'static [(f64, f64, f64)], f64) {
+    const POINTS: usize = 400;
+    type Grid = (Vec<(f64, f64, f64)>, f64);
+    static GRID: std::sync::OnceLock<Grid> = std::sync::OnceLock::new();
+    let (grid, step) = GRID.get_or_init(|| {
+        let (lo, hi) = ((1e-6f64).ln(), std::f64::consts::PI.ln());
+        let step = (hi - lo) / POINTS as f64;
+        let grid = (0..POINTS)
+            .map(|k| {
+                // The midpoint rule in ln ω: ∫ f dω = ∫ f ω d ln ω.
+                let w = (lo + step * (k as f64 + 0.5)).exp();
+                (w, 4.0 * (0.5 * w).sin().powi(2), (0.5 * w).tan())
+            })
+            .collect();
+        (grid, step)
+    });
+    (grid, *step)
 }
 
 /// The rungs above the markers' own cut-offs, shared by every marker of a trial: from the
@@ -124,6 +141,7 @@ const ABOVE_BASE: f64 = 1.05;
 pub struct IciScratch {
     rungs: Vec<Vec<[f64; 3]>>,
     chosen: Vec<f64>,
+    half: Vec<f64>,
     spread: Vec<f64>,
     queue: std::collections::VecDeque<usize>,
     run: RunScratch,
@@ -180,15 +198,21 @@ pub fn ici_lowpass_run(
     // rungs differ there by more than their noise: those samples keep the base cut-off.
     let guard = ends::fit_window(design.rate, own.cutoff_hz, n).max(1);
     if rungs > 1 && n > 2 * guard && noise_m.is_finite() && noise_m > 0.0 {
+        // Each rung's interval half-width (m/s²).
+        scratch.half.clear();
+        scratch
+            .half
+            .extend((0..rungs).map(|j| ICI_THRESHOLD * noise_m * rung(j).accel_noise));
         for k in guard..n - guard {
             let mut lo = [f64::NEG_INFINITY; 3];
             let mut hi = [f64::INFINITY; 3];
             let mut keep = 0;
-            'rungs: for j in 0..rungs {
-                let o = &scratch.rungs[j];
-                let half = ICI_THRESHOLD * noise_m * rung(j).accel_noise;
+            'rungs: for (j, (o, &half)) in
+                scratch.rungs[..rungs].iter().zip(&scratch.half).enumerate()
+            {
+                let o: &[[f64; 3]; 3] = o[k - 1..k + 2].try_into().expect("three samples");
                 for l in 0..3 {
-                    let a = (o[k + 1][l] - 2.0 * o[k][l] + o[k - 1][l]) * rate2;
+                    let a = (o[2][l] - 2.0 * o[1][l] + o[0][l]) * rate2;
                     lo[l] = lo[l].max(a - half);
                     hi[l] = hi[l].min(a + half);
                     if lo[l] > hi[l] {

@@ -123,13 +123,61 @@ impl Butterworth {
         3 * self.a.len().max(self.b.len())
     }
 
-    /// Direct form II transposed filter over `x` in place, starting from state `z` (one
-    /// state per lane): `L` independent signals filtered in step, so their recursions
-    /// overlap in the processor. Each lane's operations are those of a one-signal filter.
-    fn lfilter_in_place<const L: usize>(&self, x: &mut [[f64; L]], z: &mut [[f64; L]]) {
+    /// Direct form II transposed filter over the samples `x` yields, in place, starting
+    /// from state `z` (one state per lane): `L` independent signals filtered in step, so
+    /// their recursions overlap in the processor. Each lane's operations are those of a
+    /// one-signal filter. The usual orders have their coefficients and states in fixed-size
+    /// arrays (kept in registers, the loops unrolled): the same operations in the same order.
+    fn lfilter<'x, const L: usize>(
+        &self,
+        x: impl Iterator<Item = &'x mut [f64; L]>,
+        z: &mut [[f64; L]],
+    ) {
+        match z.len() {
+            1 => self.lfilter_order::<L, 1>(x, z),
+            2 => self.lfilter_order::<L, 2>(x, z),
+            3 => self.lfilter_order::<L, 3>(x, z),
+            4 => self.lfilter_order::<L, 4>(x, z),
+            _ => self.lfilter_any(x, z),
+        }
+    }
+
+    /// [`Butterworth::lfilter`] for order `N`.
+    fn lfilter_order<'x, const L: usize, const N: usize>(
+        &self,
+        x: impl Iterator<Item = &'x mut [f64; L]>,
+        z: &mut [[f64; L]],
+    ) {
+        let b: [f64; N] = std::array::from_fn(|i| self.b[i + 1]);
+        let a: [f64; N] = std::array::from_fn(|i| self.a[i + 1]);
+        let b0 = self.b[0];
+        let mut s: [[f64; L]; N] = std::array::from_fn(|i| z[i]);
+        for v in x {
+            let xi = *v;
+            let mut y = [0.0; L];
+            for l in 0..L {
+                y[l] = b0 * xi[l] + s[0][l];
+            }
+            for i in 0..N {
+                let next = if i + 1 < N { s[i + 1] } else { [0.0; L] };
+                for l in 0..L {
+                    s[i][l] = b[i] * xi[l] + next[l] - a[i] * y[l];
+                }
+            }
+            *v = y;
+        }
+        z.copy_from_slice(&s);
+    }
+
+    /// [`Butterworth::lfilter`] for any order.
+    fn lfilter_any<'x, const L: usize>(
+        &self,
+        x: impl Iterator<Item = &'x mut [f64; L]>,
+        z: &mut [[f64; L]],
+    ) {
         let (b, a) = (&self.b, &self.a);
         let n = z.len();
-        for v in x.iter_mut() {
+        for v in x {
             let xi = *v;
             let mut y = [0.0; L];
             for l in 0..L {
@@ -157,34 +205,57 @@ impl Butterworth {
     ) -> Result<(), SignalError> {
         let pad = self.padlen();
         let n = x.len();
+        work.clear();
+        work.resize(pad, [0.0; L]);
+        work.extend_from_slice(x);
+        work.resize(n + 2 * pad, [0.0; L]);
+        self.filtfilt_padded(work)?;
+        out.copy_from_slice(&work[pad..pad + n]);
+        Ok(())
+    }
+
+    /// [`Butterworth::filtfilt_lanes`] in place: `work` holds the signal between
+    /// [`Butterworth::padlen`] samples of room at each end, which the odd padding fills;
+    /// the signal's part of `work` is then the filtered signal.
+    pub fn filtfilt_padded<const L: usize>(
+        &self,
+        work: &mut [[f64; L]],
+    ) -> Result<(), SignalError> {
+        let pad = self.padlen();
+        let n = work.len().saturating_sub(2 * pad);
         if n <= pad {
             return Err(SignalError::TooShort {
                 samples: n,
                 needed: pad + 1,
             });
         }
-        let odd = |edge: &[f64; L], v: &[f64; L]| -> [f64; L] {
-            std::array::from_fn(|l| 2.0 * edge[l] - v[l])
-        };
-        work.clear();
-        work.reserve(n + 2 * pad);
         // Odd extension: 2·x[0] − x[pad..1], x, 2·x[n−1] − x[n−2..n−pad−1].
-        work.extend((1..=pad).rev().map(|i| odd(&x[0], &x[i])));
-        work.extend_from_slice(x);
-        work.extend((1..=pad).map(|i| odd(&x[n - 1], &x[n - 1 - i])));
-        let scaled = |w: &[f64; L]| -> Vec<[f64; L]> {
-            self.zi
-                .iter()
-                .map(|v| std::array::from_fn(|l| v * w[l]))
-                .collect()
+        let (first, last) = (work[pad], work[pad + n - 1]);
+        for i in 1..=pad {
+            let (v, w) = (work[pad + i], work[pad + n - 1 - i]);
+            work[pad - i] = std::array::from_fn(|l| 2.0 * first[l] - v[l]);
+            work[pad + n - 1 + i] = std::array::from_fn(|l| 2.0 * last[l] - w[l]);
+        }
+        // The state on the stack for the orders used here, else on the heap.
+        let order = self.zi.len();
+        let (mut stack, mut heap) = ([[0.0; L]; 8], Vec::new());
+        let z: &mut [[f64; L]] = if order <= 8 {
+            &mut stack[..order]
+        } else {
+            heap.resize(order, [0.0; L]);
+            &mut heap
         };
-        let mut z = scaled(&work[0]);
-        self.lfilter_in_place(work, &mut z);
-        work.reverse();
-        z = scaled(&work[0]);
-        self.lfilter_in_place(work, &mut z);
-        work.reverse();
-        out.copy_from_slice(&work[pad..pad + n]);
+        let steady = |w: [f64; L], z: &mut [[f64; L]]| {
+            for (s, v) in z.iter_mut().zip(&self.zi) {
+                *s = std::array::from_fn(|l| v * w[l]);
+            }
+        };
+        // Forward, then backward from the end (SciPy reverses, filters and reverses back:
+        // the same operations).
+        steady(work[0], z);
+        self.lfilter(work.iter_mut(), z);
+        steady(work[work.len() - 1], z);
+        self.lfilter(work.iter_mut().rev(), z);
         Ok(())
     }
 

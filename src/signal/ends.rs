@@ -88,6 +88,12 @@ fn end_curvature(x: impl Fn(usize) -> [f64; 3], w: usize) -> [f64; 3] {
 /// `out` = the run continued `l` samples past each end (module documentation), the
 /// curvature fitted over `w` samples at each end: `out[l..l + run.len()]` is the run itself.
 pub fn continue_run(run: &[[f64; 3]], l: usize, w: usize, out: &mut Vec<[f64; 3]>) {
+    continue_run_within(run, l, w, 0, out);
+}
+
+/// [`continue_run`] with `room` unset samples (zero) before and after the continued run (a
+/// filter's own padding goes there).
+fn continue_run_within(run: &[[f64; 3]], l: usize, w: usize, room: usize, out: &mut Vec<[f64; 3]>) {
     let n = run.len();
     out.clear();
     if n == 0 {
@@ -98,6 +104,7 @@ pub fn continue_run(run: &[[f64; 3]], l: usize, w: usize, out: &mut Vec<[f64; 3]
     let a0 = end_curvature(|j| run[j], w);
     let a1 = end_curvature(|j| run[n - 1 - j], w);
     let (x0, x1) = (run[0], run[n - 1]);
+    out.resize(room, [0.0; 3]);
     out.extend((1..=l).rev().map(|j| {
         let j2 = (j * j) as f64;
         std::array::from_fn(|k| 2.0 * x0[k] - run[j][k] + a0[k] * j2)
@@ -107,13 +114,12 @@ pub fn continue_run(run: &[[f64; 3]], l: usize, w: usize, out: &mut Vec<[f64; 3]
         let j2 = (j * j) as f64;
         std::array::from_fn(|k| 2.0 * x1[k] - run[n - 1 - j][k] + a1[k] * j2)
     }));
+    out.resize(out.len() + room, [0.0; 3]);
 }
 
 /// Scratch for [`lowpass_run`], reused across runs.
 #[derive(Default, Debug)]
 pub struct RunScratch {
-    continued: Vec<[f64; 3]>,
-    filtered: Vec<[f64; 3]>,
     work: Vec<[f64; 3]>,
 }
 
@@ -136,10 +142,11 @@ pub fn lowpass_run(
     let n = run.len();
     let l = pad_length(rate_hz, cutoff_hz, n);
     let w = fit_window(rate_hz, cutoff_hz, n);
-    continue_run(run, l, w, &mut scratch.continued);
-    scratch.filtered.resize(scratch.continued.len(), [0.0; 3]);
-    bw.filtfilt_lanes(&scratch.continued, &mut scratch.filtered, &mut scratch.work)?;
-    out.copy_from_slice(&scratch.filtered[l..l + n]);
+    // The continuation and the filter's odd padding in one buffer, filtered in place.
+    let room = bw.padlen();
+    continue_run_within(run, l, w, room, &mut scratch.work);
+    bw.filtfilt_padded(&mut scratch.work)?;
+    out.copy_from_slice(&scratch.work[room + l..room + l + n]);
     Ok(())
 }
 
