@@ -491,6 +491,42 @@ pub fn procrustes(
     }
 }
 
+/// The rotation R maximising tr(Rᵀ h) (the [`procrustes`] rotation of h = Σ b sᵀ), found
+/// from `start` by the iteration of Müller, Bender, Chentanez and Macklin (2016, "A robust
+/// method to extract the rotational part of deformations"): turn R by ω = Σ rᵢ × hᵢ /
+/// |Σ rᵢ · hᵢ| (columns) until |ω| ≤ 10⁻⁹ rad. Each step ascends tr(Rᵀ h), whose only local
+/// maximum on the rotations is the global one; from a start near it (the same fit a moment
+/// earlier) it takes a step or two. `None` where [`ROTATION_STEPS`] do not settle it.
+pub fn rotation_toward(
+    h: &nalgebra::Matrix3<f64>,
+    start: nalgebra::UnitQuaternion<f64>,
+) -> Option<nalgebra::UnitQuaternion<f64>> {
+    use nalgebra::{Unit, UnitQuaternion, Vector3};
+    let mut q = start;
+    for _ in 0..ROTATION_STEPS {
+        let r = q.to_rotation_matrix().into_inner();
+        let (mut cross, mut dot) = (Vector3::zeros(), 0.0);
+        for c in 0..3 {
+            cross += r.column(c).cross(&h.column(c));
+            dot += r.column(c).dot(&h.column(c));
+        }
+        let omega = cross / (dot.abs() + 1e-300);
+        let w = omega.norm();
+        if !w.is_finite() {
+            return None;
+        }
+        if w <= 1e-9 {
+            return Some(q);
+        }
+        q = UnitQuaternion::from_axis_angle(&Unit::new_unchecked(omega / w), w) * q;
+        q.renormalize();
+    }
+    None
+}
+
+/// Steps of [`rotation_toward`] at most.
+const ROTATION_STEPS: usize = 50;
+
 /// How closely any rigid segment can carry one set of markers ([`rigid_floor`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RigidFloor {
@@ -535,7 +571,7 @@ pub fn rigid_floor(
     points: &[usize],
     frames: std::ops::Range<usize>,
 ) -> Option<RigidFloor> {
-    use nalgebra::Vector3;
+    use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
     let n = points.len();
     if n < 2 {
         return None;
@@ -570,16 +606,40 @@ pub fn rigid_floor(
         x.extend(points.iter().map(|&p| at(f, p) - c));
     }
     let mut shape: Vec<Vector3<f64>> = x[..n].to_vec();
-    // One round over every `step`-th frame: each turned onto the shape (R_fᵀ x_f ≈ s,
-    // R_f by orthogonal Procrustes), the shape their mean; how far the shape moved.
+    // Each fitted frame's rotation (R_fᵀ x_f ≈ s): by orthogonal Procrustes the first time,
+    // then refined by `rotation_toward` from where the round before left it (the shape
+    // moves little from round to round: a step or two instead of an SVD), or by Procrustes
+    // again where the steps do not settle.
     let frames_used = used.len();
-    let round = |shape: &mut Vec<Vector3<f64>>, step: usize| {
+    let mut rot: Vec<Option<UnitQuaternion<f64>>> = vec![None; frames_used];
+    let fit = |k: usize, shape: &[Vector3<f64>], rot: &mut [Option<UnitQuaternion<f64>>]| {
+        let xf = &x[k * n..(k + 1) * n];
+        let svd = || {
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(procrustes(
+                shape, xf,
+            )))
+        };
+        let q = match rot[k] {
+            None => svd(),
+            Some(start) => {
+                let h = shape
+                    .iter()
+                    .zip(xf)
+                    .fold(Matrix3::zeros(), |h, (s, b)| h + b * s.transpose());
+                rotation_toward(&h, start).unwrap_or_else(svd)
+            }
+        };
+        rot[k] = Some(q);
+        q.to_rotation_matrix().into_inner()
+    };
+    // One round over every `step`-th frame: each turned onto the shape, the shape their
+    // mean; how far the shape moved.
+    let mut round = |shape: &mut Vec<Vector3<f64>>, step: usize| {
         let mut mean = vec![Vector3::zeros(); n];
         let mut count = 0usize;
         for k in (0..frames_used).step_by(step) {
-            let xf = &x[k * n..(k + 1) * n];
-            let r = procrustes(shape, xf);
-            for (m, v) in mean.iter_mut().zip(xf) {
+            let r = fit(k, shape, &mut rot);
+            for (m, v) in mean.iter_mut().zip(&x[k * n..(k + 1) * n]) {
                 *m += r.transpose() * v;
             }
             count += 1;
@@ -601,11 +661,12 @@ pub fn rigid_floor(
             }
         }
     }
+    drop(round);
     // Residuals with the final shape, each frame's rotation fitted to it.
     let mut sq = vec![0.0; n];
     for k in 0..used.len() {
         let xf = &x[k * n..(k + 1) * n];
-        let r = procrustes(&shape, xf);
+        let r = fit(k, &shape, &mut rot);
         for (j, (s, v)) in shape.iter().zip(xf).enumerate() {
             sq[j] += (r.transpose() * v - s).norm_squared();
         }
@@ -774,6 +835,54 @@ mod floor_tests {
             Vector3::new(-0.05, -0.03, 0.09),
             Vector3::new(0.02, -0.08, -0.04),
         ]
+    }
+
+    /// The refinement from a start nearby, and from one turned far away (150°), gives the
+    /// SVD's rotation; a pair (rank-one h) is turned onto its line.
+    #[test]
+    fn the_rotations_refinement_meets_procrustes() {
+        use nalgebra::{Unit, UnitQuaternion, Vector3};
+        let s: Vec<Vector3<f64>> = vec![
+            Vector3::new(0.1, 0.0, 0.02),
+            Vector3::new(-0.05, 0.08, 0.0),
+            Vector3::new(-0.05, -0.08, 0.01),
+            Vector3::new(0.0, 0.01, -0.03),
+        ];
+        let truth = UnitQuaternion::from_axis_angle(
+            &Unit::new_normalize(Vector3::new(0.3, -1.0, 0.5)),
+            2.1,
+        );
+        // Measured: turned, with a few millimetres of disagreement.
+        let b: Vec<Vector3<f64>> = s
+            .iter()
+            .enumerate()
+            .map(|(k, v)| truth * v + Vector3::new(0.003, -0.002, 0.001) * (k as f64 - 1.5))
+            .collect();
+        let h = s
+            .iter()
+            .zip(&b)
+            .fold(nalgebra::Matrix3::zeros(), |h, (s, b)| {
+                h + b * s.transpose()
+            });
+        let svd = procrustes(&s, &b);
+        for start in [
+            truth * UnitQuaternion::from_euler_angles(0.05, -0.03, 0.02),
+            truth * UnitQuaternion::from_euler_angles(2.6, 0.0, 0.0),
+        ] {
+            let q = rotation_toward(&h, start).expect("settles");
+            let r = q.to_rotation_matrix().into_inner();
+            assert!((r - svd).norm() < 1e-8, "{r} against {svd}");
+        }
+        let pair = [s[0], -s[0]];
+        let turned = [truth * pair[0], truth * pair[1]];
+        let h = pair
+            .iter()
+            .zip(&turned)
+            .fold(nalgebra::Matrix3::zeros(), |h, (s, b)| {
+                h + b * s.transpose()
+            });
+        let q = rotation_toward(&h, UnitQuaternion::identity()).expect("settles");
+        assert!((q * pair[0] - turned[0]).norm() < 1e-9);
     }
 
     #[test]
