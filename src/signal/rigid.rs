@@ -661,7 +661,6 @@ pub fn rigid_floor(
             }
         }
     }
-    drop(round);
     // Residuals with the final shape, each frame's rotation fitted to it.
     let mut sq = vec![0.0; n];
     for k in 0..used.len() {
