@@ -2180,3 +2180,51 @@ fn a_shoulder_girdle_turning_about_another_point_gets_its_joint_there() {
         .iter()
         .any(|w| w.starts_with("the shoulder girdle's joint from the trial's motion")));
 }
+
+/// A marker pushed off its segment for a moment (a smooth 45 mm bump across the thigh over
+/// 0.25 s, as skin or a knocked marker does): its worst frame is named, and the best pose of
+/// that frame with the controller's priorities leaves it about as far off — the model cannot
+/// place it there, which the summary says; markers that stayed within 20 mm get no worst
+/// frame.
+#[test]
+fn a_marker_pushed_off_its_segment_is_named_as_beyond_the_model_at_its_worst_frame() {
+    let (s, mut trial, st) = synthetic(Motion::Gait, 1.0);
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    let k = p.index_of("LTHI").unwrap();
+    let frames = s.truth.qpos.len();
+    let (mid, half) = (frames / 2, (0.125 * s.truth.rate) as usize);
+    for f in mid - half..=mid + half {
+        let u = (f as f64 - mid as f64) / half as f64;
+        let bump = 45.0 * 0.5 * (1.0 + (std::f64::consts::PI * u).cos());
+        if p.residual[f * n + k] >= 0.0 {
+            // Lateral: the lab's y axis crosses the gait's direction of travel (x).
+            p.xyz[f * n + k][1] += bump as f32;
+        }
+    }
+    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let sm = &r.summary;
+    let thigh = &sm.markers["LTHI"];
+    let w = thigh.worst_frame.expect("LTHI's worst frame");
+    println!("{w:?}");
+    assert!((w.error_mm - thigh.max_mm).abs() < 1e-9);
+    assert!(
+        (w.frame as i64 - (trial.points.first_frame as i64 + mid as i64)).abs() <= half as i64,
+        "worst at frame {}",
+        w.frame
+    );
+    assert!(
+        w.prioritised_pose_mm >= 0.8 * w.error_mm && w.prioritised_pose_mm <= w.error_mm + 5.0,
+        "{w:?}"
+    );
+    assert!(
+        sm.warnings.iter().any(
+            |x| x.starts_with("at their worst frames no pose of the model") && x.contains("LTHI (")
+        ),
+        "{:?}",
+        sm.warnings
+    );
+    for (name, m) in &sm.markers {
+        assert_eq!(m.worst_frame.is_some(), m.max_mm > 20.0, "{name}: {m:?}");
+    }
+}

@@ -163,7 +163,136 @@ pub struct MarkerStats {
     /// Where the time-varying low-pass smoothed it less (frames, highest cut-off).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub raised: Option<crate::signal::Raised>,
+    /// Where its largest error is over [`WORST_FRAME_MM`]: that frame, and how far the
+    /// model could have had it there ([`worst_frame_poses`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub worst_frame: Option<WorstFrame>,
 }
+
+/// A marker's worst frame against the model's best poses there ([`worst_frame_poses`]): if
+/// the best pose with the controller's priorities leaves it about as far off, the model
+/// (its joints, scaling or the marker's placement) or the data (soft tissue, a marker
+/// artefact) cannot do better, and no controller could; if much nearer, the tracking lagged.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WorstFrame {
+    /// The frame (the file's numbering).
+    pub frame: u32,
+    /// The reconstruction's error there (mm): the marker's `max_mm`.
+    pub error_mm: f64,
+    /// Its error in the best pose of that frame with the controller's priorities: each
+    /// marker level weighted 100× the next (mm).
+    pub prioritised_pose_mm: f64,
+    /// Its error in the best pose of that frame with every marker weighted alike (mm): the
+    /// least-squares compromise, lower for it at the others' expense.
+    pub equal_pose_mm: f64,
+}
+
+/// A marker whose largest error is over this (mm) gets its worst frame's best poses
+/// ([`WorstFrame`]).
+pub const WORST_FRAME_MM: f64 = 20.0;
+
+/// A marker whose best pose with the controller's priorities is at least this share of its
+/// worst error is named as one the model cannot place there …
+const MODEL_BOUND_SHARE: f64 = 0.8;
+/// … and at most this share, as one the tracking fell behind.
+const TRACKING_MISS_SHARE: f64 = 0.5;
+/// Markers named in each of those warnings, the worst first.
+const WORST_FRAMES_LISTED: usize = 6;
+
+/// Per tracked marker (in `tracked` order) whose largest error over the reconstructed frames
+/// is over [`WORST_FRAME_MM`]: its worst frame, and its error there in the model's best
+/// poses — least squares on every tracked marker seen at that frame, from the simulated
+/// pose, the hinges' ranges as wide as the joint-limit task lets the simulation go
+/// (`limit_margin`) — with the controller's priorities and with equal weights. Markers
+/// sharing a worst frame share its solves.
+fn worst_frame_poses(
+    model: &Model,
+    tracked: &[(usize, usize, usize)],
+    out: &Recorder,
+    traj: &Trajectories,
+    first: usize,
+    limit_margin: Option<f64>,
+) -> Vec<Option<WorstFrame>> {
+    let levels = tracked.iter().map(|t| t.2 + 1).max().unwrap_or(1);
+    let worst: Vec<Option<(usize, f64)>> = (0..tracked.len())
+        .map(|k| {
+            (first..traj.frames)
+                .filter_map(|f| {
+                    let e = out.errors[f][k];
+                    e.is_finite().then_some((f, e))
+                })
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .filter(|&(_, e)| e * 1000.0 > WORST_FRAME_MM)
+        })
+        .collect();
+    if worst.iter().all(Option::is_none) {
+        return vec![None; tracked.len()];
+    }
+    // The simulation's freedom: the hinges' ranges widened as the joint-limit task allows.
+    let mut wide = model.clone();
+    for (b, range) in wide.joint_range.iter_mut().enumerate() {
+        if model.joint_kind[b] != crate::model::JointKind::Hinge {
+            continue;
+        }
+        match (limit_margin, range.as_mut()) {
+            (Some(m), Some([lo, hi])) => {
+                *lo += m;
+                *hi -= m;
+            }
+            (None, _) => *range = None,
+            _ => {}
+        }
+    }
+    let mut data = Data::new(model);
+    // Per frame solved: each tracked marker's distance in the two poses.
+    let mut solved: BTreeMap<usize, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    let distances = |data: &mut Data, f: usize| -> Vec<f64> {
+        dynamics::kinematics(model, data);
+        let n = traj.count();
+        tracked
+            .iter()
+            .map(|&(m, p, _)| {
+                (data.marker_pos[m] - Vector3::from(traj.pos[f * n + p])).norm() * 1000.0
+            })
+            .collect()
+    };
+    worst
+        .iter()
+        .enumerate()
+        .map(|(k, w)| {
+            let (f, e) = (*w)?;
+            let (prioritised, equal) = solved.entry(f).or_insert_with(|| {
+                let mut targets = frame_targets(tracked, traj, f);
+                let equal_targets = targets.clone();
+                for t in &mut targets {
+                    let l = tracked.iter().find(|x| x.0 == t.marker).map_or(0, |x| x.2);
+                    t.weight = 100f64.powi((levels - 1 - l.min(levels - 1)).min(4) as i32);
+                }
+                data.qpos.copy_from_slice(&out.qpos[f]);
+                solve_pose(&wide, &mut data, &targets, WORST_FRAME_ITERATIONS, 1e-6);
+                let p = distances(&mut data, f);
+                data.qpos.copy_from_slice(&out.qpos[f]);
+                solve_pose(
+                    &wide,
+                    &mut data,
+                    &equal_targets,
+                    WORST_FRAME_ITERATIONS,
+                    1e-6,
+                );
+                (p, distances(&mut data, f))
+            });
+            Some(WorstFrame {
+                frame: traj.first_frame.saturating_add(f as u32),
+                error_mm: e * 1000.0,
+                prioritised_pose_mm: prioritised[k],
+                equal_pose_mm: equal[k],
+            })
+        })
+        .collect()
+}
+
+/// Iterations of each worst frame's pose solve at most.
+const WORST_FRAME_ITERATIONS: usize = 100;
 
 /// A joint coordinate that the reconstructed motion takes past the model's range of
 /// motion ([`range_excursions`]).
@@ -1616,6 +1745,65 @@ fn simulate(
             }
         ));
     }
+    // The markers' worst frames against the model's best poses there: the model's limit, or
+    // the tracking's?
+    let worst = worst_frame_poses(
+        &model,
+        &tracked,
+        &out,
+        &traj,
+        first,
+        settings.control.limit_margin,
+    );
+    // (error, text) of the markers the model cannot place closer there, and of those the
+    // tracking missed (a pose fits them at most half as far off).
+    let (mut bound, mut missed) = (Vec::new(), Vec::new());
+    for (&(m, _, _), w) in tracked.iter().zip(worst) {
+        let Some(w) = w else { continue };
+        let text = format!(
+            "{} ({:.0} mm at frame {}, {:.0} in the best pose)",
+            model.marker_name[m], w.error_mm, w.frame, w.prioritised_pose_mm
+        );
+        if w.prioritised_pose_mm >= MODEL_BOUND_SHARE * w.error_mm {
+            bound.push((w.error_mm, text));
+        } else if w.prioritised_pose_mm <= TRACKING_MISS_SHARE * w.error_mm {
+            missed.push((w.error_mm, text));
+        }
+        if let Some(s) = summary.markers.get_mut(&model.marker_name[m]) {
+            s.worst_frame = Some(w);
+        }
+    }
+    // The worst few first, the rest counted.
+    let listed = |mut v: Vec<(f64, String)>| {
+        v.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let more = v.len().saturating_sub(WORST_FRAMES_LISTED);
+        let names: Vec<String> = v
+            .into_iter()
+            .take(WORST_FRAMES_LISTED)
+            .map(|x| x.1)
+            .collect();
+        format!(
+            "{}{}",
+            names.join(", "),
+            if more > 0 {
+                format!(" and {more} more (summary.json, markers' worst_frame)")
+            } else {
+                String::new()
+            }
+        )
+    };
+    if !bound.is_empty() {
+        summary.warnings.push(format!(
+            "at their worst frames no pose of the model fits these markers much closer, with the controller's priorities: the model (its joints, scaling or the markers' placement) or the data there (soft tissue, a marker artefact), not the tracking: {}",
+            listed(bound)
+        ));
+    }
+    if !missed.is_empty() {
+        summary.warnings.push(format!(
+            "at their worst frames the tracking fell behind these markers (a pose of the model with the controller's priorities fits them at most half as far off): {}",
+            listed(missed)
+        ));
+    }
     // Frames before the first with three tracked markers were not reconstructed: the
     // results (and the trajectories they pair with) start at that frame; times stay the
     // trial's (s from its first frame).
@@ -1948,6 +2136,7 @@ fn summarise(
                 valid_frames: errs.len(),
                 cutoff_hz: traj.cutoff_hz.get(p).copied().flatten(),
                 raised: traj.raised.get(p).copied().flatten(),
+                worst_frame: None,
             },
         );
     }
@@ -2162,4 +2351,105 @@ pub fn benchmark_throw(
         clock,
     )?;
     Ok(r.summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A recorded motion that is the truth except at one frame, where the left knee is bent
+    /// 0.5 rad more: the shank's and foot's markers are over 20 mm off there, and that frame's
+    /// best pose (from the bent one) brings them back near the truth — the tracking's miss,
+    /// not the model's; markers that stayed on get no worst frame.
+    #[test]
+    fn a_pose_off_at_one_frame_is_found_and_its_best_pose_fits() {
+        let s = crate::synth::synthesize(&crate::synth::SynthSpec {
+            motion: crate::synth::Motion::Gait,
+            noise_mm: 0.0,
+            gaps: 0,
+            ..Default::default()
+        })
+        .unwrap();
+        let model = Model::build(&s.model).unwrap();
+        let (traj, _) = crate::signal::condition(&s.trial, &ConditionSpec::default()).unwrap();
+        let tracked: Vec<(usize, usize, usize)> = (0..model.marker_name.len())
+            .filter_map(|m| {
+                let p = traj
+                    .labels
+                    .iter()
+                    .position(|l| *l == model.marker_name[m])?;
+                let level = usize::from(!model.marker_name[m].contains("ASI"));
+                Some((m, p, level))
+            })
+            .collect();
+        let frames = traj.frames;
+        let bent = frames / 2;
+        let knee = model.qpos_adr[model.body("tibia_l").unwrap()];
+        let mut out = Recorder::new(frames);
+        let mut data = Data::new(&model);
+        let n = traj.count();
+        for f in 0..frames {
+            let mut q = s.truth.qpos[f].clone();
+            if f == bent {
+                // The knee's flexion: the first coordinate of its ball joint or its hinge.
+                match model.joint_kind[model.body("tibia_l").unwrap()] {
+                    crate::model::JointKind::Hinge => q[knee] -= 0.5,
+                    _ => {
+                        let axis = nalgebra::Unit::new_normalize(Vector3::new(0.0, 0.0, -1.0));
+                        let turn = nalgebra::UnitQuaternion::from_axis_angle(&axis, 0.5);
+                        let j =
+                            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                                q[knee],
+                                q[knee + 1],
+                                q[knee + 2],
+                                q[knee + 3],
+                            )) * turn;
+                        q[knee..knee + 4].copy_from_slice(&[j.w, j.i, j.j, j.k]);
+                    }
+                }
+            }
+            data.qpos.copy_from_slice(&q);
+            dynamics::kinematics(&model, &mut data);
+            out.errors[f] = tracked
+                .iter()
+                .map(|&(m, p, _)| (data.marker_pos[m] - Vector3::from(traj.pos[f * n + p])).norm())
+                .collect();
+            out.qpos[f] = q;
+        }
+        let worst = worst_frame_poses(
+            &model,
+            &tracked,
+            &out,
+            &traj,
+            0,
+            Some(crate::control::BACKSTOP_MARGIN),
+        );
+        let mut found = 0;
+        for (&(m, _, _), w) in tracked.iter().zip(&worst) {
+            let name = &model.marker_name[m];
+            let moved = ["LTIB", "LANK", "LHEE", "LTOE"].contains(&name.as_str());
+            match w {
+                Some(w) => {
+                    println!("{name}: {w:?}");
+                    assert!(moved, "{name}: {w:?}");
+                    assert_eq!(w.frame, traj.first_frame + bent as u32);
+                    assert!(
+                        w.error_mm > 20.0 && w.prioritised_pose_mm < 3.0,
+                        "{name}: {w:?}"
+                    );
+                    assert!(w.equal_pose_mm < 3.0, "{name}: {w:?}");
+                    found += 1;
+                }
+                None => assert!(
+                    !moved
+                        || out.errors[bent][tracked.iter().position(|t| t.0 == m).unwrap()] < 0.02,
+                    "{name}"
+                ),
+            }
+        }
+        assert!(
+            found >= 3,
+            "{found} of the shank's and foot's markers found"
+        );
+    }
 }
