@@ -511,6 +511,17 @@ function floorNote(s, name) {
   return `; on ${f.body} with ${f.markers.filter((m) => m !== name).join(', ')}: no rigid segment carries them closer than ${fmt(f.rms_mm, 1)} mm RMS (this marker ${fmt(f.marker_rms_mm[name], 1)} mm in the best rigid fit; tracked at ${fmt(f.reconstruction_rms_mm, 1)})`;
 }
 
+// Where the marker's largest error is over 20 mm (the summary's worst_frame): how near the
+// model's best pose of that frame has it, with the controller's priorities and without.
+function worstNote(r) {
+  const w = r.worst_frame;
+  if (!w) return '';
+  const why = w.prioritised_pose_mm >= 0.8 * w.error_mm
+    ? 'the model or the data there, not the tracking'
+    : w.prioritised_pose_mm <= 0.5 * w.error_mm ? 'the tracking fell behind' : 'partly the tracking';
+  return `; worst at frame ${w.frame} (${fmt(w.error_mm, 1)} mm), where the best pose of the model has it at ${fmt(w.prioritised_pose_mm, 1)} mm with the controller's priorities, ${fmt(w.equal_pose_mm, 1)} mm with every marker alike: ${why}`;
+}
+
 function fillTable() {
   const s = state.results.summary;
   const rows = Object.entries(s.markers).map(([name, m]) => ({ name, ...m }));
@@ -532,7 +543,8 @@ function fillTable() {
       + (r.cutoff_hz === undefined ? '' : `; low-passed at ${fmt(r.cutoff_hz, 1)} Hz`)
       + (r.raised === undefined ? '' : `, raised up to ${fmt(r.raised.max_cutoff_hz, 1)} Hz over ${r.raised.frames} frames`)
       + (moved === undefined ? '' : `; its placement refined on the trial moved it ${fmt(moved)} mm`)
-      + floorNote(s, r.name);
+      + floorNote(s, r.name)
+      + worstNote(r);
     const cells = [r.name, r.level, fmt(r.rms_mm), `${errMark[Number(cls[1])]} ${fmt(r.max_mm)}`, r.valid_frames];
     for (const c of cells) {
       const td = document.createElement('td');
