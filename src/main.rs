@@ -196,6 +196,11 @@ mod cli {
         /// Largest marker travel per control step (mm), when --substeps is not given.
         #[arg(long, value_name = "MM", default_value_t = 10.0)]
         max_step_mm: f64,
+        /// A marker appearing after the start (hidden longer than the gap filler fills, or
+        /// first seen late) is taken in from where the model carries it over this long (s),
+        /// so that its target does not jump; 0: at once.
+        #[arg(long, value_name = "S", default_value_t = markerspace::reconstruct::APPEARANCE_BLEND_S)]
+        appearance_blend: f64,
         /// Low-pass cut-off (Hz) of the markers' zero-lag 4th-order Butterworth [default: 15]:
         /// the highest cut-off residual analysis gives a marker, or with --fixed-cutoff every
         /// marker's.
@@ -774,8 +779,16 @@ mod cli {
                 height_m: self.height,
                 substeps: self.substeps,
                 max_step_mm: self.max_step_mm,
+                appearance_blend_s: self.appearance_blend,
                 ..Default::default()
             };
+            if !(self.appearance_blend.is_finite() && (0.0..=2.0).contains(&self.appearance_blend))
+            {
+                return Err(format!(
+                    "--appearance-blend {}: expected 0 to 2 s",
+                    self.appearance_blend
+                ));
+            }
             if !(self.max_step_mm.is_finite() && (0.1..=1000.0).contains(&self.max_step_mm)) {
                 return Err(format!(
                     "--max-step-mm {}: expected 0.1 to 1000",

@@ -2228,3 +2228,67 @@ fn a_marker_pushed_off_its_segment_is_named_as_beyond_the_model_at_its_worst_fra
         assert_eq!(m.worst_frame.is_some(), m.max_mm > 20.0, "{name}: {m:?}");
     }
 }
+
+/// Markers hidden for longer than the gap filler fills (the right shank's and foot's, RTIB,
+/// RANK, RHEE and RTOE, for 0.4 s of the exact synthetic gait) return somewhere other than
+/// where the model carried them (the foot then follows the posture task alone): blended in
+/// from there ([`Settings::appearance_blend_s`]), the joint torques over the 0.2 s after the
+/// return stay at most half as far from the truth's as with the targets given at once.
+#[test]
+fn a_marker_that_returns_is_blended_in_without_a_torque_spike() {
+    let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    let rate = s.truth.rate;
+    let frames = s.truth.qpos.len();
+    let hide = (0.4 * rate) as usize;
+    let back = frames / 2;
+    for name in ["RTIB", "RANK", "RHEE", "RTOE"] {
+        let k = p.index_of(name).unwrap();
+        for f in back - hide..back {
+            p.residual[f * n + k] = -1.0;
+            p.xyz[f * n + k] = [0.0; 3];
+        }
+    }
+    let window = back..(back + (0.2 * rate) as usize).min(frames);
+    // Per run: the worst torque error over the window, as a share of that DOF's peak, and
+    // the markers' largest error.
+    let judge = |blend: f64| {
+        let settings = Settings {
+            appearance_blend_s: blend,
+            ..Settings::default()
+        };
+        let r = run(&trial, Some(&st), &settings).unwrap();
+        let worst = torque_dofs(&r, &s.truth, 10.0)
+            .into_iter()
+            .map(|(d, name, peak)| {
+                let e = window
+                    .clone()
+                    .map(|f| (r.torque[f][d] - s.truth.tau[f][d]).abs())
+                    .fold(0.0, f64::max);
+                (e / peak, name)
+            })
+            .fold((0.0, String::new()), |a, b| if b.0 > a.0 { b } else { a });
+        (worst, r.summary.max_mm, r.summary.rms_mm)
+    };
+    let (blended, max_b, rms_b) = judge(markerspace::reconstruct::APPEARANCE_BLEND_S);
+    let (at_once, max_o, rms_o) = judge(0.0);
+    println!(
+        "after the return: worst torque error {:.1} % of its peak ({}) blended, {:.1} % ({}) at once; markers {rms_b:.2} / {max_b:.2} mm against {rms_o:.2} / {max_o:.2}",
+        100.0 * blended.0,
+        blended.1,
+        100.0 * at_once.0,
+        at_once.1
+    );
+    assert!(
+        blended.0 < 0.5 * at_once.0,
+        "{blended:?} against {at_once:?}"
+    );
+    // The price: the returning markers are taken in over the blend rather than at once
+    // (34.1 mm at the return either way; 49.1 mm at worst blended, from the foot's drift
+    // velocity carried into the blend; docs/decisions.md).
+    assert!(
+        max_b < 1.6 * max_o && rms_b < 2.0 * rms_o,
+        "{rms_b} / {max_b} mm"
+    );
+}

@@ -62,6 +62,9 @@ pub struct Settings {
     pub substeps: Option<usize>,
     /// See `substeps`.
     pub max_step_mm: f64,
+    /// A marker appearing after the start is taken in from where the model carries it over
+    /// this long (s; [`Appearance`]); 0 gives its target at once.
+    pub appearance_blend_s: f64,
     /// A marker error (m) that, held for `divergence_s` seconds, stops the run.
     pub divergence_error_m: f64,
     /// See `divergence_error_m` (a time, so the test means the same at every frame rate).
@@ -108,6 +111,7 @@ impl Default for Settings {
             level_rule: None,
             substeps: None,
             max_step_mm: 10.0,
+            appearance_blend_s: APPEARANCE_BLEND_S,
             divergence_error_m: 0.15,
             divergence_s: 0.1,
             mapping: BTreeMap::new(),
@@ -185,6 +189,53 @@ pub struct WorstFrame {
     /// Its error in the best pose of that frame with every marker weighted alike (mm): the
     /// least-squares compromise, lower for it at the others' expense.
     pub equal_pose_mm: f64,
+}
+
+/// A marker's target blended in where the marker appears after the start (a marker hidden
+/// for longer than the gap filler fills, or first seen late): the model carries the marker
+/// somewhere (driven by the others and the posture) that is not where it is measured, and
+/// a target that jumps there asks the controller for a jump in acceleration — a spike in
+/// the joint torques (fp_type3's right hip, 20 N·m in swing when RKNE appeared 21 mm from
+/// the model's). The target is the measured one plus an offset that starts at the model's
+/// position and velocity less the measured and decays to zero over
+/// [`Settings::appearance_blend_s`] T, e(τ) = (e₀ + ė₀ τ)(1 − s(τ/T)) with the quintic smoothstep s:
+/// position, velocity and acceleration continuous at both ends. The errors reported are
+/// against the measured marker throughout.
+#[derive(Debug, Clone, Copy)]
+struct Appearance {
+    /// When the marker appeared (s).
+    t0: f64,
+    /// How long it is blended in (s; [`Settings::appearance_blend_s`]).
+    length: f64,
+    /// The model's marker less the measured, position (m) and velocity (m/s), at `t0`.
+    offset: Vector3<f64>,
+    offset_vel: Vector3<f64>,
+}
+
+/// How long an appearing marker's target takes to reach the measured one by default (s):
+/// about the settling time of the markers' default gains (kp 2500: 4 / √kp = 80 ms).
+pub const APPEARANCE_BLEND_S: f64 = 0.1;
+
+impl Appearance {
+    /// The offset's position, velocity and acceleration `tau` seconds after the appearance;
+    /// `None` once the blend is over.
+    fn offset_at(&self, tau: f64) -> Option<[Vector3<f64>; 3]> {
+        let t = self.length;
+        if tau.is_nan() || tau >= t {
+            return None;
+        }
+        let u = (tau / t).max(0.0);
+        // s = 10u³ − 15u⁴ + 6u⁵ and its derivatives in u.
+        let s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
+        let ds = 30.0 * u * u * (1.0 - u) * (1.0 - u);
+        let dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u);
+        let lin = self.offset + self.offset_vel * tau;
+        Some([
+            lin * (1.0 - s),
+            self.offset_vel * (1.0 - s) - lin * (ds / t),
+            -self.offset_vel * (2.0 * ds / t) - lin * (dds / (t * t)),
+        ])
+    }
 }
 
 /// A marker whose largest error is over this (mm) gets its worst frame's best poses
@@ -1479,6 +1530,12 @@ fn simulate(
     let nlev = levels.len();
     let loop_start = clock();
     let mut targets: Vec<Vec<MarkerTarget>> = vec![Vec::new(); nlev];
+    // Per tracked marker: whether it had a target at the step before, and the blend that
+    // takes it in where it has just appeared ([`Appearance`]). Markers seen where the pose
+    // was solved from the markers (the start, a return from hiding) need none.
+    let mut had_target = vec![false; tracked.len()];
+    let mut appearing: Vec<Option<Appearance>> = vec![None; tracked.len()];
+    let mut posed_here = true;
     let frames = traj.frames;
     let mut out = Recorder::new(frames);
     let mut over = 0usize;
@@ -1509,28 +1566,57 @@ fn simulate(
                 data.qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
             }
             pose_from_markers(&mut data, f, 100);
+            posed_here = true;
         }
         let mut substeps = substeps_of[f];
         let mut dt = 1.0 / (traj.rate * substeps as f64);
         let mut s = 0;
         while s < substeps {
             let t = (f as f64 + s as f64 / substeps as f64) / traj.rate;
-            for l in targets.iter_mut() {
-                l.clear();
-            }
-            if let Some(at) = traj.sample_time(t) {
-                for &(m, p, l) in &tracked {
-                    if let Some(x) = traj.sample_at(p, &at) {
-                        targets[l].push(MarkerTarget { marker: m, x });
-                    }
-                }
-            }
             let c0 = clock();
             dynamics::kinematics(&model, &mut data);
             dynamics::velocities(&model, &mut data);
             dynamics::bias_forces(&model, &mut data);
             ground.apply(&mut data, traj.rate, t);
             let c1 = clock();
+            for l in targets.iter_mut() {
+                l.clear();
+            }
+            let at = traj.sample_time(t);
+            for (k, &(m, p, l)) in tracked.iter().enumerate() {
+                let Some(mut x) = at.as_ref().and_then(|at| traj.sample_at(p, at)) else {
+                    had_target[k] = false;
+                    appearing[k] = None;
+                    continue;
+                };
+                if !had_target[k] && !posed_here && settings.appearance_blend_s > 0.0 {
+                    // Just appeared: from where the model carries it, not by a jump.
+                    let (w, v) = data.cvel[model.marker_body[m]];
+                    let at_model = data.marker_pos[m];
+                    let v_model = v + w.cross(&(at_model - data.origin));
+                    appearing[k] = Some(Appearance {
+                        t0: t,
+                        length: settings.appearance_blend_s,
+                        offset: at_model - Vector3::from(x[0]),
+                        offset_vel: v_model - Vector3::from(x[1]),
+                    });
+                }
+                had_target[k] = true;
+                if let Some(a) = appearing[k] {
+                    match a.offset_at(t - a.t0) {
+                        Some(e) => {
+                            for (xi, ei) in x.iter_mut().zip(e) {
+                                for c in 0..3 {
+                                    xi[c] += ei[c];
+                                }
+                            }
+                        }
+                        None => appearing[k] = None,
+                    }
+                }
+                targets[l].push(MarkerTarget { marker: m, x });
+            }
+            posed_here = false;
             // The control law reads the mass matrix's factor only, in articulated-body
             // form (the matrix itself is not formed), and only where it forms its task
             // structure: a step solving the structure formed before does not read it.
@@ -2228,6 +2314,7 @@ fn summarise(
             condition: settings.condition.clone(),
             substeps: settings.substeps,
             max_step_mm: settings.max_step_mm,
+            appearance_blend_s: settings.appearance_blend_s,
             refine_markers: settings.refine_markers,
             check_swaps: settings.check_swaps,
             extra_markers: settings.extra_markers,
@@ -2259,6 +2346,8 @@ pub struct RunSettings {
     pub substeps: Option<usize>,
     /// Largest marker travel per control step (mm).
     pub max_step_mm: f64,
+    /// How long an appearing marker is blended in (s).
+    pub appearance_blend_s: f64,
     /// Whether the placement was refined on the trial.
     pub refine_markers: bool,
     /// Whether label swaps were looked for.

@@ -279,6 +279,8 @@ struct WebSettings {
     posture: Option<String>,
     singular_threshold: Option<f64>,
     max_step_mm: Option<f64>,
+    /// How long an appearing marker is blended in (s).
+    appearance_blend_s: Option<f64>,
     /// Two rates: the task structure formed again after this much marker travel (0: every
     /// step).
     refresh_mm: Option<f64>,
@@ -378,6 +380,9 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
     }
     if let Some(ms) = w.max_step_mm {
         s.max_step_mm = range("largest marker step (mm)", ms, 0.1, 1000.0)?;
+    }
+    if let Some(b) = w.appearance_blend_s {
+        s.appearance_blend_s = range("appearing markers' blend (s)", b, 0.0, 2.0)?;
     }
     if let Some(r) = w.refresh_mm {
         s.control.refresh_m = range("task structure refresh (mm)", r, 0.0, 1000.0)? / 1000.0;
@@ -609,6 +614,7 @@ fn settings_json(s: &crate::reconstruct::Settings) -> String {
         "hierarchy": s.hierarchy,
         "substeps": s.substeps,
         "max_step_mm": s.max_step_mm,
+        "appearance_blend_s": s.appearance_blend_s,
         "refine_markers": s.refine_markers,
         "spine": s.spine,
         "check_swaps": s.check_swaps,
