@@ -477,11 +477,7 @@ pub fn procrustes(
     b: &[nalgebra::Vector3<f64>],
 ) -> nalgebra::Matrix3<f64> {
     use nalgebra::{Matrix3, Vector3};
-    let h = s
-        .iter()
-        .zip(b)
-        .fold(Matrix3::zeros(), |h, (s, b)| h + b * s.transpose());
-    let svd = h.svd(true, true);
+    let svd = cross_covariance(s, b).svd(true, true);
     match (svd.u, svd.v_t) {
         (Some(u), Some(vt)) => {
             let d = (u * vt).determinant().signum();
@@ -489,6 +485,18 @@ pub fn procrustes(
         }
         _ => Matrix3::identity(),
     }
+}
+
+/// Σ b_k s_kᵀ, whose rotation [`procrustes`] and [`rotation_toward`] find.
+pub fn cross_covariance(
+    s: &[nalgebra::Vector3<f64>],
+    b: &[nalgebra::Vector3<f64>],
+) -> nalgebra::Matrix3<f64> {
+    s.iter()
+        .zip(b)
+        .fold(nalgebra::Matrix3::zeros(), |h, (s, b)| {
+            h + b * s.transpose()
+        })
 }
 
 /// The rotation R maximising tr(Rᵀ h) (the [`procrustes`] rotation of h = Σ b sᵀ), found
@@ -571,7 +579,7 @@ pub fn rigid_floor(
     points: &[usize],
     frames: std::ops::Range<usize>,
 ) -> Option<RigidFloor> {
-    use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+    use nalgebra::{Rotation3, UnitQuaternion, Vector3};
     let n = points.len();
     if n < 2 {
         return None;
@@ -621,13 +629,7 @@ pub fn rigid_floor(
         };
         let q = match rot[k] {
             None => svd(),
-            Some(start) => {
-                let h = shape
-                    .iter()
-                    .zip(xf)
-                    .fold(Matrix3::zeros(), |h, (s, b)| h + b * s.transpose());
-                rotation_toward(&h, start).unwrap_or_else(svd)
-            }
+            Some(start) => rotation_toward(&cross_covariance(shape, xf), start).unwrap_or_else(svd),
         };
         rot[k] = Some(q);
         q.to_rotation_matrix().into_inner()
@@ -857,12 +859,7 @@ mod floor_tests {
             .enumerate()
             .map(|(k, v)| truth * v + Vector3::new(0.003, -0.002, 0.001) * (k as f64 - 1.5))
             .collect();
-        let h = s
-            .iter()
-            .zip(&b)
-            .fold(nalgebra::Matrix3::zeros(), |h, (s, b)| {
-                h + b * s.transpose()
-            });
+        let h = cross_covariance(&s, &b);
         let svd = procrustes(&s, &b);
         for start in [
             truth * UnitQuaternion::from_euler_angles(0.05, -0.03, 0.02),
@@ -874,12 +871,7 @@ mod floor_tests {
         }
         let pair = [s[0], -s[0]];
         let turned = [truth * pair[0], truth * pair[1]];
-        let h = pair
-            .iter()
-            .zip(&turned)
-            .fold(nalgebra::Matrix3::zeros(), |h, (s, b)| {
-                h + b * s.transpose()
-            });
+        let h = cross_covariance(&pair, &turned);
         let q = rotation_toward(&h, UnitQuaternion::identity()).expect("settles");
         assert!((q * pair[0] - turned[0]).norm() < 1e-9);
     }
