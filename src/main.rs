@@ -1248,8 +1248,8 @@ mod cli {
                 bar.finish_and_clear();
                 let c = &s.step_cost;
                 eprintln!(
-                    "set-up (conditioning, scaling, initial pose) {:.1} ms; per control step: kinematics + bias {:.1} µs, mass-matrix factor {:.1} µs, markers' J̇q̇ {:.1} µs, control law {:.1} µs ({:.1} µs forming the task structure, at {} of {} steps; {:.1} µs solving the one formed before), integration {:.1} µs, the rest (sampling, recording) {:.1} µs",
-                    c.setup_ms, c.kinematics_us, c.factor_us, c.marker_bias_us, c.control_us, c.control_formed_us, c.formations, c.steps, c.control_reused_us, c.integration_us, c.other_us
+                    "set-up {:.1} ms ({}); per control step: kinematics + bias {:.1} µs, mass-matrix factor {:.1} µs, markers' J̇q̇ {:.1} µs, control law {:.1} µs ({:.1} µs forming the task structure, at {} of {} steps; {:.1} µs solving the one formed before), integration {:.1} µs, the rest (sampling, recording) {:.1} µs",
+                    c.setup_ms, super::setup_breakdown(&c.setup), c.kinematics_us, c.factor_us, c.marker_bias_us, c.control_us, c.control_formed_us, c.formations, c.steps, c.control_reused_us, c.integration_us, c.other_us
                 );
                 eprintln!(
                     "{} frames ({:.2} s) in {:.2} s: {:.1}× real time, {} substeps; marker RMS {:.2} mm, max {:.2} mm, {} frames over 20 mm",
@@ -1447,11 +1447,31 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
             s.max_mm
         );
     }
+    if let Some((_, _, _, s)) = rows.first() {
+        println!(
+            "Set-up of the default: {}",
+            setup_breakdown(&s.step_cost.setup)
+        );
+    }
     println!(
         "One control step, default model, automatic hierarchy (root first): fast law {fast_us:.1} µs (of which solving the formed task structure {solve_us:.1} µs: a step between formations), dense reference (n×n projectors, eigen-decompositions) {dense_us:.1} µs: {:.1}× faster",
         dense_us / fast_us
     );
     Ok(())
+}
+
+/// The set-up's stages in words (ms).
+#[cfg(not(target_arch = "wasm32"))]
+fn setup_breakdown(c: &markerspace::reconstruct::SetupCost) -> String {
+    format!(
+        "conditioning {:.1} ms, scaling {:.1}, extra markers {:.1}, placement refinement {:.1}, ankle and shoulder fits {:.1}, hierarchy and initial pose {:.1}",
+        c.conditioning_ms,
+        c.scaling_ms,
+        c.extra_markers_ms,
+        c.refinement_ms,
+        c.joint_fits_ms,
+        c.initial_pose_ms
+    )
 }
 
 /// One control step of the fast law (forming its task structure) and of the dense reference

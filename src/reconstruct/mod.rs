@@ -828,7 +828,7 @@ pub fn reconstruct_observed(
         && subject.is_none()
         && settings.force_plates
         && !trial.force_platforms.is_empty();
-    let prepared = prepare(trial, static_trial, settings)?;
+    let prepared = prepare(trial, static_trial, settings, clock)?;
     // Kept for a second pass at the platforms' mass, when there may be one.
     let kept = may_weigh.then(|| prepared.clone());
     let mut first = {
@@ -870,7 +870,7 @@ pub fn reconstruct_observed(
         let t1 = clock();
         let again = match kept {
             Some(p) => p.with_mass(pm.mass_kg, "user"),
-            None => prepare(trial, static_trial, &weighed),
+            None => prepare(trial, static_trial, &weighed, clock),
         };
         match again.and_then(|p| simulate(trial, &weighed, p, t1, &mut rest, clock, on_frame)) {
             Ok(r) => r,
@@ -919,6 +919,9 @@ struct Prepared {
     mapping: crate::signal::mapping::Mapping,
     tracked_markers: Vec<(usize, usize)>,
     own_points: Vec<bool>,
+    /// What the preparation's stages cost (ms; the rest of the set-up is filled in by
+    /// `simulate`).
+    setup: SetupCost,
 }
 
 impl Prepared {
@@ -933,10 +936,12 @@ impl Prepared {
             .into_iter()
             .filter(|w| w != crate::model::scale::ASSUMED_MASS_WARNING)
             .collect();
+        // Nothing of the preparation is redone (a second pass's set-up is its own).
         Ok(Prepared {
             warnings,
             scaled,
             model,
+            setup: SetupCost::default(),
             ..self
         })
     }
@@ -947,8 +952,19 @@ fn prepare(
     trial: &C3d,
     static_trial: Option<&C3d>,
     settings: &Settings,
+    clock: &dyn Fn() -> f64,
 ) -> Result<Prepared, ReconstructError> {
     let input = |e: String| ReconstructError::Input(e);
+    let mut setup = SetupCost::default();
+    let mut lap = {
+        let mut last = clock();
+        move || {
+            let now = clock();
+            let ms = (now - last) * 1e3;
+            last = now;
+            ms
+        }
+    };
     // Label swaps and mislabelled samples, found on the raw samples (before the filter
     // spreads them) by the distances within the model's segments.
     let mut warnings = Vec::new();
@@ -960,6 +976,7 @@ fn prepare(
     )
     .map_err(|e| input(e.to_string()))?;
     drop(trial_points);
+    setup.conditioning_ms = lap();
     warnings.extend(report.warnings.iter().cloned());
     warnings.extend(swap_warnings);
     let opts = ScaleOptions {
@@ -1041,6 +1058,7 @@ fn prepare(
     };
     warnings.extend(scaled.warnings.iter().cloned());
     let mut model = Model::build(&scaled.description).map_err(|e| input(e.to_string()))?;
+    setup.scaling_ms = lap();
     let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
     let mapping = map_labels(
         &traj.labels,
@@ -1112,6 +1130,7 @@ fn prepare(
             scaled.attached = attached;
         }
     }
+    setup.extra_markers_ms = lap();
     if settings.refine_markers {
         let (desc, refinement) = refine_marker_placement(
             &scaled.description,
@@ -1146,6 +1165,7 @@ fn prepare(
         scaled.description = desc;
         scaled.refinement = Some(refinement);
     }
+    setup.refinement_ms = lap();
     // A third rotation at an ankle whose foot turns on its shank as no flexion and subtalar
     // joint do (the default variant; after the placement's refinement, which the two-rotation
     // model's fit was made with).
@@ -1236,6 +1256,7 @@ fn prepare(
         }
         scaled.shoulder = fits;
     }
+    setup.joint_fits_ms = lap();
     // What residual analysis chose for the tracked markers, as a note on the run.
     if settings
         .condition
@@ -1262,6 +1283,7 @@ fn prepare(
         mapping,
         tracked_markers,
         own_points,
+        setup,
     })
 }
 
@@ -1287,6 +1309,7 @@ fn simulate(
         mapping,
         tracked_markers,
         own_points,
+        setup,
     } = prepared;
     // A thoracic joint moves the thorax across the abdomen's lever: a direction some 1/100
     // as mobile as the hands', which the default singularity-robust cutoff (1e-2 of theirs)
@@ -1745,6 +1768,16 @@ fn simulate(
     let wall = clock() - t0;
     cost.formations = cd.formations;
     cost.setup_ms = (loop_start - t0) * 1e3;
+    cost.setup = SetupCost {
+        initial_pose_ms: (cost.setup_ms
+            - setup.conditioning_ms
+            - setup.scaling_ms
+            - setup.extra_markers_ms
+            - setup.refinement_ms
+            - setup.joint_fits_ms)
+            .max(0.0),
+        ..setup
+    };
     cost.other_us = (wall - cost.setup_ms * 1e-3)
         - (cost.kinematics_us
             + cost.factor_us
@@ -2386,8 +2419,28 @@ pub struct StepCost {
     pub integration_us: f64,
     /// Once per run, before the first step: conditioning, scaling and the initial pose (ms).
     pub setup_ms: f64,
+    /// `setup_ms` by stage.
+    pub setup: SetupCost,
     /// Per step, everything else in the loop: target sampling, recording, streaming (µs).
     pub other_us: f64,
+}
+
+/// The set-up before the first control step, by stage (ms).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct SetupCost {
+    /// Gap filling, label-swap checks and the low-pass (residual analysis, the
+    /// time-varying cut-off): `signal::condition_points`.
+    pub conditioning_ms: f64,
+    /// Scaling the model to the static trial (or the trial's first frames).
+    pub scaling_ms: f64,
+    /// Attaching the markers the model does not name.
+    pub extra_markers_ms: f64,
+    /// The markers' placement refined over the trial.
+    pub refinement_ms: f64,
+    /// The ankle's third rotation and the shoulder girdles' centres fitted to the motion.
+    pub joint_fits_ms: f64,
+    /// The rest: hierarchy, span, the initial pose's static solve, ground reactions.
+    pub initial_pose_ms: f64,
 }
 
 impl StepCost {
