@@ -329,3 +329,77 @@ fn the_throws_release_is_smoothed_less_than_its_quiet_phases() {
         }
     }
 }
+
+/// A gap at the throw's release in a trunk marker (C7, 8 frames about its fastest frame) of
+/// the exact synthetic throw: filled from three rigid neighbours (the trunk's other markers,
+/// or the acromion's, which the synthetic motion keeps on the thorax), its conditioned samples there are within 1 mm of the complete trial's. With the
+/// trunk's other markers gone over the same frames, the spline fills them all, and is
+/// several times further off. (A limb segment of Plug-in Gait has three markers or fewer,
+/// and its markers lie near a line: a gap there is left to the spline.)
+#[test]
+fn a_gap_at_the_release_is_filled_from_the_markers_rigid_neighbours() {
+    use markerspace::synth::{synthesize, Motion, SynthSpec};
+    let s = synthesize(&SynthSpec {
+        motion: Motion::Throw,
+        noise_mm: 0.0,
+        gaps: 0,
+        ..SynthSpec::default()
+    })
+    .unwrap();
+    let full = c3d::read(&c3d::write(&s.trial).unwrap()).unwrap();
+    let p = &full.points;
+    let n = p.labels.len();
+    let index = |l: &str| p.labels.iter().position(|x| x == l).unwrap();
+    let marker = index("C7");
+    // The marker's fastest frame.
+    let speed = |f: usize| {
+        let (a, b) = (p.xyz[(f - 1) * n + marker], p.xyz[(f + 1) * n + marker]);
+        (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>()
+    };
+    let fastest = (20..p.frames - 20)
+        .max_by(|&a, &b| speed(a).total_cmp(&speed(b)))
+        .unwrap();
+    let gap = fastest - 4..fastest + 4;
+    let knock_out = |labels: &[&str]| {
+        let mut c = full.clone();
+        for l in labels {
+            let i = index(l);
+            for f in gap.clone() {
+                c.points.xyz[f * n + i] = [0.0; 3];
+                c.points.residual[f * n + i] = -1.0;
+            }
+        }
+        c
+    };
+    let spec = ConditionSpec::default();
+    let (reference, _) = condition(&full, &spec).unwrap();
+    let off_at_gap = |t: &markerspace::signal::Trajectories| {
+        gap.clone()
+            .map(|f| {
+                let (a, b) = (t.pos[f * n + marker], reference.pos[f * n + marker]);
+                (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+            })
+            .fold(0.0, f64::max)
+    };
+    let (t, r) = condition(&knock_out(&["C7"]), &spec).unwrap();
+    let m = &r.markers[marker];
+    assert_eq!(m.filled.len(), 1);
+    assert_eq!(m.filled_from_neighbours.len(), 1, "{m:?}");
+    assert_eq!(m.filled_from_neighbours[0].gap.len, 8);
+    let from = &m.filled_from_neighbours[0].from;
+    println!("C7 filled from {from:?}");
+    assert!(!from.contains(&"C7".to_string()));
+    assert!((gap.clone()).all(|f| t.state[f * n + marker] == SampleState::Filled));
+    let by_neighbours = off_at_gap(&t);
+    let (t, r) = condition(&knock_out(&["C7", "T10", "CLAV", "STRN", "RBAK"]), &spec).unwrap();
+    assert_eq!(r.markers[marker].filled.len(), 1);
+    assert!(r.markers[marker].filled_from_neighbours.is_empty());
+    let by_spline = off_at_gap(&t);
+    println!(
+        "frames {gap:?}: from the neighbours {:.3} mm, by the spline {:.3} mm",
+        1e3 * by_neighbours,
+        1e3 * by_spline
+    );
+    assert!(by_neighbours < 1e-3);
+    assert!(by_spline > 3.0 * by_neighbours);
+}

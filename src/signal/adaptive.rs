@@ -136,6 +136,10 @@ impl Ladder {
 /// A rung counts as above a marker's own cut-off when it is this much higher.
 const ABOVE_BASE: f64 = 1.05;
 
+/// How far from a filled sample (in periods of the marker's own cut-off) the cut-off is not
+/// raised ([`ici_lowpass_run`]).
+pub const FILLED_GUARD_PERIODS: f64 = 0.5;
+
 /// Scratch of [`ici_lowpass_run`], reused across runs and markers.
 #[derive(Debug, Default)]
 pub struct IciScratch {
@@ -144,6 +148,7 @@ pub struct IciScratch {
     half: Vec<f64>,
     spread: Vec<f64>,
     queue: std::collections::VecDeque<usize>,
+    filled_before: Vec<u32>,
     run: RunScratch,
 }
 
@@ -157,17 +162,32 @@ pub struct IciRun {
 }
 
 /// The time-varying low-pass of one run (module documentation): `noise_m` is the noise's
-/// standard deviation per coordinate (m), `out` has the run's length.
+/// standard deviation per coordinate (m), `out` has the run's length. `filled`, where not
+/// empty, has the run's length and marks the samples a gap's fill put there: within
+/// [`FILLED_GUARD_PERIODS`] of the own cut-off's period of one, the samples keep the own
+/// cut-off. A fill is no evidence of a burst: a spline through the noisy samples beside a gap
+/// bends where the motion may not, and a fill from the marker's neighbours carries their
+/// noise, more than the marker's own; a raised cut-off passes either into the accelerations
+/// (a 4-frame gap in C7 of the noisy synthetic gait put 8 % of the lumbar moment's peak into
+/// its error, docs/decisions.md).
+#[allow(clippy::too_many_arguments)] // the run, its mask and the ladder's parts, each distinct
 pub fn ici_lowpass_run(
     ladder: &Ladder,
     own: &Rung,
     design: &Design,
     noise_m: f64,
     run: &[[f64; 3]],
+    filled: &[bool],
     out: &mut [[f64; 3]],
     scratch: &mut IciScratch,
 ) -> Result<IciRun, SignalError> {
     let n = run.len();
+    if !filled.is_empty() && filled.len() != n {
+        return Err(SignalError::Parameter(format!(
+            "the filled samples' mask has {} samples for a run of {n}",
+            filled.len()
+        )));
+    }
     let above = ladder
         .rungs
         .iter()
@@ -203,7 +223,25 @@ pub fn ici_lowpass_run(
         scratch
             .half
             .extend((0..rungs).map(|j| ICI_THRESHOLD * noise_m * rung(j).accel_noise));
+        // Filled samples before each index (a prefix count), for the fills' guard.
+        let reach = (FILLED_GUARD_PERIODS * design.rate / own.cutoff_hz).ceil() as usize;
+        scratch.filled_before.clear();
+        if filled.iter().any(|&f| f) {
+            scratch.filled_before.push(0);
+            let mut c = 0u32;
+            for &f in filled {
+                c += u32::from(f);
+                scratch.filled_before.push(c);
+            }
+        }
+        let near_fill = |k: usize| {
+            let fb = &scratch.filled_before;
+            !fb.is_empty() && fb[(k + reach + 1).min(n)] > fb[k.saturating_sub(reach)]
+        };
         for k in guard..n - guard {
+            if near_fill(k) {
+                continue;
+            }
             let mut lo = [f64::NEG_INFINITY; 3];
             let mut hi = [f64::INFINITY; 3];
             let mut keep = 0;
@@ -325,6 +363,7 @@ mod tests {
             d,
             noise_m,
             run,
+            &[],
             &mut out,
             &mut IciScratch::default(),
         )
@@ -421,6 +460,68 @@ mod tests {
             "{:.2} mm from the fixed low-pass",
             worst * 1e3
         );
+    }
+
+    /// A gap's fill that bends where the motion does not (20 mm over 8 samples, as a spline
+    /// through noisy samples can): marked as filled, it raises no sample's cut-off within
+    /// the guard; unmarked, the same samples read as a burst and are raised.
+    #[test]
+    fn a_fills_bend_raises_no_cutoff() {
+        let d = design();
+        let mut e = noise(0x0bad_f111_5eed_1234);
+        let n = 600;
+        let (start, len) = (300, 8);
+        let run: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                let w = 2.0 * std::f64::consts::PI * 0.9 * i as f64 / RATE;
+                let bend = if (start..start + len).contains(&i) {
+                    let u = (i - start) as f64 + 0.5;
+                    0.02 * (std::f64::consts::PI * u / len as f64).sin()
+                } else {
+                    0.0
+                };
+                [
+                    0.3 * w.sin() + bend + e(1e-3),
+                    0.05 * (2.0 * w).cos() + e(1e-3),
+                    0.9 + 0.02 * (2.0 * w).sin() + e(1e-3),
+                ]
+            })
+            .collect();
+        let ladder = Ladder::new(&d, 30.0, 1.0).unwrap();
+        let own = Rung::new(&d, 6.0).unwrap().unwrap();
+        let filled: Vec<bool> = (0..n).map(|i| (start..start + len).contains(&i)).collect();
+        let mut out = vec![[0.0; 3]; n];
+        let mut scratch = IciScratch::default();
+        let unmarked =
+            ici_lowpass_run(&ladder, &own, &d, 1e-3, &run, &[], &mut out, &mut scratch).unwrap();
+        assert!(
+            unmarked.raised > 0,
+            "the bend reads as a burst when unmarked"
+        );
+        let marked = ici_lowpass_run(
+            &ladder,
+            &own,
+            &d,
+            1e-3,
+            &run,
+            &filled,
+            &mut out,
+            &mut scratch,
+        )
+        .unwrap();
+        assert_eq!(marked.raised, 0, "raised to {:.1} Hz", marked.max_cutoff_hz);
+        // A mask of the wrong length is an error, not a panic.
+        assert!(ici_lowpass_run(
+            &ladder,
+            &own,
+            &d,
+            1e-3,
+            &run,
+            &filled[1..],
+            &mut out,
+            &mut scratch
+        )
+        .is_err());
     }
 
     /// A burst (a 60 ms acceleration pulse of 60 m/s², a throw's release) in a slow motion

@@ -123,18 +123,44 @@ impl NaturalSpline {
 /// Valid samples used on each side of a gap for the spline.
 pub const SPLINE_SUPPORT: usize = 4;
 
+/// A gap filler other than the spline, tried first: given the gap (start, length) and the
+/// marker's samples and validity, the gap's samples and what they came from (the
+/// neighbours' point indices), or `None` to leave the gap to the spline.
+pub type GapFiller<'a> =
+    dyn Fn((usize, usize), &[[f64; 3]], &[bool]) -> Option<(Vec<[f64; 3]>, [usize; 3])> + 'a;
+
 /// Fill interior gaps of at most `max_len` frames of one marker (`xyz` frame-major for this
-/// marker only, `valid` per frame) with a natural cubic spline through up to
-/// [`SPLINE_SUPPORT`] valid samples on each side. Returns the filled gaps and the ones left.
+/// marker only, `valid` per frame): by `first` where it fills the gap (the marker's rigid
+/// neighbours, [`cluster_fill`]), else with a natural cubic spline through up to
+/// [`SPLINE_SUPPORT`] valid samples on each side. Returns the filled gaps, the ones left,
+/// and the filled gaps `first` filled, with what it filled them from.
 #[allow(clippy::needless_range_loop)] // one index addresses the knots and the gap alike
-pub fn fill_gaps(xyz: &mut [[f64; 3]], valid: &mut [bool], max_len: usize) -> (Runs, Runs) {
+#[allow(clippy::type_complexity)]
+pub fn fill_gaps(
+    xyz: &mut [[f64; 3]],
+    valid: &mut [bool],
+    max_len: usize,
+    first: Option<&GapFiller<'_>>,
+) -> (Runs, Runs, Vec<((usize, usize), [usize; 3])>) {
     let mut filled = Vec::new();
     let mut left = Vec::new();
+    let mut by_first = Vec::new();
+    // The gaps as the marker had them: a fill is not a neighbour's support.
+    let measured = valid.to_vec();
     for (start, len) in invalid_runs(valid) {
         let interior = start > 0 && start + len < valid.len();
         if !interior || len > max_len {
             left.push((start, len));
             continue;
+        }
+        if let Some((samples, from)) = first.and_then(|f| f((start, len), xyz, &measured)) {
+            if samples.len() == len && samples.iter().flatten().all(|v| v.is_finite()) {
+                xyz[start..start + len].copy_from_slice(&samples);
+                valid[start..start + len].fill(true);
+                filled.push((start, len));
+                by_first.push(((start, len), from));
+                continue;
+            }
         }
         let before: Vec<usize> = (0..start)
             .rev()
@@ -159,7 +185,179 @@ pub fn fill_gaps(xyz: &mut [[f64; 3]], valid: &mut [bool], max_len: usize) -> (R
         }
         filled.push((start, len));
     }
-    (filled, left)
+    (filled, left, by_first)
+}
+
+/// A gap's frames on each side over which the neighbours' rigidity is judged (s).
+pub const CLUSTER_WINDOW_S: f64 = 0.25;
+/// A neighbour counts as rigid with the marker when their distance's SD over the window is
+/// at most this (m): markers on one segment (a wand, a cluster plate, skin over a bone
+/// during most motions) move 1–4 mm against each other; markers across a joint, tens.
+pub const CLUSTER_MAX_SD_M: f64 = 0.004;
+/// The three neighbours' triangle: its least height at least this (m), so that it gives
+/// the segment's orientation (three nearly collinear markers do not).
+pub const CLUSTER_MIN_HEIGHT_M: f64 = 0.02;
+/// The marker's place in its neighbours' frame before and after the gap may differ by at
+/// most this (m); more, and they are not one rigid body with it over the gap.
+pub const CLUSTER_MAX_DRIFT_M: f64 = 0.01;
+/// Candidates (the most rigid first) among which the three neighbours are chosen.
+const CLUSTER_CANDIDATES: usize = 6;
+
+/// The orthonormal frame of three points: the origin at their centroid, the first axis
+/// along a→b, the second toward c in their plane. `None` when they are (nearly) collinear.
+fn triangle_frame(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
+    let sub = |u: [f64; 3], v: [f64; 3]| [u[0] - v[0], u[1] - v[1], u[2] - v[2]];
+    let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+    let unit = |u: [f64; 3]| {
+        let n = dot(u, u).sqrt();
+        (n > 1e-9).then(|| [u[0] / n, u[1] / n, u[2] / n])
+    };
+    let e1 = unit(sub(b, a))?;
+    let ac = sub(c, a);
+    let d = dot(ac, e1);
+    let e2 = unit([ac[0] - d * e1[0], ac[1] - d * e1[1], ac[2] - d * e1[2]])?;
+    let e3 = [
+        e1[1] * e2[2] - e1[2] * e2[1],
+        e1[2] * e2[0] - e1[0] * e2[2],
+        e1[0] * e2[1] - e1[1] * e2[0],
+    ];
+    let o = [
+        (a[0] + b[0] + c[0]) / 3.0,
+        (a[1] + b[1] + c[1]) / 3.0,
+        (a[2] + b[2] + c[2]) / 3.0,
+    ];
+    Some((o, [e1, e2, e3]))
+}
+
+/// The least height of the triangle abc (m).
+fn least_height(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
+    let sub = |u: [f64; 3], v: [f64; 3]| [u[0] - v[0], u[1] - v[1], u[2] - v[2]];
+    let norm = |u: [f64; 3]| (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+    let (u, v) = (sub(b, a), sub(c, a));
+    let area2 = norm([
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ]);
+    let longest = norm(u).max(norm(v)).max(norm(sub(c, b)));
+    if longest > 0.0 {
+        area2 / longest
+    } else {
+        0.0
+    }
+}
+
+/// A gap of one marker filled from three of its rigid neighbours (a "rigid-body fill"): the
+/// neighbours seen throughout the gap and over up to `window` frames on each side, whose
+/// distances to the marker vary least there (SD ≤ [`CLUSTER_MAX_SD_M`]) and whose triangle
+/// spans a plane ([`CLUSTER_MIN_HEIGHT_M`]). The marker's coordinates in their frame, each
+/// the mean over the [`SPLINE_SUPPORT`] frames nearest the gap on its side, must agree
+/// before and after it ([`CLUSTER_MAX_DRIFT_M`]); across the gap they are interpolated
+/// linearly and placed on the neighbours' frame of each frame, so the fill follows the
+/// segment's motion (a spline through the marker's own samples cannot, in a burst).
+///
+/// `sample(point, frame)` gives a point's measured sample (m; `None` where missing, and for
+/// the marker itself); `candidates` the points that may serve. `None` when no three do.
+pub fn cluster_fill(
+    (start, len): (usize, usize),
+    xyz: &[[f64; 3]],
+    valid: &[bool],
+    window: usize,
+    candidates: &[usize],
+    sample: &dyn Fn(usize, usize) -> Option<[f64; 3]>,
+) -> Option<(Vec<[f64; 3]>, [usize; 3])> {
+    let frames = valid.len();
+    if start == 0 || start + len >= frames || window < SPLINE_SUPPORT {
+        return None;
+    }
+    let before: Vec<usize> = (0..start)
+        .rev()
+        .take_while(|&f| valid[f])
+        .take(window)
+        .collect();
+    let after: Vec<usize> = (start + len..frames)
+        .take_while(|&f| valid[f])
+        .take(window)
+        .collect();
+    if before.len() < SPLINE_SUPPORT || after.len() < SPLINE_SUPPORT {
+        return None;
+    }
+    let support = || before.iter().chain(&after).copied();
+    let dist = |u: [f64; 3], v: [f64; 3]| {
+        ((u[0] - v[0]).powi(2) + (u[1] - v[1]).powi(2) + (u[2] - v[2]).powi(2)).sqrt()
+    };
+    // Each candidate seen over the gap and its support, with its distance's SD.
+    let mut rigid: Vec<(f64, usize)> = candidates
+        .iter()
+        .filter_map(|&c| {
+            if (start..start + len).any(|f| sample(c, f).is_none()) {
+                return None;
+            }
+            let (mut s1, mut s2, mut k) = (0.0, 0.0, 0.0);
+            for f in support() {
+                let d = dist(sample(c, f)?, xyz[f]);
+                s1 += d;
+                s2 += d * d;
+                k += 1.0;
+            }
+            let mean = s1 / k;
+            let sd = (s2 / k - mean * mean).max(0.0).sqrt();
+            (sd <= CLUSTER_MAX_SD_M).then_some((sd, c))
+        })
+        .collect();
+    rigid.sort_by(|a, b| a.0.total_cmp(&b.0));
+    rigid.truncate(CLUSTER_CANDIDATES);
+    // The triple whose worst SD is least, among those that span a plane at the gap's edges.
+    let mut best: Option<(f64, [usize; 3])> = None;
+    for i in 0..rigid.len() {
+        for j in i + 1..rigid.len() {
+            for k in j + 1..rigid.len() {
+                let worst = rigid[k].0;
+                if best.is_some_and(|(w, _)| w <= worst) {
+                    continue;
+                }
+                let tri = [rigid[i].1, rigid[j].1, rigid[k].1];
+                let spans = [before[0], after[0]].iter().all(|&f| {
+                    match (sample(tri[0], f), sample(tri[1], f), sample(tri[2], f)) {
+                        (Some(a), Some(b), Some(c)) => {
+                            least_height(a, b, c) >= CLUSTER_MIN_HEIGHT_M
+                        }
+                        _ => false,
+                    }
+                });
+                if spans {
+                    best = Some((worst, tri));
+                }
+            }
+        }
+    }
+    let (_, tri) = best?;
+    let frame_at =
+        |f: usize| triangle_frame(sample(tri[0], f)?, sample(tri[1], f)?, sample(tri[2], f)?);
+    // The marker in the neighbours' frame, averaged over the frames nearest the gap.
+    let local = |side: &[usize]| -> Option<[f64; 3]> {
+        let mut m = [0.0; 3];
+        for &f in &side[..SPLINE_SUPPORT] {
+            let (o, r) = frame_at(f)?;
+            let d = [xyz[f][0] - o[0], xyz[f][1] - o[1], xyz[f][2] - o[2]];
+            for (a, e) in m.iter_mut().zip(&r) {
+                *a += (d[0] * e[0] + d[1] * e[1] + d[2] * e[2]) / SPLINE_SUPPORT as f64;
+            }
+        }
+        Some(m)
+    };
+    let (lb, la) = (local(&before)?, local(&after)?);
+    if dist(lb, la) > CLUSTER_MAX_DRIFT_M {
+        return None;
+    }
+    let mut out = Vec::with_capacity(len);
+    for f in start..start + len {
+        let w = (f + 1 - start) as f64 / (len + 1) as f64;
+        let l = [0, 1, 2].map(|a| lb[a] * (1.0 - w) + la[a] * w);
+        let (o, r) = frame_at(f)?;
+        out.push([0, 1, 2].map(|a| o[a] + l[0] * r[0][a] + l[1] * r[1][a] + l[2] * r[2][a]));
+    }
+    Some((out, tri))
 }
 
 #[cfg(test)]
@@ -194,7 +392,7 @@ mod tests {
             valid[i] = false;
             xyz[i] = [0.0; 3];
         }
-        let (filled, left) = fill_gaps(&mut xyz, &mut valid, 5);
+        let (filled, left, _) = fill_gaps(&mut xyz, &mut valid, 5, None);
         assert_eq!(filled, vec![(10, 4)]);
         assert_eq!(left, vec![(0, 2), (20, 15)]);
         for i in 10..14 {
@@ -204,6 +402,135 @@ mod tests {
             }
         }
         assert!(!valid[0] && !valid[25]);
+    }
+
+    /// Four markers on one rigid body (a forearm-sized cluster) that turns at up to
+    /// 1500°/s while it moves, and a fifth on a second body turning against the first;
+    /// 120 Hz. Frame-major samples of the five.
+    fn turning_bodies(frames: usize) -> Vec<[[f64; 3]; 5]> {
+        let local = [
+            [0.03, -0.04, 0.02],
+            [0.09, 0.01, 0.0],
+            [0.02, 0.07, 0.01],
+            [0.05, 0.03, 0.06],
+        ];
+        (0..frames)
+            .map(|f| {
+                let t = f as f64 / 120.0;
+                // A rotation about z then x, each with a burst.
+                let a = 3.0 * (3.0 * t).sin() + 1.5 * (-(t - 0.5).powi(2) / 0.004).exp();
+                let b = 0.8 * (2.0 * t).cos();
+                let (sa, ca, sb, cb) = (a.sin(), a.cos(), b.sin(), b.cos());
+                let rot = |p: [f64; 3]| {
+                    let q = [ca * p[0] - sa * p[1], sa * p[0] + ca * p[1], p[2]];
+                    [q[0], cb * q[1] - sb * q[2], sb * q[1] + cb * q[2]]
+                };
+                let o = [0.5 * t, 0.2 * (4.0 * t).sin(), 1.0];
+                let at = |p: [f64; 3]| {
+                    let r = rot(p);
+                    [o[0] + r[0], o[1] + r[1], o[2] + r[2]]
+                };
+                // The second body: the first's last marker carried on a hinge turning at 6 rad/s.
+                let h = 6.0 * t;
+                let other = at([0.05 + 0.1 * h.cos(), 0.03 + 0.1 * h.sin(), 0.06]);
+                [
+                    at(local[0]),
+                    at(local[1]),
+                    at(local[2]),
+                    at(local[3]),
+                    other,
+                ]
+            })
+            .collect()
+    }
+
+    /// A gap of marker 0 at the burst is filled from markers 1–3 (rigid with it) to within
+    /// 1e-9 m: the fifth marker, on the other body, does not serve, and the spline through
+    /// the marker's own samples is centimetres off there.
+    #[test]
+    fn a_gap_in_a_turning_cluster_is_filled_from_its_rigid_neighbours() {
+        let frames = 120;
+        let truth = turning_bodies(frames);
+        let (start, len) = (56, 10);
+        let mut xyz: Vec<[f64; 3]> = truth.iter().map(|m| m[0]).collect();
+        let mut valid = vec![true; frames];
+        for f in start..start + len {
+            valid[f] = false;
+            xyz[f] = [0.0; 3];
+        }
+        let seen = valid.clone();
+        let sample = |pt: usize, f: usize| (pt != 0 || seen[f]).then(|| truth[f][pt]);
+        let (fill, from) = cluster_fill((start, len), &xyz, &valid, 30, &[0, 1, 2, 3, 4], &sample)
+            .expect("three rigid neighbours");
+        let mut from = from;
+        from.sort();
+        assert_eq!(from, [1, 2, 3]);
+        for (k, p) in fill.iter().enumerate() {
+            for a in 0..3 {
+                assert!(
+                    (p[a] - truth[start + k][0][a]).abs() < 1e-9,
+                    "frame {}",
+                    start + k
+                );
+            }
+        }
+        // The same gap by the spline alone.
+        let mut spline = xyz.clone();
+        let mut v = valid.clone();
+        fill_gaps(&mut spline, &mut v, 12, None);
+        let worst = (start..start + len)
+            .map(|f| {
+                let d: f64 = (0..3)
+                    .map(|a| (spline[f][a] - truth[f][0][a]).powi(2))
+                    .sum();
+                d.sqrt()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst > 0.01, "the spline is {worst} m off");
+        // Through fill_gaps, with the neighbours first.
+        let filler = |g: (usize, usize), x: &[[f64; 3]], ok: &[bool]| {
+            cluster_fill(g, x, ok, 30, &[0, 1, 2, 3, 4], &sample)
+        };
+        let (filled, left, by) = fill_gaps(&mut xyz, &mut valid, 12, Some(&filler));
+        assert_eq!((filled, left), (vec![(start, len)], vec![]));
+        assert_eq!(by.len(), 1);
+        assert!((xyz[start + 3][1] - truth[start + 3][0][1]).abs() < 1e-9);
+    }
+
+    /// No fill where no three neighbours are rigid with the marker and span a plane: with
+    /// marker 1 gone the cluster has two left (the one on the other body moves), and three
+    /// collinear neighbours give no orientation.
+    #[test]
+    fn no_fill_from_neighbours_that_move_or_are_collinear() {
+        let frames = 120;
+        let truth = turning_bodies(frames);
+        let (start, len) = (56, 8);
+        let valid: Vec<bool> = (0..frames)
+            .map(|f| !(start..start + len).contains(&f))
+            .collect();
+        let xyz: Vec<[f64; 3]> = truth.iter().map(|m| m[0]).collect();
+        let sample = |pt: usize, f: usize| (pt != 0 || valid[f]).then(|| truth[f][pt]);
+        assert!(cluster_fill((start, len), &xyz, &valid, 30, &[2, 3, 4], &sample).is_none());
+        // Marker 0 and three neighbours on one line through it (a wand's markers).
+        let line = |f: usize, k: f64| {
+            let p = truth[f][0];
+            let q = truth[f][1];
+            [0, 1, 2].map(|a| p[a] + k * (q[a] - p[a]))
+        };
+        let on_line = |pt: usize, f: usize| match pt {
+            0 => valid[f].then(|| truth[f][0]),
+            1 => Some(line(f, 1.0)),
+            2 => Some(line(f, 2.0)),
+            3 => Some(line(f, -1.5)),
+            _ => None,
+        };
+        assert!(cluster_fill((start, len), &xyz, &valid, 30, &[1, 2, 3], &on_line).is_none());
+        // A neighbour missing for one frame of the gap does not serve either.
+        let holed = |pt: usize, f: usize| {
+            (pt != 3 || f != start + 2).then_some(())?;
+            sample(pt, f)
+        };
+        assert!(cluster_fill((start, len), &xyz, &valid, 30, &[1, 2, 3, 4], &holed).is_none());
     }
 
     #[test]

@@ -147,8 +147,11 @@ pub struct MarkerReport {
     pub label: String,
     /// Frames with a usable sample after conditioning.
     pub valid_frames: usize,
-    /// Gaps filled by the spline.
+    /// Gaps filled (from the marker's rigid neighbours, or by the spline).
     pub filled: Vec<Gap>,
+    /// Those of `filled` filled from three rigid neighbours ([`gaps::cluster_fill`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub filled_from_neighbours: Vec<NeighbourFill>,
     /// Gaps left (too long, or at the start or end).
     pub gaps: Vec<Gap>,
     /// Valid runs too short to filter or differentiate, dropped rather than guessed.
@@ -163,6 +166,16 @@ pub struct MarkerReport {
     /// how many, and the highest cut-off any was given (Hz).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub raised: Option<Raised>,
+}
+
+/// A gap filled from three of the marker's rigid neighbours ([`gaps::cluster_fill`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NeighbourFill {
+    /// The gap.
+    #[serde(flatten)]
+    pub gap: Gap,
+    /// The neighbours' labels.
+    pub from: [String; 3],
 }
 
 /// The samples of one marker the time-varying low-pass smoothed less than its cut-off.
@@ -440,6 +453,20 @@ pub fn condition_points(
         _ => None,
     };
     let (mut dv, mut da) = (Vec::new(), Vec::new());
+    let mut filled_mask = Vec::new();
+    // The raw samples, for the gaps' fills from the markers' neighbours.
+    let sample = |pt: usize, f: usize| {
+        let i = f * n + pt;
+        gaps::is_valid(p.xyz[i], p.residual[i]).then(|| p.xyz[i].map(|v| f64::from(v) * to_m))
+    };
+    let cluster_window =
+        ((gaps::CLUSTER_WINDOW_S * rate).round() as usize).max(gaps::SPLINE_SUPPORT);
+    // Who may lend a gap its fill: the trial's markers, not the points other programs
+    // computed (angles, joint centres, …). The marker itself is among them but never
+    // serves: it is missing throughout its gap.
+    let lenders: Vec<usize> = (0..n)
+        .filter(|&pt| !mapping::is_computed_label(&p.labels[pt], prefixes))
+        .collect();
     for pt in 0..n {
         for f in 0..frames {
             let i = f * n + pt;
@@ -455,6 +482,7 @@ pub fn condition_points(
                 label,
                 valid_frames: 0,
                 filled: vec![],
+                filled_from_neighbours: vec![],
                 gaps: vec![],
                 dropped: vec![],
                 cutoff_hz: None,
@@ -464,7 +492,13 @@ pub fn condition_points(
             cutoffs.push(None);
             continue;
         }
-        let (filled, left) = gaps::fill_gaps(&mut xyz, &mut valid, max_gap);
+        // A gap is filled from the marker's rigid neighbours where three are seen through
+        // it, else by the spline.
+        let neighbours = |g: (usize, usize), xyz: &[[f64; 3]], valid: &[bool]| {
+            gaps::cluster_fill(g, xyz, valid, cluster_window, &lenders, &sample)
+        };
+        let (filled, left, by_neighbours) =
+            gaps::fill_gaps(&mut xyz, &mut valid, max_gap, Some(&neighbours));
         let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
         // This marker's own cut-off, by residual analysis over its runs, when asked for.
         let mut chosen = None;
@@ -521,7 +555,18 @@ pub fn condition_points(
             match lowpass {
                 // The time-varying low-pass where residual analysis gave the noise.
                 Some((_, _, _, Some((l, own, d, noise)))) => {
-                    let r = adaptive::ici_lowpass_run(l, own, d, noise, run, &mut out, &mut ici)?;
+                    filled_mask.clear();
+                    filled_mask.extend(measured[start..start + len].iter().map(|&m| !m));
+                    let r = adaptive::ici_lowpass_run(
+                        l,
+                        own,
+                        d,
+                        noise,
+                        run,
+                        &filled_mask,
+                        &mut out,
+                        &mut ici,
+                    )?;
                     raised.frames += r.raised;
                     raised.max_cutoff_hz = raised.max_cutoff_hz.max(r.max_cutoff_hz);
                 }
@@ -563,6 +608,13 @@ pub fn condition_points(
             label,
             valid_frames,
             filled: filled.into_iter().map(|g| gap(p.first_frame, g)).collect(),
+            filled_from_neighbours: by_neighbours
+                .into_iter()
+                .map(|(g, from)| NeighbourFill {
+                    gap: gap(p.first_frame, g),
+                    from: from.map(|d| p.labels[d].clone()),
+                })
+                .collect(),
             gaps: left.into_iter().map(|g| gap(p.first_frame, g)).collect(),
             dropped,
             cutoff_hz: chosen.as_ref().map(|(_, c)| c.cutoff_hz),
