@@ -1944,6 +1944,19 @@ fn joint_limit_rows_into(
                     data.qpos[a + 3],
                 ];
                 let theta = crate::model::ball_angles(coords, q);
+                // Judged in the representation nearer the ranges, each angle at its turn
+                // nearest its range (an arm raised past 90° is not 89° past its flexion
+                // range); the second representation's middle angle turns the other way.
+                let (judged, _, second) = crate::model::ball_angles_in_ranges(coords, theta);
+                // Ball joints are not braked: no row unless an angle is past its margin's
+                // edge (the rates below only say whether it is moving out).
+                let past = (0..3).any(|i| {
+                    let [lo, hi] = coords[i].range;
+                    judged[i] < lo + margin || judged[i] > hi - margin
+                });
+                if !past {
+                    continue;
+                }
                 let axis = |i: usize| Vector3::from(coords[i].axis);
                 let rot = |i: usize| {
                     nalgebra::Rotation3::from_axis_angle(
@@ -1964,10 +1977,6 @@ fn joint_limit_rows_into(
                     continue;
                 };
                 let w = Vector3::new(data.qvel[d], data.qvel[d + 1], data.qvel[d + 2]);
-                // Judged in the representation nearer the ranges, each angle at its turn
-                // nearest its range (an arm raised past 90° is not 89° past its flexion
-                // range); the second representation's middle angle turns the other way.
-                let (judged, _, second) = crate::model::ball_angles_in_ranges(coords, theta);
                 for i in 0..3 {
                     let sign = if second && i == 1 { -1.0 } else { 1.0 };
                     let r = e_inv.row(i) * sign;
