@@ -1463,6 +1463,15 @@ fn bench_throw(duration: f64, repeat: usize, json: bool) -> Result<(), String> {
 /// The set-up's stages in words (ms).
 #[cfg(not(target_arch = "wasm32"))]
 fn setup_breakdown(c: &markerspace::reconstruct::SetupCost) -> String {
+    let prepared =
+        c.conditioning_ms + c.scaling_ms + c.extra_markers_ms + c.refinement_ms + c.joint_fits_ms;
+    if prepared == 0.0 {
+        // A second pass (at the force platforms' mass) reuses the first pass's preparation.
+        return format!(
+            "hierarchy and initial pose {:.1}; conditioning, scaling and fits reused from the first pass",
+            c.initial_pose_ms
+        );
+    }
     format!(
         "conditioning {:.1} ms, scaling {:.1}, extra markers {:.1}, placement refinement {:.1}, ankle and shoulder fits {:.1}, hierarchy and initial pose {:.1}",
         c.conditioning_ms,

@@ -2419,7 +2419,8 @@ pub struct StepCost {
     pub integration_us: f64,
     /// Once per run, before the first step: conditioning, scaling and the initial pose (ms).
     pub setup_ms: f64,
-    /// `setup_ms` by stage.
+    /// `setup_ms` by stage (a second pass at the force platforms' mass reuses the first
+    /// pass's preparation: its stages before the initial pose are 0).
     pub setup: SetupCost,
     /// Per step, everything else in the loop: target sampling, recording, streaming (µs).
     pub other_us: f64,
