@@ -2292,3 +2292,44 @@ fn a_marker_that_returns_is_blended_in_without_a_torque_spike() {
         "{rms_b} / {max_b} mm"
     );
 }
+
+/// The set-up's cost by stage (`summary.step_cost.setup`): with a real clock each stage the
+/// run goes through takes time, and the stages add up to the set-up reported.
+#[test]
+fn the_set_up_is_timed_by_stage() {
+    let (_, trial, st) = synthetic(Motion::Gait, 1.0);
+    let t0 = std::time::Instant::now();
+    let clock = move || t0.elapsed().as_secs_f64();
+    let r = reconstruct(
+        &trial,
+        Some(&st),
+        &Settings::default(),
+        &mut |_, _| true,
+        &clock,
+    )
+    .unwrap();
+    let c = &r.summary.step_cost;
+    let s = &c.setup;
+    println!("set-up {:.2} ms: {s:?}", c.setup_ms);
+    for (name, ms) in [
+        ("conditioning", s.conditioning_ms),
+        ("scaling", s.scaling_ms),
+        ("refinement", s.refinement_ms),
+        ("joint fits", s.joint_fits_ms),
+        ("initial pose", s.initial_pose_ms),
+    ] {
+        assert!(ms > 0.0, "{name}: {ms} ms");
+    }
+    let sum = s.conditioning_ms
+        + s.scaling_ms
+        + s.extra_markers_ms
+        + s.refinement_ms
+        + s.joint_fits_ms
+        + s.initial_pose_ms;
+    assert!(
+        (sum - c.setup_ms).abs() < 1e-6,
+        "{sum} against {} ms",
+        c.setup_ms
+    );
+    assert!(c.setup_ms * 1e-3 < r.summary.wall_s);
+}
