@@ -202,6 +202,8 @@ pub const CLUSTER_MIN_HEIGHT_M: f64 = 0.02;
 pub const CLUSTER_MAX_DRIFT_M: f64 = 0.01;
 /// Candidates (the most rigid first) among which the three neighbours are chosen.
 const CLUSTER_CANDIDATES: usize = 6;
+/// The markers nearest the marker at the gap's edge that are judged for rigidity.
+const CLUSTER_NEAREST: usize = 12;
 
 /// The orthonormal frame of three points: the origin at their centroid, the first axis
 /// along a→b, the second toward c in their plane. `None` when they are (nearly) collinear.
@@ -247,8 +249,9 @@ fn least_height(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
     }
 }
 
-/// A gap of one marker filled from three of its rigid neighbours (a "rigid-body fill"): the
-/// neighbours seen throughout the gap and over up to `window` frames on each side, whose
+/// A gap of one marker filled from three of its rigid neighbours (a "rigid-body fill"): of
+/// the [`CLUSTER_NEAREST`] markers nearest it at the gap's edge, those seen throughout the
+/// gap and over up to `window` frames on each side, whose
 /// distances to the marker vary least there (SD ≤ [`CLUSTER_MAX_SD_M`]) and whose triangle
 /// spans a plane ([`CLUSTER_MIN_HEIGHT_M`]). The marker's coordinates in their frame, each
 /// the mean over the [`SPLINE_SUPPORT`] frames nearest the gap on its side, must agree
@@ -286,10 +289,22 @@ pub fn cluster_fill(
     let dist = |u: [f64; 3], v: [f64; 3]| {
         ((u[0] - v[0]).powi(2) + (u[1] - v[1]).powi(2) + (u[2] - v[2]).powi(2)).sqrt()
     };
-    // Each candidate seen over the gap and its support, with its distance's SD.
-    let mut rigid: Vec<(f64, usize)> = candidates
+    // The nearest candidates at the gap's edge (a rigid neighbour is on the same segment or
+    // plate); this also bounds the work per gap in a file with thousands of points.
+    let edge = before[0];
+    let mut near: Vec<(f64, usize)> = candidates
         .iter()
-        .filter_map(|&c| {
+        .filter_map(|&c| Some((dist(sample(c, edge)?, xyz[edge]), c)))
+        .filter(|(d, _)| d.is_finite())
+        .collect();
+    if near.len() > CLUSTER_NEAREST {
+        near.select_nth_unstable_by(CLUSTER_NEAREST - 1, |a, b| a.0.total_cmp(&b.0));
+        near.truncate(CLUSTER_NEAREST);
+    }
+    // Each candidate seen over the gap and its support, with its distance's SD.
+    let mut rigid: Vec<(f64, usize)> = near
+        .iter()
+        .filter_map(|&(_, c)| {
             if (start..start + len).any(|f| sample(c, f).is_none()) {
                 return None;
             }
