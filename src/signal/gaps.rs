@@ -1,5 +1,6 @@
 //! Sample validity and gap filling with a natural cubic spline.
 
+use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
 /// A run of frames: `start` is the 0-based frame index, `frame` the file's frame number.
@@ -129,19 +130,21 @@ pub const SPLINE_SUPPORT: usize = 4;
 pub type GapFiller<'a> =
     dyn Fn((usize, usize), &[[f64; 3]], &[bool]) -> Option<(Vec<[f64; 3]>, [usize; 3])> + 'a;
 
+/// The gaps a [`GapFiller`] filled, with what it filled each from.
+pub type FilledBy = Vec<((usize, usize), [usize; 3])>;
+
 /// Fill interior gaps of at most `max_len` frames of one marker (`xyz` frame-major for this
 /// marker only, `valid` per frame): by `first` where it fills the gap (the marker's rigid
 /// neighbours, [`cluster_fill`]), else with a natural cubic spline through up to
 /// [`SPLINE_SUPPORT`] valid samples on each side. Returns the filled gaps, the ones left,
 /// and the filled gaps `first` filled, with what it filled them from.
 #[allow(clippy::needless_range_loop)] // one index addresses the knots and the gap alike
-#[allow(clippy::type_complexity)]
 pub fn fill_gaps(
     xyz: &mut [[f64; 3]],
     valid: &mut [bool],
     max_len: usize,
     first: Option<&GapFiller<'_>>,
-) -> (Runs, Runs, Vec<((usize, usize), [usize; 3])>) {
+) -> (Runs, Runs, FilledBy) {
     let mut filled = Vec::new();
     let mut left = Vec::new();
     let mut by_first = Vec::new();
@@ -206,44 +209,27 @@ const CLUSTER_CANDIDATES: usize = 6;
 const CLUSTER_NEAREST: usize = 12;
 
 /// The orthonormal frame of three points: the origin at their centroid, the first axis
-/// along a→b, the second toward c in their plane. `None` when they are (nearly) collinear.
-fn triangle_frame(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
-    let sub = |u: [f64; 3], v: [f64; 3]| [u[0] - v[0], u[1] - v[1], u[2] - v[2]];
-    let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
-    let unit = |u: [f64; 3]| {
-        let n = dot(u, u).sqrt();
-        (n > 1e-9).then(|| [u[0] / n, u[1] / n, u[2] / n])
-    };
-    let e1 = unit(sub(b, a))?;
-    let ac = sub(c, a);
-    let d = dot(ac, e1);
-    let e2 = unit([ac[0] - d * e1[0], ac[1] - d * e1[1], ac[2] - d * e1[2]])?;
-    let e3 = [
-        e1[1] * e2[2] - e1[2] * e2[1],
-        e1[2] * e2[0] - e1[0] * e2[2],
-        e1[0] * e2[1] - e1[1] * e2[0],
-    ];
-    let o = [
-        (a[0] + b[0] + c[0]) / 3.0,
-        (a[1] + b[1] + c[1]) / 3.0,
-        (a[2] + b[2] + c[2]) / 3.0,
-    ];
-    Some((o, [e1, e2, e3]))
+/// along a→b, the second toward c in their plane (the rotation's columns). `None` when they
+/// are (nearly) collinear.
+fn triangle_frame(
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    c: Vector3<f64>,
+) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+    let e1 = (b - a).try_normalize(1e-9)?;
+    let ac = c - a;
+    let e2 = (ac - ac.dot(&e1) * e1).try_normalize(1e-9)?;
+    Some((
+        (a + b + c) / 3.0,
+        Matrix3::from_columns(&[e1, e2, e1.cross(&e2)]),
+    ))
 }
 
-/// The least height of the triangle abc (m).
-fn least_height(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
-    let sub = |u: [f64; 3], v: [f64; 3]| [u[0] - v[0], u[1] - v[1], u[2] - v[2]];
-    let norm = |u: [f64; 3]| (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
-    let (u, v) = (sub(b, a), sub(c, a));
-    let area2 = norm([
-        u[1] * v[2] - u[2] * v[1],
-        u[2] * v[0] - u[0] * v[2],
-        u[0] * v[1] - u[1] * v[0],
-    ]);
-    let longest = norm(u).max(norm(v)).max(norm(sub(c, b)));
+/// The least height of the triangle abc (m): twice its area over its longest side.
+fn least_height(a: Vector3<f64>, b: Vector3<f64>, c: Vector3<f64>) -> f64 {
+    let longest = (b - a).norm().max((c - a).norm()).max((c - b).norm());
     if longest > 0.0 {
-        area2 / longest
+        (b - a).cross(&(c - a)).norm() / longest
     } else {
         0.0
     }
@@ -286,15 +272,14 @@ pub fn cluster_fill(
         return None;
     }
     let support = || before.iter().chain(&after).copied();
-    let dist = |u: [f64; 3], v: [f64; 3]| {
-        ((u[0] - v[0]).powi(2) + (u[1] - v[1]).powi(2) + (u[2] - v[2]).powi(2)).sqrt()
-    };
+    let at = |pt: usize, f: usize| sample(pt, f).map(Vector3::from);
+    let own = |f: usize| Vector3::from(xyz[f]);
     // The nearest candidates at the gap's edge (a rigid neighbour is on the same segment or
     // plate); this also bounds the work per gap in a file with thousands of points.
     let edge = before[0];
     let mut near: Vec<(f64, usize)> = candidates
         .iter()
-        .filter_map(|&c| Some((dist(sample(c, edge)?, xyz[edge]), c)))
+        .filter_map(|&c| Some(((at(c, edge)? - own(edge)).norm(), c)))
         .filter(|(d, _)| d.is_finite())
         .collect();
     if near.len() > CLUSTER_NEAREST {
@@ -310,7 +295,7 @@ pub fn cluster_fill(
             }
             let (mut s1, mut s2, mut k) = (0.0, 0.0, 0.0);
             for f in support() {
-                let d = dist(sample(c, f)?, xyz[f]);
+                let d = (at(c, f)? - own(f)).norm();
                 s1 += d;
                 s2 += d * d;
                 k += 1.0;
@@ -333,7 +318,7 @@ pub fn cluster_fill(
                 }
                 let tri = [rigid[i].1, rigid[j].1, rigid[k].1];
                 let spans = [before[0], after[0]].iter().all(|&f| {
-                    match (sample(tri[0], f), sample(tri[1], f), sample(tri[2], f)) {
+                    match (at(tri[0], f), at(tri[1], f), at(tri[2], f)) {
                         (Some(a), Some(b), Some(c)) => {
                             least_height(a, b, c) >= CLUSTER_MIN_HEIGHT_M
                         }
@@ -347,30 +332,25 @@ pub fn cluster_fill(
         }
     }
     let (_, tri) = best?;
-    let frame_at =
-        |f: usize| triangle_frame(sample(tri[0], f)?, sample(tri[1], f)?, sample(tri[2], f)?);
+    let frame_at = |f: usize| triangle_frame(at(tri[0], f)?, at(tri[1], f)?, at(tri[2], f)?);
     // The marker in the neighbours' frame, averaged over the frames nearest the gap.
-    let local = |side: &[usize]| -> Option<[f64; 3]> {
-        let mut m = [0.0; 3];
+    let local = |side: &[usize]| -> Option<Vector3<f64>> {
+        let mut m = Vector3::zeros();
         for &f in &side[..SPLINE_SUPPORT] {
             let (o, r) = frame_at(f)?;
-            let d = [xyz[f][0] - o[0], xyz[f][1] - o[1], xyz[f][2] - o[2]];
-            for (a, e) in m.iter_mut().zip(&r) {
-                *a += (d[0] * e[0] + d[1] * e[1] + d[2] * e[2]) / SPLINE_SUPPORT as f64;
-            }
+            m += r.transpose() * (own(f) - o) / SPLINE_SUPPORT as f64;
         }
         Some(m)
     };
     let (lb, la) = (local(&before)?, local(&after)?);
-    if dist(lb, la) > CLUSTER_MAX_DRIFT_M {
+    if (lb - la).norm() > CLUSTER_MAX_DRIFT_M {
         return None;
     }
     let mut out = Vec::with_capacity(len);
     for f in start..start + len {
         let w = (f + 1 - start) as f64 / (len + 1) as f64;
-        let l = [0, 1, 2].map(|a| lb[a] * (1.0 - w) + la[a] * w);
         let (o, r) = frame_at(f)?;
-        out.push([0, 1, 2].map(|a| o[a] + l[0] * r[0][a] + l[1] * r[1][a] + l[2] * r[2][a]));
+        out.push((o + r * lb.lerp(&la, w)).into());
     }
     Some((out, tri))
 }
