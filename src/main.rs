@@ -683,6 +683,27 @@ mod cli {
             if !raised.is_empty() {
                 println!("raised through bursts: {}", raised.join(", "));
             }
+            let from_neighbours: Vec<String> = report
+                .markers
+                .iter()
+                .flat_map(|m| {
+                    m.filled_from_neighbours.iter().map(move |g| {
+                        format!(
+                            "{} frames {}–{} (from {})",
+                            m.label,
+                            g.gap.frame,
+                            g.gap.frame as usize + g.gap.len - 1,
+                            g.from.join(", ")
+                        )
+                    })
+                })
+                .collect();
+            if !from_neighbours.is_empty() {
+                println!(
+                    "gaps filled from rigid neighbours: {}",
+                    from_neighbours.join("; ")
+                );
+            }
             for w in &report.warnings {
                 println!("conditioning: {w}");
             }

@@ -80,6 +80,31 @@ fn inspect_text_names_what_a_person_needs() {
     );
     assert!(text.contains("LFHD  (30 invalid frames)"), "{text}");
     assert!(text.contains("subject: BELT_C, 47.5 kg, 1.505 m"), "{text}");
+    // fp_type3's RASI misses one frame while the sacrum and both trochanters stay rigid with
+    // it: the gap is filled from them, and the text says so (JSON: `filled_from_neighbours`).
+    let out = markerspace(&["inspect", &shared("fp_type3.c3d")]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("gaps filled from rigid neighbours: "))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(line.contains("RASI frames 413–413 (from "), "{line}");
+    let out = markerspace(&["inspect", &shared("fp_type3.c3d"), "--json"]);
+    let j: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rasi = j["gaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["label"] == "RASI")
+        .unwrap();
+    assert_eq!(rasi["filled_from_neighbours"][0]["len"], 1);
+    assert_eq!(
+        rasi["filled_from_neighbours"][0]["from"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
 }
 
 #[test]

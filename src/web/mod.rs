@@ -141,9 +141,11 @@ struct Opened {
     missing: Vec<String>,
     /// Labels that map to no model marker.
     unmapped: Vec<String>,
-    /// Gaps filled / left, over all mapped markers.
+    /// Gaps filled / left, over all mapped markers, and of those filled, how many from the
+    /// marker's rigid neighbours (the rest by the spline).
     gaps_filled: usize,
     gaps_left: usize,
+    gaps_from_neighbours: usize,
     up_axis: crate::signal::axes::UpAxis,
     /// Subject mass (kg) and height (m) from the file, if it has them.
     mass_kg: Option<f64>,
@@ -198,11 +200,12 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
     let lower = name.to_lowercase();
     let named_static = lower.contains("static") || lower.contains("cal");
     let in_map = |label: &str| mapping.mapped.iter().any(|m| m.label == label);
-    let (mut filled, mut left) = (0, 0);
+    let (mut filled, mut left, mut from_neighbours) = (0, 0, 0);
     for m in &report.markers {
         if in_map(&m.label) {
             filled += m.filled.len();
             left += m.gaps.len();
+            from_neighbours += m.filled_from_neighbours.len();
         }
     }
     let mut warnings = report.warnings.clone();
@@ -218,6 +221,7 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
         unmapped: mapping.unmapped.clone(),
         gaps_filled: filled,
         gaps_left: left,
+        gaps_from_neighbours: from_neighbours,
         up_axis: report.up_axis.clone(),
         mass_kg: c3d.subject.mass_kg,
         height_m: c3d.subject.height_m,
