@@ -219,7 +219,7 @@ describe('the browser app', () => {
     await page.evaluate(() => window.markerspace.ready());
     const levels = await page.evaluate(async () => {
       const files = await window.markerspace.demoBytes(1);
-      const h = { levels: [['LASI', 'RASI', 'LPSI', 'RPSI', 'SACR'], ['LFIN', 'RFIN', 'LHEE', 'RHEE', 'LTOE', 'RTOE', 'C7', 'CLAV']] };
+      const h = { levels: [['LASI', 'RASI', 'LPSI', 'RPSI', 'SACR'], ['LFIN', 'RFIN', 'LHEE', 'RHEE', 'LTOE', 'RTOE', 'C7', 'CLAV', 'LFRM']] };
       files.push({ name: 'my_hierarchy.json', bytes: new TextEncoder().encode(JSON.stringify(h)) });
       await window.markerspace.openBytes(files);
       return Object.fromEntries(Object.entries(window.markerspace.state.results.summary.markers).map(([k, v]) => [k, v.level]));
@@ -251,8 +251,9 @@ describe('the browser app', () => {
     await page.waitForFunction(() => window.markerspace.state.results?.summary?.settings?.condition?.filter?.time_varying === false, null, { timeout: 60_000 });
     const steady = await page.evaluate(() => Object.values(window.markerspace.state.results.summary.markers));
     assert.ok(steady.every((m) => m.raised === undefined && m.cutoff_hz <= 15), JSON.stringify(steady.slice(0, 3)));
-    // By default each marker's cut-off by residual analysis, raised through the throw's
-    // release: recorded with the run, shown per marker.
+    // By default each marker's cut-off by residual analysis, raised through a burst (in the
+    // 1 s demo the throwing forearm's, LFRM: no gap's fill raises a cut-off): recorded with
+    // the run, shown per marker.
     await page.locator('#percutoff').selectOption('');
     await page.getByTestId('run').click();
     await page.waitForFunction(() => window.markerspace.state.results?.summary?.settings?.condition?.filter?.time_varying === true, null, { timeout: 60_000 });
