@@ -2333,3 +2333,57 @@ fn the_set_up_is_timed_by_stage() {
     );
     assert!(c.setup_ms * 1e-3 < r.summary.wall_s);
 }
+
+/// A reconstruction conditions the markers, not the points another program computed: of
+/// pig_gait's 193 points (Plug-in Gait's angles, forces, moments, powers, centre of mass and
+/// segment axes beside its markers) the computed ones are left out, every tracked marker is
+/// kept, and the markers' conditioned samples are what conditioning every point gives them.
+#[test]
+fn only_the_markers_are_conditioned() {
+    use markerspace::signal::{condition, ConditionSpec};
+    let t = common::read_shared_c3d("pig_gait.c3d");
+    let st = common::read_shared_c3d("pig_static.c3d");
+    let r = run(&t, Some(&st), &Settings::default()).unwrap();
+    let kept = &r.trajectories.labels;
+    println!("{} of {} points conditioned", kept.len(), t.points.count());
+    assert!(kept.len() * 2 < t.points.count(), "{kept:?}");
+    for computed in [
+        "LKneeAngles",
+        "LHipMoment",
+        "LAnklePower",
+        "CentreOfMass",
+        "PELO",
+    ] {
+        assert!(t.points.labels.iter().any(|l| l == computed), "{computed}");
+        assert!(
+            !kept.iter().any(|l| l == computed),
+            "{computed} conditioned"
+        );
+    }
+    for m in r.summary.markers.values() {
+        assert!(kept.contains(&m.label), "{} not conditioned", m.label);
+    }
+    // Conditioning each marker does not depend on the other points.
+    let index: Vec<usize> = kept
+        .iter()
+        .map(|l| t.points.labels.iter().position(|x| x == l).unwrap())
+        .collect();
+    let subset = c3d::C3d {
+        points: t.points.select(&index),
+        ..t.clone()
+    };
+    let spec = ConditionSpec::default();
+    let (all, _) = condition(&t, &spec).unwrap();
+    let (some, _) = condition(&subset, &spec).unwrap();
+    let (na, ns) = (all.labels.len(), some.labels.len());
+    for (k, &i) in index.iter().enumerate() {
+        for f in 0..all.frames {
+            assert_eq!(
+                all.pos[f * na + i],
+                some.pos[f * ns + k],
+                "{} frame {f}",
+                kept[k]
+            );
+        }
+    }
+}

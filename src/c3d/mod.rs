@@ -127,6 +127,41 @@ impl Points {
         self.labels.len()
     }
 
+    /// The points at `keep` (indices into these, in that order), every frame's samples.
+    pub fn select(&self, keep: &[usize]) -> Points {
+        let n = self.count();
+        let pick = |f: usize, i: usize| f * n + i;
+        let mut xyz = Vec::with_capacity(self.frames * keep.len());
+        let mut residual = Vec::with_capacity(self.frames * keep.len());
+        let mut cameras = Vec::with_capacity(self.frames * keep.len());
+        for f in 0..self.frames {
+            for &i in keep {
+                let k = pick(f, i);
+                xyz.push(self.xyz.get(k).copied().unwrap_or([0.0; 3]));
+                residual.push(self.residual.get(k).copied().unwrap_or(-1.0));
+                cameras.push(self.cameras.get(k).copied().unwrap_or(0));
+            }
+        }
+        Points {
+            labels: keep.iter().map(|&i| self.labels[i].clone()).collect(),
+            descriptions: keep
+                .iter()
+                .map(|&i| self.descriptions.get(i).cloned().unwrap_or_default())
+                .collect(),
+            units: self.units.clone(),
+            scale: self.scale,
+            storage: self.storage,
+            rate: self.rate,
+            first_frame: self.first_frame,
+            frames: self.frames,
+            xyz,
+            residual,
+            cameras,
+            x_screen: self.x_screen.clone(),
+            y_screen: self.y_screen.clone(),
+        }
+    }
+
     /// Number of the last frame.
     pub fn last_frame(&self) -> u32 {
         (u64::from(self.first_frame) + self.frames as u64).saturating_sub(1) as u32

@@ -968,7 +968,10 @@ fn prepare(
     // Label swaps and mislabelled samples, found on the raw samples (before the filter
     // spreads them) by the distances within the model's segments.
     let mut warnings = Vec::new();
-    let (trial_points, swap_warnings) = checked_points(trial, settings)?;
+    let (mut trial_points, swap_warnings) = checked_points(trial, settings)?;
+    if let Some(keep) = marker_points(trial, &trial_points, settings) {
+        trial_points = std::borrow::Cow::Owned(trial_points.select(&keep));
+    }
     let (traj, report) = condition_points(
         &trial_points,
         &trial.subject.label_prefixes,
@@ -989,7 +992,10 @@ fn prepare(
     };
     let (mut scaled, scaled_from) = match static_trial {
         Some(st) => {
-            let (points, swaps) = checked_points(st, settings)?;
+            let (mut points, swaps) = checked_points(st, settings)?;
+            if let Some(keep) = marker_points(st, &points, settings) {
+                points = std::borrow::Cow::Owned(points.select(&keep));
+            }
             warnings.extend(swaps.into_iter().map(|w| format!("static trial: {w}")));
             // A static trial has no bursts: its markers keep their cut-offs (the
             // time-varying low-pass would only cost time).
@@ -2005,22 +2011,7 @@ fn extra_marker_candidates(
         label[..label.len() - rest.len()].to_string()
     };
     let subject_prefix = mapping.mapped.first().map(|m| prefix_of(&m.label));
-    let mut outputs: Vec<String> = Vec::new();
-    for name in [
-        "ANGLES",
-        "FORCES",
-        "MOMENTS",
-        "POWERS",
-        "SCALARS",
-        "REACTIONS",
-    ] {
-        outputs.extend(
-            trial
-                .strings("POINT", name)
-                .iter()
-                .map(|l| strip_prefix(l.trim(), prefixes).trim().to_string()),
-        );
-    }
+    let outputs = output_labels(trial);
     let mapped: Vec<usize> = mapping.mapped.iter().map(|m| m.index).collect();
     let mut out: Vec<(String, usize)> = Vec::new();
     for (i, label) in traj.labels.iter().enumerate() {
@@ -2058,6 +2049,61 @@ fn extra_marker_candidates(
         }
     }
     out
+}
+
+/// The labels (without the subject's prefix) the file's POINT:ANGLES, FORCES, MOMENTS,
+/// POWERS, SCALARS and REACTIONS name: points another program computed.
+fn output_labels(trial: &C3d) -> Vec<String> {
+    use crate::signal::mapping::strip_prefix;
+    let prefixes = &trial.subject.label_prefixes;
+    let mut outputs: Vec<String> = Vec::new();
+    for name in [
+        "ANGLES",
+        "FORCES",
+        "MOMENTS",
+        "POWERS",
+        "SCALARS",
+        "REACTIONS",
+    ] {
+        outputs.extend(
+            trial
+                .strings("POINT", name)
+                .iter()
+                .map(|l| strip_prefix(l.trim(), prefixes).trim().to_string()),
+        );
+    }
+    outputs
+}
+
+/// The points a reconstruction conditions, by index into `points` (the file's, repaired):
+/// all but those another program computed (angles, forces, moments, powers, joint centres,
+/// segment axes: [`crate::signal::mapping::is_computed_label`] or the file's output lists)
+/// that no model marker is mapped to. A Plug-in Gait file from Nexus carries 150–300 such
+/// points beside its ~40 markers, and filtering them was most of the set-up. `None` when
+/// every point is kept.
+fn marker_points(
+    trial: &C3d,
+    points: &crate::c3d::Points,
+    settings: &Settings,
+) -> Option<Vec<usize>> {
+    use crate::signal::mapping::{is_computed_label, strip_prefix};
+    let prefixes = &trial.subject.label_prefixes;
+    let outputs = output_labels(trial);
+    let generic = crate::model::default::generic(settings.variant, &Default::default());
+    let model = Model::build(&generic).ok()?;
+    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+    let mapping = map_labels(&points.labels, prefixes, &names, &settings.mapping);
+    let keep: Vec<usize> = (0..points.count())
+        .filter(|&i| {
+            let label = &points.labels[i];
+            let computed = is_computed_label(label, prefixes)
+                || outputs
+                    .iter()
+                    .any(|o| o == strip_prefix(label, prefixes).trim());
+            !computed || mapping.mapped.iter().any(|m| m.index == i)
+        })
+        .collect();
+    (keep.len() < points.count()).then_some(keep)
 }
 
 /// The file's points with label swaps exchanged back and samples inconsistent with their
