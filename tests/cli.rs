@@ -70,6 +70,16 @@ fn inspect_json_has_the_documented_fields() {
     assert_eq!(j["processor"], "mips");
 }
 
+/// `inspect --json`'s conditioning report of one marker's gaps.
+fn gap_report<'a>(j: &'a Value, label: &str) -> &'a Value {
+    j["gaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["label"] == label)
+        .unwrap_or_else(|| panic!("no gap report for {label}"))
+}
+
 #[test]
 fn inspect_text_names_what_a_person_needs() {
     let out = markerspace(&["inspect", &shared("pig_gait.c3d")]);
@@ -91,12 +101,7 @@ fn inspect_text_names_what_a_person_needs() {
     assert!(line.contains("RASI frames 413–413 (from "), "{line}");
     let out = markerspace(&["inspect", &shared("fp_type3.c3d"), "--json"]);
     let j: Value = serde_json::from_slice(&out.stdout).unwrap();
-    let rasi = j["gaps"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|g| g["label"] == "RASI")
-        .unwrap();
+    let rasi = gap_report(&j, "RASI");
     assert_eq!(rasi["filled_from_neighbours"][0]["len"], 1);
     assert_eq!(
         rasi["filled_from_neighbours"][0]["from"]
@@ -182,12 +187,7 @@ fn inspect_json_carries_the_conditioning_report() {
     assert_eq!(j["up_axis"]["axis"], "+Z");
     assert_eq!(j["up_axis"]["source"], "screen");
     assert_eq!(j["up_axis"]["data"], "+Z");
-    let lfhd = j["gaps"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|g| g["label"] == "LFHD")
-        .unwrap();
+    let lfhd = gap_report(&j, "LFHD");
     assert_eq!(
         lfhd["gaps"]
             .as_array()

@@ -968,10 +968,7 @@ fn prepare(
     // Label swaps and mislabelled samples, found on the raw samples (before the filter
     // spreads them) by the distances within the model's segments.
     let mut warnings = Vec::new();
-    let (mut trial_points, swap_warnings) = checked_points(trial, settings)?;
-    if let Some(keep) = marker_points(trial, &trial_points, settings) {
-        trial_points = std::borrow::Cow::Owned(trial_points.select(&keep));
-    }
+    let (trial_points, swap_warnings) = points_to_condition(trial, settings)?;
     let (traj, report) = condition_points(
         &trial_points,
         &trial.subject.label_prefixes,
@@ -992,10 +989,7 @@ fn prepare(
     };
     let (mut scaled, scaled_from) = match static_trial {
         Some(st) => {
-            let (mut points, swaps) = checked_points(st, settings)?;
-            if let Some(keep) = marker_points(st, &points, settings) {
-                points = std::borrow::Cow::Owned(points.select(&keep));
-            }
+            let (points, swaps) = points_to_condition(st, settings)?;
             warnings.extend(swaps.into_iter().map(|w| format!("static trial: {w}")));
             // A static trial has no bursts: its markers keep their cut-offs (the
             // time-varying low-pass would only cost time).
@@ -2084,15 +2078,11 @@ fn output_labels(trial: &C3d) -> Vec<String> {
 fn marker_points(
     trial: &C3d,
     points: &crate::c3d::Points,
-    settings: &Settings,
+    mapping: &crate::signal::mapping::Mapping,
 ) -> Option<Vec<usize>> {
     use crate::signal::mapping::{is_computed_label, strip_prefix};
     let prefixes = &trial.subject.label_prefixes;
     let outputs = output_labels(trial);
-    let generic = crate::model::default::generic(settings.variant, &Default::default());
-    let model = Model::build(&generic).ok()?;
-    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
-    let mapping = map_labels(&points.labels, prefixes, &names, &settings.mapping);
     let keep: Vec<usize> = (0..points.count())
         .filter(|&i| {
             let label = &points.labels[i];
@@ -2106,14 +2096,40 @@ fn marker_points(
     (keep.len() < points.count()).then_some(keep)
 }
 
+/// The points a reconstruction conditions, from the file's: label swaps repaired
+/// ([`checked_points`]), then the markers only ([`marker_points`]); with the swap checks'
+/// warnings. The labels are mapped once, onto the generic model of the variant (the same
+/// names and bodies as the scaled one), for both.
+fn points_to_condition<'a>(
+    c3d: &'a C3d,
+    settings: &Settings,
+) -> Result<(std::borrow::Cow<'a, crate::c3d::Points>, Vec<String>), ReconstructError> {
+    let generic = crate::model::default::generic(settings.variant, &Default::default());
+    let model = Model::build(&generic).map_err(|e| ReconstructError::Input(e.to_string()))?;
+    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+    // Repairs exchange samples, never labels: one mapping serves before and after.
+    let mapping = map_labels(
+        &c3d.points.labels,
+        &c3d.subject.label_prefixes,
+        &names,
+        &settings.mapping,
+    );
+    let (mut points, warnings) = checked_points(c3d, settings, &model, &mapping)?;
+    if let Some(keep) = marker_points(c3d, &points, &mapping) {
+        points = std::borrow::Cow::Owned(points.select(&keep));
+    }
+    Ok((points, warnings))
+}
+
 /// The file's points with label swaps exchanged back and samples inconsistent with their
 /// segment dropped ([`repair_by_segment_distances`]; unchanged when `settings.check_swaps`
-/// is off), and warnings naming them. The segments are the model's bodies, the markers the
-/// labels map to (the generic model of the variant: the same names and bodies as the
-/// scaled one).
+/// is off), and warnings naming them. The segments are `model`'s bodies (the generic one),
+/// the markers those `mapping` maps the labels to.
 fn checked_points<'a>(
     c3d: &'a C3d,
     settings: &Settings,
+    model: &Model,
+    mapping: &crate::signal::mapping::Mapping,
 ) -> Result<(std::borrow::Cow<'a, crate::c3d::Points>, Vec<String>), ReconstructError> {
     use std::borrow::Cow;
     if !settings.check_swaps {
@@ -2123,15 +2139,6 @@ fn checked_points<'a>(
         // Conditioning names the problem.
         return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
     };
-    let generic = crate::model::default::generic(settings.variant, &Default::default());
-    let model = Model::build(&generic).map_err(|e| ReconstructError::Input(e.to_string()))?;
-    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
-    let mapping = map_labels(
-        &c3d.points.labels,
-        &c3d.subject.label_prefixes,
-        &names,
-        &settings.mapping,
-    );
     let mut groups: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
     for m in &mapping.mapped {
         if let Some(i) = model.marker(&m.model) {
