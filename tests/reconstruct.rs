@@ -341,7 +341,7 @@ fn the_first_and_last_frames_torques_follow_the_truth() {
 
 /// With 1 mm marker noise (the issue's condition) the tracking stays within millimetres,
 /// every coordinate within the issue's 1°; the torques, which differentiate the markers
-/// twice, within 6 % of their peaks (the issue's 5 % met on this seed, not on every one).
+/// twice, within the issue's 5 % of their peaks.
 #[test]
 fn the_synthetic_throw_is_tracked_to_millimetres() {
     let (s, trial, st) = synthetic(Motion::Throw, 1.0);
@@ -377,11 +377,13 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
             "  {name} torque: {:.1} % of the peak {peak:.1} N·m",
             100.0 * e
         );
-        // The issue asks 5 %: here all 25 are under (worst: the right hip's rotation moment, peak
-        // 16 N·m, 4.9 %), on other noise seeds one is over, to 5.3 % (`cutoff_sweep seed=S`;
-        // a steady cut-off per marker had 5 of 25 over, to 7.1 %: docs/decisions.md).
+        // The issue's 5 %: here the worst is the right shoulder's elevation moment (peak
+        // 13 N·m), 4.3 %; on noise seeds 1–12 (`cutoff_sweep throw seed=S auto15`) at most
+        // 4.9 %. Before the limbs' and segments' markers were tested for bursts together,
+        // 7 of those 12 seeds had one over, to 5.3 % (the right hip's, at the release); a
+        // steady cut-off per marker had 5 of 25 over, to 7.1 % (docs/decisions.md).
         assert!(
-            e < 0.06,
+            e < 0.05,
             "{name}: torque RMSE {:.1} % of its peak",
             100.0 * e
         );

@@ -29,7 +29,7 @@ const REFINE_WARN_MM: f64 = 15.0;
 use crate::model::Model;
 use crate::signal::mapping::map_labels;
 use crate::signal::rigid::repair_by_segment_distances;
-use crate::signal::{condition_points, ConditionSpec, Trajectories};
+use crate::signal::{condition_points, condition_segments, ConditionSpec, Trajectories};
 use nalgebra::Vector3;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -968,11 +968,17 @@ fn prepare(
     // Label swaps and mislabelled samples, found on the raw samples (before the filter
     // spreads them) by the distances within the model's segments.
     let mut warnings = Vec::new();
-    let (trial_points, swap_warnings) = points_to_condition(trial, settings)?;
-    let (traj, report) = condition_points(
+    // Each limb's and segment's markers are tested for bursts together too.
+    let ToCondition {
+        points: trial_points,
+        warnings: swap_warnings,
+        pooled,
+    } = points_to_condition(trial, settings)?;
+    let (traj, report) = condition_segments(
         &trial_points,
         &trial.subject.label_prefixes,
         &settings.condition,
+        &pooled,
     )
     .map_err(|e| input(e.to_string()))?;
     drop(trial_points);
@@ -989,7 +995,11 @@ fn prepare(
     };
     let (mut scaled, scaled_from) = match static_trial {
         Some(st) => {
-            let (points, swaps) = points_to_condition(st, settings)?;
+            let ToCondition {
+                points,
+                warnings: swaps,
+                ..
+            } = points_to_condition(st, settings)?;
             warnings.extend(swaps.into_iter().map(|w| format!("static trial: {w}")));
             // A static trial has no bursts: its markers keep their cut-offs (the
             // time-varying low-pass would only cost time).
@@ -2103,7 +2113,7 @@ fn marker_points(
 fn points_to_condition<'a>(
     c3d: &'a C3d,
     settings: &Settings,
-) -> Result<(std::borrow::Cow<'a, crate::c3d::Points>, Vec<String>), ReconstructError> {
+) -> Result<ToCondition<'a>, ReconstructError> {
     let generic = crate::model::default::generic(settings.variant, &Default::default());
     let model = Model::build(&generic).map_err(|e| ReconstructError::Input(e.to_string()))?;
     let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
@@ -2114,22 +2124,130 @@ fn points_to_condition<'a>(
         &names,
         &settings.mapping,
     );
-    let (mut points, warnings) = checked_points(c3d, settings, &model, &mapping)?;
+    let segments = segment_points(&model, &mapping);
+    let (mut points, warnings) = checked_points(c3d, settings, &segments)?;
+    let mut pooled = pooled_points(&model, &mapping, segments);
     if let Some(keep) = marker_points(c3d, &points, &mapping) {
         points = std::borrow::Cow::Owned(points.select(&keep));
+        // Renumbered into the points kept (every mapped point is).
+        for g in &mut pooled {
+            g.retain_mut(|i| match keep.binary_search(i) {
+                Ok(k) => {
+                    *i = k;
+                    true
+                }
+                Err(_) => false,
+            });
+        }
+        pooled.retain(|g| g.len() >= 2);
     }
-    Ok((points, warnings))
+    Ok(ToCondition {
+        points,
+        warnings,
+        pooled,
+    })
+}
+
+/// What [`points_to_condition`] gives: the points, the swap checks' warnings, and the sets
+/// of their indices whose means the time-varying low-pass tests for bursts
+/// ([`crate::signal::condition_segments`]): each limb's markers ([`limb_points`]) and each
+/// other body's with two or more.
+struct ToCondition<'a> {
+    points: std::borrow::Cow<'a, crate::c3d::Points>,
+    warnings: Vec<String>,
+    pooled: Vec<Vec<usize>>,
+}
+
+/// Per body of `model` with two or more markers that `mapping` maps, those markers' point
+/// indices.
+fn segment_points(model: &Model, mapping: &crate::signal::mapping::Mapping) -> Vec<Vec<usize>> {
+    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
+    for m in &mapping.mapped {
+        if let Some(i) = model.marker(&m.model) {
+            groups[model.marker_body[i]].push(m.index);
+        }
+    }
+    groups.retain(|g| g.len() >= 2);
+    for g in &mut groups {
+        g.sort_unstable();
+    }
+    groups
+}
+
+/// The sets of points whose means the time-varying low-pass tests for bursts: each limb's
+/// markers ([`limb_points`]), and each of `segments` ([`segment_points`]) not within a limb
+/// (the pelvis's, the trunk's, the head's).
+fn pooled_points(
+    model: &Model,
+    mapping: &crate::signal::mapping::Mapping,
+    segments: Vec<Vec<usize>>,
+) -> Vec<Vec<usize>> {
+    let limbs = limb_points(model, mapping);
+    let mut pooled: Vec<Vec<usize>> = segments
+        .into_iter()
+        .filter(|s| {
+            !limbs
+                .iter()
+                .any(|l| s.iter().all(|i| l.binary_search(i).is_ok()))
+        })
+        .collect();
+    pooled.extend(limbs);
+    pooled
+}
+
+/// The markers' points of each limb of `model`: per highest body whose descendants form one
+/// chain (neither it nor any body below it has two children: a thigh, shank and foot; a
+/// shoulder girdle, upper arm, forearm and hand) and carry markers, the points of the
+/// markers on it and below it, where they are more than its own. A joint's torque follows from the
+/// accelerations of everything below it, so a burst anywhere down a limb is evidence its
+/// joints need (the time-varying low-pass tests the limb's markers' mean for one:
+/// [`crate::signal::condition_segments`]).
+fn limb_points(model: &Model, mapping: &crate::signal::mapping::Mapping) -> Vec<Vec<usize>> {
+    let nb = model.nbody;
+    let mut children = vec![0usize; nb];
+    for p in model.body_parent.iter().flatten() {
+        children[*p] += 1;
+    }
+    let mut on: Vec<Vec<usize>> = vec![Vec::new(); nb];
+    for m in &mapping.mapped {
+        if let Some(i) = model.marker(&m.model) {
+            on[model.marker_body[i]].push(m.index);
+        }
+    }
+    // Bodies come after their parents: each body's chain test and points from its children.
+    let mut chain = vec![true; nb];
+    let mut below: Vec<Vec<usize>> = on.clone();
+    for b in (0..nb).rev() {
+        chain[b] = chain[b] && children[b] <= 1;
+        if let Some(p) = model.body_parent[b] {
+            chain[p] = chain[p] && chain[b];
+            let mine = below[b].clone();
+            below[p].extend(mine);
+        }
+    }
+    (0..nb)
+        .filter(|&b| {
+            chain[b]
+                && below[b].len() > on[b].len()
+                && below[b].len() >= 2
+                && !model.body_parent[b].is_some_and(|p| chain[p])
+        })
+        .map(|b| {
+            let mut g = below[b].clone();
+            g.sort_unstable();
+            g
+        })
+        .collect()
 }
 
 /// The file's points with label swaps exchanged back and samples inconsistent with their
 /// segment dropped ([`repair_by_segment_distances`]; unchanged when `settings.check_swaps`
-/// is off), and warnings naming them. The segments are `model`'s bodies (the generic one),
-/// the markers those `mapping` maps the labels to.
+/// is off), and warnings naming them. `segments` are the generic model's bodies' markers'
+/// points ([`segment_points`]).
 fn checked_points<'a>(
     c3d: &'a C3d,
     settings: &Settings,
-    model: &Model,
-    mapping: &crate::signal::mapping::Mapping,
+    segments: &[Vec<usize>],
 ) -> Result<(std::borrow::Cow<'a, crate::c3d::Points>, Vec<String>), ReconstructError> {
     use std::borrow::Cow;
     if !settings.check_swaps {
@@ -2139,17 +2257,10 @@ fn checked_points<'a>(
         // Conditioning names the problem.
         return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
     };
-    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
-    for m in &mapping.mapped {
-        if let Some(i) = model.marker(&m.model) {
-            groups[model.marker_body[i]].push(m.index);
-        }
-    }
-    groups.retain(|g| g.len() >= 2);
-    if groups.is_empty() {
+    if segments.is_empty() {
         return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
     }
-    match repair_by_segment_distances(&c3d.points, to_m, &groups) {
+    match repair_by_segment_distances(&c3d.points, to_m, segments) {
         Some((points, report)) => {
             let warnings = report.warnings(&points.labels, points.first_frame);
             Ok((Cow::Owned(points), warnings))
@@ -2552,6 +2663,43 @@ pub fn benchmark_throw(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// On the default model with Plug-in Gait's markers, the sets tested for bursts together
+    /// are the four limbs (each arm from its shoulder girdle, each leg from its thigh) and the
+    /// pelvis, trunk and head.
+    #[test]
+    fn the_limbs_and_the_other_segments_are_tested_together() {
+        let generic = crate::model::default::generic(
+            crate::model::default::Variant::Default,
+            &Default::default(),
+        );
+        let model = Model::build(&generic).unwrap();
+        let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+        let labels = model.marker_name.clone();
+        let mapping = map_labels(&labels, &[], &names, &Default::default());
+        let segments = segment_points(&model, &mapping);
+        let mut got: Vec<String> = pooled_points(&model, &mapping, segments)
+            .iter()
+            .map(|g| {
+                let mut l: Vec<&str> = g.iter().map(|&i| labels[i].as_str()).collect();
+                l.sort_unstable();
+                l.join(" ")
+            })
+            .collect();
+        got.sort_unstable();
+        assert_eq!(
+            got,
+            [
+                "C7 CLAV STRN T10",
+                "LANK LHEE LKNE LTHI LTIB LTOE",
+                "LASI LPSI RASI RPSI SACR",
+                "LBHD LFHD RBHD RFHD",
+                "LELB LFIN LFRM LSHO LUPA LWRA LWRB",
+                "RANK RHEE RKNE RTHI RTIB RTOE",
+                "RBAK RELB RFIN RFRM RSHO RUPA RWRA RWRB",
+            ]
+        );
+    }
 
     /// A recorded motion that is the truth except at one frame, where the left knee is bent
     /// 0.5 rad more: the shank's and foot's markers are over 20 mm off there, and that frame's

@@ -169,8 +169,11 @@ pub struct IciRun {
 /// bends where the motion may not, and a fill from the marker's neighbours carries their
 /// noise, more than the marker's own; a raised cut-off passes either into the accelerations
 /// (a 4-frame gap in C7 of the noisy synthetic gait put 8 % of the lumbar moment's peak into
-/// its error, docs/decisions.md).
-#[allow(clippy::too_many_arguments)] // the run, its mask and the ladder's parts, each distinct
+/// its error, docs/decisions.md). `raise`, where not empty, has the run's length and gives per
+/// sample the highest rung (an index into `ladder`, from the top) the marker's segment needs
+/// there ([`ici_pooled_run`]; `usize::MAX` for none): the sample is smoothed no more than
+/// that rung, whatever its own test found.
+#[allow(clippy::too_many_arguments)] // the run, its masks and the ladder's parts, each distinct
 pub fn ici_lowpass_run(
     ladder: &Ladder,
     own: &Rung,
@@ -178,6 +181,7 @@ pub fn ici_lowpass_run(
     noise_m: f64,
     run: &[[f64; 3]],
     filled: &[bool],
+    raise: &[usize],
     out: &mut [[f64; 3]],
     scratch: &mut IciScratch,
 ) -> Result<IciRun, SignalError> {
@@ -186,6 +190,12 @@ pub fn ici_lowpass_run(
         return Err(SignalError::Parameter(format!(
             "the filled samples' mask has {} samples for a run of {n}",
             filled.len()
+        )));
+    }
+    if !raise.is_empty() && raise.len() != n {
+        return Err(SignalError::Parameter(format!(
+            "the segment's raised rungs have {} samples for a run of {n}",
+            raise.len()
         )));
     }
     let above = ladder
@@ -239,27 +249,16 @@ pub fn ici_lowpass_run(
             !fb.is_empty() && fb[(k + reach + 1).min(n)] > fb[k.saturating_sub(reach)]
         };
         for k in guard..n - guard {
-            if near_fill(k) {
-                continue;
+            if !near_fill(k) {
+                scratch.chosen[k] =
+                    ici_rung(&scratch.rungs[..rungs], &scratch.half, k, rate2) as f64;
             }
-            let mut lo = [f64::NEG_INFINITY; 3];
-            let mut hi = [f64::INFINITY; 3];
-            let mut keep = 0;
-            'rungs: for (j, (o, &half)) in
-                scratch.rungs[..rungs].iter().zip(&scratch.half).enumerate()
-            {
-                let o: &[[f64; 3]; 3] = o[k - 1..k + 2].try_into().expect("three samples");
-                for l in 0..3 {
-                    let a = (o[2][l] - 2.0 * o[1][l] + o[0][l]) * rate2;
-                    lo[l] = lo[l].max(a - half);
-                    hi[l] = hi[l].min(a + half);
-                    if lo[l] > hi[l] {
-                        break 'rungs;
-                    }
-                }
-                keep = j;
-            }
-            scratch.chosen[k] = keep as f64;
+        }
+    }
+    // The segment's bursts ([`ici_pooled_run`]) raise the cut-off too.
+    for (c, &r) in scratch.chosen.iter_mut().zip(raise) {
+        if r < above {
+            *c = c.min(r as f64);
         }
     }
     // Spread the least smoothing over half a period of the base cut-off, then smooth the
@@ -320,6 +319,109 @@ pub fn ici_lowpass_run(
     Ok(report)
 }
 
+/// The ICI choice at sample `k` (1 ≤ k < n − 1) of the rungs' outputs `rungs` (highest cut-off
+/// first, each with its interval half-width in `half`, m/s²): the lowest rung whose
+/// acceleration interval still intersects every interval above it, in all three coordinates.
+fn ici_rung(rungs: &[Vec<[f64; 3]>], half: &[f64], k: usize, rate2: f64) -> usize {
+    let mut lo = [f64::NEG_INFINITY; 3];
+    let mut hi = [f64::INFINITY; 3];
+    let mut keep = 0;
+    for (j, (o, &half)) in rungs.iter().zip(half).enumerate() {
+        let o: &[[f64; 3]; 3] = o[k - 1..k + 2].try_into().expect("three samples");
+        for l in 0..3 {
+            let a = (o[2][l] - 2.0 * o[1][l] + o[0][l]) * rate2;
+            lo[l] = lo[l].max(a - half);
+            hi[l] = hi[l].min(a + half);
+            if lo[l] > hi[l] {
+                return keep;
+            }
+        }
+        keep = j;
+    }
+    keep
+}
+
+/// The ICI test on the mean of the markers of one rigid segment, over a run where all of
+/// them are seen: the mean is a point the segment carries, with the noise of one marker
+/// over √m (`noise_m` is the mean's), so a burst the segment's markers share stands out of
+/// it √m times more clearly than out of any one of them. The ladder's rungs above `floor`
+/// (the member's with the highest own cut-off) and `floor` are tested; where `floor`
+/// leaves the intervals above it, `raise` (the run's length, `usize::MAX` for none) gets
+/// the rung kept there (if higher than what it holds), for [`ici_lowpass_run`] to smooth
+/// each member no more than that. `filled` marks the samples any member's gap fill put
+/// there; within [`FILLED_GUARD_PERIODS`] of the period of `guard_hz` (the members' lowest
+/// own cut-off) of one, and near the run's ends, nothing is raised.
+#[allow(clippy::too_many_arguments)] // the run, its mask and the ladder's parts, each distinct
+pub fn ici_pooled_run(
+    ladder: &Ladder,
+    design: &Design,
+    floor: &Rung,
+    guard_hz: f64,
+    noise_m: f64,
+    run: &[[f64; 3]],
+    filled: &[bool],
+    raise: &mut [usize],
+    scratch: &mut IciScratch,
+) -> Result<(), SignalError> {
+    let n = run.len();
+    if filled.len() != n || raise.len() != n {
+        return Err(SignalError::Parameter(format!(
+            "the segment's masks have {} and {} samples for a run of {n}",
+            filled.len(),
+            raise.len()
+        )));
+    }
+    let above = ladder
+        .rungs
+        .iter()
+        .take_while(|r| r.cutoff_hz > floor.cutoff_hz * ABOVE_BASE)
+        .count();
+    let rung = |j: usize| if j < above { &ladder.rungs[j] } else { floor };
+    let rungs = above + 1;
+    let guard = ends::fit_window(design.rate, guard_hz, n).max(1);
+    if above == 0 || n <= 2 * guard || !(noise_m.is_finite() && noise_m > 0.0) {
+        return Ok(());
+    }
+    scratch.rungs.resize_with(rungs, Vec::new);
+    for (j, o) in scratch.rungs[..rungs].iter_mut().enumerate() {
+        let r = rung(j);
+        o.resize(n, [0.0; 3]);
+        ends::lowpass_run(
+            &r.filter,
+            design.rate,
+            r.cutoff_hz,
+            design.continue_ends,
+            run,
+            o,
+            &mut scratch.run,
+        )?;
+    }
+    scratch.half.clear();
+    scratch
+        .half
+        .extend((0..rungs).map(|j| ICI_THRESHOLD * noise_m * rung(j).accel_noise));
+    let reach = (FILLED_GUARD_PERIODS * design.rate / guard_hz).ceil() as usize;
+    scratch.filled_before.clear();
+    scratch.filled_before.push(0);
+    let mut c = 0u32;
+    for &f in filled {
+        c += u32::from(f);
+        scratch.filled_before.push(c);
+    }
+    let fb = &scratch.filled_before;
+    let rate2 = design.rate * design.rate;
+    for k in guard..n - guard {
+        if fb[(k + reach + 1).min(n)] > fb[k.saturating_sub(reach)] {
+            continue;
+        }
+        let keep = ici_rung(&scratch.rungs[..rungs], &scratch.half, k, rate2);
+        if keep < above {
+            raise[k] = raise[k].min(keep);
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -363,6 +465,7 @@ mod tests {
             d,
             noise_m,
             run,
+            &[],
             &[],
             &mut out,
             &mut IciScratch::default(),
@@ -462,6 +565,156 @@ mod tests {
         );
     }
 
+    /// Four markers of one segment: a slow cycle and, at sample `at` (if `amp_m` > 0), a
+    /// burst of `amp_m` along x (a Gaussian bump of 2.5 samples' width, a 20 ms flick), each
+    /// marker with its own offset and 1 mm of noise; with the truth's x accelerations.
+    fn segment_with_burst(
+        amp_m: f64,
+        seed: u64,
+        n: usize,
+        at: usize,
+        count: usize,
+        s: f64,
+    ) -> (Vec<Vec<[f64; 3]>>, Vec<f64>) {
+        let mut e = noise(seed);
+        let w0 = 2.0 * std::f64::consts::PI * 0.9;
+        let h = 1.0 / RATE;
+        let bump = |i: usize| {
+            let u = (i as f64 - at as f64) / s;
+            amp_m * (-0.5 * u * u).exp()
+        };
+        let truth: Vec<f64> = (0..n)
+            .map(|i| {
+                let u = (i as f64 - at as f64) / s;
+                let t = i as f64 * h;
+                -0.3 * w0 * w0 * (w0 * t).sin() + bump(i) * (u * u - 1.0) / (s * h).powi(2)
+            })
+            .collect();
+        let markers = (0..count)
+            .map(|m| {
+                let off = [0.05 * m as f64, 0.03 * (m % 2) as f64, 0.1];
+                (0..n)
+                    .map(|i| {
+                        let w = w0 * i as f64 / RATE;
+                        [
+                            off[0] + 0.3 * w.sin() + bump(i) + e(1e-3),
+                            off[1] + 0.05 * (2.0 * w).cos() + e(1e-3),
+                            off[2] + 0.9 + 0.02 * (2.0 * w).sin() + e(1e-3),
+                        ]
+                    })
+                    .collect()
+            })
+            .collect();
+        (markers, truth)
+    }
+
+    /// Per marker of `markers` (own cut-off 6 Hz, noise 1 mm), the time-varying low-pass's
+    /// output, by its own test alone or also by the mean's ([`ici_pooled_run`]); with the
+    /// samples raised and the samples the mean's test raised.
+    fn own_or_pooled(
+        markers: &[Vec<[f64; 3]>],
+        pooled: bool,
+    ) -> (Vec<Vec<[f64; 3]>>, usize, Vec<usize>) {
+        let d = design();
+        let ladder = Ladder::new(&d, 30.0, 1.0).unwrap();
+        let own = Rung::new(&d, 6.0).unwrap().unwrap();
+        let n = markers[0].len();
+        let m = markers.len() as f64;
+        let mut scratch = IciScratch::default();
+        let mut raise = vec![usize::MAX; n];
+        if pooled {
+            let mean: Vec<[f64; 3]> = (0..n)
+                .map(|k| {
+                    let mut c = [0.0; 3];
+                    for x in markers {
+                        for l in 0..3 {
+                            c[l] += x[k][l] / m;
+                        }
+                    }
+                    c
+                })
+                .collect();
+            ici_pooled_run(
+                &ladder,
+                &d,
+                &own,
+                6.0,
+                1e-3 / m.sqrt(),
+                &mean,
+                &vec![false; n],
+                &mut raise,
+                &mut scratch,
+            )
+            .unwrap();
+        }
+        let by_mean: Vec<usize> = (0..n).filter(|&k| raise[k] != usize::MAX).collect();
+        let mut raised = 0;
+        let outs = markers
+            .iter()
+            .map(|x| {
+                let mut out = vec![[0.0; 3]; n];
+                let r = ici_lowpass_run(
+                    &ladder,
+                    &own,
+                    &d,
+                    1e-3,
+                    x,
+                    &[],
+                    if pooled { &raise } else { &[] },
+                    &mut out,
+                    &mut scratch,
+                )
+                .unwrap();
+                raised += r.raised;
+                out
+            })
+            .collect();
+        (outs, raised, by_mean)
+    }
+
+    /// A 6 mm flick shared by a limb's six markers, with 1 mm of noise on each: no
+    /// marker's own test tells it from the noise, their mean's does, on every one of five
+    /// noise seeds, and the markers' accelerations through it come a third closer to the
+    /// truth; without the flick the mean's test raises (almost) nothing.
+    #[test]
+    fn a_burst_the_markers_share_is_found_in_their_mean() {
+        let (n, at) = (1200, 600);
+        let (mut quiet, mut quiet_samples) = (0, 0);
+        for seed in 1..=5u64 {
+            let (markers, truth) = segment_with_burst(0.006, seed * 0x9e37_79b9, n, at, 6, 4.0);
+            // The x acceleration's RMS error over ±10 samples of the flick.
+            let err = |outs: &[Vec<[f64; 3]>]| {
+                let mut sq = 0.0;
+                for o in outs {
+                    for (k, t) in truth.iter().enumerate().take(at + 11).skip(at - 10) {
+                        sq += (second_difference(o, k, 0) - t).powi(2);
+                    }
+                }
+                (sq / (21 * outs.len()) as f64).sqrt()
+            };
+            let (own, own_raised, _) = own_or_pooled(&markers, false);
+            let (pooled, _, by_mean) = own_or_pooled(&markers, true);
+            assert_eq!(own_raised, 0, "seed {seed}: the markers' own tests raised");
+            assert!(
+                by_mean.iter().any(|k| k.abs_diff(at) <= 10),
+                "seed {seed}: the mean raised {by_mean:?}"
+            );
+            let (e_own, e_pooled) = (err(&own), err(&pooled));
+            assert!(
+                e_pooled < 0.75 * e_own,
+                "seed {seed}: {e_pooled:.2} m/s² against {e_own:.2} by the own tests"
+            );
+            let (still, _) = segment_with_burst(0.0, seed * 0x9e37_79b9, n, at, 6, 4.0);
+            let (_, raised, _) = own_or_pooled(&still, true);
+            quiet += raised;
+            quiet_samples += 6 * n;
+        }
+        assert!(
+            quiet * 100 < quiet_samples,
+            "{quiet} of {quiet_samples} samples raised without a burst"
+        );
+    }
+
     /// A gap's fill that bends where the motion does not (20 mm over 8 samples, as a spline
     /// through noisy samples can): marked as filled, it raises no sample's cut-off within
     /// the guard; unmarked, the same samples read as a burst and are raised.
@@ -492,8 +745,18 @@ mod tests {
         let filled: Vec<bool> = (0..n).map(|i| (start..start + len).contains(&i)).collect();
         let mut out = vec![[0.0; 3]; n];
         let mut scratch = IciScratch::default();
-        let unmarked =
-            ici_lowpass_run(&ladder, &own, &d, 1e-3, &run, &[], &mut out, &mut scratch).unwrap();
+        let unmarked = ici_lowpass_run(
+            &ladder,
+            &own,
+            &d,
+            1e-3,
+            &run,
+            &[],
+            &[],
+            &mut out,
+            &mut scratch,
+        )
+        .unwrap();
         assert!(
             unmarked.raised > 0,
             "the bend reads as a burst when unmarked"
@@ -505,6 +768,7 @@ mod tests {
             1e-3,
             &run,
             &filled,
+            &[],
             &mut out,
             &mut scratch,
         )
@@ -518,6 +782,7 @@ mod tests {
             1e-3,
             &run,
             &filled[1..],
+            &[],
             &mut out,
             &mut scratch
         )

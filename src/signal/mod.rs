@@ -346,6 +346,35 @@ pub fn condition_points(
     prefixes: &[String],
     spec: &ConditionSpec,
 ) -> Result<(Trajectories, ConditioningReport), SignalError> {
+    condition_segments(p, prefixes, spec, &[])
+}
+
+/// A marker's samples with its gaps filled, and its own cut-off ([`condition_segments`]).
+struct Prepared {
+    xyz: Vec<[f64; 3]>,
+    /// Measured or filled.
+    valid: Vec<bool>,
+    measured: Vec<bool>,
+    filled: gaps::Runs,
+    left: gaps::Runs,
+    by_neighbours: gaps::FilledBy,
+    /// The marker's own low-pass and residual analysis's finding, where it ran.
+    chosen: Option<(Butterworth, residual::ResidualCutoff)>,
+    own_rung: Option<adaptive::Rung>,
+}
+
+/// [`condition_points`], with `segments`: sets of points (indices into `p`) that one rigid
+/// segment carries (a model body's markers). Where the time-varying low-pass runs, each
+/// set's mean is tested for bursts too ([`adaptive::ici_pooled_run`]), and a burst found
+/// there raises every member's cut-off: the mean of m markers has 1/√m of one marker's
+/// noise, so a burst they share (a leg's at a throw's release) shows in it where no single
+/// marker's own test can tell it from noise.
+pub fn condition_segments(
+    p: &Points,
+    prefixes: &[String],
+    spec: &ConditionSpec,
+    segments: &[Vec<usize>],
+) -> Result<(Trajectories, ConditioningReport), SignalError> {
     let rate = p.rate;
     if !(rate.is_finite() && rate > 0.0) {
         return Err(SignalError::Parameter(format!(
@@ -429,10 +458,6 @@ pub fn condition_points(
     let mut no_data = Vec::new();
     let mut warnings = Vec::new();
     let mut short_runs = Vec::new();
-    // Per-marker scratch, reused.
-    let mut xyz = vec![[0.0f64; 3]; frames];
-    let mut valid = vec![false; frames];
-    let mut measured = vec![false; frames];
     let mut out = Vec::new();
     let mut scratch = ends::RunScratch::default();
     let mut spectra = residual::ResidualScratch::default();
@@ -467,16 +492,172 @@ pub fn condition_points(
     let lenders: Vec<usize> = (0..n)
         .filter(|&pt| !mapping::is_computed_label(&p.labels[pt], prefixes))
         .collect();
-    for pt in 0..n {
+    let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
+    // One marker's samples, its gaps filled (from its rigid neighbours where three are seen
+    // through a gap, else by the spline), and its own cut-off by residual analysis over its
+    // runs, when asked for; `None` for a marker never seen.
+    let prepare = |pt: usize,
+                   spectra: &mut residual::ResidualScratch|
+     -> Result<Option<Prepared>, SignalError> {
+        let mut xyz = vec![[0.0f64; 3]; frames];
+        let mut valid = vec![false; frames];
         for f in 0..frames {
             let i = f * n + pt;
-            let ok = gaps::is_valid(p.xyz[i], p.residual[i]);
-            valid[f] = ok;
-            measured[f] = ok;
+            valid[f] = gaps::is_valid(p.xyz[i], p.residual[i]);
             xyz[f] = p.xyz[i].map(|v| f64::from(v) * to_m);
         }
-        let label = p.labels[pt].clone();
         if !valid.iter().any(|&v| v) {
+            return Ok(None);
+        }
+        let measured = valid.clone();
+        let neighbours = |g: (usize, usize), xyz: &[[f64; 3]], valid: &[bool]| {
+            gaps::cluster_fill(g, xyz, valid, cluster_window, &lenders, &sample)
+        };
+        let (filled, left, by_neighbours) =
+            gaps::fill_gaps(&mut xyz, &mut valid, max_gap, Some(&neighbours));
+        let mut chosen = None;
+        let mut own_rung = None;
+        if let (Some(f), Some((_, used, design))) = (&spec.filter, &filter) {
+            if f.residual_analysis {
+                // The ceiling as used (lowered at a low rate).
+                let ceiling = used.cutoff_hz;
+                let runs: Vec<&[[f64; 3]]> = gaps::valid_runs(&valid)
+                    .into_iter()
+                    .filter(|&(_, len)| len >= min_run)
+                    .map(|(start, len)| &xyz[start..start + len])
+                    .collect();
+                let lo = RESIDUAL_ANALYSIS_MIN_HZ.min(ceiling);
+                if let Some(c) =
+                    residual::residual_analysis_cutoff(design, &runs, lo, ceiling, spectra)?
+                {
+                    if let Some(bw) = design.filter(c.cutoff_hz)? {
+                        if ladder.is_some() {
+                            own_rung =
+                                Some(adaptive::Rung::with_filter(design, c.cutoff_hz, bw.clone()));
+                        }
+                        chosen = Some((bw, c));
+                    }
+                }
+            }
+        }
+        Ok(Some(Prepared {
+            xyz,
+            valid,
+            measured,
+            filled,
+            left,
+            by_neighbours,
+            chosen,
+            own_rung,
+        }))
+    };
+    // The segments' bursts: per member, the rung each sample needs at least (usize::MAX for
+    // none), from the segment's mean over the frames where all of its members are seen.
+    let mut prepared: Vec<Option<Prepared>> = (0..n).map(|_| None).collect();
+    let mut raise: Vec<Vec<usize>> = vec![Vec::new(); n];
+    if let (Some(l), Some((_, _, design))) = (&ladder, &filter) {
+        for seg in segments {
+            let mut members = Vec::new();
+            for &pt in seg {
+                if pt >= n || members.contains(&pt) {
+                    continue;
+                }
+                if prepared[pt].is_none() {
+                    prepared[pt] = prepare(pt, &mut spectra)?;
+                }
+                if prepared[pt]
+                    .as_ref()
+                    .is_some_and(|m| m.chosen.is_some() && m.own_rung.is_some())
+                {
+                    members.push(pt);
+                }
+            }
+            if members.len() < 2 {
+                continue;
+            }
+            let of = |pt: usize| prepared[pt].as_ref().expect("prepared");
+            let own = |pt: usize| of(pt).chosen.as_ref().expect("a cut-off");
+            // Tested down to the highest own cut-off; guarded by the lowest's period.
+            let cutoff = |pt: usize| own(pt).1.cutoff_hz;
+            let top = members
+                .iter()
+                .copied()
+                .max_by(|&a, &b| cutoff(a).total_cmp(&cutoff(b)))
+                .expect("two members");
+            let floor = of(top).own_rung.as_ref().expect("a rung");
+            let guard_hz = members
+                .iter()
+                .map(|&pt| cutoff(pt))
+                .fold(f64::INFINITY, f64::min);
+            let m = members.len() as f64;
+            let noise_m = members
+                .iter()
+                .map(|&pt| own(pt).1.noise_m.powi(2))
+                .sum::<f64>()
+                .sqrt()
+                / m;
+            let all_seen: Vec<bool> = (0..frames)
+                .map(|f| members.iter().all(|&pt| of(pt).valid[f]))
+                .collect();
+            let mut seg_raise = vec![usize::MAX; frames];
+            for (start, len) in gaps::valid_runs(&all_seen) {
+                if len < min_run {
+                    continue;
+                }
+                let mean: Vec<[f64; 3]> = (start..start + len)
+                    .map(|f| {
+                        let mut c = [0.0; 3];
+                        for &pt in &members {
+                            for (c, x) in c.iter_mut().zip(of(pt).xyz[f]) {
+                                *c += x / m;
+                            }
+                        }
+                        c
+                    })
+                    .collect();
+                let filled: Vec<bool> = (start..start + len)
+                    .map(|f| members.iter().any(|&pt| !of(pt).measured[f]))
+                    .collect();
+                adaptive::ici_pooled_run(
+                    l,
+                    design,
+                    floor,
+                    guard_hz,
+                    noise_m,
+                    &mean,
+                    &filled,
+                    &mut seg_raise[start..start + len],
+                    &mut ici,
+                )?;
+            }
+            for &pt in &members {
+                let r = &mut raise[pt];
+                if r.is_empty() {
+                    r.resize(frames, usize::MAX);
+                }
+                for (r, &s) in r.iter_mut().zip(&seg_raise) {
+                    *r = (*r).min(s);
+                }
+            }
+        }
+    }
+    for pt in 0..n {
+        let label = p.labels[pt].clone();
+        let prep = match prepared[pt].take() {
+            Some(prep) => Some(prep),
+            None => prepare(pt, &mut spectra)?,
+        };
+        let Some(Prepared {
+            xyz,
+            valid,
+            measured,
+            filled,
+            left,
+            by_neighbours,
+            chosen,
+            own_rung,
+        }) = prep
+        else {
             no_data.push(label.clone());
             markers.push(MarkerReport {
                 label,
@@ -491,41 +672,7 @@ pub fn condition_points(
             });
             cutoffs.push(None);
             continue;
-        }
-        // A gap is filled from the marker's rigid neighbours where three are seen through
-        // it, else by the spline.
-        let neighbours = |g: (usize, usize), xyz: &[[f64; 3]], valid: &[bool]| {
-            gaps::cluster_fill(g, xyz, valid, cluster_window, &lenders, &sample)
         };
-        let (filled, left, by_neighbours) =
-            gaps::fill_gaps(&mut xyz, &mut valid, max_gap, Some(&neighbours));
-        let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
-        // This marker's own cut-off, by residual analysis over its runs, when asked for.
-        let mut chosen = None;
-        let mut own_rung = None;
-        if let (Some(f), Some((_, used, design))) = (&spec.filter, &filter) {
-            if f.residual_analysis {
-                // The ceiling as used (lowered at a low rate).
-                let ceiling = used.cutoff_hz;
-                let runs: Vec<&[[f64; 3]]> = gaps::valid_runs(&valid)
-                    .into_iter()
-                    .filter(|&(_, len)| len >= min_run)
-                    .map(|(start, len)| &xyz[start..start + len])
-                    .collect();
-                let lo = RESIDUAL_ANALYSIS_MIN_HZ.min(ceiling);
-                if let Some(c) =
-                    residual::residual_analysis_cutoff(design, &runs, lo, ceiling, &mut spectra)?
-                {
-                    if let Some(bw) = design.filter(c.cutoff_hz)? {
-                        if ladder.is_some() {
-                            own_rung =
-                                Some(adaptive::Rung::with_filter(design, c.cutoff_hz, bw.clone()));
-                        }
-                        chosen = Some((bw, c));
-                    }
-                }
-            }
-        }
         let mut dropped = Vec::new();
         let mut raised = Raised {
             frames: 0,
@@ -564,6 +711,7 @@ pub fn condition_points(
                         noise,
                         run,
                         &filled_mask,
+                        raise[pt].get(start..start + len).unwrap_or(&[]),
                         &mut out,
                         &mut ici,
                     )?;
