@@ -296,7 +296,7 @@ fn the_throws_release_is_smoothed_less_than_its_quiet_phases() {
         assert_eq!(a.cutoff_hz, b.cutoff_hz, "{}", a.label);
     }
     // The pelvis, whose residual-analysis cut-offs are 4.2–4.4 Hz for the slow walk-up, gets
-    // 6.2–8.1 Hz through its fast turn; the throwing hand, at the 15 Hz ceiling, 17.8 Hz; and
+    // 5.9–8.9 Hz through its fast turn; the throwing hand, at the 15 Hz ceiling, 20 Hz; and
     // the raise is local: under a third of the trial for every marker.
     let raise = |label: &str| {
         let m = r_on.markers.iter().find(|m| m.label == label).unwrap();

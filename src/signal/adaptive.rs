@@ -29,8 +29,11 @@ use super::ends::{self, RunScratch};
 use super::residual::Design;
 use super::SignalError;
 
-/// The ratio of successive cut-offs on the ladder.
-pub const LADDER_STEP: f64 = 1.3;
+/// The ratio of successive cut-offs on the ladder. 1.5 rather than 1.3: a third fewer rungs
+/// to filter each marker and segment through, for the same accuracy (noisy synthetic throw
+/// seeds 1–12: worst torque 4.92 → 4.98 % of its peak, gait's unchanged; the shared trials
+/// within 0.06 mm), since the chosen rungs are blended anyway (docs/decisions.md).
+pub const LADDER_STEP: f64 = 1.5;
 
 /// The intervals' half-width in noise standard deviations (Γ). Each sample is tested against
 /// up to a dozen rungs in three coordinates; at 3.5 σ a false alarm (noise alone raising the
