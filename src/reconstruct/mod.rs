@@ -2085,7 +2085,7 @@ fn output_labels(trial: &C3d) -> Vec<String> {
 /// that no model marker is mapped to. A Plug-in Gait file from Nexus carries 150–300 such
 /// points beside its ~40 markers, and filtering them was most of the set-up. `None` when
 /// every point is kept.
-fn marker_points(
+pub(crate) fn marker_points(
     trial: &C3d,
     points: &crate::c3d::Points,
     mapping: &crate::signal::mapping::Mapping,

@@ -167,11 +167,29 @@ struct Opened {
 pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
     use crate::model::default::{generic, Subject, Variant};
     let c3d = crate::c3d::read(bytes).map_err(js_err)?;
-    let (traj, report) =
-        crate::signal::condition(&c3d, &crate::signal::ConditionSpec::default()).map_err(js_err)?;
     let model = crate::model::Model::build(&generic(Variant::Default, &Subject::default()))
         .map_err(js_err)?;
     let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+    // The markers only, as the reconstruction conditions them: a Plug-in Gait file's model
+    // outputs (angles, moments, segment axes: most of its points) are left out.
+    let in_file = crate::signal::mapping::map_labels(
+        &c3d.points.labels,
+        &c3d.subject.label_prefixes,
+        &names,
+        &Default::default(),
+    );
+    let points = match crate::reconstruct::marker_points(&c3d, &c3d.points, &in_file) {
+        Some(keep) => std::borrow::Cow::Owned(c3d.points.select(&keep)),
+        None => std::borrow::Cow::Borrowed(&c3d.points),
+    };
+    let (traj, report) = crate::signal::condition_points(
+        &points,
+        &c3d.subject.label_prefixes,
+        &crate::signal::ConditionSpec::default(),
+    )
+    .map_err(js_err)?;
+    drop(points);
+    // The mapping again, onto the conditioned points' indices.
     let mapping = crate::signal::mapping::map_labels(
         &traj.labels,
         &c3d.subject.label_prefixes,
@@ -209,16 +227,16 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
         }
     }
     let mut warnings = report.warnings.clone();
-    warnings.extend(mapping.warnings.iter().cloned());
+    warnings.extend(in_file.warnings.iter().cloned());
     let out = Opened {
         summary: c3d.summary(),
-        mapped: mapping
+        mapped: in_file
             .mapped
             .iter()
             .map(|m| (m.model.clone(), m.label.clone()))
             .collect(),
-        missing: mapping.missing.clone(),
-        unmapped: mapping.unmapped.clone(),
+        missing: in_file.missing.clone(),
+        unmapped: in_file.unmapped.clone(),
         gaps_filled: filled,
         gaps_left: left,
         gaps_from_neighbours: from_neighbours,
