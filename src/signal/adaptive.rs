@@ -155,6 +155,59 @@ pub struct IciScratch {
     run: RunScratch,
 }
 
+impl IciScratch {
+    /// `count` rungs (`rung(j)`, highest cut-off first) run over `run` into `self.rungs`, and
+    /// each one's interval half-width for noise `noise_m` (m/s²) into `self.half`.
+    fn filter_rungs<'r>(
+        &mut self,
+        count: usize,
+        rung: impl Fn(usize) -> &'r Rung,
+        design: &Design,
+        noise_m: f64,
+        run: &[[f64; 3]],
+    ) -> Result<(), SignalError> {
+        self.rungs.resize_with(count, Vec::new);
+        for (j, o) in self.rungs[..count].iter_mut().enumerate() {
+            let r = rung(j);
+            o.resize(run.len(), [0.0; 3]);
+            ends::lowpass_run(
+                &r.filter,
+                design.rate,
+                r.cutoff_hz,
+                design.continue_ends,
+                run,
+                o,
+                &mut self.run,
+            )?;
+        }
+        self.half.clear();
+        self.half
+            .extend((0..count).map(|j| ICI_THRESHOLD * noise_m * rung(j).accel_noise));
+        Ok(())
+    }
+
+    /// The filled samples before each index of `filled` (a prefix count), for
+    /// [`IciScratch::near_fill`]; none kept where no sample is filled.
+    fn count_filled(&mut self, filled: &[bool]) {
+        self.filled_before.clear();
+        if filled.iter().any(|&f| f) {
+            self.filled_before.push(0);
+            let mut c = 0u32;
+            for &f in filled {
+                c += u32::from(f);
+                self.filled_before.push(c);
+            }
+        }
+    }
+
+    /// Whether a filled sample ([`IciScratch::count_filled`]) lies within `reach` of sample
+    /// `k` of a run of `n`.
+    fn near_fill(&self, k: usize, reach: usize, n: usize) -> bool {
+        let fb = &self.filled_before;
+        !fb.is_empty() && fb[(k + reach + 1).min(n)] > fb[k.saturating_sub(reach)]
+    }
+}
+
 /// What [`ici_lowpass_run`] did to one run.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct IciRun {
@@ -209,21 +262,7 @@ pub fn ici_lowpass_run(
     let rung = |j: usize| if j < above { &ladder.rungs[j] } else { own };
     let rungs = above + 1;
     let base = above;
-    scratch.rungs.resize_with(rungs, Vec::new);
-    for j in 0..rungs {
-        let r = rung(j);
-        let o = &mut scratch.rungs[j];
-        o.resize(n, [0.0; 3]);
-        ends::lowpass_run(
-            &r.filter,
-            design.rate,
-            r.cutoff_hz,
-            design.continue_ends,
-            run,
-            o,
-            &mut scratch.run,
-        )?;
-    }
+    scratch.filter_rungs(rungs, rung, design, noise_m, run)?;
     let rate2 = design.rate * design.rate;
     scratch.chosen.clear();
     scratch.chosen.resize(n, base as f64);
@@ -231,28 +270,11 @@ pub fn ici_lowpass_run(
     // rungs differ there by more than their noise: those samples keep the base cut-off.
     let guard = ends::fit_window(design.rate, own.cutoff_hz, n).max(1);
     if rungs > 1 && n > 2 * guard && noise_m.is_finite() && noise_m > 0.0 {
-        // Each rung's interval half-width (m/s²).
-        scratch.half.clear();
-        scratch
-            .half
-            .extend((0..rungs).map(|j| ICI_THRESHOLD * noise_m * rung(j).accel_noise));
-        // Filled samples before each index (a prefix count), for the fills' guard.
+        // The fills' guard.
         let reach = (FILLED_GUARD_PERIODS * design.rate / own.cutoff_hz).ceil() as usize;
-        scratch.filled_before.clear();
-        if filled.iter().any(|&f| f) {
-            scratch.filled_before.push(0);
-            let mut c = 0u32;
-            for &f in filled {
-                c += u32::from(f);
-                scratch.filled_before.push(c);
-            }
-        }
-        let near_fill = |k: usize| {
-            let fb = &scratch.filled_before;
-            !fb.is_empty() && fb[(k + reach + 1).min(n)] > fb[k.saturating_sub(reach)]
-        };
+        scratch.count_filled(filled);
         for k in guard..n - guard {
-            if !near_fill(k) {
+            if !scratch.near_fill(k, reach, n) {
                 scratch.chosen[k] =
                     ici_rung(&scratch.rungs[..rungs], &scratch.half, k, rate2) as f64;
             }
@@ -385,41 +407,17 @@ pub fn ici_pooled_run(
     if above == 0 || n <= 2 * guard || !(noise_m.is_finite() && noise_m > 0.0) {
         return Ok(());
     }
-    scratch.rungs.resize_with(rungs, Vec::new);
-    for (j, o) in scratch.rungs[..rungs].iter_mut().enumerate() {
-        let r = rung(j);
-        o.resize(n, [0.0; 3]);
-        ends::lowpass_run(
-            &r.filter,
-            design.rate,
-            r.cutoff_hz,
-            design.continue_ends,
-            run,
-            o,
-            &mut scratch.run,
-        )?;
-    }
-    scratch.half.clear();
-    scratch
-        .half
-        .extend((0..rungs).map(|j| ICI_THRESHOLD * noise_m * rung(j).accel_noise));
+    scratch.filter_rungs(rungs, rung, design, noise_m, run)?;
     let reach = (FILLED_GUARD_PERIODS * design.rate / guard_hz).ceil() as usize;
-    scratch.filled_before.clear();
-    scratch.filled_before.push(0);
-    let mut c = 0u32;
-    for &f in filled {
-        c += u32::from(f);
-        scratch.filled_before.push(c);
-    }
-    let fb = &scratch.filled_before;
+    scratch.count_filled(filled);
     let rate2 = design.rate * design.rate;
-    for k in guard..n - guard {
-        if fb[(k + reach + 1).min(n)] > fb[k.saturating_sub(reach)] {
+    for (k, r) in raise.iter_mut().enumerate().take(n - guard).skip(guard) {
+        if scratch.near_fill(k, reach, n) {
             continue;
         }
         let keep = ici_rung(&scratch.rungs[..rungs], &scratch.half, k, rate2);
         if keep < above {
-            raise[k] = raise[k].min(keep);
+            *r = (*r).min(keep);
         }
     }
     Ok(())

@@ -178,8 +178,9 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
         &names,
         &Default::default(),
     );
-    let points = match crate::reconstruct::marker_points(&c3d, &c3d.points, &in_file) {
-        Some(keep) => std::borrow::Cow::Owned(c3d.points.select(&keep)),
+    let keep = crate::reconstruct::marker_points(&c3d, &c3d.points, &in_file);
+    let points = match &keep {
+        Some(keep) => std::borrow::Cow::Owned(c3d.points.select(keep)),
         None => std::borrow::Cow::Borrowed(&c3d.points),
     };
     let (traj, report) = crate::signal::condition_points(
@@ -189,22 +190,18 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
     )
     .map_err(js_err)?;
     drop(points);
-    // The mapping again, onto the conditioned points' indices.
-    let mapping = crate::signal::mapping::map_labels(
-        &traj.labels,
-        &c3d.subject.label_prefixes,
-        &names,
-        &Default::default(),
-    );
-    let mut speeds: Vec<f64> = mapping
+    // A mapped point's index among the conditioned ones (every mapped point is kept).
+    let conditioned = |i: usize| keep.as_ref().map_or(Some(i), |k| k.binary_search(&i).ok());
+    let mut speeds: Vec<f64> = in_file
         .mapped
         .iter()
         .filter_map(|m| {
+            let i = conditioned(m.index)?;
             let n = traj.count();
             let (mut path, mut valid) = (0.0, 0usize);
             for f in 1..traj.frames {
-                if traj.is_valid(f, m.index) && traj.is_valid(f - 1, m.index) {
-                    let (a, b) = (traj.pos[f * n + m.index], traj.pos[(f - 1) * n + m.index]);
+                if traj.is_valid(f, i) && traj.is_valid(f - 1, i) {
+                    let (a, b) = (traj.pos[f * n + i], traj.pos[(f - 1) * n + i]);
                     path += ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2))
                         .sqrt();
                     valid += 1;
@@ -217,7 +214,7 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
     let motion = speeds.get(speeds.len() / 2).copied().unwrap_or(0.0);
     let lower = name.to_lowercase();
     let named_static = lower.contains("static") || lower.contains("cal");
-    let in_map = |label: &str| mapping.mapped.iter().any(|m| m.label == label);
+    let in_map = |label: &str| in_file.mapped.iter().any(|m| m.label == label);
     let (mut filled, mut left, mut from_neighbours) = (0, 0, 0);
     for m in &report.markers {
         if in_map(&m.label) {
