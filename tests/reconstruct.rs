@@ -357,6 +357,18 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
     assert!(sm.max_mm < 10.0, "marker max {:.2} mm", sm.max_mm);
     assert_eq!(sm.markers.len(), 40);
     assert_eq!(sm.scaled_from, "static");
+    // The errors are over the samples each marker was measured in: its frames split into
+    // those and the ones the conditioning filled (the trial's gaps, 3–8 frames, all filled).
+    let p = &trial.points;
+    let mut with_fills = 0;
+    for (name, m) in &sm.markers {
+        let j = p.labels.iter().position(|l| l == &m.label).unwrap();
+        assert_eq!(m.valid_frames, p.valid_frames(j), "{name}");
+        assert_eq!(m.valid_frames + m.filled_frames, sm.frames, "{name}");
+        assert_eq!(m.filled_max_mm.is_some(), m.filled_frames > 0, "{name}");
+        with_fills += usize::from(m.filled_frames > 0);
+    }
+    assert!(with_fills > 0, "the trial's gaps");
     // The synthetic markers sit rigidly on their segments: the soft-tissue floor of each
     // segment is its 1 mm noise less what a rigid fit absorbs, and no warning names one.
     assert!(!sm.rigid_floor.is_empty());

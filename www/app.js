@@ -539,7 +539,8 @@ function fillTable() {
     tr.dataset.marker = r.name;
     tr.tabIndex = 0;
     const moved = s.placement_refinement?.moved_mm?.[r.name];
-    tr.title = `${r.name} (C3D label ${r.label}): RMS ${fmt(r.rms_mm, 2)} mm, max ${fmt(r.max_mm, 1)} mm over ${r.valid_frames} frames`
+    tr.title = `${r.name} (C3D label ${r.label}): RMS ${fmt(r.rms_mm, 2)} mm, max ${fmt(r.max_mm, 1)} mm over the ${r.valid_frames} frames it was measured in`
+      + (r.filled_frames ? `; ${r.filled_frames} filled frames not counted (the model passed within ${fmt(r.filled_max_mm, 1)} mm of the fill)` : '')
       + (r.cutoff_hz === undefined ? '' : `; low-passed at ${fmt(r.cutoff_hz, 1)} Hz`)
       + (r.raised === undefined ? '' : `, raised up to ${fmt(r.raised.max_cutoff_hz, 1)} Hz over ${r.raised.frames} frames`)
       + (moved === undefined ? '' : `; its placement refined on the trial moved it ${fmt(moved)} mm`)

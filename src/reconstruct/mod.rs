@@ -154,12 +154,19 @@ pub struct MarkerStats {
     pub level: usize,
     /// The C3D label tracked.
     pub label: String,
-    /// RMS error over valid frames (mm).
+    /// RMS error over the frames it was measured in (mm): a filled sample is the
+    /// conditioning's estimate, not a measurement, so it is not counted here.
     pub rms_mm: f64,
-    /// Largest error (mm).
+    /// Largest error over the frames it was measured in (mm).
     pub max_mm: f64,
-    /// Frames with a measured (or filled) sample.
+    /// Frames with a measured sample.
     pub valid_frames: usize,
+    /// Frames with a filled sample (a gap closed by the conditioning), tracked as well.
+    pub filled_frames: usize,
+    /// The largest distance from a filled sample (mm), where it has any: how closely the
+    /// model followed the fill, not an error against the capture.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub filled_max_mm: Option<f64>,
     /// The low-pass cut-off its trajectory was filtered at (Hz; per marker with residual
     /// analysis); absent where unfiltered.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -268,6 +275,7 @@ fn worst_frame_poses(
     let worst: Vec<Option<(usize, f64)>> = (0..tracked.len())
         .map(|k| {
             (first..traj.frames)
+                .filter(|&f| traj.is_measured(f, tracked[k].1))
                 .filter_map(|f| {
                     let e = out.errors[f][k];
                     e.is_finite().then_some((f, e))
@@ -450,11 +458,12 @@ pub struct Summary {
     pub wall_s: f64,
     /// duration / wall.
     pub realtime_factor: f64,
-    /// RMS over all tracked markers and valid frames (mm).
+    /// RMS over all tracked markers and the frames they were measured in (mm; filled
+    /// samples are not counted: [`MarkerStats::rms_mm`]).
     pub rms_mm: f64,
-    /// Largest error (mm).
+    /// Largest error over measured samples (mm).
     pub max_mm: f64,
-    /// Frames where some tracked marker is more than 20 mm off.
+    /// Frames where some tracked marker's measured sample is more than 20 mm off.
     pub frames_over_20mm: usize,
     /// … more than 40 mm.
     pub frames_over_40mm: usize,
@@ -2397,6 +2406,12 @@ fn summarise(
     let (mut sq, mut n, mut max) = (0.0, 0usize, 0.0f64);
     for (k, &(m, p, l)) in tracked.iter().enumerate() {
         let errs: Vec<f64> = (first..traj.frames)
+            .filter(|&f| traj.is_measured(f, p))
+            .map(|f| out.errors[f][k])
+            .filter(|e| e.is_finite())
+            .collect();
+        let filled: Vec<f64> = (first..traj.frames)
+            .filter(|&f| traj.is_valid(f, p) && !traj.is_measured(f, p))
             .map(|f| out.errors[f][k])
             .filter(|e| e.is_finite())
             .collect();
@@ -2417,6 +2432,9 @@ fn summarise(
                 },
                 max_mm: mx * 1000.0,
                 valid_frames: errs.len(),
+                filled_frames: filled.len(),
+                filled_max_mm: (!filled.is_empty())
+                    .then(|| filled.iter().copied().fold(0.0, f64::max) * 1000.0),
                 cutoff_hz: traj.cutoff_hz.get(p).copied().flatten(),
                 raised: traj.raised.get(p).copied().flatten(),
                 worst_frame: None,
@@ -2428,7 +2446,8 @@ fn summarise(
             .filter(|&f| {
                 out.errors[f]
                     .iter()
-                    .any(|&e| e.is_finite() && e > mm / 1000.0)
+                    .zip(tracked)
+                    .any(|(&e, t)| traj.is_measured(f, t.1) && e.is_finite() && e > mm / 1000.0)
             })
             .count()
     };

@@ -247,6 +247,13 @@ impl Trajectories {
             && self.state[frame * self.count() + point] != SampleState::Missing
     }
 
+    /// Whether `point`'s sample at `frame` was measured (not filled, not missing).
+    pub fn is_measured(&self, frame: usize, point: usize) -> bool {
+        frame < self.frames
+            && point < self.count()
+            && self.state[frame * self.count() + point] == SampleState::Measured
+    }
+
     /// Position, velocity and acceleration of `point` at time `t` (s from the first frame),
     /// interpolated C²-continuously (quintic Hermite) between the two frames around `t`;
     /// `None` where either is missing or `t` is outside the trial.
