@@ -107,7 +107,7 @@ pub fn up_from_data(
     let table = alias_table();
     let classes: Vec<i8> = labels
         .iter()
-        .map(|l| body_height_class(&normalise(strip_prefix(l, prefixes)), &table))
+        .map(|l| body_height_class(&normalise(strip_prefix(l, prefixes)), table))
         .collect();
     // The first second in which both groups are seen (subjects often walk into the volume).
     let seen = |f: usize, want: i8| {

@@ -152,8 +152,13 @@ pub fn is_computed_label(label: &str, prefixes: &[String]) -> bool {
     is_computed_point(strip_prefix(label, prefixes))
 }
 
-/// The alias table: normalised alias → model marker name.
-pub fn alias_table() -> BTreeMap<String, &'static str> {
+/// The alias table: normalised alias → model marker name (built once, on first use).
+pub fn alias_table() -> &'static BTreeMap<String, &'static str> {
+    static TABLE: std::sync::OnceLock<BTreeMap<String, &'static str>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(build_alias_table)
+}
+
+fn build_alias_table() -> BTreeMap<String, &'static str> {
     let mut t = BTreeMap::new();
     for &name in PLUG_IN_GAIT {
         t.insert(name.to_string(), name);
@@ -238,6 +243,10 @@ pub fn map_labels(
         .iter()
         .map(|l| strip_prefix(l, prefixes).trim().to_string())
         .collect();
+    // Each label normalised, and the model marker its alias names, once.
+    let normalised: Vec<String> = stripped.iter().map(|l| normalise(l)).collect();
+    let alias: Vec<Option<&'static str>> =
+        normalised.iter().map(|n| table.get(n).copied()).collect();
     for (model, wanted) in overrides {
         if !model_markers.iter().any(|m| m == model) {
             out.warnings.push(format!(
@@ -265,10 +274,10 @@ pub fn map_labels(
             continue;
         }
         let key = normalise(model);
-        let exact = (0..labels.len()).find(|&i| !taken[i] && normalise(&stripped[i]) == key);
+        let exact = (0..labels.len()).find(|&i| !taken[i] && normalised[i] == key);
         let found = exact.map(|i| (i, "exact")).or_else(|| {
             (0..labels.len())
-                .find(|&i| !taken[i] && table.get(&normalise(&stripped[i])) == Some(&model))
+                .find(|&i| !taken[i] && alias[i] == Some(model))
                 .map(|i| (i, "alias"))
         });
         match found {
@@ -283,7 +292,7 @@ pub fn map_labels(
                 let others: Vec<&str> = (0..labels.len())
                     .filter(|&j| {
                         !taken[j]
-                            && table.get(&normalise(&stripped[j])) == Some(&model)
+                            && alias[j] == Some(model)
                             // Plug-in Gait's computed LFEL beside its LKNE is no rival.
                             && !(how == "exact" && is_computed_point(&stripped[j]))
                     })
