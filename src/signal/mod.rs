@@ -240,18 +240,23 @@ impl Trajectories {
         self.labels.len()
     }
 
+    /// The state of `point`'s sample at `frame` (missing outside the trial).
+    fn state_at(&self, frame: usize, point: usize) -> SampleState {
+        if frame < self.frames && point < self.count() {
+            self.state[frame * self.count() + point]
+        } else {
+            SampleState::Missing
+        }
+    }
+
     /// Whether `point` has a usable sample at `frame`.
     pub fn is_valid(&self, frame: usize, point: usize) -> bool {
-        frame < self.frames
-            && point < self.count()
-            && self.state[frame * self.count() + point] != SampleState::Missing
+        self.state_at(frame, point) != SampleState::Missing
     }
 
     /// Whether `point`'s sample at `frame` was measured (not filled, not missing).
     pub fn is_measured(&self, frame: usize, point: usize) -> bool {
-        frame < self.frames
-            && point < self.count()
-            && self.state[frame * self.count() + point] == SampleState::Measured
+        self.state_at(frame, point) == SampleState::Measured
     }
 
     /// Position, velocity and acceleration of `point` at time `t` (s from the first frame),
