@@ -630,6 +630,86 @@ fn trials_without_a_static_trial_meet_the_issues_bounds() {
     }
 }
 
+/// A foot reaching past its plate's outline stands partly beside it, so those frames are not
+/// single support on the plates: cp_gait's feet lie within their plates (no warning, the
+/// single-support frames as before); with the plates' outlines shrunk about their centres
+/// (the forces, centres of pressure and moments unchanged) the feet reach past them, a
+/// warning names each plate and foot, and the single-support frames and the frames the
+/// platforms weigh the subject on are fewer. pig_gait's right heel strikes 50 mm beside
+/// plate 1 (its marker at x = −0.55 m, the plate's edge at −0.50): a warning names it.
+#[test]
+fn a_foot_beside_its_plate_is_not_single_support() {
+    let (t, st) = (
+        common::read_shared_c3d("cp_gait.c3d"),
+        common::read_shared_c3d("cp_static.c3d"),
+    );
+    let outline = |s: &markerspace::reconstruct::Summary| -> Vec<String> {
+        s.warnings
+            .iter()
+            .filter(|w| w.contains("reaches past its outline"))
+            .cloned()
+            .collect()
+    };
+    let whole = run(&t, Some(&st), &Settings::default()).unwrap().summary;
+    assert!(outline(&whole).is_empty(), "{:?}", outline(&whole));
+    let mut shrunk = t.clone();
+    for p in &mut shrunk.force_platforms {
+        let c = p.corners;
+        let centre: [f64; 3] = std::array::from_fn(|k| c.iter().map(|v| v[k]).sum::<f64>() / 4.0);
+        for v in &mut p.corners {
+            for k in 0..3 {
+                v[k] = centre[k] + 0.2 * (v[k] - centre[k]);
+            }
+        }
+    }
+    let part = run(&shrunk, Some(&st), &Settings::default())
+        .unwrap()
+        .summary;
+    let warned = outline(&part);
+    println!("{warned:?}");
+    assert_eq!(warned.len(), whole.ground_reactions.len(), "{warned:?}");
+    for (w, c) in warned.iter().zip(&whole.ground_reactions) {
+        assert!(
+            w.starts_with(&format!("force platform {}: {}", c.platform, c.body)),
+            "{w}"
+        );
+    }
+    let frames = |s: &markerspace::reconstruct::Summary| {
+        s.root_residual
+            .single_support
+            .as_ref()
+            .map_or(0, |x| x.frames)
+    };
+    let weighed = |s: &markerspace::reconstruct::Summary| {
+        s.mass_from_platforms.as_ref().map_or(0, |x| x.frames)
+    };
+    println!(
+        "single support {} -> {}, weighed over {} -> {} frames",
+        frames(&whole),
+        frames(&part),
+        weighed(&whole),
+        weighed(&part)
+    );
+    assert!(frames(&whole) >= 30);
+    assert!(frames(&part) < frames(&whole) / 2);
+    assert!(weighed(&part) < weighed(&whole));
+    // The loads themselves are applied as before: the same contacts.
+    assert_eq!(part.ground_reactions, whole.ground_reactions);
+
+    let (t, st) = (
+        common::read_shared_c3d("pig_gait.c3d"),
+        common::read_shared_c3d("pig_static.c3d"),
+    );
+    let pig = run(&t, Some(&st), &Settings::default()).unwrap().summary;
+    let warned = outline(&pig);
+    assert!(
+        warned
+            .iter()
+            .any(|w| w.starts_with("force platform 1: calcaneus_r reaches past its outline")),
+        "{warned:?}"
+    );
+}
+
 /// The shared gait trials' force platforms: each contact goes to the foot standing on the
 /// plate; in single support on a plate the root's residual force falls from about the body's
 /// weight to a small part of it (and the summary reports it there); and the ankle's moment, which the ground reaction dominates,

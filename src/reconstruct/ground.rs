@@ -29,6 +29,15 @@ pub const MAX_BODY_WEIGHTS: f64 = 20.0;
 /// in the air (in stance the heel or the toe is nearly still, even while the heel rises or
 /// the foot rolls; in mid swing the foot moves at several m/s).
 pub const AIRBORNE_M_S: f64 = 1.0;
+/// How far (m, horizontally) a loaded foot's marker may lie outside its plate's outline and
+/// the foot still count as wholly on the plate: a marker's radius and the skin under it.
+/// Farther out, part of the foot stands beside the plate (a pitcher's heel off the
+/// rubber's plate), whose load the plate does not measure.
+pub const OUTLINE_MARGIN_M: f64 = 0.01;
+/// A foot's marker within this height (m) of the foot's lowest marker counts as on the
+/// ground for the outline's test: in flat stance the heel and toe markers sit within a
+/// centimetre or two of each other's height; a heel raised in push-off is higher.
+pub const GROUNDED_M: f64 = 0.03;
 
 /// One plate's load at one frame, on one foot body.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -76,6 +85,9 @@ pub struct GroundReactions {
     /// Per frame: how many plates carry a load (applied or not); empty when some plate
     /// could not be read (then no frame can be known to have every load accounted for).
     plates_loaded: Vec<u8>,
+    /// Per frame: some loaded foot has a marker past its plate's outline
+    /// ([`OUTLINE_MARGIN_M`]), so the plate measures only part of that foot's support.
+    overhang: Vec<bool>,
     /// Contacts applied.
     pub report: GroundReport,
 }
@@ -176,8 +188,46 @@ impl GroundReactions {
             }
             best
         };
+        // How far (m) the foot's farthest seen marker on the ground (within
+        // [`GROUNDED_M`] of its lowest) lies outside a convex outline (its corners in order,
+        // either way round), horizontally; 0 inside. A heel raised in push-off, or a
+        // forefoot still in the air at heel strike, stands on nothing beside the plate.
+        let outside = |f: usize, points: &[usize], corners: &[V3; 4]| -> f64 {
+            let c: Vec<V3> = corners.iter().map(|&v| horizontal(v)).collect();
+            let centre = c.iter().fold(V3::zeros(), |s, v| s + v) / 4.0;
+            let seen: Vec<V3> = points
+                .iter()
+                .filter(|&&p| traj.is_valid(f, p))
+                .map(|&p| V3::from(traj.pos[f * n_pts + p]))
+                .collect();
+            let lowest = seen
+                .iter()
+                .map(|v| v.dot(&up))
+                .fold(f64::INFINITY, f64::min);
+            let mut worst = 0.0f64;
+            for v in seen.iter().filter(|v| v.dot(&up) <= lowest + GROUNDED_M) {
+                let x = horizontal(*v);
+                // The largest distance past an edge's line, measured outward (away from
+                // the outline's centre).
+                for i in 0..4 {
+                    let (a, b) = (c[i], c[(i + 1) % 4]);
+                    let edge = b - a;
+                    let len = edge.norm();
+                    if len < 1e-9 {
+                        continue;
+                    }
+                    let mut normal = up.cross(&edge) / len;
+                    if normal.dot(&(centre - a)) > 0.0 {
+                        normal = -normal;
+                    }
+                    worst = worst.max((x - a).dot(&normal));
+                }
+            }
+            worst
+        };
         let spf = trial.analog.samples_per_frame.max(1);
         out.plates_loaded = vec![0; traj.frames];
+        out.overhang = vec![false; traj.frames];
         let mut all_read = true;
         for k in 0..trial.force_platforms.len() {
             let data = match trial.force_platform_data(k) {
@@ -335,6 +385,25 @@ impl GroundReactions {
                     ));
                     continue;
                 }
+                // Where the foot reaches past the plate's outline.
+                let corners: [V3; 4] = std::array::from_fn(|i| V3::from(c[i]));
+                let (mut over, mut farthest) = (0usize, 0.0f64);
+                for g in run.clone() {
+                    let d = outside(g, &feet[i].1, &corners);
+                    if d > OUTLINE_MARGIN_M {
+                        out.overhang[g] = true;
+                        over += 1;
+                        farthest = farthest.max(d);
+                    }
+                }
+                if over > 0 {
+                    warnings.push(format!(
+                        "force platform {}: {} reaches past its outline in {over} of frames {first}–{last} (up to {:.0} mm): part of that foot's support is beside the plate and not measured, so those frames do not count as single support on the plates (the residual's, the mass weighed)",
+                        k + 1,
+                        model.body_name[body],
+                        farthest * 1000.0
+                    ));
+                }
                 for g in run {
                     let s = at(g);
                     let (force, moment) = wrench(s);
@@ -366,9 +435,10 @@ impl GroundReactions {
     }
 
     /// Frames of single support on the platforms, with the vertical ground reaction there
-    /// (N, filtered as applied): every loaded plate's load is applied, all to one foot, and
-    /// the other foot is in the air (each of its seen markers faster than
-    /// [`AIRBORNE_M_S`]), so the plates measure the whole body's support.
+    /// (N, filtered as applied): every loaded plate's load is applied, all to one foot,
+    /// which lies within the plates' outlines ([`OUTLINE_MARGIN_M`]), and the other foot is
+    /// in the air (each of its seen markers faster than [`AIRBORNE_M_S`]), so the plates
+    /// measure the whole body's support.
     pub fn single_support(&self, traj: &Trajectories) -> Vec<(usize, f64)> {
         let mut out = Vec::new();
         if self.loads.is_empty() || self.plates_loaded.len() != self.loads.len() {
@@ -382,6 +452,7 @@ impl GroundReactions {
             };
             if loads.iter().any(|l| l.body != first.body)
                 || self.plates_loaded[f] as usize != loads.len()
+                || self.overhang.get(f).copied().unwrap_or(false)
             {
                 continue;
             }
