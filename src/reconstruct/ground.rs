@@ -43,6 +43,8 @@ pub const GROUNDED_M: f64 = 0.03;
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Load {
     body: usize,
+    /// The plate (index into the trial's platforms).
+    plate: usize,
     force: V3,
     /// Moment about `centre` (N·m).
     moment: V3,
@@ -85,8 +87,11 @@ pub struct GroundReactions {
     /// Per frame: how many plates carry a load (applied or not); empty when some plate
     /// could not be read (then no frame can be known to have every load accounted for).
     plates_loaded: Vec<u8>,
-    /// Per frame: some loaded foot has a marker past its plate's outline
-    /// ([`OUTLINE_MARGIN_M`]), so the plate measures only part of that foot's support.
+    /// Per plate: its surface corners (m), in order round the outline.
+    outlines: Vec<[V3; 4]>,
+    /// Per frame: some loaded foot has a grounded marker past the outlines of the plates it
+    /// is on ([`GroundReactions::beyond_outlines`] over [`OUTLINE_MARGIN_M`]), so they
+    /// measure only part of that foot's support.
     overhang: Vec<bool>,
     /// Contacts applied.
     pub report: GroundReport,
@@ -188,46 +193,13 @@ impl GroundReactions {
             }
             best
         };
-        // How far (m) the foot's farthest seen marker on the ground (within
-        // [`GROUNDED_M`] of its lowest) lies outside a convex outline (its corners in order,
-        // either way round), horizontally; 0 inside. A heel raised in push-off, or a
-        // forefoot still in the air at heel strike, stands on nothing beside the plate.
-        let outside = |f: usize, points: &[usize], corners: &[V3; 4]| -> f64 {
-            let c: Vec<V3> = corners.iter().map(|&v| horizontal(v)).collect();
-            let centre = c.iter().fold(V3::zeros(), |s, v| s + v) / 4.0;
-            let seen: Vec<V3> = points
-                .iter()
-                .filter(|&&p| traj.is_valid(f, p))
-                .map(|&p| V3::from(traj.pos[f * n_pts + p]))
-                .collect();
-            let lowest = seen
-                .iter()
-                .map(|v| v.dot(&up))
-                .fold(f64::INFINITY, f64::min);
-            let mut worst = 0.0f64;
-            for v in seen.iter().filter(|v| v.dot(&up) <= lowest + GROUNDED_M) {
-                let x = horizontal(*v);
-                // The largest distance past an edge's line, measured outward (away from
-                // the outline's centre).
-                for i in 0..4 {
-                    let (a, b) = (c[i], c[(i + 1) % 4]);
-                    let edge = b - a;
-                    let len = edge.norm();
-                    if len < 1e-9 {
-                        continue;
-                    }
-                    let mut normal = up.cross(&edge) / len;
-                    if normal.dot(&(centre - a)) > 0.0 {
-                        normal = -normal;
-                    }
-                    worst = worst.max((x - a).dot(&normal));
-                }
-            }
-            worst
-        };
         let spf = trial.analog.samples_per_frame.max(1);
         out.plates_loaded = vec![0; traj.frames];
-        out.overhang = vec![false; traj.frames];
+        out.outlines = trial
+            .force_platforms
+            .iter()
+            .map(|p| std::array::from_fn(|i| V3::from(p.corners[i])))
+            .collect();
         let mut all_read = true;
         for k in 0..trial.force_platforms.len() {
             let data = match trial.force_platform_data(k) {
@@ -385,30 +357,12 @@ impl GroundReactions {
                     ));
                     continue;
                 }
-                // Where the foot reaches past the plate's outline.
-                let corners: [V3; 4] = std::array::from_fn(|i| V3::from(c[i]));
-                let (mut over, mut farthest) = (0usize, 0.0f64);
-                for g in run.clone() {
-                    let d = outside(g, &feet[i].1, &corners);
-                    if d > OUTLINE_MARGIN_M {
-                        out.overhang[g] = true;
-                        over += 1;
-                        farthest = farthest.max(d);
-                    }
-                }
-                if over > 0 {
-                    warnings.push(format!(
-                        "force platform {}: {} reaches past its outline in {over} of frames {first}–{last} (up to {:.0} mm): part of that foot's support is beside the plate and not measured, so those frames do not count as single support on the plates (the residual's, the mass weighed)",
-                        k + 1,
-                        model.body_name[body],
-                        farthest * 1000.0
-                    ));
-                }
                 for g in run {
                     let s = at(g);
                     let (force, moment) = wrench(s);
                     out.loads[g].push(Load {
                         body,
+                        plate: k,
                         force,
                         moment,
                         centre,
@@ -431,7 +385,100 @@ impl GroundReactions {
             out.plates_loaded.clear();
         }
         out.feet = feet;
+        // Where a loaded foot reaches past the outlines of the plates it is on (a foot across
+        // two plates side by side is within their union), per contact.
+        out.overhang = (0..traj.frames)
+            .map(|f| out.beyond_outlines(traj, f, None) > OUTLINE_MARGIN_M)
+            .collect();
+        for c in &out.report.contacts {
+            let body = model.body(&c.body);
+            let frames = (c.frames[0] - traj.first_frame) as usize
+                ..=(c.frames[1] - traj.first_frame) as usize;
+            let (over, farthest) = frames
+                .map(|f| out.beyond_outlines(traj, f, body))
+                .filter(|&d| d > OUTLINE_MARGIN_M)
+                .fold((0usize, 0.0f64), |(n, m), d| (n + 1, m.max(d)));
+            if over > 0 {
+                warnings.push(format!(
+                    "force platform {}: {} reaches past its outline in {over} of frames {}–{} (up to {:.0} mm): part of that foot's support is beside the plate and not measured, so those frames do not count as single support on the plates (the residual's, the mass weighed)",
+                    c.platform,
+                    c.body,
+                    c.frames[0],
+                    c.frames[1],
+                    farthest * 1000.0
+                ));
+            }
+        }
         (out, warnings)
+    }
+
+    /// How far (m, horizontally) the loaded feet at frame `f` reach past the plates they are
+    /// on: over each loaded foot's markers on the ground (within [`GROUNDED_M`] of its
+    /// lowest: a heel raised in push-off, or a forefoot still in the air at heel strike,
+    /// stands on nothing beside the plate), the largest distance from the nearest of its
+    /// plates' outlines; 0 when every one lies within one of them. `only`: that foot body's
+    /// alone.
+    fn beyond_outlines(&self, traj: &Trajectories, f: usize, only: Option<usize>) -> f64 {
+        let up = V3::from(traj.up);
+        let n_pts = traj.count();
+        let horizontal = |v: V3| v - up * v.dot(&up);
+        // Outside a convex outline (corners in order, either way round): the largest
+        // distance past an edge's line, outward (away from the outline's centre).
+        let past = |x: V3, corners: &[V3; 4]| -> f64 {
+            let c = corners.map(horizontal);
+            let centre = c.iter().fold(V3::zeros(), |s, v| s + v) / 4.0;
+            let mut worst = 0.0f64;
+            for i in 0..4 {
+                let (a, b) = (c[i], c[(i + 1) % 4]);
+                let edge = b - a;
+                let len = edge.norm();
+                if len < 1e-9 {
+                    continue;
+                }
+                let mut normal = up.cross(&edge) / len;
+                if normal.dot(&(centre - a)) > 0.0 {
+                    normal = -normal;
+                }
+                worst = worst.max((x - a).dot(&normal));
+            }
+            worst
+        };
+        let Some(loads) = self.loads.get(f) else {
+            return 0.0;
+        };
+        let mut worst = 0.0f64;
+        for (body, points) in self
+            .feet
+            .iter()
+            .filter(|(b, _)| only.is_none_or(|o| o == *b))
+        {
+            let plates: Vec<&[V3; 4]> = loads
+                .iter()
+                .filter(|l| l.body == *body)
+                .filter_map(|l| self.outlines.get(l.plate))
+                .collect();
+            if plates.is_empty() {
+                continue;
+            }
+            let seen: Vec<V3> = points
+                .iter()
+                .filter(|&&p| traj.is_valid(f, p))
+                .map(|&p| V3::from(traj.pos[f * n_pts + p]))
+                .collect();
+            let lowest = seen
+                .iter()
+                .map(|v| v.dot(&up))
+                .fold(f64::INFINITY, f64::min);
+            for v in seen.iter().filter(|v| v.dot(&up) <= lowest + GROUNDED_M) {
+                let x = horizontal(*v);
+                let nearest = plates
+                    .iter()
+                    .map(|c| past(x, c))
+                    .fold(f64::INFINITY, f64::min);
+                worst = worst.max(nearest);
+            }
+        }
+        worst
     }
 
     /// Frames of single support on the platforms, with the vertical ground reaction there
@@ -547,6 +594,59 @@ mod tests {
 
     /// A force at a point of the foot gives Jᵀ F (J: the point's Jacobian, here a marker's);
     /// a moment gives what the couple of two forces with that moment gives.
+
+    /// A foot across two plates side by side (its heel on one, its toe on the other) is
+    /// within their union; on one plate alone its toe reaches 0.2 m past it; a heel raised
+    /// 5 cm (push-off) beside the plate is not on the ground and does not count.
+    #[test]
+    fn a_foot_across_two_plates_is_within_their_union() {
+        let mut traj = Trajectories {
+            labels: vec!["HEE".into(), "TOE".into()],
+            rate: 100.0,
+            first_frame: 1,
+            frames: 1,
+            pos: vec![[0.4, 0.25, 0.02], [0.7, 0.25, 0.02]],
+            vel: vec![[0.0; 3]; 2],
+            acc: vec![[0.0; 3]; 2],
+            state: vec![crate::signal::SampleState::Measured; 2],
+            cutoff_hz: vec![None; 2],
+            raised: vec![None; 2],
+            up: [0.0, 0.0, 1.0],
+            gravity: [0.0, 0.0, -9.81],
+        };
+        let plate = |x0: f64| {
+            [
+                V3::new(x0 + 0.5, 0.5, 0.0),
+                V3::new(x0, 0.5, 0.0),
+                V3::new(x0, 0.0, 0.0),
+                V3::new(x0 + 0.5, 0.0, 0.0),
+            ]
+        };
+        let load = |plate| Load {
+            body: 3,
+            plate,
+            force: V3::new(0.0, 0.0, 500.0),
+            moment: V3::zeros(),
+            centre: V3::zeros(),
+        };
+        let mut g = GroundReactions {
+            loads: vec![vec![load(0), load(1)]],
+            feet: vec![(3, vec![0, 1])],
+            outlines: vec![plate(0.0), plate(0.5)],
+            ..GroundReactions::default()
+        };
+        assert_eq!(g.beyond_outlines(&traj, 0, None), 0.0);
+        assert_eq!(g.beyond_outlines(&traj, 0, Some(4)), 0.0);
+        // The second plate's load gone: the toe is 0.2 m past the first's edge.
+        g.loads[0].pop();
+        assert!((g.beyond_outlines(&traj, 0, None) - 0.2).abs() < 1e-12);
+        // The foot on the second plate alone, its heel beside it: 0.1 m past; raised 5 cm,
+        // that heel is not on the ground.
+        g.loads[0] = vec![load(1)];
+        assert!((g.beyond_outlines(&traj, 0, Some(3)) - 0.1).abs() < 1e-12);
+        traj.pos[0][2] = 0.07;
+        assert_eq!(g.beyond_outlines(&traj, 0, Some(3)), 0.0);
+    }
     #[test]
     fn a_load_on_the_foot_gives_the_transposed_jacobian_times_the_wrench() {
         let (m, d) = posed();
@@ -557,6 +657,7 @@ mod tests {
         let force = V3::new(30.0, -20.0, 700.0);
         let at = |p: V3, f: V3, mo: V3| Load {
             body: foot,
+            plate: 0,
             force: f,
             moment: mo,
             centre: p,
@@ -617,6 +718,7 @@ mod tests {
         let foot = m.body("calcaneus_l").unwrap();
         let load = |fz: f64| Load {
             body: foot,
+            plate: 0,
             force: V3::new(0.0, 0.0, fz),
             moment: V3::zeros(),
             centre: V3::zeros(),
