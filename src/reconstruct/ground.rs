@@ -592,9 +592,6 @@ mod tests {
         e.bias.iter().map(|b| -b).collect()
     }
 
-    /// A force at a point of the foot gives Jᵀ F (J: the point's Jacobian, here a marker's);
-    /// a moment gives what the couple of two forces with that moment gives.
-
     /// A foot across two plates side by side (its heel on one, its toe on the other) is
     /// within their union; on one plate alone its toe reaches 0.2 m past it; a heel raised
     /// 5 cm (push-off) beside the plate is not on the ground and does not count.
@@ -647,6 +644,9 @@ mod tests {
         traj.pos[0][2] = 0.07;
         assert_eq!(g.beyond_outlines(&traj, 0, Some(3)), 0.0);
     }
+
+    /// A force at a point of the foot gives Jᵀ F (J: the point's Jacobian, here a marker's);
+    /// a moment gives what the couple of two forces with that moment gives.
     #[test]
     fn a_load_on_the_foot_gives_the_transposed_jacobian_times_the_wrench() {
         let (m, d) = posed();
