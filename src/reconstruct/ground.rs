@@ -89,10 +89,6 @@ pub struct GroundReactions {
     plates_loaded: Vec<u8>,
     /// Per plate: its surface corners (m), in order round the outline.
     outlines: Vec<[V3; 4]>,
-    /// Per frame: some loaded foot has a grounded marker past the outlines of the plates it
-    /// is on ([`GroundReactions::beyond_outlines`] over [`OUTLINE_MARGIN_M`]), so they
-    /// measure only part of that foot's support.
-    overhang: Vec<bool>,
     /// Contacts applied.
     pub report: GroundReport,
 }
@@ -387,9 +383,6 @@ impl GroundReactions {
         out.feet = feet;
         // Where a loaded foot reaches past the outlines of the plates it is on (a foot across
         // two plates side by side is within their union), per contact.
-        out.overhang = (0..traj.frames)
-            .map(|f| out.beyond_outlines(traj, f, None) > OUTLINE_MARGIN_M)
-            .collect();
         for c in &out.report.contacts {
             let body = model.body(&c.body);
             let frames = (c.frames[0] - traj.first_frame) as usize
@@ -499,7 +492,7 @@ impl GroundReactions {
             };
             if loads.iter().any(|l| l.body != first.body)
                 || self.plates_loaded[f] as usize != loads.len()
-                || self.overhang.get(f).copied().unwrap_or(false)
+                || self.beyond_outlines(traj, f, None) > OUTLINE_MARGIN_M
             {
                 continue;
             }
