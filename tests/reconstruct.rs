@@ -367,6 +367,17 @@ fn the_synthetic_throw_is_tracked_to_millimetres() {
         assert_eq!(m.valid_frames + m.filled_frames, sm.frames, "{name}");
         assert_eq!(m.filled_max_mm.is_some(), m.filled_frames > 0, "{name}");
         with_fills += usize::from(m.filled_frames > 0);
+        // The fills' runs (the file's frame numbers) are the frames the file lacks.
+        let gaps: Vec<u32> = (0..p.frames)
+            .filter(|&f| p.residual[f * p.count() + j] < 0.0)
+            .map(|f| p.first_frame + f as u32)
+            .collect();
+        let runs: Vec<u32> = m.filled_runs.iter().flat_map(|&[a, b]| a..=b).collect();
+        assert_eq!(runs, gaps, "{name}: filled runs {:?}", m.filled_runs);
+        assert!(
+            m.filled_runs.windows(2).all(|w| w[0][1] + 1 < w[1][0]),
+            "{name}"
+        );
     }
     assert!(with_fills > 0, "the trial's gaps");
     // The synthetic markers sit rigidly on their segments: the soft-tissue floor of each

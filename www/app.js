@@ -403,6 +403,7 @@ function showChunk(c, rate) {
       live: true, frames: c.total, rate, markerNames: c.names,
       time: Float64Array.from({ length: c.total }, (_, f) => f / rate),
       model: nan(c.total * m * 3), measured: nan(c.total * m * 3), errors: nan(c.total * m),
+      filled: new Uint8Array(c.total * m),
       bodies: nan(c.total * c.parents.length * 3),
       skeleton: { parents: Array.from(c.parents), marker_bodies: Array.from(c.markerBodies), up: state.c3d[state.trialIndex]?.info.up_axis ? upVector(state.c3d[state.trialIndex].info.up_axis.axis) : [0, 0, 1] },
       angleNames: [], angles: new Float32Array(0), torqueNames: [], torques: new Float32Array(0),
@@ -417,6 +418,7 @@ function showChunk(c, rate) {
   live.model.set(c.model, c.first * m * 3);
   live.measured.set(c.measured, c.first * m * 3);
   live.errors.set(c.errors, c.first * m);
+  if (c.filled) live.filled.set(c.filled, c.first * m);
   live.bodies.set(c.bodies, c.first * c.parents.length * 3);
   const firstChunk = !live.done;
   live.done = c.first + c.count;
@@ -594,17 +596,18 @@ for (const id of ['marker-pick', 'angle-pick', 'torque-pick']) $(id).addEventLis
 // ---------------------------------------------------------------- plots
 const COLOURS = ['#1f77b4', '#d95f02', '#1b9e77', '#7570b3', '#e7298a', '#66a61e', '#a6761d', '#666666'];
 
-function makePlot(el, title, names, columns, unit, colours = names.map((_, i) => COLOURS[i % COLOURS.length])) {
+// `unlisted`: indices into `names` of series drawn but left out of the legend.
+function makePlot(el, title, names, columns, unit, colours = names.map((_, i) => COLOURS[i % COLOURS.length]), unlisted = []) {
   const rect = el.getBoundingClientRect();
   const width = Math.max(200, rect.width - 4);
   // Leave room for the legend (one line per two or three series).
-  const height = Math.max(110, rect.height - 30 - 12 * Math.ceil(names.length / 3));
+  const height = Math.max(110, rect.height - 30 - 12 * Math.ceil((names.length - unlisted.length) / 3));
   const series = [{ label: 't (s)' }];
   names.forEach((n, i) => series.push({
     label: n,
     stroke: colours[i],
     width: 1.25,
-    dash: n.endsWith('model') ? [6, 3] : undefined,
+    dash: n.endsWith('model') ? [6, 3] : n.includes('fill') ? [2, 3] : undefined,
     spanGaps: false,
   }));
   const opts = {
@@ -619,7 +622,12 @@ function makePlot(el, title, names, columns, unit, colours = names.map((_, i) =>
     plugins: [clickToSeek()],
   };
   el.replaceChildren();
-  return new uPlot(opts, columns, el);
+  const u = new uPlot(opts, columns, el);
+  const rows = u.root.querySelectorAll('.u-legend .u-series');
+  // (A legend that is not live may leave out the x series' row.)
+  const off = rows.length - names.length;
+  for (const i of unlisted) if (rows[i + off]) rows[i + off].style.display = 'none';
+  return u;
 }
 
 function drawCursor(u) {
@@ -673,33 +681,56 @@ function drawPlots() {
   const m = r.markerNames.length;
   const mk = Math.max(0, r.markerNames.indexOf($('marker-pick').value));
   const name = r.markerNames[mk];
+  // A filled sample (a gap the conditioning closed) is drawn apart from the measured ones,
+  // dotted, in the marker plot and in the error plot: the summary's errors leave it out.
+  const isFilled = (f) => r.filled && r.filled[f * m + mk] === 1;
+  let anyFilled = false;
+  for (let f = 0; f < r.frames && !anyFilled; f++) anyFilled = isFilled(f);
+  const split = (col) => [col.map((v, f) => (isFilled(f) ? null : v)), col.map((v, f) => (isFilled(f) ? v : null))];
+  // The marker plot's fill joins the measured samples either side of it.
+  const near = (f) => isFilled(f) || (f > 0 && isFilled(f - 1)) || (f + 1 < r.frames && isFilled(f + 1));
   const mcols = [];
   const mnames = [];
+  const mcolours = [];
+  const fills = [];
   // Each coordinate about the measured mean, so the three shapes share one axis (the means
   // are in the legend).
   for (const [a, axis] of ['x', 'y', 'z'].entries()) {
-    const meas = column(r.measured, m * 3, mk * 3 + a, r.frames, 1000);
+    const [meas, fill] = split(column(r.measured, m * 3, mk * 3 + a, r.frames, 1000));
     const valid = meas.filter((v) => v !== null);
     const mean = valid.length ? valid.reduce((p, v) => p + v, 0) / valid.length : 0;
-    mcols.push(meas.map((v) => (v === null ? null : v - mean)));
+    const less = (v) => (v === null ? null : v - mean);
+    mcols.push(meas.map(less));
     mnames.push(`${axis} measured (${mean.toFixed(0)} mm +)`);
-    mcols.push(column(r.model, m * 3, mk * 3 + a, r.frames, 1000).map((v) => (v === null ? null : v - mean)));
+    mcolours.push(COLOURS[a]);
+    mcols.push(column(r.model, m * 3, mk * 3 + a, r.frames, 1000).map(less));
     mnames.push(`${axis} model`);
+    mcolours.push(COLOURS[a]);
+    if (anyFilled) fills.push(fill.map((v, f) => (near(f) ? less(meas[f] ?? v) : null)));
   }
+  // The fills last, one legend entry for the three.
+  fills.forEach((col, a) => {
+    mcols.push(col);
+    mnames.push(a === 0 ? 'filled (dotted)' : `${'xyz'[a]} filled`);
+    mcolours.push(COLOURS[a]);
+  });
+  const unlisted = fills.length ? [mnames.length - 2, mnames.length - 1] : [];
+  const [emeas, efill] = split(column(r.errors, m, mk, r.frames));
+  const ecols = anyFilled ? [emeas, efill] : [emeas];
+  const enames = anyFilled ? ['error', 'filled (not counted)'] : ['error'];
   // While a run streams in, update the two marker plots in place (re-creating them each
   // chunk costs the page more than the data does).
-  const key = `${r.frames}:${name}`;
+  const key = `${r.frames}:${name}:${anyFilled}`;
   if (r.live && state.plots.marker && state.plots.error && state.plots.liveKey === key) {
     state.plots.marker.setData([time, ...mcols]);
-    state.plots.error.setData([time, column(r.errors, m, mk, r.frames)]);
+    state.plots.error.setData([time, ...ecols]);
     return;
   }
   clearPlots();
   state.plots.liveKey = r.live ? key : null;
-  // Pairs share a colour: measured solid, model dashed.
-  state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean',
-    mnames.map((_, i) => COLOURS[Math.floor(i / 2)]));
-  state.plots.error = makePlot($('plot-error'), `${name}: error`, ['error'], [time, column(r.errors, m, mk, r.frames)], 'mm');
+  // Each coordinate's series share a colour: measured solid, model dashed, filled dotted.
+  state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean', mcolours, unlisted);
+  state.plots.error = makePlot($('plot-error'), `${name}: error`, enames, [time, ...ecols], 'mm', [COLOURS[0], COLOURS[1]]);
   if (r.live) {
     for (const id of ['plot-angles', 'plot-torques']) {
       const p = document.createElement('p');
@@ -861,7 +892,8 @@ function placeLabel(el, k, extra = '') {
   const p = k >= 0 && view ? view.markerOnScreen(k) : null;
   if (!r || !p) { el.hidden = true; return; }
   const e = r.errors[state.frame * r.markerNames.length + k];
-  el.textContent = `${r.markerNames[k]} ${Number.isFinite(e) ? `${e.toFixed(1)} mm` : 'not measured'}${extra}`;
+  const fill = r.filled && r.filled[state.frame * r.markerNames.length + k] === 1 ? ' from the fill (not measured here)' : '';
+  el.textContent = `${r.markerNames[k]} ${Number.isFinite(e) ? `${e.toFixed(1)} mm${fill}` : 'not measured'}${extra}`;
   el.style.left = `${p.x}px`;
   el.style.top = `${p.y}px`;
   el.hidden = false;

@@ -51,7 +51,8 @@ function parseTrc(text) {
       model[f * m * 3 + k] = Number(v[2 + m * 3 + k]) / 1000;
     }
   });
-  return { names, measured, model, frames: data.length };
+  const firstFrame = data.length ? Number(data[0].split('\t')[0]) : 1;
+  return { names, measured, model, frames: data.length, firstFrame };
 }
 
 /**
@@ -88,6 +89,17 @@ export function readBundle(files) {
       errors[f * m + k] = d * 1000;
     }
   }
+  // The filled samples, from the summary's runs (file frame numbers; older bundles lack
+  // them, and their fills are then drawn as measured).
+  const filled = new Uint8Array(frames * m);
+  trc.names.forEach((n, k) => {
+    const runs = summary.markers?.[n]?.filled_runs;
+    if (!Array.isArray(runs)) return;
+    for (const run of runs) {
+      const [a, b] = Array.isArray(run) ? run.map(Number) : [NaN, NaN];
+      for (let f = Math.max(0, a - trc.firstFrame); f <= Math.min(frames - 1, b - trc.firstFrame); f++) filled[f * m + k] = 1;
+    }
+  });
   // The 3D view's extras (older bundles may lack them: markers are then drawn alone).
   let skeleton = null;
   let bodies = null;
@@ -114,6 +126,7 @@ export function readBundle(files) {
     measured: trc.measured,
     model: trc.model,
     errors,
+    filled,
     angleNames: mot.names,
     angles: mot.rows,
     torqueNames: sto.names,

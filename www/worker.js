@@ -34,6 +34,7 @@ function collect(r) {
     measured: r.measured(),
     model: r.model(),
     errors: r.errors(),
+    filled: r.filled(),
     angles: r.angles(),
     torques: r.torques(),
     bodies: r.bodies(),
@@ -83,7 +84,7 @@ self.onmessage = async (event) => {
           return true;
         };
         const chunk = (c) => {
-          post({ type: 'chunk', id: msg.id, chunk: c }, [c.model.buffer, c.measured.buffer, c.errors.buffer, c.bodies.buffer]);
+          post({ type: 'chunk', id: msg.id, chunk: c }, [c.model.buffer, c.measured.buffer, c.errors.buffer, c.filled.buffer, c.bodies.buffer]);
         };
         const r = reconstructStreaming(
           new Uint8Array(msg.trial),

@@ -167,6 +167,10 @@ pub struct MarkerStats {
     /// model followed the fill, not an error against the capture.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub filled_max_mm: Option<f64>,
+    /// The filled samples' runs, first and last frame of each (the file's numbering): where
+    /// a plot or a reopened result draws them apart.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub filled_runs: Vec<[u32; 2]>,
     /// The low-pass cut-off its trajectory was filtered at (Hz; per marker with residual
     /// analysis); absent where unfiltered.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -798,6 +802,9 @@ pub struct FrameView<'a> {
     pub measured: &'a [[f64; 3]],
     /// Tracked markers: error (m; NaN where not measured).
     pub errors: &'a [f64],
+    /// Tracked markers: whether this frame's sample was filled by the conditioning (a gap
+    /// closed from the rigid neighbours or by a spline) rather than measured.
+    pub filled: &'a [bool],
     /// Tracked markers' model names (the same every frame).
     pub names: &'a [String],
     /// Body origins (joint centres), world (m).
@@ -1598,6 +1605,7 @@ fn simulate(
         .collect();
     let mut stream_model = Vec::with_capacity(tracked.len());
     let mut stream_measured = Vec::with_capacity(tracked.len());
+    let mut stream_filled = Vec::with_capacity(tracked.len());
     for f in first..frames {
         let hidden = seen[f] < enough;
         if f > first && !hidden && seen[f - 1] < enough {
@@ -1722,6 +1730,7 @@ fn simulate(
                 {
                     stream_model.clear();
                     stream_measured.clear();
+                    stream_filled.clear();
                     for &(m, p, _) in &tracked {
                         let x = data.marker_pos[m];
                         stream_model.push([x.x, x.y, x.z]);
@@ -1730,6 +1739,7 @@ fn simulate(
                         } else {
                             [f64::NAN; 3]
                         });
+                        stream_filled.push(traj.is_valid(f, p) && !traj.is_measured(f, p));
                     }
                     on_frame(FrameView {
                         frame: f - first,
@@ -1738,6 +1748,7 @@ fn simulate(
                         model: &stream_model,
                         measured: &stream_measured,
                         errors: &out.errors[f],
+                        filled: &stream_filled,
                         names: &stream_names,
                         bodies: &out.bodies[f],
                         parents: &stream_parents,
@@ -2410,11 +2421,20 @@ fn summarise(
             .map(|f| out.errors[f][k])
             .filter(|e| e.is_finite())
             .collect();
+        let is_filled = |f: usize| traj.is_valid(f, p) && !traj.is_measured(f, p);
         let filled: Vec<f64> = (first..traj.frames)
-            .filter(|&f| traj.is_valid(f, p) && !traj.is_measured(f, p))
+            .filter(|&f| is_filled(f))
             .map(|f| out.errors[f][k])
             .filter(|e| e.is_finite())
             .collect();
+        let mut filled_runs: Vec<[u32; 2]> = Vec::new();
+        for f in (first..traj.frames).filter(|&f| is_filled(f)) {
+            let at = traj.first_frame + f as u32;
+            match filled_runs.last_mut() {
+                Some(run) if run[1] + 1 == at => run[1] = at,
+                _ => filled_runs.push([at, at]),
+            }
+        }
         let s2: f64 = errs.iter().map(|e| e * e).sum();
         let mx = errs.iter().copied().fold(0.0, f64::max);
         sq += s2;
@@ -2435,6 +2455,7 @@ fn summarise(
                 filled_frames: filled.len(),
                 filled_max_mm: (!filled.is_empty())
                     .then(|| filled.iter().copied().fold(0.0, f64::max) * 1000.0),
+                filled_runs,
                 cutoff_hz: traj.cutoff_hz.get(p).copied().flatten(),
                 raised: traj.raised.get(p).copied().flatten(),
                 worst_frame: None,

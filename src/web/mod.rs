@@ -472,9 +472,10 @@ pub fn reconstruct_bytes(
 }
 
 /// [`reconstruct_bytes`], also calling `chunk({ first, count, total, names, model,
-/// measured, errors, bodies })` with the frames simulated since the last call (every 5 % of the
-/// trial): `model`/`measured` are Float32Arrays count × markers × 3 (m), `errors`
-/// count × markers (mm), `names` the tracked markers. For results that fill in while it
+/// measured, errors, filled, bodies })` with the frames simulated since the last call (every
+/// 5 % of the trial): `model`/`measured` are Float32Arrays count × markers × 3 (m), `errors`
+/// count × markers (mm), `filled` a Uint8Array count × markers (1 where the sample is the
+/// conditioning's fill, not a measurement), `names` the tracked markers. For results that fill in while it
 /// runs.
 #[wasm_bindgen(js_name = reconstructStreaming)]
 pub fn reconstruct_streaming(
@@ -522,6 +523,7 @@ pub fn reconstruct_streaming(
             .extend(v.measured.iter().flatten().map(|&x| x as f32));
         buf.errors
             .extend(v.errors.iter().map(|&x| (x * 1000.0) as f32));
+        buf.filled.extend(v.filled.iter().map(|&x| u8::from(x)));
         buf.bodies
             .extend(v.bodies.iter().flatten().map(|&x| x as f32));
         let every = (v.frames / 20).max(10);
@@ -552,6 +554,7 @@ struct ChunkBuffer {
     model: Vec<f32>,
     measured: Vec<f32>,
     errors: Vec<f32>,
+    filled: Vec<u8>,
     bodies: Vec<f32>,
 }
 
@@ -590,6 +593,7 @@ impl ChunkBuffer {
             "errors",
             js_sys::Float32Array::from(&self.errors[..]).into(),
         );
+        set("filled", js_sys::Uint8Array::from(&self.filled[..]).into());
         set(
             "bodies",
             js_sys::Float32Array::from(&self.bodies[..]).into(),
@@ -599,6 +603,7 @@ impl ChunkBuffer {
         self.model.clear();
         self.measured.clear();
         self.errors.clear();
+        self.filled.clear();
         self.bodies.clear();
     }
 }
@@ -697,6 +702,19 @@ impl Results {
             }
         }
         js_sys::Float32Array::from(&out[..])
+    }
+    /// Which samples of [`Results::measured`] the conditioning filled (a gap closed from the
+    /// rigid neighbours or by a spline) rather than measured, frames × markers (1 filled, 0
+    /// measured or missing). The summary's errors leave them out; the page draws them apart.
+    pub fn filled(&self) -> js_sys::Uint8Array {
+        let tr = &self.r.trajectories;
+        let mut out = Vec::with_capacity(self.frames() * self.r.tracked.len());
+        for f in 0..self.frames() {
+            for &(_, p, _) in &self.r.tracked {
+                out.push(u8::from(tr.is_valid(f, p) && !tr.is_measured(f, p)));
+            }
+        }
+        js_sys::Uint8Array::from(&out[..])
     }
     /// Model marker positions of the tracked markers, frames × markers × 3 (m).
     pub fn model(&self) -> js_sys::Float32Array {

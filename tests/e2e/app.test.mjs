@@ -43,6 +43,22 @@ async function markerRows(page) {
   return page.$$eval('[data-testid="marker-table"] tbody tr', (rows) => rows.map((r) => [...r.cells].map((c) => c.textContent)));
 }
 
+/** Picks a marker that has filled samples and returns what its error plot draws: the series'
+ * labels, and how many points the measured and the filled series hold, with the summary's
+ * counts of each. */
+async function filledErrorPlot(page) {
+  const name = await page.evaluate(() => Object.entries(window.markerspace.state.results.summary.markers).find(([, s]) => s.filled_frames > 0)?.[0]);
+  assert.ok(name, 'the trial has a marker with filled samples');
+  await page.getByTestId('marker-pick').selectOption(name);
+  return page.evaluate((n) => {
+    const { state } = window.markerspace;
+    const u = state.plots.error;
+    const count = (k) => u.data[k].filter((v) => v !== null).length;
+    const s = state.results.summary.markers[n];
+    return { name: n, labels: u.series.slice(1).map((x) => x.label), measured: count(1), filled: count(2), valid_frames: s.valid_frames, filled_frames: s.filled_frames };
+  }, name);
+}
+
 describe('the browser app', () => {
   test('opens on the demo throw and reconstructs it within the synthetic accuracy bound', { timeout: 180_000 }, async () => {
     const { page, problems, requests } = await openPage(browser, server.url);
@@ -63,6 +79,11 @@ describe('the browser app', () => {
     await page.locator('[data-sort="name"]').click();
     const names = (await markerRows(page)).map((r) => r[0]);
     assert.deepEqual(names, [...names].sort((a, b) => a.localeCompare(b)), 'sorted by name, ascending');
+    // A marker's filled samples are drawn apart from its measured ones, as the summary counts them.
+    const plot = await filledErrorPlot(page);
+    assert.deepEqual(plot.labels, ['error', 'filled (not counted)'], JSON.stringify(plot));
+    assert.equal(plot.measured, plot.valid_frames, JSON.stringify(plot));
+    assert.equal(plot.filled, plot.filled_frames, JSON.stringify(plot));
     await page.screenshot({ path: `${shots}/app-demo.png` });
     assert.deepEqual(problems, [], 'console errors');
     assert.deepEqual(foreignRequests(requests, server.url), [], 'requests to other hosts');
@@ -207,6 +228,10 @@ describe('the browser app', () => {
     assert.match(await fresh.page.getByTestId('trial-name').textContent(), /saved reconstruction/);
     assert.match(await fresh.page.getByTestId('progress-text').textContent(), /not recomputed/);
     assert.equal((await markerRows(fresh.page)).length, 40);
+    // The reopened bundle knows the filled samples from the summary.
+    const plot = await filledErrorPlot(fresh.page);
+    assert.equal(plot.filled, plot.filled_frames, JSON.stringify(plot));
+    assert.equal(plot.measured, plot.valid_frames, JSON.stringify(plot));
     await fresh.page.screenshot({ path: `${shots}/app-bundle.png` });
     assert.deepEqual(problems, []);
     assert.deepEqual(fresh.problems, []);
