@@ -284,6 +284,27 @@ function showTrial() {
   document.getElementById('mass').placeholder = i.mass_kg ? `${i.mass_kg.toFixed(1)} (file)` : 'from file';
   document.getElementById('height').placeholder = i.height_m ? `${i.height_m.toFixed(2)} (file)` : 'from file';
   $('run').disabled = false;
+  showResultsOf();
+}
+
+// Which run the markers panel, plots and exports show, and whether that is the trial (and
+// static) now loaded: a file opened after a run, or one that failed, leaves the last
+// results in place.
+function loadedLabel() {
+  const t = state.c3d[state.trialIndex];
+  const st = state.c3d[state.staticIndex];
+  return t ? `${t.name}${st ? ` + static ${st.name}` : ''}` : null;
+}
+
+function showResultsOf() {
+  const el = $('results-of');
+  const r = state.results;
+  if (!r || r.live || !r.source) { el.textContent = ''; el.classList.remove('stale'); return; }
+  const loaded = loadedLabel();
+  // A saved bundle is of no loaded trial: stale once another trial is opened after it.
+  const stale = !!loaded && (r.fromBundle ? loaded !== r.loadedAtOpen : loaded !== r.source);
+  el.textContent = stale ? `results of ${r.source}, not of the loaded ${loaded}` : `results of ${r.source}`;
+  el.classList.toggle('stale', stale);
 }
 
 $('swap').addEventListener('click', () => {
@@ -347,6 +368,7 @@ async function runReconstruction() {
     late.res = res;
     if (late.files) res.files = late.files;
     res.name = t.name.replace(/\.c3d$/i, '');
+    res.source = `${t.name}${st ? ` + static ${st.name}` : ''}`;
     res.pageSeconds = wall;
     showResults(res);
     $('progress').value = 1;
@@ -446,6 +468,8 @@ function showChunk(c, rate) {
 function showBundle(files, name) {
   const res = readBundle(files);
   res.name = name;
+  res.source = `the saved ${name}`;
+  res.loadedAtOpen = loadedLabel();
   showResults(res);
   $('trial-name').textContent = `saved reconstruction: ${name}`;
   $('progress-text').textContent = 'opened a saved reconstruction (not recomputed)';
@@ -490,6 +514,7 @@ function showResults(res) {
   warn.querySelector('ul').replaceChildren(...notes.map((t) => Object.assign(document.createElement('li'), { textContent: t })));
   fillTable();
   fillPickers();
+  showResultsOf();
   $('scrub').max = String(res.frames - 1);
   const wasLive = state.playing;
   const autoplay = fromRun && !wasLive && !state.pausedByUser;
@@ -789,7 +814,7 @@ function tick(now) {
 }
 function setPlaying(on) {
   state.playing = on && !!state.results;
-  $('play').textContent = state.playing ? '⏸' : '▶';
+  $('play').textContent = state.playing ? '❚❚' : '▶';
   if (state.playing) {
     playTime = state.results.time[state.frame];
     lastTick = performance.now();

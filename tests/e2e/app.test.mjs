@@ -139,6 +139,19 @@ describe('the browser app', () => {
     const rms = await summaryRms(page);
     assert.ok(Number.isFinite(rms));
     assert.equal(await page.getByTestId('error').isHidden(), true, 'the banner clears');
+    assert.equal(await page.getByTestId('results-of').textContent(), 'results of whole.c3d');
+    // A trial whose run fails (an absurd mass) leaves the last results, and says whose they are.
+    await page.fill('#mass', '-5');
+    const other = `${shots}/other.c3d`;
+    writeFileSync(other, Buffer.from(good));
+    await page.getByTestId('file-input').setInputFiles([other]);
+    await page.getByTestId('error').waitFor({ state: 'visible' });
+    assert.match(await page.getByTestId('error-text').textContent(), /other\.c3d: body mass \(kg\) -5: expected 10 to 300/);
+    assert.equal(Number(await page.getByTestId('summary-rms-mm').textContent()), rms, 'the last results stay');
+    assert.match(await page.getByTestId('results-of').textContent(), /^results of whole\.c3d, not of the loaded other\.c3d$/);
+    await page.fill('#mass', '');
+    await page.getByTestId('run').click();
+    await page.waitForFunction(() => /^results of other\.c3d$/.test(document.querySelector('[data-testid="results-of"]').textContent), null, { timeout: 60_000 });
     assert.deepEqual(problems, []);
     await page.close();
   });
