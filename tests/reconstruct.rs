@@ -648,6 +648,64 @@ fn trials_without_a_static_trial_meet_the_issues_bounds() {
 /// warning names each plate and foot, and the single-support frames and the frames the
 /// platforms weigh the subject on are fewer. pig_gait's right heel strikes 50 mm beside
 /// plate 1 (its marker at x = −0.55 m, the plate's edge at −0.50): a warning names it.
+/// A plate's contact during which every marker is hidden for a while (a gap no filler
+/// closes) still goes to the foot the seen frames name, with a note; the hidden frames are
+/// not single support (where the feet stand is not known there).
+#[test]
+fn a_contact_partly_hidden_goes_to_the_foot_seen() {
+    let (t, st) = (
+        common::read_shared_c3d("cp_gait.c3d"),
+        common::read_shared_c3d("cp_static.c3d"),
+    );
+    let whole = run(&t, Some(&st), &Settings::default()).unwrap().summary;
+    let c = whole.ground_reactions[0].clone();
+    let (a, b) = (c.frames[0], c.frames[1]);
+    // Hide the contact's middle three fifths: fewer frames seen than hidden.
+    let len = b - a + 1;
+    let (h0, h1) = (a + len / 5, b - len / 5);
+    let mut hidden = t.clone();
+    let p = &mut hidden.points;
+    let n = p.count();
+    for f in (h0 - p.first_frame) as usize..=(h1 - p.first_frame) as usize {
+        for k in 0..n {
+            p.residual[f * n + k] = -1.0;
+        }
+    }
+    let part = run(&hidden, Some(&st), &Settings::default()).unwrap().summary;
+    let again = part
+        .ground_reactions
+        .iter()
+        .find(|g| g.platform == c.platform)
+        .unwrap_or_else(|| panic!("platform {} not applied: {:?}", c.platform, part.warnings));
+    assert_eq!((&again.body, again.frames), (&c.body, c.frames));
+    let note = part
+        .warnings
+        .iter()
+        .find(|w| w.contains("no foot's markers are seen"))
+        .expect("a note on the hidden frames");
+    println!("{note}");
+    assert!(
+        note.starts_with(&format!(
+            "force platform {}: in {} of frames {a}–{b}",
+            c.platform,
+            h1 - h0 + 1
+        )),
+        "{note}"
+    );
+    let frames = |s: &markerspace::reconstruct::Summary| {
+        s.root_residual
+            .single_support
+            .as_ref()
+            .map_or(0, |x| x.frames)
+    };
+    assert!(
+        frames(&part) + (h1 - h0 + 1) as usize / 2 <= frames(&whole),
+        "single support {} of {}",
+        frames(&part),
+        frames(&whole)
+    );
+}
+
 #[test]
 fn a_foot_beside_its_plate_is_not_single_support() {
     let (t, st) = (

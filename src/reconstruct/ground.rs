@@ -265,6 +265,8 @@ impl GroundReactions {
             // Per frame: loaded, and under which foot (by its unfiltered centre of pressure).
             let at = |f: usize| (f * spf).min(data.force.len().saturating_sub(1));
             let mut side: Vec<Option<usize>> = vec![None; traj.frames];
+            // Frames where some foot's markers are seen (where the side could be judged).
+            let mut judged = vec![false; traj.frames];
             let mut loaded = vec![false; traj.frames];
             for f in 0..traj.frames.min(data.force.len().div_ceil(spf)) {
                 let s = at(f);
@@ -286,6 +288,7 @@ impl GroundReactions {
                 let best = (0..feet.len())
                     .filter_map(|i| d[i].map(|x| (x, i)))
                     .min_by(|a, b| a.0.total_cmp(&b.0));
+                judged[f] = best.is_some();
                 if let Some((x, i)) = best {
                     // Both feet near the centre of pressure: both may stand on the plate.
                     let other = (0..feet.len())
@@ -298,7 +301,10 @@ impl GroundReactions {
                 }
             }
             // Contacts: runs of loaded frames, each given to the foot most of its frames
-            // name (four fifths at least), else left out.
+            // name (four fifths at least), else left out. Frames where no foot's markers
+            // are seen (a gap the conditioning could not fill) do not vote: the run goes to
+            // the foot four fifths of the others name, if they are half the run or 0.1 s.
+            let min_votes = (0.1 * traj.rate).ceil() as usize;
             let mut f = 0;
             while f < traj.frames {
                 if !loaded[f] {
@@ -323,7 +329,8 @@ impl GroundReactions {
                     .map_or((0, 0), |(i, v)| (i, *v));
                 let first = traj.first_frame + start as u32;
                 let last = traj.first_frame + (f - 1) as u32;
-                if v * 5 < run.len() * 4 {
+                let seen = run.clone().filter(|&g| judged[g]).count();
+                if v * 5 < seen * 4 || (seen * 2 < run.len() && v < min_votes) || v == 0 {
                     warnings.push(format!(
                         "force platform {}: the load of frames {first}–{last} is under no single foot's markers: not applied (it stays in the root's residual)",
                         k + 1
@@ -352,6 +359,14 @@ impl GroundReactions {
                         k + 1
                     ));
                     continue;
+                }
+                if seen < run.len() {
+                    warnings.push(format!(
+                        "force platform {}: in {} of frames {first}–{last} no foot's markers are seen; the load goes to {} by the {seen} frames where they are (four fifths of them name it)",
+                        k + 1,
+                        run.len() - seen,
+                        model.body_name[body],
+                    ));
                 }
                 for g in run {
                     let s = at(g);
@@ -476,7 +491,7 @@ impl GroundReactions {
 
     /// Frames of single support on the platforms, with the vertical ground reaction there
     /// (N, filtered as applied): every loaded plate's load is applied, all to one foot,
-    /// which lies within the plates' outlines ([`OUTLINE_MARGIN_M`]), and the other foot is
+    /// which is seen and lies within the plates' outlines ([`OUTLINE_MARGIN_M`]), and the other foot is
     /// in the air (each of its seen markers faster than [`AIRBORNE_M_S`]), so the plates
     /// measure the whole body's support.
     pub fn single_support(&self, traj: &Trajectories) -> Vec<(usize, f64)> {
@@ -490,7 +505,13 @@ impl GroundReactions {
             let Some(first) = loads.first() else {
                 continue;
             };
-            if loads.iter().any(|l| l.body != first.body)
+            // The loaded foot seen (else where it stands is not known).
+            let seen = self
+                .feet
+                .iter()
+                .any(|(b, points)| *b == first.body && points.iter().any(|&p| traj.is_valid(f, p)));
+            if !seen
+                || loads.iter().any(|l| l.body != first.body)
                 || self.plates_loaded[f] as usize != loads.len()
                 || self.beyond_outlines(traj, f, None) > OUTLINE_MARGIN_M
             {
