@@ -648,6 +648,64 @@ fn trials_without_a_static_trial_meet_the_issues_bounds() {
 /// warning names each plate and foot, and the single-support frames and the frames the
 /// platforms weigh the subject on are fewer. pig_gait's right heel strikes 50 mm beside
 /// plate 1 (its marker at x = −0.55 m, the plate's edge at −0.50): a warning names it.
+/// The first `k` frames of a trial's points (its analog data as they are).
+fn first_frames(c: &c3d::C3d, k: usize) -> c3d::C3d {
+    let mut out = c.clone();
+    let p = &mut out.points;
+    let n = p.count();
+    p.frames = k;
+    p.xyz.truncate(k * n);
+    p.residual.truncate(k * n);
+    p.cameras.truncate(k * n);
+    out
+}
+
+/// A static trial of a single frame, or of fewer frames than the low-pass needs, scales the
+/// model (its samples unfiltered), and so does a motion trial that short, with a note:
+/// before, every run under the filter's length was left out and scaling named the pelvis
+/// markers as missing.
+#[test]
+fn trials_shorter_than_the_filter_are_used_unfiltered() {
+    let (_, trial, st) = synthetic(Motion::Throw, 1.0);
+    let full = run(&trial, Some(&st), &Settings::default())
+        .unwrap()
+        .summary;
+    for k in [1, 3, 6] {
+        let one = first_frames(&st, k);
+        let r = run(&trial, Some(&one), &Settings::default())
+            .unwrap_or_else(|e| panic!("static of {k} frame(s): {e}"));
+        let sm = &r.summary;
+        println!(
+            "static of {k} frame(s): {:.2} / {:.2} mm",
+            sm.rms_mm, sm.max_mm
+        );
+        assert_eq!(sm.scaled_from, "static");
+        assert!(
+            sm.rms_mm < 3.0 && sm.max_mm < 10.0,
+            "{:.2} / {:.2}",
+            sm.rms_mm,
+            sm.max_mm
+        );
+        assert!(
+            sm.rms_mm < full.rms_mm + 0.5,
+            "{:.2} vs {:.2}",
+            sm.rms_mm,
+            full.rms_mm
+        );
+    }
+    let short = first_frames(&trial, 6);
+    let r = run(&short, Some(&st), &Settings::default()).unwrap();
+    assert_eq!(r.summary.frames, 6);
+    assert!(
+        r.summary.warnings.iter().any(|w| w
+            .starts_with("the trial's 6 frame(s) are fewer than the")
+            && w.ends_with("its samples are used unfiltered")),
+        "{:?}",
+        r.summary.warnings
+    );
+    assert!(r.summary.rms_mm.is_finite());
+}
+
 /// A plate's contact during which every marker is hidden for a while (a gap no filler
 /// closes) still goes to the foot the seen frames name, with a note; the hidden frames are
 /// not single support (where the feet stand is not known there).
@@ -671,7 +729,9 @@ fn a_contact_partly_hidden_goes_to_the_foot_seen() {
             p.residual[f * n + k] = -1.0;
         }
     }
-    let part = run(&hidden, Some(&st), &Settings::default()).unwrap().summary;
+    let part = run(&hidden, Some(&st), &Settings::default())
+        .unwrap()
+        .summary;
     let again = part
         .ground_reactions
         .iter()

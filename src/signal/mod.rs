@@ -461,6 +461,13 @@ pub fn condition_segments(
     let n = p.count();
     let frames = p.frames;
     let h = 1.0 / rate;
+    // A trial shorter than the filter's shortest run (a static trial of a few frames, or a
+    // single one) is used unfiltered rather than left without a sample.
+    let too_short = filter
+        .as_ref()
+        .map(|(_, used, _)| used.min_run.max(4))
+        .filter(|&need| frames < need);
+    let filter = if too_short.is_some() { None } else { filter };
     let mut pos = vec![[0.0; 3]; n * frames];
     let mut vel = vec![[0.0; 3]; n * frames];
     let mut acc = vec![[0.0; 3]; n * frames];
@@ -469,6 +476,11 @@ pub fn condition_segments(
     let mut cutoffs = Vec::with_capacity(n);
     let mut no_data = Vec::new();
     let mut warnings = Vec::new();
+    if let Some(need) = too_short {
+        warnings.push(format!(
+            "the trial's {frames} frame(s) are fewer than the {need} the low-pass filter needs: its samples are used unfiltered"
+        ));
+    }
     let mut short_runs = Vec::new();
     let mut out = Vec::new();
     let mut scratch = ends::RunScratch::default();
@@ -504,7 +516,10 @@ pub fn condition_segments(
     let lenders: Vec<usize> = (0..n)
         .filter(|&pt| !mapping::is_computed_label(&p.labels[pt], prefixes))
         .collect();
-    let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
+    let min_run = match (too_short, &filter) {
+        (Some(_), _) => 1,
+        (None, f) => f.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4)),
+    };
     // One marker's samples, its gaps filled (from its rigid neighbours where three are seen
     // through a gap, else by the spline), and its own cut-off by residual analysis over its
     // runs, when asked for; `None` for a marker never seen.
@@ -737,7 +752,13 @@ pub fn condition_segments(
             }
             dv.resize(len, [0.0; 3]);
             da.resize(len, [0.0; 3]);
-            derivatives::central_differences_lanes(&out, h, &mut dv, &mut da);
+            if len >= 4 {
+                derivatives::central_differences_lanes(&out, h, &mut dv, &mut da);
+            } else {
+                // Too few samples for the stencils (a trial of one to three frames): at rest.
+                dv.fill([0.0; 3]);
+                da.fill([0.0; 3]);
+            }
             for k in 0..len {
                 let i = (start + k) * n + pt;
                 pos[i] = out[k];
@@ -793,7 +814,6 @@ pub fn condition_segments(
         ));
     }
     if !short_runs.is_empty() {
-        let min_run = filter.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4));
         warnings.push(format!(
             "valid runs shorter than {min_run} frames cannot be filtered and are left out, in {} marker(s): marker {}",
             short_runs.len(),
