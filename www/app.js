@@ -105,7 +105,7 @@ async function call(msg, { onProgress, onChunk, onFiles, transfer = [] } = {}) {
 function loadSettings() {
   try {
     const h = JSON.parse(localStorage.getItem(`${SETTINGS_KEY}.hierarchy`) || 'null');
-    if (h) {
+    if (h && Array.isArray(h.levels)) {
       state.customHierarchy = h;
       const opt = document.querySelector('#hierarchy option[value="custom"]');
       opt.disabled = false;
@@ -114,6 +114,8 @@ function loadSettings() {
   } catch { /* a damaged entry is ignored */ }
   let saved = {};
   try { saved = JSON.parse(localStorage.getItem(SETTINGS_KEY) || '{}'); } catch { saved = {}; }
+  // (A damaged entry may parse to something other than an object.)
+  if (typeof saved !== 'object' || saved === null) saved = {};
   for (const el of document.querySelectorAll('[data-setting]')) {
     const v = saved[el.dataset.setting];
     if (v === undefined || v === null) continue;

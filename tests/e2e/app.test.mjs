@@ -318,6 +318,16 @@ describe('the browser app', () => {
     await page.waitForFunction(() => document.querySelector('#maxstep').value === '8');
     assert.equal(await page.locator('#percutoff').evaluate((el) => el.selectedIndex), 0);
     assert.equal(await page.locator('#percutoff option:checked').textContent(), 'by residual analysis, raised in bursts');
+    // Damaged entries (a value that parses to no object, a hierarchy without levels) are
+    // ignored: the page starts with the defaults.
+    await page.evaluate(() => {
+      localStorage.setItem('markerspace.settings.v1', 'null');
+      localStorage.setItem('markerspace.settings.v1.hierarchy', '{"levels":5}');
+    });
+    await page.reload();
+    await page.evaluate(() => window.markerspace.ready());
+    assert.equal(await page.locator('#percutoff').evaluate((el) => el.selectedIndex), 0);
+    assert.equal(await page.locator('#hierarchy option[value="custom"]').evaluate((el) => el.disabled), true);
     await page.locator('details.settings summary').click();
     await page.getByTestId('reset-settings').click();
     assert.deepEqual(problems, []);
