@@ -117,6 +117,10 @@ mod cli {
             /// Output folder.
             #[arg(long, value_name = "DIR", default_value = "reconstruction")]
             out: PathBuf,
+            /// Threads (default: all cores). The simulation steps one after the other on
+            /// one; the output files are written in parallel.
+            #[arg(long, value_name = "N")]
+            threads: Option<usize>,
         },
         /// Reconstruct many trials in parallel: each FILE.c3d, or every .c3d in each folder
         /// (trials named *static*/*cal* are taken as static trials for the others in their
@@ -810,6 +814,14 @@ mod cli {
                     self.appearance_blend
                 ));
             }
+            if let Some(n) = self.substeps {
+                let most = markerspace::reconstruct::MAX_SUBSTEPS;
+                if !(1..=most).contains(&n) {
+                    return Err(format!(
+                        "--substeps {n}: expected 1 to {most} (control steps per frame)"
+                    ));
+                }
+            }
             if !(self.max_step_mm.is_finite() && (0.1..=1000.0).contains(&self.max_step_mm)) {
                 return Err(format!(
                     "--max-step-mm {}: expected 0.1 to 1000",
@@ -925,17 +937,19 @@ mod cli {
         .map_err(|e| format!("{}: {e}", trial.display()))?;
         std::fs::create_dir_all(out)
             .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-        write_file(
-            &out.join("summary.json"),
-            &serde_json::to_string_pretty(&r.summary).map_err(|e| e.to_string())?,
-        )?;
-        write_outputs(&r, out)?;
-        // The trial's own C3D with the results added as points.
-        let bytes = markerspace::export::write_results_c3d(&r, &c)
-            .map_err(|e| format!("{}: results.c3d: {e}", trial.display()))?;
-        std::fs::write(out.join("results.c3d"), bytes)
-            .map_err(|e| format!("cannot write {}: {e}", out.join("results.c3d").display()))?;
+        write_outputs(&r, &c, trial, out)?;
         Ok(r.summary)
+    }
+
+    /// A pool of `threads` workers (all cores when `None`); 0 is refused.
+    fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
+        if threads == Some(0) {
+            return Err("--threads 0: expected at least 1".into());
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.unwrap_or(0))
+            .build()
+            .map_err(|e| format!("--threads: {e}"))
     }
 
     fn is_static_name(p: &Path) -> bool {
@@ -1005,10 +1019,7 @@ mod cli {
         if jobs.is_empty() {
             return Err("no trials found".into());
         }
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.unwrap_or(0))
-            .build()
-            .map_err(|e| e.to_string())?;
+        let pool = thread_pool(threads)?;
         let results: Vec<(PathBuf, Result<markerspace::reconstruct::Summary, String>)> = pool
             .install(|| {
                 jobs.par_iter()
@@ -1079,36 +1090,80 @@ mod cli {
         Ok(())
     }
 
-    /// The reconstruction's files besides `summary.json`.
+    /// The reconstruction's files (`trial`: the file `c` was read from, for the messages),
+    /// each written by a task of its own on the current thread pool (`--threads`).
     fn write_outputs(
         r: &markerspace::reconstruct::Reconstruction,
+        c: &c3d::C3d,
+        trial: &Path,
         dir: &Path,
     ) -> Result<(), String> {
         use markerspace::export;
-        let write_with =
-            |name: &str, f: &dyn Fn(&mut Vec<u8>) -> std::io::Result<()>| -> Result<(), String> {
-                let mut buf = Vec::new();
-                f(&mut buf).map_err(|e| e.to_string())?;
-                std::fs::write(dir.join(name), buf)
-                    .map_err(|e| format!("cannot write {}: {e}", dir.join(name).display()))
-            };
-        write_with("qpos.csv", &|b| export::write_qpos_csv(r, b))?;
-        write_with("joint_angles.mot", &|b| export::write_mot(r, b))?;
-        write_with("joint_velocities.mot", &|b| {
-            export::write_rates_mot(r, false, b)
-        })?;
-        write_with("joint_accelerations.mot", &|b| {
-            export::write_rates_mot(r, true, b)
-        })?;
-        write_with("joint_torques.sto", &|b| export::write_sto(r, b))?;
-        write_with("joint_powers.sto", &|b| export::write_powers_sto(r, b))?;
-        write_with("markers.trc", &|b| export::write_trc(r, "markers.trc", b))?;
-        write_with("bodies.csv", &|b| export::write_bodies_csv(r, b))?;
-        write_file(&dir.join("skeleton.json"), &export::skeleton_json(r))?;
-        write_file(
-            &dir.join("model.xml"),
-            &model::mjcf::to_mjcf(&r.model, r.trajectories.gravity),
-        )
+        use rayon::prelude::*;
+        type Writer<'a> = Box<dyn Fn(&mut Vec<u8>) -> Result<(), String> + Sync + 'a>;
+        let io = |f: fn(
+            &markerspace::reconstruct::Reconstruction,
+            &mut Vec<u8>,
+        ) -> std::io::Result<()>|
+         -> Writer<'_> { Box::new(move |b| f(r, b).map_err(|e| e.to_string())) };
+        let text = |t: String, b: &mut Vec<u8>| {
+            b.extend_from_slice(t.as_bytes());
+            Ok(())
+        };
+        let files: Vec<(&str, Writer<'_>)> = vec![
+            (
+                "summary.json",
+                Box::new(move |b| {
+                    text(
+                        serde_json::to_string_pretty(&r.summary).map_err(|e| e.to_string())?,
+                        b,
+                    )
+                }),
+            ),
+            ("qpos.csv", io(export::write_qpos_csv)),
+            ("joint_angles.mot", io(export::write_mot)),
+            (
+                "joint_velocities.mot",
+                Box::new(move |b| export::write_rates_mot(r, false, b).map_err(|e| e.to_string())),
+            ),
+            (
+                "joint_accelerations.mot",
+                Box::new(move |b| export::write_rates_mot(r, true, b).map_err(|e| e.to_string())),
+            ),
+            ("joint_torques.sto", io(export::write_sto)),
+            ("joint_powers.sto", io(export::write_powers_sto)),
+            (
+                "markers.trc",
+                Box::new(move |b| {
+                    export::write_trc(r, "markers.trc", b).map_err(|e| e.to_string())
+                }),
+            ),
+            ("bodies.csv", io(export::write_bodies_csv)),
+            (
+                "skeleton.json",
+                Box::new(move |b| text(export::skeleton_json(r), b)),
+            ),
+            (
+                "model.xml",
+                Box::new(move |b| text(model::mjcf::to_mjcf(&r.model, r.trajectories.gravity), b)),
+            ),
+            // The trial's own C3D with the results added as points.
+            (
+                "results.c3d",
+                Box::new(move |b| {
+                    let bytes = export::write_results_c3d(r, c)
+                        .map_err(|e| format!("{}: results.c3d: {e}", trial.display()))?;
+                    b.extend_from_slice(&bytes);
+                    Ok(())
+                }),
+            ),
+        ];
+        files.par_iter().try_for_each(|(name, write)| {
+            let mut buf = Vec::new();
+            write(&mut buf)?;
+            std::fs::write(dir.join(name), buf)
+                .map_err(|e| format!("cannot write {}: {e}", dir.join(name).display()))
+        })
     }
 
     const GRAVITY: [f64; 3] = [0.0, 0.0, -markerspace::signal::GRAVITY];
@@ -1249,7 +1304,13 @@ mod cli {
                 repeat,
                 json,
             } => super::bench_throw(duration, repeat, json)?,
-            Command::Reconstruct { trial, run, out } => {
+            Command::Reconstruct {
+                trial,
+                run,
+                out,
+                threads,
+            } => {
+                let pool = thread_pool(threads)?;
                 let settings = run.settings()?;
                 let st = match &run.static_trial {
                     Some(p) => Some(read_c3d(p)?),
@@ -1265,7 +1326,9 @@ mod cli {
                     )
                     .map_err(|e| e.to_string())?,
                 );
-                let s = reconstruct_one(&trial, st.as_ref(), &settings, &out, Some(&bar))?;
+                let s = pool.install(|| {
+                    reconstruct_one(&trial, st.as_ref(), &settings, &out, Some(&bar))
+                })?;
                 bar.finish_and_clear();
                 let c = &s.step_cost;
                 eprintln!(

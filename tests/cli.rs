@@ -393,11 +393,24 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "68",
         "--substeps",
         "2",
+        "--threads",
+        "2",
         "--out",
         &p("one"),
     ]);
+    for (args, message) in [
+        (["--threads", "0"], "--threads 0: expected at least 1"),
+        (["--substeps", "0"], "--substeps 0: expected 1 to 64"),
+        (["--substeps", "100000"], "--substeps 100000: expected 1 to 64"),
+    ] {
+        let bad = markerspace(&["reconstruct", &p("reach.c3d"), args[0], args[1]]);
+        let err = String::from_utf8_lossy(&bad.stderr);
+        assert!(!bad.status.success() && err.contains(message), "{err}");
+    }
     for f in [
         "summary.json",
+        "skeleton.json",
+        "bodies.csv",
         "qpos.csv",
         "joint_angles.mot",
         "joint_velocities.mot",

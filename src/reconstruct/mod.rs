@@ -815,6 +815,9 @@ pub struct FrameView<'a> {
     pub marker_bodies: &'a [i32],
 }
 
+/// The most control steps per frame (`Settings::substeps` and the automatic count).
+pub const MAX_SUBSTEPS: usize = 64;
+
 /// Platform-weighed masses outside this range (kg) are not used.
 const PLATFORM_MASS_RANGE: std::ops::Range<f64> = 20.0..250.0;
 /// A given mass that differs from the platforms' by more than this fraction is warned of.
@@ -1468,7 +1471,7 @@ fn simulate(
                 .unwrap_or_else(|| {
                     ((v / traj.rate) / (settings.max_step_mm / 1000.0)).ceil() as usize
                 })
-                .clamp(1, 64)
+                .clamp(1, MAX_SUBSTEPS)
         })
         .collect();
     let substeps = substeps_of.iter().copied().max().unwrap_or(1);
@@ -1689,7 +1692,8 @@ fn simulate(
                     .fold(0.0, f64::max);
                 // A marker far from its target (a jump, a mislabelled marker) makes the
                 // controller push hard: take steps as small as the error, as for speed.
-                let by_error = ((worst / (settings.max_step_mm / 1000.0)).ceil() as usize).min(64);
+                let by_error =
+                    ((worst / (settings.max_step_mm / 1000.0)).ceil() as usize).min(MAX_SUBSTEPS);
                 if settings.substeps.is_none() && by_error > substeps {
                     substeps = by_error;
                     dt = 1.0 / (traj.rate * substeps as f64);
