@@ -401,7 +401,10 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
     for (args, message) in [
         (["--threads", "0"], "--threads 0: expected at least 1"),
         (["--substeps", "0"], "--substeps 0: expected 1 to 64"),
-        (["--substeps", "100000"], "--substeps 100000: expected 1 to 64"),
+        (
+            ["--substeps", "100000"],
+            "--substeps 100000: expected 1 to 64",
+        ),
     ] {
         let bad = markerspace(&["reconstruct", &p("reach.c3d"), args[0], args[1]]);
         let err = String::from_utf8_lossy(&bad.stderr);
