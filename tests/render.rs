@@ -53,6 +53,7 @@ fn frame(p: &Pose) -> FrameData<'_> {
         measured: &p.measured,
         model: &p.model,
         errors_mm: &p.errors,
+        filled: &[],
         selected: -1,
         hovered: -1,
     }
@@ -254,4 +255,39 @@ fn write_ppm(path: &str, w: u32, h: u32, rgba: &[u8]) {
         out.extend_from_slice(&c[..3]);
     }
     let _ = std::fs::write(path, out);
+}
+
+/// A marker whose "measured" sample is the conditioning's fill is drawn paler and smaller
+/// than a measured one, the others as before.
+#[test]
+fn a_filled_sample_is_drawn_paler_than_a_measured_one() {
+    let p = pose();
+    let n = p.measured.len();
+    let mut filled = vec![0u8; n];
+    filled[0] = 1;
+    let colour_radius = |flags: &[u8]| {
+        let mut f = frame(&p);
+        f.filled = flags;
+        let mut scene = Scene::default();
+        scene.build(&f, &Options::default(), Vec3::Z);
+        // The measured marker's sphere sits at its position.
+        let at = Vec3::from(p.measured[0]);
+        let s = scene
+            .spheres
+            .iter()
+            .find(|s| (Vec3::from_slice(&s.model[3][..3]) - at).length() < 1e-6)
+            .expect("the measured marker's sphere");
+        (s.colour, s.model[0][0])
+    };
+    let (measured, r0) = colour_radius(&[]);
+    let (fill, r1) = colour_radius(&filled);
+    assert_eq!(
+        measured,
+        markerspace::render::linear(markerspace::render::colours::MEASURED)
+    );
+    assert_eq!(
+        fill,
+        markerspace::render::linear(markerspace::render::colours::FILLED)
+    );
+    assert!(r1 < r0, "{r1} vs {r0}");
 }

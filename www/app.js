@@ -911,6 +911,7 @@ function updateView() {
     measured: r.measured.subarray(f * m * 3, (f + 1) * m * 3),
     model: r.model.subarray(f * m * 3, (f + 1) * m * 3),
     errors: r.errors.subarray(f * m, (f + 1) * m),
+    filled: r.filled ? r.filled.subarray(f * m, (f + 1) * m) : undefined,
   });
 }
 

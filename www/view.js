@@ -84,11 +84,11 @@ export class View3D {
     if (up) this.view.setUp(up[0], up[1], up[2]);
   }
 
-  /** { bodies, measured, model, errors } for one frame (Float32Array views). */
+  /** { bodies, measured, model, errors, filled } for one frame (typed-array views; filled may be absent). */
   setFrame(f) {
     this.frameData = f;
     if (!this.view) return;
-    this.view.setFrame(f.bodies, f.measured, f.model, f.errors);
+    this.view.setFrame(f.bodies, f.measured, f.model, f.errors, f.filled ?? new Uint8Array(0));
     this.draw();
   }
 

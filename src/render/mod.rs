@@ -56,6 +56,9 @@ pub struct FrameData<'a> {
     pub model: &'a [[f32; 3]],
     /// Errors (mm; NaN where not measured).
     pub errors_mm: &'a [f32],
+    /// Per tracked marker, non-zero where this frame's "measured" sample is the
+    /// conditioning's fill (drawn paler); may be empty.
+    pub filled: &'a [u8],
     /// Selected marker (−1: none), and the one under the pointer.
     pub selected: i32,
     /// See `selected`.
@@ -97,6 +100,8 @@ pub fn linear(c: [f32; 3]) -> [f32; 4] {
 pub mod colours {
     /// Measured markers.
     pub const MEASURED: [f32; 3] = [0.16, 0.45, 0.95];
+    /// A filled sample where a measured marker would be (paler: not a measurement).
+    pub const FILLED: [f32; 3] = [0.62, 0.74, 0.95];
     /// Model markers (one colour).
     pub const MODEL: [f32; 3] = [1.0, 0.55, 0.1];
     /// Error classes: < 10, < 20, < 40, ≥ 40 mm.
@@ -394,6 +399,7 @@ impl Scene {
         }
         // Markers.
         let measured = linear(colours::MEASURED);
+        let filled = linear(colours::FILLED);
         let model_one = linear(colours::MODEL);
         let selected = linear(colours::SELECTED);
         let line = [0.25, 0.25, 0.3, 1.0];
@@ -407,8 +413,14 @@ impl Scene {
                 1.0
             };
             if m.is_finite() {
-                let c = if is_sel { selected } else { measured };
-                self.spheres.push(sphere(m, MARKER_DRAW_RADIUS * grow, c));
+                let fill = frame.filled.get(k).is_some_and(|&f| f != 0);
+                let (c, r) = match (is_sel, fill) {
+                    (true, _) => (selected, 1.0),
+                    (false, true) => (filled, 0.8),
+                    (false, false) => (measured, 1.0),
+                };
+                self.spheres
+                    .push(sphere(m, MARKER_DRAW_RADIUS * r * grow, c));
             }
             if x.is_finite() {
                 let c = if is_sel {

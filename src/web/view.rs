@@ -26,6 +26,7 @@ pub struct View {
     measured: Vec<[f32; 3]>,
     model: Vec<[f32; 3]>,
     errors: Vec<f32>,
+    filled: Vec<u8>,
     selected: i32,
     hovered: i32,
 }
@@ -120,6 +121,7 @@ pub async fn create_view(canvas: web_sys::HtmlCanvasElement) -> Result<View, JsE
         measured: Vec::new(),
         model: Vec::new(),
         errors: Vec::new(),
+        filled: Vec::new(),
         selected: -1,
         hovered: -1,
     })
@@ -168,15 +170,25 @@ impl View {
         }
     }
 
-    /// One frame: body origins (bodies × 3), measured and model markers (markers × 3, m) and
-    /// errors (mm). Copied into arrays kept between frames.
+    /// One frame: body origins (bodies × 3), measured and model markers (markers × 3, m),
+    /// errors (mm) and which measured samples are fills (markers; empty: none). Copied into
+    /// arrays kept between frames.
     #[wasm_bindgen(js_name = setFrame)]
-    pub fn set_frame(&mut self, bodies: &[f32], measured: &[f32], model: &[f32], errors: &[f32]) {
+    pub fn set_frame(
+        &mut self,
+        bodies: &[f32],
+        measured: &[f32],
+        model: &[f32],
+        errors: &[f32],
+        filled: &[u8],
+    ) {
         triples(bodies, &mut self.bodies);
         triples(measured, &mut self.measured);
         triples(model, &mut self.model);
         self.errors.clear();
         self.errors.extend_from_slice(errors);
+        self.filled.clear();
+        self.filled.extend_from_slice(filled);
         if self.follow {
             if let Some(p) = self.bodies.first().map(|p| Vec3::from(*p)) {
                 if p.is_finite() {
@@ -253,6 +265,7 @@ impl View {
             measured: &self.measured,
             model: &self.model,
             errors_mm: &self.errors,
+            filled: &self.filled,
             selected: self.selected,
             hovered: self.hovered,
         };
@@ -283,6 +296,7 @@ impl View {
             measured: &self.measured,
             model: &self.model,
             errors_mm: &self.errors,
+            filled: &self.filled,
             selected: -1,
             hovered: -1,
         };
