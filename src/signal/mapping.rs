@@ -289,20 +289,32 @@ pub fn map_labels(
                     index: i,
                     how,
                 });
-                let others: Vec<&str> = (0..labels.len())
+                let others: Vec<usize> = (0..labels.len())
                     .filter(|&j| {
                         !taken[j]
                             && alias[j] == Some(model)
                             // Plug-in Gait's computed LFEL beside its LKNE is no rival.
                             && !(how == "exact" && is_computed_point(&stripped[j]))
                     })
-                    .map(|j| labels[j].as_str())
                     .collect();
                 if !others.is_empty() {
+                    // Each by its label and its place in POINT:LABELS (1-based): two points
+                    // may carry the same label.
+                    let named = |j: usize| format!("'{}' (point {})", labels[j], j + 1);
+                    let same = others.iter().any(|&j| labels[j] == labels[i]);
                     out.warnings.push(format!(
-                        "{model}: '{}' is used; {} would also match",
-                        labels[i],
-                        others.join(", ")
+                        "{model}: {} is used; {} would also match{}",
+                        named(i),
+                        others
+                            .iter()
+                            .map(|&j| named(j))
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        if same {
+                            " (the file labels several points alike: the first is tracked)"
+                        } else {
+                            ""
+                        }
                     ));
                 }
             }
@@ -405,6 +417,20 @@ mod tests {
         assert_eq!(m.mapped[0].label, "ASISl");
         assert_eq!(m.mapped[0].how, "override");
         assert!(m.warnings.iter().any(|w| w.contains("nothere")));
+    }
+
+    /// Two points labelled alike: the first is tracked, and the note names both by their
+    /// place in the file.
+    #[test]
+    fn a_label_twice_tracks_the_first_and_names_both() {
+        let l = labels(&["RASI", "LASI", "LPSI", "LASI"]);
+        let m = map_labels(&l, &[], &["LASI", "RASI"], &BTreeMap::new());
+        let lasi = m.mapped.iter().find(|x| x.model == "LASI").unwrap();
+        assert_eq!(lasi.index, 1);
+        assert_eq!(
+            m.warnings,
+            vec!["LASI: 'LASI' (point 2) is used; 'LASI' (point 4) would also match (the file labels several points alike: the first is tracked)"]
+        );
     }
 
     /// Xsens MVN's landmark names (c3d.org's Sample34 exports 64 of them) map onto the
