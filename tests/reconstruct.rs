@@ -706,6 +706,14 @@ fn trials_shorter_than_the_filter_are_used_unfiltered() {
     assert!(r.summary.rms_mm.is_finite());
 }
 
+/// Frames of single support on the plates in a run's summary (0 without).
+fn single_support_frames(s: &markerspace::reconstruct::Summary) -> usize {
+    s.root_residual
+        .single_support
+        .as_ref()
+        .map_or(0, |x| x.frames)
+}
+
 /// A plate's contact during which every marker is hidden for a while (a gap no filler
 /// closes) still goes to the foot the seen frames name, with a note; the hidden frames are
 /// not single support (where the feet stand is not known there).
@@ -752,12 +760,7 @@ fn a_contact_partly_hidden_goes_to_the_foot_seen() {
         )),
         "{note}"
     );
-    let frames = |s: &markerspace::reconstruct::Summary| {
-        s.root_residual
-            .single_support
-            .as_ref()
-            .map_or(0, |x| x.frames)
-    };
+    let frames = single_support_frames;
     assert!(
         frames(&part) + (h1 - h0 + 1) as usize / 2 <= frames(&whole),
         "single support {} of {}",
@@ -803,12 +806,7 @@ fn a_foot_beside_its_plate_is_not_single_support() {
             "{w}"
         );
     }
-    let frames = |s: &markerspace::reconstruct::Summary| {
-        s.root_residual
-            .single_support
-            .as_ref()
-            .map_or(0, |x| x.frames)
-    };
+    let frames = single_support_frames;
     let weighed = |s: &markerspace::reconstruct::Summary| {
         s.mass_from_platforms.as_ref().map_or(0, |x| x.frames)
     };

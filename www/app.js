@@ -333,6 +333,8 @@ async function runReconstruction() {
   const t = state.c3d[state.trialIndex];
   if (!t || state.running) return;
   const st = state.c3d[state.staticIndex];
+  // Whose results these will be: the trial and static as the run starts.
+  const source = loadedLabel();
   clearError();
   setRunning(true);
   const started = performance.now();
@@ -370,7 +372,7 @@ async function runReconstruction() {
     late.res = res;
     if (late.files) res.files = late.files;
     res.name = t.name.replace(/\.c3d$/i, '');
-    res.source = `${t.name}${st ? ` + static ${st.name}` : ''}`;
+    res.source = source;
     res.pageSeconds = wall;
     showResults(res);
     $('progress').value = 1;

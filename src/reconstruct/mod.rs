@@ -1743,7 +1743,7 @@ fn simulate(
                         } else {
                             [f64::NAN; 3]
                         });
-                        stream_filled.push(traj.is_valid(f, p) && !traj.is_measured(f, p));
+                        stream_filled.push(traj.is_filled(f, p));
                     }
                     on_frame(FrameView {
                         frame: f - first,
@@ -2425,14 +2425,13 @@ fn summarise(
             .map(|f| out.errors[f][k])
             .filter(|e| e.is_finite())
             .collect();
-        let is_filled = |f: usize| traj.is_valid(f, p) && !traj.is_measured(f, p);
         let filled: Vec<f64> = (first..traj.frames)
-            .filter(|&f| is_filled(f))
+            .filter(|&f| traj.is_filled(f, p))
             .map(|f| out.errors[f][k])
             .filter(|e| e.is_finite())
             .collect();
         let mut filled_runs: Vec<[u32; 2]> = Vec::new();
-        for f in (first..traj.frames).filter(|&f| is_filled(f)) {
+        for f in (first..traj.frames).filter(|&f| traj.is_filled(f, p)) {
             let at = traj.first_frame + f as u32;
             match filled_runs.last_mut() {
                 Some(run) if run[1] + 1 == at => run[1] = at,

@@ -259,6 +259,12 @@ impl Trajectories {
         self.state_at(frame, point) == SampleState::Measured
     }
 
+    /// Whether `point`'s sample at `frame` is the conditioning's fill (a gap closed from the
+    /// rigid neighbours or by a spline), not a measurement.
+    pub fn is_filled(&self, frame: usize, point: usize) -> bool {
+        self.state_at(frame, point) == SampleState::Filled
+    }
+
     /// Position, velocity and acceleration of `point` at time `t` (s from the first frame),
     /// interpolated C²-continuously (quintic Hermite) between the two frames around `t`;
     /// `None` where either is missing or `t` is outside the trial.
@@ -463,10 +469,8 @@ pub fn condition_segments(
     let h = 1.0 / rate;
     // A trial shorter than the filter's shortest run (a static trial of a few frames, or a
     // single one) is used unfiltered rather than left without a sample.
-    let too_short = filter
-        .as_ref()
-        .map(|(_, used, _)| used.min_run.max(4))
-        .filter(|&need| frames < need);
+    let filter_min_run = filter.as_ref().map(|(_, used, _)| used.min_run.max(4));
+    let too_short = filter_min_run.filter(|&need| frames < need);
     let filter = if too_short.is_some() { None } else { filter };
     let mut pos = vec![[0.0; 3]; n * frames];
     let mut vel = vec![[0.0; 3]; n * frames];
@@ -516,9 +520,10 @@ pub fn condition_segments(
     let lenders: Vec<usize> = (0..n)
         .filter(|&pt| !mapping::is_computed_label(&p.labels[pt], prefixes))
         .collect();
-    let min_run = match (too_short, &filter) {
-        (Some(_), _) => 1,
-        (None, f) => f.as_ref().map_or(4, |(_, u, _)| u.min_run.max(4)),
+    let min_run = if too_short.is_some() {
+        1
+    } else {
+        filter_min_run.unwrap_or(4)
     };
     // One marker's samples, its gaps filled (from its rigid neighbours where three are seen
     // through a gap, else by the spline), and its own cut-off by residual analysis over its

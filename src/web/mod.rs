@@ -711,7 +711,7 @@ impl Results {
         let mut out = Vec::with_capacity(self.frames() * self.r.tracked.len());
         for f in 0..self.frames() {
             for &(_, p, _) in &self.r.tracked {
-                out.push(u8::from(tr.is_valid(f, p) && !tr.is_measured(f, p)));
+                out.push(u8::from(tr.is_filled(f, p)));
             }
         }
         js_sys::Uint8Array::from(&out[..])
