@@ -2506,12 +2506,103 @@ fn a_marker_that_returns_is_blended_in_without_a_torque_spike() {
         "{blended:?} against {at_once:?}"
     );
     // The price: the returning markers are taken in over the blend rather than at once
-    // (34.1 mm at the return either way; 49.1 mm at worst blended, from the foot's drift
-    // velocity carried into the blend; docs/decisions.md).
+    // (50.4 mm at the return either way: the shank and foot follow their path while hidden,
+    // but the thigh's own rotation, seen by its wand alone then, drifts some 14°;
+    // docs/decisions.md).
     assert!(
         max_b < 1.6 * max_o && rms_b < 2.0 * rms_o,
         "{rms_b} / {max_b} mm"
     );
+}
+
+/// A lower leg hidden for 0.4 s mid-stride (every marker from the shank down) follows a
+/// path from its pose where last seen to the pose solved where it is seen again, instead
+/// of being held toward the initial pose; a note names the segment and its frames.
+#[test]
+fn a_segment_hidden_for_a_while_follows_a_path_to_where_it_returns() {
+    let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    let hide = (0.4 * s.truth.rate) as usize;
+    let back = s.truth.qpos.len() / 2;
+    for name in ["RTIB", "RANK", "RHEE", "RTOE"] {
+        let k = p.index_of(name).unwrap();
+        for f in back - hide..back {
+            p.residual[f * n + k] = -1.0;
+            p.xyz[f * n + k] = [0.0; 3];
+        }
+    }
+    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let note = r
+        .summary
+        .warnings
+        .iter()
+        .find(|w| w.starts_with("segments hidden for a while"))
+        .unwrap_or_else(|| panic!("no note: {:?}", r.summary.warnings));
+    let frames = format!("tibia_r (frames {}–{})", back - hide + 1, back);
+    assert!(note.contains(&frames), "{note}");
+    // The worst angle from the truth over the gap, of the knee (a ball joint) and ankle.
+    let worst = |joint: &str| {
+        let b = r.model.joint_name.iter().position(|x| x == joint).unwrap();
+        let a = r.model.qpos_adr[b];
+        (back - hide..back)
+            .map(|f| match r.model.joint_kind[b] {
+                markerspace::model::JointKind::Ball => {
+                    joint_quat(&s.truth.qpos[f], a).angle_to(&joint_quat(&r.qpos[f], a))
+                }
+                _ => (r.qpos[f][a] - s.truth.qpos[f][a]).abs(),
+            })
+            .fold(0.0f64, f64::max)
+            .to_degrees()
+    };
+    let (knee, ankle) = (worst("knee_r"), worst("ankle_angle_r"));
+    println!("over the gap: knee {knee:.2}°, ankle {ankle:.2}° at worst");
+    // 4.8° and 0.25°; held toward the initial pose they were 11.1° and 6.6° off.
+    assert!(
+        knee < 7.0 && ankle < 1.5,
+        "knee {knee:.2}°, ankle {ankle:.2}°"
+    );
+}
+
+/// A foot whose markers appear only after the start (walking into the volume) starts posed
+/// as where they first appear, not in the static pose: its markers appear close to where
+/// the model has them, and a note says so.
+#[test]
+fn a_foot_seen_only_after_the_start_is_posed_as_where_it_appears() {
+    let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    let late = (0.15 * s.truth.rate) as usize;
+    let names = ["RHEE", "RTOE"];
+    for name in names {
+        let k = p.index_of(name).unwrap();
+        for f in 0..late {
+            p.residual[f * n + k] = -1.0;
+            p.xyz[f * n + k] = [0.0; 3];
+        }
+    }
+    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let note = r
+        .summary
+        .warnings
+        .iter()
+        .find(|w| w.starts_with("at the start no marker on"))
+        .unwrap_or_else(|| panic!("no note: {:?}", r.summary.warnings));
+    assert!(note.contains("calcaneus_r"), "{note}");
+    for name in names {
+        let m = r.model.marker_name.iter().position(|x| x == name).unwrap();
+        let t = r.tracked.iter().position(|t| t.0 == m).unwrap();
+        let e: Vec<f64> = (late..late + 12).map(|f| r.errors[f][t]).collect();
+        assert!(e[0].is_finite() && r.errors[late - 1][t].is_nan(), "{e:?}");
+        let worst = e.iter().fold(0.0f64, |a, &b| a.max(b));
+        // 2-3 mm; started and held in the static pose (a gait's foot is not flat and square
+        // under the shank as it stands) they appeared 14 (RHEE) and 25 mm (RTOE) off.
+        assert!(
+            worst < 0.006,
+            "{name}: {:.1} mm after it appears",
+            1e3 * worst
+        );
+    }
 }
 
 /// The set-up's cost by stage (`summary.step_cost.setup`): with a real clock each stage the

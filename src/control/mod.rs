@@ -221,6 +221,12 @@ pub struct ControlData {
     /// and formed instead.
     pub formations: usize,
     pub rejected: usize,
+    /// The reference's velocity and acceleration per DOF (zero by default: a reference
+    /// pose held still). The joint task's rows for DOFs no marker observes follow
+    /// q̈_ref − kp (q ⊖ q_ref) − kv (q̇ − q̇_ref), and the posture task damps q̇ − q̇_ref: a
+    /// segment hidden for a while is carried along a path to where it reappears.
+    pub ref_vel: Vec<f64>,
+    pub ref_acc: Vec<f64>,
     /// Whether a structure is formed, for which targets (level, marker) in order, and the
     /// model markers' positions when it was.
     formed: bool,
@@ -368,6 +374,8 @@ impl ControlData {
             split_subtrees: true,
             formations: 0,
             rejected: 0,
+            ref_vel: vec![0.0; n],
+            ref_acc: vec![0.0; n],
             formed: false,
             formed_targets: Vec::with_capacity(nm),
             formed_pos: vec![Vector3::zeros(); nm],
@@ -1040,6 +1048,8 @@ fn solve_levels(
         ws,
         root_targets,
         rest_targets,
+        ref_vel,
+        ref_acc,
         ..
     } = cd;
     // Free fall: u₀ = D^-½ L⁻ᵀ (0 − b − g). Lᵀ z = f leaf first: z_j = f_j − S_j · F_j, F_j
@@ -1074,7 +1084,8 @@ fn solve_levels(
                     ws.srhs[out + r] = if r < ws.limit_rows {
                         l.acc
                     } else {
-                        -g.kp * ws.dq_ref[l.dof] - g.kv * data.qvel[l.dof]
+                        let d = l.dof;
+                        ref_acc[d] - g.kp * ws.dq_ref[d] - g.kv * (data.qvel[d] - ref_vel[d])
                     };
                 }
             }
@@ -1096,7 +1107,7 @@ fn solve_levels(
     let l6 = &ws.l6;
     // (L v)_i = v_i + l_i · Σ_{ancestors j} S_j v_j, root first.
     for i in 0..n {
-        let vi = -p.kp * ws.dq_ref[i] - p.kv * data.qvel[i];
+        let vi = -p.kp * ws.dq_ref[i] - p.kv * (data.qvel[i] - ref_vel[i]);
         let mut a = model.dof_parent[i].map_or([0.0; 6], |pj| ws.acc6[pj]);
         let s = vi + dot6(&l6[i], &a);
         axpy6(&mut a, vi, &ws.s6[i]);

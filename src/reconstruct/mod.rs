@@ -1521,6 +1521,36 @@ fn simulate(
         data.qvel.copy_from_slice(&v0);
     };
     pose_from_markers(&mut data, first, 200);
+    // Segments whose markers all appear after the start (a foot that walks into the volume
+    // a few frames after the pelvis) would otherwise start, and be held by the posture task,
+    // in the static trial's pose, and their markers appear far from where the model has
+    // them: their joints take the pose solved where those markers first appear.
+    let window = ((UNSEEN_AT_START_S * traj.rate).round() as usize).max(1);
+    let unseen = pose_unseen_at_start(&model, &mut data, &tracked, &traj, first, window);
+    if !unseen.is_empty() {
+        let mut at: Vec<usize> = unseen.iter().map(|u| u.1).collect();
+        at.sort_unstable();
+        at.dedup();
+        let groups: Vec<String> = at
+            .iter()
+            .map(|&g| {
+                let bodies: Vec<&str> = unseen
+                    .iter()
+                    .filter(|u| u.1 == g)
+                    .map(|u| model.body_name[u.0].as_str())
+                    .collect();
+                format!(
+                    "{} (frame {})",
+                    bodies.join(", "),
+                    traj.first_frame + g as u32
+                )
+            })
+            .collect();
+        warnings.push(format!(
+            "at the start no marker on {} is seen yet: posed as where the markers first appear instead of as in the static pose, and held there until they do",
+            groups.join("; ")
+        ));
+    }
     let q_ref = data.qpos.clone();
 
     // Within the span, frames with fewer than `enough` markers (the subject hidden, or out
@@ -1609,8 +1639,34 @@ fn simulate(
     let mut stream_model = Vec::with_capacity(tracked.len());
     let mut stream_measured = Vec::with_capacity(tracked.len());
     let mut stream_filled = Vec::with_capacity(tracked.len());
+    // Segments hidden for a while (every marker on them and further out missing, the
+    // subject seen): carried along a path from where they were last seen to where they are
+    // seen again, instead of being held toward the initial pose.
+    let segment_gaps = hidden_segments(&model, &tracked, &traj, first, &seen, enough);
+    if !segment_gaps.is_empty() {
+        warnings.push(describe_hidden_segments(
+            &model,
+            &segment_gaps,
+            traj.first_frame,
+        ));
+    }
+    let mut paths: Vec<HiddenPath> = Vec::new();
+    let mut q_ref_now = q_ref.clone();
+    let mut ik = data.clone();
     for f in first..frames {
         let hidden = seen[f] < enough;
+        // A path ends where its segment's markers are seen again; those starting at the
+        // frame after this one begin here, from this state, toward the pose solved there.
+        if paths.iter().any(|p| p.ret.is_some_and(|r| r <= f)) {
+            paths.retain(|p| p.ret.is_none_or(|r| r > f));
+            restore_reference(&q_ref, &mut q_ref_now, &mut cd);
+        }
+        let starting: Vec<&SegmentGap> = segment_gaps.iter().filter(|g| g.start == f + 1).collect();
+        if !starting.is_empty() {
+            start_paths(
+                &model, &data, &mut ik, &tracked, &traj, &starting, &mut paths,
+            );
+        }
         if f > first && !hidden && seen[f - 1] < enough {
             // As at the start: the root from the pelvis markers first (the model may have
             // fallen or turned far while hidden).
@@ -1626,6 +1682,9 @@ fn simulate(
         let mut s = 0;
         while s < substeps {
             let t = (f as f64 + s as f64 / substeps as f64) / traj.rate;
+            for p in &paths {
+                p.reference_at(&model, t, &mut q_ref_now, &mut cd);
+            }
             let c0 = clock();
             dynamics::kinematics(&model, &mut data);
             dynamics::velocities(&model, &mut data);
@@ -1766,11 +1825,11 @@ fn simulate(
             let c4 = clock();
             let formed = cd.formations;
             let control = &settings.control;
-            if !marker_space_step_reusing(&model, &data, &mut cd, control, &targets, &q_ref, reuse)
-            {
+            let q_ref = &q_ref_now;
+            if !marker_space_step_reusing(&model, &data, &mut cd, control, &targets, q_ref, reuse) {
                 // The formed structure failed this step: form it, with the factor.
                 dynamics::factor_articulated(&model, &mut data);
-                marker_space_step_reusing(&model, &data, &mut cd, control, &targets, &q_ref, false);
+                marker_space_step_reusing(&model, &data, &mut cd, control, &targets, q_ref, false);
             }
             let c5 = clock();
             cost.control_us += c5 - c4;
@@ -1998,6 +2057,326 @@ fn simulate(
         scaled,
         summary,
     })
+}
+
+/// How far after the start a segment's first marker may appear and still pose it at the
+/// start ([`pose_unseen_at_start`]), s: beyond it the pose there says little about the start.
+pub const UNSEEN_AT_START_S: f64 = 0.5;
+
+/// The segments of which no tracked marker (on them or on a segment further out) is seen at
+/// the span's first frame `first`, but one is within `window` frames after it: each such
+/// segment's joint takes its coordinates from a pose solved (from `data`'s pose) at the frame
+/// where the first of those markers appears, with zero velocity. Without it such a segment
+/// starts, and is held by the posture task, in the static pose, and its markers appear far
+/// from where the model has them (fp_type3's right foot, 24 mm). Returns (body, frame) for
+/// each segment posed so, in body order.
+pub fn pose_unseen_at_start(
+    model: &Model,
+    data: &mut Data,
+    tracked: &[(usize, usize, usize)],
+    traj: &Trajectories,
+    first: usize,
+    window: usize,
+) -> Vec<(usize, usize)> {
+    let nb = model.nbody;
+    let mut seen = vec![false; nb];
+    let mut appears = vec![usize::MAX; nb];
+    let last = traj
+        .frames
+        .min(first.saturating_add(window).saturating_add(1));
+    for &(m, p, _) in tracked {
+        let at_first = traj.is_valid(first, p);
+        let from = (first..last).find(|&f| traj.is_valid(f, p));
+        let mut b = Some(model.marker_body[m]);
+        while let Some(body) = b {
+            seen[body] |= at_first;
+            if let Some(f) = from {
+                appears[body] = appears[body].min(f);
+            }
+            b = model.body_parent[body];
+        }
+    }
+    let unseen: Vec<(usize, usize)> = (0..nb)
+        .filter(|&b| model.joint_kind[b] != crate::model::JointKind::Free)
+        .filter(|&b| !seen[b] && appears[b] != usize::MAX)
+        .map(|b| (b, appears[b]))
+        .collect();
+    if unseen.is_empty() {
+        return unseen;
+    }
+    let start_q = data.qpos.clone();
+    let mut q = start_q.clone();
+    let mut frames: Vec<usize> = unseen.iter().map(|u| u.1).collect();
+    frames.sort_unstable();
+    frames.dedup();
+    for g in frames {
+        data.qpos.copy_from_slice(&start_q);
+        solve_pose(model, data, &frame_targets(tracked, traj, g), 200, 1e-6);
+        for &(b, _) in unseen.iter().filter(|u| u.1 == g) {
+            let (nq, nv) = model.joint_kind[b].sizes();
+            let (a, d) = (model.qpos_adr[b], model.dof_adr[b]);
+            q[a..a + nq].copy_from_slice(&data.qpos[a..a + nq]);
+            data.qvel[d..d + nv].iter_mut().for_each(|v| *v = 0.0);
+        }
+    }
+    data.qpos.copy_from_slice(&q);
+    unseen
+}
+
+/// A segment hidden within the span: no tracked marker on it or on a segment further out is
+/// valid (measured or filled) from frame `start` to the frame before `ret`, where one is seen
+/// again (`None`: to the end). Frame indices into the trajectories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SegmentGap {
+    pub body: usize,
+    pub start: usize,
+    pub ret: Option<usize>,
+}
+
+/// Every segment hidden for a while after the span's first frame while the subject is
+/// seen (frames with `seen[f] >= enough` throughout, and the frame before the gap too: a
+/// subject hidden as a whole is posed again where it returns instead), in body order and
+/// by start. A segment hidden from the first frame is [`pose_unseen_at_start`]'s.
+pub fn hidden_segments(
+    model: &Model,
+    tracked: &[(usize, usize, usize)],
+    traj: &Trajectories,
+    first: usize,
+    seen: &[usize],
+    enough: usize,
+) -> Vec<SegmentGap> {
+    let mut points: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
+    for &(m, p, _) in tracked {
+        let mut b = Some(model.marker_body[m]);
+        while let Some(body) = b {
+            points[body].push(p);
+            b = model.body_parent[body];
+        }
+    }
+    let frames = traj.frames;
+    let mut gaps = Vec::new();
+    for (body, pts) in points.iter().enumerate() {
+        if pts.is_empty() || model.joint_kind[body] == crate::model::JointKind::Free {
+            continue;
+        }
+        let hidden = |f: usize| !pts.iter().any(|&p| traj.is_valid(f, p));
+        let mut f = first + 1;
+        while f < frames {
+            if !hidden(f) || hidden(f - 1) {
+                f += 1;
+                continue;
+            }
+            let start = f;
+            while f < frames && hidden(f) {
+                f += 1;
+            }
+            let ret = (f < frames).then_some(f);
+            let through = ret.unwrap_or(frames - 1);
+            if (start - 1..=through).all(|g| seen[g] >= enough) {
+                gaps.push(SegmentGap { body, start, ret });
+            }
+        }
+    }
+    gaps
+}
+
+/// The note on [`hidden_segments`]: which segments, over which frames (file numbers).
+fn describe_hidden_segments(model: &Model, gaps: &[SegmentGap], first_frame: u32) -> String {
+    // The outermost segment of each gap names it (the foot's gap also hides its toes).
+    let inner = |g: &SegmentGap| {
+        model.body_parent[g.body].is_some_and(|p| {
+            gaps.iter()
+                .any(|h| h.body == p && h.start == g.start && h.ret == g.ret)
+        })
+    };
+    let named: Vec<String> = gaps
+        .iter()
+        .filter(|g| !inner(g))
+        .map(|g| {
+            let a = first_frame + g.start as u32;
+            match g.ret {
+                Some(r) => format!(
+                    "{} (frames {a}–{})",
+                    model.body_name[g.body],
+                    first_frame + r as u32 - 1
+                ),
+                None => format!("{} (from frame {a} to the end)", model.body_name[g.body]),
+            }
+        })
+        .collect();
+    let shown = named.iter().take(6).cloned().collect::<Vec<_>>().join(", ");
+    format!(
+        "segments hidden for a while with every marker on them and further out: {shown}{}; their joints follow a smooth path from the pose where last seen to the one solved where seen again (held, to the end), so their angles and torques there are interpolated, not measured",
+        if named.len() > 6 {
+            format!(" and {} more", named.len() - 6)
+        } else {
+            String::new()
+        }
+    )
+}
+
+/// How long a segment hidden to the end takes to come to rest, s ([`HiddenPath`]).
+const HIDDEN_HOLD_S: f64 = 0.2;
+
+/// The path a hidden segment's joint follows ([`hidden_segments`]): a cubic Hermite from
+/// the state where it was last seen (t0) to the pose and velocity solved where it is seen
+/// again (t1); a ball joint's in the rotation vector about its starting orientation.
+#[derive(Debug, Clone)]
+struct HiddenPath {
+    body: usize,
+    ret: Option<usize>,
+    t0: f64,
+    t1: f64,
+    joint: PathJoint,
+}
+
+#[derive(Debug, Clone)]
+enum PathJoint {
+    Hinge {
+        q0: f64,
+        v0: f64,
+        q1: f64,
+        v1: f64,
+    },
+    Ball {
+        start: nalgebra::UnitQuaternion<f64>,
+        w0: Vector3<f64>,
+        r1: Vector3<f64>,
+        w1: Vector3<f64>,
+    },
+}
+
+/// The cubic Hermite from (p0, m0) at s = 0 to (p1, m1) at s = 1 over `span` seconds, at
+/// s (clamped to [0, 1]): value, first and second time derivatives.
+fn hermite(s: f64, span: f64, p0: f64, m0: f64, p1: f64, m1: f64) -> [f64; 3] {
+    let s = s.clamp(0.0, 1.0);
+    let (s2, s3) = (s * s, s * s * s);
+    let (m0, m1) = (m0 * span, m1 * span);
+    let p = (2.0 * s3 - 3.0 * s2 + 1.0) * p0
+        + (s3 - 2.0 * s2 + s) * m0
+        + (-2.0 * s3 + 3.0 * s2) * p1
+        + (s3 - s2) * m1;
+    let d = (6.0 * s2 - 6.0 * s) * p0
+        + (3.0 * s2 - 4.0 * s + 1.0) * m0
+        + (-6.0 * s2 + 6.0 * s) * p1
+        + (3.0 * s2 - 2.0 * s) * m1;
+    let dd = (12.0 * s - 6.0) * p0
+        + (6.0 * s - 4.0) * m0
+        + (-12.0 * s + 6.0) * p1
+        + (6.0 * s - 2.0) * m1;
+    [p, d / span, dd / (span * span)]
+}
+
+impl HiddenPath {
+    /// Writes the path's reference at time t into the joint's coordinates of `q_ref` and
+    /// its DOFs' reference velocity and acceleration into `cd`.
+    fn reference_at(&self, model: &Model, t: f64, q_ref: &mut [f64], cd: &mut ControlData) {
+        let span = (self.t1 - self.t0).max(1e-9);
+        let s = (t - self.t0) / span;
+        let (a, d) = (model.qpos_adr[self.body], model.dof_adr[self.body]);
+        match &self.joint {
+            PathJoint::Hinge { q0, v0, q1, v1 } => {
+                let [p, v, acc] = hermite(s, span, *q0, *v0, *q1, *v1);
+                q_ref[a] = p;
+                cd.ref_vel[d] = v;
+                cd.ref_acc[d] = acc;
+            }
+            PathJoint::Ball { start, w0, r1, w1 } => {
+                let mut r = Vector3::zeros();
+                for k in 0..3 {
+                    let [p, v, acc] = hermite(s, span, 0.0, w0[k], r1[k], w1[k]);
+                    r[k] = p;
+                    cd.ref_vel[d + k] = v;
+                    cd.ref_acc[d + k] = acc;
+                }
+                let q = start * nalgebra::UnitQuaternion::from_scaled_axis(r);
+                q_ref[a..a + 4].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+            }
+        }
+    }
+}
+
+/// Begins the paths of the segments hidden from the frame after this one (`data`'s state,
+/// at its time t0): toward the pose solved (from this one, in `ik`) where each is seen
+/// again, with the velocity from the frame after that; a segment hidden to the end comes
+/// to rest over [`HIDDEN_HOLD_S`].
+fn start_paths(
+    model: &Model,
+    data: &Data,
+    ik: &mut Data,
+    tracked: &[(usize, usize, usize)],
+    traj: &Trajectories,
+    starting: &[&SegmentGap],
+    paths: &mut Vec<HiddenPath>,
+) {
+    let mut rets: Vec<Option<usize>> = starting.iter().map(|g| g.ret).collect();
+    rets.sort_unstable();
+    rets.dedup();
+    for ret in rets {
+        // The pose and velocity where seen again (none for a hold).
+        let end = ret.map(|r| {
+            ik.qpos.copy_from_slice(&data.qpos);
+            solve_pose(model, ik, &frame_targets(tracked, traj, r), 200, 1e-6);
+            let q1 = ik.qpos.clone();
+            let mut v1 = vec![0.0; model.nv];
+            if r + 1 < traj.frames {
+                solve_pose(model, ik, &frame_targets(tracked, traj, r + 1), 100, 1e-6);
+                crate::control::configuration_difference(model, &ik.qpos, &q1, &mut v1);
+                v1.iter_mut().for_each(|v| *v *= traj.rate);
+            }
+            (q1, v1)
+        });
+        for g in starting.iter().filter(|g| g.ret == ret) {
+            let t0 = (g.start - 1) as f64 / traj.rate;
+            let t1 = ret.map_or(t0 + HIDDEN_HOLD_S, |r| r as f64 / traj.rate);
+            let (a, d) = (model.qpos_adr[g.body], model.dof_adr[g.body]);
+            let joint =
+                match model.joint_kind[g.body] {
+                    crate::model::JointKind::Hinge => {
+                        let (q0, v0) = (data.qpos[a], data.qvel[d]);
+                        let (q1, v1) = match &end {
+                            Some((q, v)) => (q[a], v[d]),
+                            None => (q0 + 0.5 * v0 * (t1 - t0), 0.0),
+                        };
+                        PathJoint::Hinge { q0, v0, q1, v1 }
+                    }
+                    crate::model::JointKind::Ball => {
+                        let quat =
+                            |q: &[f64]| {
+                                nalgebra::UnitQuaternion::from_quaternion(
+                                    nalgebra::Quaternion::new(q[a], q[a + 1], q[a + 2], q[a + 3]),
+                                )
+                            };
+                        let start = quat(&data.qpos);
+                        let w0 = Vector3::new(data.qvel[d], data.qvel[d + 1], data.qvel[d + 2]);
+                        let (r1, w1) = match &end {
+                            Some((q, v)) => (
+                                (start.inverse() * quat(q)).scaled_axis(),
+                                Vector3::new(v[d], v[d + 1], v[d + 2]),
+                            ),
+                            None => (0.5 * w0 * (t1 - t0), Vector3::zeros()),
+                        };
+                        PathJoint::Ball { start, w0, r1, w1 }
+                    }
+                    crate::model::JointKind::Free => continue,
+                };
+            paths.push(HiddenPath {
+                body: g.body,
+                ret: g.ret,
+                t0,
+                t1,
+                joint,
+            });
+        }
+    }
+}
+
+/// Back to the initial reference (still) for every joint, where a path has ended; the
+/// paths still running write theirs again at the next step.
+fn restore_reference(q_ref: &[f64], q_ref_now: &mut [f64], cd: &mut ControlData) {
+    q_ref_now.copy_from_slice(q_ref);
+    cd.ref_vel.fill(0.0);
+    cd.ref_acc.fill(0.0);
 }
 
 /// A pose solve's targets at `frame`: each tracked marker (model marker, trajectory point,
