@@ -246,7 +246,8 @@ mod cli {
         posture: Option<String>,
         /// Singularity-robust inverse: damp task directions whose eigenvalue of J̃A⁻¹J̃ᵀ is
         /// below this fraction of the first level's reference (its largest per-body mean
-        /// diagonal: the inverse effective mass of its most mobile markers).
+        /// diagonal: the inverse effective mass of its most mobile markers). Default: 1e-3
+        /// with the automatic root-first levels, 1e-2 with the paper's or a hierarchy given
         #[arg(long, value_name = "EPS")]
         singular_threshold: Option<f64>,
         /// Hold the joints 0.05 rad inside their ranges of motion with a top-priority task (by
@@ -885,7 +886,7 @@ mod cli {
                         "--singular-threshold {eps}: expected between 0 and 1"
                     ));
                 }
-                settings.control.singular_threshold = eps;
+                settings.singular_threshold = Some(eps);
             }
             settings.level_rule = self.levels.map(|l| match l {
                 LevelsArg::RootFirst => markerspace::control::hierarchy::LevelRule::RootFirst,

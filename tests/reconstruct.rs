@@ -537,10 +537,12 @@ fn residual_analysis_takes_the_noise_out_of_the_noisy_gait() {
         r.summary.max_mm
     );
     assert!(t < 0.1 && t < 0.2 * t15, "worst torque {:.1} %", 100.0 * t);
-    // Angles gain less (0.68° → 0.60° with the pelvis first, then every marker: the
-    // levels no longer pass one cluster's noise down the chain); still under the 1°.
+    // Angles do not gain: 0.68° (the right forearm's rotation) at 15 Hz, 0.72° (the left
+    // hip's rotation, seen by the thigh's wand alone against the knee's markers, which the
+    // singularity-robust cutoff of 1e-3 keeps: 0.61° at 1e-2, which drops a thigh's
+    // rotation once its shank is hidden; docs/decisions.md); under the 1°.
     assert!(
-        a < 1.0 && a < a15,
+        a < 1.0 && a < 1.1 * a15,
         "worst coordinate {a:.2}° (15 Hz: {a15:.2}°)"
     );
     assert!(r.summary.rms_mm < 3.0 && r.summary.max_mm < 10.0);
@@ -1398,7 +1400,9 @@ fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them(
         let (a, b) = (err(&with, dof), err(&without, dof));
         println!("{dof}: {a:.2}° with the wands attached, {b:.2}° without");
         assert!(a < 3.0, "{dof} {a:.2}°");
-        assert!(a < 0.5 * b, "{dof}: {a:.2}° against {b:.2}° without them");
+        // 1.07° and 1.00° with them, 2.09° and 2.02° without (since session 28 the weakly
+        // seen rotation is kept, not damped: 6.8° and 5.2° without them before, 0.9° with).
+        assert!(a < 0.6 * b, "{dof}: {a:.2}° against {b:.2}° without them");
     }
     assert!(
         sm.rms_mm < 3.0 && sm.max_mm < 12.0,
@@ -2501,14 +2505,15 @@ fn a_marker_that_returns_is_blended_in_without_a_torque_spike() {
         100.0 * at_once.0,
         at_once.1
     );
+    // The shank and foot follow their path while hidden and arrive where their markers
+    // return (2.1 mm at worst either way), so the blend has little to take in: 14.1 % against
+    // 26.8 % at once (63 % against 282 % where the leg was held toward the initial pose and
+    // the thigh's rotation drifted, before session 28; docs/decisions.md).
     assert!(
-        blended.0 < 0.5 * at_once.0,
+        blended.0 < 0.75 * at_once.0,
         "{blended:?} against {at_once:?}"
     );
-    // The price: the returning markers are taken in over the blend rather than at once
-    // (50.4 mm at the return either way: the shank and foot follow their path while hidden,
-    // but the thigh's own rotation, seen by its wand alone then, drifts some 14°;
-    // docs/decisions.md).
+    assert!(max_b < 5.0, "{max_b:.2} mm");
     assert!(
         max_b < 1.6 * max_o && rms_b < 2.0 * rms_o,
         "{rms_b} / {max_b} mm"

@@ -38,6 +38,10 @@ use std::collections::BTreeMap;
 /// most, where the model has a thoracic joint.
 pub const THORACIC_SINGULAR_THRESHOLD: f64 = 1e-3;
 
+/// The singularity-robust cutoff with the automatic root-first levels, when none is given
+/// ([`Settings::singular_threshold`]).
+pub const ROOT_FIRST_SINGULAR_THRESHOLD: f64 = 1e-3;
+
 /// Everything a reconstruction can be told.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
@@ -85,6 +89,10 @@ pub struct Settings {
     pub force_plates: bool,
     /// Whether the trunk may bend at a thoracic joint (the default model).
     pub spine: Spine,
+    /// The singularity-robust cutoff, when given: it then replaces `control`'s. `None`:
+    /// [`ROOT_FIRST_SINGULAR_THRESHOLD`] with the automatic root-first levels, else
+    /// `control`'s (the controller's default, 1e-2; docs/decisions.md).
+    pub singular_threshold: Option<f64>,
 }
 
 impl Settings {
@@ -120,6 +128,7 @@ impl Default for Settings {
             extra_markers: true,
             force_plates: true,
             spine: Spine::Auto,
+            singular_threshold: None,
         }
     }
 }
@@ -1340,22 +1349,29 @@ fn simulate(
         own_points,
         setup,
     } = prepared;
-    // A thoracic joint moves the thorax across the abdomen's lever: a direction some 1/100
-    // as mobile as the hands', which the default singularity-robust cutoff (1e-2 of theirs)
-    // would drop (docs/decisions.md). Only with the automatic root-first levels, with which
-    // 1e-3 was measured safe (the paper's levels diverge with it).
-    let capped;
-    let settings = if scaled.dimensions.thoracic_joint
-        && settings.hierarchy.is_none()
-        && settings.level_rule() == LevelRule::RootFirst
-        && settings.control.singular_threshold > THORACIC_SINGULAR_THRESHOLD
-    {
+    // The singularity-robust cutoff. With the automatic root-first levels 1e-3 of the most
+    // mobile markers' inverse effective mass: a segment seen by few markers close to one
+    // line (a thigh by its wand alone while the shank is hidden, the thorax across the
+    // abdomen's lever on a thoracic joint) keeps its weakly seen rotation, which 1e-2 drops
+    // (docs/decisions.md); with the paper's levels or a hierarchy given, the controller's
+    // 1e-2 (the paper's levels diverge at 1e-3). A cutoff given is used, but a thoracic joint
+    // caps it at 1e-3 with the root-first levels.
+    let root_first = settings.hierarchy.is_none() && settings.level_rule() == LevelRule::RootFirst;
+    let mut eps = settings.singular_threshold.unwrap_or(if root_first {
+        ROOT_FIRST_SINGULAR_THRESHOLD
+    } else {
+        settings.control.singular_threshold
+    });
+    if scaled.dimensions.thoracic_joint && root_first && eps > THORACIC_SINGULAR_THRESHOLD {
         warnings.push(format!(
-            "with the thoracic joint the singularity-robust cutoff is {THORACIC_SINGULAR_THRESHOLD:e} (not {:e}): the thorax's sway across the abdomen is some 1/100 as mobile as the hands",
-            settings.control.singular_threshold
+            "with the thoracic joint the singularity-robust cutoff is {THORACIC_SINGULAR_THRESHOLD:e} (not {eps:e}): the thorax's sway across the abdomen is some 1/100 as mobile as the hands"
         ));
+        eps = THORACIC_SINGULAR_THRESHOLD;
+    }
+    let capped;
+    let settings = if eps != settings.control.singular_threshold {
         let mut c = settings.clone();
-        c.control.singular_threshold = THORACIC_SINGULAR_THRESHOLD;
+        c.control.singular_threshold = eps;
         capped = c;
         &capped
     } else {

@@ -395,7 +395,7 @@ fn settings_from(v: JsValue) -> Result<crate::reconstruct::Settings, JsError> {
             crate::control::Gains::parse(p).map_err(|e| JsError::new(&format!("posture {e}")))?;
     }
     if let Some(t) = w.singular_threshold {
-        s.control.singular_threshold = range("singular threshold", t, 1e-8, 0.5)?;
+        s.singular_threshold = Some(range("singular threshold", t, 1e-8, 0.5)?);
     }
     if let Some(ms) = w.max_step_mm {
         s.max_step_mm = range("largest marker step (mm)", ms, 0.1, 1000.0)?;
