@@ -2593,7 +2593,7 @@ fn a_foot_seen_only_after_the_start_is_posed_as_where_it_appears() {
         .iter()
         .find(|w| w.starts_with("at the start no marker on"))
         .unwrap_or_else(|| panic!("no note: {:?}", r.summary.warnings));
-    assert!(note.contains("calcaneus_r"), "{note}");
+    assert!(note.contains("talus_r (frame "), "{note}");
     for name in names {
         let m = r.model.marker_name.iter().position(|x| x == name).unwrap();
         let t = r.tracked.iter().position(|t| t.0 == m).unwrap();

@@ -1538,11 +1538,11 @@ fn simulate(
     };
     pose_from_markers(&mut data, first, 200);
     // Segments whose markers all appear after the start (a foot that walks into the volume
-    // a few frames after the pelvis) would otherwise start, and be held by the posture task,
+    // a few frames after the pelvis) would otherwise start, and be held by the joint task,
     // in the static trial's pose, and their markers appear far from where the model has
-    // them: their joints take the pose solved where those markers first appear.
-    let window = ((UNSEEN_AT_START_S * traj.rate).round() as usize).max(1);
-    let unseen = pose_unseen_at_start(&model, &mut data, &tracked, &traj, first, window);
+    // them: their joints take the pose solved where those markers first appear, however
+    // late.
+    let unseen = pose_unseen_at_start(&model, &mut data, &tracked, &traj, first);
     if !unseen.is_empty() {
         let mut at: Vec<usize> = unseen.iter().map(|u| u.1).collect();
         at.sort_unstable();
@@ -1550,9 +1550,13 @@ fn simulate(
         let groups: Vec<String> = at
             .iter()
             .map(|&g| {
+                // The segment nearest the root names its chain (the talus its foot).
                 let bodies: Vec<&str> = unseen
                     .iter()
                     .filter(|u| u.1 == g)
+                    .filter(|u| {
+                        !model.body_parent[u.0].is_some_and(|p| unseen.iter().any(|v| v.0 == p))
+                    })
                     .map(|u| model.body_name[u.0].as_str())
                     .collect();
                 format!(
@@ -2075,34 +2079,26 @@ fn simulate(
     })
 }
 
-/// How far after the start a segment's first marker may appear and still pose it at the
-/// start ([`pose_unseen_at_start`]), s: beyond it the pose there says little about the start.
-pub const UNSEEN_AT_START_S: f64 = 0.5;
-
 /// The segments of which no tracked marker (on them or on a segment further out) is seen at
-/// the span's first frame `first`, but one is within `window` frames after it: each such
-/// segment's joint takes its coordinates from a pose solved (from `data`'s pose) at the frame
-/// where the first of those markers appears, with zero velocity. Without it such a segment
-/// starts, and is held by the posture task, in the static pose, and its markers appear far
-/// from where the model has them (fp_type3's right foot, 24 mm). Returns (body, frame) for
-/// each segment posed so, in body order.
+/// the span's first frame `first`, but one is later: each such segment's joint takes its
+/// coordinates from a pose solved (from `data`'s pose) at the frame where the first of those
+/// markers appears, with zero velocity. Without it such a segment starts, and is held by the
+/// joint task, in the static pose, and its markers appear far from where the model has them
+/// (fp_type3's right foot, 24 mm). However late they appear, that pose is of the trial and
+/// the static one is not. Returns (body, frame) for each segment posed so, in body order.
 pub fn pose_unseen_at_start(
     model: &Model,
     data: &mut Data,
     tracked: &[(usize, usize, usize)],
     traj: &Trajectories,
     first: usize,
-    window: usize,
 ) -> Vec<(usize, usize)> {
     let nb = model.nbody;
     let mut seen = vec![false; nb];
     let mut appears = vec![usize::MAX; nb];
-    let last = traj
-        .frames
-        .min(first.saturating_add(window).saturating_add(1));
     for &(m, p, _) in tracked {
         let at_first = traj.is_valid(first, p);
-        let from = (first..last).find(|&f| traj.is_valid(f, p));
+        let from = (first..traj.frames).find(|&f| traj.is_valid(f, p));
         let mut b = Some(model.marker_body[m]);
         while let Some(body) = b {
             seen[body] |= at_first;
