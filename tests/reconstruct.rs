@@ -2569,6 +2569,55 @@ fn a_segment_hidden_for_a_while_follows_a_path_to_where_it_returns() {
     );
 }
 
+/// A foot hidden for the trial's last 0.3 s (and no more seen) comes to rest where it was
+/// last seen instead of going back toward the initial pose; the note says to the end.
+#[test]
+fn a_segment_hidden_to_the_end_comes_to_rest_where_last_seen() {
+    let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    let frames = s.truth.qpos.len();
+    let from = frames - (0.3 * s.truth.rate) as usize;
+    for name in ["RHEE", "RTOE"] {
+        let k = p.index_of(name).unwrap();
+        for f in from..frames {
+            p.residual[f * n + k] = -1.0;
+            p.xyz[f * n + k] = [0.0; 3];
+        }
+    }
+    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let note = r
+        .summary
+        .warnings
+        .iter()
+        .find(|w| w.starts_with("segments hidden for a while"))
+        .unwrap_or_else(|| panic!("no note: {:?}", r.summary.warnings));
+    assert!(
+        note.contains(&format!("talus_r (from frame {} to the end)", from + 1)),
+        "{note}"
+    );
+    let b = r
+        .model
+        .joint_name
+        .iter()
+        .position(|x| x == "ankle_angle_r")
+        .unwrap();
+    let (a, d) = (r.model.qpos_adr[b], r.model.dof_adr[b]);
+    let last = r.qpos.len() - 1;
+    // The path: from the angle and velocity where last seen to rest over 0.2 s, half the
+    // starting velocity's worth further.
+    let (q0, v0) = (r.qpos[from - 1][a], r.qvel[from - 1][d]);
+    let aim = q0 + 0.5 * v0 * 0.2;
+    let off = (r.qpos[last][a] - aim).abs().to_degrees();
+    let still = r.qvel[last][d].abs();
+    println!(
+        "ankle: {:.2}° from where last seen ({v0:.2} rad/s there), {off:.2}° from the path's end, {still:.3} rad/s at the end",
+        (r.qpos[last][a] - q0).to_degrees()
+    );
+    // 0.45° (held toward the initial pose instead: 6.0°, 11.9° from where last seen).
+    assert!(off < 1.5 && still < 0.1, "{off:.2}°, {still:.3} rad/s");
+}
+
 /// A foot whose markers appear only after the start (walking into the volume) starts posed
 /// as where they first appear, not in the static pose: its markers appear close to where
 /// the model has them, and a note says so.

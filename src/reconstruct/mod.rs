@@ -2326,7 +2326,8 @@ fn start_paths(
     rets.dedup();
     for ret in rets {
         // The pose and velocity where seen again (none for a hold).
-        let end = ret.map(|r| {
+        // (A solve that did not give a finite pose leaves the segment to come to rest.)
+        let end = ret.and_then(|r| {
             ik.qpos.copy_from_slice(&data.qpos);
             solve_pose(model, ik, &frame_targets(tracked, traj, r), 200, 1e-6);
             let q1 = ik.qpos.clone();
@@ -2336,7 +2337,10 @@ fn start_paths(
                 crate::control::configuration_difference(model, &ik.qpos, &q1, &mut v1);
                 v1.iter_mut().for_each(|v| *v *= traj.rate);
             }
-            (q1, v1)
+            q1.iter()
+                .chain(&v1)
+                .all(|v| v.is_finite())
+                .then_some((q1, v1))
         });
         for g in starting.iter().filter(|g| g.ret == ret) {
             let t0 = (g.start - 1) as f64 / traj.rate;
