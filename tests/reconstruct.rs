@@ -166,6 +166,28 @@ fn synthetic(motion: Motion, noise_mm: f64) -> (markerspace::synth::Synthetic, c
     (s, trial, st)
 }
 
+/// Marks the named points missing over `frames` (frame indices), as a C3D does.
+fn hide_points(trial: &mut c3d::C3d, names: &[&str], frames: std::ops::Range<usize>) {
+    let p = &mut trial.points;
+    let n = p.labels.len();
+    for name in names {
+        let k = p.index_of(name).unwrap();
+        for f in frames.clone() {
+            p.residual[f * n + k] = -1.0;
+            p.xyz[f * n + k] = [0.0; 3];
+        }
+    }
+}
+
+/// The run's note that starts with `start`.
+fn note<'a>(r: &'a markerspace::reconstruct::Reconstruction, start: &str) -> &'a str {
+    r.summary
+        .warnings
+        .iter()
+        .find(|w| w.starts_with(start))
+        .unwrap_or_else(|| panic!("no note '{start}…': {:?}", r.summary.warnings))
+}
+
 /// The synthetic targets, on exact markers with gaps: every observed joint
 /// coordinate within 1° RMS of the truth, every joint torque with a peak of at least 10 N·m
 /// within 5 % of it (RMS), markers RMS < 3 mm. The subject's sex comes from the file (the
@@ -2462,19 +2484,15 @@ fn a_marker_pushed_off_its_segment_is_named_as_beyond_the_model_at_its_worst_fra
 #[test]
 fn a_marker_that_returns_is_blended_in_without_a_torque_spike() {
     let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
-    let p = &mut trial.points;
-    let n = p.labels.len();
     let rate = s.truth.rate;
     let frames = s.truth.qpos.len();
     let hide = (0.4 * rate) as usize;
     let back = frames / 2;
-    for name in ["RTIB", "RANK", "RHEE", "RTOE"] {
-        let k = p.index_of(name).unwrap();
-        for f in back - hide..back {
-            p.residual[f * n + k] = -1.0;
-            p.xyz[f * n + k] = [0.0; 3];
-        }
-    }
+    hide_points(
+        &mut trial,
+        &["RTIB", "RANK", "RHEE", "RTOE"],
+        back - hide..back,
+    );
     let window = back..(back + (0.2 * rate) as usize).min(frames);
     // Per run: the worst torque error over the window, as a share of that DOF's peak, and
     // the markers' largest error.
@@ -2526,24 +2544,15 @@ fn a_marker_that_returns_is_blended_in_without_a_torque_spike() {
 #[test]
 fn a_segment_hidden_for_a_while_follows_a_path_to_where_it_returns() {
     let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
-    let p = &mut trial.points;
-    let n = p.labels.len();
     let hide = (0.4 * s.truth.rate) as usize;
     let back = s.truth.qpos.len() / 2;
-    for name in ["RTIB", "RANK", "RHEE", "RTOE"] {
-        let k = p.index_of(name).unwrap();
-        for f in back - hide..back {
-            p.residual[f * n + k] = -1.0;
-            p.xyz[f * n + k] = [0.0; 3];
-        }
-    }
+    hide_points(
+        &mut trial,
+        &["RTIB", "RANK", "RHEE", "RTOE"],
+        back - hide..back,
+    );
     let r = run(&trial, Some(&st), &Settings::default()).unwrap();
-    let note = r
-        .summary
-        .warnings
-        .iter()
-        .find(|w| w.starts_with("segments hidden for a while"))
-        .unwrap_or_else(|| panic!("no note: {:?}", r.summary.warnings));
+    let note = note(&r, "segments hidden for a while");
     let frames = format!("tibia_r (frames {}–{})", back - hide + 1, back);
     assert!(note.contains(&frames), "{note}");
     // The worst angle from the truth over the gap, of the knee (a ball joint) and ankle.
@@ -2574,24 +2583,11 @@ fn a_segment_hidden_for_a_while_follows_a_path_to_where_it_returns() {
 #[test]
 fn a_segment_hidden_to_the_end_comes_to_rest_where_last_seen() {
     let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
-    let p = &mut trial.points;
-    let n = p.labels.len();
     let frames = s.truth.qpos.len();
     let from = frames - (0.3 * s.truth.rate) as usize;
-    for name in ["RHEE", "RTOE"] {
-        let k = p.index_of(name).unwrap();
-        for f in from..frames {
-            p.residual[f * n + k] = -1.0;
-            p.xyz[f * n + k] = [0.0; 3];
-        }
-    }
+    hide_points(&mut trial, &["RHEE", "RTOE"], from..frames);
     let r = run(&trial, Some(&st), &Settings::default()).unwrap();
-    let note = r
-        .summary
-        .warnings
-        .iter()
-        .find(|w| w.starts_with("segments hidden for a while"))
-        .unwrap_or_else(|| panic!("no note: {:?}", r.summary.warnings));
+    let note = note(&r, "segments hidden for a while");
     assert!(
         note.contains(&format!("talus_r (from frame {} to the end)", from + 1)),
         "{note}"
@@ -2624,24 +2620,11 @@ fn a_segment_hidden_to_the_end_comes_to_rest_where_last_seen() {
 #[test]
 fn a_foot_seen_only_after_the_start_is_posed_as_where_it_appears() {
     let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
-    let p = &mut trial.points;
-    let n = p.labels.len();
     let late = (0.15 * s.truth.rate) as usize;
     let names = ["RHEE", "RTOE"];
-    for name in names {
-        let k = p.index_of(name).unwrap();
-        for f in 0..late {
-            p.residual[f * n + k] = -1.0;
-            p.xyz[f * n + k] = [0.0; 3];
-        }
-    }
+    hide_points(&mut trial, &names, 0..late);
     let r = run(&trial, Some(&st), &Settings::default()).unwrap();
-    let note = r
-        .summary
-        .warnings
-        .iter()
-        .find(|w| w.starts_with("at the start no marker on"))
-        .unwrap_or_else(|| panic!("no note: {:?}", r.summary.warnings));
+    let note = note(&r, "at the start no marker on");
     assert!(note.contains("talus_r (frame "), "{note}");
     for name in names {
         let m = r.model.marker_name.iter().position(|x| x == name).unwrap();

@@ -1672,7 +1672,8 @@ fn simulate(
     }
     let mut paths: Vec<HiddenPath> = Vec::new();
     let mut q_ref_now = q_ref.clone();
-    let mut ik = data.clone();
+    // The return poses' solves' workspace, where there are gaps.
+    let mut ik = (!segment_gaps.is_empty()).then(|| data.clone());
     for f in first..frames {
         let hidden = seen[f] < enough;
         // A path ends where its segment's markers are seen again; those starting at the
@@ -1682,10 +1683,8 @@ fn simulate(
             restore_reference(&q_ref, &mut q_ref_now, &mut cd);
         }
         let starting: Vec<&SegmentGap> = segment_gaps.iter().filter(|g| g.start == f + 1).collect();
-        if !starting.is_empty() {
-            start_paths(
-                &model, &data, &mut ik, &tracked, &traj, &starting, &mut paths,
-            );
+        if let (false, Some(ik)) = (starting.is_empty(), ik.as_mut()) {
+            start_paths(&model, &data, ik, &tracked, &traj, &starting, &mut paths);
         }
         if f > first && !hidden && seen[f - 1] < enough {
             // As at the start: the root from the pelvis markers first (the model may have
@@ -2093,25 +2092,20 @@ pub fn pose_unseen_at_start(
     traj: &Trajectories,
     first: usize,
 ) -> Vec<(usize, usize)> {
-    let nb = model.nbody;
-    let mut seen = vec![false; nb];
-    let mut appears = vec![usize::MAX; nb];
-    for &(m, p, _) in tracked {
-        let at_first = traj.is_valid(first, p);
-        let from = (first..traj.frames).find(|&f| traj.is_valid(f, p));
-        let mut b = Some(model.marker_body[m]);
-        while let Some(body) = b {
-            seen[body] |= at_first;
-            if let Some(f) = from {
-                appears[body] = appears[body].min(f);
-            }
-            b = model.body_parent[body];
-        }
-    }
-    let unseen: Vec<(usize, usize)> = (0..nb)
-        .filter(|&b| model.joint_kind[b] != crate::model::JointKind::Free)
-        .filter(|&b| !seen[b] && appears[b] != usize::MAX)
-        .map(|b| (b, appears[b]))
+    let unseen: Vec<(usize, usize)> = subtree_points(model, tracked)
+        .iter()
+        .enumerate()
+        .filter(|&(b, pts)| {
+            model.joint_kind[b] != crate::model::JointKind::Free
+                && !pts.iter().any(|&p| traj.is_valid(first, p))
+        })
+        .filter_map(|(b, pts)| {
+            let appears = pts
+                .iter()
+                .filter_map(|&p| (first..traj.frames).find(|&f| traj.is_valid(f, p)))
+                .min()?;
+            Some((b, appears))
+        })
         .collect();
     if unseen.is_empty() {
         return unseen;
@@ -2133,6 +2127,20 @@ pub fn pose_unseen_at_start(
     }
     data.qpos.copy_from_slice(&q);
     unseen
+}
+
+/// Per body, the trajectory points of the tracked markers on it and on the segments further
+/// out (its subtree's).
+fn subtree_points(model: &Model, tracked: &[(usize, usize, usize)]) -> Vec<Vec<usize>> {
+    let mut points: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
+    for &(m, p, _) in tracked {
+        let mut b = Some(model.marker_body[m]);
+        while let Some(body) = b {
+            points[body].push(p);
+            b = model.body_parent[body];
+        }
+    }
+    points
 }
 
 /// A segment hidden within the span: no tracked marker on it or on a segment further out is
@@ -2157,17 +2165,9 @@ pub fn hidden_segments(
     seen: &[usize],
     enough: usize,
 ) -> Vec<SegmentGap> {
-    let mut points: Vec<Vec<usize>> = vec![Vec::new(); model.nbody];
-    for &(m, p, _) in tracked {
-        let mut b = Some(model.marker_body[m]);
-        while let Some(body) = b {
-            points[body].push(p);
-            b = model.body_parent[body];
-        }
-    }
     let frames = traj.frames;
     let mut gaps = Vec::new();
-    for (body, pts) in points.iter().enumerate() {
+    for (body, pts) in subtree_points(model, tracked).iter().enumerate() {
         if pts.is_empty() || model.joint_kind[body] == crate::model::JointKind::Free {
             continue;
         }
