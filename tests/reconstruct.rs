@@ -2610,7 +2610,8 @@ fn a_segment_hidden_to_the_end_comes_to_rest_where_last_seen() {
         "ankle: {:.2}° from where last seen ({v0:.2} rad/s there), {off:.2}° from the path's end, {still:.3} rad/s at the end",
         (r.qpos[last][a] - q0).to_degrees()
     );
-    // 0.45° (held toward the initial pose instead: 6.0°, 11.9° from where last seen).
+    // 0.01° (0.45° while the path kept its end acceleration past its end; held toward the
+    // initial pose instead: 6.0°, 11.9° from where last seen).
     assert!(off < 1.5 && still < 0.1, "{off:.2}°, {still:.3} rad/s");
 }
 

@@ -2259,9 +2259,17 @@ enum PathJoint {
 }
 
 /// The cubic Hermite from (p0, m0) at s = 0 to (p1, m1) at s = 1 over `span` seconds, at
-/// s (clamped to [0, 1]): value, first and second time derivatives.
+/// s: value, first and second time derivatives; before its start its start, past its end
+/// its end value and velocity with no acceleration (a hold stays still, with no
+/// feed-forward left over). Not the quintic the markers' targets use
+/// (`signal::derivatives::quintic_hermite`): held to zero acceleration at both ends, the
+/// path bows further from the motion over a gap (the synthetic gait's hidden knee 6.0°
+/// off at worst against 4.8°).
 fn hermite(s: f64, span: f64, p0: f64, m0: f64, p1: f64, m1: f64) -> [f64; 3] {
-    let s = s.clamp(0.0, 1.0);
+    if s >= 1.0 {
+        return [p1, m1, 0.0];
+    }
+    let s = s.max(0.0);
     let (s2, s3) = (s * s, s * s * s);
     let (m0, m1) = (m0 * span, m1 * span);
     let p = (2.0 * s3 - 3.0 * s2 + 1.0) * p0
