@@ -92,6 +92,11 @@ mod cli {
             /// The truth's trunk bends at a thoracic joint too (the throw moves it).
             #[arg(long)]
             thoracic: bool,
+            /// Hide markers over a span of the trial: `LABEL[,LABEL…]@FROM-TO` (seconds from
+            /// the first frame, TO excluded), e.g. `RTIB,RANK,RHEE,RTOE@1.0-1.4` for a
+            /// hidden shank and foot; repeatable.
+            #[arg(long, value_name = "LABELS@FROM-TO")]
+            hide: Vec<String>,
         },
         /// Benchmark: reconstruct the synthetic throw (default and paper models) on one thread
         /// and print real-time factors and the per-step cost breakdown, then one control
@@ -1261,6 +1266,7 @@ mod cli {
                 seed,
                 duration,
                 thoracic,
+                hide,
             } => {
                 let spec = markerspace::synth::SynthSpec {
                     motion: match motion {
@@ -1275,7 +1281,30 @@ mod cli {
                     thoracic,
                     ..Default::default()
                 };
-                let s = markerspace::synth::synthesize(&spec)?;
+                let mut s = markerspace::synth::synthesize(&spec)?;
+                for h in &hide {
+                    let (labels, span) = h.split_once('@').ok_or_else(|| {
+                        format!("--hide {h}: expected LABEL[,LABEL…]@FROM-TO (seconds)")
+                    })?;
+                    let secs = span.split_once('-').and_then(|(a, b)| {
+                        Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?))
+                    });
+                    let p = &mut s.trial.points;
+                    let frames = match secs {
+                        Some((a, b)) if a.is_finite() && b.is_finite() && a >= 0.0 && b > a => {
+                            let at = |t: f64| ((t * p.rate).round() as usize).min(p.frames);
+                            at(a)..at(b)
+                        }
+                        _ => {
+                            return Err(format!(
+                                "--hide {h}: expected FROM-TO in seconds, FROM ≥ 0 and TO > FROM"
+                            ))
+                        }
+                    };
+                    let labels: Vec<&str> = labels.split(',').map(str::trim).collect();
+                    markerspace::synth::occlude(p, &labels, frames)
+                        .map_err(|e| format!("--hide {h}: {e}"))?;
+                }
                 let write_c3d = |c: &c3d::C3d, p: &Path| -> Result<(), String> {
                     let bytes = c3d::write(c).map_err(|e| e.to_string())?;
                     std::fs::write(p, bytes)

@@ -641,3 +641,50 @@ fn batch_pairs_each_trial_with_its_own_static_trial() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `synth --hide LABELS@FROM-TO`: the markers are missing over that span (seconds, TO
+/// excluded) and nowhere else; a bad label or span is refused, naming it.
+#[test]
+fn synth_hides_markers_over_a_span() {
+    let dir = std::env::temp_dir().join(format!("markerspace-hide-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("hidden.c3d").to_string_lossy().into_owned();
+    markerspace_ok(&[
+        "synth",
+        "--motion",
+        "gait",
+        "--out",
+        &out,
+        "--hide",
+        "RHEE,RTOE@0.5-1",
+    ]);
+    let c = markerspace::c3d::read(&std::fs::read(&out).unwrap()).unwrap();
+    let p = &c.points;
+    let hidden = |label: &str| -> Vec<usize> {
+        let k = p.index_of(label).unwrap();
+        (0..p.frames)
+            .filter(|&f| p.residual[f * p.count() + k] < 0.0)
+            .collect()
+    };
+    // 0.5 s to 1 s at 120 Hz: frame indices 60 to 119.
+    assert_eq!(hidden("RHEE"), (60..120).collect::<Vec<_>>());
+    assert_eq!(hidden("RTOE"), (60..120).collect::<Vec<_>>());
+    assert!(hidden("LHEE").is_empty());
+    for (arg, message) in [
+        ("FOO@0-1", "--hide FOO@0-1: no marker 'FOO' to hide"),
+        (
+            "RHEE@1-0.5",
+            "--hide RHEE@1-0.5: expected FROM-TO in seconds",
+        ),
+        ("RHEE", "--hide RHEE: expected LABEL[,LABEL…]@FROM-TO"),
+        ("RHEE@5-6", "--hide RHEE@5-6: frames"),
+    ] {
+        let bad = markerspace(&["synth", "--motion", "gait", "--out", &out, "--hide", arg]);
+        let err = String::from_utf8_lossy(&bad.stderr);
+        assert!(
+            !bad.status.success() && err.contains(message),
+            "{arg}: {err}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -168,15 +168,34 @@ fn synthetic(motion: Motion, noise_mm: f64) -> (markerspace::synth::Synthetic, c
 
 /// Marks the named points missing over `frames` (frame indices), as a C3D does.
 fn hide_points(trial: &mut c3d::C3d, names: &[&str], frames: std::ops::Range<usize>) {
-    let p = &mut trial.points;
-    let n = p.labels.len();
-    for name in names {
-        let k = p.index_of(name).unwrap();
-        for f in frames.clone() {
-            p.residual[f * n + k] = -1.0;
-            p.xyz[f * n + k] = [0.0; 3];
-        }
+    markerspace::synth::occlude(&mut trial.points, names, frames).unwrap();
+}
+
+/// The run's `unmeasured` span of cause `why`, checked against the output files' columns:
+/// its angles are columns of `joint_angles.mot`, its torques of `joint_torques.sto`, both
+/// those of its segments' joints.
+fn unmeasured<'a>(
+    r: &'a markerspace::reconstruct::Reconstruction,
+    why: &str,
+) -> &'a markerspace::reconstruct::Unmeasured {
+    let u = r
+        .summary
+        .unmeasured
+        .iter()
+        .find(|u| u.why == why)
+        .unwrap_or_else(|| panic!("no '{why}' span: {:?}", r.summary.unmeasured));
+    let (angles, _) = markerspace::export::joint_angles(r);
+    let torques = markerspace::export::torque_names(&r.model);
+    let body = |n: &String| r.model.body_name.iter().position(|b| b == n).unwrap();
+    let (mut a, mut t) = (Vec::new(), Vec::new());
+    for b in u.segments.iter().map(body) {
+        a.extend(markerspace::export::joint_angle_names(&r.model, b));
+        t.extend(markerspace::export::joint_torque_names(&r.model, b));
     }
+    assert_eq!((&u.angles, &u.torques), (&a, &t), "{u:?}");
+    assert!(u.angles.iter().all(|n| angles.contains(n)), "{u:?}");
+    assert!(u.torques.iter().all(|n| torques.contains(n)), "{u:?}");
+    u
 }
 
 /// The run's note that starts with `start`.
@@ -1278,6 +1297,13 @@ fn a_subject_hidden_for_a_while_is_posed_again_where_seen() {
         first + from,
         first + from + len - 1
     )) && w.contains("posed again")));
+    // Every joint, the root's too, is not measured there.
+    let u = unmeasured(&r, "subject hidden");
+    assert_eq!(
+        u.frames,
+        [(first + from) as u32, (first + from + len - 1) as u32]
+    );
+    assert_eq!(u.segments, r.model.body_name);
     assert!(sm.rms_mm < 3.0, "RMS {:.2} mm", sm.rms_mm);
     assert!(sm.max_mm < 10.0, "max {:.2} mm", sm.max_mm);
 }
@@ -2555,6 +2581,12 @@ fn a_segment_hidden_for_a_while_follows_a_path_to_where_it_returns() {
     let note = note(&r, "segments hidden for a while");
     let frames = format!("tibia_r (frames {}–{})", back - hide + 1, back);
     assert!(note.contains(&frames), "{note}");
+    // The summary says which columns were not measured, over the hidden frames (the file's
+    // numbering, from 1).
+    let u = unmeasured(&r, "hidden");
+    assert_eq!(u.frames, [(back - hide + 1) as u32, back as u32]);
+    assert_eq!(u.segments, ["tibia_r", "talus_r", "calcaneus_r"]);
+    assert!(u.angles.iter().any(|a| a == "knee_angle_r"), "{u:?}");
     // The worst angle from the truth over the gap, of the knee (a ball joint) and ankle.
     let worst = |joint: &str| {
         let b = r.model.joint_name.iter().position(|x| x == joint).unwrap();
@@ -2592,6 +2624,9 @@ fn a_segment_hidden_to_the_end_comes_to_rest_where_last_seen() {
         note.contains(&format!("talus_r (from frame {} to the end)", from + 1)),
         "{note}"
     );
+    let u = unmeasured(&r, "hidden to the end");
+    assert_eq!(u.frames, [from as u32 + 1, frames as u32]);
+    assert_eq!(u.segments, ["talus_r", "calcaneus_r"]);
     let b = r
         .model
         .joint_name
@@ -2627,6 +2662,14 @@ fn a_foot_seen_only_after_the_start_is_posed_as_where_it_appears() {
     let r = run(&trial, Some(&st), &Settings::default()).unwrap();
     let note = note(&r, "at the start no marker on");
     assert!(note.contains("talus_r (frame "), "{note}");
+    let u = unmeasured(&r, "not yet seen");
+    assert_eq!(u.frames, [1, late as u32]);
+    assert_eq!(u.segments, ["talus_r", "calcaneus_r"]);
+    assert_eq!(u.angles, ["ankle_angle_r", "subtalar_angle_r"]);
+    // The toes carry no marker of the gait's set: never measured.
+    let none = unmeasured(&r, "no marker");
+    assert_eq!(none.segments, ["toes_l", "toes_r"]);
+    assert_eq!(none.frames, [1, s.truth.qpos.len() as u32]);
     for name in names {
         let m = r.model.marker_name.iter().position(|x| x == name).unwrap();
         let t = r.tracked.iter().position(|t| t.0 == m).unwrap();

@@ -636,7 +636,7 @@ function makePlot(el, title, names, columns, unit, colours = names.map((_, i) =>
     label: n,
     stroke: colours[i],
     width: 1.25,
-    dash: n.endsWith('model') ? [6, 3] : n.includes('fill') ? [2, 3] : undefined,
+    dash: n.endsWith('model') ? [6, 3] : n.includes('fill') || n.startsWith('not measured') ? [2, 3] : undefined,
     spanGaps: false,
   }));
   const opts = {
@@ -770,10 +770,55 @@ function drawPlots() {
     return;
   }
   const sel = (id) => [...$(id).selectedOptions].map((o) => o.value);
-  const an = sel('angle-pick');
-  state.plots.angles = makePlot($('plot-angles'), 'joint angles', an, [time, ...an.map((n) => column(r.angles, r.angleNames.length, r.angleNames.indexOf(n), r.frames))], 'deg');
-  const tn = sel('torque-pick');
-  state.plots.torques = makePlot($('plot-torques'), 'joint torques', tn, [time, ...tn.map((n) => column(r.torques, r.torqueNames.length, r.torqueNames.indexOf(n), r.frames))], 'N·m');
+  const ap = coordinatePlot(r, sel('angle-pick'), r.angleNames, r.angles, 'angles');
+  state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
+  const tp = coordinatePlot(r, sel('torque-pick'), r.torqueNames, r.torques, 'torques');
+  state.plots.torques = makePlot($('plot-torques'), 'joint torques', tp.names, [time, ...tp.columns], 'N·m', tp.colours, tp.unlisted);
+}
+
+// Frames (indices from the output's first) where column `name` of the angles or torques
+// (`kind`) was not measured: the summary's `unmeasured` spans (file frame numbers), where no
+// marker on that joint's segment or further out was seen. Null where there are none.
+function unmeasuredMask(r, name, kind) {
+  const spans = r.summary?.unmeasured;
+  if (!Array.isArray(spans)) return null;
+  const first = Number(r.summary.first_frame ?? r.firstFrame ?? 0);
+  let mask = null;
+  for (const s of spans) {
+    if (!Array.isArray(s?.[kind]) || !s[kind].includes(name) || !Array.isArray(s.frames)) continue;
+    mask ??= new Uint8Array(r.frames);
+    const [a, b] = s.frames.map(Number);
+    for (let f = Math.max(0, a - first); f <= Math.min(r.frames - 1, b - first); f++) mask[f] = 1;
+  }
+  return mask;
+}
+
+// The series of an angle or torque plot: each chosen column solid where measured and, where
+// its joint was not (`unmeasuredMask`), dotted in the same colour, joined to the measured
+// samples either side; one legend entry for the dotted ones.
+function coordinatePlot(r, chosen, all, values, kind) {
+  const names = [];
+  const columns = [];
+  const colours = [];
+  const dotted = [];
+  chosen.forEach((n, i) => {
+    const col = column(values, all.length, all.indexOf(n), r.frames);
+    const mask = unmeasuredMask(r, n, kind);
+    const colour = COLOURS[i % COLOURS.length];
+    names.push(n);
+    colours.push(colour);
+    if (!mask) { columns.push(col); return; }
+    const near = (f) => mask[f] || (f > 0 && mask[f - 1]) || (f + 1 < r.frames && mask[f + 1]);
+    columns.push(col.map((v, f) => (mask[f] ? null : v)));
+    dotted.push({ col: col.map((v, f) => (near(f) ? v : null)), colour });
+  });
+  dotted.forEach((d, k) => {
+    names.push(k === 0 ? 'not measured (dotted)' : `not measured ${k + 1}`);
+    columns.push(d.col);
+    colours.push(d.colour);
+  });
+  const unlisted = dotted.map((_, k) => chosen.length + k).slice(1);
+  return { names, columns, colours, unlisted };
 }
 
 let resizeTimer = 0;

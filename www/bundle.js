@@ -127,6 +127,7 @@ export function readBundle(files) {
     model: trc.model,
     errors,
     filled,
+    firstFrame: trc.firstFrame,
     angleNames: mot.names,
     angles: mot.rows,
     torqueNames: sto.names,

@@ -228,6 +228,44 @@ fn lab_from_opensim(up: [f64; 3]) -> UnitQuaternion<f64> {
     })
 }
 
+/// The pelvis' columns in `joint_angles.mot`: its rotations, then its translations.
+const PELVIS_ANGLES: [&str; 6] = [
+    "pelvis_tilt",
+    "pelvis_list",
+    "pelvis_rotation",
+    "pelvis_tx",
+    "pelvis_ty",
+    "pelvis_tz",
+];
+
+/// Body `b`'s joint's columns in `joint_angles.mot` (OpenSim coordinate names; a ball joint
+/// without three named coordinates has none).
+pub fn joint_angle_names(model: &Model, b: usize) -> Vec<String> {
+    match model.joint_kind[b] {
+        JointKind::Free => PELVIS_ANGLES.map(String::from).to_vec(),
+        JointKind::Ball if model.ball_coordinates[b].len() == 3 => model.ball_coordinates[b]
+            .iter()
+            .map(|c| c.name.clone())
+            .collect(),
+        JointKind::Ball => Vec::new(),
+        JointKind::Hinge => vec![model.joint_name[b].clone()],
+    }
+}
+
+/// Body `b`'s joint's columns in `joint_torques.sto` ([`torque_names`]).
+pub fn joint_torque_names(model: &Model, b: usize) -> Vec<String> {
+    let n = &model.joint_name[b];
+    match model.joint_kind[b] {
+        JointKind::Free => ["Fx_force", "Fy_force", "Fz_force"]
+            .into_iter()
+            .chain(["Mx_moment", "My_moment", "Mz_moment"])
+            .map(|a| format!("{n}_{a}"))
+            .collect(),
+        JointKind::Ball => ["x", "y", "z"].map(|a| format!("{n}_{a}_moment")).to_vec(),
+        JointKind::Hinge => vec![format!("{n}_moment")],
+    }
+}
+
 /// Joint angle columns (OpenSim coordinate names; degrees, pelvis translations in m) for
 /// one frame.
 fn angles(
@@ -242,6 +280,7 @@ fn angles(
     let quat = |v: &[f64]| UnitQuaternion::from_quaternion(Quaternion::new(v[0], v[1], v[2], v[3]));
     for b in 0..model.nbody {
         let a = model.qpos_adr[b];
+        names.extend(joint_angle_names(model, b));
         match model.joint_kind[b] {
             JointKind::Free => {
                 // Pelvis in OpenSim's ground (Y up): tilt (Z), list (X), rotation (Y), then
@@ -250,32 +289,17 @@ fn angles(
                 let c = r.into_inner().coords;
                 let e = ball_angles(&pelvis_coordinates(), [c.w, c.x, c.y, c.z]);
                 let p = lab.inverse() * Vector3::new(q[a], q[a + 1], q[a + 2]);
-                for (n, v) in [
-                    ("pelvis_tilt", e[0].to_degrees()),
-                    ("pelvis_list", e[1].to_degrees()),
-                    ("pelvis_rotation", e[2].to_degrees()),
-                    ("pelvis_tx", p.x),
-                    ("pelvis_ty", p.y),
-                    ("pelvis_tz", p.z),
-                ] {
-                    names.push(n.into());
-                    values.push(v);
-                }
+                values.extend(e.map(f64::to_degrees));
+                values.extend([p.x, p.y, p.z]);
             }
             JointKind::Ball => {
                 let coords = &model.ball_coordinates[b];
                 if coords.len() == 3 {
                     let e = ball_angles(coords, [q[a], q[a + 1], q[a + 2], q[a + 3]]);
-                    for (c, v) in coords.iter().zip(e) {
-                        names.push(c.name.clone());
-                        values.push(v.to_degrees());
-                    }
+                    values.extend(e.map(f64::to_degrees));
                 }
             }
-            JointKind::Hinge => {
-                names.push(model.joint_name[b].clone());
-                values.push(q[a].to_degrees());
-            }
+            JointKind::Hinge => values.push(q[a].to_degrees()),
         }
     }
 }
@@ -464,19 +488,9 @@ pub fn write_mot(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
 /// (about the child frame's axes); the root's residual `pelvis_F<x|y|z>_force` (lab axes, N)
 /// and `pelvis_M<x|y|z>_moment` (pelvis axes, N·m).
 pub fn torque_names(model: &Model) -> Vec<String> {
-    let mut out = Vec::with_capacity(model.nv);
-    for b in 0..model.nbody {
-        let n = &model.joint_name[b];
-        match model.joint_kind[b] {
-            JointKind::Free => {
-                out.extend(["x", "y", "z"].map(|a| format!("{n}_F{a}_force")));
-                out.extend(["x", "y", "z"].map(|a| format!("{n}_M{a}_moment")));
-            }
-            JointKind::Ball => out.extend(["x", "y", "z"].map(|a| format!("{n}_{a}_moment"))),
-            JointKind::Hinge => out.push(format!("{n}_moment")),
-        }
-    }
-    out
+    (0..model.nbody)
+        .flat_map(|b| joint_torque_names(model, b))
+        .collect()
 }
 
 /// `joint_torques.sto` (N·m; the root's residual forces in N).

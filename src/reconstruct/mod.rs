@@ -546,6 +546,33 @@ pub struct Summary {
     /// rigid segment can carry its markers, against the reconstruction's error there
     /// ([`SegmentFloor`]), the highest first.
     pub rigid_floor: Vec<SegmentFloor>,
+    /// The output's first frame (the file's numbering).
+    pub first_frame: u32,
+    /// Where segments' joints were not measured, by cause and span ([`Unmeasured`]); the
+    /// page draws those spans of the angle and torque plots dotted.
+    pub unmeasured: Vec<Unmeasured>,
+}
+
+/// Frames where some segments' joint coordinates were not measured: no tracked marker on
+/// those segments or further out was seen, so their angles and torques there come from what
+/// the reconstruction assumed, not from the markers ([`Summary::unmeasured`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Unmeasured {
+    /// What the joints did there: `no marker` (no tracked marker on the segments or further
+    /// out in the whole trial: held at the initial pose), `not yet seen` (held at the pose
+    /// solved where their markers first appear), `hidden` (a smooth path from the pose where
+    /// last seen to the one where seen again), `hidden to the end` (come to rest),
+    /// `subject hidden` (too few markers seen to hold the model: every joint follows the
+    /// few seen, and the model is posed again where they return).
+    pub why: &'static str,
+    /// First and last frame (the file's numbering, as `markers.trc`).
+    pub frames: [u32; 2],
+    /// The segments (model bodies) whose joints (to their parents) those are.
+    pub segments: Vec<String>,
+    /// Their columns in `joint_angles.mot`.
+    pub angles: Vec<String>,
+    /// Their columns in `joint_torques.sto`.
+    pub torques: Vec<String>,
 }
 
 /// The soft-tissue floor of one segment's tracked markers ([`segment_floors`]).
@@ -1670,6 +1697,16 @@ fn simulate(
             traj.first_frame,
         ));
     }
+    let unmeasured = unmeasured_spans(
+        &model,
+        &tracked,
+        first,
+        traj.frames,
+        traj.first_frame,
+        &unseen,
+        &segment_gaps,
+        &lost,
+    );
     let mut paths: Vec<HiddenPath> = Vec::new();
     let mut q_ref_now = q_ref.clone();
     // The return poses' solves' workspace, where there are gaps.
@@ -1922,6 +1959,7 @@ fn simulate(
         &single_support,
     );
     summary.mass_from_platforms = platform_mass;
+    summary.unmeasured = unmeasured;
     summary.rigid_floor = segment_floors(&model, &tracked, &out, &traj, first);
     let over: Vec<String> = summary
         .rigid_floor
@@ -2225,6 +2263,75 @@ fn describe_hidden_segments(model: &Model, gaps: &[SegmentGap], first_frame: u32
             String::new()
         }
     )
+}
+
+/// [`Summary::unmeasured`]: the segments no tracked marker is on (nor further out), those
+/// not yet seen at the start (`unseen`: [`pose_unseen_at_start`]'s), those hidden for a
+/// while (`gaps`), and the spans where the subject is hidden (`lost`, ends exclusive), in
+/// that order. Frame indices into the trajectories (`frames` of them from `first`);
+/// `first_frame` numbers them as the file does.
+#[allow(clippy::too_many_arguments)]
+fn unmeasured_spans(
+    model: &Model,
+    tracked: &[(usize, usize, usize)],
+    first: usize,
+    frames: usize,
+    first_frame: u32,
+    unseen: &[(usize, usize)],
+    gaps: &[SegmentGap],
+    lost: &[(usize, usize)],
+) -> Vec<Unmeasured> {
+    let entry = |why: &'static str, a: usize, b: usize, bodies: &[usize]| Unmeasured {
+        why,
+        frames: [first_frame + a as u32, first_frame + b as u32],
+        segments: bodies.iter().map(|&u| model.body_name[u].clone()).collect(),
+        angles: bodies
+            .iter()
+            .flat_map(|&u| crate::export::joint_angle_names(model, u))
+            .collect(),
+        torques: bodies
+            .iter()
+            .flat_map(|&u| crate::export::joint_torque_names(model, u))
+            .collect(),
+    };
+    let mut out = Vec::new();
+    let last = frames.saturating_sub(1);
+    let none: Vec<usize> = subtree_points(model, tracked)
+        .iter()
+        .enumerate()
+        .filter(|&(b, pts)| pts.is_empty() && model.joint_kind[b] != crate::model::JointKind::Free)
+        .map(|(b, _)| b)
+        .collect();
+    if !none.is_empty() {
+        out.push(entry("no marker", first, last, &none));
+    }
+    let mut at: Vec<usize> = unseen.iter().map(|u| u.1).collect();
+    at.sort_unstable();
+    at.dedup();
+    for g in at {
+        let bodies: Vec<usize> = unseen.iter().filter(|u| u.1 == g).map(|u| u.0).collect();
+        out.push(entry("not yet seen", first, g - 1, &bodies));
+    }
+    let mut spans: Vec<(usize, Option<usize>)> = gaps.iter().map(|g| (g.start, g.ret)).collect();
+    spans.sort_unstable();
+    spans.dedup();
+    for (start, ret) in spans {
+        let bodies: Vec<usize> = gaps
+            .iter()
+            .filter(|g| g.start == start && g.ret == ret)
+            .map(|g| g.body)
+            .collect();
+        let (why, b) = match ret {
+            Some(r) => ("hidden", r - 1),
+            None => ("hidden to the end", last),
+        };
+        out.push(entry(why, start, b, &bodies));
+    }
+    let all: Vec<usize> = (0..model.nbody).collect();
+    for &(a, b) in lost {
+        out.push(entry("subject hidden", a, b - 1, &all));
+    }
+    out
 }
 
 /// How long a segment hidden to the end takes to come to rest, s ([`HiddenPath`]).
@@ -2974,6 +3081,8 @@ fn summarise(
         mass_from_platforms: None,
         range_excursions: Vec::new(),
         rigid_floor: Vec::new(),
+        first_frame: traj.first_frame + first as u32,
+        unmeasured: Vec::new(),
     }
 }
 

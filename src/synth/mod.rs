@@ -515,6 +515,37 @@ fn capture(
     C3d::new(points, Analog::none(rate))
 }
 
+/// An occlusion: the markers `labels` missing from frame `frames.start` to the one before
+/// `frames.end` (a limb hidden behind the body, a subject walking out of view), as a C3D
+/// marks them (residual −1, coordinates 0). An unknown label or a span outside the trial
+/// is an error naming it.
+pub fn occlude(
+    points: &mut Points,
+    labels: &[&str],
+    frames: std::ops::Range<usize>,
+) -> Result<(), String> {
+    if frames.start >= frames.end || frames.end > points.frames {
+        return Err(format!(
+            "frames {}..{}: expected a span within the trial's {} frames",
+            frames.start, frames.end, points.frames
+        ));
+    }
+    let n = points.count();
+    for label in labels {
+        let k = points.index_of(label).ok_or_else(|| {
+            format!(
+                "no marker '{label}' to hide (the trial has {})",
+                points.labels.join(", ")
+            )
+        })?;
+        for f in frames.clone() {
+            points.residual[f * n + k] = -1.0;
+            points.xyz[f * n + k] = [0.0; 3];
+        }
+    }
+    Ok(())
+}
+
 /// The script repeated to `duration` (s): after each repetition every channel returns to its
 /// first key in 1 s, then the keys repeat. A duration within the script cuts it short.
 fn repeated(script: Script, duration: f64) -> Script {

@@ -1,6 +1,7 @@
 // The browser app end to end, in Debian's Chromium (WebGL2 fallback: no WebGPU flag): the
 // demo runs on load and meets the synthetic accuracy bound; a real Vicon trial with its
-// static trial fills the marker table with finite errors; a damaged file shows the reader's
+// static trial fills the marker table with finite errors; a synthetic gait with a hidden shank
+// draws its joints dotted where they were not measured; a damaged file shows the reader's
 // message and the next file works; the main thread keeps running during a reconstruction;
 // Cancel stops a run at once; the exported bundle opens again without recomputing; keys move
 // the time cursor; nothing leaves the origin. Prints the in-browser benchmark (the 10 s
@@ -8,6 +9,7 @@
 import { after, afterEach, before, describe, test } from 'node:test';
 import assert from 'node:assert/strict';
 import { existsSync, readFileSync, writeFileSync } from 'node:fs';
+import { execFileSync } from 'node:child_process';
 import { foreignRequests, launch, openPage, shots, startServer, root } from './harness.mjs';
 
 const shared = `${root}../shared/c3d`;
@@ -115,6 +117,66 @@ describe('the browser app', () => {
     }
     await page.screenshot({ path: `${shots}/app-pig-gait.png` });
     assert.deepEqual(problems, []);
+    await page.close();
+  });
+
+  // The native CLI that `npm test` builds before these tests (cargo test), for a synthetic
+  // gait with a hidden shank.
+  const cli = `${root}target/debug/markerspace`;
+  test('a hidden shank\'s joints are drawn dotted where they were not measured', { timeout: 180_000, skip: !existsSync(cli) && 'no target/debug/markerspace (cargo build)' }, async () => {
+    const trial = `${shots}/hidden-shank.c3d`;
+    const stat = `${shots}/hidden-shank-static.c3d`;
+    // 0.8 s to 1.2 s: frames 97–144 of the file (index 96 to 143), 48 frames.
+    execFileSync(cli, ['synth', '--motion', 'gait', '--out', trial, '--static-out', stat, '--hide', 'RTIB,RANK,RHEE,RTOE@0.8-1.2'], { stdio: 'pipe' });
+    const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
+    await page.evaluate(() => window.markerspace.ready());
+    await page.getByTestId('file-input').setInputFiles([trial, stat]);
+    await summaryRms(page);
+    const spans = await page.evaluate(() => window.markerspace.state.results.summary.unmeasured);
+    const hidden = spans.find((s) => s.why === 'hidden');
+    assert.ok(hidden, JSON.stringify(spans));
+    assert.deepEqual(hidden.frames, [97, 144]);
+    assert.ok(hidden.segments.includes('tibia_r') && hidden.angles.includes('knee_angle_r') && hidden.torques.includes('knee_r_z_moment'), JSON.stringify(hidden));
+    // What the angle and torque plots draw: each series' label, its points, and the file
+    // frames of its first and last.
+    const plotted = async (p) => {
+      await p.getByTestId('angle-pick').selectOption(['knee_angle_l', 'knee_angle_r']);
+      await p.getByTestId('torque-pick').selectOption(['knee_r_z_moment']);
+      return p.evaluate(() => {
+        const { state } = window.markerspace;
+        const first = state.results.summary.first_frame;
+        const of = (u) => u.series.slice(1).map((x, i) => {
+          const d = u.data[i + 1];
+          const at = d.map((v, f) => (v === null ? null : f + first)).filter((f) => f !== null);
+          return { label: x.label, points: at.length, from: at[0], to: at[at.length - 1] };
+        });
+        return { angles: of(state.plots.angles), torques: of(state.plots.torques), frames: state.results.frames };
+      });
+    };
+    const drawn = await plotted(page);
+    const [left, right, dotted] = drawn.angles;
+    assert.equal(drawn.angles.length, 3, JSON.stringify(drawn.angles));
+    // The left knee was seen throughout: every frame solid.
+    assert.deepEqual([left.label, left.points], ['knee_angle_l', drawn.frames]);
+    // The right knee: solid but for the 48 hidden frames, which are dotted (and joined to the
+    // solid samples either side).
+    assert.deepEqual([right.label, right.points], ['knee_angle_r', drawn.frames - 48]);
+    assert.deepEqual([dotted.label, dotted.points, dotted.from, dotted.to], ['not measured (dotted)', 50, 96, 145]);
+    assert.deepEqual(drawn.torques.map((t) => [t.label, t.points]), [['knee_r_z_moment', drawn.frames - 48], ['not measured (dotted)', 50]]);
+    await page.screenshot({ path: `${shots}/app-hidden-shank.png` });
+    // The saved bundle, reopened, draws the same.
+    await page.getByTestId('export').click();
+    const [download] = await Promise.all([page.waitForEvent('download'), page.getByTestId('export-zip').click()]);
+    const zip = `${shots}/hidden-shank.zip`;
+    await download.saveAs(zip);
+    const fresh = await openPage(browser, `${server.url}?nodemo`);
+    await fresh.page.evaluate(() => window.markerspace.ready());
+    await fresh.page.getByTestId('file-input').setInputFiles([zip]);
+    await summaryRms(fresh.page);
+    assert.deepEqual(await plotted(fresh.page), drawn);
+    assert.deepEqual(problems, []);
+    assert.deepEqual(fresh.problems, []);
+    await fresh.page.close();
     await page.close();
   });
 
