@@ -1138,6 +1138,7 @@ mod cli {
             ),
             ("joint_torques.sto", io(export::write_sto)),
             ("joint_powers.sto", io(export::write_powers_sto)),
+            ("gait_cycles.csv", io(export::write_gait_cycles_csv)),
             (
                 "markers.trc",
                 Box::new(move |b| {

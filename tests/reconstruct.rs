@@ -2780,3 +2780,91 @@ fn only_the_markers_are_conditioned() {
         }
     }
 }
+
+/// The shared gait trials' events give each foot's strides (from a foot strike to the same
+/// foot's next, with its foot off between), and over them our knee flexion has the clinical
+/// curve's shape, with its swing peak where Vicon Plug-in Gait's own knee angle (in the same
+/// file) has it; `gait_cycles.csv` holds 101 points per stride.
+#[test]
+fn gait_events_give_each_foot_s_strides_and_the_knee_s_clinical_curve() {
+    use markerspace::reconstruct::cycles::{normalise_to_cycle, CYCLE_POINTS};
+    for (trial, stat, strides) in [
+        ("pig_gait.c3d", "pig_static.c3d", [2, 3]),
+        ("cp_gait.c3d", "cp_static.c3d", [3, 3]),
+    ] {
+        let (t, st) = (
+            common::read_shared_c3d(trial),
+            common::read_shared_c3d(stat),
+        );
+        let r = run(&t, Some(&st), &Settings::default()).unwrap();
+        let cycles = &r.summary.gait_cycles;
+        for (side, n) in ["left", "right"].iter().zip(strides) {
+            assert_eq!(
+                cycles.iter().filter(|c| c.side == *side).count(),
+                n,
+                "{trial} {side}: {cycles:?}"
+            );
+        }
+        let (names, rows) = markerspace::export::joint_angles(&r);
+        let p = &t.points;
+        let t0 = r.time[0];
+        for c in cycles {
+            // Each stride's events are the file's: frames of its strikes, and a foot off.
+            for f in c.frames {
+                assert!(
+                    t.events.iter().any(|e| e.frame == i64::from(f)
+                        && e.label == "Foot Strike"
+                        && e.context.eq_ignore_ascii_case(&c.side)),
+                    "{trial}: {c:?}"
+                );
+            }
+            let off = c.foot_off_percent.expect("a foot off in each stride");
+            assert!((55.0..68.0).contains(&off), "{trial}: {c:?}");
+            let s = if c.side == "left" { "l" } else { "r" };
+            let k = names
+                .iter()
+                .position(|n| *n == format!("knee_angle_{s}"))
+                .unwrap();
+            let ours = normalise_to_cycle(
+                &rows.iter().map(|row| row[k]).collect::<Vec<_>>(),
+                t0,
+                r.rate,
+                c,
+            );
+            let label = format!("{}KneeAngles", s.to_uppercase());
+            let v = p.index_of(&label).unwrap();
+            let theirs: Vec<f64> = (0..r.time.len())
+                .map(|f| {
+                    let at = f + (r.first_frame - p.first_frame) as usize;
+                    f64::from(p.xyz[at * p.count() + v][0])
+                })
+                .collect();
+            let theirs = normalise_to_cycle(&theirs, t0, r.rate, c);
+            let peak = |v: &[f64]| {
+                (0..CYCLE_POINTS)
+                    .max_by(|&a, &b| v[a].total_cmp(&v[b]))
+                    .unwrap()
+            };
+            let (ours_at, theirs_at) = (peak(&ours), peak(&theirs));
+            println!(
+                "{trial} {} stride at {:.2} s: foot off {off:.0} %, knee peak {:.0}° at {ours_at} % (Plug-in Gait {:.0}° at {theirs_at} %)",
+                c.side, c.start_s, ours[ours_at], theirs[theirs_at]
+            );
+            // The swing peak after foot off, at 40-75°, within 3 % of the stride of Vicon's.
+            assert!(
+                (off as usize..90).contains(&ours_at) && (40.0..75.0).contains(&ours[ours_at]),
+                "{trial}: {c:?} peak {:.0}° at {ours_at} %",
+                ours[ours_at]
+            );
+            assert!(
+                ours_at.abs_diff(theirs_at) <= 3,
+                "{trial}: {ours_at} against {theirs_at} %"
+            );
+        }
+        let mut csv = Vec::new();
+        markerspace::export::write_gait_cycles_csv(&r, &mut csv).unwrap();
+        let csv = String::from_utf8(csv).unwrap();
+        assert_eq!(csv.lines().count(), 1 + CYCLE_POINTS * cycles.len());
+        assert!(csv.starts_with("side,cycle,start_s,percent,pelvis_tilt,"));
+    }
+}

@@ -511,6 +511,48 @@ pub fn write_sto(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
     Ok(())
 }
 
+/// `gait_cycles.csv`: every joint angle (deg; pelvis translations m) and torque (N·m; the
+/// root's residual forces N) over each stride of the trial's gait events
+/// ([`crate::reconstruct::cycles`]), at 0, 1, …, 100 % of it — the clinical gait plot's
+/// curves. Columns `side,cycle,start_s,percent`, then `joint_angles.mot`'s and
+/// `joint_torques.sto`'s; a side's cycles numbered from 1. Header only where the trial has
+/// no stride.
+pub fn write_gait_cycles_csv(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
+    use crate::reconstruct::cycles::{normalise_to_cycle, CYCLE_POINTS};
+    let (angle_names, angle_rows) = joint_angles(r);
+    let torque_names = torque_names(&r.model);
+    writeln!(
+        out,
+        "side,cycle,start_s,percent,{},{}",
+        angle_names.join(","),
+        torque_names.join(",")
+    )?;
+    let t_first = r.time.first().copied().unwrap_or(0.0);
+    let column =
+        |rows: &[Vec<f64>], k: usize| -> Vec<f64> { rows.iter().map(|row| row[k]).collect() };
+    let mut count = std::collections::BTreeMap::new();
+    for c in &r.summary.gait_cycles {
+        let n = count.entry(c.side.as_str()).or_insert(0);
+        *n += 1;
+        let curves: Vec<Vec<f64>> = (0..angle_names.len())
+            .map(|k| column(&angle_rows, k))
+            .chain((0..torque_names.len()).map(|k| column(&r.torque, k)))
+            .map(|v| normalise_to_cycle(&v, t_first, r.rate, c))
+            .collect();
+        for p in 0..CYCLE_POINTS {
+            let v: Vec<String> = curves.iter().map(|c| Fixed(c[p], 6).to_string()).collect();
+            writeln!(
+                out,
+                "{},{n},{},{p},{}",
+                c.side,
+                Fixed(c.start_s, 6),
+                v.join(",")
+            )?;
+        }
+    }
+    Ok(())
+}
+
 /// Joint power names and the DOFs each sums: every joint but the root, `<joint>_power`.
 pub fn power_names(model: &Model) -> Vec<(String, std::ops::Range<usize>)> {
     (0..model.nbody)

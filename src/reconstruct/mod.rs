@@ -4,6 +4,7 @@
 //! marker-space torques and integrate the forward dynamics; detect divergence; report per
 //! frame q, q̇, q̈, Γ, model markers and errors, and a summary.
 
+pub mod cycles;
 pub mod ground;
 
 use crate::c3d::C3d;
@@ -551,6 +552,11 @@ pub struct Summary {
     /// Where segments' joints were not measured, by cause and span ([`Unmeasured`]); the
     /// page draws those spans of the angle and torque plots dotted.
     pub unmeasured: Vec<Unmeasured>,
+    /// The trial's events within the reconstructed span, on the output's time axis.
+    pub events: Vec<cycles::TrialEvent>,
+    /// Each foot's strides between its strike events ([`cycles::gait_cycles`]):
+    /// `gait_cycles.csv` and the page's gait-cycle plots.
+    pub gait_cycles: Vec<cycles::GaitCycle>,
 }
 
 /// Frames where some segments' joint coordinates were not measured: no tracked marker on
@@ -1960,6 +1966,16 @@ fn simulate(
     );
     summary.mass_from_platforms = platform_mass;
     summary.unmeasured = unmeasured;
+    summary.events = cycles::trial_events(
+        &trial.events,
+        traj.rate,
+        traj.first_frame,
+        (
+            first as f64 / traj.rate,
+            (traj.frames - 1) as f64 / traj.rate,
+        ),
+    );
+    summary.gait_cycles = cycles::gait_cycles(&summary.events, traj.rate, traj.first_frame);
     summary.rigid_floor = segment_floors(&model, &tracked, &out, &traj, first);
     let over: Vec<String> = summary
         .rigid_floor
@@ -3083,6 +3099,8 @@ fn summarise(
         rigid_floor: Vec::new(),
         first_frame: traj.first_frame + first as u32,
         unmeasured: Vec::new(),
+        events: Vec::new(),
+        gait_cycles: Vec::new(),
     }
 }
 

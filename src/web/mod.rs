@@ -779,7 +779,7 @@ impl Results {
     }
     /// The reconstruction's files, `{ name: text }`: summary.json, qpos.csv,
     /// joint_angles.mot, joint_velocities.mot, joint_accelerations.mot, joint_torques.sto,
-    /// joint_powers.sto, markers.trc, model.xml, settings.json, bodies.csv, skeleton.json —
+    /// joint_powers.sto, gait_cycles.csv (where the trial has strides), markers.trc, model.xml, settings.json, bodies.csv, skeleton.json —
     /// and `results.c3d`, a Uint8Array (the trial's C3D with the results as points).
     pub fn files(&self) -> Result<JsValue, JsError> {
         use crate::export;
@@ -816,6 +816,12 @@ impl Results {
             "joint_powers.sto",
             text(&|b| export::write_powers_sto(&self.r, b))?,
         )?;
+        if !self.r.summary.gait_cycles.is_empty() {
+            put(
+                "gait_cycles.csv",
+                text(&|b| export::write_gait_cycles_csv(&self.r, b))?,
+            )?;
+        }
         put(
             "markers.trc",
             text(&|b| export::write_trc(&self.r, "markers.trc", b))?,

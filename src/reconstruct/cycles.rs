@@ -1,0 +1,278 @@
+//! Gait cycles from the trial's events: each side's strides from one foot strike to the
+//! next of the same foot, with the foot off between, and curves normalised to 0–100 % of a
+//! stride (the clinical gait plot's x axis).
+
+use crate::c3d::Event;
+use serde::Serialize;
+
+/// A stride shorter than this (s) is not one: two strike events of a foot this close are a
+/// double entry.
+pub const MIN_STRIDE_S: f64 = 0.2;
+/// A stride longer than this (s) is not one (the foot stood, or strikes are missing between).
+pub const MAX_STRIDE_S: f64 = 5.0;
+/// Points of a normalised cycle: 0, 1, …, 100 % of the stride.
+pub const CYCLE_POINTS: usize = 101;
+
+/// An event of the reconstructed span, on the output's time axis.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrialEvent {
+    /// `left`, `right` or `general` (the file's context, lower case; others as given).
+    pub side: String,
+    /// What the file calls it (`Foot Strike`, `Foot Off`, …).
+    pub label: String,
+    /// `strike`, `off` or `other`: what [`gait_cycles`] reads it as.
+    pub kind: &'static str,
+    /// Seconds from the output's first frame.
+    pub time_s: f64,
+    /// The nearest frame (the file's numbering).
+    pub frame: u32,
+}
+
+/// One stride of one foot: from its strike to its next (the file's events).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GaitCycle {
+    /// `left` or `right`.
+    pub side: String,
+    /// The strike that starts it (s from the output's first frame).
+    pub start_s: f64,
+    /// The same foot's next strike, which ends it.
+    pub end_s: f64,
+    /// That foot's foot off between them, where the file has one.
+    pub foot_off_s: Option<f64>,
+    /// The foot off as a percentage of the stride.
+    pub foot_off_percent: Option<f64>,
+    /// The frames nearest its strikes (the file's numbering).
+    pub frames: [u32; 2],
+}
+
+/// A label read as a foot strike or a foot off (Vicon's `Foot Strike` / `Foot Off`, and the
+/// names other programs give them: heel strike, initial contact, toe off; any case, any
+/// spacing).
+pub fn event_kind(label: &str) -> &'static str {
+    let n: String = label
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric())
+        .map(|c| c.to_ascii_lowercase())
+        .collect();
+    match n.as_str() {
+        "footstrike" | "heelstrike" | "initialcontact" | "footcontact" | "fs" | "hs" | "ic" => {
+            "strike"
+        }
+        "footoff" | "toeoff" | "footlift" | "fo" | "to" => "off",
+        _ => "other",
+    }
+}
+
+/// The side an event's context names: `left`, `right`, `general`, or the context itself.
+fn side_of(context: &str) -> String {
+    match context.trim().to_ascii_lowercase().as_str() {
+        "left" | "l" => "left".into(),
+        "right" | "r" => "right".into(),
+        "general" | "" => "general".into(),
+        other => other.into(),
+    }
+}
+
+/// The file's events within the reconstructed span `span_s` (first and last frame's times),
+/// on the output's time axis, where the file's frame `origin_frame` is at t = 0 (the
+/// trajectories' first) and frames are `rate` Hz apart. Event times count from the file's
+/// frame 1 (as C3D's EVENT:TIMES do); events whose time is not finite, or outside the span
+/// by more than half a frame, are left out. Sorted by time.
+pub fn trial_events(
+    events: &[Event],
+    rate: f64,
+    origin_frame: u32,
+    span_s: (f64, f64),
+) -> Vec<TrialEvent> {
+    let (first, last) = span_s;
+    if !(rate.is_finite() && rate > 0.0 && first.is_finite() && last >= first) {
+        return Vec::new();
+    }
+    let t0 = (f64::from(origin_frame) - 1.0) / rate;
+    let slack = 0.5 / rate;
+    let mut out: Vec<TrialEvent> = events
+        .iter()
+        .filter(|e| e.time.is_finite())
+        .map(|e| (e, e.time - t0))
+        .filter(|&(_, t)| t >= first - slack && t <= last + slack)
+        .map(|(e, t)| {
+            let t = t.clamp(first, last);
+            TrialEvent {
+                side: side_of(&e.context),
+                label: e.label.clone(),
+                kind: event_kind(&e.label),
+                time_s: t,
+                frame: origin_frame + (t * rate).round() as u32,
+            }
+        })
+        .collect();
+    out.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+    out
+}
+
+/// Each side's strides ([`GaitCycle`]): consecutive strikes of the same foot between
+/// [`MIN_STRIDE_S`] and [`MAX_STRIDE_S`] apart, with that foot's first foot off between
+/// them; left ones first, then right, each by time.
+pub fn gait_cycles(events: &[TrialEvent], rate: f64, origin_frame: u32) -> Vec<GaitCycle> {
+    let mut out = Vec::new();
+    for side in ["left", "right"] {
+        let strikes: Vec<f64> = events
+            .iter()
+            .filter(|e| e.side == side && e.kind == "strike")
+            .map(|e| e.time_s)
+            .collect();
+        for w in strikes.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if !(MIN_STRIDE_S..=MAX_STRIDE_S).contains(&(b - a)) {
+                continue;
+            }
+            let off = events
+                .iter()
+                .find(|e| e.side == side && e.kind == "off" && e.time_s > a && e.time_s < b)
+                .map(|e| e.time_s);
+            let frame = |t: f64| origin_frame + (t * rate).round() as u32;
+            out.push(GaitCycle {
+                side: side.into(),
+                start_s: a,
+                end_s: b,
+                foot_off_s: off,
+                foot_off_percent: off.map(|o| 100.0 * (o - a) / (b - a)),
+                frames: [frame(a), frame(b)],
+            });
+        }
+    }
+    out
+}
+
+/// `values` (one per frame at `rate` Hz, the first at `t_first` s) over `cycle`, at
+/// [`CYCLE_POINTS`] evenly spaced percentages of it, linearly interpolated between frames
+/// (NaN where a neighbouring frame is).
+pub fn normalise_to_cycle(values: &[f64], t_first: f64, rate: f64, cycle: &GaitCycle) -> Vec<f64> {
+    (0..CYCLE_POINTS)
+        .map(|k| {
+            let t = cycle.start_s + (cycle.end_s - cycle.start_s) * k as f64 / 100.0;
+            let x = (t - t_first) * rate;
+            if values.is_empty() || !x.is_finite() {
+                return f64::NAN;
+            }
+            let x = x.clamp(0.0, (values.len() - 1) as f64);
+            let i = (x.floor() as usize).min(values.len() - 1);
+            let j = (i + 1).min(values.len() - 1);
+            let s = x - i as f64;
+            values[i] * (1.0 - s) + values[j] * s
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn event(context: &str, label: &str, time: f64) -> Event {
+        Event {
+            context: context.into(),
+            label: label.into(),
+            time,
+            frame: 0,
+            subject: String::new(),
+            description: String::new(),
+        }
+    }
+
+    #[test]
+    fn labels_other_programs_use_are_read_as_strikes_and_offs() {
+        for l in [
+            "Foot Strike",
+            "foot_strike",
+            "Heel Strike",
+            "IC",
+            "Initial Contact",
+        ] {
+            assert_eq!(event_kind(l), "strike", "{l}");
+        }
+        for l in ["Foot Off", "Toe Off", "TO", "toe-off"] {
+            assert_eq!(event_kind(l), "off", "{l}");
+        }
+        assert_eq!(event_kind("Event"), "other");
+    }
+
+    #[test]
+    fn strides_run_from_a_strike_to_the_same_foot_s_next_with_its_foot_off() {
+        // A file from frame 101 at 100 Hz (t = 0 there): its times count from frame 1, so
+        // t = 0 is the file's 1.00 s; 300 frames, to 2.99 s.
+        let ev = [
+            event("Left", "Foot Strike", 1.10),
+            event("Right", "Foot Off", 1.20),
+            event("Right", "Foot Strike", 1.60),
+            event("Left", "Foot Off", 1.75),
+            event("Left", "Foot Strike", 2.10),
+            event("Right", "Foot Off", 2.22),
+            event("Left", "Foot Off", 2.74),
+            event("Right", "Foot Strike", 2.62),
+            event("Left", "Foot Strike", 3.12),
+            // Outside the span, and a time that is no time.
+            event("Left", "Foot Strike", 4.5),
+            event("Left", "Foot Strike", f64::NAN),
+            event("General", "Event", 1.5),
+        ];
+        let te = trial_events(&ev, 100.0, 101, (0.0, 2.99));
+        assert_eq!(te.len(), 10);
+        assert!(
+            (te[0].time_s - 0.10).abs() < 1e-12 && te[0].frame == 111,
+            "{:?}",
+            te[0]
+        );
+        let c = gait_cycles(&te, 100.0, 101);
+        let got: Vec<(&str, f64, f64, Option<f64>)> = c
+            .iter()
+            .map(|c| (c.side.as_str(), c.start_s, c.end_s, c.foot_off_percent))
+            .collect();
+        let near = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert_eq!(got.len(), 3, "{got:?}");
+        assert!(got[0].0 == "left" && near(got[0].1, 0.10) && near(got[0].2, 1.10));
+        assert!(near(got[0].3.unwrap(), 65.0), "{got:?}");
+        assert!(got[1].0 == "left" && near(got[1].3.unwrap(), 100.0 * 0.64 / 1.02));
+        assert!(got[2].0 == "right" && near(got[2].1, 0.60) && near(got[2].2, 1.62));
+        assert!(near(got[2].3.unwrap(), 100.0 * 0.62 / 1.02), "{got:?}");
+        assert_eq!(c[2].frames, [161, 263]);
+    }
+
+    #[test]
+    fn a_double_entry_or_a_long_stand_is_no_stride() {
+        let ev = [
+            event("Right", "Foot Strike", 0.50),
+            event("Right", "Foot Strike", 0.55),
+            event("Right", "Foot Strike", 1.60),
+            event("Right", "Foot Strike", 7.0),
+        ];
+        let te = trial_events(&ev, 100.0, 1, (0.0, 9.99));
+        let c = gait_cycles(&te, 100.0, 1);
+        assert_eq!(c.len(), 1, "{c:?}");
+        assert!((c[0].start_s - 0.55).abs() < 1e-12 && c[0].foot_off_s.is_none());
+        assert!(trial_events(&ev, f64::NAN, 1, (0.0, 9.99)).is_empty());
+        assert!(trial_events(&ev, 100.0, 1, (1.0, 0.0)).is_empty());
+        // A span that starts later leaves out the strides before it.
+        let late = trial_events(&ev, 100.0, 1, (0.52, 9.99));
+        assert_eq!(late.len(), 3);
+    }
+
+    #[test]
+    fn a_curve_over_a_cycle_is_interpolated_at_each_percent() {
+        // A ramp of one unit per frame at 100 Hz from 0.05 s: at p % of a stride from 0.10
+        // to 1.10 s the value is the frame index there, 5 + p.
+        let values: Vec<f64> = (0..300).map(|f| f as f64).collect();
+        let c = GaitCycle {
+            side: "left".into(),
+            start_s: 0.10,
+            end_s: 1.10,
+            foot_off_s: None,
+            foot_off_percent: None,
+            frames: [11, 111],
+        };
+        let n = normalise_to_cycle(&values, 0.05, 100.0, &c);
+        assert_eq!(n.len(), CYCLE_POINTS);
+        for (p, v) in n.iter().enumerate() {
+            assert!((v - (5.0 + p as f64)).abs() < 1e-9, "{p}: {v}");
+        }
+    }
+}
