@@ -619,14 +619,23 @@ function fillPickers() {
   // frame's axes; z is the flexion axis) in the default one.
   const tdef = ['knee_angle_l_moment', 'knee_angle_r_moment', 'knee_l_z_moment', 'knee_r_z_moment', 'elbow_flex_l_moment', 'elbow_flex_r_moment'];
   fillSelect($('torque-pick'), r.torqueNames, tdef.filter((n) => r.torqueNames.includes(n)));
+  // Gait-cycle plots where the trial's events give strides.
+  const n = gaitCycles(r).length;
+  const opt = $('plot-x').querySelector('option[value="cycle"]');
+  opt.disabled = n === 0;
+  opt.textContent = n ? `gait cycle (%, ${n} strides)` : 'gait cycle (%: no strides in the events)';
+  if (n === 0) $('plot-x').value = 'time';
 }
-for (const id of ['marker-pick', 'angle-pick', 'torque-pick']) $(id).addEventListener('change', () => { drawPlots(); updateView(); });
+for (const id of ['marker-pick', 'angle-pick', 'torque-pick', 'plot-x']) $(id).addEventListener('change', () => { drawPlots(); updateView(); });
 
 // ---------------------------------------------------------------- plots
 const COLOURS = ['#1f77b4', '#d95f02', '#1b9e77', '#7570b3', '#e7298a', '#66a61e', '#a6761d', '#666666'];
 
-// `unlisted`: indices into `names` of series drawn but left out of the legend.
-function makePlot(el, title, names, columns, unit, colours = names.map((_, i) => COLOURS[i % COLOURS.length]), unlisted = []) {
+// `unlisted`: indices into `names` of series drawn but left out of the legend. `opts`:
+// `dashes` (per series, overriding the dash the name implies), `xLabel`, `draw` (the hook
+// that draws the cursor and the events; time plots by default) and `seek` (a clicked x index
+// to a frame; the index itself by default).
+function makePlot(el, title, names, columns, unit, colours = names.map((_, i) => COLOURS[i % COLOURS.length]), unlisted = [], opts2 = {}) {
   const rect = el.getBoundingClientRect();
   const width = Math.max(200, rect.width - 4);
   // Leave room for the legend (one line per two or three series).
@@ -636,19 +645,21 @@ function makePlot(el, title, names, columns, unit, colours = names.map((_, i) =>
     label: n,
     stroke: colours[i],
     width: 1.25,
-    dash: n.endsWith('model') ? [6, 3] : n.includes('fill') || n.startsWith('not measured') ? [2, 3] : undefined,
+    dash: opts2.dashes?.[i] ?? (n.endsWith('model') ? [6, 3] : n.includes('fill') || n.startsWith('not measured') ? [2, 3] : undefined),
     spanGaps: false,
   }));
+  const cycle = opts2.xLabel !== undefined;
   const opts = {
     title, width, height, series,
     scales: { x: { time: false } },
-    axes: [{ label: 's', size: 30 }, { label: unit, size: 50 }],
+    axes: [{ label: opts2.xLabel ?? 's', size: 30 }, { label: unit, size: 50 }],
     legend: { live: false, markers: { width: 1 } },
-    cursor: { sync: { key: 'markerspace-time' } },
+    // The time plots share their cursor; a gait-cycle plot's x is not time.
+    cursor: cycle ? {} : { sync: { key: 'markerspace-time' } },
     hooks: {
-      draw: [(u) => drawCursor(u)],
+      draw: [opts2.draw ?? ((u) => { drawEvents(u); drawCursor(u); })],
     },
-    plugins: [clickToSeek()],
+    plugins: [clickToSeek(opts2.seek ?? ((idx) => idx))],
   };
   el.replaceChildren();
   const u = new uPlot(opts, columns, el);
@@ -675,13 +686,51 @@ function drawCursor(u) {
   ctx.restore();
 }
 
-function clickToSeek() {
+// The trial's events on a time plot: a line at each, solid for a foot strike and dashed for
+// a foot off, in its side's colour, and labelled (L/R, FS/FO) so colour is not all that tells
+// them apart.
+const SIDE_COLOURS = { left: '#c0392b', right: '#1a7f4b', general: '#777777' };
+function drawEvents(u) {
+  const ev = state.results?.summary?.events;
+  if (!Array.isArray(ev) || ev.length === 0) return;
+  const { ctx } = u;
+  const dpr = devicePixelRatio;
+  ctx.save();
+  ctx.lineWidth = dpr;
+  ctx.font = `${9 * dpr}px sans-serif`;
+  ctx.textAlign = 'center';
+  // A label only where it does not run into the one before (a short plot of a long trial).
+  let free = -Infinity;
+  for (const e of ev) {
+    const x = u.valToPos(e.time_s, 'x', true);
+    if (!(x >= u.bbox.left && x <= u.bbox.left + u.bbox.width)) continue;
+    const colour = SIDE_COLOURS[e.side] ?? SIDE_COLOURS.general;
+    ctx.strokeStyle = colour;
+    ctx.fillStyle = colour;
+    ctx.setLineDash(e.kind === 'strike' ? [] : e.kind === 'off' ? [4 * dpr, 3 * dpr] : [dpr, 3 * dpr]);
+    ctx.beginPath();
+    ctx.moveTo(x, u.bbox.top + 10 * dpr);
+    ctx.lineTo(x, u.bbox.top + u.bbox.height);
+    ctx.stroke();
+    const side = e.side === 'left' ? 'L' : e.side === 'right' ? 'R' : '';
+    const what = e.kind === 'strike' ? 'FS' : e.kind === 'off' ? 'FO' : e.label.slice(0, 6);
+    const label = `${side}${what}`;
+    const w = ctx.measureText(label).width;
+    if (x - w / 2 >= free) {
+      ctx.fillText(label, x, u.bbox.top + 8 * dpr);
+      free = x + w / 2 + 3 * dpr;
+    }
+  }
+  ctx.restore();
+}
+
+function clickToSeek(seek) {
   return {
     hooks: {
       init: (u) => {
         u.over.addEventListener('click', () => {
           const idx = u.cursor.idx;
-          if (idx !== null && idx !== undefined) setFrame(idx);
+          if (idx !== null && idx !== undefined) setFrame(seek(idx));
         });
       },
     },
@@ -770,10 +819,162 @@ function drawPlots() {
     return;
   }
   const sel = (id) => [...$(id).selectedOptions].map((o) => o.value);
+  const strides = gaitCycles(r);
+  if ($('plot-x').value === 'cycle' && strides.length) {
+    const percent = Array.from({ length: 101 }, (_, k) => k);
+    for (const [key, id, title, pick, all, values, kind, unit] of [
+      ['angles', 'plot-angles', 'joint angles over the gait cycle', 'angle-pick', r.angleNames, r.angles, 'angles', 'deg'],
+      ['torques', 'plot-torques', 'joint torques over the gait cycle', 'torque-pick', r.torqueNames, r.torques, 'torques', 'N·m'],
+    ]) {
+      const p = cyclePlot(r, strides, sel(pick), all, values, kind);
+      state.plots[key] = makePlot($(id), title, p.names, [percent, ...p.columns], unit, p.colours, p.unlisted, {
+        dashes: p.dashes,
+        xLabel: '% of stride',
+        draw: (u) => drawCycleMarks(u, p.used),
+        seek: (idx) => frameAtPercent(r, p.used, idx),
+      });
+    }
+    return;
+  }
   const ap = coordinatePlot(r, sel('angle-pick'), r.angleNames, r.angles, 'angles');
   state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
   const tp = coordinatePlot(r, sel('torque-pick'), r.torqueNames, r.torques, 'torques');
   state.plots.torques = makePlot($('plot-torques'), 'joint torques', tp.names, [time, ...tp.columns], 'N·m', tp.colours, tp.unlisted);
+}
+
+// The strides of the summary's gait cycles that are well formed (older bundles have none).
+function gaitCycles(r) {
+  const c = r.summary?.gait_cycles;
+  return Array.isArray(c) ? c.filter((s) => (s.side === 'left' || s.side === 'right') && Number.isFinite(s.start_s) && s.end_s > s.start_s) : [];
+}
+
+// Which side's strides a column goes over: `_l`/`_r` at its end or `_l_`/`_r_` inside
+// (knee_angle_l, knee_l_z_moment); null for the pelvis, the trunk and the head.
+function columnSide(name) {
+  const has = (s) => name.endsWith(`_${s}`) || name.includes(`_${s}_`);
+  const l = has('l');
+  const rt = has('r');
+  return l && !rt ? 'left' : rt && !l ? 'right' : null;
+}
+
+// A per-frame column (null where missing) at 0, 1, …, 100 % of a stride, linearly between
+// frames as gait_cycles.csv has it (export::write_gait_cycles_csv, cycles::normalise_to_cycle);
+// and a per-frame mask at the nearest frame.
+function overStride(r, col, stride) {
+  const t0 = r.time[0];
+  return Array.from({ length: 101 }, (_, k) => {
+    const x = Math.min(r.frames - 1, Math.max(0, (stride.start_s + (stride.end_s - stride.start_s) * k / 100 - t0) * r.rate));
+    const i = Math.floor(x);
+    const j = Math.min(r.frames - 1, i + 1);
+    const a = col[i];
+    const b = col[j];
+    return a === null || b === null ? null : a + (b - a) * (x - i);
+  });
+}
+function maskOverStride(r, mask, stride) {
+  const t0 = r.time[0];
+  return Uint8Array.from({ length: 101 }, (_, k) => mask[Math.min(r.frames - 1, Math.max(0, Math.round((stride.start_s + (stride.end_s - stride.start_s) * k / 100 - t0) * r.rate)))]);
+}
+
+// Solid where measured, and where not (mask), dotted joined to the solid either side.
+function splitByMask(col, mask) {
+  const near = (f) => mask[f] || (f > 0 && mask[f - 1]) || (f + 1 < col.length && mask[f + 1]);
+  return [col.map((v, f) => (mask[f] ? null : v)), col.map((v, f) => (near(f) ? v : null))];
+}
+
+// The series of a gait-cycle plot: each chosen column over each stride of its side (an
+// unsided one over both, the right's dashed), in the column's colour; one legend entry per
+// column, naming its strides; frames not measured dotted, as on the time plots.
+function cyclePlot(r, strides, chosen, all, values, kind) {
+  const names = [];
+  const columns = [];
+  const colours = [];
+  const dashes = [];
+  const unlisted = [];
+  const dotted = [];
+  const used = new Set();
+  chosen.forEach((n, i) => {
+    const col = column(values, all.length, all.indexOf(n), r.frames);
+    const mask = unmeasuredMask(r, n, kind);
+    const side = columnSide(n);
+    const colour = COLOURS[i % COLOURS.length];
+    const mine = strides.filter((s) => !side || s.side === side);
+    mine.forEach((s, j) => {
+      used.add(s);
+      let v = overStride(r, col, s);
+      if (mask) {
+        const [solid, dot] = splitByMask(v, maskOverStride(r, mask, s));
+        if (dot.some((x) => x !== null)) dotted.push({ col: dot, colour });
+        v = solid;
+      }
+      const sides = side ? `${mine.length} ${side} stride${mine.length === 1 ? '' : 's'}` : `${mine.length} strides, right dashed`;
+      names.push(j === 0 ? `${n} (${sides})` : `${n} ${s.side} ${j + 1}`);
+      if (j > 0) unlisted.push(names.length - 1);
+      columns.push(v);
+      colours.push(colour);
+      dashes.push(!side && s.side === 'right' ? [6, 3] : undefined);
+    });
+  });
+  dotted.forEach((d, k) => {
+    names.push(k === 0 ? 'not measured (dotted)' : `not measured ${k + 1}`);
+    if (k > 0) unlisted.push(names.length - 1);
+    columns.push(d.col);
+    colours.push(d.colour);
+    dashes.push([2, 3]);
+  });
+  return { names, columns, colours, dashes, unlisted, used: [...used] };
+}
+
+// A gait-cycle plot's marks: each side's mean foot off (dashed, in its colour, labelled),
+// and where the time cursor falls in the stride of each side that holds it.
+function drawCycleMarks(u, strides) {
+  const r = state.results;
+  const { ctx } = u;
+  const dpr = devicePixelRatio;
+  ctx.save();
+  ctx.font = `${9 * dpr}px sans-serif`;
+  ctx.textAlign = 'center';
+  ctx.lineWidth = dpr;
+  for (const side of ['left', 'right']) {
+    const offs = strides.filter((s) => s.side === side && Number.isFinite(s.foot_off_percent)).map((s) => s.foot_off_percent);
+    if (offs.length === 0) continue;
+    const mean = offs.reduce((a, b) => a + b, 0) / offs.length;
+    const x = u.valToPos(mean, 'x', true);
+    ctx.strokeStyle = SIDE_COLOURS[side];
+    ctx.fillStyle = SIDE_COLOURS[side];
+    ctx.setLineDash([4 * dpr, 3 * dpr]);
+    ctx.beginPath();
+    ctx.moveTo(x, u.bbox.top + 20 * dpr);
+    ctx.lineTo(x, u.bbox.top + u.bbox.height);
+    ctx.stroke();
+    // The right's label a line below the left's: the two are often a few % apart.
+    ctx.fillText(`${side === 'left' ? 'L' : 'R'}FO ${mean.toFixed(0)} %`, x, u.bbox.top + (side === 'left' ? 8 : 18) * dpr);
+  }
+  if (r) {
+    const t = r.time[state.frame];
+    ctx.setLineDash([]);
+    ctx.lineWidth = 1.5 * dpr;
+    ctx.strokeStyle = getComputedStyle(document.body).getPropertyValue('--accent') || '#1f5fbf';
+    for (const side of ['left', 'right']) {
+      const s = strides.find((c) => c.side === side && t >= c.start_s && t <= c.end_s);
+      if (!s) continue;
+      const x = u.valToPos(100 * (t - s.start_s) / (s.end_s - s.start_s), 'x', true);
+      ctx.beginPath();
+      ctx.moveTo(x, u.bbox.top);
+      ctx.lineTo(x, u.bbox.top + u.bbox.height);
+      ctx.stroke();
+    }
+  }
+  ctx.restore();
+}
+
+// A click at `percent` of the stride: the frame there in the stride that holds the time
+// cursor, else in the first stride plotted.
+function frameAtPercent(r, strides, percent) {
+  const t = r.time[state.frame];
+  const s = strides.find((c) => t >= c.start_s && t <= c.end_s) ?? strides[0];
+  if (!s) return state.frame;
+  return Math.round((s.start_s + (s.end_s - s.start_s) * percent / 100 - r.time[0]) * r.rate);
 }
 
 // Frames (indices from the output's first) where column `name` of the angles or torques
@@ -808,9 +1009,9 @@ function coordinatePlot(r, chosen, all, values, kind) {
     names.push(n);
     colours.push(colour);
     if (!mask) { columns.push(col); return; }
-    const near = (f) => mask[f] || (f > 0 && mask[f - 1]) || (f + 1 < r.frames && mask[f + 1]);
-    columns.push(col.map((v, f) => (mask[f] ? null : v)));
-    dotted.push({ col: col.map((v, f) => (near(f) ? v : null)), colour });
+    const [solid, dot] = splitByMask(col, mask);
+    columns.push(solid);
+    dotted.push({ col: dot, colour });
   });
   dotted.forEach((d, k) => {
     names.push(k === 0 ? 'not measured (dotted)' : `not measured ${k + 1}`);

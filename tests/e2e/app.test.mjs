@@ -116,6 +116,28 @@ describe('the browser app', () => {
       assert.ok(Number.isFinite(Number(r[3].replace(/^\S+\s/, ''))), `${r[0]} max "${r[3]}"`);
     }
     await page.screenshot({ path: `${shots}/app-pig-gait.png` });
+    // Its gait events give 2 left and 3 right strides: the angle and torque plots over the
+    // gait cycle draw each chosen column over its side's strides, at 0–100 %.
+    const events = await page.evaluate(() => window.markerspace.state.results.summary.events.map((e) => `${e.side} ${e.kind}`));
+    assert.equal(events.filter((e) => e.endsWith('strike')).length, 7, events.join(', '));
+    assert.equal(await page.getByTestId('plot-x').locator('option[value="cycle"]').textContent(), 'gait cycle (%, 5 strides)');
+    await page.getByTestId('plot-x').selectOption('cycle');
+    await page.getByTestId('angle-pick').selectOption(['knee_angle_l', 'knee_angle_r', 'pelvis_tilt']);
+    const cycle = await page.evaluate(() => {
+      const u = window.markerspace.state.plots.angles;
+      const rows = [...u.root.querySelectorAll('.u-legend .u-series')].filter((e) => e.style.display !== 'none').map((e) => e.textContent.trim());
+      return { x: u.data[0].length, series: u.series.length - 1, legend: rows, knee: u.data[1] };
+    });
+    assert.equal(cycle.x, 101);
+    // Left knee over 2 strides, right over 3, the pelvis over all 5.
+    assert.equal(cycle.series, 10, JSON.stringify(cycle.legend));
+    for (const l of ['knee_angle_l (2 left strides)', 'knee_angle_r (3 right strides)', 'pelvis_tilt (5 strides, right dashed)']) {
+      assert.ok(cycle.legend.includes(l), `${l} in ${JSON.stringify(cycle.legend)}`);
+    }
+    // The knee's swing peak after foot off (about 60 %).
+    const peak = cycle.knee.indexOf(Math.max(...cycle.knee.filter((v) => v !== null)));
+    assert.ok(peak > 60 && peak < 85, `left knee peak at ${peak} %`);
+    await page.screenshot({ path: `${shots}/app-pig-gait-cycle.png` });
     assert.deepEqual(problems, []);
     await page.close();
   });
