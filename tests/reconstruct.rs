@@ -2868,3 +2868,87 @@ fn gait_events_give_each_foot_s_strides_and_the_knee_s_clinical_curve() {
         assert!(csv.starts_with("side,cycle,start_s,percent,pelvis_tilt,"));
     }
 }
+
+/// Without its events, a gait trial's foot strikes and foot offs are found from the heel and
+/// toe markers (Zeni et al. 2008, the strike timed by the heel's landing), near the ones the
+/// lab marked: every marked strike that a found one can have (not in the trial's first or
+/// last 0.25 s) within 60 ms of one, every foot off within 30 ms (at 100 Hz the strikes come
+/// 0–40 ms late, the foot offs within 10 ms; Zeni's farthest-ahead heel alone came 20–80 ms
+/// early), and as many strides, give or take one. Trials that are no walking (a pitch, basketball, a box lift, a
+/// dance) get none.
+#[test]
+fn gait_events_are_found_from_the_markers_where_the_file_has_none() {
+    for (trial, stat) in [
+        ("pig_gait.c3d", Some("pig_static.c3d")),
+        ("cp_gait.c3d", Some("cp_static.c3d")),
+        ("gait_pig_dec.c3d", None),
+    ] {
+        let t = common::read_shared_c3d(trial);
+        let st = stat.map(common::read_shared_c3d);
+        let marked = run(&t, st.as_ref(), &Settings::default()).unwrap().summary;
+        let mut bare = t.clone();
+        bare.events.clear();
+        let found = run(&bare, st.as_ref(), &Settings::default())
+            .unwrap()
+            .summary;
+        assert!(
+            found
+                .warnings
+                .iter()
+                .any(|w| w.starts_with("the file has no foot-strike events")),
+            "{trial}: {:?}",
+            found.warnings
+        );
+        let last = (found.frames - 1) as f64;
+        let rate = t.points.rate;
+        for kind in ["strike", "off"] {
+            let frames = |s: &markerspace::reconstruct::Summary, side: &str| -> Vec<u32> {
+                s.events
+                    .iter()
+                    .filter(|e| e.kind == kind && e.side == side)
+                    .map(|e| e.frame)
+                    .collect()
+            };
+            for side in ["left", "right"] {
+                let (m, f) = (frames(&marked, side), frames(&found, side));
+                let off: Vec<i64> = m
+                    .iter()
+                    .filter(|&&e| {
+                        // A found extreme needs a quarter second either side.
+                        let at = f64::from(e - marked.first_frame);
+                        at > 0.25 * rate && at < last - 0.25 * rate
+                    })
+                    .map(|&e| {
+                        f.iter()
+                            .map(|&g| i64::from(g) - i64::from(e))
+                            .min_by_key(|d| d.abs())
+                            .unwrap_or(i64::MAX)
+                    })
+                    .collect();
+                println!("{trial} {side} {kind}: marked {m:?}, found {f:?}, off by {off:?} frames");
+                let bound = if kind == "strike" { 0.06 } else { 0.03 };
+                assert!(
+                    off.iter().all(|&d| d.abs() as f64 / rate <= bound + 1e-9),
+                    "{trial} {side} {kind}: {off:?} frames at {rate} Hz"
+                );
+            }
+        }
+        assert!(
+            found.gait_cycles.len() + 1 >= marked.gait_cycles.len(),
+            "{trial}: {} strides found, {} marked",
+            found.gait_cycles.len(),
+            marked.gait_cycles.len()
+        );
+    }
+    for trial in [
+        "pitch_obp.c3d",
+        "xsens_basketball.c3d",
+        "upper_limb_box.c3d",
+        "bigparlove.c3d",
+    ] {
+        let t = common::read_shared_c3d(trial);
+        let s = run(&t, None, &Settings::default()).unwrap().summary;
+        assert!(s.gait_cycles.is_empty(), "{trial}: {:?}", s.gait_cycles);
+        assert!(s.events.iter().all(|e| e.source == "file"), "{trial}");
+    }
+}

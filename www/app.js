@@ -915,14 +915,20 @@ function cyclePlot(r, strides, chosen, all, values, kind) {
       dashes.push(!side && s.side === 'right' ? [6, 3] : undefined);
     });
   });
+  const plot = { names, columns, colours, dashes, unlisted, used: [...used] };
+  addDotted(plot, dotted);
+  return plot;
+}
+
+// The dotted (not measured) series after a plot's others, one legend entry for them all.
+function addDotted(plot, dotted) {
   dotted.forEach((d, k) => {
-    names.push(k === 0 ? 'not measured (dotted)' : `not measured ${k + 1}`);
-    if (k > 0) unlisted.push(names.length - 1);
-    columns.push(d.col);
-    colours.push(d.colour);
-    dashes.push([2, 3]);
+    plot.names.push(k === 0 ? 'not measured (dotted)' : `not measured ${k + 1}`);
+    if (k > 0) plot.unlisted.push(plot.names.length - 1);
+    plot.columns.push(d.col);
+    plot.colours.push(d.colour);
+    plot.dashes?.push([2, 3]);
   });
-  return { names, columns, colours, dashes, unlisted, used: [...used] };
 }
 
 // A gait-cycle plot's marks: each side's mean foot off (dashed, in its colour, labelled),
@@ -1013,13 +1019,9 @@ function coordinatePlot(r, chosen, all, values, kind) {
     columns.push(solid);
     dotted.push({ col: dot, colour });
   });
-  dotted.forEach((d, k) => {
-    names.push(k === 0 ? 'not measured (dotted)' : `not measured ${k + 1}`);
-    columns.push(d.col);
-    colours.push(d.colour);
-  });
-  const unlisted = dotted.map((_, k) => chosen.length + k).slice(1);
-  return { names, columns, colours, unlisted };
+  const plot = { names, columns, colours, unlisted: [] };
+  addDotted(plot, dotted);
+  return plot;
 }
 
 let resizeTimer = 0;

@@ -26,6 +26,8 @@ pub struct TrialEvent {
     pub time_s: f64,
     /// The nearest frame (the file's numbering).
     pub frame: u32,
+    /// `file` (the trial's EVENT group) or `markers` (found by [`detect_gait_events`]).
+    pub source: &'static str,
 }
 
 /// One stride of one foot: from its strike to its next (the file's events).
@@ -103,11 +105,155 @@ pub fn trial_events(
                 kind: event_kind(&e.label),
                 time_s: t,
                 frame: origin_frame + (t * rate).round() as u32,
+                source: "file",
             }
         })
         .collect();
     out.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
     out
+}
+
+/// A heel's forward excursion from the pelvis (its largest less its smallest, the 5th to
+/// 95th percentiles) under this (m) is no walking: a gait's heel swings from some 0.3 m
+/// behind the pelvis to as far ahead.
+pub const MIN_HEEL_EXCURSION_M: f64 = 0.25;
+
+/// Foot strikes and foot offs found from the model's heel and toe markers where the file has
+/// no strike events, by Zeni, Richards & Higginson's rule (2008, Gait & Posture 27: 710–714):
+/// a heel strike where the heel is farthest ahead of the pelvis (then timed by its landing),
+/// a foot off where the toe is farthest behind it, along the pelvis' forward direction (from its posterior to its
+/// anterior superior iliac spine markers, over the trial: overground and treadmill alike).
+/// `marker_pos` per output frame (the first at `t_first` s), in the model's marker order;
+/// `up` the lab's up direction. `None` where the model lacks those markers or the motion is
+/// no walking: a heel's excursion under [`MIN_HEEL_EXCURSION_M`], fewer than two strikes of
+/// a foot, strides outside [`MIN_STRIDE_S`]..[`MAX_STRIDE_S`] or more than 40 % from their
+/// median, or the feet's strikes not alternating.
+#[allow(clippy::too_many_arguments)]
+pub fn detect_gait_events(
+    marker: &dyn Fn(&str) -> Option<usize>,
+    marker_pos: &[Vec<[f64; 3]>],
+    rate: f64,
+    t_first: f64,
+    up: [f64; 3],
+    origin_frame: u32,
+) -> Option<Vec<TrialEvent>> {
+    let frames = marker_pos.len();
+    if frames < 3 || !(rate.is_finite() && rate > 0.0) {
+        return None;
+    }
+    let m = |n: &str| marker(n);
+    let (lasi, rasi, lpsi, rpsi) = (m("LASI")?, m("RASI")?, m("LPSI")?, m("RPSI")?);
+    let v = |f: usize, k: usize| nalgebra::Vector3::from(marker_pos[f][k]);
+    let up = nalgebra::Vector3::from(up).try_normalize(1e-9)?;
+    let horizontal = |x: nalgebra::Vector3<f64>| x - up * up.dot(&x);
+    let mut forward = nalgebra::Vector3::zeros();
+    for f in 0..frames {
+        forward += horizontal(v(f, lasi) + v(f, rasi) - v(f, lpsi) - v(f, rpsi));
+    }
+    let forward = forward.try_normalize(1e-9)?;
+    let pelvis = |f: usize| (v(f, lasi) + v(f, rasi) + v(f, lpsi) + v(f, rpsi)) / 4.0;
+    let along = |k: usize| -> Vec<f64> {
+        (0..frames)
+            .map(|f| (v(f, k) - pelvis(f)).dot(&forward))
+            .collect()
+    };
+    let window = ((0.25 * rate).round() as usize).max(1);
+    // Local extremes of `x` (maxima; minima of −x), each the extreme of ±window frames and
+    // in the outer third of the excursion, never at the trial's first or last frame.
+    let extremes = |x: &[f64]| -> Option<Vec<usize>> {
+        let mut sorted: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
+        if sorted.len() < frames {
+            return None;
+        }
+        sorted.sort_by(f64::total_cmp);
+        let q = |p: f64| sorted[((sorted.len() - 1) as f64 * p).round() as usize];
+        let (lo, hi) = (q(0.05), q(0.95));
+        if hi - lo < MIN_HEEL_EXCURSION_M {
+            return None;
+        }
+        let level = hi - (hi - lo) / 3.0;
+        Some(
+            (1..frames - 1)
+                .filter(|&f| x[f] >= level)
+                .filter(|&f| {
+                    let (a, b) = (f.saturating_sub(window), (f + window).min(frames - 1));
+                    (a..=b).all(|g| x[g] < x[f] || (x[g] == x[f] && g >= f))
+                })
+                .collect(),
+        )
+    };
+    let time = |f: usize| t_first + f as f64 / rate;
+    let mut events = Vec::new();
+    let mut strikes_by_side = Vec::new();
+    // A heel is farthest ahead some 20-80 ms before it lands (the shared gait trials' marked
+    // strikes against Zeni's): the strike is where its fall then has slowed to half its
+    // fastest within the next 0.2 s (the foot's vertical velocity times the strike in
+    // O'Connor et al. 2007 too); where it does not fall there, the farthest ahead.
+    let landing = |h: &[f64], z: usize| -> usize {
+        let vz = |f: usize| (h[(f + 1).min(frames - 1)] - h[f.saturating_sub(1)]) * rate / 2.0;
+        let (a, b) = (z, (z + (0.2 * rate).round() as usize).min(frames - 1));
+        let fastest = (a..=b)
+            .min_by(|&i, &j| vz(i).total_cmp(&vz(j)))
+            .unwrap_or(z);
+        if vz(fastest) >= 0.0 {
+            return z;
+        }
+        (fastest..=b)
+            .find(|&f| vz(f) > 0.5 * vz(fastest))
+            .unwrap_or(z)
+    };
+    for (side, heel, toe) in [("left", "LHEE", "LTOE"), ("right", "RHEE", "RTOE")] {
+        let heel = m(heel)?;
+        let height: Vec<f64> = (0..frames).map(|f| v(f, heel).dot(&up)).collect();
+        let strikes: Vec<usize> = extremes(&along(heel))?
+            .into_iter()
+            .map(|z| landing(&height, z))
+            .collect();
+        let offs = extremes(&along(m(toe)?).iter().map(|x| -x).collect::<Vec<_>>())?;
+        if strikes.len() < 2 {
+            return None;
+        }
+        let strides: Vec<f64> = strikes
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as f64 / rate)
+            .collect();
+        let mut sorted = strides.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        if !(MIN_STRIDE_S..=MAX_STRIDE_S).contains(&median)
+            || strides.iter().any(|s| (s - median).abs() > 0.4 * median)
+        {
+            return None;
+        }
+        for (kind, label, at) in [
+            ("strike", "Foot Strike", &strikes),
+            ("off", "Foot Off", &offs),
+        ] {
+            for &f in at {
+                events.push(TrialEvent {
+                    side: side.into(),
+                    label: label.into(),
+                    kind,
+                    time_s: time(f),
+                    frame: origin_frame + (time(f) * rate).round() as u32,
+                    source: "markers",
+                });
+            }
+        }
+        strikes_by_side.push(strikes);
+    }
+    // Walking alternates the feet: between two strikes of one foot, one of the other.
+    let alternate = |a: &[usize], b: &[usize]| {
+        a.windows(2)
+            .all(|w| b.iter().filter(|&&f| f > w[0] && f < w[1]).count() == 1)
+    };
+    if !alternate(&strikes_by_side[0], &strikes_by_side[1])
+        || !alternate(&strikes_by_side[1], &strikes_by_side[0])
+    {
+        return None;
+    }
+    events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+    Some(events)
 }
 
 /// Each side's strides ([`GaitCycle`]): consecutive strikes of the same foot between

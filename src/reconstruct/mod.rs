@@ -1975,7 +1975,36 @@ fn simulate(
             (traj.frames - 1) as f64 / traj.rate,
         ),
     );
-    summary.gait_cycles = cycles::gait_cycles(&summary.events, traj.rate, traj.first_frame);
+    // No strike in the file's events: found from the heel and toe markers, where the motion
+    // is walking.
+    if !summary.events.iter().any(|e| e.kind == "strike") {
+        if let Some(found) = cycles::detect_gait_events(
+            &|n: &str| model.marker(n),
+            &out.marker_pos[first..],
+            traj.rate,
+            first as f64 / traj.rate,
+            traj.up,
+            traj.first_frame,
+        ) {
+            summary.events.extend(found);
+            summary.events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+            summary.gait_cycles = cycles::gait_cycles(&summary.events, traj.rate, traj.first_frame);
+            let count = |side: &str| {
+                summary
+                    .gait_cycles
+                    .iter()
+                    .filter(|c| c.side == side)
+                    .count()
+            };
+            summary.warnings.push(format!(
+                "the file has no foot-strike events: strikes and foot offs found from the model's heel and toe markers, farthest ahead of and behind the pelvis (Zeni et al. 2008), give {} left and {} right strides; check them against the plots",
+                count("left"),
+                count("right")
+            ));
+        }
+    } else {
+        summary.gait_cycles = cycles::gait_cycles(&summary.events, traj.rate, traj.first_frame);
+    }
     summary.rigid_floor = segment_floors(&model, &tracked, &out, &traj, first);
     let over: Vec<String> = summary
         .rigid_floor
