@@ -2952,3 +2952,67 @@ fn gait_events_are_found_from_the_markers_where_the_file_has_none() {
         assert!(s.events.iter().all(|e| e.source == "file"), "{trial}");
     }
 }
+
+/// The spatio-temporal gait parameters against Vicon's own in the same files (their ANALYSIS
+/// group: Nexus computes them from one stride a side, we average every stride, so the
+/// bounds allow the strides' spread: cadence 3 %, times 30 ms, the events' percentages 2.5
+/// points, lengths 4 cm, speed 5 cm/s).
+#[test]
+fn gait_parameters_match_vicon_s_analysis() {
+    for (trial, stat) in [
+        ("pig_gait.c3d", "pig_static.c3d"),
+        ("cp_gait.c3d", "cp_static.c3d"),
+    ] {
+        let (t, st) = (
+            common::read_shared_c3d(trial),
+            common::read_shared_c3d(stat),
+        );
+        let s = run(&t, Some(&st), &Settings::default()).unwrap().summary;
+        let strings = |n: &str| t.parameters.get("ANALYSIS", n).unwrap().strings();
+        let (names, contexts) = (strings("NAMES"), strings("CONTEXTS"));
+        let values = t.parameters.get("ANALYSIS", "VALUES").unwrap().floats();
+        let vicon = |side: &str, name: &str| -> f64 {
+            let i = (0..names.len())
+                .find(|&i| names[i] == name && contexts[i].eq_ignore_ascii_case(side))
+                .unwrap_or_else(|| panic!("{trial}: no {side} {name}"));
+            values[i]
+        };
+        assert_eq!(s.gait_parameters.len(), 2, "{trial}");
+        for g in &s.gait_parameters {
+            let side = g.side.as_str();
+            let rows = [
+                (
+                    "Cadence",
+                    g.cadence_steps_per_min,
+                    0.03 * vicon(side, "Cadence"),
+                ),
+                ("Stride Time", g.stride_time_s, 0.03),
+                ("Step Time", g.step_time_s, 0.03),
+                ("Foot Off", g.foot_off_percent.unwrap(), 2.5),
+                (
+                    "Opposite Foot Off",
+                    g.opposite_foot_off_percent.unwrap(),
+                    2.5,
+                ),
+                (
+                    "Opposite Foot Contact",
+                    g.opposite_foot_contact_percent.unwrap(),
+                    2.5,
+                ),
+                ("Single Support", g.single_support_s.unwrap(), 0.03),
+                ("Double Support", g.double_support_s.unwrap(), 0.03),
+                ("Stride Length", g.stride_length_m.unwrap(), 0.04),
+                ("Step Length", g.step_length_m.unwrap(), 0.04),
+                ("Walking Speed", g.walking_speed_m_s.unwrap(), 0.05),
+            ];
+            for (name, ours, tol) in rows {
+                let theirs = vicon(side, name);
+                println!("{trial} {side} {name}: ours {ours:.3}, Vicon {theirs:.3}");
+                assert!(
+                    (ours - theirs).abs() <= tol,
+                    "{trial} {side} {name}: ours {ours:.3}, Vicon {theirs:.3}"
+                );
+            }
+        }
+    }
+}

@@ -516,6 +516,7 @@ function showResults(res) {
   warn.hidden = notes.length === 0;
   warn.querySelector('summary').textContent = `${notes.length} note${notes.length === 1 ? '' : 's'} on this run`;
   warn.querySelector('ul').replaceChildren(...notes.map((t) => Object.assign(document.createElement('li'), { textContent: t })));
+  showGaitParameters(s);
   fillTable();
   fillPickers();
   showResultsOf();
@@ -532,6 +533,38 @@ function showResults(res) {
     drawPlots();
     if (autoplay) setPlaying(true);
   }, 0);
+}
+
+// The summary's spatio-temporal gait parameters, left and right, as Vicon's ANALYSIS names
+// them (none where the trial has no stride).
+function showGaitParameters(s) {
+  const box = $('gait-parameters');
+  const g = Array.isArray(s.gait_parameters) ? s.gait_parameters : [];
+  box.hidden = g.length === 0;
+  if (!g.length) return;
+  const side = (n) => g.find((p) => p.side === n);
+  const [l, r] = [side('left'), side('right')];
+  const strides = (p) => p?.strides ?? 0;
+  box.querySelector('summary').textContent = `gait: ${fmt(l?.cadence_steps_per_min ?? r?.cadence_steps_per_min, 0)} steps/min${Number.isFinite(l?.walking_speed_m_s ?? r?.walking_speed_m_s) ? `, ${fmt(l?.walking_speed_m_s ?? r?.walking_speed_m_s, 2)} m/s` : ''} (${strides(l)} left, ${strides(r)} right strides)`;
+  const rows = [
+    ['cadence (steps/min)', 'cadence_steps_per_min', 1],
+    ['walking speed (m/s)', 'walking_speed_m_s', 2],
+    ['stride time (s)', 'stride_time_s', 2],
+    ['step time (s)', 'step_time_s', 2],
+    ['stride length (m)', 'stride_length_m', 2],
+    ['step length (m)', 'step_length_m', 2],
+    ['foot off (%)', 'foot_off_percent', 1],
+    ['opposite foot off (%)', 'opposite_foot_off_percent', 1],
+    ['opposite foot contact (%)', 'opposite_foot_contact_percent', 1],
+    ['single support (s)', 'single_support_s', 2],
+    ['double support (s)', 'double_support_s', 2],
+  ];
+  const cell = (p, key, digits) => (p && Number.isFinite(p[key]) ? fmt(p[key], digits) : '—');
+  box.querySelector('tbody').replaceChildren(...rows.map(([label, key, digits]) => {
+    const tr = document.createElement('tr');
+    for (const t of [label, cell(l, key, digits), cell(r, key, digits)]) tr.append(Object.assign(document.createElement('td'), { textContent: t }));
+    return tr;
+  }));
 }
 
 // How closely any rigid segment can carry this marker with its segment's others (the

@@ -290,6 +290,135 @@ pub fn gait_cycles(events: &[TrialEvent], rate: f64, origin_frame: u32) -> Vec<G
     out
 }
 
+/// A side's spatio-temporal gait parameters, the means over its strides, as Vicon's
+/// ANALYSIS group names them ([`spatiotemporal`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GaitParameters {
+    /// `left` or `right`.
+    pub side: String,
+    /// Strides averaged.
+    pub strides: usize,
+    /// Steps per minute (two a stride).
+    pub cadence_steps_per_min: f64,
+    /// Stride time (s).
+    pub stride_time_s: f64,
+    /// From the other foot's strike to this one's (s).
+    pub step_time_s: f64,
+    /// This foot's foot off (% of its stride).
+    pub foot_off_percent: Option<f64>,
+    /// The other foot's foot off in this stride (%).
+    pub opposite_foot_off_percent: Option<f64>,
+    /// The other foot's strike in this stride (%).
+    pub opposite_foot_contact_percent: Option<f64>,
+    /// This foot alone on the ground: from the other's foot off to its strike (s).
+    pub single_support_s: Option<f64>,
+    /// Both feet on the ground: from the strike to the other's foot off and from the other's
+    /// strike to this foot off (s).
+    pub double_support_s: Option<f64>,
+    /// The heel's travel from strike to strike, along the ground (m); none on a treadmill
+    /// (the pelvis moving under 0.1 m/s: the belt carries the stride).
+    pub stride_length_m: Option<f64>,
+    /// Along the walking direction, where the heel lands ahead of where the other landed
+    /// before it (m).
+    pub step_length_m: Option<f64>,
+    /// Stride length over stride time (m/s).
+    pub walking_speed_m_s: Option<f64>,
+}
+
+/// Each side's [`GaitParameters`] from its strides, the events (the other foot's strikes and
+/// foot offs within each stride) and the heels' positions per output frame (the first at
+/// `t_first` s, `rate` Hz); `up` the lab's up direction. Sides without a stride are left out.
+pub fn spatiotemporal(
+    cycles: &[GaitCycle],
+    events: &[TrialEvent],
+    heels: [&[[f64; 3]]; 2],
+    t_first: f64,
+    rate: f64,
+    up: [f64; 3],
+) -> Vec<GaitParameters> {
+    let up = nalgebra::Vector3::from(up)
+        .try_normalize(1e-9)
+        .unwrap_or_else(nalgebra::Vector3::z);
+    let ground = |x: [f64; 3]| {
+        let v = nalgebra::Vector3::from(x);
+        v - up * up.dot(&v)
+    };
+    let at = |heel: &[[f64; 3]], t: f64| -> Option<nalgebra::Vector3<f64>> {
+        let f = ((t - t_first) * rate).round();
+        (f >= 0.0 && (f as usize) < heel.len()).then(|| ground(heel[f as usize]))
+    };
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let mut out = Vec::new();
+    for (k, side) in ["left", "right"].into_iter().enumerate() {
+        let other = if k == 0 { "right" } else { "left" };
+        let mine: Vec<&GaitCycle> = cycles.iter().filter(|c| c.side == side).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let (heel, other_heel) = (heels[k], heels[1 - k]);
+        let within = |c: &GaitCycle, kind: &str| {
+            events
+                .iter()
+                .find(|e| {
+                    e.side == other && e.kind == kind && e.time_s > c.start_s && e.time_s < c.end_s
+                })
+                .map(|e| e.time_s)
+        };
+        let (mut stride, mut step, mut off, mut opp_off, mut opp_on) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut single, mut double, mut length, mut step_length) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for c in &mine {
+            let span = c.end_s - c.start_s;
+            stride.push(span);
+            let pct = |t: f64| 100.0 * (t - c.start_s) / span;
+            off.extend(c.foot_off_percent);
+            let (oo, oc) = (within(c, "off"), within(c, "strike"));
+            opp_off.extend(oo.map(pct));
+            opp_on.extend(oc.map(pct));
+            if let Some(oc) = oc {
+                step.push(c.end_s - oc);
+            }
+            if let (Some(oo), Some(oc)) = (oo, oc) {
+                single.push(oc - oo);
+                if let Some(fo) = c.foot_off_s {
+                    double.push((oo - c.start_s) + (fo - oc));
+                }
+            }
+            if let (Some(a), Some(b)) = (at(heel, c.start_s), at(heel, c.end_s)) {
+                length.push((b - a).norm());
+                // The step: where this heel lands at the stride's end ahead of where the
+                // other landed before it (at its strike: by this one's the other heel has
+                // risen), along the stride's direction.
+                let o = oc.and_then(|oc| at(other_heel, oc));
+                if let (Some(o), Some(d)) = (o, (b - a).try_normalize(1e-9)) {
+                    step_length.push((b - o).dot(&d));
+                }
+            }
+        }
+        let stride_time = mean(&stride).unwrap_or(f64::NAN);
+        // A treadmill: the heels travel with the belt; the pelvis stays.
+        let moving = mean(&length).is_some_and(|l| l / stride_time >= 0.1);
+        let stride_length = mean(&length).filter(|_| moving);
+        out.push(GaitParameters {
+            side: side.into(),
+            strides: mine.len(),
+            cadence_steps_per_min: 120.0 / stride_time,
+            stride_time_s: stride_time,
+            step_time_s: mean(&step).unwrap_or(f64::NAN),
+            foot_off_percent: mean(&off),
+            opposite_foot_off_percent: mean(&opp_off),
+            opposite_foot_contact_percent: mean(&opp_on),
+            single_support_s: mean(&single),
+            double_support_s: mean(&double),
+            stride_length_m: stride_length,
+            step_length_m: mean(&step_length).filter(|_| moving),
+            walking_speed_m_s: stride_length.map(|l| l / stride_time),
+        });
+    }
+    out
+}
+
 /// `values` (one per frame at `rate` Hz, the first at `t_first` s) over `cycle`, at
 /// [`CYCLE_POINTS`] evenly spaced percentages of it, linearly interpolated between frames
 /// (NaN where a neighbouring frame is).

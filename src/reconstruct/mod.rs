@@ -557,6 +557,8 @@ pub struct Summary {
     /// Each foot's strides between its strike events ([`cycles::gait_cycles`]):
     /// `gait_cycles.csv` and the page's gait-cycle plots.
     pub gait_cycles: Vec<cycles::GaitCycle>,
+    /// Each side's spatio-temporal parameters over those strides ([`cycles::spatiotemporal`]).
+    pub gait_parameters: Vec<cycles::GaitParameters>,
 }
 
 /// Frames where some segments' joint coordinates were not measured: no tracked marker on
@@ -2005,6 +2007,19 @@ fn simulate(
     } else {
         summary.gait_cycles = cycles::gait_cycles(&summary.events, traj.rate, traj.first_frame);
     }
+    if let (Some(l), Some(r)) = (model.marker("LHEE"), model.marker("RHEE")) {
+        let heel =
+            |m: usize| -> Vec<[f64; 3]> { out.marker_pos[first..].iter().map(|p| p[m]).collect() };
+        let (l, r) = (heel(l), heel(r));
+        summary.gait_parameters = cycles::spatiotemporal(
+            &summary.gait_cycles,
+            &summary.events,
+            [&l, &r],
+            first as f64 / traj.rate,
+            traj.rate,
+            traj.up,
+        );
+    }
     summary.rigid_floor = segment_floors(&model, &tracked, &out, &traj, first);
     let over: Vec<String> = summary
         .rigid_floor
@@ -3130,6 +3145,7 @@ fn summarise(
         unmeasured: Vec::new(),
         events: Vec::new(),
         gait_cycles: Vec::new(),
+        gait_parameters: Vec::new(),
     }
 }
 

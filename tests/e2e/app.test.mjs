@@ -121,6 +121,11 @@ describe('the browser app', () => {
     const events = await page.evaluate(() => window.markerspace.state.results.summary.events.map((e) => `${e.side} ${e.kind}`));
     assert.equal(events.filter((e) => e.endsWith('strike')).length, 7, events.join(', '));
     assert.equal(await page.getByTestId('plot-x').locator('option[value="cycle"]').textContent(), 'gait cycle (%, 5 strides)');
+    // Its spatio-temporal parameters (Vicon's ANALYSIS in the file: 116.5 steps/min, 1.16 m/s).
+    assert.match(await page.getByTestId('gait-parameters').locator('summary').textContent(), /^gait: 11[5-9] steps\/min, 1\.1\d m\/s \(2 left, 3 right strides\)$/);
+    await page.getByTestId('gait-parameters').locator('summary').click();
+    const cadence = await page.getByTestId('gait-parameters').locator('tbody tr').first().allTextContents();
+    assert.match(cadence[0], /^cadence \(steps\/min\)11\d\.\d11\d\.\d$/);
     await page.getByTestId('plot-x').selectOption('cycle');
     await page.getByTestId('angle-pick').selectOption(['knee_angle_l', 'knee_angle_r', 'pelvis_tilt']);
     const cycle = await page.evaluate(() => {
