@@ -2872,10 +2872,10 @@ fn gait_events_give_each_foot_s_strides_and_the_knee_s_clinical_curve() {
 /// Without its events, a gait trial's foot strikes and foot offs are found from the heel and
 /// toe markers (Zeni et al. 2008, the strike timed by the heel's landing), near the ones the
 /// lab marked: every marked strike that a found one can have (not in the trial's first or
-/// last 0.25 s) within 60 ms of one, every foot off within 30 ms (at 100 Hz the strikes come
-/// 0–40 ms late, the foot offs within 10 ms; Zeni's farthest-ahead heel alone came 20–80 ms
-/// early), and as many strides, give or take one. Trials that are no walking (a pitch, basketball, a box lift, a
-/// dance) get none.
+/// last 0.25 s) within 60 ms of one, every foot off within 30 ms (the strikes come −20 to
+/// +40 ms off at 100 Hz, 40–60 ms late at 50 Hz, the foot offs within a frame; Zeni's
+/// farthest-ahead heel alone came 20–80 ms early), and as many strides, give or take one.
+/// Trials that are no walking (a pitch, basketball, a box lift, a dance) get none.
 #[test]
 fn gait_events_are_found_from_the_markers_where_the_file_has_none() {
     for (trial, stat) in [
