@@ -659,7 +659,7 @@ function fillPickers() {
   opt.textContent = n ? `gait cycle (%, ${n} strides)` : 'gait cycle (%: no strides in the events)';
   if (n === 0) $('plot-x').value = 'time';
 }
-for (const id of ['marker-pick', 'angle-pick', 'torque-pick', 'plot-x']) $(id).addEventListener('change', () => { drawPlots(); updateView(); });
+for (const id of ['marker-pick', 'angle-pick', 'torque-pick', 'torque-unit', 'plot-x']) $(id).addEventListener('change', () => { drawPlots(); updateView(); });
 
 // ---------------------------------------------------------------- plots
 const COLOURS = ['#1f77b4', '#d95f02', '#1b9e77', '#7570b3', '#e7298a', '#66a61e', '#a6761d', '#666666'];
@@ -853,11 +853,17 @@ function drawPlots() {
   }
   const sel = (id) => [...$(id).selectedOptions].map((o) => o.value);
   const strides = gaitCycles(r);
+  // Moments per kilogram of body mass, as clinical gait reports give them (the root's
+  // residual forces then N/kg).
+  const mass = r.summary?.mass_kg;
+  const perKg = $('torque-unit').value === 'kg' && mass > 0;
+  const torques = perKg ? r.torques.map((v) => v / mass) : r.torques;
+  const tunit = perKg ? 'N·m/kg' : 'N·m';
   if ($('plot-x').value === 'cycle' && strides.length) {
     const percent = Array.from({ length: 101 }, (_, k) => k);
     for (const [key, id, title, pick, all, values, kind, unit] of [
       ['angles', 'plot-angles', 'joint angles over the gait cycle', 'angle-pick', r.angleNames, r.angles, 'angles', 'deg'],
-      ['torques', 'plot-torques', 'joint torques over the gait cycle', 'torque-pick', r.torqueNames, r.torques, 'torques', 'N·m'],
+      ['torques', 'plot-torques', 'joint torques over the gait cycle', 'torque-pick', r.torqueNames, torques, 'torques', tunit],
     ]) {
       const p = cyclePlot(r, strides, sel(pick), all, values, kind);
       state.plots[key] = makePlot($(id), title, p.names, [percent, ...p.columns], unit, p.colours, p.unlisted, {
@@ -871,8 +877,8 @@ function drawPlots() {
   }
   const ap = coordinatePlot(r, sel('angle-pick'), r.angleNames, r.angles, 'angles');
   state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
-  const tp = coordinatePlot(r, sel('torque-pick'), r.torqueNames, r.torques, 'torques');
-  state.plots.torques = makePlot($('plot-torques'), 'joint torques', tp.names, [time, ...tp.columns], 'N·m', tp.colours, tp.unlisted);
+  const tp = coordinatePlot(r, sel('torque-pick'), r.torqueNames, torques, 'torques');
+  state.plots.torques = makePlot($('plot-torques'), 'joint torques', tp.names, [time, ...tp.columns], tunit, tp.colours, tp.unlisted);
 }
 
 // The strides of the summary's gait cycles that are well formed (older bundles have none).

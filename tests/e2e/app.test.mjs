@@ -139,6 +139,17 @@ describe('the browser app', () => {
     for (const l of ['knee_angle_l (2 left strides)', 'knee_angle_r (3 right strides)', 'pelvis_tilt (5 strides, right dashed)']) {
       assert.ok(cycle.legend.includes(l), `${l} in ${JSON.stringify(cycle.legend)}`);
     }
+    // Moments per kilogram: the plotted values are the N·m ones over the body mass.
+    const perKg = async (unit) => {
+      await page.getByTestId('torque-unit').selectOption(unit);
+      return page.evaluate(() => {
+        const u = window.markerspace.state.plots.torques;
+        return { axis: u.axes[1].label, v: u.data[1].find((x) => x !== null && x !== 0), mass: window.markerspace.state.results.summary.mass_kg };
+      });
+    };
+    const [nm, kg] = [await perKg('abs'), await perKg('kg')];
+    assert.deepEqual([nm.axis, kg.axis], ['N·m', 'N·m/kg']);
+    assert.ok(Math.abs(kg.v * kg.mass - nm.v) < 1e-3 * Math.max(1, Math.abs(nm.v)), `${kg.v} × ${kg.mass} kg against ${nm.v}`);
     // The knee's swing peak after foot off (about 60 %).
     const peak = cycle.knee.indexOf(Math.max(...cycle.knee.filter((v) => v !== null)));
     assert.ok(peak > 60 && peak < 85, `left knee peak at ${peak} %`);
