@@ -1968,44 +1968,46 @@ fn simulate(
     );
     summary.mass_from_platforms = platform_mass;
     summary.unmeasured = unmeasured;
+    let t_first = first as f64 / traj.rate;
     summary.events = cycles::trial_events(
         &trial.events,
         traj.rate,
         traj.first_frame,
-        (
-            first as f64 / traj.rate,
-            (traj.frames - 1) as f64 / traj.rate,
-        ),
+        (t_first, (traj.frames - 1) as f64 / traj.rate),
     );
     // No strike in the file's events: found from the heel and toe markers, where the motion
     // is walking.
-    if !summary.events.iter().any(|e| e.kind == "strike") {
-        if let Some(found) = cycles::detect_gait_events(
+    let found = if summary.events.iter().any(|e| e.kind == "strike") {
+        None
+    } else {
+        cycles::detect_gait_events(
             &|n: &str| model.marker(n),
             &out.marker_pos[first..],
             traj.rate,
-            first as f64 / traj.rate,
+            t_first,
             traj.up,
             traj.first_frame,
-        ) {
-            summary.events.extend(found);
-            summary.events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
-            summary.gait_cycles = cycles::gait_cycles(&summary.events, traj.rate, traj.first_frame);
-            let count = |side: &str| {
-                summary
-                    .gait_cycles
-                    .iter()
-                    .filter(|c| c.side == side)
-                    .count()
-            };
-            summary.warnings.push(format!(
-                "the file has no foot-strike events: strikes and foot offs found from the model's heel and toe markers, farthest ahead of and behind the pelvis (Zeni et al. 2008), give {} left and {} right strides; check them against the plots",
-                count("left"),
-                count("right")
-            ));
-        }
-    } else {
-        summary.gait_cycles = cycles::gait_cycles(&summary.events, traj.rate, traj.first_frame);
+        )
+    };
+    let detected = found.is_some();
+    if let Some(found) = found {
+        summary.events.extend(found);
+        summary.events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+    }
+    summary.gait_cycles = cycles::gait_cycles(&summary.events, traj.rate, traj.first_frame);
+    if detected {
+        let count = |side: &str| {
+            summary
+                .gait_cycles
+                .iter()
+                .filter(|c| c.side == side)
+                .count()
+        };
+        summary.warnings.push(format!(
+            "the file has no foot-strike events: strikes and foot offs found from the model's heel and toe markers, farthest ahead of and behind the pelvis (Zeni et al. 2008), give {} left and {} right strides; check them against the plots",
+            count("left"),
+            count("right")
+        ));
     }
     if let (Some(l), Some(r)) = (model.marker("LHEE"), model.marker("RHEE")) {
         let heel =
@@ -2015,7 +2017,7 @@ fn simulate(
             &summary.gait_cycles,
             &summary.events,
             [&l, &r],
-            first as f64 / traj.rate,
+            t_first,
             traj.rate,
             traj.up,
         );
