@@ -124,6 +124,63 @@ fn orbit_pan_zoom_move_the_camera_as_asked() {
     assert!(c.pitch <= 1.5, "no flipping over the pole");
 }
 
+/// Following the pelvis moves the view along the floor and keeps its height; the grid is
+/// laid around the view's target on the lab's 0.5 m lines, so a subject who walks 10 m
+/// still walks on it.
+#[test]
+fn following_keeps_the_height_and_the_grid_goes_where_the_view_is() {
+    let mut c = Camera::default();
+    let h0 = c.target.z;
+    c.follow(Vec3::new(7.3, -2.1, 0.93));
+    assert_eq!(c.target, Vec3::new(7.3, -2.1, h0));
+    c.follow(Vec3::new(f32::NAN, 0.0, 0.0));
+    assert_eq!(
+        c.target,
+        Vec3::new(7.3, -2.1, h0),
+        "a NaN pelvis is ignored"
+    );
+    // Y up (a lab whose vertical is its second axis): the height is y.
+    let mut y_up = Camera {
+        up: Vec3::Y,
+        target: Vec3::new(0.0, 1.0, 0.0),
+        ..Camera::default()
+    };
+    y_up.follow(Vec3::new(3.0, 0.9, -4.0));
+    assert_eq!(y_up.target, Vec3::new(3.0, 1.0, -4.0));
+
+    let extent = |lines: &[markerspace::render::LineVertex], axis: usize| {
+        let grey = lines
+            .iter()
+            .filter(|v| v.colour[0] > 0.5 && v.colour[1] > 0.5);
+        grey.fold((f32::MAX, f32::MIN), |(lo, hi), v| {
+            (lo.min(v.position[axis]), hi.max(v.position[axis]))
+        })
+    };
+    let mut lines = Vec::new();
+    markerspace::render::grid_lines(Vec3::Z, Vec3::new(7.3, -2.1, 1.0), 4.0, &mut lines);
+    let (x, y) = (extent(&lines, 0), extent(&lines, 1));
+    // Around (7.5, −2.0), the nearest lattice point, 6 m either way for a camera 4 m off.
+    assert_eq!(x, (1.5, 13.5));
+    assert_eq!(y, (-8.0, 4.0));
+    let grey: Vec<_> = lines
+        .iter()
+        .filter(|v| v.colour[0] > 0.5 && v.colour[1] > 0.5)
+        .collect();
+    assert!(grey.iter().all(|v| v.position[2] == 0.0), "on the floor");
+    assert!(
+        grey.iter()
+            .all(|v| v.position.iter().all(|x| (x / 0.5).fract() == 0.0)),
+        "on the 0.5 m lines"
+    );
+    // A camera far back sees a wider grid, bounded; a hostile target does not break it.
+    lines.clear();
+    markerspace::render::grid_lines(Vec3::Z, Vec3::ZERO, 1e6, &mut lines);
+    assert_eq!(extent(&lines, 0), (-20.0, 20.0));
+    lines.clear();
+    markerspace::render::grid_lines(Vec3::Z, Vec3::splat(f32::NAN), f32::NAN, &mut lines);
+    assert_eq!(extent(&lines, 0), (-3.0, 3.0));
+}
+
 #[test]
 fn the_renderer_draws_the_skeleton_and_both_marker_colours_off_screen() {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle());
@@ -172,10 +229,10 @@ fn the_renderer_draws_the_skeleton_and_both_marker_colours_off_screen() {
         view_formats: &[],
     });
     let p = pose();
-    let mut scene = Scene::default();
-    scene.build(&frame(&p), &Options::default(), Vec3::Z);
     let mut camera = fitted(&p, w as f32 / h as f32);
     camera.preset("front");
+    let mut scene = Scene::default();
+    scene.build(&frame(&p), &Options::default(), &camera);
     gpu.draw(&target.create_view(&Default::default()), &camera, &scene);
     let read = gpu.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("read back"),
@@ -269,7 +326,7 @@ fn a_filled_sample_is_drawn_paler_than_a_measured_one() {
         let mut f = frame(&p);
         f.filled = flags;
         let mut scene = Scene::default();
-        scene.build(&f, &Options::default(), Vec3::Z);
+        scene.build(&f, &Options::default(), &Camera::default());
         // The measured marker's sphere sits at its position.
         let at = Vec3::from(p.measured[0]);
         let s = scene

@@ -448,6 +448,7 @@ function showChunk(c, rate) {
   live.bodies.set(c.bodies, c.first * c.parents.length * 3);
   const firstChunk = !live.done;
   live.done = c.first + c.count;
+  autoFollow(live, live.done);
   if (firstChunk) {
     // The view shows the first frames at once and plays them while the worker goes on
     // (looping over the frames so far); while the run lasts, `tick` paces the drawing to
@@ -524,6 +525,7 @@ function showResults(res) {
   const wasLive = state.playing;
   const autoplay = fromRun && !wasLive && !state.pausedByUser;
   setViewSkeleton(res);
+  autoFollow(res, res.frames);
   setFrame(wasLive ? state.frame : 0);
   if (!wasLive) view?.fit();
   fillExports();
@@ -1183,6 +1185,44 @@ function setViewSkeleton(res) {
   });
 }
 
+// A subject who crosses the lab (a walk, a run-up) leaves a camera fitted on the first frame,
+// which shows about 2 m either side of a standing subject: past 1.5 m the view follows the
+// pelvis by itself (a throw's stride, about 1 m, stays in view), unless the user has set
+// "follow pelvis" themselves.
+const FOLLOW_TRAVEL_M = 1.5;
+
+/** The farthest the pelvis gets along the floor from where it first is, over `frames` (m). */
+function pelvisTravel(res, frames) {
+  const nb = res.skeleton?.parents.length ?? 0;
+  if (!nb || !res.bodies) return 0;
+  const up = res.skeleton.up ?? [0, 0, 1];
+  let start = null;
+  let far = 0;
+  for (let f = 0; f < frames; f++) {
+    const o = f * nb * 3;
+    const p = [res.bodies[o], res.bodies[o + 1], res.bodies[o + 2]];
+    if (!p.every(Number.isFinite)) continue;
+    const h = p[0] * up[0] + p[1] * up[1] + p[2] * up[2];
+    const g = [p[0] - h * up[0], p[1] - h * up[1], p[2] - h * up[2]];
+    if (!start) { start = g; continue; }
+    far = Math.max(far, Math.hypot(g[0] - start[0], g[1] - start[1], g[2] - start[2]));
+  }
+  return far;
+}
+
+function autoFollow(res, frames) {
+  const box = $('follow');
+  if (state.followSetByUser) return;
+  const travel = pelvisTravel(res, frames);
+  const on = travel > FOLLOW_TRAVEL_M;
+  box.closest('label').title = on
+    ? `Keep the pelvis in the middle (on by itself: the pelvis travels ${travel.toFixed(1)} m)`
+    : 'Keep the pelvis in the middle';
+  if (box.checked === on) return;
+  box.checked = on;
+  view?.setOption('follow', on);
+}
+
 function selectedMarker() {
   const r = state.results;
   return r ? r.markerNames.indexOf($('marker-pick').value) : -1;
@@ -1249,7 +1289,10 @@ async function startView() {
 
 for (const b of document.querySelectorAll('[data-preset]')) b.addEventListener('click', () => view?.preset(b.dataset.preset));
 $('view-fit').addEventListener('click', () => view?.fit());
-$('follow').addEventListener('change', (e) => view?.setOption('follow', e.target.checked));
+$('follow').addEventListener('change', (e) => {
+  state.followSetByUser = true;
+  view?.setOption('follow', e.target.checked);
+});
 $('error-lines').addEventListener('change', (e) => view?.setOption('errorLines', e.target.checked));
 $('error-colours').addEventListener('change', (e) => view?.setOption('colourByError', e.target.checked));
 $('view-png').addEventListener('click', async () => {

@@ -244,6 +244,17 @@ impl Camera {
         }
     }
 
+    /// Keep `p` (the pelvis) in the middle of the view across the floor: the target moves
+    /// with it along the ground and keeps its height, so that the view does not bob with
+    /// each step. A point that is not finite leaves the target where it is.
+    pub fn follow(&mut self, p: Vec3) {
+        if !p.is_finite() {
+            return;
+        }
+        let up = self.up.normalize_or(Vec3::Z);
+        self.target = p - up * p.dot(up) + up * self.target.dot(up);
+    }
+
     /// Look at the points' bounding box from a distance that shows all of it.
     pub fn fit(&mut self, points: impl Iterator<Item = Vec3>) {
         let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
@@ -351,7 +362,8 @@ fn cylinder(a: Vec3, b: Vec3, r: f32, colour: [f32; 4]) -> Option<Instance> {
 impl Scene {
     /// Rebuild for `frame` (the vectors keep their capacity; nothing is allocated once they
     /// have grown to the scene's size).
-    pub fn build(&mut self, frame: &FrameData<'_>, options: &Options, up: Vec3) {
+    pub fn build(&mut self, frame: &FrameData<'_>, options: &Options, camera: &Camera) {
+        let up = camera.up;
         self.spheres.clear();
         self.cylinders.clear();
         self.lines.clear();
@@ -450,25 +462,48 @@ impl Scene {
         }
         self.spheres.truncate(MAX_INSTANCES);
         self.cylinders.truncate(MAX_INSTANCES);
-        grid_lines(up, &mut self.lines);
+        grid_lines(up, camera.target, camera.distance, &mut self.lines);
     }
 }
 
-/// A 6 m × 6 m ground grid every 0.5 m on the plane normal to `up` through the origin, and
-/// the lab axes (X red, Y green, Z blue, 0.5 m).
-pub fn grid_lines(up: Vec3, out: &mut Vec<LineVertex>) {
+/// The ground grid: lines every 0.5 m on the plane normal to `up` through the origin, over a
+/// square around the point under `centre` (the camera's target), snapped to the lines so that
+/// the grid stands still while the view follows a subject across the lab: at least 6 m a
+/// side, wider as the camera draws back (`distance`, m), up to 40 m. Then the lab axes at the
+/// origin (X red, Y green, Z blue, 0.5 m).
+pub fn grid_lines(up: Vec3, centre: Vec3, distance: f32, out: &mut Vec<LineVertex>) {
+    const STEP: f32 = 0.5;
     let up = up.normalize_or(Vec3::Z);
     let seed = if up.x.abs() < 0.9 { Vec3::X } else { Vec3::Y };
     let a = (seed - up * seed.dot(up)).normalize();
     let b = up.cross(a);
     let c = [0.62, 0.64, 0.68, 1.0];
-    let half = 3.0;
-    let mut i = -6;
-    while i <= 6 && out.len() + 4 <= MAX_LINE_VERTICES {
-        let s = i as f32 * 0.5;
+    let snap = |v: f32| {
+        if v.is_finite() {
+            (v.clamp(-1e4, 1e4) / STEP).round() * STEP
+        } else {
+            0.0
+        }
+    };
+    let (ca, cb) = (snap(centre.dot(a)), snap(centre.dot(b)));
+    let lines = if distance.is_finite() {
+        (distance * 1.5 / STEP).ceil().clamp(6.0, 40.0) as i32
+    } else {
+        6
+    };
+    let half = lines as f32 * STEP;
+    let mut i = -lines;
+    while i <= lines && out.len() + 4 <= MAX_LINE_VERTICES {
+        let s = i as f32 * STEP;
         for (p, q) in [
-            (a * s - b * half, a * s + b * half),
-            (b * s - a * half, b * s + a * half),
+            (
+                a * (ca + s) + b * (cb - half),
+                a * (ca + s) + b * (cb + half),
+            ),
+            (
+                b * (cb + s) + a * (ca - half),
+                b * (cb + s) + a * (ca + half),
+            ),
         ] {
             out.push(LineVertex {
                 position: p.into(),

@@ -191,9 +191,7 @@ impl View {
         self.filled.extend_from_slice(filled);
         if self.follow {
             if let Some(p) = self.bodies.first().map(|p| Vec3::from(*p)) {
-                if p.is_finite() {
-                    self.camera.target = p;
-                }
+                self.camera.follow(p);
             }
         }
     }
@@ -269,7 +267,7 @@ impl View {
             selected: self.selected,
             hovered: self.hovered,
         };
-        self.scene.build(&frame, &self.options, self.camera.up);
+        self.scene.build(&frame, &self.options, &self.camera);
         let texture = match self.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(t)
             | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,

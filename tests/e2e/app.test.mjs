@@ -86,6 +86,8 @@ describe('the browser app', () => {
     assert.deepEqual(plot.labels, ['error', 'filled (not counted)'], JSON.stringify(plot));
     assert.equal(plot.measured, plot.valid_frames, JSON.stringify(plot));
     assert.equal(plot.filled, plot.filled_frames, JSON.stringify(plot));
+    // A throw on the spot: the view stays where it was fitted.
+    assert.equal(await page.getByTestId('follow').isChecked(), false, 'follow stays off for a throw on the spot');
     await page.screenshot({ path: `${shots}/app-demo.png` });
     assert.deepEqual(problems, [], 'console errors');
     assert.deepEqual(foreignRequests(requests, server.url), [], 'requests to other hosts');
@@ -115,6 +117,24 @@ describe('the browser app', () => {
       assert.ok(Number.isFinite(Number(r[2])), `${r[0]} RMS "${r[2]}"`);
       assert.ok(Number.isFinite(Number(r[3].replace(/^\S+\s/, ''))), `${r[0]} max "${r[3]}"`);
     }
+    // The subject walks across the lab: the view follows the pelvis by itself, and at the
+    // last frame the pelvis is still in the middle of the view.
+    assert.ok(await page.getByTestId('follow').isChecked(), 'follow turned on for a walk');
+    assert.match(await page.locator('label', { has: page.getByTestId('follow') }).getAttribute('title'), /on by itself: the pelvis travels \d+\.\d m/);
+    const last = await page.evaluate(() => {
+      const ms = window.markerspace;
+      ms.setPlaying(false);
+      ms.setFrame(ms.state.results.frames - 1);
+      const r = ms.state.results;
+      const at = (name) => ms.view().markerOnScreen(r.markerNames.indexOf(name));
+      const box = document.querySelector('[data-testid="view"]').getBoundingClientRect();
+      return { lasi: at('LASI'), rasi: at('RASI'), w: box.width, h: box.height };
+    });
+    for (const p of [last.lasi, last.rasi]) {
+      assert.ok(p && Math.abs(p.x - last.w / 2) < last.w / 4 && Math.abs(p.y - last.h / 2) < last.h / 3, `the pelvis at the last frame: ${JSON.stringify(last)}`);
+    }
+    await page.screenshot({ path: `${shots}/app-pig-gait-last.png` });
+    await page.evaluate(() => window.markerspace.setFrame(0));
     await page.screenshot({ path: `${shots}/app-pig-gait.png` });
     // Its gait events give 2 left and 3 right strides: the angle and torque plots over the
     // gait cycle draw each chosen column over its side's strides, at 0–100 %.
