@@ -863,8 +863,24 @@ fn a_foot_beside_its_plate_is_not_single_support() {
     assert!(frames(&whole) >= 30);
     assert!(frames(&part) < frames(&whole) / 2);
     assert!(weighed(&part) < weighed(&whole));
-    // The loads themselves are applied as before: the same contacts.
-    assert_eq!(part.ground_reactions, whole.ground_reactions);
+    // The loads themselves are applied as before: the same contacts. Their landings and
+    // lift-offs are no longer taken as the feet's strikes and foot offs where the foot
+    // reaches past the smaller outline there.
+    let untimed = |s: &markerspace::reconstruct::Summary| {
+        let mut c = s.ground_reactions.clone();
+        let timed = c
+            .iter_mut()
+            .map(|c| {
+                usize::from(c.strike_s.take().is_some()) + usize::from(c.off_s.take().is_some())
+            })
+            .sum::<usize>();
+        (c, timed)
+    };
+    let ((part_contacts, part_timed), (whole_contacts, whole_timed)) =
+        (untimed(&part), untimed(&whole));
+    assert_eq!(part_contacts, whole_contacts);
+    assert_eq!(whole_timed, 4, "{:?}", whole.ground_reactions);
+    assert!(part_timed < whole_timed, "{:?}", part.ground_reactions);
 
     let (t, st) = (
         common::read_shared_c3d("pig_gait.c3d"),
@@ -2932,6 +2948,40 @@ fn gait_events_are_found_from_the_markers_where_the_file_has_none() {
                     "{trial} {side} {kind}: {off:?} frames at {rate} Hz"
                 );
             }
+        }
+        // Where a foot landed on or left a plate alone and within its outline, the plate's
+        // load times it (20 N at 1000 Hz): within 5 ms of the lab's strikes, 15 ms of its foot
+        // offs (the lift-off's last 20-40 N, the toe's, are noisy; Nexus's threshold is not
+        // in the file).
+        let plated: Vec<_> = found
+            .events
+            .iter()
+            .filter(|e| e.source == "force plate")
+            .collect();
+        assert!(plated.len() >= 3, "{trial}: {:?}", found.events);
+        for e in plated {
+            let lab = marked
+                .events
+                .iter()
+                .filter(|m| m.kind == e.kind && m.side == e.side)
+                .map(|m| e.time_s - m.time_s)
+                .min_by(|a, b| a.abs().total_cmp(&b.abs()))
+                .unwrap();
+            println!(
+                "{trial} {} {} by the plate: {:+.1} ms from the lab's",
+                e.side,
+                e.kind,
+                lab * 1e3
+            );
+            let bound = if e.kind == "strike" { 0.005 } else { 0.015 };
+            assert!(
+                lab.abs() <= bound,
+                "{trial} {} {} at {:.4} s: {:+.1} ms",
+                e.side,
+                e.kind,
+                e.time_s,
+                lab * 1e3
+            );
         }
         assert!(
             found.gait_cycles.len() + 1 >= marked.gait_cycles.len(),

@@ -3,6 +3,7 @@
 //! stride (the clinical gait plot's x axis).
 
 use crate::c3d::Event;
+use crate::reconstruct::ground::Contact;
 use serde::Serialize;
 
 /// A stride shorter than this (s) is not one: two strike events of a foot this close are a
@@ -26,7 +27,8 @@ pub struct TrialEvent {
     pub time_s: f64,
     /// The nearest frame (the file's numbering).
     pub frame: u32,
-    /// `file` (the trial's EVENT group) or `markers` (found by [`detect_gait_events`]).
+    /// `file` (the trial's EVENT group), `markers` (found by [`detect_gait_events`]) or
+    /// `force plate` (a found one timed by a plate's load: [`time_by_plates`]).
     pub source: &'static str,
 }
 
@@ -256,6 +258,64 @@ pub fn detect_gait_events(
     Some(events)
 }
 
+/// How far (s) a strike or foot off found from the markers may lie from a plate's landing or
+/// lift-off of the same foot to be timed by it (the markers' strikes come within 60 ms).
+pub const PLATE_MATCH_S: f64 = 0.15;
+
+/// Times the strikes and foot offs found from the markers ([`detect_gait_events`]) by the
+/// force plates where a foot landed on or left one alone and within its outline
+/// ([`Contact::strike_s`], [`Contact::off_s`]: where the recorded vertical force crosses
+/// 20 N, at the analog rate), as Vicon Nexus's force-plate event detection does: the event
+/// of that foot and kind within [`PLATE_MATCH_S`] takes the plate's time, its source
+/// `force plate`; a plate event with none near (within the first or last quarter second,
+/// where the markers' rule finds no extreme) is added if it lies in `span` (s, the
+/// reconstructed frames). `events` sorted by time after.
+pub fn time_by_plates(
+    events: &mut Vec<TrialEvent>,
+    contacts: &[Contact],
+    rate: f64,
+    origin_frame: u32,
+    span: (f64, f64),
+) {
+    for c in contacts {
+        let side = match c.body.rsplit('_').next() {
+            Some("l") => "left",
+            Some("r") => "right",
+            _ => continue,
+        };
+        for (kind, label, at) in [
+            ("strike", "Foot Strike", c.strike_s),
+            ("off", "Foot Off", c.off_s),
+        ] {
+            let Some(t) = at.filter(|t| *t >= span.0 && *t <= span.1) else {
+                continue;
+            };
+            let frame = origin_frame + (t * rate).round() as u32;
+            let near = events
+                .iter_mut()
+                .filter(|e| e.kind == kind && e.side == side && e.source != "force plate")
+                .filter(|e| (e.time_s - t).abs() <= PLATE_MATCH_S)
+                .min_by(|a, b| (a.time_s - t).abs().total_cmp(&(b.time_s - t).abs()));
+            match near {
+                Some(e) => {
+                    e.time_s = t;
+                    e.frame = frame;
+                    e.source = "force plate";
+                }
+                None => events.push(TrialEvent {
+                    side: side.into(),
+                    label: label.into(),
+                    kind,
+                    time_s: t,
+                    frame,
+                    source: "force plate",
+                }),
+            }
+        }
+    }
+    events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+}
+
 /// Each side's strides ([`GaitCycle`]): consecutive strikes of the same foot between
 /// [`MIN_STRIDE_S`] and [`MAX_STRIDE_S`] apart, with that foot's first foot off between
 /// them; left ones first, then right, each by time.
@@ -452,6 +512,58 @@ mod tests {
             subject: String::new(),
             description: String::new(),
         }
+    }
+
+    /// A found strike within 0.15 s of a plate's landing of the same foot takes its time; a
+    /// plate's lift-off with no found foot off near is added; the other foot's events, and a
+    /// plate event outside the reconstructed span, are left as they are.
+    #[test]
+    fn the_plates_time_the_events_found_near_their_loads() {
+        let found = |side: &str, kind: &'static str, t: f64| TrialEvent {
+            side: side.into(),
+            label: if kind == "strike" {
+                "Foot Strike"
+            } else {
+                "Foot Off"
+            }
+            .into(),
+            kind,
+            time_s: t,
+            frame: 1 + (t * 100.0).round() as u32,
+            source: "markers",
+        };
+        let mut events = vec![
+            found("left", "strike", 0.52),
+            found("right", "strike", 1.03),
+            found("left", "strike", 1.56),
+        ];
+        let contact = |body: &str, strike: Option<f64>, off: Option<f64>| Contact {
+            platform: 1,
+            body: body.into(),
+            frames: [1, 2],
+            peak_n: 700.0,
+            cutoff_hz: None,
+            strike_s: strike,
+            off_s: off,
+        };
+        let contacts = [
+            contact("calcaneus_l", Some(1.5734), Some(2.1861)),
+            contact("calcaneus_r", None, Some(3.9)),
+        ];
+        time_by_plates(&mut events, &contacts, 100.0, 1, (0.0, 3.0));
+        let got: Vec<(&str, &str, f64, u32, &str)> = events
+            .iter()
+            .map(|e| (e.side.as_str(), e.kind, e.time_s, e.frame, e.source))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("left", "strike", 0.52, 53, "markers"),
+                ("right", "strike", 1.03, 104, "markers"),
+                ("left", "strike", 1.5734, 158, "force plate"),
+                ("left", "off", 2.1861, 220, "force plate"),
+            ]
+        );
     }
 
     #[test]

@@ -73,6 +73,67 @@ pub struct Contact {
     /// The low-pass cut-off its load was filtered at (Hz): its foot's markers' median;
     /// `None` unfiltered.
     pub cutoff_hz: Option<f64>,
+    /// When the foot landed on the plate (s from the trial's first frame, the output's time
+    /// axis): where the recorded vertical force first reaches [`CONTACT_N`], between the
+    /// analog samples either side. `None` where that landing is not the foot's strike as a
+    /// plate can time it: the plate loaded from the trial's first frame, the other foot on
+    /// the plate too, or the foot's grounded markers past the plate's outline (part of it
+    /// landed beside the plate).
+    pub strike_s: Option<f64>,
+    /// When the foot left the plate: where the vertical force last falls below
+    /// [`CONTACT_N`]; `None` on the same terms (the plate still loaded at the last frame).
+    pub off_s: Option<f64>,
+}
+
+/// How far the point `x` lies outside a plate's convex outline (`corners` in order, either
+/// way round), horizontally (normal to `up`): the largest distance past an edge's line,
+/// outward; 0 or less inside.
+fn past_outline(x: V3, corners: &[V3; 4], up: V3) -> f64 {
+    let horizontal = |v: V3| v - up * v.dot(&up);
+    let x = horizontal(x);
+    let c = corners.map(horizontal);
+    let centre = c.iter().fold(V3::zeros(), |s, v| s + v) / 4.0;
+    let mut worst = f64::NEG_INFINITY;
+    for i in 0..4 {
+        let (a, b) = (c[i], c[(i + 1) % 4]);
+        let edge = b - a;
+        let len = edge.norm();
+        if len < 1e-9 {
+            continue;
+        }
+        let mut normal = up.cross(&edge) / len;
+        if normal.dot(&(centre - a)) > 0.0 {
+            normal = -normal;
+        }
+        worst = worst.max((x - a).dot(&normal));
+    }
+    worst
+}
+
+/// The time (s) the vertical force `fz` (at `rate` Hz from sample 0) crosses `level` between
+/// samples `a` and `b` (either order: a rise when fz(a) < level ≤ fz(b), a fall the other
+/// way), interpolated linearly at the crossing nearest `a`; `None` if it does not cross there
+/// or a sample is not finite.
+fn crossing(fz: &dyn Fn(usize) -> f64, a: usize, b: usize, level: f64, rate: f64) -> Option<f64> {
+    let below = |s: usize| fz(s) < level;
+    if a == b || !(0..=1).all(|i| fz([a, b][i]).is_finite()) || below(a) == below(b) {
+        return None;
+    }
+    let step = |s: usize| if b > a { s + 1 } else { s - 1 };
+    let mut s = a;
+    while s != b {
+        let n = step(s);
+        let (x, y) = (fz(s), fz(n));
+        if !(x.is_finite() && y.is_finite()) {
+            return None;
+        }
+        if (x < level) != (y < level) {
+            let w = (level - x) / (y - x);
+            return Some((s as f64 + w * (n as f64 - s as f64)) / rate);
+        }
+        s = n;
+    }
+    None
 }
 
 /// The trial's ground reactions at its point frames.
@@ -379,12 +440,28 @@ impl GroundReactions {
                         centre,
                     });
                 }
+                // The landing and the lift-off, from the recorded (unfiltered) vertical force
+                // at the analog rate: within the frame before the run's first and after its
+                // last. The outline and the other foot are looked at below.
+                let fz = |s: usize| {
+                    data.force
+                        .get(s)
+                        .map_or(f64::NAN, |v| V3::from(*v).dot(&up))
+                };
+                let strike_s = (start > 0)
+                    .then(|| crossing(&fz, at(start - 1), at(start), CONTACT_N, data.rate))
+                    .flatten();
+                let off_s = (f < traj.frames && at(f) > at(f - 1))
+                    .then(|| crossing(&fz, at(f), at(f - 1), CONTACT_N, data.rate))
+                    .flatten();
                 out.report.contacts.push(Contact {
                     platform: k + 1,
                     body: model.body_name[body].clone(),
                     frames: [first, last],
                     peak_n: peak,
                     cutoff_hz: by_foot[i].as_ref().and(foot_cutoff[i]),
+                    strike_s,
+                    off_s,
                 });
             }
         }
@@ -396,6 +473,29 @@ impl GroundReactions {
             out.plates_loaded.clear();
         }
         out.feet = feet;
+        // A landing or a lift-off times the foot's strike or foot off only where that foot
+        // alone is on the plate and lies within its outline there (the frame of the event and
+        // the next or the one before).
+        for c in 0..out.report.contacts.len() {
+            let contact = &out.report.contacts[c];
+            let (plate, body) = (contact.platform - 1, model.body(&contact.body));
+            let [a, b] = contact.frames.map(|x| (x - traj.first_frame) as usize);
+            let clean = |frames: [usize; 2]| {
+                frames.iter().all(|&g| {
+                    out.beyond_outlines(traj, g, body) <= OUTLINE_MARGIN_M
+                        && !out.other_foot_over(traj, g, body, plate)
+                })
+            };
+            let strike = clean([a, (a + 1).min(b)]);
+            let off = clean([b.saturating_sub(1).max(a), b]);
+            let contact = &mut out.report.contacts[c];
+            if !strike {
+                contact.strike_s = None;
+            }
+            if !off {
+                contact.off_s = None;
+            }
+        }
         // Where a loaded foot reaches past the outlines of the plates it is on (a foot across
         // two plates side by side is within their union), per contact.
         for c in &out.report.contacts {
@@ -429,28 +529,6 @@ impl GroundReactions {
     fn beyond_outlines(&self, traj: &Trajectories, f: usize, only: Option<usize>) -> f64 {
         let up = V3::from(traj.up);
         let n_pts = traj.count();
-        let horizontal = |v: V3| v - up * v.dot(&up);
-        // Outside a convex outline (corners in order, either way round): the largest
-        // distance past an edge's line, outward (away from the outline's centre).
-        let past = |x: V3, corners: &[V3; 4]| -> f64 {
-            let c = corners.map(horizontal);
-            let centre = c.iter().fold(V3::zeros(), |s, v| s + v) / 4.0;
-            let mut worst = 0.0f64;
-            for i in 0..4 {
-                let (a, b) = (c[i], c[(i + 1) % 4]);
-                let edge = b - a;
-                let len = edge.norm();
-                if len < 1e-9 {
-                    continue;
-                }
-                let mut normal = up.cross(&edge) / len;
-                if normal.dot(&(centre - a)) > 0.0 {
-                    normal = -normal;
-                }
-                worst = worst.max((x - a).dot(&normal));
-            }
-            worst
-        };
         let Some(loads) = self.loads.get(f) else {
             return 0.0;
         };
@@ -478,15 +556,40 @@ impl GroundReactions {
                 .map(|v| v.dot(&up))
                 .fold(f64::INFINITY, f64::min);
             for v in seen.iter().filter(|v| v.dot(&up) <= lowest + GROUNDED_M) {
-                let x = horizontal(*v);
                 let nearest = plates
                     .iter()
-                    .map(|c| past(x, c))
+                    .map(|c| past_outline(*v, c, up))
                     .fold(f64::INFINITY, f64::min);
                 worst = worst.max(nearest);
             }
         }
         worst
+    }
+
+    /// Whether a foot other than `body` has a seen marker over plate `plate`'s outline (within
+    /// [`OUTLINE_MARGIN_M`], horizontally) at frame `f`: it may stand on that plate too.
+    fn other_foot_over(
+        &self,
+        traj: &Trajectories,
+        f: usize,
+        body: Option<usize>,
+        plate: usize,
+    ) -> bool {
+        let Some(corners) = self.outlines.get(plate) else {
+            return false;
+        };
+        let up = V3::from(traj.up);
+        let n_pts = traj.count();
+        self.feet
+            .iter()
+            .filter(|(b, _)| Some(*b) != body)
+            .any(|(_, points)| {
+                points.iter().any(|&p| {
+                    traj.is_valid(f, p)
+                        && past_outline(V3::from(traj.pos[f * n_pts + p]), corners, up)
+                            <= OUTLINE_MARGIN_M
+                })
+            })
     }
 
     /// Frames of single support on the platforms, with the vertical ground reaction there
@@ -604,6 +707,31 @@ mod tests {
         e.bias.fill(0.0);
         g.apply(&mut e, 100.0, 0.0);
         e.bias.iter().map(|b| -b).collect()
+    }
+
+    /// A landing's and a lift-off's times between the analog samples: where the force
+    /// crosses the level nearest the sample searched from, linearly; none without a
+    /// crossing or through a sample that is not a number.
+    #[test]
+    fn the_force_s_crossing_is_interpolated_between_samples() {
+        let fz = [0.0, 5.0, 15.0, 35.0, 300.0, 20.0, 30.0, 10.0, 0.0];
+        let at = |s: usize| fz.get(s).copied().unwrap_or(f64::NAN);
+        // Rising from sample 0: between 15 and 35 N, a quarter of the way.
+        let t = crossing(&at, 0, 4, 20.0, 1000.0).unwrap();
+        assert!((t - 2.25e-3).abs() < 1e-12, "{t}");
+        // Falling, searched back from sample 8: the last fall, 30 → 10 N, halfway.
+        let t = crossing(&at, 8, 4, 20.0, 1000.0).unwrap();
+        assert!((t - 6.5e-3).abs() < 1e-12, "{t}");
+        assert_eq!(
+            crossing(&at, 4, 6, 20.0, 1000.0),
+            None,
+            "loaded at both ends"
+        );
+        assert_eq!(crossing(&at, 0, 0, 20.0, 1000.0), None);
+        assert_eq!(crossing(&at, 0, 12, 20.0, 1000.0), None, "past the samples");
+        let holed = [0.0, f64::NAN, 40.0];
+        let at = |s: usize| holed[s];
+        assert_eq!(crossing(&at, 0, 2, 20.0, 1000.0), None);
     }
 
     /// A foot across two plates side by side (its heel on one, its toe on the other) is

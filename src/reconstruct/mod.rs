@@ -1992,7 +1992,14 @@ fn simulate(
     let detected = found.is_some();
     if let Some(found) = found {
         summary.events.extend(found);
-        summary.events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+        // Timed by the plates where a foot landed on or left one cleanly.
+        cycles::time_by_plates(
+            &mut summary.events,
+            &ground.report.contacts,
+            traj.rate,
+            traj.first_frame,
+            (t_first, (traj.frames - 1) as f64 / traj.rate),
+        );
     }
     summary.gait_cycles = cycles::gait_cycles(&summary.events, traj.rate, traj.first_frame);
     if detected {
@@ -2003,8 +2010,18 @@ fn simulate(
                 .filter(|c| c.side == side)
                 .count()
         };
+        let plates = summary
+            .events
+            .iter()
+            .filter(|e| e.source == "force plate")
+            .count();
         summary.warnings.push(format!(
-            "the file has no foot-strike events: strikes and foot offs found from the model's heel and toe markers, farthest ahead of and behind the pelvis (Zeni et al. 2008), give {} left and {} right strides; check them against the plots",
+            "the file has no foot-strike events: strikes and foot offs found from the model's heel and toe markers, farthest ahead of and behind the pelvis (Zeni et al. 2008){}, give {} left and {} right strides; check them against the plots",
+            match plates {
+                0 => String::new(),
+                1 => ", one of them timed by a force plate's load".to_string(),
+                n => format!(", {n} of them timed by the force plates' loads"),
+            },
             count("left"),
             count("right")
         ));
