@@ -26,6 +26,9 @@ target/pyenv/bin/python tests/mujoco/check_dynamics.py target/debug/markerspace
 step "reconstruction files load in OpenSim (.mot, .sto, .trc)"
 target/pyenv/bin/python tests/opensim/check_files.py target/debug/markerspace
 
+step "grf.mot against ezc3d's force platforms, external_loads.xml in OpenSim (the shared gait trials)"
+target/pyenv/bin/python tests/opensim/check_grf.py target/debug/markerspace ../shared/c3d
+
 step "wasm tests in Node (wasm-bindgen-test-runner)"
 
 

@@ -1139,6 +1139,8 @@ mod cli {
             ("joint_torques.sto", io(export::write_sto)),
             ("joint_powers.sto", io(export::write_powers_sto)),
             ("gait_cycles.csv", io(export::write_gait_cycles_csv)),
+            ("grf.mot", io(export::write_grf_mot)),
+            ("external_loads.xml", io(export::write_external_loads_xml)),
             (
                 "markers.trc",
                 Box::new(move |b| {

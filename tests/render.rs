@@ -56,6 +56,8 @@ fn frame(p: &Pose) -> FrameData<'_> {
         filled: &[],
         selected: -1,
         hovered: -1,
+        plates: &[],
+        forces: &[],
     }
 }
 
@@ -122,6 +124,60 @@ fn orbit_pan_zoom_move_the_camera_as_asked() {
     );
     c.orbit(0.0, 10.0);
     assert!(c.pitch <= 1.5, "no flipping over the pole");
+}
+
+/// A ground reaction is drawn as an arrow from its centre of pressure along the force, 1 m
+/// per kN, with the plates' outlines; one under 20 N, one with no centre of pressure, or
+/// with the option off, is not.
+#[test]
+fn ground_reactions_are_drawn_as_arrows_from_the_centre_of_pressure() {
+    let p = pose();
+    let plate = [
+        [0.0, 0.0, 0.0],
+        [0.5, 0.0, 0.0],
+        [0.5, 0.6, 0.0],
+        [0.0, 0.6, 0.0],
+    ];
+    let forces = [
+        [0.2, 0.3, 0.0],
+        [-50.0, 10.0, 700.0],
+        [0.2, 0.3, 0.0],
+        [0.0, 0.0, 15.0],
+        [f32::NAN, 0.0, 0.0],
+        [0.0, 0.0, 500.0],
+    ];
+    let build = |options: Options| {
+        let mut f = frame(&p);
+        f.plates = &plate;
+        f.forces = &forces;
+        let mut scene = Scene::default();
+        scene.build(&f, &options, &Camera::default());
+        scene
+    };
+    let plain = {
+        let mut scene = Scene::default();
+        scene.build(&frame(&p), &Options::default(), &Camera::default());
+        scene
+    };
+    let on = build(Options::default());
+    assert_eq!(on.cylinders.len(), plain.cylinders.len() + 1, "one arrow");
+    assert_eq!(
+        on.lines.len(),
+        plain.lines.len() + 8,
+        "the plate's four edges"
+    );
+    let arrow = on.cylinders.last().unwrap();
+    let base = Vec3::from_slice(&arrow.model[3][..3]);
+    let along = Vec3::from_slice(&arrow.model[2][..3]);
+    assert!((base - Vec3::new(0.2, 0.3, 0.0)).length() < 1e-6, "{base}");
+    let want = Vec3::new(-50.0, 10.0, 700.0) * 1e-3;
+    assert!((along - want).length() < 1e-5, "{along} against {want}");
+    let off = build(Options {
+        forces: false,
+        ..Options::default()
+    });
+    assert_eq!(off.cylinders.len(), plain.cylinders.len());
+    assert_eq!(off.lines.len(), plain.lines.len());
 }
 
 /// Following the pelvis moves the view along the floor and keeps its height; the grid is

@@ -1183,6 +1183,8 @@ function setViewSkeleton(res) {
     markerBodies: sk ? sk.marker_bodies : res.markerNames.map(() => -1),
     up: sk?.up ?? [0, 0, 1],
   });
+  // The force platforms' outlines (from the summary: none while a run streams).
+  view.setPlates(Float32Array.from((res.summary?.force_platforms ?? []).flat(2)));
 }
 
 // A subject who crosses the lab (a walk, a run-up) leaves a camera fitted on the first frame,
@@ -1241,7 +1243,15 @@ function updateView() {
     model: r.model.subarray(f * m * 3, (f + 1) * m * 3),
     errors: r.errors.subarray(f * m, (f + 1) * m),
     filled: r.filled ? r.filled.subarray(f * m, (f + 1) * m) : undefined,
+    grf: grfAt(r, f),
   });
+}
+
+/** Frame f's ground reactions (per foot: force N, centre of pressure m), or undefined. */
+function grfAt(r, f) {
+  const feet = r.grfFeet?.length ?? 0;
+  if (!feet || !r.grf || r.grf.length < (f + 1) * feet * 6) return undefined;
+  return r.grf.subarray(f * feet * 6, (f + 1) * feet * 6);
 }
 
 function placeLabel(el, k, extra = '') {
@@ -1294,6 +1304,7 @@ $('follow').addEventListener('change', (e) => {
   view?.setOption('follow', e.target.checked);
 });
 $('error-lines').addEventListener('change', (e) => view?.setOption('errorLines', e.target.checked));
+$('show-forces').addEventListener('change', (e) => view?.setOption('forces', e.target.checked));
 $('error-colours').addEventListener('change', (e) => view?.setOption('colourByError', e.target.checked));
 $('view-png').addEventListener('click', async () => {
   if (!view) return;

@@ -116,6 +116,24 @@ export function readBundle(files) {
       if (rows.length !== frames) { skeleton = null; bodies = null; }
     } catch { skeleton = null; bodies = null; }
   }
+  // The ground reactions applied (grf.mot; bundles from before it, or of trials without
+  // force platforms, have none): per foot the force, then its centre of pressure.
+  let grf = null;
+  let grfFeet = [];
+  if (byBase['grf.mot']) {
+    try {
+      const g = parseStorage(text('grf.mot'), 'grf.mot');
+      const sides = [...new Set(g.names.map((n) => n.match(/^ground_force_(\w+)_vx$/)?.[1]).filter(Boolean))];
+      const cols = sides.map((s) => ['vx', 'vy', 'vz', 'px', 'py', 'pz'].map((a) => g.names.indexOf(`ground_force_${s}_${a}`)));
+      if (g.time.length === frames && sides.length && cols.flat().every((c) => c >= 0)) {
+        grf = new Float32Array(frames * sides.length * 6);
+        for (let f = 0; f < frames; f++) {
+          cols.forEach((c, k) => c.forEach((col, a) => { grf[(f * sides.length + k) * 6 + a] = g.rows[f * g.names.length + col]; }));
+        }
+        grfFeet = sides.map((s) => `calcaneus_${s}`);
+      }
+    } catch { grf = null; grfFeet = []; }
+  }
   const keep = {};
   for (const [n, b] of Object.entries(byBase)) keep[n] = dec.decode(b);
   return {
@@ -135,6 +153,8 @@ export function readBundle(files) {
     summary,
     skeleton,
     bodies,
+    grf,
+    grfFeet,
     files: keep,
     fromBundle: true,
   };

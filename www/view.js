@@ -11,7 +11,7 @@ export class View3D {
     this.onHover = onHover;
     this.onStatus = onStatus;
     this.pending = false;
-    this.options = { errorLines: true, colourByError: true, follow: false };
+    this.options = { errorLines: true, colourByError: true, follow: false, forces: true };
     this.pointers = new Map();
     this.frameData = null;
   }
@@ -45,6 +45,7 @@ export class View3D {
     this.bindGestures();
     new ResizeObserver(() => this.resize()).observe(canvas);
     if (this.skeleton) this.setSkeleton(this.skeleton);
+    if (this.plates) this.setPlates(this.plates);
     if (this.frameData) this.setFrame(this.frameData);
     this.onStatus?.(`${this.view.backend()} (restored after a lost context)`);
   }
@@ -68,7 +69,7 @@ export class View3D {
   }
 
   applyOptions() {
-    this.view?.setOptions(this.options.errorLines, this.options.colourByError, this.options.follow);
+    this.view?.setOptions(this.options.errorLines, this.options.colourByError, this.options.follow, this.options.forces);
   }
 
   setOption(name, on) {
@@ -84,11 +85,19 @@ export class View3D {
     if (up) this.view.setUp(up[0], up[1], up[2]);
   }
 
-  /** { bodies, measured, model, errors, filled } for one frame (typed-array views; filled may be absent). */
+  /** The force platforms' corners (plates × 4 × 3, m; a Float32Array, may be empty). */
+  setPlates(corners) {
+    this.plates = corners;
+    this.view?.setPlates(corners);
+  }
+
+  /** { bodies, measured, model, errors, filled, grf } for one frame (typed-array views;
+   * filled and grf — per foot the force, N, and its centre of pressure, m — may be absent). */
   setFrame(f) {
     this.frameData = f;
     if (!this.view) return;
     this.view.setFrame(f.bodies, f.measured, f.model, f.errors, f.filled ?? new Uint8Array(0));
+    this.view.setForces(f.grf ?? new Float32Array(0));
     this.draw();
   }
 

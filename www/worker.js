@@ -38,6 +38,7 @@ function collect(r) {
     angles: r.angles(),
     torques: r.torques(),
     bodies: r.bodies(),
+    grf: r.grf(),
   };
   const out = {
     frames: r.frames(),
@@ -47,6 +48,7 @@ function collect(r) {
     torqueNames: r.torqueNames(),
     summary: JSON.parse(r.summaryJson()),
     skeleton: JSON.parse(r.skeleton()),
+    grfFeet: r.grfFeet(),
     ...arrays,
   };
   return [out, Object.values(arrays).map((a) => a.buffer)];

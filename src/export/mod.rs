@@ -511,6 +511,136 @@ pub fn write_sto(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
     Ok(())
 }
 
+/// The side letter (`l`, `r`) of a foot body (`calcaneus_l`), else its name.
+fn foot_side(r: &Reconstruction, body: usize) -> String {
+    let name = &r.model.body_name[body];
+    match name.rsplit('_').next() {
+        Some(s @ ("l" | "r")) => s.to_string(),
+        _ => name.clone(),
+    }
+}
+
+/// `grf.mot`: the ground reactions applied to the feet (OpenSim's external-loads layout,
+/// lab axes as `markers.trc`; N, m, N·m): per foot `ground_force_<s>_vx|vy|vz` (the force),
+/// `ground_force_<s>_px|py|pz` (its centre of pressure) and `ground_torque_<s>_x|y|z` (the free
+/// moment, about the vertical), `<s>` the foot's side (`l`, `r`), summed over the plates under
+/// it. Where the vertical force is under 20 N the centre of pressure is held at its nearest
+/// defined value in the same contact; with no load, every column is 0. Header only (the
+/// time column) where the model has no loaded foot.
+pub fn write_grf_mot(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
+    let g = &r.ground;
+    let frames = r.time.len();
+    let sides: Vec<String> = g.feet.iter().map(|&b| foot_side(r, b)).collect();
+    let mut names = Vec::new();
+    for s in &sides {
+        for (what, axes) in [
+            ("ground_force", ["vx", "vy", "vz"]),
+            ("ground_force", ["px", "py", "pz"]),
+            ("ground_torque", ["x", "y", "z"]),
+        ] {
+            names.extend(axes.iter().map(|a| format!("{what}_{s}_{a}")));
+        }
+    }
+    storage_header(out, "GroundReactions", frames, names.len() + 1, false)?;
+    writeln!(out, "time	{}", names.join("	"))?;
+    // Each foot's centre of pressure with the under-20 N frames of a contact held at the
+    // nearest defined one (a frame with no force at all ends a contact).
+    let cops: Vec<Vec<[f64; 3]>> = (0..g.feet.len())
+        .map(|k| {
+            let load = |f: usize| g.loads.get(f).and_then(|l| l.get(k));
+            let loaded = |f: usize| load(f).is_some_and(|l| l.force.iter().any(|v| *v != 0.0));
+            let mut cop: Vec<Option<[f64; 3]>> =
+                (0..frames).map(|f| load(f).and_then(|l| l.cop)).collect();
+            for order in [false, true] {
+                let mut held: Option<[f64; 3]> = None;
+                let idx: Vec<usize> = if order {
+                    (0..frames).rev().collect()
+                } else {
+                    (0..frames).collect()
+                };
+                for f in idx {
+                    if !loaded(f) {
+                        held = None;
+                    } else if let Some(p) = cop[f] {
+                        held = Some(p);
+                    } else {
+                        cop[f] = held;
+                    }
+                }
+            }
+            cop.into_iter().map(|p| p.unwrap_or([0.0; 3])).collect()
+        })
+        .collect();
+    for (f, t) in r.time.iter().enumerate() {
+        let mut row = format!("{}", Fixed(*t, 6));
+        for (k, cop) in cops.iter().enumerate() {
+            let l = g.loads.get(f).and_then(|l| l.get(k));
+            let force = l.map_or([0.0; 3], |l| l.force);
+            let torque = l.map_or(0.0, |l| l.free_moment);
+            let up = r.trajectories.up;
+            for v in force
+                .iter()
+                .chain(&cop[f])
+                .chain(&up.map(|u| u * torque + 0.0))
+            {
+                row.push('\t');
+                row.push_str(&Fixed(*v, 6).to_string());
+            }
+        }
+        writeln!(out, "{row}")?;
+    }
+    Ok(())
+}
+
+/// `external_loads.xml`: OpenSim's `ExternalLoads` for `grf.mot`, one `ExternalForce` per foot
+/// applied to the OpenSim gait models' foot body (`calcn_l`, `calcn_r`), force and point
+/// expressed in ground. OpenSim's inverse dynamics then takes the loads this reconstruction
+/// applied (the lab axes of `markers.trc`: rotate both alike for a Y-up model).
+pub fn write_external_loads_xml(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, r#"<?xml version="1.0" encoding="UTF-8" ?>"#)?;
+    writeln!(out, r#"<OpenSimDocument Version="40000">"#)?;
+    writeln!(
+        out,
+        r#"  <ExternalLoads name="markerspace_ground_reactions">"#
+    )?;
+    writeln!(out, "    <objects>")?;
+    for &b in &r.ground.feet {
+        let s = foot_side(r, b);
+        writeln!(out, r#"      <ExternalForce name="ground_reaction_{s}">"#)?;
+        writeln!(out, "        <applied_to_body>calcn_{s}</applied_to_body>")?;
+        writeln!(
+            out,
+            "        <force_expressed_in_body>ground</force_expressed_in_body>"
+        )?;
+        writeln!(
+            out,
+            "        <point_expressed_in_body>ground</point_expressed_in_body>"
+        )?;
+        writeln!(
+            out,
+            "        <force_identifier>ground_force_{s}_v</force_identifier>"
+        )?;
+        writeln!(
+            out,
+            "        <point_identifier>ground_force_{s}_p</point_identifier>"
+        )?;
+        writeln!(
+            out,
+            "        <torque_identifier>ground_torque_{s}_</torque_identifier>"
+        )?;
+        writeln!(
+            out,
+            "        <data_source_name>GroundReactions</data_source_name>"
+        )?;
+        writeln!(out, "      </ExternalForce>")?;
+    }
+    writeln!(out, "    </objects>")?;
+    writeln!(out, "    <groups />")?;
+    writeln!(out, "    <datafile>grf.mot</datafile>")?;
+    writeln!(out, "  </ExternalLoads>")?;
+    writeln!(out, "</OpenSimDocument>")
+}
+
 /// `gait_cycles.csv`: every joint angle (deg; pelvis translations m) and torque (N·m; the
 /// root's residual forces N) over each stride of the trial's gait events
 /// ([`crate::reconstruct::cycles`]), at 0, 1, …, 100 % of it — the clinical gait plot's

@@ -136,6 +136,34 @@ fn crossing(fz: &dyn Fn(usize) -> f64, a: usize, b: usize, level: f64, rate: f64
     None
 }
 
+/// The ground reaction on one foot at one frame, as applied: the loads of every plate under
+/// it, summed into one force, its centre of pressure on the floor and the free moment about
+/// the vertical there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FootLoad {
+    /// Force (N, lab axes); zero where nothing is applied.
+    pub force: [f64; 3],
+    /// Centre of pressure (m, lab): the point of the plates' surface plane (their mean
+    /// height) about which the loads' moment is along the vertical; `None` where the
+    /// vertical force is under [`CONTACT_N`] (the point is then ill defined).
+    pub cop: Option<[f64; 3]>,
+    /// The moment about the vertical through the centre of pressure (N·m).
+    pub free_moment: f64,
+}
+
+/// The ground reactions applied, per output frame and foot, with the plates' outlines: what
+/// `grf.mot` and the page's view show.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GroundTrace {
+    /// The foot bodies loads go to (the model's `calcaneus_l`, `calcaneus_r` where their
+    /// markers are tracked), the order of each frame's loads.
+    pub feet: Vec<usize>,
+    /// `loads[frame][foot]`. Empty where no load is applied in the whole trial.
+    pub loads: Vec<Vec<FootLoad>>,
+    /// Every platform's surface corners (m, lab), in the file's order.
+    pub outlines: Vec<[[f64; 3]; 4]>,
+}
+
 /// The trial's ground reactions at its point frames.
 #[derive(Debug, Clone, Default)]
 pub struct GroundReactions {
@@ -564,6 +592,57 @@ impl GroundReactions {
             }
         }
         worst
+    }
+
+    /// What was applied, frame by frame from `first` (the output's first frame) for `frames`
+    /// frames, per foot: [`GroundTrace`]. `up` is the lab's vertical.
+    pub fn trace(&self, first: usize, frames: usize, up: [f64; 3]) -> GroundTrace {
+        let up = V3::from(up);
+        let outlines = self
+            .outlines
+            .iter()
+            .map(|c| c.map(|v| [v.x, v.y, v.z]))
+            .collect();
+        let feet: Vec<usize> = self.feet.iter().map(|(b, _)| *b).collect();
+        if self.loads.is_empty() {
+            return GroundTrace {
+                feet,
+                loads: Vec::new(),
+                outlines,
+            };
+        }
+        let loads = (first..first + frames)
+            .map(|f| {
+                let at = self.loads.get(f).map_or(&[][..], |l| &l[..]);
+                feet.iter()
+                    .map(|&body| {
+                        let on: Vec<&Load> = at.iter().filter(|l| l.body == body).collect();
+                        let force = on.iter().fold(V3::zeros(), |s, l| s + l.force);
+                        // The moment about the lab's origin, and the plates' surface height.
+                        let moment = on
+                            .iter()
+                            .fold(V3::zeros(), |s, l| s + l.moment + l.centre.cross(&l.force));
+                        let height = on.iter().map(|l| l.centre.dot(&up)).sum::<f64>()
+                            / on.len().max(1) as f64;
+                        let fz = force.dot(&up);
+                        // The point p of the plane up·p = height where moment = p × F + T up.
+                        let cop =
+                            (fz >= CONTACT_N).then(|| (up.cross(&moment) + force * height) / fz);
+                        let free_moment = cop.map_or(0.0, |p| (moment - p.cross(&force)).dot(&up));
+                        FootLoad {
+                            force: [force.x, force.y, force.z],
+                            cop: cop.map(|p| [p.x, p.y, p.z]),
+                            free_moment,
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        GroundTrace {
+            feet,
+            loads,
+            outlines,
+        }
     }
 
     /// Whether a foot other than `body` has a seen marker over plate `plate`'s outline (within

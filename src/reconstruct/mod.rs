@@ -533,6 +533,9 @@ pub struct Summary {
     pub step_cost: StepCost,
     /// Force-platform contacts applied to the feet.
     pub ground_reactions: Vec<ground::Contact>,
+    /// Every force platform's surface corners (m, lab axes), in the file's order (platform
+    /// k + 1 of the contacts is the k-th).
+    pub force_platforms: Vec<[[f64; 3]; 4]>,
     /// The root's residual: the pelvis' six generalised forces, which neither the joint
     /// torques nor the applied ground reactions explain (all of the body's weight and
     /// acceleration where no ground reaction is applied).
@@ -814,6 +817,8 @@ pub struct Reconstruction {
     pub trajectories: Trajectories,
     /// Scaling result.
     pub scaled: Scaled,
+    /// The ground reactions applied to the feet, per frame (`grf.mot`).
+    pub ground: ground::GroundTrace,
     /// Summary.
     pub summary: Summary,
 }
@@ -2176,6 +2181,8 @@ fn simulate(
         traj.frames -= first;
         traj.first_frame += first as u32;
     }
+    let ground = ground.trace(first, out.qpos.len(), traj.up);
+    summary.force_platforms = ground.outlines.clone();
     Ok(Reconstruction {
         model,
         rate: traj.rate,
@@ -2191,6 +2198,7 @@ fn simulate(
         errors: out.errors,
         trajectories: traj,
         scaled,
+        ground,
         summary,
     })
 }
@@ -3156,6 +3164,7 @@ fn summarise(
         warnings,
         step_cost,
         ground_reactions: ground.contacts.clone(),
+        force_platforms: Vec::new(),
         root_residual,
         mass_from_platforms: None,
         range_excursions: Vec::new(),

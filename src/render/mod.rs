@@ -63,7 +63,19 @@ pub struct FrameData<'a> {
     pub selected: i32,
     /// See `selected`.
     pub hovered: i32,
+    /// Force platforms: four surface corners each (m), in order round the outline; may be
+    /// empty.
+    pub plates: &'a [[f32; 3]],
+    /// Ground reactions: pairs of (centre of pressure (m), force (N)); a pair whose centre
+    /// is not finite or whose force is under [`MIN_FORCE_N`] is not drawn. May be empty.
+    pub forces: &'a [[f32; 3]],
 }
+
+/// Ground reactions drawn: at least this force (N).
+pub const MIN_FORCE_N: f32 = 20.0;
+/// Ground reactions drawn: metres of arrow per newton (1 m per kN: a body weight of 700 N
+/// is 0.7 m).
+pub const FORCE_SCALE_M_PER_N: f32 = 1e-3;
 
 /// Drawing options.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,6 +84,8 @@ pub struct Options {
     pub error_lines: bool,
     /// Model markers coloured by error class instead of one colour.
     pub colour_by_error: bool,
+    /// Ground reaction arrows (and the plates' outlines).
+    pub forces: bool,
 }
 
 impl Default for Options {
@@ -79,6 +93,7 @@ impl Default for Options {
         Options {
             error_lines: true,
             colour_by_error: true,
+            forces: true,
         }
     }
 }
@@ -119,6 +134,10 @@ pub mod colours {
     pub const JOINT: [f32; 3] = [0.55, 0.58, 0.64];
     /// Background.
     pub const BACKGROUND: [f32; 3] = [0.93, 0.94, 0.96];
+    /// Ground reaction arrows.
+    pub const FORCE: [f32; 3] = [0.62, 0.2, 0.78];
+    /// Force platforms' outlines.
+    pub const PLATE: [f32; 3] = [0.3, 0.34, 0.42];
 }
 
 /// Error class of an error in mm (0: < 10, 1: < 20, 2: < 40, 3: worse).
@@ -460,9 +479,52 @@ impl Scene {
                 });
             }
         }
+        if options.forces {
+            self.ground_reactions(frame, up);
+        }
         self.spheres.truncate(MAX_INSTANCES);
         self.cylinders.truncate(MAX_INSTANCES);
         grid_lines(up, camera.target, camera.distance, &mut self.lines);
+    }
+}
+
+impl Scene {
+    /// The force platforms' outlines (just above the floor, over the grid) and each ground
+    /// reaction as an arrow from its centre of pressure along the force,
+    /// [`FORCE_SCALE_M_PER_N`] long, with its head a sphere.
+    fn ground_reactions(&mut self, frame: &FrameData<'_>, up: Vec3) {
+        let lift = up.normalize_or(Vec3::Z) * 0.003;
+        let plate = linear(colours::PLATE);
+        for c in frame.plates.chunks_exact(4) {
+            let c: Vec<Vec3> = c.iter().map(|p| Vec3::from(*p) + lift).collect();
+            if !c.iter().all(|p| p.is_finite()) {
+                continue;
+            }
+            for i in 0..4 {
+                if self.lines.len() + 2 > MAX_LINE_VERTICES {
+                    break;
+                }
+                for p in [c[i], c[(i + 1) % 4]] {
+                    self.lines.push(LineVertex {
+                        position: p.into(),
+                        colour: plate,
+                    });
+                }
+            }
+        }
+        let colour = linear(colours::FORCE);
+        for pair in frame.forces.chunks_exact(2) {
+            let (p, f) = (Vec3::from(pair[0]), Vec3::from(pair[1]));
+            if !(p.is_finite() && f.is_finite()) || f.length() < MIN_FORCE_N {
+                continue;
+            }
+            let tip = p + f * FORCE_SCALE_M_PER_N;
+            if let Some(c) = cylinder(p, tip, 0.012, colour) {
+                self.cylinders.push(c);
+                self.spheres.push(sphere(tip, 0.022, colour));
+                self.spheres.push(sphere(p, 0.012, colour));
+            }
+        }
     }
 }
 

@@ -763,6 +763,34 @@ impl Results {
             .collect();
         js_sys::Float32Array::from(&out[..])
     }
+    /// The ground reactions applied, frames × feet × 6: the force (N) then its centre of
+    /// pressure (m, NaN where the vertical force is under 20 N), lab axes; empty where no
+    /// load was applied. The feet in the order of [`Results::grf_feet`].
+    pub fn grf(&self) -> js_sys::Float32Array {
+        let out: Vec<f32> = self
+            .r
+            .ground
+            .loads
+            .iter()
+            .flatten()
+            .flat_map(|l| {
+                let p = l.cop.unwrap_or([f64::NAN; 3]);
+                [l.force[0], l.force[1], l.force[2], p[0], p[1], p[2]]
+            })
+            .map(|x| x as f32)
+            .collect();
+        js_sys::Float32Array::from(&out[..])
+    }
+    /// The foot bodies of [`Results::grf`], in its order.
+    #[wasm_bindgen(js_name = grfFeet)]
+    pub fn grf_feet(&self) -> Vec<String> {
+        self.r
+            .ground
+            .feet
+            .iter()
+            .map(|&b| self.r.model.body_name[b].clone())
+            .collect()
+    }
     /// `skeleton.json` (body names and parents, tracked markers' bodies, up axis).
     pub fn skeleton(&self) -> String {
         crate::export::skeleton_json(&self.r)
@@ -779,7 +807,9 @@ impl Results {
     }
     /// The reconstruction's files, `{ name: text }`: summary.json, qpos.csv,
     /// joint_angles.mot, joint_velocities.mot, joint_accelerations.mot, joint_torques.sto,
-    /// joint_powers.sto, gait_cycles.csv (where the trial has strides), markers.trc, model.xml, settings.json, bodies.csv, skeleton.json —
+    /// joint_powers.sto, gait_cycles.csv (where the trial has strides), grf.mot and
+    /// external_loads.xml (where ground reactions were applied), markers.trc, model.xml,
+    /// settings.json, bodies.csv, skeleton.json —
     /// and `results.c3d`, a Uint8Array (the trial's C3D with the results as points).
     pub fn files(&self) -> Result<JsValue, JsError> {
         use crate::export;
@@ -820,6 +850,13 @@ impl Results {
             put(
                 "gait_cycles.csv",
                 text(&|b| export::write_gait_cycles_csv(&self.r, b))?,
+            )?;
+        }
+        if !self.r.summary.ground_reactions.is_empty() {
+            put("grf.mot", text(&|b| export::write_grf_mot(&self.r, b))?)?;
+            put(
+                "external_loads.xml",
+                text(&|b| export::write_external_loads_xml(&self.r, b))?,
             )?;
         }
         put(

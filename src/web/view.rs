@@ -27,6 +27,8 @@ pub struct View {
     model: Vec<[f32; 3]>,
     errors: Vec<f32>,
     filled: Vec<u8>,
+    plates: Vec<[f32; 3]>,
+    forces: Vec<[f32; 3]>,
     selected: i32,
     hovered: i32,
 }
@@ -122,6 +124,8 @@ pub async fn create_view(canvas: web_sys::HtmlCanvasElement) -> Result<View, JsE
         model: Vec::new(),
         errors: Vec::new(),
         filled: Vec::new(),
+        plates: Vec::new(),
+        forces: Vec::new(),
         selected: -1,
         hovered: -1,
     })
@@ -196,6 +200,23 @@ impl View {
         }
     }
 
+    /// The force platforms' outlines: four surface corners each (plates × 4 × 3, m).
+    #[wasm_bindgen(js_name = setPlates)]
+    pub fn set_plates(&mut self, corners: &[f32]) {
+        triples(corners, &mut self.plates);
+    }
+
+    /// This frame's ground reactions: per foot the force (N) then its centre of pressure
+    /// (m) (feet × 6; NaN or under 20 N: not drawn). Empty: none.
+    #[wasm_bindgen(js_name = setForces)]
+    pub fn set_forces(&mut self, grf: &[f32]) {
+        self.forces.clear();
+        for c in grf.chunks_exact(6) {
+            self.forces.push([c[3], c[4], c[5]]);
+            self.forces.push([c[0], c[1], c[2]]);
+        }
+    }
+
     /// Selected and hovered markers (−1: none).
     #[wasm_bindgen(js_name = setSelection)]
     pub fn set_selection(&mut self, selected: i32, hovered: i32) {
@@ -205,10 +226,17 @@ impl View {
 
     /// Drawing options.
     #[wasm_bindgen(js_name = setOptions)]
-    pub fn set_options(&mut self, error_lines: bool, colour_by_error: bool, follow_pelvis: bool) {
+    pub fn set_options(
+        &mut self,
+        error_lines: bool,
+        colour_by_error: bool,
+        follow_pelvis: bool,
+        forces: bool,
+    ) {
         self.options = Options {
             error_lines,
             colour_by_error,
+            forces,
         };
         self.follow = follow_pelvis;
     }
@@ -266,6 +294,8 @@ impl View {
             filled: &self.filled,
             selected: self.selected,
             hovered: self.hovered,
+            plates: &self.plates,
+            forces: &self.forces,
         };
         self.scene.build(&frame, &self.options, &self.camera);
         let texture = match self.surface.get_current_texture() {
@@ -297,6 +327,8 @@ impl View {
             filled: &self.filled,
             selected: -1,
             hovered: -1,
+            plates: &[],
+            forces: &[],
         };
         pick(&self.camera, 2.0 * x / w - 1.0, 1.0 - 2.0 * y / h, &frame)
     }

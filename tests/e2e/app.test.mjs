@@ -134,6 +134,44 @@ describe('the browser app', () => {
       assert.ok(p && Math.abs(p.x - last.w / 2) < last.w / 4 && Math.abs(p.y - last.h / 2) < last.h / 3, `the pelvis at the last frame: ${JSON.stringify(last)}`);
     }
     await page.screenshot({ path: `${shots}/app-pig-gait-last.png` });
+    // The ground reactions applied, per foot: their vertical peaks are the contacts' (low-
+    // passed), and at the left foot's peak the view draws its arrow (purple pixels that go
+    // when "forces" is unticked).
+    const grf = await page.evaluate(() => {
+      const r = window.markerspace.state.results;
+      const feet = r.grfFeet.length;
+      const peak = r.grfFeet.map((_, k) => {
+        let best = [0, -1];
+        for (let f = 0; f < r.frames; f++) { const z = r.grf[(f * feet + k) * 6 + 2]; if (z > best[0]) best = [z, f]; }
+        return best;
+      });
+      return { feet: r.grfFeet, peak, contacts: r.summary.ground_reactions.map((c) => [c.body, c.peak_n]), plates: r.summary.force_platforms.length };
+    });
+    assert.deepEqual(grf.feet, ['calcaneus_l', 'calcaneus_r']);
+    assert.equal(grf.plates, 2);
+    for (const [body, peak] of grf.contacts) {
+      const mine = grf.peak[grf.feet.indexOf(body)][0];
+      assert.ok(Math.abs(mine - peak) < 0.06 * peak, `${body}: ${mine.toFixed(0)} N against the contact's ${peak.toFixed(0)} N`);
+    }
+    const purple = () => page.evaluate(() => {
+      const v = window.markerspace.view();
+      v.drawNow();
+      const c = document.createElement('canvas');
+      c.width = v.canvas.width; c.height = v.canvas.height;
+      const g = c.getContext('2d');
+      g.drawImage(v.canvas, 0, 0);
+      const d = g.getImageData(0, 0, c.width, c.height).data;
+      let n = 0;
+      for (let i = 0; i < d.length; i += 4) if (d[i] > 100 && d[i + 2] > 130 && d[i + 1] < 0.6 * d[i]) n++;
+      return n;
+    });
+    await page.evaluate((f) => window.markerspace.setFrame(f), grf.peak[0][1]);
+    const withForces = await purple();
+    await page.screenshot({ path: `${shots}/app-pig-gait-forces.png` });
+    await page.getByTestId('show-forces').uncheck();
+    const without = await purple();
+    await page.getByTestId('show-forces').check();
+    assert.ok(withForces > 60 && without < withForces / 10, `force-coloured pixels: ${withForces} with the arrows, ${without} without`);
     await page.evaluate(() => window.markerspace.setFrame(0));
     await page.screenshot({ path: `${shots}/app-pig-gait.png` });
     // Its gait events give 2 left and 3 right strides: the angle and torque plots over the
