@@ -153,7 +153,7 @@ describe('the browser app', () => {
       const mine = grf.peak[grf.feet.indexOf(body)][0];
       assert.ok(Math.abs(mine - peak) < 0.06 * peak, `${body}: ${mine.toFixed(0)} N against the contact's ${peak.toFixed(0)} N`);
     }
-    const purple = () => page.evaluate(() => {
+    const purple = (p = page) => p.evaluate(() => {
       const v = window.markerspace.view();
       v.drawNow();
       const c = document.createElement('canvas');
@@ -172,6 +172,33 @@ describe('the browser app', () => {
     const without = await purple();
     await page.getByTestId('show-forces').check();
     assert.ok(withForces > 60 && without < withForces / 10, `force-coloured pixels: ${withForces} with the arrows, ${without} without`);
+    // The exported bundle carries them (grf.mot) and the plates (summary.json): reopened, the
+    // same forces at the same frame, drawn again.
+    await page.getByTestId('export').click();
+    await page.waitForFunction(() => !document.querySelector('[data-testid="export-zip"]').disabled, null, { timeout: 60_000 });
+    const [download] = await Promise.all([page.waitForEvent('download'), page.getByTestId('export-zip').click()]);
+    const zip = `${shots}/pig_gait_bundle.zip`;
+    await download.saveAs(zip);
+    await page.getByTestId('export').click(); // closes the menu
+    const grfOf = (p, f) => p.evaluate((frame) => {
+      const r = window.markerspace.state.results;
+      return { feet: r.grfFeet, at: Array.from(r.grf.subarray(frame * 12, frame * 12 + 12)) };
+    }, f);
+    const before = await grfOf(page, grf.peak[0][1]);
+    const reopened = await openPage(browser, `${server.url}?nodemo`);
+    await reopened.page.evaluate(() => window.markerspace.ready());
+    await reopened.page.getByTestId('file-input').setInputFiles([zip]);
+    await summaryRms(reopened.page);
+    const after = await grfOf(reopened.page, grf.peak[0][1]);
+    assert.deepEqual(after.feet, before.feet);
+    before.at.forEach((v, k) => {
+      // The centre of pressure is held in the file where the vertical force is under 20 N.
+      if (Number.isFinite(v)) assert.ok(Math.abs(after.at[k] - v) < 1e-3 * Math.max(1, Math.abs(v)), `grf[${k}]: ${after.at[k]} against ${v}`);
+    });
+    await reopened.page.evaluate((f) => window.markerspace.setFrame(f), grf.peak[0][1]);
+    assert.ok(await purple(reopened.page) > 60, 'the arrow drawn from the bundle');
+    assert.deepEqual(reopened.problems, []);
+    await reopened.page.close();
     await page.evaluate(() => window.markerspace.setFrame(0));
     await page.screenshot({ path: `${shots}/app-pig-gait.png` });
     // Its gait events give 2 left and 3 right strides: the angle and torque plots over the
