@@ -223,20 +223,29 @@ async function handleFiles(list) {
   }
 }
 
+// A session: a static trial and the motion trials of one subject, dropped together (a
+// folder's files). More than this many at once are refused by name.
+const MAX_SESSION_FILES = 40;
+
 async function openC3ds(entries) {
   const opened = [];
-  for (const e of entries.slice(0, 2)) {
+  for (const e of entries.slice(0, MAX_SESSION_FILES)) {
     try {
       const r = await call({ type: 'open', name: e.name, bytes: e.bytes.slice().buffer });
       opened.push({ name: e.name, bytes: e.bytes, info: r.info });
     } catch (err) {
-      throw new Error(`${e.name}: ${err.message}`);
+      // One damaged file of a session names itself; the others open.
+      if (entries.length <= 2) throw new Error(`${e.name}: ${err.message}`);
+      showError(`${e.name}: ${err.message} (the other files are opened)`);
     }
   }
-  if (entries.length > 2) showError(`Only two C3D files are used at a time (a trial and its static trial); ignored: ${entries.slice(2).map((e) => e.name).join(', ')}`);
+  if (entries.length > MAX_SESSION_FILES) showError(`At most ${MAX_SESSION_FILES} C3D files are opened at a time; ignored: ${entries.slice(MAX_SESSION_FILES).map((e) => e.name).join(', ')}`);
+  if (!opened.length) throw new Error('none of these files could be read');
   state.c3d = opened;
-  // Which is static: the one that looks static (little motion, or named so); else the one
-  // that moves less.
+  // Results of this session's runs, by trial and static: picking a trial again shows them.
+  state.kept = new Map();
+  // Which is static: the one that looks static (little motion, or named so); of two, else
+  // the one that moves less; of more, the stillest of those that look static, if any.
   if (opened.length === 2) {
     const [a, b] = opened;
     const sa = a.info.looks_static, sb = b.info.looks_static;
@@ -245,6 +254,11 @@ async function openC3ds(entries) {
     else if (sa === sb) st = a.info.motion_m_per_s < b.info.motion_m_per_s ? 0 : 1;
     state.staticIndex = st;
     state.trialIndex = 1 - st;
+  } else if (opened.length > 2) {
+    const still = opened.map((o, i) => [o, i]).filter(([o]) => o.info.looks_static);
+    still.sort((a, b) => a[0].info.motion_m_per_s - b[0].info.motion_m_per_s);
+    state.staticIndex = still.length ? still[0][1] : -1;
+    state.trialIndex = opened.findIndex((_, i) => i !== state.staticIndex);
   } else {
     state.trialIndex = 0;
     state.staticIndex = -1;
@@ -283,6 +297,7 @@ function showTrial() {
   }
   $('static-name').textContent = st ? `static: ${st.name}` : 'no static trial (scaled to the first 50 ms)';
   $('swap').hidden = state.c3d.length !== 2;
+  showSession();
   document.getElementById('mass').placeholder = i.mass_kg ? `${i.mass_kg.toFixed(1)} (file)` : 'from file';
   document.getElementById('height').placeholder = i.height_m ? `${i.height_m.toFixed(2)} (file)` : 'from file';
   $('run').disabled = false;
@@ -293,9 +308,7 @@ function showTrial() {
 // static) now loaded: a file opened after a run, or one that failed, leaves the last
 // results in place.
 function loadedLabel() {
-  const t = state.c3d[state.trialIndex];
-  const st = state.c3d[state.staticIndex];
-  return t ? `${t.name}${st ? ` + static ${st.name}` : ''}` : null;
+  return labelOf(state.trialIndex, state.staticIndex);
 }
 
 function showResultsOf() {
@@ -309,9 +322,86 @@ function showResultsOf() {
   el.classList.toggle('stale', stale);
 }
 
+// ---------------------------------------------------------------- session
+/** The motion trials of the loaded files (every file but the static). */
+function sessionTrials() {
+  return state.c3d.map((_, i) => i).filter((i) => i !== state.staticIndex);
+}
+
+function labelOf(trial, stat) {
+  const t = state.c3d[trial];
+  const st = state.c3d[stat];
+  return t ? `${t.name}${st ? ` + static ${st.name}` : ''}` : null;
+}
+
+/** The trial and static pickers (for more than one trial, or more than two files) and
+ * "Reconstruct all" with how many are left. */
+function showSession() {
+  const trials = sessionTrials();
+  const kept = state.kept ?? new Map();
+  const many = trials.length > 1;
+  $('trial-pick-row').hidden = !many;
+  if (many) {
+    const pick = $('trial-pick');
+    pick.replaceChildren(...trials.map((i) => {
+      const o = document.createElement('option');
+      o.value = String(i);
+      o.textContent = `${state.c3d[i].name}${kept.has(labelOf(i, state.staticIndex)) ? ' ✓' : ''}`;
+      return o;
+    }));
+    pick.value = String(state.trialIndex);
+  }
+  $('static-pick-row').hidden = state.c3d.length <= 2;
+  if (state.c3d.length > 2) {
+    const pick = $('static-pick');
+    const none = Object.assign(document.createElement('option'), { value: '-1', textContent: 'none (scaled to the first 50 ms)' });
+    pick.replaceChildren(none, ...state.c3d.map((c, i) => Object.assign(document.createElement('option'), {
+      value: String(i),
+      textContent: `${c.name}${c.info.looks_static ? ' (looks static)' : ''}`,
+    })));
+    pick.value = String(state.staticIndex);
+  }
+  const left = trials.filter((i) => !kept.has(labelOf(i, state.staticIndex))).length;
+  $('run-all').hidden = !many;
+  $('run-all').textContent = left ? `Reconstruct all (${left} left)` : 'Reconstruct all (done)';
+  $('run-all').disabled = !!state.running || left === 0;
+}
+
+/** Show the kept results of the trial and static now picked, if this session has them. */
+function showKept() {
+  const res = state.kept?.get(loadedLabel());
+  if (!res || state.results === res || state.running) return;
+  showResults(res);
+  $('progress-text').textContent = `results of this session's run of ${res.source} (kept, not recomputed)`;
+}
+
+$('trial-pick').addEventListener('change', (e) => {
+  state.trialIndex = Number(e.target.value);
+  showTrial();
+  showKept();
+});
+$('static-pick').addEventListener('change', (e) => {
+  state.staticIndex = Number(e.target.value);
+  if (state.trialIndex === state.staticIndex) state.trialIndex = sessionTrials()[0] ?? -1;
+  showTrial();
+  showKept();
+});
+
+async function runAll() {
+  for (const i of sessionTrials()) {
+    if (state.kept?.has(labelOf(i, state.staticIndex))) continue;
+    state.trialIndex = i;
+    showTrial();
+    // A failed or cancelled run stops the queue (the error names the trial).
+    if (!(await runReconstruction())) return;
+  }
+}
+$('run-all').addEventListener('click', runAll);
+
 $('swap').addEventListener('click', () => {
   [state.trialIndex, state.staticIndex] = [state.staticIndex, state.trialIndex];
   showTrial();
+  showKept();
 });
 $('file-input').addEventListener('change', (e) => { handleFiles(e.target.files); e.target.value = ''; });
 document.addEventListener('dragover', (e) => { e.preventDefault(); document.body.classList.add('dropping'); });
@@ -325,13 +415,18 @@ document.addEventListener('drop', (e) => {
 // ---------------------------------------------------------------- running
 function setRunning(on) {
   $('run').disabled = on || state.trialIndex < 0;
+  $('run-all').disabled = on;
+  $('trial-pick').disabled = on;
+  $('static-pick').disabled = on;
   $('cancel').hidden = !on;
   $('demo').disabled = on;
 }
 
+/** Reconstruct the picked trial; resolves to whether it succeeded. */
 async function runReconstruction() {
   const t = state.c3d[state.trialIndex];
-  if (!t || state.running) return;
+  if (!t || state.running) return false;
+  let ok = false;
   const st = state.c3d[state.staticIndex];
   // Whose results these will be: the trial and static as the run starts.
   const source = loadedLabel();
@@ -375,8 +470,10 @@ async function runReconstruction() {
     res.source = source;
     res.pageSeconds = wall;
     showResults(res);
+    state.kept?.set(source, res);
     $('progress').value = 1;
     $('progress-text').textContent = `done: ${res.summary.realtime_factor.toFixed(1)}× real time in the core, ${wall.toFixed(2)} s from start to results`;
+    ok = true;
   } catch (err) {
     state.live = null;
     if (previous) showResults(previous);
@@ -390,7 +487,9 @@ async function runReconstruction() {
   } finally {
     state.running = null;
     setRunning(false);
+    showSession();
   }
+  return ok;
 }
 
 $('run').addEventListener('click', runReconstruction);
@@ -644,6 +743,31 @@ function fillSelect(sel, names, chosen) {
   }
 }
 
+// The torque plot also offers the ground reactions applied (grf.mot's force columns, N):
+// the kinetics' names and frames × columns values, the joint torques then the feet's forces.
+const GRF_AXES = ['vx', 'vy', 'vz'];
+function kinetics(r) {
+  if (r.kinetics) return r.kinetics;
+  const feet = r.grfFeet ?? [];
+  if (!r.grf || !feet.length || r.grf.length !== r.frames * feet.length * 6) {
+    r.kinetics = { names: r.torqueNames, values: r.torques };
+    return r.kinetics;
+  }
+  const sides = feet.map((b) => b.split('_').pop());
+  const extra = sides.flatMap((s) => GRF_AXES.map((a) => `ground_force_${s}_${a}`));
+  const nt = r.torqueNames.length;
+  const n = nt + extra.length;
+  const values = new Float32Array(r.frames * n);
+  for (let f = 0; f < r.frames; f++) {
+    values.set(r.torques.subarray(f * nt, (f + 1) * nt), f * n);
+    feet.forEach((_, k) => {
+      for (let a = 0; a < 3; a++) values[f * n + nt + k * 3 + a] = r.grf[(f * feet.length + k) * 6 + a];
+    });
+  }
+  r.kinetics = { names: [...r.torqueNames, ...extra], values };
+  return r.kinetics;
+}
+
 function fillPickers() {
   const r = state.results;
   const worst = Object.entries(r.summary.markers).sort((a, b) => b[1].max_mm - a[1].max_mm)[0]?.[0];
@@ -653,7 +777,8 @@ function fillPickers() {
   // The knee is a hinge in the paper model and three rotations (moments about its child
   // frame's axes; z is the flexion axis) in the default one.
   const tdef = ['knee_angle_l_moment', 'knee_angle_r_moment', 'knee_l_z_moment', 'knee_r_z_moment', 'elbow_flex_l_moment', 'elbow_flex_r_moment'];
-  fillSelect($('torque-pick'), r.torqueNames, tdef.filter((n) => r.torqueNames.includes(n)));
+  const kin = kinetics(r);
+  fillSelect($('torque-pick'), kin.names, tdef.filter((n) => kin.names.includes(n)));
   // Gait-cycle plots where the trial's events give strides.
   const n = gaitCycles(r).length;
   const opt = $('plot-x').querySelector('option[value="cycle"]');
@@ -859,13 +984,16 @@ function drawPlots() {
   // residual forces then N/kg).
   const mass = r.summary?.mass_kg;
   const perKg = $('torque-unit').value === 'kg' && mass > 0;
-  const torques = perKg ? r.torques.map((v) => v / mass) : r.torques;
-  const tunit = perKg ? 'N·m/kg' : 'N·m';
+  const kin = kinetics(r);
+  const torques = perKg ? kin.values.map((v) => v / mass) : kin.values;
+  // Forces (the ground reactions, the root's residual force) share the axis, in N.
+  const forces = sel('torque-pick').some((n) => /_force|ground_force_/.test(n));
+  const tunit = `${perKg ? 'N·m/kg' : 'N·m'}${forces ? (perKg ? ', N/kg' : ', N') : ''}`;
   if ($('plot-x').value === 'cycle' && strides.length) {
     const percent = Array.from({ length: 101 }, (_, k) => k);
     for (const [key, id, title, pick, all, values, kind, unit] of [
       ['angles', 'plot-angles', 'joint angles over the gait cycle', 'angle-pick', r.angleNames, r.angles, 'angles', 'deg'],
-      ['torques', 'plot-torques', 'joint torques over the gait cycle', 'torque-pick', r.torqueNames, torques, 'torques', tunit],
+      ['torques', 'plot-torques', 'joint torques over the gait cycle', 'torque-pick', kin.names, torques, 'torques', tunit],
     ]) {
       const p = cyclePlot(r, strides, sel(pick), all, values, kind);
       state.plots[key] = makePlot($(id), title, p.names, [percent, ...p.columns], unit, p.colours, p.unlisted, {
@@ -879,7 +1007,7 @@ function drawPlots() {
   }
   const ap = coordinatePlot(r, sel('angle-pick'), r.angleNames, r.angles, 'angles');
   state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
-  const tp = coordinatePlot(r, sel('torque-pick'), r.torqueNames, torques, 'torques');
+  const tp = coordinatePlot(r, sel('torque-pick'), kin.names, torques, 'torques');
   state.plots.torques = makePlot($('plot-torques'), 'joint torques', tp.names, [time, ...tp.columns], tunit, tp.colours, tp.unlisted);
 }
 

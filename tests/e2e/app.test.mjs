@@ -172,6 +172,16 @@ describe('the browser app', () => {
     const without = await purple();
     await page.getByTestId('show-forces').check();
     assert.ok(withForces > 60 && without < withForces / 10, `force-coloured pixels: ${withForces} with the arrows, ${without} without`);
+    // The torque plot offers them too, in N: the left foot's vertical force peaks as above.
+    const torquesBefore = await page.getByTestId('torque-pick').evaluate((s) => [...s.selectedOptions].map((o) => o.value));
+    await page.getByTestId('torque-pick').selectOption(['ground_force_l_vz']);
+    const vz = await page.evaluate(() => {
+      const u = window.markerspace.state.plots.torques;
+      return { axis: u.axes[1].label, max: Math.max(...u.data[1].filter((v) => v !== null)) };
+    });
+    assert.equal(vz.axis, 'N·m, N');
+    assert.ok(Math.abs(vz.max - grf.peak[0][0]) < 1e-3 * grf.peak[0][0], `${vz.max} against ${grf.peak[0][0]}`);
+    await page.getByTestId('torque-pick').selectOption(torquesBefore);
     // The exported bundle carries them (grf.mot) and the plates (summary.json): reopened, the
     // same forces at the same frame, drawn again.
     await page.getByTestId('export').click();
@@ -300,6 +310,40 @@ describe('the browser app', () => {
     assert.deepEqual(problems, []);
     assert.deepEqual(fresh.problems, []);
     await fresh.page.close();
+    await page.close();
+  });
+
+  test('a session: the static found among its trials, each reconstructed once and its results kept', { timeout: 180_000, skip: !existsSync(cli) && 'no target/debug/markerspace (cargo build)' }, async () => {
+    // One subject (synth's default) walking and reaching, and its static trial.
+    const [stat, gait, reach] = ['session-static', 'session-gait', 'session-reach'].map((n) => `${shots}/${n}.c3d`);
+    execFileSync(cli, ['synth', '--motion', 'gait', '--duration', '2', '--out', gait, '--static-out', stat], { stdio: 'pipe' });
+    execFileSync(cli, ['synth', '--motion', 'reach', '--duration', '2', '--out', reach], { stdio: 'pipe' });
+    const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
+    await page.evaluate(() => window.markerspace.ready());
+    // The static in the middle: told from its stillness; the first trial runs at once.
+    await page.getByTestId('file-input').setInputFiles([gait, stat, reach]);
+    const gaitRms = await summaryRms(page);
+    assert.match(await page.getByTestId('trial-name').textContent(), /trial: session-gait\.c3d \(\+ static session-static\.c3d\)/);
+    assert.equal(await page.getByTestId('static-pick').inputValue(), '1');
+    const options = () => page.getByTestId('trial-pick').locator('option').allTextContents();
+    assert.deepEqual(await options(), ['session-gait.c3d ✓', 'session-reach.c3d']);
+    assert.equal(await page.getByTestId('run-all').textContent(), 'Reconstruct all (1 left)');
+    // The rest of the session, one after the other.
+    await page.getByTestId('run-all').click();
+    await page.waitForFunction(() => document.querySelector('[data-testid="run-all"]').textContent === 'Reconstruct all (done)', null, { timeout: 120_000 });
+    assert.match(await page.getByTestId('trial-name').textContent(), /trial: session-reach\.c3d/);
+    assert.deepEqual(await options(), ['session-gait.c3d ✓', 'session-reach.c3d ✓']);
+    const reachRms = Number(await page.getByTestId('summary-rms-mm').textContent());
+    assert.ok(reachRms > 0 && reachRms < 3, `reach RMS ${reachRms} mm`);
+    // Back to the gait: its own results at once, not recomputed.
+    const runs = await page.evaluate(() => window.markerspace.state.nextId);
+    await page.getByTestId('trial-pick').selectOption({ label: 'session-gait.c3d ✓' });
+    assert.match(await page.getByTestId('progress-text').textContent(), /kept, not recomputed/);
+    assert.equal(Number(await page.getByTestId('summary-rms-mm').textContent()), gaitRms);
+    assert.match(await page.getByTestId('results-of').textContent(), /^results of session-gait\.c3d \+ static session-static\.c3d$/);
+    assert.equal(await page.evaluate(() => window.markerspace.state.nextId), runs, 'no message to the worker');
+    await page.screenshot({ path: `${shots}/app-session.png` });
+    assert.deepEqual(problems, []);
     await page.close();
   });
 
