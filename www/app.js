@@ -25,8 +25,10 @@ const state = {
 };
 
 // ---------------------------------------------------------------- errors
-function showError(message) {
-  $('error-text').textContent = message;
+/** The banner; `append` keeps what it already shows (the messages joined). */
+function showError(message, { append = false } = {}) {
+  const el = $('error-text');
+  el.textContent = append && !$('error').hidden && el.textContent ? `${el.textContent} · ${message}` : message;
   $('error').hidden = false;
 }
 function clearError() { $('error').hidden = true; }
@@ -216,8 +218,10 @@ async function handleFiles(list) {
       return;
     }
     if (c3ds.length === 0) throw new Error('none of these files is a C3D trial or a complete reconstruction bundle (summary.json, markers.trc, joint_angles.mot, joint_torques.sto)');
-    await openC3ds(c3ds);
+    const skipped = await openC3ds(c3ds);
     await runReconstruction();
+    // What a session could not open, after the run (which clears the banner as it starts).
+    if (skipped.length) showError(skipped.join(' · '), { append: true });
   } catch (err) {
     showError(err.message);
   }
@@ -227,8 +231,11 @@ async function handleFiles(list) {
 // folder's files). More than this many at once are refused by name.
 const MAX_SESSION_FILES = 40;
 
+/** Opens the files (a trial, a trial and its static, or a session); resolves to what it
+ * could not open, by name (a file of a session that is damaged, files over the limit). */
 async function openC3ds(entries) {
   const opened = [];
+  const skipped = [];
   for (const e of entries.slice(0, MAX_SESSION_FILES)) {
     try {
       const r = await call({ type: 'open', name: e.name, bytes: e.bytes.slice().buffer });
@@ -236,11 +243,11 @@ async function openC3ds(entries) {
     } catch (err) {
       // One damaged file of a session names itself; the others open.
       if (entries.length <= 2) throw new Error(`${e.name}: ${err.message}`);
-      showError(`${e.name}: ${err.message} (the other files are opened)`);
+      skipped.push(`${e.name} not opened: ${err.message}`);
     }
   }
-  if (entries.length > MAX_SESSION_FILES) showError(`At most ${MAX_SESSION_FILES} C3D files are opened at a time; ignored: ${entries.slice(MAX_SESSION_FILES).map((e) => e.name).join(', ')}`);
-  if (!opened.length) throw new Error('none of these files could be read');
+  if (entries.length > MAX_SESSION_FILES) skipped.push(`At most ${MAX_SESSION_FILES} C3D files are opened at a time; ignored: ${entries.slice(MAX_SESSION_FILES).map((e) => e.name).join(', ')}`);
+  if (!opened.length) throw new Error(skipped.join(' · '));
   state.c3d = opened;
   // Results of this session's runs, by trial and static: picking a trial again shows them.
   state.kept = new Map();
@@ -267,6 +274,7 @@ async function openC3ds(entries) {
     }
   }
   showTrial();
+  return skipped;
 }
 
 function showTrial() {

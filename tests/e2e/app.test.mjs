@@ -318,13 +318,20 @@ describe('the browser app', () => {
     const [stat, gait, reach] = ['session-static', 'session-gait', 'session-reach'].map((n) => `${shots}/${n}.c3d`);
     execFileSync(cli, ['synth', '--motion', 'gait', '--duration', '2', '--out', gait, '--static-out', stat], { stdio: 'pipe' });
     execFileSync(cli, ['synth', '--motion', 'reach', '--duration', '2', '--out', reach], { stdio: 'pipe' });
+    // And a file cut short: named in the banner, the others opened.
+    const cut = `${shots}/session-cut.c3d`;
+    writeFileSync(cut, readFileSync(gait).subarray(0, 3000));
     const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
     await page.evaluate(() => window.markerspace.ready());
     // The static in the middle: told from its stillness; the first trial runs at once.
-    await page.getByTestId('file-input').setInputFiles([gait, stat, reach]);
+    await page.getByTestId('file-input').setInputFiles([gait, stat, cut, reach]);
     const gaitRms = await summaryRms(page);
+    await page.waitForFunction(() => !document.querySelector('[data-testid="error"]').hidden, null, { timeout: 10_000 });
+    assert.match(await page.getByTestId('error-text').textContent(), /^session-cut\.c3d not opened: .*byte/);
+    await page.getByTestId('error-close').click();
     assert.match(await page.getByTestId('trial-name').textContent(), /trial: session-gait\.c3d \(\+ static session-static\.c3d\)/);
     assert.equal(await page.getByTestId('static-pick').inputValue(), '1');
+    assert.equal(await page.getByTestId('static-pick').locator('option').count(), 4, 'none and the three files opened');
     const options = () => page.getByTestId('trial-pick').locator('option').allTextContents();
     assert.deepEqual(await options(), ['session-gait.c3d ✓', 'session-reach.c3d']);
     assert.equal(await page.getByTestId('run-all').textContent(), 'Reconstruct all (1 left)');
