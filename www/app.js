@@ -751,29 +751,45 @@ function fillSelect(sel, names, chosen) {
   }
 }
 
-// The torque plot also offers the ground reactions applied (grf.mot's force columns, N):
-// the kinetics' names and frames × columns values, the joint torques then the feet's forces.
+// The torque plot also offers the joints' powers (joint_powers.sto, W) and the ground
+// reactions applied (grf.mot's force columns, N): the kinetics' names and frames × columns
+// values, the joint torques first.
 const GRF_AXES = ['vx', 'vy', 'vz'];
 function kinetics(r) {
   if (r.kinetics) return r.kinetics;
+  const blocks = [{ names: r.torqueNames, values: r.torques }];
+  if (r.powerNames?.length && r.powers?.length === r.frames * r.powerNames.length) {
+    blocks.push({ names: r.powerNames, values: r.powers });
+  }
   const feet = r.grfFeet ?? [];
-  if (!r.grf || !feet.length || r.grf.length !== r.frames * feet.length * 6) {
-    r.kinetics = { names: r.torqueNames, values: r.torques };
-    return r.kinetics;
+  if (r.grf && feet.length && r.grf.length === r.frames * feet.length * 6) {
+    const sides = feet.map((b) => b.split('_').pop());
+    const values = new Float32Array(r.frames * feet.length * 3);
+    for (let f = 0; f < r.frames; f++) {
+      for (let k = 0; k < feet.length; k++) {
+        for (let a = 0; a < 3; a++) values[(f * feet.length + k) * 3 + a] = r.grf[(f * feet.length + k) * 6 + a];
+      }
+    }
+    blocks.push({ names: sides.flatMap((s) => GRF_AXES.map((a) => `ground_force_${s}_${a}`)), values });
   }
-  const sides = feet.map((b) => b.split('_').pop());
-  const extra = sides.flatMap((s) => GRF_AXES.map((a) => `ground_force_${s}_${a}`));
-  const nt = r.torqueNames.length;
-  const n = nt + extra.length;
+  const n = blocks.reduce((sum, b) => sum + b.names.length, 0);
   const values = new Float32Array(r.frames * n);
-  for (let f = 0; f < r.frames; f++) {
-    values.set(r.torques.subarray(f * nt, (f + 1) * nt), f * n);
-    feet.forEach((_, k) => {
-      for (let a = 0; a < 3; a++) values[f * n + nt + k * 3 + a] = r.grf[(f * feet.length + k) * 6 + a];
-    });
+  for (let f = 0, at = 0; f < r.frames; f++) {
+    for (const b of blocks) {
+      const w = b.names.length;
+      values.set(b.values.subarray(f * w, (f + 1) * w), at);
+      at += w;
+    }
   }
-  r.kinetics = { names: [...r.torqueNames, ...extra], values };
+  r.kinetics = { names: blocks.flatMap((b) => b.names), values };
   return r.kinetics;
+}
+
+/** The torque plot's axis: the units of what is picked (N·m, N, W; per kg). */
+function kineticsUnit(picked, perKg) {
+  const units = new Set(picked.map((n) => (/_power$/.test(n) ? 'W' : /_force(_|$)|ground_force_/.test(n) ? 'N' : 'N·m')));
+  if (!units.size) units.add('N·m');
+  return ['N·m', 'N', 'W'].filter((u) => units.has(u)).map((u) => (perKg ? `${u}/kg` : u)).join(', ');
 }
 
 function fillPickers() {
@@ -994,9 +1010,8 @@ function drawPlots() {
   const perKg = $('torque-unit').value === 'kg' && mass > 0;
   const kin = kinetics(r);
   const torques = perKg ? kin.values.map((v) => v / mass) : kin.values;
-  // Forces (the ground reactions, the root's residual force) share the axis, in N.
-  const forces = sel('torque-pick').some((n) => /_force|ground_force_/.test(n));
-  const tunit = `${perKg ? 'N·m/kg' : 'N·m'}${forces ? (perKg ? ', N/kg' : ', N') : ''}`;
+  // Forces (the ground reactions, the root's residual force) and powers share the axis.
+  const tunit = kineticsUnit(sel('torque-pick'), perKg);
   if ($('plot-x').value === 'cycle' && strides.length) {
     const percent = Array.from({ length: 101 }, (_, k) => k);
     for (const [key, id, title, pick, all, values, kind, unit] of [

@@ -134,6 +134,15 @@ export function readBundle(files) {
       }
     } catch { grf = null; grfFeet = []; }
   }
+  // The joints' powers (older bundles lack them).
+  let powers = null;
+  let powerNames = [];
+  if (byBase['joint_powers.sto']) {
+    try {
+      const p = parseStorage(text('joint_powers.sto'), 'joint_powers.sto');
+      if (p.time.length === frames) { powers = p.rows; powerNames = p.names; }
+    } catch { powers = null; powerNames = []; }
+  }
   const keep = {};
   for (const [n, b] of Object.entries(byBase)) keep[n] = dec.decode(b);
   return {
@@ -155,6 +164,8 @@ export function readBundle(files) {
     bodies,
     grf,
     grfFeet,
+    powers,
+    powerNames,
     files: keep,
     fromBundle: true,
   };

@@ -39,6 +39,7 @@ function collect(r) {
     torques: r.torques(),
     bodies: r.bodies(),
     grf: r.grf(),
+    powers: r.powers(),
   };
   const out = {
     frames: r.frames(),
@@ -49,6 +50,7 @@ function collect(r) {
     summary: JSON.parse(r.summaryJson()),
     skeleton: JSON.parse(r.skeleton()),
     grfFeet: r.grfFeet(),
+    powerNames: r.powerNames(),
     ...arrays,
   };
   return [out, Object.values(arrays).map((a) => a.buffer)];

@@ -702,21 +702,31 @@ pub fn power_names(model: &Model) -> Vec<(String, std::ops::Range<usize>)> {
 /// negative where it absorbs it — what clinical gait reports plot (Plug-in Gait's
 /// `…Power`, there per kilogram).
 pub fn write_powers_sto(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
-    let joints = power_names(&r.model);
-    storage_header(out, "Joint powers", r.torque.len(), joints.len() + 1, false)?;
-    let names: Vec<&str> = joints.iter().map(|(n, _)| n.as_str()).collect();
+    let (names, rows) = joint_powers(r);
+    storage_header(out, "Joint powers", rows.len(), names.len() + 1, false)?;
     writeln!(out, "time\t{}", names.join("\t"))?;
-    for ((t, tau), qd) in r.time.iter().zip(&r.torque).zip(&r.qvel) {
-        let v: Vec<String> = joints
-            .iter()
-            .map(|(_, dofs)| {
-                let p: f64 = dofs.clone().map(|d| tau[d] * qd[d]).sum();
-                Fixed(p, 6).to_string()
-            })
-            .collect();
+    for (t, row) in r.time.iter().zip(&rows) {
+        let v: Vec<String> = row.iter().map(|p| Fixed(*p, 6).to_string()).collect();
         writeln!(out, "{}\t{}", Fixed(*t, 6), v.join("\t"))?;
     }
     Ok(())
+}
+
+/// Each joint's power Γᵀ q̇ per frame (W), with `joint_powers.sto`'s column names.
+pub fn joint_powers(r: &Reconstruction) -> (Vec<String>, Vec<Vec<f64>>) {
+    let joints = power_names(&r.model);
+    let rows = r
+        .torque
+        .iter()
+        .zip(&r.qvel)
+        .map(|(tau, qd)| {
+            joints
+                .iter()
+                .map(|(_, dofs)| dofs.clone().map(|d| tau[d] * qd[d]).sum())
+                .collect()
+        })
+        .collect();
+    (joints.into_iter().map(|(n, _)| n).collect(), rows)
 }
 
 /// `markers.trc`: the measured (filtered) markers under their model names, then the model's

@@ -763,6 +763,20 @@ impl Results {
             .collect();
         js_sys::Float32Array::from(&out[..])
     }
+    /// Joint power names (`joint_powers.sto`'s columns), in the order of [`Results::powers`].
+    #[wasm_bindgen(js_name = powerNames)]
+    pub fn power_names(&self) -> Vec<String> {
+        crate::export::power_names(&self.r.model)
+            .into_iter()
+            .map(|(n, _)| n)
+            .collect()
+    }
+    /// Joint powers Γᵀ q̇, frames × joints (W).
+    pub fn powers(&self) -> js_sys::Float32Array {
+        let (_, rows) = crate::export::joint_powers(&self.r);
+        let out: Vec<f32> = rows.iter().flatten().map(|&x| x as f32).collect();
+        js_sys::Float32Array::from(&out[..])
+    }
     /// The ground reactions applied, frames × feet × 6: the force (N) then its centre of
     /// pressure (m, NaN where the vertical force is under 20 N), lab axes; empty where no
     /// load was applied. The feet in the order of [`Results::grf_feet`].

@@ -179,8 +179,24 @@ describe('the browser app', () => {
       const u = window.markerspace.state.plots.torques;
       return { axis: u.axes[1].label, max: Math.max(...u.data[1].filter((v) => v !== null)) };
     });
-    assert.equal(vz.axis, 'N·m, N');
+    assert.equal(vz.axis, 'N');
     assert.ok(Math.abs(vz.max - grf.peak[0][0]) < 1e-3 * grf.peak[0][0], `${vz.max} against ${grf.peak[0][0]}`);
+    // And the joints' powers (W), as joint_powers.sto has them.
+    await page.getByTestId('torque-pick').selectOption(['knee_l_z_moment', 'knee_l_power']);
+    await page.waitForFunction(() => !!window.markerspace.state.results.files, null, { timeout: 60_000 });
+    const power = await page.evaluate(() => {
+      const { state } = window.markerspace;
+      const u = state.plots.torques;
+      const lines = state.results.files['joint_powers.sto'].split('\n');
+      const head = lines.indexOf('endheader') + 1;
+      const k = lines[head].split('\t').indexOf('knee_l_power');
+      const file = lines.slice(head + 1).filter((l) => l).map((l) => Number(l.split('\t')[k]));
+      const plotted = u.data[2];
+      return { axis: u.axes[1].label, legend: u.series[2].label, worst: Math.max(...file.map((v, f) => Math.abs(v - plotted[f]))), peak: Math.max(...file.map(Math.abs)) };
+    });
+    assert.equal(power.axis, 'N·m, W');
+    assert.equal(power.legend, 'knee_l_power');
+    assert.ok(power.peak > 10 && power.worst < 1e-3 * power.peak, JSON.stringify(power));
     await page.getByTestId('torque-pick').selectOption(torquesBefore);
     // The exported bundle carries them (grf.mot) and the plates (summary.json): reopened, the
     // same forces at the same frame, drawn again.
