@@ -477,8 +477,8 @@ async function runReconstruction() {
     res.name = t.name.replace(/\.c3d$/i, '');
     res.source = source;
     res.pageSeconds = wall;
-    showResults(res);
     state.kept?.set(source, res);
+    showResults(res);
     $('progress').value = 1;
     $('progress-text').textContent = `done: ${res.summary.realtime_factor.toFixed(1)}× real time in the core, ${wall.toFixed(2)} s from start to results`;
     ok = true;
@@ -668,6 +668,14 @@ function showGaitParameters(s) {
     ['single support (s)', 'single_support_s', 2],
     ['double support (s)', 'double_support_s', 2],
   ];
+  // Where the strikes and foot offs came from: the file (the lab's), or found from the
+  // markers, some timed by the force plates.
+  const ev = (s.events ?? []).filter((e) => e.kind === 'strike' || e.kind === 'off');
+  const count = (src) => ev.filter((e) => e.source === src).length;
+  const plated = count('force plate');
+  $('gait-events-source').textContent = count('file') === ev.length
+    ? `events: the file's (${ev.length} strikes and foot offs)`
+    : `events: found from the heel and toe markers (${ev.length}${plated ? `, ${plated} timed by the force plates' loads` : ''}); check them on the plots`;
   const cell = (p, key, digits) => (p && Number.isFinite(p[key]) ? fmt(p[key], digits) : '—');
   box.querySelector('tbody').replaceChildren(...rows.map(([label, key, digits]) => {
     const tr = document.createElement('tr');
@@ -1307,6 +1315,22 @@ function fillExports() {
   all.textContent = `All (${r.name}_reconstruction.zip)`;
   all.addEventListener('click', () => download(`${r.name}_reconstruction.zip`, zipFiles(files)));
   menu.append(all);
+  // Every trial of the session reconstructed so far, a folder each.
+  const session = [...(state.kept?.values() ?? [])].filter((k) => k.files);
+  if (session.length > 1) {
+    const st = state.c3d[state.staticIndex];
+    const zipName = `${st ? st.name.replace(/\.c3d$/i, '') : 'markerspace'}_session.zip`;
+    const b = document.createElement('button');
+    b.type = 'button';
+    b.dataset.testid = 'export-session';
+    b.textContent = `Session, ${session.length} trials (${zipName})`;
+    b.addEventListener('click', () => {
+      const all = {};
+      for (const k of session) for (const [n, v] of Object.entries(k.files)) all[`${k.name}/${n}`] = v;
+      download(zipName, zipFiles(all));
+    });
+    menu.append(b);
+  }
   for (const n of Object.keys(files)) {
     const b = document.createElement('button');
     b.type = 'button';

@@ -237,6 +237,7 @@ describe('the browser app', () => {
     await page.getByTestId('gait-parameters').locator('summary').click();
     const cadence = await page.getByTestId('gait-parameters').locator('tbody tr').first().allTextContents();
     assert.match(cadence[0], /^cadence \(steps\/min\)11\d\.\d11\d\.\d$/);
+    assert.equal(await page.getByTestId('gait-events-source').textContent(), "events: the file's (12 strikes and foot offs)");
     await page.getByTestId('plot-x').selectOption('cycle');
     await page.getByTestId('angle-pick').selectOption(['knee_angle_l', 'knee_angle_r', 'pelvis_tilt']);
     const cycle = await page.evaluate(() => {
@@ -358,6 +359,15 @@ describe('the browser app', () => {
     assert.deepEqual(await options(), ['session-gait.c3d ✓', 'session-reach.c3d ✓']);
     const reachRms = Number(await page.getByTestId('summary-rms-mm').textContent());
     assert.ok(reachRms > 0 && reachRms < 3, `reach RMS ${reachRms} mm`);
+    // The whole session's results in one zip, a folder per trial.
+    await page.waitForFunction(() => !!window.markerspace.state.results.files, null, { timeout: 60_000 });
+    await page.getByTestId('export').click();
+    const [sessionZip] = await Promise.all([page.waitForEvent('download'), page.getByTestId('export-session').click()]);
+    assert.equal(sessionZip.suggestedFilename(), 'session-static_session.zip');
+    await sessionZip.saveAs(`${shots}/session.zip`);
+    const zipText = readFileSync(`${shots}/session.zip`).toString('latin1');
+    for (const n of ['session-gait/summary.json', 'session-reach/summary.json', 'session-gait/joint_angles.mot', 'session-reach/markers.trc']) assert.ok(zipText.includes(n), n);
+    await page.getByTestId('export').click();
     // Back to the gait: its own results at once, not recomputed.
     const runs = await page.evaluate(() => window.markerspace.state.nextId);
     await page.getByTestId('trial-pick').selectOption({ label: 'session-gait.c3d ✓' });
