@@ -70,6 +70,13 @@ export class View3D {
 
   applyOptions() {
     this.view?.setOptions(this.options.errorLines, this.options.colourByError, this.options.follow, this.options.forces);
+    // The background follows the system's theme, as the page does.
+    const dark = matchMedia('(prefers-color-scheme: dark)');
+    this.view?.setDark(dark.matches);
+    if (!this.watchingTheme) {
+      this.watchingTheme = true;
+      dark.addEventListener('change', () => { this.applyOptions(); this.draw(); });
+    }
   }
 
   setOption(name, on) {

@@ -47,6 +47,9 @@ pub struct Gpu {
     msaa: Option<wgpu::TextureView>,
     depth: wgpu::TextureView,
     size: (u32, u32),
+    /// The clear colour (sRGB, 0–1): [`super::colours::BACKGROUND`], or the page's dark
+    /// theme's.
+    pub background: [f32; 3],
 }
 
 const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth24Plus;
@@ -271,6 +274,7 @@ impl Gpu {
             msaa,
             depth,
             size: (width.max(1), height.max(1)),
+            background: super::colours::BACKGROUND,
         }
     }
 
@@ -336,7 +340,7 @@ impl Gpu {
             self.queue
                 .write_buffer(&self.lines, 0, bytemuck::cast_slice(&scene.lines[..nl]));
         }
-        let bg = super::colours::BACKGROUND;
+        let bg = self.background;
         let bg = if srgb {
             linear(bg)
         } else {

@@ -134,10 +134,12 @@ pub mod colours {
     pub const JOINT: [f32; 3] = [0.55, 0.58, 0.64];
     /// Background.
     pub const BACKGROUND: [f32; 3] = [0.93, 0.94, 0.96];
+    /// Background in the page's dark theme.
+    pub const BACKGROUND_DARK: [f32; 3] = [0.1, 0.11, 0.125];
     /// Ground reaction arrows.
     pub const FORCE: [f32; 3] = [0.62, 0.2, 0.78];
     /// Force platforms' outlines.
-    pub const PLATE: [f32; 3] = [0.3, 0.34, 0.42];
+    pub const PLATE: [f32; 3] = [0.42, 0.48, 0.6];
 }
 
 /// Error class of an error in mm (0: < 10, 1: < 20, 2: < 40, 3: worse).

@@ -165,6 +165,16 @@ impl View {
         self.marker_bodies = marker_bodies;
     }
 
+    /// The page's theme: dark draws on a dark background.
+    #[wasm_bindgen(js_name = setDark)]
+    pub fn set_dark(&mut self, dark: bool) {
+        self.gpu.background = if dark {
+            crate::render::colours::BACKGROUND_DARK
+        } else {
+            crate::render::colours::BACKGROUND
+        };
+    }
+
     /// The lab's up axis.
     #[wasm_bindgen(js_name = setUp)]
     pub fn set_up(&mut self, x: f32, y: f32, z: f32) {

@@ -89,6 +89,24 @@ describe('the browser app', () => {
     // A throw on the spot: the view stays where it was fitted.
     assert.equal(await page.getByTestId('follow').isChecked(), false, 'follow stays off for a throw on the spot');
     await page.screenshot({ path: `${shots}/app-demo.png` });
+    // The system's dark theme: the page and the 3D view's background go dark together.
+    const corner = () => page.evaluate(() => {
+      const v = window.markerspace.view();
+      v.drawNow();
+      const c = document.createElement('canvas');
+      c.width = v.canvas.width; c.height = v.canvas.height;
+      const g = c.getContext('2d');
+      g.drawImage(v.canvas, 0, 0);
+      const d = g.getImageData(2, 2, 1, 1).data;
+      return 0.3 * d[0] + 0.59 * d[1] + 0.11 * d[2];
+    });
+    const light = await corner();
+    await page.emulateMedia({ colorScheme: 'dark' });
+    await page.waitForFunction(() => getComputedStyle(document.body).backgroundColor !== 'rgb(255, 255, 255)');
+    const dark = await corner();
+    assert.ok(light > 200 && dark < 60, `the view's background: ${light.toFixed(0)} light, ${dark.toFixed(0)} dark`);
+    await page.screenshot({ path: `${shots}/app-demo-dark.png` });
+    await page.emulateMedia({ colorScheme: 'light' });
     assert.deepEqual(problems, [], 'console errors');
     assert.deepEqual(foreignRequests(requests, server.url), [], 'requests to other hosts');
     await page.close();
