@@ -3003,6 +3003,49 @@ fn gait_events_are_found_from_the_markers_where_the_file_has_none() {
     }
 }
 
+/// The file's events are checked against the force plates: the lab's own agree with the
+/// plates' landings and lift-offs (no note on pig_gait, cp_gait, gait_pig_dec); a strike
+/// moved 50 ms late is named, with how far and which plate.
+#[test]
+fn a_file_event_off_from_the_plate_s_load_is_named() {
+    let note = |s: &markerspace::reconstruct::Summary| {
+        s.warnings
+            .iter()
+            .find(|w| w.starts_with("the file's events against the force plates"))
+            .cloned()
+    };
+    for (trial, stat) in [
+        ("pig_gait.c3d", Some("pig_static.c3d")),
+        ("cp_gait.c3d", Some("cp_static.c3d")),
+        ("gait_pig_dec.c3d", None),
+    ] {
+        let t = common::read_shared_c3d(trial);
+        let st = stat.map(common::read_shared_c3d);
+        let s = run(&t, st.as_ref(), &Settings::default()).unwrap().summary;
+        assert_eq!(note(&s), None, "{trial}");
+    }
+    let (mut t, st) = (
+        common::read_shared_c3d("pig_gait.c3d"),
+        common::read_shared_c3d("pig_static.c3d"),
+    );
+    // pig_gait's left strike on plate 2 (1.58 s into the output; the file counts from its
+    // frame 1, 147 frames before the first, 148).
+    let at = 1.58 + f64::from(t.points.first_frame - 1) / t.points.rate;
+    let e = t
+        .events
+        .iter_mut()
+        .find(|e| e.context == "Left" && e.label == "Foot Strike" && (e.time - at).abs() < 0.006)
+        .expect("the left strike on plate 2");
+    e.time += 0.05;
+    let s = run(&t, Some(&st), &Settings::default()).unwrap().summary;
+    let w = note(&s).expect("a note");
+    assert!(
+        w.contains("left Foot Strike at 1.630 s (frame 311) is 47 ms after plate 2's landing"),
+        "{w}"
+    );
+    assert!(!w.contains("Foot Off"), "{w}");
+}
+
 /// The spatio-temporal gait parameters against Vicon's own in the same files (their ANALYSIS
 /// group: Nexus computes them from one stride a side, we average every stride, so the
 /// bounds allow the strides' spread: cadence 3 %, times 30 ms, the events' percentages 2.5

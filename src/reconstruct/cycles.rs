@@ -277,6 +277,41 @@ pub fn time_by_plates(
     origin_frame: u32,
     span: (f64, f64),
 ) {
+    for (side, kind, label, t, _) in plate_events(contacts) {
+        if t < span.0 || t > span.1 {
+            continue;
+        }
+        let frame = origin_frame + (t * rate).round() as u32;
+        let near = events
+            .iter_mut()
+            .filter(|e| e.kind == kind && e.side == side && e.source != "force plate")
+            .filter(|e| (e.time_s - t).abs() <= PLATE_MATCH_S)
+            .min_by(|a, b| (a.time_s - t).abs().total_cmp(&(b.time_s - t).abs()));
+        match near {
+            Some(e) => {
+                e.time_s = t;
+                e.frame = frame;
+                e.source = "force plate";
+            }
+            None => events.push(TrialEvent {
+                side: side.into(),
+                label: label.into(),
+                kind,
+                time_s: t,
+                frame,
+                source: "force plate",
+            }),
+        }
+    }
+    events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+}
+
+/// The plates' strikes and foot offs: (side, kind, label, time (s), platform (1-based)) of
+/// each contact that times them ([`Contact::strike_s`], [`Contact::off_s`]).
+fn plate_events(
+    contacts: &[Contact],
+) -> Vec<(&'static str, &'static str, &'static str, f64, usize)> {
+    let mut out = Vec::new();
     for c in contacts {
         let side = match c.body.rsplit('_').next() {
             Some("l") => "left",
@@ -287,33 +322,36 @@ pub fn time_by_plates(
             ("strike", "Foot Strike", c.strike_s),
             ("off", "Foot Off", c.off_s),
         ] {
-            let Some(t) = at.filter(|t| *t >= span.0 && *t <= span.1) else {
-                continue;
-            };
-            let frame = origin_frame + (t * rate).round() as u32;
-            let near = events
-                .iter_mut()
-                .filter(|e| e.kind == kind && e.side == side && e.source != "force plate")
-                .filter(|e| (e.time_s - t).abs() <= PLATE_MATCH_S)
-                .min_by(|a, b| (a.time_s - t).abs().total_cmp(&(b.time_s - t).abs()));
-            match near {
-                Some(e) => {
-                    e.time_s = t;
-                    e.frame = frame;
-                    e.source = "force plate";
-                }
-                None => events.push(TrialEvent {
-                    side: side.into(),
-                    label: label.into(),
-                    kind,
-                    time_s: t,
-                    frame,
-                    source: "force plate",
-                }),
+            if let Some(t) = at.filter(|t| t.is_finite()) {
+                out.push((side, kind, label, t, c.platform));
             }
         }
     }
-    events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+    out
+}
+
+/// The file's strikes and foot offs that a force plate times more than `tolerance_s` apart
+/// (a mislabelled or misplaced event): each with the plate's time and the platform. A file
+/// event with no plate event of its foot and kind within [`PLATE_MATCH_S`] is not compared.
+pub fn disagreements_with_plates(
+    events: &[TrialEvent],
+    contacts: &[Contact],
+    tolerance_s: f64,
+) -> Vec<(TrialEvent, f64, usize)> {
+    let plates = plate_events(contacts);
+    events
+        .iter()
+        .filter(|e| e.source == "file")
+        .filter_map(|e| {
+            let (t, platform) = plates
+                .iter()
+                .filter(|p| p.0 == e.side && p.1 == e.kind)
+                .map(|p| (p.3, p.4))
+                .min_by(|a, b| (a.0 - e.time_s).abs().total_cmp(&(b.0 - e.time_s).abs()))?;
+            let d = (t - e.time_s).abs();
+            (d > tolerance_s && d <= PLATE_MATCH_S).then(|| (e.clone(), t, platform))
+        })
+        .collect()
 }
 
 /// Each side's strides ([`GaitCycle`]): consecutive strikes of the same foot between

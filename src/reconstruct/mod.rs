@@ -1995,6 +1995,37 @@ fn simulate(
         )
     };
     let detected = found.is_some();
+    if !detected {
+        // The file's own events against the plates: one more than 2.5 frames (at least
+        // 25 ms) from where a plate times that foot's landing or lift-off is named.
+        let tolerance = (2.5 / traj.rate).max(0.025);
+        let off: Vec<String> =
+            cycles::disagreements_with_plates(&summary.events, &ground.report.contacts, tolerance)
+                .iter()
+                .map(|(e, t, plate)| {
+                    format!(
+                        "{} {} at {:.3} s (frame {}) is {:.0} ms {} plate {plate}'s {}",
+                        e.side,
+                        e.label,
+                        e.time_s,
+                        e.frame,
+                        (t - e.time_s).abs() * 1000.0,
+                        if e.time_s < *t { "before" } else { "after" },
+                        if e.kind == "strike" {
+                            "landing"
+                        } else {
+                            "lift-off"
+                        },
+                    )
+                })
+                .collect();
+        if !off.is_empty() {
+            summary.warnings.push(format!(
+                "the file's events against the force plates' loads (20 N): {}; check those events (the gait cycles use the file's)",
+                off.join("; ")
+            ));
+        }
+    }
     if let Some(found) = found {
         summary.events.extend(found);
         // Timed by the plates where a foot landed on or left one cleanly.
