@@ -47,6 +47,19 @@ fn inspect_json_has_the_documented_fields() {
     assert_eq!(j["analog_labels"][0], "Fx1");
     assert_eq!(j["force_platforms"]["count"], 2);
     assert_eq!(j["force_platforms"]["types"], serde_json::json!([2, 2]));
+    // Their outlines in m: two 0.5 m × 0.5 m plates side by side on the floor.
+    let corners = j["force_platforms"]["corners"].as_array().unwrap();
+    assert_eq!(corners.len(), 2);
+    for plate in corners {
+        let c: Vec<[f64; 3]> = serde_json::from_value(plate.clone()).unwrap();
+        let side =
+            |a: usize, b: usize| ((c[a][0] - c[b][0]).powi(2) + (c[a][1] - c[b][1]).powi(2)).sqrt();
+        assert!(
+            (side(0, 1) - 0.498).abs() < 0.01 && (side(1, 2) - 0.498).abs() < 0.01,
+            "{c:?}"
+        );
+        assert!(c.iter().all(|p| p[2].abs() < 1e-6), "{c:?}");
+    }
     assert_eq!(j["events"].as_array().unwrap().len(), 12);
     assert_eq!(j["events"][0]["label"], "Foot Strike");
     assert_eq!(j["events"][0]["context"], "Right");

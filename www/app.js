@@ -539,6 +539,7 @@ function showChunk(c, rate) {
       filled: new Uint8Array(c.total * m),
       bodies: nan(c.total * c.parents.length * 3),
       skeleton: { parents: Array.from(c.parents), marker_bodies: Array.from(c.markerBodies), up: state.c3d[state.trialIndex]?.info.up_axis ? upVector(state.c3d[state.trialIndex].info.up_axis.axis) : [0, 0, 1] },
+      plates: state.c3d[state.trialIndex]?.info.summary?.force_platforms?.corners ?? [],
       angleNames: [], angles: new Float32Array(0), torqueNames: [], torques: new Float32Array(0),
     };
     state.live = live;
@@ -1358,8 +1359,9 @@ function setViewSkeleton(res) {
     markerBodies: sk ? sk.marker_bodies : res.markerNames.map(() => -1),
     up: sk?.up ?? [0, 0, 1],
   });
-  // The force platforms' outlines (from the summary: none while a run streams).
-  view.setPlates(Float32Array.from((res.summary?.force_platforms ?? []).flat(2)));
+  // The force platforms' outlines: the results' summary's, or while a run streams the
+  // trial's as opened.
+  view.setPlates(Float32Array.from((res.summary?.force_platforms ?? res.plates ?? []).flat(2)));
 }
 
 // A subject who crosses the lab (a walk, a run-up) leaves a camera fitted on the first frame,

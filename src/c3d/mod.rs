@@ -380,6 +380,8 @@ pub struct ForcePlatformSummary {
     pub count: usize,
     /// FORCE_PLATFORM:TYPE of each.
     pub types: Vec<i64>,
+    /// Each one's surface corners (m, lab axes), in order round its outline.
+    pub corners: Vec<[[f64; 3]; 4]>,
 }
 
 impl C3d {
@@ -409,6 +411,7 @@ impl C3d {
             force_platforms: ForcePlatformSummary {
                 count: self.force_platforms.len(),
                 types: self.force_platforms.iter().map(|f| f.kind).collect(),
+                corners: self.force_platforms.iter().map(|f| f.corners).collect(),
             },
             events: self.events.clone(),
             event_contexts: self
