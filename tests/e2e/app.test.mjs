@@ -61,6 +61,24 @@ async function filledErrorPlot(page) {
   }, name);
 }
 
+/** The 3D view drawn now: the luminance of its top-left corner (the background) and how
+ * many pixels have the ground reactions' purple. */
+async function viewPixels(page) {
+  return page.evaluate(() => {
+    const v = window.markerspace.view();
+    v.drawNow();
+    const c = document.createElement('canvas');
+    c.width = v.canvas.width; c.height = v.canvas.height;
+    const g = c.getContext('2d');
+    g.drawImage(v.canvas, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    let purple = 0;
+    for (let i = 0; i < d.length; i += 4) if (d[i] > 100 && d[i + 2] > 130 && d[i + 1] < 0.6 * d[i]) purple++;
+    const k = (2 * c.width + 2) * 4;
+    return { corner: 0.3 * d[k] + 0.59 * d[k + 1] + 0.11 * d[k + 2], purple };
+  });
+}
+
 describe('the browser app', () => {
   test('opens on the demo throw and reconstructs it within the synthetic accuracy bound', { timeout: 180_000 }, async () => {
     const { page, problems, requests } = await openPage(browser, server.url);
@@ -90,16 +108,7 @@ describe('the browser app', () => {
     assert.equal(await page.getByTestId('follow').isChecked(), false, 'follow stays off for a throw on the spot');
     await page.screenshot({ path: `${shots}/app-demo.png` });
     // The system's dark theme: the page and the 3D view's background go dark together.
-    const corner = () => page.evaluate(() => {
-      const v = window.markerspace.view();
-      v.drawNow();
-      const c = document.createElement('canvas');
-      c.width = v.canvas.width; c.height = v.canvas.height;
-      const g = c.getContext('2d');
-      g.drawImage(v.canvas, 0, 0);
-      const d = g.getImageData(2, 2, 1, 1).data;
-      return 0.3 * d[0] + 0.59 * d[1] + 0.11 * d[2];
-    });
+    const corner = async () => (await viewPixels(page)).corner;
     const light = await corner();
     await page.emulateMedia({ colorScheme: 'dark' });
     await page.waitForFunction(() => getComputedStyle(document.body).backgroundColor !== 'rgb(255, 255, 255)');
@@ -171,18 +180,7 @@ describe('the browser app', () => {
       const mine = grf.peak[grf.feet.indexOf(body)][0];
       assert.ok(Math.abs(mine - peak) < 0.06 * peak, `${body}: ${mine.toFixed(0)} N against the contact's ${peak.toFixed(0)} N`);
     }
-    const purple = (p = page) => p.evaluate(() => {
-      const v = window.markerspace.view();
-      v.drawNow();
-      const c = document.createElement('canvas');
-      c.width = v.canvas.width; c.height = v.canvas.height;
-      const g = c.getContext('2d');
-      g.drawImage(v.canvas, 0, 0);
-      const d = g.getImageData(0, 0, c.width, c.height).data;
-      let n = 0;
-      for (let i = 0; i < d.length; i += 4) if (d[i] > 100 && d[i + 2] > 130 && d[i + 1] < 0.6 * d[i]) n++;
-      return n;
-    });
+    const purple = async (p = page) => (await viewPixels(p)).purple;
     await page.evaluate((f) => window.markerspace.setFrame(f), grf.peak[0][1]);
     const withForces = await purple();
     await page.screenshot({ path: `${shots}/app-pig-gait-forces.png` });
