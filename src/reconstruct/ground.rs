@@ -116,7 +116,7 @@ fn past_outline(x: V3, corners: &[V3; 4], up: V3) -> f64 {
 /// or a sample is not finite.
 fn crossing(fz: &dyn Fn(usize) -> f64, a: usize, b: usize, level: f64, rate: f64) -> Option<f64> {
     let below = |s: usize| fz(s) < level;
-    if a == b || !(0..=1).all(|i| fz([a, b][i]).is_finite()) || below(a) == below(b) {
+    if a == b || !(fz(a).is_finite() && fz(b).is_finite()) || below(a) == below(b) {
         return None;
     }
     let step = |s: usize| if b > a { s + 1 } else { s - 1 };
