@@ -2902,6 +2902,8 @@ fn gait_events_are_found_from_the_markers_where_the_file_has_none() {
         let t = common::read_shared_c3d(trial);
         let st = stat.map(common::read_shared_c3d);
         let marked = run(&t, st.as_ref(), &Settings::default()).unwrap().summary;
+        // The lab's own events agree with the force plates: no note.
+        assert_eq!(plate_note(&marked), None, "{trial}");
         let mut bare = t.clone();
         bare.events.clear();
         let found = run(&bare, st.as_ref(), &Settings::default())
@@ -3003,27 +3005,20 @@ fn gait_events_are_found_from_the_markers_where_the_file_has_none() {
     }
 }
 
+/// The note on a file's events that the force plates time otherwise.
+fn plate_note(s: &markerspace::reconstruct::Summary) -> Option<String> {
+    s.warnings
+        .iter()
+        .find(|w| w.starts_with("the file's events against the force plates"))
+        .cloned()
+}
+
 /// The file's events are checked against the force plates: the lab's own agree with the
-/// plates' landings and lift-offs (no note on pig_gait, cp_gait, gait_pig_dec); a strike
-/// moved 50 ms late is named, with how far and which plate.
+/// plates' landings and lift-offs (no note on pig_gait, cp_gait, gait_pig_dec: asserted in
+/// `gait_events_are_found_from_the_markers_where_the_file_has_none`, which runs them with
+/// their events); a strike moved 50 ms late is named, with how far and which plate.
 #[test]
 fn a_file_event_off_from_the_plate_s_load_is_named() {
-    let note = |s: &markerspace::reconstruct::Summary| {
-        s.warnings
-            .iter()
-            .find(|w| w.starts_with("the file's events against the force plates"))
-            .cloned()
-    };
-    for (trial, stat) in [
-        ("pig_gait.c3d", Some("pig_static.c3d")),
-        ("cp_gait.c3d", Some("cp_static.c3d")),
-        ("gait_pig_dec.c3d", None),
-    ] {
-        let t = common::read_shared_c3d(trial);
-        let st = stat.map(common::read_shared_c3d);
-        let s = run(&t, st.as_ref(), &Settings::default()).unwrap().summary;
-        assert_eq!(note(&s), None, "{trial}");
-    }
     let (mut t, st) = (
         common::read_shared_c3d("pig_gait.c3d"),
         common::read_shared_c3d("pig_static.c3d"),
@@ -3038,7 +3033,7 @@ fn a_file_event_off_from_the_plate_s_load_is_named() {
         .expect("the left strike on plate 2");
     e.time += 0.05;
     let s = run(&t, Some(&st), &Settings::default()).unwrap().summary;
-    let w = note(&s).expect("a note");
+    let w = plate_note(&s).expect("a note");
     assert!(
         w.contains("left Foot Strike at 1.630 s (frame 311) is 47 ms after plate 2's landing"),
         "{w}"
