@@ -538,6 +538,9 @@ function showChunk(c, rate) {
       model: nan(c.total * m * 3), measured: nan(c.total * m * 3), errors: nan(c.total * m),
       filled: new Uint8Array(c.total * m),
       bodies: nan(c.total * c.parents.length * 3),
+      // The ground reactions applied, drawn as the frames come (none where the trial has none).
+      grfFeet: c.grf.length ? Array.from(c.grfFeet) : [],
+      grf: c.grf.length ? nan(c.total * c.grfFeet.length * 6) : undefined,
       skeleton: { parents: Array.from(c.parents), marker_bodies: Array.from(c.markerBodies), up: state.c3d[state.trialIndex]?.info.up_axis ? upVector(state.c3d[state.trialIndex].info.up_axis.axis) : [0, 0, 1] },
       plates: state.c3d[state.trialIndex]?.info.summary?.force_platforms?.corners ?? [],
       angleNames: [], angles: new Float32Array(0), torqueNames: [], torques: new Float32Array(0),
@@ -554,6 +557,7 @@ function showChunk(c, rate) {
   live.errors.set(c.errors, c.first * m);
   if (c.filled) live.filled.set(c.filled, c.first * m);
   live.bodies.set(c.bodies, c.first * c.parents.length * 3);
+  if (live.grf && c.grf.length === c.count * live.grfFeet.length * 6) live.grf.set(c.grf, c.first * live.grfFeet.length * 6);
   const firstChunk = !live.done;
   live.done = c.first + c.count;
   autoFollow(live, live.done);

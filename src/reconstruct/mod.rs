@@ -862,6 +862,12 @@ pub struct FrameView<'a> {
     pub parents: &'a [i32],
     /// See `parents`.
     pub marker_bodies: &'a [i32],
+    /// The bodies ground reactions go to (the same every frame; see
+    /// [`ground::GroundTrace::feet`]).
+    pub feet: &'a [String],
+    /// This frame's ground reaction on each of `feet`, as applied; empty where the trial
+    /// applies none.
+    pub loads: &'a [ground::FootLoad],
 }
 
 /// The most control steps per frame (`Settings::substeps` and the automatic count).
@@ -1692,6 +1698,13 @@ fn simulate(
         .iter()
         .map(|p| p.map_or(-1, |x| x as i32))
         .collect();
+    // What is applied to the feet, frame by frame (the page draws it while the run goes on).
+    let trace = ground.trace(first, frames - first, traj.up);
+    let stream_feet: Vec<String> = trace
+        .feet
+        .iter()
+        .map(|&b| model.body_name[b].clone())
+        .collect();
     let stream_marker_bodies: Vec<i32> = tracked
         .iter()
         .map(|&(m, _, _)| model.marker_body[m] as i32)
@@ -1885,6 +1898,8 @@ fn simulate(
                         bodies: &out.bodies[f],
                         parents: &stream_parents,
                         marker_bodies: &stream_marker_bodies,
+                        feet: &stream_feet,
+                        loads: trace.loads.get(f - first).map_or(&[], |l| &l[..]),
                     });
                 }
                 if !progress(f + 1 - first, frames - first) {
@@ -2212,7 +2227,8 @@ fn simulate(
         traj.frames -= first;
         traj.first_frame += first as u32;
     }
-    let ground = ground.trace(first, out.qpos.len(), traj.up);
+    debug_assert!(trace.loads.is_empty() || trace.loads.len() == out.qpos.len());
+    let ground = trace;
     summary.force_platforms = ground.outlines.clone();
     Ok(Reconstruction {
         model,

@@ -472,11 +472,12 @@ pub fn reconstruct_bytes(
 }
 
 /// [`reconstruct_bytes`], also calling `chunk({ first, count, total, names, model,
-/// measured, errors, filled, bodies })` with the frames simulated since the last call (every
+/// measured, errors, filled, bodies, grf, grfFeet })` with the frames simulated since the last call (every
 /// 5 % of the trial): `model`/`measured` are Float32Arrays count × markers × 3 (m), `errors`
 /// count × markers (mm), `filled` a Uint8Array count × markers (1 where the sample is the
-/// conditioning's fill, not a measurement), `names` the tracked markers. For results that fill in while it
-/// runs.
+/// conditioning's fill, not a measurement), `names` the tracked markers, `grf` the ground
+/// reactions applied (count × feet × 6, as [`Results::grf`]; empty where none are) on the feet
+/// `grfFeet`. For results that fill in while it runs.
 #[wasm_bindgen(js_name = reconstructStreaming)]
 pub fn reconstruct_streaming(
     trial: &[u8],
@@ -526,9 +527,13 @@ pub fn reconstruct_streaming(
         buf.filled.extend(v.filled.iter().map(|&x| u8::from(x)));
         buf.bodies
             .extend(v.bodies.iter().flatten().map(|&x| x as f32));
+        buf.grf.extend(v.loads.iter().flat_map(|l| {
+            let p = l.cop.unwrap_or([f64::NAN; 3]);
+            [l.force[0], l.force[1], l.force[2], p[0], p[1], p[2]].map(|x| x as f32)
+        }));
         let every = (v.frames / 20).max(10);
         if buf.count >= every || v.frame + 1 == v.frames {
-            buf.flush(f, v.frames, v.names, v.parents, v.marker_bodies);
+            buf.flush(f, &v);
         }
     };
     let r = crate::reconstruct::reconstruct_observed(
@@ -556,34 +561,36 @@ struct ChunkBuffer {
     errors: Vec<f32>,
     filled: Vec<u8>,
     bodies: Vec<f32>,
+    grf: Vec<f32>,
 }
 
 impl ChunkBuffer {
-    fn flush(
-        &mut self,
-        f: &js_sys::Function,
-        total: usize,
-        names: &[String],
-        parents: &[i32],
-        marker_bodies: &[i32],
-    ) {
+    /// Send the frames gathered, with the names and tree of `v` (the frame just added).
+    fn flush(&mut self, f: &js_sys::Function, v: &crate::reconstruct::FrameView<'_>) {
+        let strings = |names: &[String]| {
+            let arr = js_sys::Array::new();
+            for n in names {
+                arr.push(&JsValue::from_str(n));
+            }
+            JsValue::from(arr)
+        };
         let o = js_sys::Object::new();
         let set = |k: &str, v: JsValue| {
             let _ = js_sys::Reflect::set(&o, &JsValue::from_str(k), &v);
         };
         set("first", JsValue::from(self.first as u32));
         set("count", JsValue::from(self.count as u32));
-        set("total", JsValue::from(total as u32));
-        let arr = js_sys::Array::new();
-        for n in names {
-            arr.push(&JsValue::from_str(n));
-        }
-        set("names", arr.into());
-        set("parents", js_sys::Int32Array::from(parents).into());
+        set("total", JsValue::from(v.frames as u32));
+        set("names", strings(v.names));
+        set("parents", js_sys::Int32Array::from(v.parents).into());
         set(
             "markerBodies",
-            js_sys::Int32Array::from(marker_bodies).into(),
+            js_sys::Int32Array::from(v.marker_bodies).into(),
         );
+        // The ground reactions: count × feet × 6 (as `Results::grf`; empty where none are
+        // applied), the feet as `Results::grfFeet`.
+        set("grfFeet", strings(v.feet));
+        set("grf", js_sys::Float32Array::from(&self.grf[..]).into());
         set("model", js_sys::Float32Array::from(&self.model[..]).into());
         set(
             "measured",
@@ -605,6 +612,7 @@ impl ChunkBuffer {
         self.errors.clear();
         self.filled.clear();
         self.bodies.clear();
+        self.grf.clear();
     }
 }
 

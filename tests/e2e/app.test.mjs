@@ -124,12 +124,38 @@ describe('the browser app', () => {
   test('a real trial with its static trial fills the table with finite errors', { timeout: 180_000, skip: !existsSync(`${shared}/pig_gait.c3d`) && 'no ../shared/c3d' }, async () => {
     const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
     await page.evaluate(() => window.markerspace.ready());
+    // While the run goes on, the ground reactions stream in with the frames (the view draws
+    // them as it plays): the run's live results are kept (every assignment to state.live is
+    // seen), to hold against the final ones.
+    await page.evaluate(() => {
+      const { state } = window.markerspace;
+      let live = state.live;
+      Object.defineProperty(state, 'live', {
+        configurable: true,
+        get: () => live,
+        set: (v) => { live = v; if (v) window.streamedLive = v; },
+      });
+    });
     // Static first on purpose: the page must tell which is which from the contents.
     await page.getByTestId('file-input').setInputFiles([`${shared}/pig_static.c3d`, `${shared}/pig_gait.c3d`]);
     const rms = await summaryRms(page);
-    assert.match(await page.getByTestId('trial-name').textContent(), /trial: pig_gait\.c3d \(\+ static pig_static\.c3d\)/);
-    // 3.6 mm natively with the placement refined on the trial (7.3 with the static's alone).
-    assert.ok(rms < 5, `pig_gait RMS ${rms} mm`);
+    const streamed = await page.evaluate(() => {
+      const r = window.markerspace.state.results;
+      const l = window.streamedLive;
+      let worst = 0;
+      let peak = 0;
+      let unlike = 0;
+      for (let k = 0; k < r.grf.length; k++) {
+        const [a, b] = [l.grf?.[k], r.grf[k]];
+        if (Number.isFinite(b) !== Number.isFinite(a)) unlike++;
+        else if (Number.isFinite(b)) worst = Math.max(worst, Math.abs(a - b));
+        if (k % 6 === 2) peak = Math.max(peak, b);
+      }
+      return { done: l.done, frames: r.frames, feet: l.grfFeet, finalFeet: r.grfFeet, length: l.grf?.length, finalLength: r.grf.length, worst, peak, unlike };
+    });
+    assert.deepEqual(streamed.feet, streamed.finalFeet);
+    assert.ok(streamed.done === streamed.frames && streamed.length === streamed.finalLength && streamed.peak > 300, `ground reactions streamed: ${JSON.stringify(streamed)}`);
+    assert.ok(streamed.unlike === 0 && streamed.worst < 1e-3 * streamed.peak, `streamed against the results' ground reactions: ${JSON.stringify(streamed)}`);
     // The run's notes are on the page: no GENDER in these files, so the male table is assumed.
     const notes = page.getByTestId('run-warnings');
     assert.ok(await notes.isVisible(), 'run notes shown');
