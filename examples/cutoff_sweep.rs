@@ -1,7 +1,8 @@
 //! The markers' low-pass cutoff against the synthetic truth with 1 mm noise: for each cutoff
 //! given, the marker RMS / max error, the joint torques (peak ≥ 10 N·m) whose RMS error
 //! exceeds 5 % of their peak, and the coordinates (hinges; each ball joint's three axes)
-//! over 1° RMS. Numbers for docs/decisions.md ("the noisy synthetic torques").
+//! over 1° RMS, then the three worst torques and the worst coordinate whatever their size.
+//! Numbers for docs/decisions.md ("the noisy synthetic torques").
 //!
 //! `cargo run --release --example cutoff_sweep -- gait 15 10 8 6` (or `throw …`); `auto15` is
 //! residual analysis at most 15 Hz. Options before the cut-offs: `noise=MM` (default 1),
@@ -176,6 +177,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             angles.iter().filter(|t| t.0 >= 1.0).count(),
             angles.len(),
             list(&angles, 1.0, "°", 1.0),
+        );
+        println!(
+            "  worst torques: {}; worst coordinate: {}",
+            list(&torques[..torques.len().min(3)], 100.0, " %", 0.0),
+            list(&angles[..angles.len().min(1)], 1.0, "°", 0.0),
         );
     }
     Ok(())
