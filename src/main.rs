@@ -127,12 +127,13 @@ mod cli {
             #[arg(long, value_name = "N")]
             threads: Option<usize>,
         },
-        /// Reconstruct many trials in parallel: each FILE.c3d, or every .c3d in each folder
-        /// (trials named *static*/*cal* are taken as static trials for the others in their
-        /// folder; of several, each trial gets the one whose name begins like its own). One
-        /// failure does not stop the others; a table follows.
+        /// Reconstruct many trials in parallel: each FILE.c3d, every .c3d in each folder, or
+        /// every .c3d a pattern matches (`'data/*.c3d'`, quoted or not; trials named
+        /// *static*/*cal* are taken as static trials for the others in their folder; of
+        /// several, each trial gets the one whose name begins like its own). One failure does
+        /// not stop the others; a table follows.
         Batch {
-            /// Trials or folders.
+            /// Trials, folders or patterns (`*`, `?`, `[…]`).
             #[arg(required = true)]
             inputs: Vec<PathBuf>,
             #[command(flatten)]
@@ -1005,19 +1006,66 @@ mod cli {
         let settings = run.settings()?;
         // (trial, its static trial)
         let mut jobs: Vec<(PathBuf, Option<PathBuf>)> = Vec::new();
-        for input in inputs {
-            if input.is_dir() {
-                let mut files: Vec<PathBuf> = std::fs::read_dir(input)
-                    .map_err(|e| format!("cannot read {}: {e}", input.display()))?
-                    .filter_map(|e| e.ok().map(|e| e.path()))
-                    .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("c3d")))
-                    .collect();
-                files.sort();
-                let statics: Vec<&PathBuf> = files.iter().filter(|p| is_static_name(p)).collect();
-                for f in files.iter().filter(|p| !is_static_name(p)) {
-                    let st = run.static_trial.clone().or_else(|| static_for(f, &statics));
-                    jobs.push((f.clone(), st));
+        let is_c3d = |p: &Path| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("c3d"));
+        let c3ds_in = |dir: &Path| -> Result<Vec<PathBuf>, String> {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+                .map_err(|e| format!("cannot read {}: {e}", dir.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| is_c3d(p))
+                .collect();
+            files.sort();
+            Ok(files)
+        };
+        // A folder's .c3d files, or a pattern's (`'data/*.c3d'`, `'S01/walk_??.c3d'`: a shell
+        // that does not expand it, or a quoted one, passes it as written): each trial is
+        // paired with a static trial of its own folder (for a pattern, matched or not: the
+        // pattern picks the trials, the folder holds the subject's static).
+        let pair = |files: &[PathBuf], jobs: &mut Vec<(PathBuf, Option<PathBuf>)>| {
+            let mut folders: Vec<(PathBuf, Vec<PathBuf>)> = Vec::new();
+            for f in files.iter().filter(|p| !is_static_name(p)) {
+                let dir = f.parent().map(Path::to_path_buf).unwrap_or_default();
+                if !folders.iter().any(|(d, _)| *d == dir) {
+                    let listed = if dir.as_os_str().is_empty() {
+                        c3ds_in(Path::new("."))
+                    } else {
+                        c3ds_in(&dir)
+                    };
+                    let statics = listed
+                        .unwrap_or_default()
+                        .into_iter()
+                        .filter(|p| is_static_name(p))
+                        .map(|p| dir.join(p.file_name().unwrap_or_default()))
+                        .collect();
+                    folders.push((dir.clone(), statics));
                 }
+                let statics: Vec<&PathBuf> = folders
+                    .iter()
+                    .find(|(d, _)| *d == dir)
+                    .map(|(_, s)| s.iter().collect())
+                    .unwrap_or_default();
+                let st = run.static_trial.clone().or_else(|| static_for(f, &statics));
+                jobs.push((f.clone(), st));
+            }
+        };
+        for input in inputs {
+            let text = input.to_string_lossy();
+            if input.is_dir() {
+                pair(&c3ds_in(input)?, &mut jobs);
+            } else if !input.exists() && text.contains(['*', '?', '[']) {
+                let matches =
+                    glob::glob(&text).map_err(|e| format!("{text}: not a valid pattern: {e}"))?;
+                let mut files = Vec::new();
+                for m in matches {
+                    let m = m.map_err(|e| format!("{text}: {e}"))?;
+                    if m.is_file() && is_c3d(&m) {
+                        files.push(m);
+                    }
+                }
+                if files.is_empty() {
+                    return Err(format!("{text}: no .c3d file matches this pattern"));
+                }
+                files.sort();
+                pair(&files, &mut jobs);
             } else {
                 jobs.push((input.clone(), run.static_trial.clone()));
             }

@@ -618,7 +618,9 @@ fn bench_prints_real_time_factors_and_the_step_breakdown() {
 }
 
 /// Two subjects in one folder: each trial is scaled to the static trial whose name it shares
-/// (the throw's subject is 1.70 m, the walker 1.75 m, each written into its static trial).
+/// (the throw's subject is 1.70 m, the walker 1.75 m, each written into its static trial),
+/// whether the folder is given or a pattern (as a shell that does not expand it passes it)
+/// that matches the trials alone. A pattern that matches nothing, or is not one, is named.
 #[test]
 fn batch_pairs_each_trial_with_its_own_static_trial() {
     let dir = std::env::temp_dir().join(format!("markerspace-pair-{}", std::process::id()));
@@ -635,22 +637,40 @@ fn batch_pairs_each_trial_with_its_own_static_trial() {
             &p(&format!("{stem}_static.c3d")),
         ]);
     }
-    markerspace_ok(&[
-        "batch",
-        &dir.to_string_lossy(),
-        "--substeps",
-        "2",
-        "--out",
-        &p("batch"),
-    ]);
-    for (stem, height) in [("throw", 1.70), ("walk", 1.75)] {
-        let s: Value = serde_json::from_slice(
-            &std::fs::read(dir.join(format!("batch/{stem}_trial/summary.json"))).unwrap(),
-        )
-        .unwrap();
-        assert_eq!(s["scaled_from"], "static", "{stem}");
-        let h = s["height_m"].as_f64().unwrap();
-        assert!((h - height).abs() < 1e-3, "{stem}: scaled to {h} m");
+    for (input, out) in [
+        (dir.to_string_lossy().into_owned(), "batch"),
+        (p("*_tr?al.c3d"), "pattern"),
+    ] {
+        markerspace_ok(&["batch", &input, "--substeps", "2", "--out", &p(out)]);
+        for (stem, height) in [("throw", 1.70), ("walk", 1.75)] {
+            let s: Value = serde_json::from_slice(
+                &std::fs::read(dir.join(format!("{out}/{stem}_trial/summary.json"))).unwrap(),
+            )
+            .unwrap();
+            assert_eq!(s["scaled_from"], "static", "{input}: {stem}");
+            let h = s["height_m"].as_f64().unwrap();
+            assert!((h - height).abs() < 1e-3, "{input}: {stem} scaled to {h} m");
+            // The static trials are not reconstructed as trials.
+            assert!(
+                !dir.join(format!("{out}/{stem}_static")).exists(),
+                "{input}"
+            );
+        }
+    }
+    for (pattern, says) in [
+        ("*_run.c3d", "no .c3d file matches this pattern"),
+        ("[_trial.c3d", "not a valid pattern"),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_markerspace"))
+            .args(["batch", &p(pattern), "--out", &p("none")])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(says),
+            "{pattern}: {err}"
+        );
+        assert!(err.contains(&p(pattern)), "{pattern}: {err}");
     }
     std::fs::remove_dir_all(&dir).ok();
 }
