@@ -1017,40 +1017,30 @@ mod cli {
             Ok(files)
         };
         // A folder's .c3d files, or a pattern's (`'data/*.c3d'`, `'S01/walk_??.c3d'`: a shell
-        // that does not expand it, or a quoted one, passes it as written): each trial is
-        // paired with a static trial of its own folder (for a pattern, matched or not: the
-        // pattern picks the trials, the folder holds the subject's static).
-        let pair = |files: &[PathBuf], jobs: &mut Vec<(PathBuf, Option<PathBuf>)>| {
-            let mut folders: Vec<(PathBuf, Vec<PathBuf>)> = Vec::new();
-            for f in files.iter().filter(|p| !is_static_name(p)) {
-                let dir = f.parent().map(Path::to_path_buf).unwrap_or_default();
-                if !folders.iter().any(|(d, _)| *d == dir) {
-                    let listed = if dir.as_os_str().is_empty() {
-                        c3ds_in(Path::new("."))
-                    } else {
-                        c3ds_in(&dir)
-                    };
-                    let statics = listed
-                        .unwrap_or_default()
-                        .into_iter()
-                        .filter(|p| is_static_name(p))
-                        .map(|p| dir.join(p.file_name().unwrap_or_default()))
-                        .collect();
-                    folders.push((dir.clone(), statics));
-                }
-                let statics: Vec<&PathBuf> = folders
-                    .iter()
-                    .find(|(d, _)| *d == dir)
-                    .map(|(_, s)| s.iter().collect())
-                    .unwrap_or_default();
-                let st = run.static_trial.clone().or_else(|| static_for(f, &statics));
-                jobs.push((f.clone(), st));
+        // that does not expand it, or a quoted one, passes it as written): each trial takes a
+        // static trial of its own folder (for a pattern, matched or not: the pattern picks the
+        // trials, the folder holds the subject's static).
+        let mut statics_in: std::collections::HashMap<PathBuf, Vec<PathBuf>> = Default::default();
+        let mut pair = |files: Vec<PathBuf>, jobs: &mut Vec<(PathBuf, Option<PathBuf>)>| {
+            for f in files.into_iter().filter(|p| !is_static_name(p)) {
+                let dir = f.parent().filter(|d| !d.as_os_str().is_empty());
+                let statics = statics_in
+                    .entry(dir.unwrap_or(Path::new(".")).to_path_buf())
+                    .or_insert_with_key(|d| {
+                        let all = c3ds_in(d).unwrap_or_default();
+                        all.into_iter().filter(|p| is_static_name(p)).collect()
+                    });
+                let st = run
+                    .static_trial
+                    .clone()
+                    .or_else(|| static_for(&f, &statics.iter().collect::<Vec<_>>()));
+                jobs.push((f, st));
             }
         };
         for input in inputs {
             let text = input.to_string_lossy();
             if input.is_dir() {
-                pair(&c3ds_in(input)?, &mut jobs);
+                pair(c3ds_in(input)?, &mut jobs);
             } else if !input.exists() && text.contains(['*', '?', '[']) {
                 let matches =
                     glob::glob(&text).map_err(|e| format!("{text}: not a valid pattern: {e}"))?;
@@ -1065,7 +1055,7 @@ mod cli {
                     return Err(format!("{text}: no .c3d file matches this pattern"));
                 }
                 files.sort();
-                pair(&files, &mut jobs);
+                pair(files, &mut jobs);
             } else {
                 jobs.push((input.clone(), run.static_trial.clone()));
             }

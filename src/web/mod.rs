@@ -527,10 +527,7 @@ pub fn reconstruct_streaming(
         buf.filled.extend(v.filled.iter().map(|&x| u8::from(x)));
         buf.bodies
             .extend(v.bodies.iter().flatten().map(|&x| x as f32));
-        buf.grf.extend(v.loads.iter().flat_map(|l| {
-            let p = l.cop.unwrap_or([f64::NAN; 3]);
-            [l.force[0], l.force[1], l.force[2], p[0], p[1], p[2]].map(|x| x as f32)
-        }));
+        buf.grf.extend(v.loads.iter().flat_map(grf_row));
         let every = (v.frames / 20).max(10);
         if buf.count >= every || v.frame + 1 == v.frames {
             buf.flush(f, &v);
@@ -550,6 +547,13 @@ pub fn reconstruct_streaming(
         r,
         trial: t,
     })
+}
+
+/// One foot's ground reaction as [`Results::grf`] and the chunks lay it out: the force (N),
+/// then its centre of pressure (m; NaN where the vertical force is under 20 N).
+fn grf_row(l: &crate::reconstruct::ground::FootLoad) -> [f32; 6] {
+    let p = l.cop.unwrap_or([f64::NAN; 3]);
+    [l.force[0], l.force[1], l.force[2], p[0], p[1], p[2]].map(|x| x as f32)
 }
 
 #[derive(Default)]
@@ -795,11 +799,7 @@ impl Results {
             .loads
             .iter()
             .flatten()
-            .flat_map(|l| {
-                let p = l.cop.unwrap_or([f64::NAN; 3]);
-                [l.force[0], l.force[1], l.force[2], p[0], p[1], p[2]]
-            })
-            .map(|x| x as f32)
+            .flat_map(grf_row)
             .collect();
         js_sys::Float32Array::from(&out[..])
     }
