@@ -480,8 +480,9 @@ describe('the browser app', () => {
     // A page that ran the reconstruction on its main thread would freeze for the whole run
     // (~1 s here). The page's own handlers take ≤ 18 ms per streamed chunk and ≤ 5 ms for the
     // results (measured with timers around them); what remains is one hitch of 100–270 ms on
-    // the first run in a cold browser (not in those handlers; under investigation, see
-    // README), so the bound is 400 ms.
+    // the first run in a cold browser: the first chunk's handling (it creates the plots) and
+    // the view's first frame with a skeleton, back to back (traced: docs/decisions.md,
+    // "Session 31"), so the bound is 400 ms.
     assert.ok(gap < 400, `the main thread stalled for ${gap.toFixed(0)} ms during a run`);
     const before = await page.getByTestId('summary-rms-mm').textContent();
     // Cancel: start a 360 s throw (several seconds of work here, even at the two-rate law's
