@@ -164,6 +164,16 @@ pub struct GroundTrace {
     pub outlines: Vec<[[f64; 3]; 4]>,
 }
 
+impl GroundTrace {
+    /// The names of [`GroundTrace::feet`], in its order.
+    pub fn foot_names(&self, model: &Model) -> Vec<String> {
+        self.feet
+            .iter()
+            .map(|&b| model.body_name[b].clone())
+            .collect()
+    }
+}
+
 /// The trial's ground reactions at its point frames.
 #[derive(Debug, Clone, Default)]
 pub struct GroundReactions {

@@ -1700,11 +1700,7 @@ fn simulate(
         .collect();
     // What is applied to the feet, frame by frame (the page draws it while the run goes on).
     let trace = ground.trace(first, frames - first, traj.up);
-    let stream_feet: Vec<String> = trace
-        .feet
-        .iter()
-        .map(|&b| model.body_name[b].clone())
-        .collect();
+    let stream_feet = trace.foot_names(&model);
     let stream_marker_bodies: Vec<i32> = tracked
         .iter()
         .map(|&(m, _, _)| model.marker_body[m] as i32)

@@ -806,12 +806,7 @@ impl Results {
     /// The foot bodies of [`Results::grf`], in its order.
     #[wasm_bindgen(js_name = grfFeet)]
     pub fn grf_feet(&self) -> Vec<String> {
-        self.r
-            .ground
-            .feet
-            .iter()
-            .map(|&b| self.r.model.body_name[b].clone())
-            .collect()
+        self.r.ground.foot_names(&self.r.model)
     }
     /// `skeleton.json` (body names and parents, tracked markers' bodies, up axis).
     pub fn skeleton(&self) -> String {
