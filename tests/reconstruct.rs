@@ -3104,3 +3104,97 @@ fn gait_parameters_match_vicon_s_analysis() {
         }
     }
 }
+
+/// The frames streamed while a run goes on (the page's live plots) are the results: each
+/// frame's torques and, continued frame by frame, its joint angles equal the finished run's.
+/// Where the force platforms weigh the subject, the first pass's frames (at the assumed
+/// mass) are marked provisional and the second pass's replace them.
+#[test]
+fn the_streamed_frames_are_the_results() {
+    use markerspace::export::{joint_angles, JointAngleRows};
+    let (mut t, mut st) = (
+        common::read_shared_c3d("pig_gait.c3d"),
+        common::read_shared_c3d("pig_static.c3d"),
+    );
+    t.subject.mass_kg = None;
+    st.subject.mass_kg = None;
+    struct Seen {
+        torque: Vec<Vec<f64>>,
+        angles: Vec<Vec<f64>>,
+        names: Vec<String>,
+        mass: f64,
+        provisional: Vec<bool>,
+        calls: usize,
+        provisional_calls: usize,
+    }
+    let mut seen = Seen {
+        torque: Vec::new(),
+        angles: Vec::new(),
+        names: Vec::new(),
+        mass: 0.0,
+        provisional: Vec::new(),
+        calls: 0,
+        provisional_calls: 0,
+    };
+    let mut rows: Option<JointAngleRows> = None;
+    let r = markerspace::reconstruct::reconstruct_observed(
+        &t,
+        Some(&st),
+        &Settings::default(),
+        &mut |_, _| true,
+        &|| 0.0,
+        &mut |v| {
+            seen.calls += 1;
+            seen.provisional_calls += usize::from(v.provisional);
+            if v.frame == 0 {
+                // A pass begins: its rows start afresh.
+                rows = Some(JointAngleRows::new(v.up));
+                seen.torque = vec![Vec::new(); v.frames];
+                seen.angles = vec![Vec::new(); v.frames];
+                seen.provisional = vec![false; v.frames];
+            }
+            let rows = rows.as_mut().unwrap();
+            seen.angles[v.frame] = rows.next(v.scaled_model, v.qpos).to_vec();
+            seen.names = rows.names().to_vec();
+            seen.torque[v.frame] = v.torque.to_vec();
+            seen.provisional[v.frame] = v.provisional;
+            seen.mass = v.mass_kg;
+        },
+    )
+    .unwrap();
+    assert_eq!(r.summary.mass_source, "force platforms");
+    let frames = r.qpos.len();
+    assert_eq!(seen.calls, 2 * frames, "two passes, each frame once");
+    assert_eq!(
+        seen.provisional_calls, frames,
+        "the first pass's frames are provisional"
+    );
+    assert!(
+        seen.provisional.iter().all(|&p| !p),
+        "the second pass's frames stand"
+    );
+    assert_eq!(seen.mass, r.summary.mass_kg);
+    let (names, angles) = joint_angles(&r);
+    assert_eq!(seen.names, names);
+    for (f, row) in angles.iter().enumerate() {
+        assert_eq!(seen.torque[f], r.torque[f], "frame {f}'s torques");
+        assert_eq!(&seen.angles[f], row, "frame {f}'s angles");
+    }
+    // With the file's mass there is one pass, not provisional.
+    let st_mass = common::read_shared_c3d("pig_static.c3d");
+    let mut provisional = 0;
+    let mut calls = 0;
+    markerspace::reconstruct::reconstruct_observed(
+        &t,
+        Some(&st_mass),
+        &Settings::default(),
+        &mut |_, _| true,
+        &|| 0.0,
+        &mut |v| {
+            calls += 1;
+            provisional += usize::from(v.provisional);
+        },
+    )
+    .unwrap();
+    assert_eq!((calls, provisional), (frames, 0));
+}

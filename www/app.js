@@ -525,8 +525,8 @@ async function runDemo(seconds = 2.5) {
 $('demo').addEventListener('click', () => runDemo());
 
 // ---------------------------------------------------------------- results
-// While a run goes on, frames arrive in chunks: the marker plots fill in (angles, torques and
-// the table come with the summary at the end).
+// While a run goes on, frames arrive in chunks: the marker, angle and torque plots fill in
+// over time (the gait-cycle plots, the powers and the table come with the summary at the end).
 function showChunk(c, rate) {
   let live = state.live;
   const m = c.names.length;
@@ -543,12 +543,15 @@ function showChunk(c, rate) {
       grf: c.grf.length ? nan(c.total * c.grfFeet.length * 6) : undefined,
       skeleton: { parents: Array.from(c.parents), marker_bodies: Array.from(c.markerBodies), up: state.c3d[state.trialIndex]?.info.up_axis ? upVector(state.c3d[state.trialIndex].info.up_axis.axis) : [0, 0, 1] },
       plates: state.c3d[state.trialIndex]?.info.summary?.force_platforms?.corners ?? [],
-      angleNames: [], angles: new Float32Array(0), torqueNames: [], torques: new Float32Array(0),
+      // The joint angles and torques, drawn as the frames come.
+      angleNames: Array.from(c.angleNames ?? []), angles: nan(c.total * (c.angleNames?.length ?? 0)),
+      torqueNames: Array.from(c.torqueNames ?? []), torques: nan(c.total * (c.torqueNames?.length ?? 0)),
     };
     state.live = live;
     const keep = state.results ? $('marker-pick').value : '';
     state.results = live;
     fillSelect($('marker-pick'), c.names, [c.names.includes(keep) ? keep : c.names[0]]);
+    fillCoordinatePickers(live);
     $('scrub').max = String(c.total - 1);
     setViewSkeleton(live);
   }
@@ -558,6 +561,15 @@ function showChunk(c, rate) {
   if (c.filled) live.filled.set(c.filled, c.first * m);
   live.bodies.set(c.bodies, c.first * c.parents.length * 3);
   if (live.grf && c.grf.length === c.count * live.grfFeet.length * 6) live.grf.set(c.grf, c.first * live.grfFeet.length * 6);
+  const na = live.angleNames.length;
+  const nt = live.torqueNames.length;
+  if (c.angles?.length === c.count * na) live.angles.set(c.angles, c.first * na);
+  if (c.torques?.length === c.count * nt) live.torques.set(c.torques, c.first * nt);
+  // The torques' mass, and whether a second pass at the force platforms' weighed mass may
+  // replace them (its frames come again from the first).
+  live.massKg = c.massKg;
+  live.provisional = !!c.provisional;
+  live.kinetics = null;
   const firstChunk = !live.done;
   live.done = c.first + c.count;
   autoFollow(live, live.done);
@@ -805,17 +817,26 @@ function kineticsUnit(picked, perKg) {
   return ['N·m', 'N', 'W'].filter((u) => units.has(u)).map((u) => (perKg ? `${u}/kg` : u)).join(', ');
 }
 
+// The angle and torque pickers for results `r`: what was picked stays picked where `r` has
+// it, else the defaults.
+function fillCoordinatePickers(r) {
+  const picked = (id) => [...$(id).selectedOptions].map((o) => o.value);
+  const keep = (id, names, defaults) => {
+    const had = picked(id).filter((n) => names.includes(n));
+    fillSelect($(id), names, had.length ? had : defaults.filter((n) => names.includes(n)));
+  };
+  keep('angle-pick', r.angleNames, ['hip_flexion_l', 'hip_flexion_r', 'knee_angle_l', 'knee_angle_r', 'elbow_flex_l', 'elbow_flex_r']);
+  // The knee is a hinge in the paper model and three rotations (moments about its child
+  // frame's axes; z is the flexion axis) in the default one.
+  const tdef = ['knee_angle_l_moment', 'knee_angle_r_moment', 'knee_l_z_moment', 'knee_r_z_moment', 'elbow_flex_l_moment', 'elbow_flex_r_moment'];
+  keep('torque-pick', kinetics(r).names, tdef);
+}
+
 function fillPickers() {
   const r = state.results;
   const worst = Object.entries(r.summary.markers).sort((a, b) => b[1].max_mm - a[1].max_mm)[0]?.[0];
   fillSelect($('marker-pick'), r.markerNames, [worst ?? r.markerNames[0]]);
-  const defaults = ['hip_flexion_l', 'hip_flexion_r', 'knee_angle_l', 'knee_angle_r', 'elbow_flex_l', 'elbow_flex_r'];
-  fillSelect($('angle-pick'), r.angleNames, defaults.filter((n) => r.angleNames.includes(n)));
-  // The knee is a hinge in the paper model and three rotations (moments about its child
-  // frame's axes; z is the flexion axis) in the default one.
-  const tdef = ['knee_angle_l_moment', 'knee_angle_r_moment', 'knee_l_z_moment', 'knee_r_z_moment', 'elbow_flex_l_moment', 'elbow_flex_r_moment'];
-  const kin = kinetics(r);
-  fillSelect($('torque-pick'), kin.names, tdef.filter((n) => kin.names.includes(n)));
+  fillCoordinatePickers(r);
   // Gait-cycle plots where the trial's events give strides.
   const n = gaitCycles(r).length;
   const opt = $('plot-x').querySelector('option[value="cycle"]');
@@ -993,38 +1014,45 @@ function drawPlots() {
   const [emeas, efill] = split(column(r.errors, m, mk, r.frames));
   const ecols = anyFilled ? [emeas, efill] : [emeas];
   const enames = anyFilled ? ['error', 'filled (not counted)'] : ['error'];
-  // While a run streams in, update the two marker plots in place (re-creating them each
-  // chunk costs the page more than the data does).
-  const key = `${r.frames}:${name}:${anyFilled}`;
-  if (r.live && state.plots.marker && state.plots.error && state.plots.liveKey === key) {
-    state.plots.marker.setData([time, ...mcols]);
-    state.plots.error.setData([time, ...ecols]);
-    return;
-  }
-  clearPlots();
-  state.plots.liveKey = r.live ? key : null;
-  // Each coordinate's series share a colour: measured solid, model dashed, filled dotted.
-  state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean', mcolours, unlisted);
-  state.plots.error = makePlot($('plot-error'), `${name}: error`, enames, [time, ...ecols], 'mm', [COLOURS[0], COLOURS[1]]);
-  if (r.live) {
-    for (const id of ['plot-angles', 'plot-torques']) {
-      const p = document.createElement('p');
-      p.className = 'muted';
-      p.textContent = `${id === 'plot-angles' ? 'Joint angles' : 'Joint torques'} appear when the run ends (${r.done ?? 0} of ${r.frames} frames so far).`;
-      $(id).replaceChildren(p);
-    }
-    return;
-  }
   const sel = (id) => [...$(id).selectedOptions].map((o) => o.value);
-  const strides = gaitCycles(r);
   // Moments per kilogram of body mass, as clinical gait reports give them (the root's
-  // residual forces then N/kg).
-  const mass = r.summary?.mass_kg;
+  // residual forces then N/kg). While a run streams in, the mass its frames are at.
+  const mass = r.summary?.mass_kg ?? r.massKg;
   const perKg = $('torque-unit').value === 'kg' && mass > 0;
   const kin = kinetics(r);
   const torques = perKg ? kin.values.map((v) => v / mass) : kin.values;
   // Forces (the ground reactions, the root's residual force) and powers share the axis.
   const tunit = kineticsUnit(sel('torque-pick'), perKg);
+  // While a run streams in, its plots are updated in place (re-creating them each chunk
+  // costs the page more than the data does); its angles and torques over time, as they
+  // come (the gait-cycle plots need the finished run's strides).
+  if (r.live) {
+    const ap = coordinatePlot(r, sel('angle-pick'), r.angleNames, r.angles, 'angles');
+    const tp = coordinatePlot(r, sel('torque-pick'), kin.names, torques, 'torques');
+    const ttitle = r.provisional
+      ? `joint torques (first pass, at an assumed ${Number(mass).toFixed(0)} kg: the force platforms' weighing follows)`
+      : 'joint torques';
+    const key = [r.frames, name, anyFilled, ap.names.join(','), tp.names.join(','), tunit, ttitle].join(':');
+    if (state.plots.marker && state.plots.liveKey === key) {
+      state.plots.marker.setData([time, ...mcols]);
+      state.plots.error.setData([time, ...ecols]);
+      state.plots.angles?.setData([time, ...ap.columns]);
+      state.plots.torques?.setData([time, ...tp.columns]);
+      return;
+    }
+    clearPlots();
+    state.plots.liveKey = key;
+    state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean', mcolours, unlisted);
+    state.plots.error = makePlot($('plot-error'), `${name}: error`, enames, [time, ...ecols], 'mm', [COLOURS[0], COLOURS[1]]);
+    state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
+    state.plots.torques = makePlot($('plot-torques'), ttitle, tp.names, [time, ...tp.columns], tunit, tp.colours, tp.unlisted);
+    return;
+  }
+  clearPlots();
+  // Each coordinate's series share a colour: measured solid, model dashed, filled dotted.
+  state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean', mcolours, unlisted);
+  state.plots.error = makePlot($('plot-error'), `${name}: error`, enames, [time, ...ecols], 'mm', [COLOURS[0], COLOURS[1]]);
+  const strides = gaitCycles(r);
   if ($('plot-x').value === 'cycle' && strides.length) {
     const percent = Array.from({ length: 101 }, (_, k) => k);
     for (const [key, id, title, pick, all, values, kind, unit] of [

@@ -304,30 +304,67 @@ fn angles(
     }
 }
 
-/// Joint angles per frame, named like OpenSim coordinates (deg; pelvis translations m):
-/// (names, rows). Each angle is continuous over the frames (unwrapped past ±180°).
-pub fn joint_angles(r: &Reconstruction) -> (Vec<String>, Vec<Vec<f64>>) {
-    let lab = lab_from_opensim(r.trajectories.up);
-    let (mut names, mut values) = (Vec::new(), Vec::new());
-    let mut rows = Vec::with_capacity(r.qpos.len());
-    for q in &r.qpos {
-        angles(&r.model, q, &lab, &mut names, &mut values);
-        // Continuous in time: a Tait–Bryan angle leaving ±180° continues past it instead of
-        // jumping by a turn (the translations are not angles).
-        if let Some(prev) = rows.last() {
-            let prev: &Vec<f64> = prev;
+/// Joint angles frame by frame, as [`joint_angles`] gives them (OpenSim coordinate names;
+/// deg, pelvis translations m): each row continues the one before it, a Tait–Bryan angle
+/// leaving ±180° going on past it instead of jumping by a turn. For rows made while a run
+/// goes on (the page's streamed frames), identical to the finished run's.
+#[derive(Debug, Clone)]
+pub struct JointAngleRows {
+    lab: UnitQuaternion<f64>,
+    names: Vec<String>,
+    row: Vec<f64>,
+    started: bool,
+}
+
+impl JointAngleRows {
+    /// Rows for a trial whose up axis (lab) is `up`.
+    pub fn new(up: [f64; 3]) -> Self {
+        JointAngleRows {
+            lab: lab_from_opensim(up),
+            names: Vec::new(),
+            row: Vec::new(),
+            started: false,
+        }
+    }
+
+    /// The columns' names (empty before the first row).
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The next frame's row, from its coordinates `q` of `model`.
+    pub fn next(&mut self, model: &Model, q: &[f64]) -> &[f64] {
+        let mut values = Vec::with_capacity(self.row.len());
+        angles(model, q, &self.lab, &mut self.names, &mut values);
+        if self.started && values.len() == self.row.len() {
             for (k, v) in values.iter_mut().enumerate() {
-                if !matches!(names[k].as_str(), "pelvis_tx" | "pelvis_ty" | "pelvis_tz")
-                    && v.is_finite()
-                    && prev[k].is_finite()
+                let prev = self.row[k];
+                if !matches!(
+                    self.names[k].as_str(),
+                    "pelvis_tx" | "pelvis_ty" | "pelvis_tz"
+                ) && v.is_finite()
+                    && prev.is_finite()
                 {
-                    *v -= 360.0 * ((*v - prev[k]) / 360.0).round();
+                    *v -= 360.0 * ((*v - prev) / 360.0).round();
                 }
             }
         }
-        rows.push(values.clone());
+        self.started = true;
+        self.row = values;
+        &self.row
     }
-    (names, rows)
+}
+
+/// Joint angles per frame, named like OpenSim coordinates (deg; pelvis translations m):
+/// (names, rows). Each angle is continuous over the frames (unwrapped past ±180°).
+pub fn joint_angles(r: &Reconstruction) -> (Vec<String>, Vec<Vec<f64>>) {
+    let mut rows = JointAngleRows::new(r.trajectories.up);
+    let values: Vec<Vec<f64>> = r
+        .qpos
+        .iter()
+        .map(|q| rows.next(&r.model, q).to_vec())
+        .collect();
+    (rows.names, values)
 }
 
 /// The pelvis's reported rotation: tilt (Z), list (X), rotation (Y) of OpenSim's ground.

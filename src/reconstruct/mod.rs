@@ -868,6 +868,18 @@ pub struct FrameView<'a> {
     /// This frame's ground reaction on each of `feet`, as applied; empty where the trial
     /// applies none.
     pub loads: &'a [ground::FootLoad],
+    /// This frame's generalised forces Γ per DOF (as [`Reconstruction::torque`]).
+    pub torque: &'a [f64],
+    /// The pass's scaled model (for the joint angles of `qpos`:
+    /// [`crate::export::JointAngleRows`]).
+    pub scaled_model: &'a Model,
+    /// The lab's up axis.
+    pub up: [f64; 3],
+    /// The body mass the torques are at (kg).
+    pub mass_kg: f64,
+    /// Whether a second pass at the force platforms' weighed mass may follow this one: its
+    /// frames then replace these (the torques change with the mass, the motion barely).
+    pub provisional: bool,
 }
 
 /// The most control steps per frame (`Settings::substeps` and the automatic count).
@@ -908,7 +920,19 @@ pub fn reconstruct_observed(
     let mut first = {
         let mut half =
             |done: usize, total: usize| progress(if may_weigh { done / 2 } else { done }, total);
-        simulate(trial, settings, prepared, t0, &mut half, clock, on_frame)?
+        let mut first_pass = |mut v: FrameView<'_>| {
+            v.provisional = may_weigh;
+            on_frame(v)
+        };
+        simulate(
+            trial,
+            settings,
+            prepared,
+            t0,
+            &mut half,
+            clock,
+            &mut first_pass,
+        )?
     };
     let Some(pm) = first.summary.mass_from_platforms else {
         return Ok(first);
@@ -1868,6 +1892,32 @@ fn simulate(
                         reason,
                     ));
                 }
+                if !progress(f + 1 - first, frames - first) {
+                    return Err(ReconstructError::Cancelled(traj.first_frame + f as u32));
+                }
+            }
+            let c4 = clock();
+            let formed = cd.formations;
+            let control = &settings.control;
+            let q_ref = &q_ref_now;
+            if !marker_space_step_reusing(&model, &data, &mut cd, control, &targets, q_ref, reuse) {
+                // The formed structure failed this step: form it, with the factor.
+                dynamics::factor_articulated(&model, &mut data);
+                marker_space_step_reusing(&model, &data, &mut cd, control, &targets, q_ref, false);
+            }
+            let c5 = clock();
+            cost.control_us += c5 - c4;
+            if cd.formations > formed {
+                cost.control_formed_us += c5 - c4;
+            } else {
+                cost.control_reused_us += c5 - c4;
+            }
+            cost.steps += 1;
+            data.qacc.copy_from_slice(&cd.qacc);
+            if s == 0 {
+                out.qacc[f] = data.qacc.clone();
+                out.torque[f] = cd.torque.clone();
+                // The frame streamed once its torque is known (its first control step's).
                 {
                     stream_model.clear();
                     stream_measured.clear();
@@ -1896,33 +1946,13 @@ fn simulate(
                         marker_bodies: &stream_marker_bodies,
                         feet: &stream_feet,
                         loads: trace.loads.get(f - first).map_or(&[], |l| &l[..]),
+                        torque: &out.torque[f],
+                        scaled_model: &model,
+                        up: traj.up,
+                        mass_kg: scaled.mass_kg,
+                        provisional: false,
                     });
                 }
-                if !progress(f + 1 - first, frames - first) {
-                    return Err(ReconstructError::Cancelled(traj.first_frame + f as u32));
-                }
-            }
-            let c4 = clock();
-            let formed = cd.formations;
-            let control = &settings.control;
-            let q_ref = &q_ref_now;
-            if !marker_space_step_reusing(&model, &data, &mut cd, control, &targets, q_ref, reuse) {
-                // The formed structure failed this step: form it, with the factor.
-                dynamics::factor_articulated(&model, &mut data);
-                marker_space_step_reusing(&model, &data, &mut cd, control, &targets, q_ref, false);
-            }
-            let c5 = clock();
-            cost.control_us += c5 - c4;
-            if cd.formations > formed {
-                cost.control_formed_us += c5 - c4;
-            } else {
-                cost.control_reused_us += c5 - c4;
-            }
-            cost.steps += 1;
-            data.qacc.copy_from_slice(&cd.qacc);
-            if s == 0 {
-                out.qacc[f] = data.qacc.clone();
-                out.torque[f] = cd.torque.clone();
                 // The last frame: its acceleration and torque from its own control step;
                 // nothing is integrated past it.
                 if f + 1 == frames {

@@ -472,12 +472,17 @@ pub fn reconstruct_bytes(
 }
 
 /// [`reconstruct_bytes`], also calling `chunk({ first, count, total, names, model,
-/// measured, errors, filled, bodies, grf, grfFeet })` with the frames simulated since the last call (every
+/// measured, errors, filled, bodies, grf, grfFeet, angleNames, angles, torqueNames, torques,
+/// massKg, provisional })` with the frames simulated since the last call (every
 /// 5 % of the trial): `model`/`measured` are Float32Arrays count × markers × 3 (m), `errors`
 /// count × markers (mm), `filled` a Uint8Array count × markers (1 where the sample is the
 /// conditioning's fill, not a measurement), `names` the tracked markers, `grf` the ground
 /// reactions applied (count × feet × 6, as [`Results::grf`]; empty where none are) on the feet
-/// `grfFeet`. For results that fill in while it runs.
+/// `grfFeet`, `angles` and `torques` count × columns as [`Results::angles`] and
+/// [`Results::torques`] with their `angleNames` and `torqueNames`, the torques at body mass
+/// `massKg` and `provisional` where a second pass at the force platforms' weighed mass may
+/// follow (its frames then come again, from the first). For results that fill in while it
+/// runs.
 #[wasm_bindgen(js_name = reconstructStreaming)]
 pub fn reconstruct_streaming(
     trial: &[u8],
@@ -528,6 +533,16 @@ pub fn reconstruct_streaming(
         buf.bodies
             .extend(v.bodies.iter().flatten().map(|&x| x as f32));
         buf.grf.extend(v.loads.iter().flat_map(grf_row));
+        if v.frame == 0 {
+            // A pass begins (a second one at the platforms' mass starts over).
+            buf.angle_rows = Some(crate::export::JointAngleRows::new(v.up));
+        }
+        let rows = buf
+            .angle_rows
+            .get_or_insert_with(|| crate::export::JointAngleRows::new(v.up));
+        let angles = rows.next(v.scaled_model, v.qpos);
+        buf.angles.extend(angles.iter().map(|&x| x as f32));
+        buf.torques.extend(v.torque.iter().map(|&x| x as f32));
         let every = (v.frames / 20).max(10);
         if buf.count >= every || v.frame + 1 == v.frames {
             buf.flush(f, &v);
@@ -566,6 +581,10 @@ struct ChunkBuffer {
     filled: Vec<u8>,
     bodies: Vec<f32>,
     grf: Vec<f32>,
+    angles: Vec<f32>,
+    torques: Vec<f32>,
+    /// The pass's joint angles, continued frame by frame.
+    angle_rows: Option<crate::export::JointAngleRows>,
 }
 
 impl ChunkBuffer {
@@ -609,8 +628,28 @@ impl ChunkBuffer {
             "bodies",
             js_sys::Float32Array::from(&self.bodies[..]).into(),
         );
+        // The joint angles and torques, as `Results::angles`/`torques` (count × columns); the
+        // torques at `massKg`, provisional where a pass at the platforms' mass may follow.
+        let angle_names = self.angle_rows.as_ref().map_or(&[][..], |r| r.names());
+        set("angleNames", strings(angle_names));
+        set(
+            "angles",
+            js_sys::Float32Array::from(&self.angles[..]).into(),
+        );
+        set(
+            "torqueNames",
+            strings(&crate::export::torque_names(v.scaled_model)),
+        );
+        set(
+            "torques",
+            js_sys::Float32Array::from(&self.torques[..]).into(),
+        );
+        set("massKg", JsValue::from(v.mass_kg));
+        set("provisional", JsValue::from(v.provisional));
         let _ = f.call1(&JsValue::NULL, &o);
         self.count = 0;
+        self.angles.clear();
+        self.torques.clear();
         self.model.clear();
         self.measured.clear();
         self.errors.clear();

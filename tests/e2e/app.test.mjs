@@ -135,6 +135,14 @@ describe('the browser app', () => {
         get: () => live,
         set: (v) => { live = v; if (v) window.streamedLive = v; },
       });
+      // Whether the angle and torque plots were drawn while the run went on.
+      window.livePlots = {};
+      for (const id of ['plot-angles', 'plot-torques']) {
+        new MutationObserver(() => {
+          const el = document.querySelector(`[data-testid="${id}"]`);
+          if (state.results?.live && el.querySelector('.uplot canvas')) window.livePlots[id] = el.querySelector('.u-title')?.textContent;
+        }).observe(document.querySelector(`[data-testid="${id}"]`), { childList: true, subtree: true });
+      }
     });
     // Static first on purpose: the page must tell which is which from the contents.
     await page.getByTestId('file-input').setInputFiles([`${shared}/pig_static.c3d`, `${shared}/pig_gait.c3d`]);
@@ -151,8 +159,19 @@ describe('the browser app', () => {
         else if (Number.isFinite(b)) worst = Math.max(worst, Math.abs(a - b));
         if (k % 6 === 2) peak = Math.max(peak, b);
       }
-      return { done: l.done, frames: r.frames, feet: l.grfFeet, finalFeet: r.grfFeet, length: l.grf?.length, finalLength: r.grf.length, worst, peak, unlike };
+      // The angles and torques streamed are the results' (the same numbers, as float32).
+      const differ = (a, b) => a.length !== b.length || a.some((v, k) => !(v === b[k] || (Number.isNaN(v) && Number.isNaN(b[k]))));
+      return {
+        done: l.done, frames: r.frames, feet: l.grfFeet, finalFeet: r.grfFeet, length: l.grf?.length, finalLength: r.grf.length, worst, peak, unlike,
+        angleNames: l.angleNames.join() === r.angleNames.join() && l.angleNames.length > 30,
+        torqueNames: l.torqueNames.join() === r.torqueNames.join() && l.torqueNames.length > 30,
+        anglesDiffer: differ(l.angles, r.angles), torquesDiffer: differ(l.torques, r.torques),
+        livePlots: window.livePlots, provisional: l.provisional, massKg: l.massKg, mass: r.summary.mass_kg,
+      };
     });
+    assert.ok(streamed.angleNames && streamed.torqueNames && !streamed.anglesDiffer && !streamed.torquesDiffer, `angles and torques streamed: ${JSON.stringify(streamed)}`);
+    assert.deepEqual(streamed.livePlots, { 'plot-angles': 'joint angles', 'plot-torques': 'joint torques' }, 'the angle and torque plots drawn while the run went on');
+    assert.ok(streamed.provisional === false && streamed.massKg === streamed.mass, `the file's mass, one pass: ${JSON.stringify(streamed)}`);
     assert.deepEqual(streamed.feet, streamed.finalFeet);
     assert.ok(streamed.done === streamed.frames && streamed.length === streamed.finalLength && streamed.peak > 300, `ground reactions streamed: ${JSON.stringify(streamed)}`);
     assert.ok(streamed.unlike === 0 && streamed.worst < 1e-3 * streamed.peak, `streamed against the results' ground reactions: ${JSON.stringify(streamed)}`);
