@@ -1278,6 +1278,38 @@ fn a_subject_seen_only_for_a_while_is_scaled_and_reconstructed_where_seen() {
     assert!(sm.max_mm < 25.0, "max {:.2} mm", sm.max_mm);
     let mut buf = Vec::new();
     markerspace::export::write_trc(&r, "markers.trc", &mut buf).unwrap();
+    // The TRC laid out as OpenSim writes it, read by position (as many readers do): each
+    // name at the first of its three columns, an empty sixth line, then every row as wide
+    // as the names' columns, missing samples empty; the first row the first frame.
+    let text = String::from_utf8(buf.clone()).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let names: Vec<&str> = lines[3].split('\t').collect();
+    let m = 2 * r.tracked.len();
+    assert_eq!(names.len(), 2 + 3 * m + 1, "the names' line: {}", lines[3]);
+    for (k, &(mk, _, _)) in r.tracked.iter().enumerate() {
+        let name = &r.model.marker_name[mk];
+        assert_eq!(names[2 + 3 * k], name);
+        assert_eq!(
+            names[2 + 3 * (k + r.tracked.len())],
+            format!("{name}_model")
+        );
+        assert_eq!((names[3 + 3 * k], names[4 + 3 * k]), ("", ""));
+    }
+    let xyz: Vec<&str> = lines[4].split('\t').collect();
+    assert_eq!((xyz[2], xyz[3 * m + 1]), ("X1", format!("Z{m}").as_str()));
+    assert_eq!(lines[5], "");
+    assert_eq!(lines.len(), 6 + r.qpos.len());
+    let mut empty = 0;
+    for row in &lines[6..] {
+        let v: Vec<&str> = row.split('\t').collect();
+        assert_eq!(v.len(), 2 + 3 * m);
+        empty += v.iter().filter(|x| x.is_empty()).count();
+    }
+    assert!(empty > 0, "some samples are missing in this trial");
+    assert_eq!(
+        lines[6].split('\t').next(),
+        Some(r.first_frame.to_string().as_str())
+    );
     markerspace::export::write_mot(&r, &mut buf).unwrap();
     markerspace::export::write_sto(&r, &mut buf).unwrap();
     markerspace::export::write_qpos_csv(&r, &mut buf).unwrap();

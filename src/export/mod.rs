@@ -792,12 +792,16 @@ pub fn write_trc(r: &Reconstruction, file_name: &str, out: &mut impl Write) -> i
         r.rate,
         r.first_frame
     )?;
-    let header: Vec<String> = names.iter().map(|n| format!("{n}\t\t")).collect();
+    // As OpenSim's own TRC writer lays it out: each name over its three columns (the name,
+    // then two empty), the X/Y/Z line, an empty line, then the data — a reader that takes the
+    // names by position, or skips six lines, finds them where they belong.
+    let header: Vec<String> = names.iter().map(|n| format!("{n}\t\t\t")).collect();
     writeln!(out, "Frame#\tTime\t{}", header.join(""))?;
     let sub: Vec<String> = (1..=names.len())
         .map(|i| format!("X{i}\tY{i}\tZ{i}"))
         .collect();
     writeln!(out, "\t\t{}", sub.join("\t"))?;
+    writeln!(out)?;
     let n = t.count();
     for f in 0..frames {
         let mut row = format!("{}\t{}", r.first_frame as usize + f, Fixed(r.time[f], 6));
