@@ -315,6 +315,18 @@ fn a_medial_knee_marker_puts_the_knee_centre_between_the_epicondyles() {
         "{warnings:?}"
     );
     assert!(e_mid < 2.0, "{e_mid:.2} mm");
+    // The same pair as OpenSim's example sets name it (`L.Knee.Lat`, `L.Knee.Med`): the
+    // same knee centre.
+    let mut dotted = with.clone();
+    dotted.points.labels[lkne] = "L.Knee.Lat".into();
+    dotted.points.labels[k] = "L.Knee.Med".into();
+    let (traj_dotted, _) = condition(&dotted, &ConditionSpec::default()).unwrap();
+    let (mid_dotted, _) = knee_of(&dotted, &traj_dotted);
+    assert!(
+        (mid_dotted - mid).norm() < 1e-9,
+        "{:.3} mm apart",
+        (mid_dotted - mid).norm() * 1e3
+    );
     assert!(
         e_plain > 10.0,
         "{e_plain:.2} mm: the test's knee is not wider"

@@ -860,17 +860,88 @@ fn mean_position(traj: &Trajectories, i: usize, range: std::ops::Range<usize>) -
 /// Names (normalised, after the side letter) of medial markers at the knee, ankle and elbow
 /// in common marker sets: medial epicondyles and malleoli.
 const MEDIAL_KNEE: &[&str] = &[
-    "MKNE", "MKN", "KNEM", "KNM", "MFC", "MEK", "MFE", "FME", "KNEEM", "MEDKNEE",
+    "MKNE",
+    "MKN",
+    "KNEM",
+    "KNM",
+    "MFC",
+    "MEK",
+    "MFE",
+    "FME",
+    "KNEEM",
+    "MEDKNEE",
+    "KNEEMED",
+    "KNEEMEDIAL",
+    "MEDIALKNEE",
 ];
 const MEDIAL_ANKLE: &[&str] = &[
-    "MANK", "ANKM", "MMAL", "MMA", "MED", "ANKLEM", "MEDANKLE", "MM", "TAM",
+    "MANK",
+    "ANKM",
+    "MMAL",
+    "MMA",
+    "MED",
+    "ANKLEM",
+    "MEDANKLE",
+    "MM",
+    "TAM",
+    "ANKLEMED",
+    "ANKLEMEDIAL",
+    "MEDIALANKLE",
+    "MEDMAL",
 ];
-const MEDIAL_ELBOW: &[&str] = &["MELB", "ELBM", "MEP", "MEL", "HME", "ELBOWM", "MEDELBOW"];
+const MEDIAL_ELBOW: &[&str] = &[
+    "MELB",
+    "ELBM",
+    "MEP",
+    "MEL",
+    "HME",
+    "ELBOWM",
+    "MEDELBOW",
+    "ELBOWMED",
+    "ELBOWMEDIAL",
+    "MEDIALELBOW",
+];
 /// Names of the lateral epicondyles and malleolus that the model's own KNE / ANK / ELB did
 /// not take (a file with both `LANK` and `LLMA`): the other marker of the joint's pair.
-const LATERAL_KNEE: &[&str] = &["LFC", "LFE", "LKN", "KNEL", "LEK", "FLE", "LEPI", "LATKNEE"];
-const LATERAL_ANKLE: &[&str] = &["LMA", "LMAL", "LM", "ANKL", "LATMAL", "LATANKLE", "FAL"];
-const LATERAL_ELBOW: &[&str] = &["LEP", "LEL", "ELBL", "HLE", "LATELBOW", "LEPI"];
+const LATERAL_KNEE: &[&str] = &[
+    "LFC",
+    "LFE",
+    "LKN",
+    "KNEL",
+    "LEK",
+    "FLE",
+    "LEPI",
+    "LATKNEE",
+    "KNEELAT",
+    "KNEELATERAL",
+    "LATERALKNEE",
+    "LKNE",
+    "LKNEE",
+];
+const LATERAL_ANKLE: &[&str] = &[
+    "LMA",
+    "LMAL",
+    "LM",
+    "ANKL",
+    "LATMAL",
+    "LATANKLE",
+    "FAL",
+    "ANKLELAT",
+    "ANKLELATERAL",
+    "LATERALANKLE",
+    "LANK",
+];
+const LATERAL_ELBOW: &[&str] = &[
+    "LEP",
+    "LEL",
+    "ELBL",
+    "HLE",
+    "LATELBOW",
+    "LEPI",
+    "ELBOWLAT",
+    "ELBOWLATERAL",
+    "LATERALELBOW",
+];
 
 /// Mean position over `range` of the first label of `traj` (subject prefix stripped,
 /// normalised) equal to `side` + one of `names`, the model's own markers excluded.

@@ -20,25 +20,62 @@ pub const PLUG_IN_GAIT: &[&str] = &[
 /// (`pRightArmLatEpicondyle`, `pLeftRadialStyloid`, `pRightKneeLatEpicondyle`, …: the
 /// landmark on the same bone as the Plug-in Gait marker; the ear stands in for the front
 /// head marker). Each may be written with the side before or after,
-/// as a letter (L/R) or a word (LEFT/RIGHT), e.g. `LASI`, `ASIS_L`, `L.ASIS`, `LeftASIS`.
+/// as a letter (L/R) or a word (LEFT/RIGHT), e.g. `LASI`, `ASIS_L`, `L.ASIS`, `LeftASIS`;
+/// the lateral landmark of a pair by its side (`R.Knee.Lat`, `RLKNE`, `L.Wrist.Lat` for the
+/// radial styloid, `L.Wrist.Med` the ulnar; `R.Acromium` as OpenSim's example sets spell it).
 /// The ISB-style anatomical codes that Qualisys' and C-Motion's sets use (`L_IAS`, `R_IPS`,
 /// `L_FLE`, `L_FAL`, `L_FCC`, `L_FM2`, `L_SAE`, `L_HLE`, `L_RSP`, `L_USP`, `L_HM2`, `SJN`,
 /// `SXS`, `TV10`) name the same landmarks.
 const SIDED: &[(&str, &[&str])] = &[
     ("FHD", &["FHD", "FRONTHEAD", "HEADFRONT", "AURICULARIS"]),
     ("BHD", &["BHD", "BACKHEAD", "HEADBACK"]),
-    ("SHO", &["SHO", "SHOULDER", "ACROMION", "ACR", "SAE"]),
+    (
+        "SHO",
+        &["SHO", "SHOULDER", "ACROMION", "ACROMIUM", "ACR", "SAE"],
+    ),
     ("UPA", &["UPA", "UPPERARM", "ARM"]),
     (
         "ELB",
-        &["ELB", "ELBOW", "LEL", "ELBL", "ARMLATEPICONDYLE", "HLE"],
+        &[
+            "ELB",
+            "ELBOW",
+            "LEL",
+            "ELBL",
+            "ARMLATEPICONDYLE",
+            "HLE",
+            "ELBOWLAT",
+            "ELBOWLATERAL",
+            "LATERALELBOW",
+        ],
     ),
     ("FRM", &["FRM", "FOREARM"]),
     (
         "WRA",
-        &["WRA", "HAND", "WRR", "RSTY", "RADIALSTYLOID", "RSP"],
+        &[
+            "WRA",
+            "HAND",
+            "WRR",
+            "RSTY",
+            "RADIALSTYLOID",
+            "RSP",
+            "WRISTLAT",
+            "WRISTRADIAL",
+            "RADIALWRIST",
+        ],
     ),
-    ("WRB", &["WRB", "WRU", "USTY", "ULNARSTYLOID", "USP"]),
+    (
+        "WRB",
+        &[
+            "WRB",
+            "WRU",
+            "USTY",
+            "ULNARSTYLOID",
+            "USP",
+            "WRISTMED",
+            "WRISTULNAR",
+            "ULNARWRIST",
+        ],
+    ),
     (
         "FIN",
         &["FIN", "KNUCKLE", "MCP2", "MH2", "TOPOFHAND", "HM2"],
@@ -57,12 +94,29 @@ const SIDED: &[(&str, &[&str])] = &[
             "LFC",
             "FLE",
             "KNEELATEPICONDYLE",
+            "KNEELAT",
+            "KNEELATERAL",
+            "LATERALKNEE",
+            "LKNE",
+            "LKNEE",
         ],
     ),
     ("TIB", &["TIB", "TIBIA", "SHANK", "TIBIALTUB"]),
     (
         "ANK",
-        &["ANK", "ANKLE", "ANKL", "LMAL", "LM", "LATMALLEOLUS", "FAL"],
+        &[
+            "ANK",
+            "ANKLE",
+            "ANKL",
+            "LMAL",
+            "LM",
+            "LATMALLEOLUS",
+            "FAL",
+            "ANKLELAT",
+            "ANKLELATERAL",
+            "LATERALANKLE",
+            "LANK",
+        ],
     ),
     (
         "HEE",
@@ -81,7 +135,8 @@ const UNSIDED: &[(&str, &[&str])] = &[
     ),
     ("CLAV", &["CLAV", "IJ", "JN", "SJN", "CLAVICLE"]),
     ("STRN", &["STRN", "XIPH", "PX", "SXS", "STERNUM"]),
-    ("SACR", &["SACR", "SACRUM", "SAC"]),
+    // OpenSim's example sets (Cortex): `V.Sacral`, the virtual sacral marker.
+    ("SACR", &["SACR", "SACRUM", "SAC", "VSACRAL", "SACRAL"]),
     ("RBAK", &["RBAK", "BACK"]),
 ];
 
@@ -370,6 +425,50 @@ mod tests {
             assert_eq!(got, Some(model), "{label}");
         }
         assert!(m.warnings.is_empty(), "{:?}", m.warnings);
+    }
+
+    /// OpenSim's example marker names (Cortex's dotted style, the lateral landmark of each
+    /// pair named as such) and C-Motion's side-then-lateral codes map to the Plug-in Gait
+    /// markers on the same landmarks.
+    #[test]
+    fn opensim_and_c_motion_style_names_map() {
+        for set in [
+            &[
+                ("R.ASIS", "RASI"),
+                ("L.ASIS", "LASI"),
+                ("V.Sacral", "SACR"),
+                ("R.Knee.Lat", "RKNE"),
+                ("L.Ankle.Lateral", "LANK"),
+                ("R.Acromium", "RSHO"),
+                ("L.Elbow.Lat", "LELB"),
+                ("R.Wrist.Lat", "RWRA"),
+                ("R.Wrist.Med", "RWRB"),
+                ("L.Heel", "LHEE"),
+            ][..],
+            &[
+                ("RLKNE", "RKNE"),
+                ("LLKNEE", "LKNE"),
+                ("RLANK", "RANK"),
+                ("Ankle_Lat_L", "LANK"),
+                ("Sacral", "SACR"),
+            ][..],
+        ] {
+            let l: Vec<String> = set.iter().map(|p| p.0.to_string()).collect();
+            let m = map_labels(&l, &[], PLUG_IN_GAIT, &BTreeMap::new());
+            for &(label, model) in set {
+                let got = m
+                    .mapped
+                    .iter()
+                    .find(|x| x.label == label)
+                    .map(|x| x.model.as_str());
+                assert_eq!(got, Some(model), "{label}");
+            }
+            assert!(m.warnings.is_empty(), "{:?}", m.warnings);
+        }
+        // A medial marker is not taken for the lateral one.
+        let l = labels(&["R.Knee.Med", "L.Ankle.Medial", "R.Elbow.Med"]);
+        let m = map_labels(&l, &[], PLUG_IN_GAIT, &BTreeMap::new());
+        assert!(m.mapped.is_empty(), "{:?}", m.mapped);
     }
 
     #[test]
