@@ -3230,3 +3230,63 @@ fn the_streamed_frames_are_the_results() {
     .unwrap();
     assert_eq!((calls, provisional), (frames, 0));
 }
+
+/// The same trial and static trial labelled as other systems name the landmarks (OpenSim's
+/// example sets' dotted names, OptiTrack's animation set's, ISB codes) reconstruct exactly as
+/// under Plug-in Gait's names: every marker is mapped to the same model marker, so scaling,
+/// levels and tracking are the same.
+#[test]
+fn a_trial_labelled_in_other_systems_names_reconstructs_the_same() {
+    let (_, trial, st) = synthetic(Motion::Gait, 1.0);
+    let names: &[(&str, &str)] = &[
+        ("LASI", "WaistLFront"),
+        ("RASI", "R.ASIS"),
+        ("LPSI", "WaistLBack"),
+        ("RPSI", "R_IPS"),
+        ("SACR", "V.Sacral"),
+        ("LKNE", "L.Knee.Lat"),
+        ("RKNE", "RKneeOut"),
+        ("LANK", "LAnkleOut"),
+        ("RANK", "R.Ankle.Lateral"),
+        ("LHEE", "L.Heel"),
+        ("RHEE", "RHeelBack"),
+        ("LTIB", "LShin"),
+        ("LSHO", "L.Acromium"),
+        ("RSHO", "RShoulderTop"),
+        ("LELB", "L.Elbow.Lat"),
+        ("RELB", "RElbowOut"),
+        ("LWRA", "L.Wrist.Lat"),
+        ("LWRB", "L.Wrist.Med"),
+        ("CLAV", "SJN"),
+        ("C7", "CV7"),
+    ];
+    let relabel = |c: &c3d::C3d| {
+        let mut c = c.clone();
+        for l in c.points.labels.iter_mut() {
+            if let Some(&(_, to)) = names.iter().find(|(from, _)| from == l) {
+                *l = to.to_string();
+            }
+        }
+        c
+    };
+    let (t2, st2) = (relabel(&trial), relabel(&st));
+    assert!(t2.points.labels.iter().any(|l| l == "WaistLFront"));
+    let a = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let b = run(&t2, Some(&st2), &Settings::default()).unwrap();
+    assert_eq!(a.summary.markers.len(), b.summary.markers.len());
+    for (name, m) in &a.summary.markers {
+        let other = &b.summary.markers[name];
+        assert_eq!(m.level, other.level, "{name}");
+        assert!(
+            (m.rms_mm - other.rms_mm).abs() < 1e-9,
+            "{name}: {} vs {} mm",
+            m.rms_mm,
+            other.rms_mm
+        );
+    }
+    for &(model, label) in names {
+        assert_eq!(b.summary.markers[model].label, label);
+    }
+    assert_eq!(a.summary.rms_mm, b.summary.rms_mm);
+    assert_eq!(a.torque, b.torque);
+}

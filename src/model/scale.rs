@@ -873,6 +873,7 @@ const MEDIAL_KNEE: &[&str] = &[
     "KNEEMED",
     "KNEEMEDIAL",
     "MEDIALKNEE",
+    "KNEEIN",
 ];
 const MEDIAL_ANKLE: &[&str] = &[
     "MANK",
@@ -888,6 +889,7 @@ const MEDIAL_ANKLE: &[&str] = &[
     "ANKLEMEDIAL",
     "MEDIALANKLE",
     "MEDMAL",
+    "ANKLEIN",
 ];
 const MEDIAL_ELBOW: &[&str] = &[
     "MELB",
@@ -900,6 +902,7 @@ const MEDIAL_ELBOW: &[&str] = &[
     "ELBOWMED",
     "ELBOWMEDIAL",
     "MEDIALELBOW",
+    "ELBOWIN",
 ];
 /// Names of the lateral epicondyles and malleolus that the model's own KNE / ANK / ELB did
 /// not take (a file with both `LANK` and `LLMA`): the other marker of the joint's pair.
@@ -917,6 +920,7 @@ const LATERAL_KNEE: &[&str] = &[
     "LATERALKNEE",
     "LKNE",
     "LKNEE",
+    "KNEEOUT",
 ];
 const LATERAL_ANKLE: &[&str] = &[
     "LMA",
@@ -930,6 +934,7 @@ const LATERAL_ANKLE: &[&str] = &[
     "ANKLELATERAL",
     "LATERALANKLE",
     "LANK",
+    "ANKLEOUT",
 ];
 const LATERAL_ELBOW: &[&str] = &[
     "LEP",
@@ -941,6 +946,7 @@ const LATERAL_ELBOW: &[&str] = &[
     "ELBOWLAT",
     "ELBOWLATERAL",
     "LATERALELBOW",
+    "ELBOWOUT",
 ];
 
 /// Mean position over `range` of the first label of `traj` (subject prefix stripped,

@@ -22,7 +22,9 @@ pub const PLUG_IN_GAIT: &[&str] = &[
 /// head marker). Each may be written with the side before or after,
 /// as a letter (L/R) or a word (LEFT/RIGHT), e.g. `LASI`, `ASIS_L`, `L.ASIS`, `LeftASIS`;
 /// the lateral landmark of a pair by its side (`R.Knee.Lat`, `RLKNE`, `L.Wrist.Lat` for the
-/// radial styloid, `L.Wrist.Med` the ulnar; `R.Acromium` as OpenSim's example sets spell it).
+/// radial styloid, `L.Wrist.Med` the ulnar; `R.Acromium` as OpenSim's example sets spell it);
+/// OptiTrack's and Qualisys' animation sets' `LKneeOut`, `LAnkleOut`, `LElbowOut`,
+/// `LShoulderTop`, `LHeelBack`, `LShin`, and the ISB code `L_CAJ` (acromioclavicular joint).
 /// The ISB-style anatomical codes that Qualisys' and C-Motion's sets use (`L_IAS`, `R_IPS`,
 /// `L_FLE`, `L_FAL`, `L_FCC`, `L_FM2`, `L_SAE`, `L_HLE`, `L_RSP`, `L_USP`, `L_HM2`, `SJN`,
 /// `SXS`, `TV10`) name the same landmarks.
@@ -31,7 +33,16 @@ const SIDED: &[(&str, &[&str])] = &[
     ("BHD", &["BHD", "BACKHEAD", "HEADBACK"]),
     (
         "SHO",
-        &["SHO", "SHOULDER", "ACROMION", "ACROMIUM", "ACR", "SAE"],
+        &[
+            "SHO",
+            "SHOULDER",
+            "ACROMION",
+            "ACROMIUM",
+            "ACR",
+            "SAE",
+            "SHOULDERTOP",
+            "CAJ",
+        ],
     ),
     ("UPA", &["UPA", "UPPERARM", "ARM"]),
     (
@@ -46,6 +57,7 @@ const SIDED: &[(&str, &[&str])] = &[
             "ELBOWLAT",
             "ELBOWLATERAL",
             "LATERALELBOW",
+            "ELBOWOUT",
         ],
     ),
     ("FRM", &["FRM", "FOREARM"]),
@@ -99,9 +111,10 @@ const SIDED: &[(&str, &[&str])] = &[
             "LATERALKNEE",
             "LKNE",
             "LKNEE",
+            "KNEEOUT",
         ],
     ),
-    ("TIB", &["TIB", "TIBIA", "SHANK", "TIBIALTUB"]),
+    ("TIB", &["TIB", "TIBIA", "SHANK", "TIBIALTUB", "SHIN"]),
     (
         "ANK",
         &[
@@ -116,11 +129,20 @@ const SIDED: &[(&str, &[&str])] = &[
             "ANKLELATERAL",
             "LATERALANKLE",
             "LANK",
+            "ANKLEOUT",
         ],
     ),
     (
         "HEE",
-        &["HEE", "HEEL", "CAL", "CALCANEUS", "HEELFOOT", "FCC"],
+        &[
+            "HEE",
+            "HEEL",
+            "CAL",
+            "CALCANEUS",
+            "HEELFOOT",
+            "FCC",
+            "HEELBACK",
+        ],
     ),
     ("TOE", &["TOE", "MT5", "MT2", "TOES", "MH5", "FM2"]),
 ];
@@ -138,6 +160,16 @@ const UNSIDED: &[(&str, &[&str])] = &[
     // OpenSim's example sets (Cortex): `V.Sacral`, the virtual sacral marker.
     ("SACR", &["SACR", "SACRUM", "SAC", "VSACRAL", "SACRAL"]),
     ("RBAK", &["RBAK", "BACK"]),
+];
+
+/// Whole names (normalised) with the side inside them: OptiTrack Motive's and Qualisys'
+/// animation sets' pelvis markers (`WaistLFront` on the anterior superior iliac spine,
+/// `WaistLBack` on the back of the pelvis above the hip).
+const WHOLE: &[(&str, &str)] = &[
+    ("WAISTLFRONT", "LASI"),
+    ("WAISTRFRONT", "RASI"),
+    ("WAISTLBACK", "LPSI"),
+    ("WAISTRBACK", "RPSI"),
 ];
 
 /// Upper case, letters and digits only.
@@ -243,6 +275,9 @@ fn build_alias_table() -> BTreeMap<String, &'static str> {
             t.entry(a.to_string()).or_insert(name);
             t.entry(format!("P{a}")).or_insert(name);
         }
+    }
+    for &(alias, name) in WHOLE {
+        t.entry(alias.to_string()).or_insert(name);
     }
     t
 }
@@ -428,8 +463,8 @@ mod tests {
     }
 
     /// OpenSim's example marker names (Cortex's dotted style, the lateral landmark of each
-    /// pair named as such) and C-Motion's side-then-lateral codes map to the Plug-in Gait
-    /// markers on the same landmarks.
+    /// pair named as such), C-Motion's side-then-lateral codes and OptiTrack's / Qualisys'
+    /// animation sets' names map to the Plug-in Gait markers on the same landmarks.
     #[test]
     fn opensim_and_c_motion_style_names_map() {
         for set in [
@@ -452,6 +487,19 @@ mod tests {
                 ("Ankle_Lat_L", "LANK"),
                 ("Sacral", "SACR"),
             ][..],
+            &[
+                ("WaistLFront", "LASI"),
+                ("WaistRFront", "RASI"),
+                ("WaistLBack", "LPSI"),
+                ("WaistRBack", "RPSI"),
+                ("LKneeOut", "LKNE"),
+                ("RAnkleOut", "RANK"),
+                ("LElbowOut", "LELB"),
+                ("RShoulderTop", "RSHO"),
+                ("LHeelBack", "LHEE"),
+                ("RShin", "RTIB"),
+                ("L_CAJ", "LSHO"),
+            ][..],
         ] {
             let l: Vec<String> = set.iter().map(|p| p.0.to_string()).collect();
             let m = map_labels(&l, &[], PLUG_IN_GAIT, &BTreeMap::new());
@@ -466,7 +514,13 @@ mod tests {
             assert!(m.warnings.is_empty(), "{:?}", m.warnings);
         }
         // A medial marker is not taken for the lateral one.
-        let l = labels(&["R.Knee.Med", "L.Ankle.Medial", "R.Elbow.Med"]);
+        let l = labels(&[
+            "R.Knee.Med",
+            "L.Ankle.Medial",
+            "R.Elbow.Med",
+            "LKneeIn",
+            "RAnkleIn",
+        ]);
         let m = map_labels(&l, &[], PLUG_IN_GAIT, &BTreeMap::new());
         assert!(m.mapped.is_empty(), "{:?}", m.mapped);
     }
