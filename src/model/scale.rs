@@ -904,50 +904,15 @@ const MEDIAL_ELBOW: &[&str] = &[
     "MEDIALELBOW",
     "ELBOWIN",
 ];
-/// Names of the lateral epicondyles and malleolus that the model's own KNE / ANK / ELB did
-/// not take (a file with both `LANK` and `LLMA`): the other marker of the joint's pair.
-const LATERAL_KNEE: &[&str] = &[
-    "LFC",
-    "LFE",
-    "LKN",
-    "KNEL",
-    "LEK",
-    "FLE",
-    "LEPI",
-    "LATKNEE",
-    "KNEELAT",
-    "KNEELATERAL",
-    "LATERALKNEE",
-    "LKNE",
-    "LKNEE",
-    "KNEEOUT",
-];
-const LATERAL_ANKLE: &[&str] = &[
-    "LMA",
-    "LMAL",
-    "LM",
-    "ANKL",
-    "LATMAL",
-    "LATANKLE",
-    "FAL",
-    "ANKLELAT",
-    "ANKLELATERAL",
-    "LATERALANKLE",
-    "LANK",
-    "ANKLEOUT",
-];
-const LATERAL_ELBOW: &[&str] = &[
-    "LEP",
-    "LEL",
-    "ELBL",
-    "HLE",
-    "LATELBOW",
-    "LEPI",
-    "ELBOWLAT",
-    "ELBOWLATERAL",
-    "LATERALELBOW",
-    "ELBOWOUT",
-];
+/// The lateral landmark's names besides the model marker's own aliases (which it may also
+/// go by, [`crate::signal::mapping::sided_aliases`]): `LEPI` names either epicondyle, `LEP`
+/// the elbow's, so neither is an alias; `LMA` comes in sets that name the lateral malleolus
+/// so beside an `ANK` on the medial one (fp_type3: `LANK` and `LLMA`), where an alias would
+/// be reported as a second candidate for the model's ANK. The joint's other lateral marker
+/// is one of these that the model's own KNE / ANK / ELB did not take.
+const LATERAL_KNEE_MORE: &[&str] = &["LEPI"];
+const LATERAL_ANKLE_MORE: &[&str] = &["LMA"];
+const LATERAL_ELBOW_MORE: &[&str] = &["LEP", "LEPI"];
 
 /// Mean position over `range` of the first label of `traj` (subject prefix stripped,
 /// normalised) equal to `side` + one of `names`, the model's own markers excluded.
@@ -1255,11 +1220,12 @@ fn scale(
                           proximal: Option<V3>,
                           param: &str,
                           default: f64,
-                          [medial_names, lateral_names]: [&[&str]; 2]| {
+                          [medial_names, lateral_more]: [&[&str]; 2]| {
+            let lateral_names = [crate::signal::mapping::sided_aliases(key), lateral_more].concat();
             let paired = |names: &[&str]| {
                 medial_of(names).filter(|o| (0.03..0.2).contains(&(marker - o).norm()))
             };
-            let other_lateral = paired(lateral_names);
+            let other_lateral = paired(&lateral_names);
             if let Some(o) = other_lateral.or_else(|| paired(medial_names)) {
                 if outward(marker) + 0.02 < outward(o) {
                     medial_labels.push((format!("{sd}{key}"), param.replace("Width", "")));
@@ -1298,7 +1264,7 @@ fn scale(
                     Some(hjc),
                     &format!("{sd}KneeWidth"),
                     0.10 * s,
-                    [MEDIAL_KNEE, LATERAL_KNEE],
+                    [MEDIAL_KNEE, LATERAL_KNEE_MORE],
                 )
             })
         });
@@ -1309,7 +1275,7 @@ fn scale(
                 kjc,
                 &format!("{sd}AnkleWidth"),
                 0.07 * s,
-                [MEDIAL_ANKLE, LATERAL_ANKLE],
+                [MEDIAL_ANKLE, LATERAL_ANKLE_MORE],
             )
         });
         let sjc = m("SHO").map(|p| p - up * (0.04 * s + marker_radius));
@@ -1320,7 +1286,7 @@ fn scale(
                 sjc,
                 &format!("{sd}ElbowWidth"),
                 0.07 * s,
-                [MEDIAL_ELBOW, LATERAL_ELBOW],
+                [MEDIAL_ELBOW, LATERAL_ELBOW_MORE],
             )
         });
 

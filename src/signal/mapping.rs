@@ -58,6 +58,7 @@ const SIDED: &[(&str, &[&str])] = &[
             "ELBOWLATERAL",
             "LATERALELBOW",
             "ELBOWOUT",
+            "LATELBOW",
         ],
     ),
     ("FRM", &["FRM", "FOREARM"]),
@@ -112,6 +113,8 @@ const SIDED: &[(&str, &[&str])] = &[
             "LKNE",
             "LKNEE",
             "KNEEOUT",
+            "LATKNEE",
+            "LEK",
         ],
     ),
     ("TIB", &["TIB", "TIBIA", "SHANK", "TIBIALTUB", "SHIN"]),
@@ -130,6 +133,8 @@ const SIDED: &[(&str, &[&str])] = &[
             "LATERALANKLE",
             "LANK",
             "ANKLEOUT",
+            "LATANKLE",
+            "LATMAL",
         ],
     ),
     (
@@ -146,6 +151,15 @@ const SIDED: &[(&str, &[&str])] = &[
     ),
     ("TOE", &["TOE", "MT5", "MT2", "TOES", "MH5", "FM2"]),
 ];
+
+/// The other names of the sided Plug-in Gait marker with suffix `suffix` (`KNE`, `ANK`, …;
+/// normalised, without the side), as the alias table takes them; empty for another suffix.
+pub fn sided_aliases(suffix: &str) -> &'static [&'static str] {
+    SIDED
+        .iter()
+        .find(|(s, _)| *s == suffix)
+        .map_or(&[], |&(_, a)| a)
+}
 
 /// Unsided markers and their other names.
 const UNSIDED: &[(&str, &[&str])] = &[
@@ -449,9 +463,15 @@ mod tests {
             ("TV10", "T10"),
             ("CV7", "C7"),
         ];
+        assert_maps(&pairs);
+    }
+
+    /// Each (label, model marker) pair's label, in a file of those labels, maps to that
+    /// model marker, and nothing is reported.
+    fn assert_maps(pairs: &[(&str, &str)]) {
         let l: Vec<String> = pairs.iter().map(|p| p.0.to_string()).collect();
         let m = map_labels(&l, &[], PLUG_IN_GAIT, &BTreeMap::new());
-        for (label, model) in pairs {
+        for &(label, model) in pairs {
             let got = m
                 .mapped
                 .iter()
@@ -501,17 +521,7 @@ mod tests {
                 ("L_CAJ", "LSHO"),
             ][..],
         ] {
-            let l: Vec<String> = set.iter().map(|p| p.0.to_string()).collect();
-            let m = map_labels(&l, &[], PLUG_IN_GAIT, &BTreeMap::new());
-            for &(label, model) in set {
-                let got = m
-                    .mapped
-                    .iter()
-                    .find(|x| x.label == label)
-                    .map(|x| x.model.as_str());
-                assert_eq!(got, Some(model), "{label}");
-            }
-            assert!(m.warnings.is_empty(), "{:?}", m.warnings);
+            assert_maps(set);
         }
         // A medial marker is not taken for the lateral one.
         let l = labels(&[
