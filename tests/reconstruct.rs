@@ -1632,6 +1632,18 @@ fn a_marker_that_jumps_stops_the_run_with_an_error_naming_the_frame_and_marker()
         }
         other => panic!("expected divergence, got {other}"),
     }
+    assert!(!e.to_string().contains("--joint-limits"), "{e}");
+    // With the joints held within their ranges the error says so: the markers may ask for
+    // more than the ranges allow.
+    let mut held = Settings::default();
+    held.control.limit_margin = Some(0.05);
+    let e = run(&s.trial, Some(&s.static_trial), &held).unwrap_err();
+    assert!(
+        matches!(e, ReconstructError::Diverged { .. })
+            && e.to_string()
+                .contains("the joints are held within their ranges of motion (--joint-limits)"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -1867,7 +1867,7 @@ fn simulate(
                 let bad_state = data.qpos.iter().chain(&data.qvel).any(|v| !v.is_finite())
                     || data.qvel.iter().any(|v| v.abs() > 1e3);
                 if bad_state || over > divergence_frames {
-                    let reason = if bad_state {
+                    let mut reason = if bad_state {
                         "the state became non-finite or its velocities exploded".to_string()
                     } else {
                         format!(
@@ -1876,6 +1876,9 @@ fn simulate(
                             over
                         )
                     };
+                    if let Some(held) = held_at_limits(&model, &data.qpos, &settings.control) {
+                        reason.push_str(&held);
+                    }
                     // When the state blew up, this frame's errors say nothing: name the
                     // markers that were worst at the frame before.
                     let errs = if bad_state && f > first {
@@ -3033,6 +3036,30 @@ impl Recorder {
             })
             .collect();
     }
+}
+
+/// Where the joints are held within their ranges (`--joint-limits`: a margin inside them),
+/// the hinges at a held limit in pose `qpos`, as a note for a divergence: the markers may ask
+/// for more than the ranges allow. `None` with the default backstop (past the ranges) or off.
+fn held_at_limits(model: &Model, qpos: &[f64], control: &ControlSettings) -> Option<String> {
+    let margin = control.limit_margin.filter(|&m| m >= 0.0)?;
+    let at: Vec<&str> = (0..model.nbody)
+        .filter(|&b| model.joint_kind[b] == crate::model::JointKind::Hinge)
+        .filter_map(|b| {
+            let [lo, hi] = model.joint_range[b]?;
+            let q = qpos[model.qpos_adr[b]];
+            (q < lo + margin + 0.02 || q > hi - margin - 0.02)
+                .then_some(model.joint_name[b].as_str())
+        })
+        .collect();
+    Some(format!(
+        "; the joints are held within their ranges of motion (--joint-limits){}: the markers may ask for more than the model's ranges allow (by default the joints are stopped 0.5 rad past them)",
+        if at.is_empty() {
+            String::new()
+        } else {
+            format!(", and {} are at their limits", at.join(", "))
+        }
+    ))
 }
 
 fn diverged(
