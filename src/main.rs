@@ -1205,6 +1205,24 @@ mod cli {
                 }),
             ),
         ];
+        // As the page's bundle: the strides and the ground reactions only where the trial has
+        // them (an external_loads.xml without loads would give OpenSim's inverse dynamics no
+        // ground reactions without a word), and none left from an earlier run in this folder.
+        let has_strides = !r.summary.gait_cycles.is_empty();
+        let has_loads = !r.summary.ground_reactions.is_empty();
+        let (files, absent): (Vec<_>, Vec<_>) =
+            files.into_iter().partition(|(name, _)| match *name {
+                "gait_cycles.csv" => has_strides,
+                "grf.mot" | "external_loads.xml" => has_loads,
+                _ => true,
+            });
+        for (name, _) in &absent {
+            let path = dir.join(name);
+            if path.is_file() {
+                std::fs::remove_file(&path)
+                    .map_err(|e| format!("cannot remove the earlier {}: {e}", path.display()))?;
+            }
+        }
         files.par_iter().try_for_each(|(name, write)| {
             let mut buf = Vec::new();
             write(&mut buf)?;

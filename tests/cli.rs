@@ -398,6 +398,12 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "--noise-mm",
         "0.5",
     ]);
+    // Files an earlier run left in the folder that this trial does not have (no force
+    // platforms, no strides) are removed, not left to be taken for its own.
+    std::fs::create_dir_all(dir.join("one")).unwrap();
+    for f in ["grf.mot", "external_loads.xml", "gait_cycles.csv"] {
+        std::fs::write(dir.join("one").join(f), "stale").unwrap();
+    }
     // The trial's labels are exactly the model's marker names; --mass without --height.
     markerspace_ok(&[
         "reconstruct",
@@ -438,6 +444,9 @@ fn reconstruct_and_batch_write_their_files_and_survive_a_bad_trial() {
         "model.xml",
     ] {
         assert!(dir.join("one").join(f).is_file(), "{f} missing");
+    }
+    for f in ["grf.mot", "external_loads.xml", "gait_cycles.csv"] {
+        assert!(!dir.join("one").join(f).exists(), "{f} written or left");
     }
     let summary: Value =
         serde_json::from_slice(&std::fs::read(dir.join("one/summary.json")).unwrap()).unwrap();
