@@ -1023,44 +1023,38 @@ function drawPlots() {
   const torques = perKg ? kin.values.map((v) => v / mass) : kin.values;
   // Forces (the ground reactions, the root's residual force) and powers share the axis.
   const tunit = kineticsUnit(sel('torque-pick'), perKg);
+  // Against the gait cycle where the trial's strides allow (a run still streaming in has
+  // none yet), else over time.
+  const strides = gaitCycles(r);
+  const cycles = $('plot-x').value === 'cycle' && strides.length > 0;
+  const ap = cycles ? null : coordinatePlot(r, sel('angle-pick'), r.angleNames, r.angles, 'angles');
+  const tp = cycles ? null : coordinatePlot(r, sel('torque-pick'), kin.names, torques, 'torques');
+  const ttitle = r.provisional
+    ? `joint torques (first pass, at an assumed ${Number(mass).toFixed(0)} kg: the force platforms' weighing follows)`
+    : 'joint torques';
   // While a run streams in, its plots are updated in place (re-creating them each chunk
-  // costs the page more than the data does); its angles and torques over time, as they
-  // come (the gait-cycle plots need the finished run's strides).
-  if (r.live) {
-    const ap = coordinatePlot(r, sel('angle-pick'), r.angleNames, r.angles, 'angles');
-    const tp = coordinatePlot(r, sel('torque-pick'), kin.names, torques, 'torques');
-    const ttitle = r.provisional
-      ? `joint torques (first pass, at an assumed ${Number(mass).toFixed(0)} kg: the force platforms' weighing follows)`
-      : 'joint torques';
-    const key = [r.frames, name, anyFilled, ap.names.join(','), tp.names.join(','), tunit, ttitle].join(':');
-    if (state.plots.marker && state.plots.liveKey === key) {
-      state.plots.marker.setData([time, ...mcols]);
-      state.plots.error.setData([time, ...ecols]);
-      state.plots.angles?.setData([time, ...ap.columns]);
-      state.plots.torques?.setData([time, ...tp.columns]);
-      return;
-    }
-    clearPlots();
-    state.plots.liveKey = key;
-    state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean', mcolours, unlisted);
-    state.plots.error = makePlot($('plot-error'), `${name}: error`, enames, [time, ...ecols], 'mm', [COLOURS[0], COLOURS[1]]);
-    state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
-    state.plots.torques = makePlot($('plot-torques'), ttitle, tp.names, [time, ...tp.columns], tunit, tp.colours, tp.unlisted);
+  // costs the page more than the data does).
+  const key = r.live ? [r.frames, name, anyFilled, ap.names.join(','), tp.names.join(','), tunit, ttitle].join(':') : null;
+  if (key && state.plots.marker && state.plots.liveKey === key) {
+    state.plots.marker.setData([time, ...mcols]);
+    state.plots.error.setData([time, ...ecols]);
+    state.plots.angles?.setData([time, ...ap.columns]);
+    state.plots.torques?.setData([time, ...tp.columns]);
     return;
   }
   clearPlots();
+  state.plots.liveKey = key;
   // Each coordinate's series share a colour: measured solid, model dashed, filled dotted.
   state.plots.marker = makePlot($('plot-marker'), `${name}: measured vs reconstructed`, mnames, [time, ...mcols], 'mm − mean', mcolours, unlisted);
   state.plots.error = makePlot($('plot-error'), `${name}: error`, enames, [time, ...ecols], 'mm', [COLOURS[0], COLOURS[1]]);
-  const strides = gaitCycles(r);
-  if ($('plot-x').value === 'cycle' && strides.length) {
+  if (cycles) {
     const percent = Array.from({ length: 101 }, (_, k) => k);
-    for (const [key, id, title, pick, all, values, kind, unit] of [
+    for (const [slot, id, title, pick, all, values, kind, unit] of [
       ['angles', 'plot-angles', 'joint angles over the gait cycle', 'angle-pick', r.angleNames, r.angles, 'angles', 'deg'],
       ['torques', 'plot-torques', 'joint torques over the gait cycle', 'torque-pick', kin.names, torques, 'torques', tunit],
     ]) {
       const p = cyclePlot(r, strides, sel(pick), all, values, kind);
-      state.plots[key] = makePlot($(id), title, p.names, [percent, ...p.columns], unit, p.colours, p.unlisted, {
+      state.plots[slot] = makePlot($(id), title, p.names, [percent, ...p.columns], unit, p.colours, p.unlisted, {
         dashes: p.dashes,
         xLabel: '% of stride',
         draw: (u) => drawCycleMarks(u, p.used),
@@ -1069,10 +1063,8 @@ function drawPlots() {
     }
     return;
   }
-  const ap = coordinatePlot(r, sel('angle-pick'), r.angleNames, r.angles, 'angles');
   state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
-  const tp = coordinatePlot(r, sel('torque-pick'), kin.names, torques, 'torques');
-  state.plots.torques = makePlot($('plot-torques'), 'joint torques', tp.names, [time, ...tp.columns], tunit, tp.colours, tp.unlisted);
+  state.plots.torques = makePlot($('plot-torques'), ttitle, tp.names, [time, ...tp.columns], tunit, tp.colours, tp.unlisted);
 }
 
 // The strides of the summary's gait cycles that are well formed (older bundles have none).

@@ -313,7 +313,6 @@ pub struct JointAngleRows {
     lab: UnitQuaternion<f64>,
     names: Vec<String>,
     row: Vec<f64>,
-    started: bool,
 }
 
 impl JointAngleRows {
@@ -323,7 +322,6 @@ impl JointAngleRows {
             lab: lab_from_opensim(up),
             names: Vec::new(),
             row: Vec::new(),
-            started: false,
         }
     }
 
@@ -336,7 +334,8 @@ impl JointAngleRows {
     pub fn next(&mut self, model: &Model, q: &[f64]) -> &[f64] {
         let mut values = Vec::with_capacity(self.row.len());
         angles(model, q, &self.lab, &mut self.names, &mut values);
-        if self.started && values.len() == self.row.len() {
+        // Continued from the row before (none before the first: `row` is empty then).
+        if values.len() == self.row.len() {
             for (k, v) in values.iter_mut().enumerate() {
                 let prev = self.row[k];
                 if !matches!(
@@ -349,7 +348,6 @@ impl JointAngleRows {
                 }
             }
         }
-        self.started = true;
         self.row = values;
         &self.row
     }

@@ -533,13 +533,11 @@ pub fn reconstruct_streaming(
         buf.bodies
             .extend(v.bodies.iter().flatten().map(|&x| x as f32));
         buf.grf.extend(v.loads.iter().flat_map(grf_row));
-        if v.frame == 0 {
-            // A pass begins (a second one at the platforms' mass starts over).
-            buf.angle_rows = Some(crate::export::JointAngleRows::new(v.up));
-        }
-        let rows = buf
-            .angle_rows
-            .get_or_insert_with(|| crate::export::JointAngleRows::new(v.up));
+        // A pass begins at frame 0 (a second one at the platforms' mass starts over).
+        let rows = match &mut buf.angle_rows {
+            Some(rows) if v.frame > 0 => rows,
+            slot => slot.insert(crate::export::JointAngleRows::new(v.up)),
+        };
         let angles = rows.next(v.scaled_model, v.qpos);
         buf.angles.extend(angles.iter().map(|&x| x as f32));
         buf.torques.extend(v.torque.iter().map(|&x| x as f32));
