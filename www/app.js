@@ -590,7 +590,10 @@ function showChunk(c, rate) {
   const now = performance.now();
   if (!live.drawn || now - live.drawn > 400) {
     live.drawn = now;
-    drawPlots();
+    // The first frames' plots in a task of their own, after the view's and the pickers'
+    // set-up (one long stretch of the main thread otherwise).
+    if (firstChunk) setTimeout(drawPlots, 0);
+    else drawPlots();
   }
 }
 
@@ -847,6 +850,15 @@ function fillPickers() {
 for (const id of ['marker-pick', 'angle-pick', 'torque-pick', 'torque-unit', 'plot-x']) $(id).addEventListener('change', () => { drawPlots(); updateView(); });
 
 // ---------------------------------------------------------------- plots
+// The plots' boxes as the layout last had them. Asking the DOM for them while the page is
+// being changed (a run's first frames fill the pickers and create the plots) forces a layout
+// per plot: tens of ms each on a small machine, with the main thread blocked.
+const plotBoxes = new Map();
+if (typeof ResizeObserver === 'function') {
+  const watch = new ResizeObserver((entries) => { for (const e of entries) plotBoxes.set(e.target, e.contentRect); });
+  for (const id of ['plot-marker', 'plot-error', 'plot-angles', 'plot-torques']) watch.observe($(id));
+}
+
 const COLOURS = ['#1f77b4', '#d95f02', '#1b9e77', '#7570b3', '#e7298a', '#66a61e', '#a6761d', '#666666'];
 
 // `unlisted`: indices into `names` of series drawn but left out of the legend. `opts`:
@@ -854,7 +866,7 @@ const COLOURS = ['#1f77b4', '#d95f02', '#1b9e77', '#7570b3', '#e7298a', '#66a61e
 // that draws the cursor and the events; time plots by default) and `seek` (a clicked x index
 // to a frame; the index itself by default).
 function makePlot(el, title, names, columns, unit, colours = names.map((_, i) => COLOURS[i % COLOURS.length]), unlisted = [], opts2 = {}) {
-  const rect = el.getBoundingClientRect();
+  const rect = plotBoxes.get(el) ?? el.getBoundingClientRect();
   const width = Math.max(200, rect.width - 4);
   // Leave room for the legend (one line per two or three series).
   const height = Math.max(110, rect.height - 30 - 12 * Math.ceil((names.length - unlisted.length) / 3));
@@ -888,6 +900,15 @@ function makePlot(el, title, names, columns, unit, colours = names.map((_, i) =>
   return u;
 }
 
+// The page's accent colour (the theme's), read once per theme: asking for a computed style
+// in each plot's draw recalculates the page's styles whenever the DOM changed since.
+let accent = null;
+matchMedia('(prefers-color-scheme: dark)').addEventListener('change', () => { accent = null; });
+function accentColour() {
+  accent ??= getComputedStyle(document.body).getPropertyValue('--accent').trim() || '#1f5fbf';
+  return accent;
+}
+
 function drawCursor(u) {
   const r = state.results;
   if (!r) return;
@@ -895,7 +916,7 @@ function drawCursor(u) {
   const x = u.valToPos(t, 'x', true);
   const { ctx } = u;
   ctx.save();
-  ctx.strokeStyle = getComputedStyle(document.body).getPropertyValue('--accent') || '#1f5fbf';
+  ctx.strokeStyle = accentColour();
   ctx.lineWidth = 1.5 * devicePixelRatio;
   ctx.beginPath();
   ctx.moveTo(x, u.bbox.top);
@@ -1063,8 +1084,16 @@ function drawPlots() {
     }
     return;
   }
-  state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
-  state.plots.torques = makePlot($('plot-torques'), ttitle, tp.names, [time, ...tp.columns], tunit, tp.colours, tp.unlisted);
+  const coordinatePlots = () => {
+    state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
+    state.plots.torques = makePlot($('plot-torques'), ttitle, tp.names, [time, ...tp.columns], tunit, tp.colours, tp.unlisted);
+  };
+  // While a run streams in, the angle and torque plots are made in a task of their own: the
+  // first frames' handling (the view's skeleton, the pickers, four new plots) would otherwise
+  // hold the main thread for one long stretch. Unless the plots were replaced meanwhile.
+  if (!key) { coordinatePlots(); return; }
+  const plots = state.plots;
+  setTimeout(() => { if (state.plots === plots && !plots.angles) coordinatePlots(); }, 0);
 }
 
 // The strides of the summary's gait cycles that are well formed (older bundles have none).
@@ -1185,7 +1214,7 @@ function drawCycleMarks(u, strides) {
     const t = r.time[state.frame];
     ctx.setLineDash([]);
     ctx.lineWidth = 1.5 * dpr;
-    ctx.strokeStyle = getComputedStyle(document.body).getPropertyValue('--accent') || '#1f5fbf';
+    ctx.strokeStyle = accentColour();
     for (const side of ['left', 'right']) {
       const s = strides.find((c) => c.side === side && t >= c.start_s && t <= c.end_s);
       if (!s) continue;
@@ -1484,7 +1513,9 @@ async function startView() {
     if ((view.hovered ?? -1) >= 0) placeLabel($('view-hover'), view.hovered);
   };
   try {
-    const backend = await view.start();
+    const starting = view.start();
+    warmPlots();
+    const backend = await starting;
     $('view-backend').textContent = `${backend}${view.view.samples() > 1 ? `, ${view.view.samples()}× MSAA` : ''}${view.view.software() ? ', software' : ''}`;
     $('graphics').textContent = backend;
     if (state.results) { setViewSkeleton(state.results); updateView(); view.fit(); }
@@ -1551,6 +1582,16 @@ $('view-webm').addEventListener('click', () => {
   };
   requestAnimationFrame(watch);
 });
+
+// A page's first uPlot costs the most (uPlot's code compiled, canvas text's fonts resolved):
+// 60–250 ms of the main thread on a small machine. One throwaway plot while the page starts
+// (the view's start waits on the graphics adapter meanwhile) takes that pause away from a
+// run's first frames, when the page is to show them and stay responsive.
+function warmPlots() {
+  const u = makePlot(document.createElement('div'), 'warm-up', ['y'], [[0, 1], [0, 1]], 'mm');
+  // (uPlot draws in a microtask after it is made.)
+  setTimeout(() => u.destroy(), 0);
+}
 
 // ---------------------------------------------------------------- graphics backend
 async function detectGraphics() {

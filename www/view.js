@@ -22,6 +22,8 @@ export class View3D {
     this.sizeCanvas();
     this.view = await createView(this.canvas);
     this.applyOptions();
+    // The first frame now, while the page starts: it compiles every pipeline's shaders.
+    this.drawNow();
     new ResizeObserver(() => this.resize()).observe(this.canvas);
     // Device-pixel-ratio changes (moving the window to another screen, zooming).
     const watchDpr = () => {

@@ -3,7 +3,7 @@
 //! The page owns time and input; it hands this object the current frame's positions and the
 //! camera gestures, and asks it to draw.
 
-use crate::render::{pick, Camera, FrameData, Gpu, Options, Scene};
+use crate::render::{pick, Camera, FrameData, Gpu, Instance, Options, Scene};
 use glam::Vec3;
 use wasm_bindgen::prelude::*;
 
@@ -31,6 +31,7 @@ pub struct View {
     forces: Vec<[f32; 3]>,
     selected: i32,
     hovered: i32,
+    warm: bool,
 }
 
 fn err(what: &str, e: impl std::fmt::Display) -> JsError {
@@ -128,6 +129,7 @@ pub async fn create_view(canvas: web_sys::HtmlCanvasElement) -> Result<View, JsE
         forces: Vec::new(),
         selected: -1,
         hovered: -1,
+        warm: false,
     })
 }
 
@@ -308,6 +310,19 @@ impl View {
             forces: &self.forces,
         };
         self.scene.build(&frame, &self.options, &self.camera);
+        // The first draw also draws one mesh instance scaled to nothing (no pixel shows):
+        // drivers, and CPU rasterisers above all, compile a pipeline's shaders when it first
+        // draws, which with SwiftShader blocks the page for ~100 ms. Without it, that pause
+        // would come at a run's first frames, while the plots are being made.
+        if !self.warm {
+            self.warm = true;
+            if self.scene.spheres.is_empty() {
+                self.scene.spheres.push(Instance {
+                    model: [[0.0; 4]; 4],
+                    colour: [0.0; 4],
+                });
+            }
+        }
         let texture = match self.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(t)
             | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,

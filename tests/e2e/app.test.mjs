@@ -498,10 +498,11 @@ describe('the browser app', () => {
     console.log(`# main thread during a 10 s throw run: longest gap between 10 ms timer ticks ${gap.toFixed(0)} ms`);
     // A page that ran the reconstruction on its main thread would freeze for the whole run
     // (~1 s here). The page's own handlers take ≤ 18 ms per streamed chunk and ≤ 5 ms for the
-    // results (measured with timers around them); what remains is one hitch of 100–270 ms on
-    // the first run in a cold browser: the first chunk's handling (it creates the plots) and
-    // the view's first frame with a skeleton, back to back (traced: docs/decisions.md,
-    // "Session 31"), so the bound is 400 ms.
+    // results (measured with timers around them). The first chunk makes the skeleton and four
+    // plots: since session 33 in three tasks, with uPlot and the view's shaders warmed while
+    // the page starts, the longest gap is 80–150 ms here (it was 200–430 ms with the four
+    // plots and the first mesh draw in one stretch: docs/decisions.md, "Session 33"). The
+    // bound, 400 ms, leaves room for a loaded machine.
     assert.ok(gap < 400, `the main thread stalled for ${gap.toFixed(0)} ms during a run`);
     const before = await page.getByTestId('summary-rms-mm').textContent();
     // Cancel: start a 360 s throw (several seconds of work here, even at the two-rate law's
