@@ -23,6 +23,9 @@ cargo test
 step "dynamics against MuJoCo (mass matrix, bias forces, marker sites)"
 target/pyenv/bin/python tests/mujoco/check_dynamics.py target/debug/markerspace
 
+step "reconstructions against MuJoCo's inverse dynamics (qpos/qvel/qacc, qfrc_applied, grf.mot)"
+target/pyenv/bin/python tests/mujoco/check_reconstruction.py target/debug/markerspace ../shared/c3d
+
 step "reconstruction files load in OpenSim (.mot, .sto, .trc)"
 target/pyenv/bin/python tests/opensim/check_files.py target/debug/markerspace
 

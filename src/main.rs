@@ -1165,6 +1165,27 @@ mod cli {
                 }),
             ),
             ("qpos.csv", io(export::write_qpos_csv)),
+            (
+                "qvel.csv",
+                Box::new(move |b| {
+                    export::write_dof_csv(r, export::DofQuantity::Velocity, b)
+                        .map_err(|e| e.to_string())
+                }),
+            ),
+            (
+                "qacc.csv",
+                Box::new(move |b| {
+                    export::write_dof_csv(r, export::DofQuantity::Acceleration, b)
+                        .map_err(|e| e.to_string())
+                }),
+            ),
+            (
+                "qfrc_applied.csv",
+                Box::new(move |b| {
+                    export::write_dof_csv(r, export::DofQuantity::Force, b)
+                        .map_err(|e| e.to_string())
+                }),
+            ),
             ("joint_angles.mot", io(export::write_mot)),
             (
                 "joint_velocities.mot",

@@ -129,6 +129,9 @@ fn the_page_api_opens_and_reconstructs_a_short_synthetic_trial() {
     for f in [
         "summary.json",
         "qpos.csv",
+        "qvel.csv",
+        "qacc.csv",
+        "qfrc_applied.csv",
         "joint_angles.mot",
         "joint_torques.sto",
         "joint_powers.sto",

@@ -221,6 +221,56 @@ pub fn write_qpos_csv(r: &Reconstruction, out: &mut impl Write) -> io::Result<()
     Ok(())
 }
 
+/// Names of every degree of freedom in order (qvel, qacc and generalised forces): `<joint>`
+/// for hinges, `<joint>_<k>` for the free joint's six (linear velocity along the world axes,
+/// then angular velocity in the pelvis' frame) and a ball joint's three (angular velocity in
+/// its child's frame), as MuJoCo orders them for `model.xml`.
+pub fn dof_names(model: &Model) -> Vec<String> {
+    let mut out = Vec::with_capacity(model.nv);
+    for b in 0..model.nbody {
+        let name = &model.joint_name[b];
+        match model.joint_kind[b] {
+            JointKind::Hinge => out.push(name.clone()),
+            kind => out.extend((0..kind.sizes().1).map(|k| format!("{name}_{k}"))),
+        }
+    }
+    out
+}
+
+/// Which per-DOF quantity [`write_dof_csv`] writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DofQuantity {
+    /// `qvel.csv`: q̇ (rad/s, m/s).
+    Velocity,
+    /// `qacc.csv`: q̈ (rad/s², m/s²).
+    Acceleration,
+    /// `qfrc_applied.csv`: Γ, the generalised forces the controller applied (N·m; the root's
+    /// residual forces N along the world axes, then its moments N·m in the pelvis' frame).
+    Force,
+}
+
+/// `qvel.csv`, `qacc.csv` or `qfrc_applied.csv`: `time` then every DOF of `model.xml`
+/// ([`dof_names`]), per frame: the state the frame starts with and its first control step's
+/// q̈ and Γ, so that in MuJoCo `mj_inverse` of (qpos, qvel, qacc) equals qfrc_applied plus the
+/// ground reactions of `grf.mot` on the feet (`tests/mujoco/check_reconstruction.py`).
+pub fn write_dof_csv(
+    r: &Reconstruction,
+    what: DofQuantity,
+    out: &mut impl Write,
+) -> io::Result<()> {
+    let rows = match what {
+        DofQuantity::Velocity => &r.qvel,
+        DofQuantity::Acceleration => &r.qacc,
+        DofQuantity::Force => &r.torque,
+    };
+    writeln!(out, "time,{}", dof_names(&r.model).join(","))?;
+    for (t, v) in r.time.iter().zip(rows) {
+        let row: Vec<String> = v.iter().map(|x| Fixed(*x, 9).to_string()).collect();
+        writeln!(out, "{},{}", Fixed(*t, 6), row.join(","))?;
+    }
+    Ok(())
+}
+
 /// The rotation taking the model's frame (Y up, OpenSim's ground convention) to the lab.
 fn lab_from_opensim(up: [f64; 3]) -> UnitQuaternion<f64> {
     UnitQuaternion::rotation_between(&Vector3::y(), &Vector3::from(up)).unwrap_or_else(|| {

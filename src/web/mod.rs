@@ -859,8 +859,8 @@ impl Results {
         let out: Vec<f32> = self.r.torque.iter().flatten().map(|&x| x as f32).collect();
         js_sys::Float32Array::from(&out[..])
     }
-    /// The reconstruction's files, `{ name: text }`: summary.json, qpos.csv,
-    /// joint_angles.mot, joint_velocities.mot, joint_accelerations.mot, joint_torques.sto,
+    /// The reconstruction's files, `{ name: text }`: summary.json, qpos.csv, qvel.csv,
+    /// qacc.csv, qfrc_applied.csv, joint_angles.mot, joint_velocities.mot, joint_accelerations.mot, joint_torques.sto,
     /// joint_powers.sto, gait_cycles.csv (where the trial has strides), grf.mot and
     /// external_loads.xml (where ground reactions were applied), markers.trc, model.xml,
     /// settings.json, bodies.csv, skeleton.json —
@@ -880,6 +880,13 @@ impl Results {
         };
         put("summary.json", self.summary_json())?;
         put("qpos.csv", text(&|b| export::write_qpos_csv(&self.r, b))?)?;
+        for (name, what) in [
+            ("qvel.csv", export::DofQuantity::Velocity),
+            ("qacc.csv", export::DofQuantity::Acceleration),
+            ("qfrc_applied.csv", export::DofQuantity::Force),
+        ] {
+            put(name, text(&|b| export::write_dof_csv(&self.r, what, b))?)?;
+        }
         put(
             "joint_angles.mot",
             text(&|b| export::write_mot(&self.r, b))?,
