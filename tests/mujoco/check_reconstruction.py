@@ -11,7 +11,7 @@ reported motion, with the loads we report, in an engine that is not ours. Also: 
 column names are MuJoCo's qpos and DOF order of model.xml.
 
 Trials: pig_gait with its static trial (two force platforms) and the synthetic throw made by
-`markerspace synth` (none). Frames where a foot's load is under the 20 N below which grf.mot
+`markerspace synth` (none), the latter on the default and the paper model. Frames where a foot's load is under the 20 N below which grf.mot
 holds the centre of pressure at the contact's nearest defined one (the applied wrench's point
 is then not in the file) are left out and counted.
 Usage: python tests/mujoco/check_reconstruction.py path/to/markerspace path/to/shared/c3d"""
@@ -125,7 +125,8 @@ with tempfile.TemporaryDirectory() as tmp:
     tmp = Path(tmp)
     subprocess.run([exe, "synth", "--motion", "throw", "--noise-mm", "1", "--gaps", "3", "--out", str(tmp / "throw.c3d"),
                     "--static-out", str(tmp / "throw_static.c3d")], check=True, capture_output=True)
-    runs = [("synthetic throw", [str(tmp / "throw.c3d"), "--static", str(tmp / "throw_static.c3d")])]
+    throw = [str(tmp / "throw.c3d"), "--static", str(tmp / "throw_static.c3d")]
+    runs = [("synthetic throw", throw), ("synthetic throw, paper model", [*throw, "--variant", "paper"])]
     if (shared / "pig_gait.c3d").exists():
         runs.append(("pig_gait", [str(shared / "pig_gait.c3d"), "--static", str(shared / "pig_static.c3d")]))
     else:
