@@ -3150,12 +3150,13 @@ fn gait_parameters_match_vicon_s_analysis() {
 }
 
 /// The frames streamed while a run goes on (the page's live plots) are the results: each
-/// frame's torques and, continued frame by frame, its joint angles equal the finished run's.
+/// frame's torques and joint powers and, continued frame by frame, its joint angles equal the
+/// finished run's.
 /// Where the force platforms weigh the subject, the first pass's frames (at the assumed
 /// mass) are marked provisional and the second pass's replace them.
 #[test]
 fn the_streamed_frames_are_the_results() {
-    use markerspace::export::{joint_angles, JointAngleRows};
+    use markerspace::export::{joint_angles, joint_powers, power_names, power_row, JointAngleRows};
     let (mut t, mut st) = (
         common::read_shared_c3d("pig_gait.c3d"),
         common::read_shared_c3d("pig_static.c3d"),
@@ -3164,6 +3165,7 @@ fn the_streamed_frames_are_the_results() {
     st.subject.mass_kg = None;
     struct Seen {
         torque: Vec<Vec<f64>>,
+        powers: Vec<Vec<f64>>,
         angles: Vec<Vec<f64>>,
         names: Vec<String>,
         mass: f64,
@@ -3173,6 +3175,7 @@ fn the_streamed_frames_are_the_results() {
     }
     let mut seen = Seen {
         torque: Vec::new(),
+        powers: Vec::new(),
         angles: Vec::new(),
         names: Vec::new(),
         mass: 0.0,
@@ -3194,6 +3197,7 @@ fn the_streamed_frames_are_the_results() {
                 // A pass begins: its rows start afresh.
                 rows = Some(JointAngleRows::new(v.up));
                 seen.torque = vec![Vec::new(); v.frames];
+                seen.powers = vec![Vec::new(); v.frames];
                 seen.angles = vec![Vec::new(); v.frames];
                 seen.provisional = vec![false; v.frames];
             }
@@ -3201,6 +3205,8 @@ fn the_streamed_frames_are_the_results() {
             seen.angles[v.frame] = rows.next(v.scaled_model, v.qpos).to_vec();
             seen.names = rows.names().to_vec();
             seen.torque[v.frame] = v.torque.to_vec();
+            let joints = power_names(v.scaled_model);
+            seen.powers[v.frame] = power_row(&joints, v.torque, v.qvel).collect();
             seen.provisional[v.frame] = v.provisional;
             seen.mass = v.mass_kg;
         },
@@ -3220,8 +3226,10 @@ fn the_streamed_frames_are_the_results() {
     assert_eq!(seen.mass, r.summary.mass_kg);
     let (names, angles) = joint_angles(&r);
     assert_eq!(seen.names, names);
+    let (_, powers) = joint_powers(&r);
     for (f, row) in angles.iter().enumerate() {
         assert_eq!(seen.torque[f], r.torque[f], "frame {f}'s torques");
+        assert_eq!(seen.powers[f], powers[f], "frame {f}'s joint powers");
         assert_eq!(&seen.angles[f], row, "frame {f}'s angles");
     }
     // With the file's mass there is one pass, not provisional.

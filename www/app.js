@@ -525,8 +525,9 @@ async function runDemo(seconds = 2.5) {
 $('demo').addEventListener('click', () => runDemo());
 
 // ---------------------------------------------------------------- results
-// While a run goes on, frames arrive in chunks: the marker, angle and torque plots fill in
-// over time (the gait-cycle plots, the powers and the table come with the summary at the end).
+// While a run goes on, frames arrive in chunks: the marker, angle and torque plots (and the
+// powers and ground reactions the torque picker offers) fill in over time (the gait-cycle
+// plots and the table come with the summary at the end).
 function showChunk(c, rate) {
   let live = state.live;
   const m = c.names.length;
@@ -546,6 +547,7 @@ function showChunk(c, rate) {
       // The joint angles and torques, drawn as the frames come.
       angleNames: Array.from(c.angleNames ?? []), angles: nan(c.total * (c.angleNames?.length ?? 0)),
       torqueNames: Array.from(c.torqueNames ?? []), torques: nan(c.total * (c.torqueNames?.length ?? 0)),
+      powerNames: Array.from(c.powerNames ?? []), powers: nan(c.total * (c.powerNames?.length ?? 0)),
     };
     state.live = live;
     const keep = state.results ? $('marker-pick').value : '';
@@ -565,6 +567,8 @@ function showChunk(c, rate) {
   const nt = live.torqueNames.length;
   if (c.angles?.length === c.count * na) live.angles.set(c.angles, c.first * na);
   if (c.torques?.length === c.count * nt) live.torques.set(c.torques, c.first * nt);
+  const np = live.powerNames.length;
+  if (c.powers?.length === c.count * np) live.powers.set(c.powers, c.first * np);
   // The torques' mass, and whether a second pass at the force platforms' weighed mass may
   // replace them (its frames come again from the first).
   live.massKg = c.massKg;

@@ -88,7 +88,7 @@ self.onmessage = async (event) => {
           return true;
         };
         const chunk = (c) => {
-          post({ type: 'chunk', id: msg.id, chunk: c }, [c.model.buffer, c.measured.buffer, c.errors.buffer, c.filled.buffer, c.bodies.buffer, c.grf.buffer, c.angles.buffer, c.torques.buffer]);
+          post({ type: 'chunk', id: msg.id, chunk: c }, [c.model.buffer, c.measured.buffer, c.errors.buffer, c.filled.buffer, c.bodies.buffer, c.grf.buffer, c.angles.buffer, c.torques.buffer, c.powers.buffer]);
         };
         const r = reconstructStreaming(
           new Uint8Array(msg.trial),

@@ -804,14 +804,20 @@ pub fn joint_powers(r: &Reconstruction) -> (Vec<String>, Vec<Vec<f64>>) {
         .torque
         .iter()
         .zip(&r.qvel)
-        .map(|(tau, qd)| {
-            joints
-                .iter()
-                .map(|(_, dofs)| dofs.clone().map(|d| tau[d] * qd[d]).sum())
-                .collect()
-        })
+        .map(|(tau, qd)| power_row(&joints, tau, qd).collect())
         .collect();
     (joints.into_iter().map(|(n, _)| n).collect(), rows)
+}
+
+/// One frame's joint powers (W) for `joints` ([`power_names`]): Γᵀ q̇ over each joint's DOFs.
+pub fn power_row<'a>(
+    joints: &'a [(String, std::ops::Range<usize>)],
+    tau: &'a [f64],
+    qvel: &'a [f64],
+) -> impl Iterator<Item = f64> + 'a {
+    joints
+        .iter()
+        .map(|(_, dofs)| dofs.clone().map(|d| tau[d] * qvel[d]).sum())
 }
 
 /// `markers.trc`: the measured (filtered) markers under their model names, then the model's

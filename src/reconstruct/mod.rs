@@ -870,6 +870,8 @@ pub struct FrameView<'a> {
     pub loads: &'a [ground::FootLoad],
     /// This frame's generalised forces Γ per DOF (as [`Reconstruction::torque`]).
     pub torque: &'a [f64],
+    /// The velocities the frame starts with (as [`Reconstruction::qvel`]).
+    pub qvel: &'a [f64],
     /// The pass's scaled model (for the joint angles of `qpos`:
     /// [`crate::export::JointAngleRows`]).
     pub scaled_model: &'a Model,
@@ -1950,6 +1952,7 @@ fn simulate(
                         feet: &stream_feet,
                         loads: trace.loads.get(f - first).map_or(&[], |l| &l[..]),
                         torque: &out.torque[f],
+                        qvel: &out.qvel[f],
                         scaled_model: &model,
                         up: traj.up,
                         mass_kg: scaled.mass_kg,

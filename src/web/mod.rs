@@ -541,6 +541,12 @@ pub fn reconstruct_streaming(
         let angles = rows.next(v.scaled_model, v.qpos);
         buf.angles.extend(angles.iter().map(|&x| x as f32));
         buf.torques.extend(v.torque.iter().map(|&x| x as f32));
+        if v.frame == 0 || buf.power_joints.is_empty() {
+            buf.power_joints = crate::export::power_names(v.scaled_model);
+        }
+        buf.powers.extend(
+            crate::export::power_row(&buf.power_joints, v.torque, v.qvel).map(|x| x as f32),
+        );
         let every = (v.frames / 20).max(10);
         if buf.count >= every || v.frame + 1 == v.frames {
             buf.flush(f, &v);
@@ -581,8 +587,11 @@ struct ChunkBuffer {
     grf: Vec<f32>,
     angles: Vec<f32>,
     torques: Vec<f32>,
+    powers: Vec<f32>,
     /// The pass's joint angles, continued frame by frame.
     angle_rows: Option<crate::export::JointAngleRows>,
+    /// The joints whose powers the chunks carry, with their DOFs.
+    power_joints: Vec<(String, std::ops::Range<usize>)>,
 }
 
 impl ChunkBuffer {
@@ -627,7 +636,8 @@ impl ChunkBuffer {
             js_sys::Float32Array::from(&self.bodies[..]).into(),
         );
         // The joint angles and torques, as `Results::angles`/`torques` (count × columns); the
-        // torques at `massKg`, provisional where a pass at the platforms' mass may follow.
+        // torques (and powers) at `massKg`, provisional where a pass at the platforms' mass
+        // may follow.
         let angle_names = self.angle_rows.as_ref().map_or(&[][..], |r| r.names());
         set("angleNames", strings(angle_names));
         set(
@@ -642,12 +652,20 @@ impl ChunkBuffer {
             "torques",
             js_sys::Float32Array::from(&self.torques[..]).into(),
         );
+        // The joints' powers Γᵀ q̇, as `Results::powers` (count × joints, W).
+        let power_names: Vec<String> = self.power_joints.iter().map(|(n, _)| n.clone()).collect();
+        set("powerNames", strings(&power_names));
+        set(
+            "powers",
+            js_sys::Float32Array::from(&self.powers[..]).into(),
+        );
         set("massKg", JsValue::from(v.mass_kg));
         set("provisional", JsValue::from(v.provisional));
         let _ = f.call1(&JsValue::NULL, &o);
         self.count = 0;
         self.angles.clear();
         self.torques.clear();
+        self.powers.clear();
         self.model.clear();
         self.measured.clear();
         self.errors.clear();

@@ -159,17 +159,19 @@ describe('the browser app', () => {
         else if (Number.isFinite(b)) worst = Math.max(worst, Math.abs(a - b));
         if (k % 6 === 2) peak = Math.max(peak, b);
       }
-      // The angles and torques streamed are the results' (the same numbers, as float32).
+      // The angles, torques and powers streamed are the results' (the same numbers, as float32).
       const differ = (a, b) => a.length !== b.length || a.some((v, k) => !(v === b[k] || (Number.isNaN(v) && Number.isNaN(b[k]))));
       return {
         done: l.done, frames: r.frames, feet: l.grfFeet, finalFeet: r.grfFeet, length: l.grf?.length, finalLength: r.grf.length, worst, peak, unlike,
         angleNames: l.angleNames.join() === r.angleNames.join() && l.angleNames.length > 30,
         torqueNames: l.torqueNames.join() === r.torqueNames.join() && l.torqueNames.length > 30,
         anglesDiffer: differ(l.angles, r.angles), torquesDiffer: differ(l.torques, r.torques),
+        powerNames: l.powerNames.join() === r.powerNames.join() && l.powerNames.length > 10, powersDiffer: differ(l.powers, r.powers),
         livePlots: window.livePlots, provisional: l.provisional, massKg: l.massKg, mass: r.summary.mass_kg,
       };
     });
     assert.ok(streamed.angleNames && streamed.torqueNames && !streamed.anglesDiffer && !streamed.torquesDiffer, `angles and torques streamed: ${JSON.stringify(streamed)}`);
+    assert.ok(streamed.powerNames && !streamed.powersDiffer, `joint powers streamed: ${JSON.stringify(streamed)}`);
     assert.deepEqual(streamed.livePlots, { 'plot-angles': 'joint angles', 'plot-torques': 'joint torques' }, 'the angle and torque plots drawn while the run went on');
     assert.ok(streamed.provisional === false && streamed.massKg === streamed.mass, `the file's mass, one pass: ${JSON.stringify(streamed)}`);
     assert.deepEqual(streamed.feet, streamed.finalFeet);
