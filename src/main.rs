@@ -1150,6 +1150,9 @@ mod cli {
             &mut Vec<u8>,
         ) -> std::io::Result<()>|
          -> Writer<'_> { Box::new(move |b| f(r, b).map_err(|e| e.to_string())) };
+        let dofs = |what: export::DofQuantity| -> Writer<'_> {
+            Box::new(move |b| export::write_dof_csv(r, what, b).map_err(|e| e.to_string()))
+        };
         let text = |t: String, b: &mut Vec<u8>| {
             b.extend_from_slice(t.as_bytes());
             Ok(())
@@ -1165,27 +1168,9 @@ mod cli {
                 }),
             ),
             ("qpos.csv", io(export::write_qpos_csv)),
-            (
-                "qvel.csv",
-                Box::new(move |b| {
-                    export::write_dof_csv(r, export::DofQuantity::Velocity, b)
-                        .map_err(|e| e.to_string())
-                }),
-            ),
-            (
-                "qacc.csv",
-                Box::new(move |b| {
-                    export::write_dof_csv(r, export::DofQuantity::Acceleration, b)
-                        .map_err(|e| e.to_string())
-                }),
-            ),
-            (
-                "qfrc_applied.csv",
-                Box::new(move |b| {
-                    export::write_dof_csv(r, export::DofQuantity::Force, b)
-                        .map_err(|e| e.to_string())
-                }),
-            ),
+            ("qvel.csv", dofs(export::DofQuantity::Velocity)),
+            ("qacc.csv", dofs(export::DofQuantity::Acceleration)),
+            ("qfrc_applied.csv", dofs(export::DofQuantity::Force)),
             ("joint_angles.mot", io(export::write_mot)),
             (
                 "joint_velocities.mot",

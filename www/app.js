@@ -544,7 +544,7 @@ function showChunk(c, rate) {
       grf: c.grf.length ? nan(c.total * c.grfFeet.length * 6) : undefined,
       skeleton: { parents: Array.from(c.parents), marker_bodies: Array.from(c.markerBodies), up: state.c3d[state.trialIndex]?.info.up_axis ? upVector(state.c3d[state.trialIndex].info.up_axis.axis) : [0, 0, 1] },
       plates: state.c3d[state.trialIndex]?.info.summary?.force_platforms?.corners ?? [],
-      // The joint angles and torques, drawn as the frames come.
+      // The joint angles, torques and powers, drawn as the frames come.
       angleNames: Array.from(c.angleNames ?? []), angles: nan(c.total * (c.angleNames?.length ?? 0)),
       torqueNames: Array.from(c.torqueNames ?? []), torques: nan(c.total * (c.torqueNames?.length ?? 0)),
       powerNames: Array.from(c.powerNames ?? []), powers: nan(c.total * (c.powerNames?.length ?? 0)),

@@ -536,14 +536,14 @@ pub fn reconstruct_streaming(
         // A pass begins at frame 0 (a second one at the platforms' mass starts over).
         let rows = match &mut buf.angle_rows {
             Some(rows) if v.frame > 0 => rows,
-            slot => slot.insert(crate::export::JointAngleRows::new(v.up)),
+            slot => {
+                buf.power_joints = crate::export::power_names(v.scaled_model);
+                slot.insert(crate::export::JointAngleRows::new(v.up))
+            }
         };
         let angles = rows.next(v.scaled_model, v.qpos);
         buf.angles.extend(angles.iter().map(|&x| x as f32));
         buf.torques.extend(v.torque.iter().map(|&x| x as f32));
-        if v.frame == 0 || buf.power_joints.is_empty() {
-            buf.power_joints = crate::export::power_names(v.scaled_model);
-        }
         buf.powers.extend(
             crate::export::power_row(&buf.power_joints, v.torque, v.qvel).map(|x| x as f32),
         );
@@ -590,7 +590,7 @@ struct ChunkBuffer {
     powers: Vec<f32>,
     /// The pass's joint angles, continued frame by frame.
     angle_rows: Option<crate::export::JointAngleRows>,
-    /// The joints whose powers the chunks carry, with their DOFs.
+    /// The joints whose powers the chunks carry, with their DOFs (the pass's, as the rows).
     power_joints: Vec<(String, std::ops::Range<usize>)>,
 }
 
@@ -878,8 +878,8 @@ impl Results {
         js_sys::Float32Array::from(&out[..])
     }
     /// The reconstruction's files, `{ name: text }`: summary.json, qpos.csv, qvel.csv,
-    /// qacc.csv, qfrc_applied.csv, joint_angles.mot, joint_velocities.mot, joint_accelerations.mot, joint_torques.sto,
-    /// joint_powers.sto, gait_cycles.csv (where the trial has strides), grf.mot and
+    /// qacc.csv, qfrc_applied.csv, joint_angles.mot, joint_velocities.mot,
+    /// joint_accelerations.mot, joint_torques.sto, joint_powers.sto, gait_cycles.csv (where the trial has strides), grf.mot and
     /// external_loads.xml (where ground reactions were applied), markers.trc, model.xml,
     /// settings.json, bodies.csv, skeleton.json —
     /// and `results.c3d`, a Uint8Array (the trial's C3D with the results as points).
