@@ -2,7 +2,7 @@
 // reconstructs, and the results: summary, per-marker table, plots with one time cursor,
 // playback, exports, saved bundles. Heavy work never runs on this thread.
 import uPlot from './vendor/uPlot.esm.js';
-import { unzip, zipFiles } from './zip.js';
+import { fileBytes, unzip, zipFiles } from './zip.js';
 import { isBundle, readBundle } from './bundle.js';
 import { View3D } from './view.js';
 
@@ -1394,7 +1394,7 @@ function fillExports() {
     b.type = 'button';
     b.textContent = `${r.name}_${n}`;
     b.dataset.file = n;
-    b.addEventListener('click', () => download(`${r.name}_${n}`, files[n]));
+    b.addEventListener('click', async () => download(`${r.name}_${n}`, new Blob([await fileBytes(files[n])], { type: n.endsWith('.c3d') ? 'application/octet-stream' : 'text/plain' })));
     menu.append(b);
   }
 }
@@ -1626,4 +1626,8 @@ async function demoBytes(seconds) {
   const d = await call({ type: 'demo', seconds });
   return [{ name: 'throw.c3d', bytes: new Uint8Array(d.trial) }, { name: 'throw_static.c3d', bytes: new Uint8Array(d.static) }];
 }
-window.markerspace = { state, runDemo, setFrame, setPlaying, openBytes, demoBytes, ready: () => state.workerReady, view: () => view };
+// The text of one of the shown results' export files (they are kept packed).
+async function fileText(name) {
+  return new TextDecoder().decode(await fileBytes(state.results.files[name]));
+}
+window.markerspace = { state, runDemo, setFrame, setPlaying, openBytes, demoBytes, fileText, ready: () => state.workerReady, view: () => view };

@@ -1,6 +1,8 @@
-// ZIP files without a library: writing stores the files uncompressed (the reconstruction
-// bundle), reading accepts stored and deflated entries (a lab's own zip of a `markerspace
-// batch` folder), inflating with the browser's DecompressionStream('deflate-raw').
+// ZIP files without a library: writing stores the files as given — text or bytes stored, or
+// entries packed beforehand (`packFile`: deflated by the browser's CompressionStream, as the
+// worker packs a reconstruction's files so that the page holds a fraction of their size) —
+// and reading accepts stored and deflated entries (a lab's own zip of a `markerspace batch`
+// folder), inflating with the browser's DecompressionStream('deflate-raw').
 
 const CRC_TABLE = (() => {
   const t = new Uint32Array(256);
@@ -12,30 +14,51 @@ const CRC_TABLE = (() => {
   return t;
 })();
 
-function crc32(bytes) {
+export function crc32(bytes) {
   let c = 0xffffffff;
   for (let i = 0; i < bytes.length; i++) c = CRC_TABLE[(c ^ bytes[i]) & 0xff] ^ (c >>> 8);
   return (c ^ 0xffffffff) >>> 0;
 }
 
-/** Zip `files` ({ name: string | Uint8Array }) into a Blob (stored, no compression). */
+/** A packed file: `{ method, data, size, crc }`, `data` deflated (method 8) where the
+ * browser can (CompressionStream), else stored (0); `size` and `crc` are the content's. */
+export async function packFile(content) {
+  const bytes = typeof content === 'string' ? new TextEncoder().encode(content) : content;
+  const crc = crc32(bytes);
+  if (typeof CompressionStream !== 'function') return { method: 0, data: bytes, size: bytes.length, crc };
+  const stream = new Blob([bytes]).stream().pipeThrough(new CompressionStream('deflate-raw'));
+  return { method: 8, data: new Uint8Array(await new Response(stream).arrayBuffer()), size: bytes.length, crc };
+}
+
+/** A file as `zipFiles` takes it (text, bytes or packed) as bytes. */
+export async function fileBytes(content) {
+  if (typeof content === 'string') return new TextEncoder().encode(content);
+  if (content instanceof Uint8Array) return content;
+  return content.method === 8 ? inflateRaw(content.data) : content.data;
+}
+
+/** Zip `files` ({ name: string | Uint8Array | packed }) into a Blob: text and bytes stored,
+ * packed files as they were packed. */
 export function zipFiles(files) {
   const enc = new TextEncoder();
   const parts = [];
   const central = [];
   let offset = 0;
   for (const [name, content] of Object.entries(files)) {
-    const data = typeof content === 'string' ? enc.encode(content) : content;
+    const packed = typeof content === 'object' && !(content instanceof Uint8Array);
+    const data = packed ? content.data : typeof content === 'string' ? enc.encode(content) : content;
+    const method = packed ? content.method : 0;
+    const size = packed ? content.size : data.length;
     const nameBytes = enc.encode(name);
-    const crc = crc32(data);
+    const crc = packed ? content.crc : crc32(data);
     const local = new DataView(new ArrayBuffer(30));
     local.setUint32(0, 0x04034b50, true);
     local.setUint16(4, 20, true); // version needed
     local.setUint16(6, 0x0800, true); // UTF-8 names
-    local.setUint16(8, 0, true); // stored
+    local.setUint16(8, method, true); // stored or deflated
     local.setUint32(14, crc, true);
     local.setUint32(18, data.length, true);
-    local.setUint32(22, data.length, true);
+    local.setUint32(22, size, true);
     local.setUint16(26, nameBytes.length, true);
     parts.push(new Uint8Array(local.buffer), nameBytes, data);
     const cd = new DataView(new ArrayBuffer(46));
@@ -43,10 +66,10 @@ export function zipFiles(files) {
     cd.setUint16(4, 20, true);
     cd.setUint16(6, 20, true);
     cd.setUint16(8, 0x0800, true);
-    cd.setUint16(10, 0, true);
+    cd.setUint16(10, method, true);
     cd.setUint32(16, crc, true);
     cd.setUint32(20, data.length, true);
-    cd.setUint32(24, data.length, true);
+    cd.setUint32(24, size, true);
     cd.setUint16(28, nameBytes.length, true);
     cd.setUint32(42, offset, true);
     central.push(new Uint8Array(cd.buffer), nameBytes);

@@ -247,10 +247,10 @@ describe('the browser app', () => {
     // And the joints' powers (W), as joint_powers.sto has them.
     await page.getByTestId('torque-pick').selectOption(['knee_l_z_moment', 'knee_l_power']);
     await page.waitForFunction(() => !!window.markerspace.state.results.files, null, { timeout: 60_000 });
-    const power = await page.evaluate(() => {
-      const { state } = window.markerspace;
+    const power = await page.evaluate(async () => {
+      const { state, fileText } = window.markerspace;
       const u = state.plots.torques;
-      const lines = state.results.files['joint_powers.sto'].split('\n');
+      const lines = (await fileText('joint_powers.sto')).split('\n');
       const head = lines.indexOf('endheader') + 1;
       const k = lines[head].split('\t').indexOf('knee_l_power');
       const file = lines.slice(head + 1).filter((l) => l).map((l) => Number(l.split('\t')[k]));
@@ -560,6 +560,13 @@ describe('the browser app', () => {
     const zip = `${shots}/bundle.zip`;
     await download.saveAs(zip);
     assert.ok(readFileSync(zip).length > 10_000);
+    // Its files deflated (the worker packs them), and sound for another reader: Python's
+    // zipfile inflates every entry and checks its CRC.
+    const python = existsSync(`${root}target/pyenv/bin/python`) ? `${root}target/pyenv/bin/python` : 'python3';
+    const check = JSON.parse(execFileSync(python, ['-c', 'import json, sys, zipfile\nz = zipfile.ZipFile(sys.argv[1])\nprint(json.dumps({"bad": z.testzip(), "names": z.namelist(), "deflated": sum(i.compress_type == zipfile.ZIP_DEFLATED for i in z.infolist()), "size": sum(i.file_size for i in z.infolist()), "packed": sum(i.compress_size for i in z.infolist())}))', zip]).toString());
+    assert.equal(check.bad, null, 'every entry inflates to its CRC');
+    assert.ok(check.names.includes('qfrc_applied.csv') && check.names.includes('summary.json') && check.deflated === check.names.length, JSON.stringify(check));
+    assert.ok(check.packed < 0.5 * check.size, `deflated to ${check.packed} of ${check.size} bytes`);
     const fresh = await openPage(browser, `${server.url}?nodemo`);
     await fresh.page.evaluate(() => window.markerspace.ready());
     await fresh.page.getByTestId('file-input').setInputFiles([zip]);
