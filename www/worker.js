@@ -8,13 +8,12 @@
 //   { type: 'run', id, trial, static, settings }      → { type: 'progress', id, done, total, elapsed }
 //                                                       and { type: 'chunk', id, chunk } (frames as they are simulated)…
 //                                                       then { type: 'results', id, results }
-//                                                       then { type: 'files', id, files } (the export files, packed: zip.js packFile)
+//                                                       then { type: 'files', id, files } (the export files, packed: Results::packedFile)
 // Any failure: { type: 'error', id, message, fatal }; `fatal` (a Rust panic) means the page
 // should replace this worker. Cancelling a run is done by the page terminating the worker.
 import init, {
   coreInfo, demoTrial, installPanicHook, lastPanic, openC3d, reconstructStreaming,
 } from './pkg/markerspace.js';
-import { packFile } from './zip.js';
 
 const ready = init().then(() => installPanicHook());
 
@@ -102,20 +101,18 @@ self.onmessage = async (event) => {
         // than everything else in this message) follow in their own message.
         const [results, transfer] = collect(r);
         post({ type: 'results', id: msg.id, results }, transfer);
-        let files;
+        // Packed (deflated by the core, `Results::packedFile`): a long trial's files run to
+        // hundreds of MB, which the page would otherwise hold as text for as long as it keeps
+        // the results. Between files the worker answers other messages (a file opened
+        // meanwhile).
+        const packed = {};
         try {
-          files = r.files();
+          for (const name of r.fileNames()) {
+            packed[name] = r.packedFile(name);
+            await new Promise((resolve) => { setTimeout(resolve, 0); });
+          }
         } finally {
           r.free();
-        }
-        // Packed (deflated): a long trial's files run to hundreds of MB, which the page would
-        // otherwise hold as they are for as long as it keeps the results. They deflate to
-        // 45–60 % (a 10-min gait: 746 → 349 MB, the page's heap 990 → 584 MB) at ~11 MB/s
-        // here (the 10 s throw's are ready 1.3 s after its results instead of at once).
-        const packed = {};
-        for (const [name, content] of Object.entries(files)) {
-          packed[name] = await packFile(content);
-          files[name] = null;
         }
         post({ type: 'files', id: msg.id, files: packed }, Object.values(packed).map((p) => p.data.buffer));
         break;

@@ -1,8 +1,8 @@
-// ZIP files without a library: writing stores the files as given — text or bytes stored, or
-// entries packed beforehand (`packFile`: deflated by the browser's CompressionStream, as the
-// worker packs a reconstruction's files so that the page holds a fraction of their size) —
-// and reading accepts stored and deflated entries (a lab's own zip of a `markerspace batch`
-// folder), inflating with the browser's DecompressionStream('deflate-raw').
+// ZIP files without a library: writing takes text and bytes (stored) and files packed
+// beforehand (`{ method: 8, data, size, crc }`: a reconstruction's files, deflated by the core,
+// `Results::packedFile`, so that the page holds a fraction of their size), and reading accepts
+// stored and deflated entries (a lab's own zip of a `markerspace batch` folder), inflating
+// with the browser's DecompressionStream('deflate-raw').
 
 const CRC_TABLE = (() => {
   const t = new Uint32Array(256);
@@ -14,20 +14,10 @@ const CRC_TABLE = (() => {
   return t;
 })();
 
-export function crc32(bytes) {
+function crc32(bytes) {
   let c = 0xffffffff;
   for (let i = 0; i < bytes.length; i++) c = CRC_TABLE[(c ^ bytes[i]) & 0xff] ^ (c >>> 8);
   return (c ^ 0xffffffff) >>> 0;
-}
-
-/** A packed file: `{ method, data, size, crc }`, `data` deflated (method 8) where the
- * browser can (CompressionStream), else stored (0); `size` and `crc` are the content's. */
-export async function packFile(content) {
-  const bytes = typeof content === 'string' ? new TextEncoder().encode(content) : content;
-  const crc = crc32(bytes);
-  if (typeof CompressionStream !== 'function') return { method: 0, data: bytes, size: bytes.length, crc };
-  const stream = new Blob([bytes]).stream().pipeThrough(new CompressionStream('deflate-raw'));
-  return { method: 8, data: new Uint8Array(await new Response(stream).arrayBuffer()), size: bytes.length, crc };
 }
 
 /** A file as `zipFiles` takes it (text, bytes or packed) as bytes. */

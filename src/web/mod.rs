@@ -879,89 +879,126 @@ impl Results {
     }
     /// The reconstruction's files, `{ name: text }`: summary.json, qpos.csv, qvel.csv,
     /// qacc.csv, qfrc_applied.csv, joint_angles.mot, joint_velocities.mot,
-    /// joint_accelerations.mot, joint_torques.sto, joint_powers.sto, gait_cycles.csv (where the trial has strides), grf.mot and
-    /// external_loads.xml (where ground reactions were applied), markers.trc, model.xml,
-    /// settings.json, bodies.csv, skeleton.json —
-    /// and `results.c3d`, a Uint8Array (the trial's C3D with the results as points).
+    /// joint_accelerations.mot, joint_torques.sto, joint_powers.sto, gait_cycles.csv (where
+    /// the trial has strides), grf.mot and external_loads.xml (where ground reactions were
+    /// applied), markers.trc, model.xml, settings.json, bodies.csv, skeleton.json — and
+    /// `results.c3d`, a Uint8Array (the trial's C3D with the results as points).
     pub fn files(&self) -> Result<JsValue, JsError> {
-        use crate::export;
         let o = js_sys::Object::new();
-        let put = |name: &str, text: String| {
-            js_sys::Reflect::set(&o, &JsValue::from_str(name), &JsValue::from_str(&text))
-                .map(|_| ())
-                .map_err(|_| JsError::new("cannot build the files object"))
-        };
-        let text = |f: &dyn Fn(&mut Vec<u8>) -> std::io::Result<()>| -> Result<String, JsError> {
-            let mut b = Vec::new();
-            f(&mut b).map_err(js_err)?;
-            String::from_utf8(b).map_err(js_err)
-        };
-        put("summary.json", self.summary_json())?;
-        put("qpos.csv", text(&|b| export::write_qpos_csv(&self.r, b))?)?;
-        for (name, what) in [
-            ("qvel.csv", export::DofQuantity::Velocity),
-            ("qacc.csv", export::DofQuantity::Acceleration),
-            ("qfrc_applied.csv", export::DofQuantity::Force),
-        ] {
-            put(name, text(&|b| export::write_dof_csv(&self.r, what, b))?)?;
+        for name in self.file_names() {
+            let bytes = self.file_bytes(&name)?;
+            let v: JsValue = if name.ends_with(".c3d") {
+                js_sys::Uint8Array::from(&bytes[..]).into()
+            } else {
+                String::from_utf8(bytes).map_err(js_err)?.into()
+            };
+            js_sys::Reflect::set(&o, &JsValue::from_str(&name), &v)
+                .map_err(|_| JsError::new("cannot build the files object"))?;
         }
-        put(
+        Ok(o.into())
+    }
+
+    /// The names of [`Results::files`], in order.
+    #[wasm_bindgen(js_name = fileNames)]
+    pub fn file_names(&self) -> Vec<String> {
+        let mut names = vec![
+            "summary.json",
+            "qpos.csv",
+            "qvel.csv",
+            "qacc.csv",
+            "qfrc_applied.csv",
             "joint_angles.mot",
-            text(&|b| export::write_mot(&self.r, b))?,
-        )?;
-        put(
             "joint_velocities.mot",
-            text(&|b| export::write_rates_mot(&self.r, false, b))?,
-        )?;
-        put(
             "joint_accelerations.mot",
-            text(&|b| export::write_rates_mot(&self.r, true, b))?,
-        )?;
-        put(
             "joint_torques.sto",
-            text(&|b| export::write_sto(&self.r, b))?,
-        )?;
-        put(
             "joint_powers.sto",
-            text(&|b| export::write_powers_sto(&self.r, b))?,
-        )?;
+        ];
         if !self.r.summary.gait_cycles.is_empty() {
-            put(
-                "gait_cycles.csv",
-                text(&|b| export::write_gait_cycles_csv(&self.r, b))?,
-            )?;
+            names.push("gait_cycles.csv");
         }
         if !self.r.summary.ground_reactions.is_empty() {
-            put("grf.mot", text(&|b| export::write_grf_mot(&self.r, b))?)?;
-            put(
-                "external_loads.xml",
-                text(&|b| export::write_external_loads_xml(&self.r, b))?,
-            )?;
+            names.extend(["grf.mot", "external_loads.xml"]);
         }
-        put(
+        names.extend([
             "markers.trc",
-            text(&|b| export::write_trc(&self.r, "markers.trc", b))?,
-        )?;
-        put(
             "model.xml",
-            crate::model::mjcf::to_mjcf(&self.r.model, self.r.trajectories.gravity),
-        )?;
-        put("settings.json", self.settings_json.clone())?;
-        put(
+            "settings.json",
             "bodies.csv",
-            text(&|b| export::write_bodies_csv(&self.r, b))?,
-        )?;
-        put("skeleton.json", export::skeleton_json(&self.r))?;
-        // The trial's own C3D with the results as points (bytes: a Uint8Array).
-        let c3d = export::write_results_c3d(&self.r, &self.trial)
-            .map_err(|e| JsError::new(&format!("results.c3d: {e}")))?;
-        js_sys::Reflect::set(
-            &o,
-            &JsValue::from_str("results.c3d"),
-            &js_sys::Uint8Array::from(&c3d[..]),
-        )
-        .map_err(|_| JsError::new("cannot build the files object"))?;
+            "skeleton.json",
+            "results.c3d",
+        ]);
+        names.into_iter().map(String::from).collect()
+    }
+
+    /// One of [`Results::files`] packed for a zip: `{ method: 8, data, size, crc }`, `data`
+    /// its bytes deflated (miniz_oxide, level 1: the fastest, about half the size of the
+    /// numeric text), `size` and `crc` (CRC-32) the bytes' own. The page keeps the files so,
+    /// and writes them into the bundle as they are (`www/zip.js`).
+    #[wasm_bindgen(js_name = packedFile)]
+    pub fn packed_file(&self, name: &str) -> Result<JsValue, JsError> {
+        let bytes = self.file_bytes(name)?;
+        let data = miniz_oxide::deflate::compress_to_vec(&bytes, 1);
+        let o = js_sys::Object::new();
+        let set = |k: &str, v: JsValue| {
+            js_sys::Reflect::set(&o, &JsValue::from_str(k), &v)
+                .map(|_| ())
+                .map_err(|_| JsError::new("cannot build the packed file"))
+        };
+        set("method", JsValue::from(8))?;
+        set("data", js_sys::Uint8Array::from(&data[..]).into())?;
+        set("size", JsValue::from(bytes.len() as f64))?;
+        set("crc", JsValue::from(crc32fast::hash(&bytes)))?;
         Ok(o.into())
+    }
+}
+
+impl Results {
+    /// The bytes of the file `name` of [`Results::file_names`].
+    fn file_bytes(&self, name: &str) -> Result<Vec<u8>, JsError> {
+        use crate::export;
+        let r = &self.r;
+        let mut b = Vec::new();
+        let written = match name {
+            "summary.json" => {
+                b = self.summary_json().into_bytes();
+                Ok(())
+            }
+            "qpos.csv" => export::write_qpos_csv(r, &mut b),
+            "qvel.csv" => export::write_dof_csv(r, export::DofQuantity::Velocity, &mut b),
+            "qacc.csv" => export::write_dof_csv(r, export::DofQuantity::Acceleration, &mut b),
+            "qfrc_applied.csv" => export::write_dof_csv(r, export::DofQuantity::Force, &mut b),
+            "joint_angles.mot" => export::write_mot(r, &mut b),
+            "joint_velocities.mot" => export::write_rates_mot(r, false, &mut b),
+            "joint_accelerations.mot" => export::write_rates_mot(r, true, &mut b),
+            "joint_torques.sto" => export::write_sto(r, &mut b),
+            "joint_powers.sto" => export::write_powers_sto(r, &mut b),
+            "gait_cycles.csv" => export::write_gait_cycles_csv(r, &mut b),
+            "grf.mot" => export::write_grf_mot(r, &mut b),
+            "external_loads.xml" => export::write_external_loads_xml(r, &mut b),
+            "markers.trc" => export::write_trc(r, "markers.trc", &mut b),
+            "model.xml" => {
+                b = crate::model::mjcf::to_mjcf(&r.model, r.trajectories.gravity).into_bytes();
+                Ok(())
+            }
+            "settings.json" => {
+                b = self.settings_json.clone().into_bytes();
+                Ok(())
+            }
+            "bodies.csv" => export::write_bodies_csv(r, &mut b),
+            "skeleton.json" => {
+                b = export::skeleton_json(r).into_bytes();
+                Ok(())
+            }
+            // The trial's own C3D with the results as points.
+            "results.c3d" => {
+                b = export::write_results_c3d(r, &self.trial)
+                    .map_err(|e| JsError::new(&format!("results.c3d: {e}")))?;
+                Ok(())
+            }
+            other => return Err(JsError::new(&format!("no export file named {other}"))),
+        };
+        written.map_err(|e| JsError::new(&format!("{name}: {e}")))?;
+        Ok(b)
     }
 }
 
