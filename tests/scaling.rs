@@ -255,6 +255,42 @@ fn missing_pelvis_markers_are_a_clear_error() {
     }
     let e = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default)).unwrap_err();
     assert!(e.to_string().contains("LASI and RASI"), "{e}");
+    // Labelled but never seen: the error says which, and lists no label as unmapped.
+    let j = c.points.index_of("RASI").unwrap();
+    for f in 0..t.frames {
+        t.state[f * n + j] = markerspace::signal::SampleState::Missing;
+    }
+    let e = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.ends_with("LASI and RASI are labelled in the trial but have no valid sample in the frames used for scaling"),
+        "{e}"
+    );
+    // A trial of technical clusters (the C3D foundation's sample: thigh, shank and foot
+    // clusters, RTH1…RTH4, and a pelvis cluster) is told so, with what it has.
+    let (c, t) = load("eb015pi.c3d");
+    let e = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default))
+        .unwrap_err()
+        .to_string();
+    for part in [
+        "0 of the trial's 26 points map to the model's markers",
+        "not mapped: RFT1, RFT2, RFT3, LFT1",
+        "technical clusters",
+        "--map LASI=<label>",
+    ] {
+        assert!(e.contains(part), "{part}: {e}");
+    }
+    // Labels that are not numbered clusters (fp_type4: H, R, B, RF, RK, …) are listed, not
+    // called clusters.
+    let (c, t) = load("fp_type4.c3d");
+    let e = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("not mapped: H, R, B, RF") && !e.contains("clusters"),
+        "{e}"
+    );
 }
 
 /// A medial knee marker opposite the lateral one (LMKNE, placed through the true knee

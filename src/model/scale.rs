@@ -914,6 +914,62 @@ const LATERAL_KNEE_MORE: &[&str] = &["LEPI"];
 const LATERAL_ANKLE_MORE: &[&str] = &["LMA"];
 const LATERAL_ELBOW_MORE: &[&str] = &["LEP", "LEPI"];
 
+/// What a trial without the pelvis landmarks has instead, for the error that says so: that
+/// both are labelled but never seen in the frames used; else how many of its points map to
+/// the model's markers, the labels that map to none (the first few), and, where most of them
+/// are a segment code and a number (`RTH1`…`RTH4`, `PV1`: technical clusters), that clusters
+/// alone do not scale the model.
+fn landmarks_hint(traj: &Trajectories, mapping: &Mapping, prefixes: &[String]) -> String {
+    use crate::signal::mapping::{is_computed_label, strip_prefix};
+    let unseen: Vec<&str> = ["LASI", "RASI"]
+        .into_iter()
+        .filter(|n| mapping.index_of(n).is_some())
+        .collect();
+    if unseen.len() == 2 {
+        return format!(
+            ": {} are labelled in the trial but have no valid sample in the frames used for scaling",
+            unseen.join(" and ")
+        );
+    }
+    let unmapped: Vec<&str> = (0..traj.count())
+        .filter(|&i| mapping.mapped.iter().all(|m| m.index != i))
+        .map(|i| traj.labels[i].as_str())
+        .filter(|l| !is_computed_label(l, prefixes))
+        .collect();
+    if unmapped.is_empty() {
+        return String::new();
+    }
+    let shown: Vec<&str> = unmapped.iter().take(8).copied().collect();
+    let more = unmapped.len() - shown.len();
+    let mut hint = format!(
+        ": {} of the trial's {} points map to the model's markers (not mapped: {}{}).",
+        mapping.mapped.len(),
+        traj.count(),
+        shown.join(", "),
+        if more > 0 {
+            format!(" and {more} more")
+        } else {
+            String::new()
+        }
+    );
+    let numbered = |l: &str| {
+        let l = strip_prefix(l, prefixes).trim();
+        let letters = l.trim_end_matches(|c: char| c.is_ascii_digit());
+        letters.len() < l.len()
+            && letters.len() >= 2
+            && letters.chars().all(|c| c.is_ascii_alphabetic())
+    };
+    if unmapped.len() >= 6
+        && unmapped.iter().filter(|l| numbered(l)).count() * 10 >= unmapped.len() * 7
+    {
+        hint.push_str(
+            " They look like technical clusters, a segment code and a number: scaling needs anatomical landmarks (Plug-in Gait's or another set's pelvis, knee and ankle markers, in the trial or its static trial), and cluster-only marker sets are not supported yet.",
+        );
+    }
+    hint.push_str(" A landmark under another name can be mapped with --map LASI=<label> (in the page: the label overrides).");
+    hint
+}
+
 /// Mean position over `range` of the first label of `traj` (subject prefix stripped,
 /// normalised) equal to `side` + one of `names`, the model's own markers excluded.
 fn unmapped_mean(
@@ -1025,9 +1081,10 @@ fn scale(
     let pos = mean_positions(traj, &mapping, range.clone());
     let get = |n: &str| pos.get(n).copied();
     let (Some(lasi), Some(rasi)) = (get("LASI"), get("RASI")) else {
-        return Err(ScaleError(
-            "the pelvis markers LASI and RASI are needed for scaling and were not found".into(),
-        ));
+        return Err(ScaleError(format!(
+            "the pelvis markers LASI and RASI are needed for scaling and were not found{}",
+            landmarks_hint(traj, &mapping, &c3d.subject.label_prefixes)
+        )));
     };
     let Some(back) = pelvis_back(&get) else {
         return Err(ScaleError(
