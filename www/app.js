@@ -528,7 +528,22 @@ $('demo').addEventListener('click', () => runDemo());
 // While a run goes on, frames arrive in chunks: the marker, angle and torque plots (and the
 // powers and ground reactions the torque picker offers) fill in over time (the gait-cycle
 // plots and the table come with the summary at the end).
+// Plot work put off to a task of its own (a run's first frames: `deferPlots`); done at the
+// latest when the next chunk comes, so that a short run's plots still appear while it goes on
+// (the worker's messages may be handled before a timer).
+let pendingPlots = null;
+function deferPlots(work) {
+  pendingPlots = work;
+  setTimeout(flushPlots, 0);
+}
+function flushPlots() {
+  const work = pendingPlots;
+  pendingPlots = null;
+  work?.();
+}
+
 function showChunk(c, rate) {
+  flushPlots();
   let live = state.live;
   const m = c.names.length;
   if (!live || live.frames !== c.total || live.markerNames.length !== m) {
@@ -596,7 +611,7 @@ function showChunk(c, rate) {
     live.drawn = now;
     // The first frames' plots in a task of their own, after the view's and the pickers'
     // set-up (one long stretch of the main thread otherwise).
-    if (firstChunk) setTimeout(drawPlots, 0);
+    if (firstChunk) deferPlots(drawPlots);
     else drawPlots();
   }
 }
@@ -990,6 +1005,7 @@ function column(arr, stride, k, frames, scale = 1) {
 }
 
 function clearPlots() {
+  pendingPlots = null;
   for (const p of Object.values(state.plots)) if (p && p.destroy) p.destroy();
   state.plots = {};
   for (const id of ['plot-marker', 'plot-error', 'plot-angles', 'plot-torques']) $(id).replaceChildren();
@@ -1092,12 +1108,13 @@ function drawPlots() {
     state.plots.angles = makePlot($('plot-angles'), 'joint angles', ap.names, [time, ...ap.columns], 'deg', ap.colours, ap.unlisted);
     state.plots.torques = makePlot($('plot-torques'), ttitle, tp.names, [time, ...tp.columns], tunit, tp.colours, tp.unlisted);
   };
-  // While a run streams in, the angle and torque plots are made in a task of their own: the
-  // first frames' handling (the view's skeleton, the pickers, four new plots) would otherwise
-  // hold the main thread for one long stretch. Unless the plots were replaced meanwhile.
+  // While a run streams in, the angle and torque plots are made in a task of their own (or
+  // with the next chunk): the first frames' handling (the view's skeleton, the pickers, four
+  // new plots) would otherwise hold the main thread for one long stretch. Unless the plots
+  // were replaced meanwhile.
   if (!key) { coordinatePlots(); return; }
   const plots = state.plots;
-  setTimeout(() => { if (state.plots === plots && !plots.angles) coordinatePlots(); }, 0);
+  deferPlots(() => { if (state.plots === plots && !plots.angles) coordinatePlots(); });
 }
 
 // The strides of the summary's gait cycles that are well formed (older bundles have none).
