@@ -200,25 +200,40 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 /// Names of every qpos coordinate in order: `<joint>` for hinges, `<joint>_<k>` for the
 /// components of free and ball joints (`qpos.csv`'s columns).
 pub fn qpos_names(model: &Model) -> Vec<String> {
-    let mut out = Vec::with_capacity(model.nq);
+    joint_component_names(model, |kind| kind.sizes().0)
+}
+
+/// `<joint>` per hinge, `<joint>_0` … `<joint>_{n−1}` for the other joints, `n` = `size(kind)`.
+fn joint_component_names(model: &Model, size: impl Fn(JointKind) -> usize) -> Vec<String> {
+    let mut out = Vec::new();
     for b in 0..model.nbody {
         let name = &model.joint_name[b];
         match model.joint_kind[b] {
             JointKind::Hinge => out.push(name.clone()),
-            kind => out.extend((0..kind.sizes().0).map(|k| format!("{name}_{k}"))),
+            kind => out.extend((0..size(kind)).map(|k| format!("{name}_{k}"))),
         }
     }
     out
 }
 
-/// `qpos.csv`: `time` then every qpos coordinate (MuJoCo layout of `model.xml`).
-pub fn write_qpos_csv(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
-    writeln!(out, "time,{}", qpos_names(&r.model).join(","))?;
-    for (t, q) in r.time.iter().zip(&r.qpos) {
-        let row: Vec<String> = q.iter().map(|v| Fixed(*v, 9).to_string()).collect();
+/// A `time` column, then `names`, one row per frame (9 decimals).
+fn write_coordinate_rows(
+    names: &[String],
+    time: &[f64],
+    rows: &[Vec<f64>],
+    out: &mut impl Write,
+) -> io::Result<()> {
+    writeln!(out, "time,{}", names.join(","))?;
+    for (t, v) in time.iter().zip(rows) {
+        let row: Vec<String> = v.iter().map(|x| Fixed(*x, 9).to_string()).collect();
         writeln!(out, "{},{}", Fixed(*t, 6), row.join(","))?;
     }
     Ok(())
+}
+
+/// `qpos.csv`: `time` then every qpos coordinate (MuJoCo layout of `model.xml`).
+pub fn write_qpos_csv(r: &Reconstruction, out: &mut impl Write) -> io::Result<()> {
+    write_coordinate_rows(&qpos_names(&r.model), &r.time, &r.qpos, out)
 }
 
 /// Names of every degree of freedom in order (qvel, qacc and generalised forces): `<joint>`
@@ -226,15 +241,7 @@ pub fn write_qpos_csv(r: &Reconstruction, out: &mut impl Write) -> io::Result<()
 /// then angular velocity in the pelvis' frame) and a ball joint's three (angular velocity in
 /// its child's frame), as MuJoCo orders them for `model.xml`.
 pub fn dof_names(model: &Model) -> Vec<String> {
-    let mut out = Vec::with_capacity(model.nv);
-    for b in 0..model.nbody {
-        let name = &model.joint_name[b];
-        match model.joint_kind[b] {
-            JointKind::Hinge => out.push(name.clone()),
-            kind => out.extend((0..kind.sizes().1).map(|k| format!("{name}_{k}"))),
-        }
-    }
-    out
+    joint_component_names(model, |kind| kind.sizes().1)
 }
 
 /// Which per-DOF quantity [`write_dof_csv`] writes.
@@ -263,12 +270,7 @@ pub fn write_dof_csv(
         DofQuantity::Acceleration => &r.qacc,
         DofQuantity::Force => &r.torque,
     };
-    writeln!(out, "time,{}", dof_names(&r.model).join(","))?;
-    for (t, v) in r.time.iter().zip(rows) {
-        let row: Vec<String> = v.iter().map(|x| Fixed(*x, 9).to_string()).collect();
-        writeln!(out, "{},{}", Fixed(*t, 6), row.join(","))?;
-    }
-    Ok(())
+    write_coordinate_rows(&dof_names(&r.model), &r.time, rows, out)
 }
 
 /// The rotation taking the model's frame (Y up, OpenSim's ground convention) to the lab.
