@@ -625,6 +625,7 @@ mod cli {
             signal::condition(&c, &spec).map_err(|e| format!("{}: {e}", file.display()))?;
         let map = mapping::map_labels(
             &c.points.labels,
+            &c.points.descriptions,
             &c.subject.label_prefixes,
             mapping::PLUG_IN_GAIT,
             &overrides,

@@ -2736,10 +2736,65 @@ fn a_foot_seen_only_after_the_start_is_posed_as_where_it_appears() {
         let e: Vec<f64> = (late..late + 12).map(|f| r.errors[f][t]).collect();
         assert!(e[0].is_finite() && r.errors[late - 1][t].is_nan(), "{e:?}");
         let worst = e.iter().fold(0.0f64, |a, &b| a.max(b));
-        // 2-3 mm; started and held in the static pose (a gait's foot is not flat and square
+        println!("{name}: {:.2} mm at worst after it appears", 1e3 * worst);
+        // 1.1 mm (2-3 mm held still at that pose until they appeared, before session 34);
+        // started and held in the static pose (a gait's foot is not flat and square
         // under the shank as it stands) they appeared 14 (RHEE) and 25 mm (RTOE) off.
         assert!(
             worst < 0.006,
+            "{name}: {:.1} mm after it appears",
+            1e3 * worst
+        );
+    }
+}
+
+/// A foot whose markers first appear while it swings fastest (3.9 m/s) arrives where its
+/// markers are and moving as they do: its joints follow a path from rest to the pose and
+/// velocity solved where they appear (`pose_unseen_at_start`), and its markers are within
+/// 1.5 mm of the model's from there on (0.5 mm; held still at that pose until they appeared,
+/// and blended in from the model's velocity, 4.0 mm). Where the shank's own rotations are
+/// not all seen before the foot appears (fp_type4: one shank marker, no heel), the foot is
+/// off by the shank's instead: README "Not yet met".
+#[test]
+fn a_foot_appearing_in_swing_arrives_moving_with_its_markers() {
+    let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
+    let names = ["RHEE", "RTOE"];
+    let n = trial.points.labels.len();
+    let toe = trial
+        .points
+        .labels
+        .iter()
+        .position(|l| l == "RTOE")
+        .unwrap();
+    let speed = |f: usize| {
+        let (a, b) = (
+            trial.points.xyz[f * n + toe],
+            trial.points.xyz[(f + 1) * n + toe],
+        );
+        (0..3).map(|k| (b[k] - a[k]).powi(2)).sum::<f32>().sqrt()
+    };
+    // The fastest frame of the trial's first half, at least 0.1 s in.
+    let frames = trial.points.frames;
+    let from = (0.1 * s.truth.rate) as usize;
+    let late = (from..frames / 2)
+        .max_by(|&a, &b| speed(a).total_cmp(&speed(b)))
+        .unwrap();
+    // The file's coordinates are in mm.
+    let v_late = speed(late) as f64 * s.truth.rate / 1000.0;
+    hide_points(&mut trial, &names, 0..late);
+    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    note(&r, "at the start no marker on");
+    for name in names {
+        let m = r.model.marker_name.iter().position(|x| x == name).unwrap();
+        let t = r.tracked.iter().position(|t| t.0 == m).unwrap();
+        let e: Vec<f64> = (late..late + 12).map(|f| r.errors[f][t]).collect();
+        let worst = e.iter().fold(0.0f64, |a, &b| a.max(b));
+        println!(
+            "{name} appears at frame {late} moving {v_late:.2} m/s: {:.1} mm at worst after",
+            1e3 * worst
+        );
+        assert!(
+            worst < 0.0015,
             "{name}: {:.1} mm after it appears",
             1e3 * worst
         );

@@ -28,6 +28,7 @@ fn mapped(
 ) {
     let m = markerspace::signal::mapping::map_labels(
         &t.labels,
+        &t.descriptions,
         &c.subject.label_prefixes,
         names,
         &Default::default(),
@@ -282,8 +283,10 @@ fn missing_pelvis_markers_are_a_clear_error() {
         assert!(e.contains(part), "{part}: {e}");
     }
     // Labels that are not numbered clusters (fp_type4: H, R, B, RF, RK, …) are listed, not
-    // called clusters.
-    let (c, t) = load("fp_type4.c3d");
+    // called clusters (fp_type4 without the descriptions that map its labels:
+    // `fp_type4_maps_its_single_letter_labels_by_their_descriptions`).
+    let (c, mut t) = load("fp_type4.c3d");
+    t.descriptions.iter_mut().for_each(|d| d.clear());
     let e = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default))
         .unwrap_err()
         .to_string();
@@ -551,4 +554,56 @@ fn functional_lumbar_centre_is_found_where_the_trunk_turns_on_the_pelvis() {
     let l = fit("pig_gait.c3d");
     println!("pig_gait: {l:?}");
     assert!(!l.usable(), "{l:?}");
+}
+
+/// fp_type4 (c3d.org's TYPE-4 sample, the Helen Hayes set) labels its markers H, R, B, RF,
+/// RK, …, and describes them "Sacrum", "Right ASIS", "Left ASIS", "Right thigh wand",
+/// "Right knee", …: its labels name no model marker, its descriptions do, and the trial
+/// scales (a note lists what was assumed).
+#[test]
+fn fp_type4_maps_its_single_letter_labels_by_their_descriptions() {
+    let (c, t) = load("fp_type4.c3d");
+    let generic = markerspace::model::Model::build(&markerspace::model::default::generic(
+        Variant::Default,
+        &Default::default(),
+    ))
+    .unwrap();
+    let names: Vec<&str> = generic.marker_name.iter().map(String::as_str).collect();
+    let (t, m) = mapped(&c, t, &names);
+    let got: Vec<(&str, &str, &str)> = m
+        .mapped
+        .iter()
+        .map(|x| (x.label.as_str(), x.model.as_str(), x.how))
+        .collect();
+    for (label, model) in [
+        ("H", "SACR"),
+        ("R", "RASI"),
+        ("B", "LASI"),
+        ("RF", "RTHI"),
+        ("RK", "RKNE"),
+        ("RB", "RTIB"),
+        ("RA", "RANK"),
+        ("RD", "RTOE"),
+        ("LF", "LTHI"),
+        ("LK", "LKNE"),
+        ("LB", "LTIB"),
+        ("LA", "LANK"),
+        ("LD", "LTOE"),
+    ] {
+        assert!(
+            got.contains(&(label, model, "description")),
+            "{label} → {model}: {got:?}"
+        );
+    }
+    assert_eq!(got.len(), 13, "{got:?}");
+    assert!(
+        m.warnings.iter().any(
+            |w| w.starts_with("13 markers mapped by the points' descriptions")
+                && w.contains("R ('Right ASIS') → RASI")
+        ),
+        "{:?}",
+        m.warnings
+    );
+    let s = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default)).unwrap();
+    assert!(s.mass_kg > 0.0);
 }

@@ -1053,6 +1053,7 @@ fn scale(
         .collect();
     let mapping = map_labels(
         &traj.labels,
+        &traj.descriptions,
         &c3d.subject.label_prefixes,
         &names,
         &opts.mapping,
@@ -1183,7 +1184,13 @@ fn scale(
     let motion = match trial {
         Some((c, t)) => Some((
             t,
-            map_labels(&t.labels, &c.subject.label_prefixes, &names, &opts.mapping),
+            map_labels(
+                &t.labels,
+                &t.descriptions,
+                &c.subject.label_prefixes,
+                &names,
+                &opts.mapping,
+            ),
         )),
         None => from_motion.then(|| (traj, mapping.clone())),
     };

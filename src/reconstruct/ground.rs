@@ -830,6 +830,7 @@ mod tests {
     fn a_foot_across_two_plates_is_within_their_union() {
         let mut traj = Trajectories {
             labels: vec!["HEE".into(), "TOE".into()],
+            descriptions: vec![String::new(); 2],
             rate: 100.0,
             first_frame: 1,
             frames: 1,

@@ -1172,6 +1172,7 @@ fn prepare(
     let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
     let mapping = map_labels(
         &traj.labels,
+        &traj.descriptions,
         &trial.subject.label_prefixes,
         &names,
         &settings.mapping,
@@ -1614,7 +1615,9 @@ fn simulate(
     // in the static trial's pose, and their markers appear far from where the model has
     // them: their joints take the pose solved where those markers first appear, however
     // late.
-    let unseen = pose_unseen_at_start(&model, &mut data, &tracked, &traj, first);
+    let mut q_ref = data.qpos.clone();
+    let (unseen, unseen_paths) =
+        pose_unseen_at_start(&model, &mut data, &mut q_ref, &tracked, &traj, first);
     if !unseen.is_empty() {
         let mut at: Vec<usize> = unseen.iter().map(|u| u.1).collect();
         at.sort_unstable();
@@ -1622,12 +1625,14 @@ fn simulate(
         let groups: Vec<String> = at
             .iter()
             .map(|&g| {
-                // The segment nearest the root names its chain (the talus its foot).
+                // The segment nearest the root names its chain (the talus its foot); a
+                // chain's distal part seen later than its proximal one is named apart.
                 let bodies: Vec<&str> = unseen
                     .iter()
                     .filter(|u| u.1 == g)
                     .filter(|u| {
-                        !model.body_parent[u.0].is_some_and(|p| unseen.iter().any(|v| v.0 == p))
+                        !model.body_parent[u.0]
+                            .is_some_and(|p| unseen.iter().any(|v| v.0 == p && v.1 == g))
                     })
                     .map(|u| model.body_name[u.0].as_str())
                     .collect();
@@ -1643,7 +1648,17 @@ fn simulate(
             groups.join("; ")
         ));
     }
-    let q_ref = data.qpos.clone();
+    // The joint task's reference: the start's pose, with the unseen segments' from where
+    // their chains are seen.
+    let q_ref = {
+        let mut r = data.qpos.clone();
+        for &(b, _) in &unseen {
+            let (nq, _) = model.joint_kind[b].sizes();
+            let a = model.qpos_adr[b];
+            r[a..a + nq].copy_from_slice(&q_ref[a..a + nq]);
+        }
+        r
+    };
 
     // Within the span, frames with fewer than `enough` markers (the subject hidden, or out
     // of the volume and back): the model follows only the markers seen there, which cannot
@@ -1755,7 +1770,7 @@ fn simulate(
         &segment_gaps,
         &lost,
     );
-    let mut paths: Vec<HiddenPath> = Vec::new();
+    let mut paths: Vec<HiddenPath> = unseen_paths;
     let mut q_ref_now = q_ref.clone();
     // The return poses' solves' workspace, where there are gaps.
     let mut ik = (!segment_gaps.is_empty()).then(|| data.clone());
@@ -2282,20 +2297,37 @@ fn simulate(
     })
 }
 
+/// How long before its markers appear a segment not yet seen at the start begins to move
+/// toward the pose and velocity solved where they appear, s ([`pose_unseen_at_start`]).
+const APPEARANCE_LEAD_S: f64 = 0.2;
+
 /// The segments of which no tracked marker (on them or on a segment further out) is seen at
-/// the span's first frame `first`, but one is later: each such segment's joint takes its
-/// coordinates from a pose solved (from `data`'s pose) at the frame where the first of those
-/// markers appears, with zero velocity. Without it such a segment starts, and is held by the
-/// joint task, in the static pose, and its markers appear far from where the model has them
-/// (fp_type3's right foot, 24 mm). However late they appear, that pose is of the trial and
-/// the static one is not. Returns (body, frame) for each segment posed so, in body order.
-pub fn pose_unseen_at_start(
+/// the span's first frame `first`, but one is later. Without a pose of their own such a
+/// segment starts, and is held by the joint task, in the static pose, and its markers appear
+/// far from where the model has them (fp_type3's right foot, 24 mm); however late they
+/// appear, a pose solved (from `data`'s) where the first of them appears is of the trial
+/// and the static one is not. Each such segment's joint is given a path ([`HiddenPath`])
+/// that ends at that pose and at the velocity solved from the frame after, and starts
+/// [`APPEARANCE_LEAD_S`] before (or at the start) at rest, where it held until then: its
+/// markers appear where and as they move (a shank appearing while it swings was held still,
+/// and its marker, blended in from the model's velocity, went 48 mm off). `data` gets the
+/// paths' start; the rest of the body keeps its velocity.
+///
+/// `q_ref`, the joint task's reference, gets each such segment's coordinates from the pose
+/// solved where the last of the segments further out on its chain appears: a shank seen
+/// before its foot (fp_type4: one shank marker, no heel) has a rotation its markers do not
+/// show until the foot's do, which the joint task holds meanwhile, and the foot posed where
+/// its markers appear sits on the shank as that later pose has it.
+///
+/// Returns (body, frame) for each segment posed so, in body order, and the paths.
+fn pose_unseen_at_start(
     model: &Model,
     data: &mut Data,
+    q_ref: &mut [f64],
     tracked: &[(usize, usize, usize)],
     traj: &Trajectories,
     first: usize,
-) -> Vec<(usize, usize)> {
+) -> (Vec<(usize, usize)>, Vec<HiddenPath>) {
     let unseen: Vec<(usize, usize)> = subtree_points(model, tracked)
         .iter()
         .enumerate()
@@ -2311,26 +2343,114 @@ pub fn pose_unseen_at_start(
             Some((b, appears))
         })
         .collect();
+    let mut paths = Vec::new();
     if unseen.is_empty() {
-        return unseen;
+        return (unseen, paths);
     }
+    // Per posed segment, the frame where the last posed segment of its subtree appears.
+    let in_subtree = |u: usize, b: usize| {
+        let mut x = Some(u);
+        while let Some(y) = x {
+            if y == b {
+                return true;
+            }
+            x = model.body_parent[y];
+        }
+        false
+    };
+    let last: Vec<usize> = unseen
+        .iter()
+        .map(|&(b, g)| {
+            unseen
+                .iter()
+                .filter(|&&(u, _)| in_subtree(u, b))
+                .map(|u| u.1)
+                .fold(g, usize::max)
+        })
+        .collect();
     let start_q = data.qpos.clone();
+    let start_v = data.qvel.clone();
     let mut q = start_q.clone();
-    let mut frames: Vec<usize> = unseen.iter().map(|u| u.1).collect();
+    let mut frames: Vec<usize> = unseen
+        .iter()
+        .map(|u| u.1)
+        .chain(last.iter().copied())
+        .collect();
     frames.sort_unstable();
     frames.dedup();
+    let t_first = first as f64 / traj.rate;
     for g in frames {
         data.qpos.copy_from_slice(&start_q);
         solve_pose(model, data, &frame_targets(tracked, traj, g), 200, 1e-6);
-        for &(b, _) in unseen.iter().filter(|u| u.1 == g) {
-            let (nq, nv) = model.joint_kind[b].sizes();
+        let qg = data.qpos.clone();
+        let mut vg = vec![0.0; model.nv];
+        if unseen.iter().any(|u| u.1 == g) && g + 1 < traj.frames {
+            solve_pose(model, data, &frame_targets(tracked, traj, g + 1), 100, 1e-6);
+            crate::control::configuration_difference(model, &data.qpos, &qg, &mut vg);
+            vg.iter_mut().for_each(|v| *v *= traj.rate);
+            if !vg.iter().all(|v| v.is_finite()) {
+                vg.fill(0.0);
+            }
+        }
+        for (k, &(b, at)) in unseen.iter().enumerate() {
+            let (nq, _) = model.joint_kind[b].sizes();
             let (a, d) = (model.qpos_adr[b], model.dof_adr[b]);
-            q[a..a + nq].copy_from_slice(&data.qpos[a..a + nq]);
-            data.qvel[d..d + nv].iter_mut().for_each(|v| *v = 0.0);
+            if last[k] == g {
+                q_ref[a..a + nq].copy_from_slice(&qg[a..a + nq]);
+            }
+            if at != g {
+                continue;
+            }
+            let t1 = g as f64 / traj.rate;
+            let t0 = (t1 - APPEARANCE_LEAD_S).max(t_first);
+            let half = 0.5 * (t1 - t0);
+            // At rest until t0, where the path starts: the state at the start is its start.
+            let joint =
+                match model.joint_kind[b] {
+                    crate::model::JointKind::Hinge => {
+                        let q0 = qg[a] - half * vg[d];
+                        q[a] = q0;
+                        PathJoint::Hinge {
+                            q0,
+                            v0: 0.0,
+                            q1: qg[a],
+                            v1: vg[d],
+                        }
+                    }
+                    crate::model::JointKind::Ball => {
+                        let end = nalgebra::UnitQuaternion::from_quaternion(
+                            nalgebra::Quaternion::new(qg[a], qg[a + 1], qg[a + 2], qg[a + 3]),
+                        );
+                        let w1 = Vector3::new(vg[d], vg[d + 1], vg[d + 2]);
+                        let start = end * nalgebra::UnitQuaternion::from_scaled_axis(-half * w1);
+                        q[a..a + 4].copy_from_slice(&[start.w, start.i, start.j, start.k]);
+                        PathJoint::Ball {
+                            start,
+                            w0: Vector3::zeros(),
+                            r1: half * w1,
+                            w1,
+                        }
+                    }
+                    crate::model::JointKind::Free => continue,
+                };
+            paths.push(HiddenPath {
+                body: b,
+                ret: Some(g),
+                t0,
+                t1,
+                joint,
+            });
         }
     }
     data.qpos.copy_from_slice(&q);
-    unseen
+    // The solves zero the velocities: the rest of the body keeps the start's.
+    data.qvel.copy_from_slice(&start_v);
+    for &(b, _) in &unseen {
+        let (_, nv) = model.joint_kind[b].sizes();
+        let d = model.dof_adr[b];
+        data.qvel[d..d + nv].iter_mut().for_each(|v| *v = 0.0);
+    }
+    (unseen, paths)
 }
 
 /// Per body, the trajectory points of the tracked markers on it and on the segments further
@@ -2532,8 +2652,8 @@ enum PathJoint {
 }
 
 /// The cubic Hermite from (p0, m0) at s = 0 to (p1, m1) at s = 1 over `span` seconds, at
-/// s: value, first and second time derivatives; before its start its start, past its end
-/// its end value and velocity with no acceleration (a hold stays still, with no
+/// s: value, first and second time derivatives; before its start its start value and
+/// velocity, past its end its end value and velocity, with no acceleration (a hold stays still, with no
 /// feed-forward left over). Not the quintic the markers' targets use
 /// (`signal::derivatives::quintic_hermite`): held to zero acceleration at both ends, the
 /// path bows further from the motion over a gap (the synthetic gait's hidden knee 6.0°
@@ -2542,7 +2662,9 @@ fn hermite(s: f64, span: f64, p0: f64, m0: f64, p1: f64, m1: f64) -> [f64; 3] {
     if s >= 1.0 {
         return [p1, m1, 0.0];
     }
-    let s = s.max(0.0);
+    if s < 0.0 {
+        return [p0, m0, 0.0];
+    }
     let (s2, s3) = (s * s, s * s * s);
     let (m0, m1) = (m0 * span, m1 * span);
     let p = (2.0 * s3 - 3.0 * s2 + 1.0) * p0
@@ -2820,6 +2942,7 @@ fn points_to_condition<'a>(
     // Repairs exchange samples, never labels: one mapping serves before and after.
     let mapping = map_labels(
         &c3d.points.labels,
+        &c3d.points.descriptions,
         &c3d.subject.label_prefixes,
         &names,
         &settings.mapping,
@@ -3425,7 +3548,7 @@ mod tests {
         let model = Model::build(&generic).unwrap();
         let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
         let labels = model.marker_name.clone();
-        let mapping = map_labels(&labels, &[], &names, &Default::default());
+        let mapping = map_labels(&labels, &[], &[], &names, &Default::default());
         let segments = segment_points(&model, &mapping);
         let mut got: Vec<String> = pooled_points(&model, &mapping, segments)
             .iter()

@@ -1,5 +1,6 @@
 //! Mapping C3D labels to model marker names: subject prefixes stripped, case and punctuation
-//! ignored, an alias table for Plug-in Gait, the seed paper's names and common variants, and
+//! ignored, an alias table for Plug-in Gait, the seed paper's names and common variants, the
+//! points' POINT:DESCRIPTIONS where a label is unknown (`R` described as "Right ASIS"), and
 //! user overrides that win.
 
 use serde::Serialize;
@@ -117,7 +118,10 @@ const SIDED: &[(&str, &[&str])] = &[
             "LEK",
         ],
     ),
-    ("TIB", &["TIB", "TIBIA", "SHANK", "TIBIALTUB", "SHIN"]),
+    (
+        "TIB",
+        &["TIB", "TIBIA", "TIBIAL", "SHANK", "TIBIALTUB", "SHIN"],
+    ),
     (
         "ANK",
         &[
@@ -149,7 +153,12 @@ const SIDED: &[(&str, &[&str])] = &[
             "HEELBACK",
         ],
     ),
-    ("TOE", &["TOE", "MT5", "MT2", "TOES", "MH5", "FM2"]),
+    (
+        "TOE",
+        &[
+            "TOE", "MT5", "MT2", "TOES", "MH5", "FM2", "GREATTOE", "BIGTOE",
+        ],
+    ),
 ];
 
 /// The other names of the sided Plug-in Gait marker with suffix `suffix` (`KNE`, `ANK`, …;
@@ -185,6 +194,27 @@ const WHOLE: &[(&str, &str)] = &[
     ("WAISTLBACK", "LPSI"),
     ("WAISTRBACK", "RPSI"),
 ];
+
+/// Words a point's description may carry beside the landmark's name, that say how the marker
+/// is mounted (Helen Hayes' "Right thigh wand", Vicon 370's "Sacral wand marker", "Right
+/// Tibial Stick"): left out before the description is looked up.
+const MOUNTING_WORDS: &[&str] = &["WAND", "MARKER", "MKR", "STICK", "MOUNTED"];
+
+/// The model marker a point's description names, through the alias table: its words upper
+/// case, the mounting words left out, joined (`Right thigh wand` → `RIGHTTHIGH` → RTHI).
+/// `None` for a description that names no model marker exactly ("Right Medial Knee",
+/// "SHANK" without a side, "Unknown").
+pub fn description_alias(description: &str) -> Option<&'static str> {
+    let key: String = description
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .map(str::to_ascii_uppercase)
+        .filter(|w| !w.is_empty() && !MOUNTING_WORDS.contains(&w.as_str()))
+        .collect();
+    if key.is_empty() {
+        return None;
+    }
+    alias_table().get(&key).copied()
+}
 
 /// Upper case, letters and digits only.
 pub fn normalise(label: &str) -> String {
@@ -305,7 +335,8 @@ pub struct Mapped {
     pub label: String,
     /// Index of the point in the file.
     pub index: usize,
-    /// How it was matched: `exact`, `alias` or `override`.
+    /// How it was matched: `exact`, `alias`, `description` (the label names no model marker,
+    /// the point's POINT:DESCRIPTIONS entry does) or `override`.
     pub how: &'static str,
 }
 
@@ -333,9 +364,14 @@ impl Mapping {
 }
 
 /// Map `labels` onto `model_markers`. `overrides` maps model marker → C3D label (as stored,
-/// or without its prefix) and wins over everything else.
+/// or without its prefix) and wins over everything else; then a label equal to the marker's
+/// name, then a label the alias table knows, then the description (`descriptions`, parallel
+/// to `labels`; shorter or empty where the file has none) of a point whose label names no
+/// model marker. The markers mapped by description are listed in one warning, so the user
+/// sees what was assumed.
 pub fn map_labels(
     labels: &[String],
+    descriptions: &[String],
     prefixes: &[String],
     model_markers: &[&str],
     overrides: &BTreeMap<String, String>,
@@ -351,6 +387,18 @@ pub fn map_labels(
     let normalised: Vec<String> = stripped.iter().map(|l| normalise(l)).collect();
     let alias: Vec<Option<&'static str>> =
         normalised.iter().map(|n| table.get(n).copied()).collect();
+    // The description's marker, only for a point whose label names none and is not another
+    // program's output.
+    let described: Vec<Option<&'static str>> = (0..labels.len())
+        .map(|i| {
+            let label_names_one =
+                alias[i].is_some() || model_markers.iter().any(|m| normalise(m) == normalised[i]);
+            if label_names_one || is_computed_point(&stripped[i]) {
+                return None;
+            }
+            descriptions.get(i).and_then(|d| description_alias(d))
+        })
+        .collect();
     for (model, wanted) in overrides {
         if !model_markers.iter().any(|m| m == model) {
             out.warnings.push(format!(
@@ -379,11 +427,18 @@ pub fn map_labels(
         }
         let key = normalise(model);
         let exact = (0..labels.len()).find(|&i| !taken[i] && normalised[i] == key);
-        let found = exact.map(|i| (i, "exact")).or_else(|| {
-            (0..labels.len())
-                .find(|&i| !taken[i] && alias[i] == Some(model))
-                .map(|i| (i, "alias"))
-        });
+        let found = exact
+            .map(|i| (i, "exact"))
+            .or_else(|| {
+                (0..labels.len())
+                    .find(|&i| !taken[i] && alias[i] == Some(model))
+                    .map(|i| (i, "alias"))
+            })
+            .or_else(|| {
+                (0..labels.len())
+                    .find(|&i| !taken[i] && described[i] == Some(model))
+                    .map(|i| (i, "description"))
+            });
         match found {
             Some((i, how)) => {
                 taken[i] = true;
@@ -396,7 +451,7 @@ pub fn map_labels(
                 let others: Vec<usize> = (0..labels.len())
                     .filter(|&j| {
                         !taken[j]
-                            && alias[j] == Some(model)
+                            && (alias[j] == Some(model) || described[j] == Some(model))
                             // Plug-in Gait's computed LFEL beside its LKNE is no rival.
                             && !(how == "exact" && is_computed_point(&stripped[j]))
                     })
@@ -404,11 +459,28 @@ pub fn map_labels(
                 if !others.is_empty() {
                     // Each by its label and its place in POINT:LABELS (1-based): two points
                     // may carry the same label.
-                    let named = |j: usize| format!("'{}' (point {})", labels[j], j + 1);
+                    let named = |j: usize| match described[j] {
+                        Some(_) => format!(
+                            "'{}' (point {}, described '{}')",
+                            labels[j],
+                            j + 1,
+                            descriptions[j].trim()
+                        ),
+                        None => format!("'{}' (point {})", labels[j], j + 1),
+                    };
                     let same = others.iter().any(|&j| labels[j] == labels[i]);
+                    // The used point's own description beside a rival's: fp_type3's RANK
+                    // is described "Right Medial Ankle", its RLMA "Right Lateral Ankle".
+                    let used = match descriptions.get(i).map(|d| d.trim()) {
+                        Some(d)
+                            if !d.is_empty() && others.iter().any(|&j| described[j].is_some()) =>
+                        {
+                            format!("'{}' (point {}, described '{d}')", labels[i], i + 1)
+                        }
+                        _ => named(i),
+                    };
                     out.warnings.push(format!(
-                        "{model}: {} is used; {} would also match{}",
-                        named(i),
+                        "{model}: {used} is used; {} would also match{}",
                         others
                             .iter()
                             .map(|&j| named(j))
@@ -424,6 +496,27 @@ pub fn map_labels(
             }
             None => out.missing.push(model.to_string()),
         }
+    }
+    let by_description: Vec<String> = out
+        .mapped
+        .iter()
+        .filter(|m| m.how == "description")
+        .map(|m| {
+            format!(
+                "{} ('{}') → {}",
+                m.label,
+                descriptions[m.index].trim(),
+                m.model
+            )
+        })
+        .collect();
+    if !by_description.is_empty() {
+        out.warnings.push(format!(
+            "{} marker{} mapped by the points' descriptions, their labels naming no model marker: {} (check them; --map MARKER=LABEL overrides)",
+            by_description.len(),
+            if by_description.len() == 1 { "" } else { "s" },
+            by_description.join(", ")
+        ));
     }
     out.unmapped = (0..labels.len())
         .filter(|&i| !taken[i])
@@ -470,7 +563,7 @@ mod tests {
     /// model marker, and nothing is reported.
     fn assert_maps(pairs: &[(&str, &str)]) {
         let l: Vec<String> = pairs.iter().map(|p| p.0.to_string()).collect();
-        let m = map_labels(&l, &[], PLUG_IN_GAIT, &BTreeMap::new());
+        let m = map_labels(&l, &[], &[], PLUG_IN_GAIT, &BTreeMap::new());
         for &(label, model) in pairs {
             let got = m
                 .mapped
@@ -531,7 +624,7 @@ mod tests {
             "LKneeIn",
             "RAnkleIn",
         ]);
-        let m = map_labels(&l, &[], PLUG_IN_GAIT, &BTreeMap::new());
+        let m = map_labels(&l, &[], &[], PLUG_IN_GAIT, &BTreeMap::new());
         assert!(m.mapped.is_empty(), "{:?}", m.mapped);
     }
 
@@ -551,6 +644,7 @@ mod tests {
         ]);
         let m = map_labels(
             &l,
+            &[],
             &[],
             &["LASI", "RASI", "LSHO", "RSHO", "LFIN", "RTOE", "C7"],
             &BTreeMap::new(),
@@ -576,10 +670,91 @@ mod tests {
         let mut o = BTreeMap::new();
         o.insert("LASI".to_string(), "ASISl".to_string());
         o.insert("C7".to_string(), "nothere".to_string());
-        let m = map_labels(&l, &[], &["LASI", "C7"], &o);
+        let m = map_labels(&l, &[], &[], &["LASI", "C7"], &o);
         assert_eq!(m.mapped[0].label, "ASISl");
         assert_eq!(m.mapped[0].how, "override");
         assert!(m.warnings.iter().any(|w| w.contains("nothere")));
+    }
+
+    /// Points whose labels name no model marker are mapped by their descriptions (the
+    /// mounting words left out); a label that names one wins over a description, a
+    /// description naming a medial landmark or no side maps to nothing, and a point another
+    /// program computed is never mapped by its description.
+    #[test]
+    fn descriptions_map_points_whose_labels_name_no_marker() {
+        let l = labels(&[
+            "H",
+            "R",
+            "B",
+            "RF",
+            "LD",
+            "X1",
+            "X2",
+            "RKNE",
+            "K9",
+            "LKneeAngles",
+        ]);
+        let d = labels(&[
+            "Sacrum",
+            "Right ASIS",
+            "Left ASIS",
+            "Right thigh wand",
+            "Left great toe",
+            "Right Medial Knee",
+            "SHANK",
+            "Right knee",
+            "Right lateral knee",
+            "Left knee",
+        ]);
+        let m = map_labels(&l, &d, &[], PLUG_IN_GAIT, &BTreeMap::new());
+        let get = |n: &str| {
+            m.mapped
+                .iter()
+                .find(|x| x.model == n)
+                .map(|x| (x.label.as_str(), x.how))
+        };
+        assert_eq!(get("SACR"), Some(("H", "description")));
+        assert_eq!(get("RASI"), Some(("R", "description")));
+        assert_eq!(get("LASI"), Some(("B", "description")));
+        assert_eq!(get("RTHI"), Some(("RF", "description")));
+        assert_eq!(get("LTOE"), Some(("LD", "description")));
+        // The label RKNE wins; K9, described as the same landmark, is named beside it.
+        assert_eq!(get("RKNE"), Some(("RKNE", "exact")));
+        assert!(
+            m.warnings.iter().any(|w| w.starts_with(
+                "RKNE: 'RKNE' (point 8, described 'Right knee') is used; 'K9' (point 9, described 'Right lateral knee') would also match"
+            )),
+            "{:?}",
+            m.warnings
+        );
+        // Plug-in Gait's computed LKneeAngles is not the left knee marker.
+        assert_eq!(get("LKNE"), None);
+        for label in ["X1", "X2", "K9", "LKneeAngles"] {
+            assert!(m.unmapped.contains(&label.to_string()), "{label}");
+        }
+        let note = m
+            .warnings
+            .iter()
+            .find(|w| w.contains("descriptions"))
+            .unwrap();
+        assert!(
+            note.starts_with("5 markers mapped by the points' descriptions")
+                && note.contains("RF ('Right thigh wand') → RTHI"),
+            "{note}"
+        );
+        // An override wins over a description.
+        let mut o = BTreeMap::new();
+        o.insert("RASI".to_string(), "B".to_string());
+        let m = map_labels(&l, &d, &[], &["RASI", "LASI"], &o);
+        assert_eq!(m.mapped.len(), 1, "{:?}", m.mapped);
+        assert_eq!(
+            (m.mapped[0].label.as_str(), m.mapped[0].how),
+            ("B", "override")
+        );
+        assert_eq!(description_alias("  "), None);
+        assert_eq!(description_alias("Unknown"), None);
+        assert_eq!(description_alias("Sacral wand marker"), Some("SACR"));
+        assert_eq!(description_alias("Left tibial wand marker"), Some("LTIB"));
     }
 
     /// Two points labelled alike: the first is tracked, and the note names both by their
@@ -587,7 +762,7 @@ mod tests {
     #[test]
     fn a_label_twice_tracks_the_first_and_names_both() {
         let l = labels(&["RASI", "LASI", "LPSI", "LASI"]);
-        let m = map_labels(&l, &[], &["LASI", "RASI"], &BTreeMap::new());
+        let m = map_labels(&l, &[], &[], &["LASI", "RASI"], &BTreeMap::new());
         let lasi = m.mapped.iter().find(|x| x.model == "LASI").unwrap();
         assert_eq!(lasi.index, 1);
         assert_eq!(
@@ -625,7 +800,7 @@ mod tests {
             ])
             .collect();
         let names: Vec<&str> = pairs.iter().map(|p| p.1).collect();
-        let m = map_labels(&l, &[], &names, &BTreeMap::new());
+        let m = map_labels(&l, &[], &[], &names, &BTreeMap::new());
         for (label, model) in pairs {
             let got = m
                 .mapped

@@ -209,6 +209,8 @@ pub struct ConditioningReport {
 pub struct Trajectories {
     /// C3D labels, in file order.
     pub labels: Vec<String>,
+    /// POINT:DESCRIPTIONS, parallel to `labels` (empty strings where the file has none).
+    pub descriptions: Vec<String>,
     /// Frame rate (Hz).
     pub rate: f64,
     /// Number of the first frame.
@@ -861,6 +863,9 @@ pub fn condition_segments(
     };
     let traj = Trajectories {
         labels: p.labels.clone(),
+        descriptions: (0..p.labels.len())
+            .map(|i| p.descriptions.get(i).cloned().unwrap_or_default())
+            .collect(),
         rate,
         first_frame: p.first_frame,
         frames,

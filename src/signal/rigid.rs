@@ -815,6 +815,7 @@ mod floor_tests {
         }
         Trajectories {
             labels: (0..n).map(|i| format!("M{i}")).collect(),
+            descriptions: vec![String::new(); n],
             rate: 100.0,
             first_frame: 1,
             frames,

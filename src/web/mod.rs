@@ -174,6 +174,7 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
     // outputs (angles, moments, segment axes: most of its points) are left out.
     let in_file = crate::signal::mapping::map_labels(
         &c3d.points.labels,
+        &c3d.points.descriptions,
         &c3d.subject.label_prefixes,
         &names,
         &Default::default(),
