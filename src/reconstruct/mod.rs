@@ -1644,8 +1644,9 @@ fn simulate(
             })
             .collect();
         warnings.push(format!(
-            "at the start no marker on {} is seen yet: posed as where the markers first appear instead of as in the static pose, and held there until they do",
-            groups.join("; ")
+            "at the start no marker on {} is seen yet: posed as where the markers first appear instead of as in the static pose, held still, then carried over up to {:.1} s before it to how they move there",
+            groups.join("; "),
+            APPEARANCE_LEAD_S
         ));
     }
     // The joint task's reference: the start's pose, with the unseen segments' from where
