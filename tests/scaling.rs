@@ -187,6 +187,51 @@ fn mass_and_height_come_from_the_user_or_the_markers() {
     assert!(s.warnings.iter().any(|w| w.contains("75 kg is assumed")));
 }
 
+/// Without head markers (a lower-body set) the height comes from the legs: hip centre to
+/// knee and ankle markers in de Leva's proportion. The shared static trials of known height
+/// (pig_static 1.505 m, cp_static 1.61 m), their head markers hidden and the file's height
+/// dropped, come within 10 % (1.628 m, +8 %: her legs are long for her height, her file's leg
+/// length 0.53 of it against cp's 0.51; and 1.627 m, +1 %), nearer than the 1.75 m assumed
+/// before (+16 %, +9 %); with the legs hidden too, 1.75 m is assumed.
+#[test]
+fn without_head_markers_the_height_comes_from_the_legs() {
+    for (file, truth) in [("pig_static.c3d", 1.505), ("cp_static.c3d", 1.61)] {
+        let (mut c, mut t) = load(file);
+        c.subject.height_m = None;
+        let n = t.count();
+        let hide = |t: &mut markerspace::signal::Trajectories, names: &[&str]| {
+            for name in names {
+                let i = c.points.index_of(name).unwrap();
+                for f in 0..t.frames {
+                    t.state[f * n + i] = markerspace::signal::SampleState::Missing;
+                }
+            }
+        };
+        hide(&mut t, &["LFHD", "RFHD", "LBHD", "RBHD"]);
+        let s = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default)).unwrap();
+        println!(
+            "{file}: {:.3} m from the legs, {truth} m measured",
+            s.height_m
+        );
+        assert_eq!(s.height_source, "legs", "{file}");
+        assert!(
+            (s.height_m / truth - 1.0).abs() < 0.10 && (s.height_m - truth).abs() < (1.75 - truth),
+            "{file}: {:.3} m from the legs against {truth}",
+            s.height_m
+        );
+        assert!(
+            s.warnings
+                .iter()
+                .any(|w| w.contains("m is estimated from the legs")),
+            "{:?}",
+            s.warnings
+        );
+        hide(&mut t, &["LANK", "RANK"]);
+        let s = scale_to_static(&c, &t, 0..t.frames, &opts(Variant::Default)).unwrap();
+        assert_eq!((s.height_source, s.height_m), ("default", 1.75), "{file}");
+    }
+}
+
 /// A second pass at the force platforms' mass rescales the first pass's model instead of
 /// scaling again: for both variants, that is the model scaling at that mass gives (masses and
 /// inertias to 1e-12 relative, centres of mass to rounding; the geometry, the markers and the

@@ -96,7 +96,8 @@ pub struct Scaled {
     pub mass_source: &'static str,
     /// Height (m).
     pub height_m: f64,
-    /// Where the height came from: `user`, `file`, `markers` or `default`.
+    /// Where the height came from: `user`, `file`, `markers` (head to floor), `legs` (the
+    /// legs' length in de Leva's proportions) or `default`.
     pub height_source: &'static str,
     /// The anthropometric table (segment masses, inertias, unmeasured lengths).
     pub sex: Sex,
@@ -1140,24 +1141,6 @@ fn scale(
         .filter_map(|n| get(n))
         .map(|p| p.dot(&up))
         .fold(f64::NAN, f64::min);
-    let (height_m, height_source) = match (opts.height_m, c3d.subject.height_m) {
-        (Some(h), _) => (h, "user"),
-        (None, Some(h)) => (h, "file"),
-        _ if head_top.is_finite() && floor.is_finite() => {
-            // Head markers sit about 8 cm below the vertex; heel and toe markers a marker
-            // radius above the floor.
-            ((head_top - floor) + 0.08 + marker_radius, "markers")
-        }
-        _ => {
-            warnings.push("no height given, in the file, or measurable from head and foot markers: 1.75 m is assumed".into());
-            (1.75, "default")
-        }
-    };
-    if !(0.5..2.6).contains(&height_m) || !(5.0..400.0).contains(&mass_kg) {
-        return Err(ScaleError(format!(
-            "height {height_m:.2} m and mass {mass_kg:.1} kg are not plausible for a person"
-        )));
-    }
     let (sex, sex_source) = match (opts.sex, c3d.subject.sex) {
         (Some(x), _) => (x, "user"),
         (None, Some(x)) => (x, "file"),
@@ -1169,6 +1152,50 @@ fn scale(
             (Sex::Male, "default")
         }
     };
+    // Without head markers (a lower-body set), the legs: each side's hip centre to its knee
+    // marker and on to its ankle marker, in de Leva's proportion of thigh and shank to
+    // stature (0.49 of it for men, 0.46 for women; people vary by a few per cent).
+    let from_legs = {
+        let legs: Vec<f64> = [("L", hjc_l), ("R", hjc_r)]
+            .iter()
+            .filter_map(|(sd, hjc)| {
+                let (k, a) = (get(&format!("{sd}KNE"))?, get(&format!("{sd}ANK"))?);
+                Some((k - hjc).norm() + (a - k).norm())
+            })
+            .collect();
+        let t = super::deleva::table(sex);
+        (!legs.is_empty())
+            .then(|| {
+                let leg = legs.iter().sum::<f64>() / legs.len() as f64;
+                leg / (t.thigh.length + t.shank.length) * t.stature
+            })
+            .filter(|h| (0.8..2.3).contains(h))
+    };
+    let (height_m, height_source) = match (opts.height_m, c3d.subject.height_m) {
+        (Some(h), _) => (h, "user"),
+        (None, Some(h)) => (h, "file"),
+        _ if head_top.is_finite() && floor.is_finite() => {
+            // Head markers sit about 8 cm below the vertex; heel and toe markers a marker
+            // radius above the floor.
+            ((head_top - floor) + 0.08 + marker_radius, "markers")
+        }
+        _ if from_legs.is_some() => {
+            let h = from_legs.unwrap_or(1.75);
+            warnings.push(format!(
+                "no height given, in the file, or measurable from head and foot markers: {h:.2} m is estimated from the legs (hip centre to knee and ankle markers, in de Leva's proportions; it scales the segments no marker measures: give --height to set it)"
+            ));
+            (h, "legs")
+        }
+        _ => {
+            warnings.push("no height given, in the file, or measurable from head and foot markers: 1.75 m is assumed".into());
+            (1.75, "default")
+        }
+    };
+    if !(0.5..2.6).contains(&height_m) || !(5.0..400.0).contains(&mass_kg) {
+        return Err(ScaleError(format!(
+            "height {height_m:.2} m and mass {mass_kg:.1} kg are not plausible for a person"
+        )));
+    }
     let mut dims = Dimensions::from_height(sex, height_m);
     let s = dims.scale;
 
