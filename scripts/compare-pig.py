@@ -1,6 +1,7 @@
 """Our hip, knee and ankle flexion next to Vicon Plug-in Gait's own angles in the same file,
 and our sagittal joint moments next to its moments.
-Usage: python scripts/compare-pig.py markerspace TRIAL.c3d STATIC.c3d [extra reconstruct args]
+Usage: python scripts/compare-pig.py markerspace TRIAL.c3d STATIC.c3d|- [extra reconstruct args]
+("-": no static trial, as for gait_pig_dec)
 Runs `markerspace reconstruct`, reads joint_angles.mot and joint_torques.sto, and the trial's
 PiG points (LHipAngles… / LHipMoment…, or LViconHipAngles…) via `markerspace markers --csv`
 (their X = flexion, deg; moments N·mm/kg), and prints per side the correlation r and, for
@@ -17,7 +18,8 @@ exe, trial, static = sys.argv[1:4]
 extra = sys.argv[4:]
 with tempfile.TemporaryDirectory() as tmp:
     tmp = Path(tmp)
-    subprocess.run([exe, "reconstruct", trial, "--static", static, "--out", str(tmp / "r"), *extra], check=True, capture_output=True)
+    with_static = [] if static == "-" else ["--static", static]
+    subprocess.run([exe, "reconstruct", trial, *with_static, "--out", str(tmp / "r"), *extra], check=True, capture_output=True)
     def table(name):
         lines = (tmp / "r" / name).read_text().splitlines()
         head = lines.index("endheader")
@@ -35,11 +37,17 @@ with tempfile.TemporaryDirectory() as tmp:
     rows = list(csv.reader(open(tmp / "m.csv")))
     header = rows[0]
 
+    def column(name):
+        """The header's index of `name`, or of `PREFIX:name` (gait_pig_dec's `A22:`)."""
+        for i, h in enumerate(header):
+            if h == name or h.endswith(":" + name):
+                return i
+        return None
+
     def pig(label):
         for cand in (label, label.replace("L", "LVicon", 1) if label.startswith("L") else label.replace("R", "RVicon", 1)):
-            col = f"{cand}_x"
-            if col in header:
-                i = header.index(col)
+            i = column(f"{cand}_x")
+            if i is not None:
                 return [float(r[i]) if r[i] else math.nan for r in rows[1:]]
         return None
 
@@ -76,10 +84,9 @@ with tempfile.TemporaryDirectory() as tmp:
                 label = f"{side.upper()}{pig_name}"
                 found = False
                 for cand in (label, label.replace(side.upper(), side.upper() + "Vicon", 1)):
-                    col = f"{cand}_{'xyz'[component]}"
-                    if o is None or col not in header:
+                    i = column(f"{cand}_{'xyz'[component]}")
+                    if o is None or i is None:
                         continue
-                    i = header.index(col)
                     p = [float(r[i]) if r[i] else math.nan for r in rows[1:]]
                     r, _, _ = stats([sign * x for x in o], p)
                     n = sum(1 for x in p if math.isfinite(x))
