@@ -2896,6 +2896,72 @@ fn only_the_markers_are_conditioned() {
     }
 }
 
+/// The issue's side-by-side with the clinical standard: our knee and hip flexion against Vicon
+/// Plug-in Gait's own angles stored in the same files (`LKneeAngles`, `LHipAngles`, …: their
+/// X is flexion; gait_pig_dec's labelled `A22:…`), per side, over the frames both have:
+/// knee |r| ≥ 0.95 and hip |r| ≥ 0.90 (`scripts/compare-pig.py` prints the same with the
+/// ankle and the RMS differences; README). Measured: knee 0.995–1.000, hip 0.998–0.999.
+#[test]
+fn knee_and_hip_flexion_correlate_with_plug_in_gait_s() {
+    for (trial, stat) in [
+        ("pig_gait.c3d", Some("pig_static.c3d")),
+        ("cp_gait.c3d", Some("cp_static.c3d")),
+        ("gait_pig_dec.c3d", None),
+    ] {
+        let t = common::read_shared_c3d(trial);
+        let st = stat.map(common::read_shared_c3d);
+        let r = run(&t, st.as_ref(), &Settings::default()).unwrap();
+        let (names, rows) = markerspace::export::joint_angles(&r);
+        let p = &t.points;
+        let find = |label: &str| {
+            (0..p.count()).find(|&i| {
+                let l = p.labels[i].as_str();
+                l == label || l.ends_with(&format!(":{label}"))
+            })
+        };
+        for (ours, theirs, bound) in [
+            ("knee_angle", "KneeAngles", 0.95),
+            ("hip_flexion", "HipAngles", 0.90),
+        ] {
+            for side in ["l", "r"] {
+                let k = names
+                    .iter()
+                    .position(|n| *n == format!("{ours}_{side}"))
+                    .unwrap();
+                let v = find(&format!("{}{theirs}", side.to_uppercase()))
+                    .unwrap_or_else(|| panic!("{trial}: no {theirs}"));
+                let pairs: Vec<(f64, f64)> = (0..r.time.len())
+                    .filter_map(|f| {
+                        let at = f + (r.first_frame - p.first_frame) as usize;
+                        let i = at * p.count() + v;
+                        let x = rows[f][k];
+                        (p.residual[i] >= 0.0 && x.is_finite()).then(|| (x, f64::from(p.xyz[i][0])))
+                    })
+                    .collect();
+                let n = pairs.len() as f64;
+                let (ma, mb) = (
+                    pairs.iter().map(|q| q.0).sum::<f64>() / n,
+                    pairs.iter().map(|q| q.1).sum::<f64>() / n,
+                );
+                let cov: f64 = pairs.iter().map(|q| (q.0 - ma) * (q.1 - mb)).sum();
+                let va: f64 = pairs.iter().map(|q| (q.0 - ma).powi(2)).sum();
+                let vb: f64 = pairs.iter().map(|q| (q.1 - mb).powi(2)).sum();
+                let corr = cov / (va * vb).sqrt();
+                println!(
+                    "{trial} {ours}_{side}: r = {corr:.3} over {} frames",
+                    pairs.len()
+                );
+                assert!(
+                    pairs.len() > 100,
+                    "{trial} {ours}_{side}: {} frames",
+                    pairs.len()
+                );
+                assert!(corr.abs() >= bound, "{trial} {ours}_{side}: r = {corr:.3}");
+            }
+        }
+    }
+}
+
 /// The shared gait trials' events give each foot's strides (from a foot strike to the same
 /// foot's next, with its foot off between), and over them our knee flexion has the clinical
 /// curve's shape, with its swing peak where Vicon Plug-in Gait's own knee angle (in the same
