@@ -1530,6 +1530,141 @@ fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them(
     );
 }
 
+/// The calibrated anatomical systems technique (CAST): the static trial has the landmarks
+/// and technical clusters (three markers on a plate on the sacrum, each thigh and each
+/// shank); the motion trial keeps the clusters, the feet's and the upper body's markers, its
+/// pelvis and leg landmarks taken off. The clusters are attached in the static pose to the
+/// segments nearest them, the root is posed from the sacral cluster by a rigid fit, and the
+/// legs are tracked by the clusters: every leg angle within 2° RMS of the truth, where
+/// without the clusters the legs have only their heel and toe markers.
+#[test]
+fn a_trial_without_landmarks_is_tracked_by_clusters_attached_in_the_static_pose() {
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::Model;
+    use nalgebra::Vector3;
+    let (s, trial, st) = synthetic(Motion::Gait, 0.0);
+    let truth = Model::build(&s.model).unwrap();
+    let local = |name: &str| {
+        let m = truth.marker(name).unwrap();
+        (truth.marker_body[m], truth.marker_pos[m])
+    };
+    // Each cluster: three points on a plate 4–5 cm about a marker of the segment, pushed
+    // 1 cm off the skin (its place in the body frame).
+    let mut clusters: Vec<(String, usize, Vector3<f64>)> = Vec::new();
+    let (b, l) = local("LPSI");
+    let (_, r) = local("RPSI");
+    let sacrum = (l + r) / 2.0 + Vector3::new(-0.01, 0.0, 0.0);
+    for (k, d) in [[0.0, -0.03, 0.0], [0.0, 0.01, 0.045], [0.0, 0.01, -0.04]]
+        .iter()
+        .enumerate()
+    {
+        clusters.push((format!("PV{}", k + 1), b, sacrum + Vector3::from(*d)));
+    }
+    for side in ["L", "R"] {
+        for (seg, at) in [("TH", "THI"), ("SK", "TIB")] {
+            let (b, p) = local(&format!("{side}{at}"));
+            let out = p.normalize() * 0.01;
+            for (k, d) in [[0.0, 0.05, 0.0], [0.04, -0.02, 0.0], [-0.04, -0.02, 0.0]]
+                .iter()
+                .enumerate()
+            {
+                clusters.push((
+                    format!("{side}{seg}{}", k + 1),
+                    b,
+                    p + out + Vector3::from(*d),
+                ));
+            }
+        }
+    }
+    let world = |data: &Data, b: usize, p: &Vector3<f64>| {
+        let w = data.xpos[b] + data.xrot[b] * p;
+        [0, 1, 2].map(|a| (w[a] * 1000.0) as f32)
+    };
+    let with_clusters = |c: &c3d::C3d, pose: &dyn Fn(usize) -> Data| {
+        let mut out = c.clone();
+        let poses: Vec<Data> = (0..c.points.frames).map(pose).collect();
+        for (name, b, p) in &clusters {
+            out.points = common::with_point(&out.points, name, |f| world(&poses[f], *b, p));
+        }
+        out
+    };
+    let (still, _) = common::truth_static_pose(&truth, &st);
+    let st = with_clusters(&st, &|_| still.clone());
+    let mut trial = with_clusters(&trial, &|f| {
+        let mut data = Data::new(&truth);
+        data.qpos.copy_from_slice(&s.truth.qpos[f]);
+        kinematics(&truth, &mut data);
+        data
+    });
+    let landmarks = [
+        "LASI", "RASI", "LPSI", "RPSI", "SACR", "LTHI", "RTHI", "LKNE", "RKNE", "LTIB", "RTIB",
+        "LANK", "RANK",
+    ];
+    let present: Vec<&str> = landmarks
+        .iter()
+        .copied()
+        .filter(|n| trial.points.index_of(n).is_some())
+        .collect();
+    let frames = trial.points.frames;
+    hide_points(&mut trial, &present, 0..frames);
+    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+    let note = note(
+        &r,
+        &format!(
+            "{} marker(s) of the static trial the model does not name",
+            clusters.len()
+        ),
+    );
+    for (name, b, _) in &clusters {
+        let body = &truth.body_name[*b];
+        assert!(
+            note.contains(&format!("{name} ({body},")),
+            "{name} on {body}: {note}"
+        );
+        assert!(
+            r.summary.markers.contains_key(name.as_str()),
+            "{name} not tracked"
+        );
+    }
+    let rmse = coordinate_rmse(&r, &s.truth);
+    let mut worst = ("", 0.0f64);
+    for (dof, e) in &rmse {
+        if ["hip_", "knee_angle", "ankle_angle"]
+            .iter()
+            .any(|p| dof.starts_with(p))
+        {
+            println!("{dof}: {e:.2}°");
+            if *e > worst.1 {
+                worst = (dof.as_str(), *e);
+            }
+        }
+    }
+    println!(
+        "markers {:.2} / {:.2} mm",
+        r.summary.rms_mm, r.summary.max_mm
+    );
+    assert!(worst.1 < 2.0, "{} {:.2}°", worst.0, worst.1);
+    assert!(r.summary.rms_mm < 3.0, "{}", r.summary.rms_mm);
+    // Without the clusters: the legs' heel and toe markers alone.
+    let off = Settings {
+        extra_markers: false,
+        ..Settings::default()
+    };
+    // (Today it diverges: the shanks swing free of the feet's two markers.)
+    match run(&trial, Some(&st), &off) {
+        Err(e) => println!("without the clusters: {e}"),
+        Ok(bare) => {
+            let worst_bare = coordinate_rmse(&bare, &s.truth)
+                .into_iter()
+                .filter(|(d, _)| d.starts_with("knee_angle") || d.starts_with("hip_flexion"))
+                .map(|(_, e)| e)
+                .fold(0.0f64, f64::max);
+            println!("without the clusters: {worst_bare:.1}°");
+            assert!(worst_bare > 5.0 * worst.1.max(0.1), "{worst_bare:.2}°");
+        }
+    }
+}
+
 /// A lab whose `LANK`/`RANK` sit on the medial malleoli and whose lateral malleoli are
 /// labelled LLMA/RLMA (a marker set seen in the shared files): the model's ANK marker is
 /// recognised as the medial one (nearer the midline than its pair), the ankle centre is put

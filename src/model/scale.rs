@@ -1924,12 +1924,50 @@ fn frame_root(
     f: usize,
 ) -> Option<(V3, UnitQuaternion<f64>)> {
     let n = traj.count();
-    root_pose_from_pelvis(|name| {
+    let seen = |m: usize| {
         markers
             .iter()
-            .find(|&&(m, p)| model.marker_name[m] == name && traj.is_valid(f, p))
+            .find(|&&(k, p)| k == m && traj.is_valid(f, p))
             .map(|&(_, p)| V3::from(traj.pos[f * n + p]))
-    })
+    };
+    root_pose_from_pelvis(|name| seen(model.marker(name)?))
+        .or_else(|| root_pose_from_root_markers(model, seen))
+}
+
+/// The root's pose from the markers on the root body by a rigid fit (their places on it, as
+/// the model has them, onto where `seen` has them measured; orthogonal Procrustes), for a
+/// frame where [`root_pose_from_pelvis`] lacks its landmarks (a trial tracked by a technical
+/// cluster on the pelvis, its landmarks taken off after the static trial). `None` with fewer
+/// than three seen or all of them near one line (their spread across it under 1 cm).
+pub fn root_pose_from_root_markers(
+    model: &Model,
+    seen: impl Fn(usize) -> Option<V3>,
+) -> Option<(V3, UnitQuaternion<f64>)> {
+    let pairs: Vec<(V3, V3)> = (0..model.marker_name.len())
+        .filter(|&m| model.marker_body[m] == 0)
+        .filter_map(|m| Some((model.marker_pos[m], seen(m)?)))
+        .collect();
+    if pairs.len() < 3 {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let cl = pairs.iter().fold(V3::zeros(), |a, p| a + p.0) / n;
+    let cw = pairs.iter().fold(V3::zeros(), |a, p| a + p.1) / n;
+    let local: Vec<V3> = pairs.iter().map(|p| p.0 - cl).collect();
+    let world: Vec<V3> = pairs.iter().map(|p| p.1 - cw).collect();
+    let spread = local
+        .iter()
+        .fold(Matrix3::zeros(), |a, l| a + l * l.transpose())
+        / n;
+    let mut e: Vec<f64> = spread.symmetric_eigenvalues().iter().copied().collect();
+    e.sort_by(|a, b| b.total_cmp(a));
+    if e[1].is_nan() || e[1] <= 1e-4 {
+        return None;
+    }
+    let r = procrustes(&local, &world);
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    let p = cw - r * cl;
+    (p.iter().all(|v| v.is_finite())).then_some((p, q))
 }
 
 /// Frames of `traj` where at least three quarters of `markers` are seen, `count` of them
@@ -2188,6 +2226,134 @@ pub fn attach_extra_markers(
             point: *p,
             body: model.body_name[b].clone(),
             spread_mm,
+        });
+    }
+    Ok((out, attached, left))
+}
+
+/// The static trial's points that the model does not name (technical clusters, kept on in
+/// the motion trial where its landmarks are taken off: the calibrated anatomical systems
+/// technique), attached to the segment nearest each in the static pose `pose` (the scaled
+/// model's, solved on the static's own markers `markers`, model marker and point). A static
+/// pose does not move, so [`attach_extra_markers`]' test of distances cannot tell segments
+/// apart; each point's mean position goes instead to the segment whose reach — the lines
+/// from its origin to its children's origins and to its markers — passes nearest, within
+/// [`ATTACH_REACH_M`], where the next segment's is at least twice as far and 2 cm farther
+/// (a point beside a joint is left out). Only bodies that carry one of `markers` compete,
+/// and a point goes only to a body `to[b]` allows (left out otherwise, "its own markers").
+/// `spread_mm` of each attachment is its distance to the segment (mm).
+pub fn attach_static_markers(
+    desc: &ModelDescription,
+    pose: &[f64],
+    traj: &Trajectories,
+    markers: &[(usize, usize)],
+    extras: &[(String, usize)],
+    to: &[bool],
+) -> Result<Attached, ScaleError> {
+    let model = Model::build(desc).map_err(|e| ScaleError(e.to_string()))?;
+    let mut out = desc.clone();
+    let (mut attached, mut left) = (Vec::new(), Vec::new());
+    if extras.is_empty() || pose.len() != model.nq {
+        return Ok((out, attached, left));
+    }
+    let mut data = Data::new(&model);
+    data.qpos.copy_from_slice(pose);
+    kinematics(&model, &mut data);
+    let mut carries = vec![false; model.nbody];
+    for &(m, _) in markers {
+        carries[model.marker_body[m]] = true;
+    }
+    let mut ends: Vec<Vec<V3>> = vec![Vec::new(); model.nbody];
+    for b in 0..model.nbody {
+        if let Some(p) = model.body_parent[b] {
+            ends[p].push(model.body_pos[b]);
+        }
+    }
+    for (m, &b) in model.marker_body.iter().enumerate() {
+        ends[b].push(model.marker_pos[m]);
+    }
+    let reach = |b: usize, r: &V3| -> f64 {
+        let mut d = r.norm();
+        for e in &ends[b] {
+            let len2 = e.norm_squared();
+            let s = if len2 > 0.0 {
+                (r.dot(e) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            d = d.min((r - e * s).norm());
+        }
+        d
+    };
+    let n = traj.count();
+    for (name, p) in extras {
+        if model.marker(name).is_some() || out.markers.iter().any(|m| m.name == *name) {
+            left.push((name.clone(), "the model has a marker of that name".into()));
+            continue;
+        }
+        let seen: Vec<V3> = (0..traj.frames)
+            .filter(|&f| traj.is_valid(f, *p))
+            .map(|f| V3::from(traj.pos[f * n + p]))
+            .collect();
+        if seen.is_empty() {
+            left.push((name.clone(), "not seen in the static trial".into()));
+            continue;
+        }
+        let mean = seen.iter().fold(V3::zeros(), |a, x| a + x) / seen.len() as f64;
+        let mut near: Vec<(f64, usize, V3)> = (0..model.nbody)
+            .filter(|&b| carries[b])
+            .map(|b| {
+                let local = data.xrot[b].transpose() * (mean - data.xpos[b]);
+                (reach(b, &local), b, local)
+            })
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let Some(&(d, b, local)) = near.first() else {
+            left.push((name.clone(), "no segment to attach it to".into()));
+            continue;
+        };
+        if d > ATTACH_REACH_M {
+            left.push((
+                name.clone(),
+                format!(
+                    "{:.0} mm from the nearest segment in the static pose",
+                    d * 1000.0
+                ),
+            ));
+            continue;
+        }
+        if !to.get(b).copied().unwrap_or(false) {
+            left.push((
+                name.clone(),
+                format!("{} is tracked by its own markers", model.body_name[b]),
+            ));
+            continue;
+        }
+        if let Some(&(d2, c, _)) = near.get(1) {
+            if d2 < 2.0 * d || d2 < d + 0.02 {
+                left.push((
+                    name.clone(),
+                    format!(
+                        "{} or {}: {:.0} and {:.0} mm from them in the static pose",
+                        model.body_name[b],
+                        model.body_name[c],
+                        d * 1000.0,
+                        d2 * 1000.0
+                    ),
+                ));
+                continue;
+            }
+        }
+        out.markers.push(super::MarkerDesc {
+            name: name.clone(),
+            body: model.body_name[b].clone(),
+            pos: [local.x, local.y, local.z],
+        });
+        attached.push(Attachment {
+            name: name.clone(),
+            point: *p,
+            body: model.body_name[b].clone(),
+            spread_mm: d * 1000.0,
         });
     }
     Ok((out, attached, left))

@@ -1093,7 +1093,7 @@ fn prepare(
         mapping: settings.mapping.clone(),
         spine: settings.spine,
     };
-    let (mut scaled, scaled_from) = match static_trial {
+    let (mut scaled, scaled_from, static_traj) = match static_trial {
         Some(st) => {
             let ToCondition {
                 points,
@@ -1138,7 +1138,7 @@ fn prepare(
             // start in motion, so only here).
             crate::model::scale::zero_at_static(&mut scaled)
                 .map_err(|e| input(format!("static trial: {e}")))?;
-            (scaled, "static")
+            (scaled, "static", Some((st, straj)))
         }
         None => {
             // Without a static trial the subject may already be moving: average only 50 ms
@@ -1163,12 +1163,107 @@ fn prepare(
                 )
                 .map_err(|e| input(e.to_string()))?,
                 "trial",
+                None,
             )
         }
     };
     warnings.extend(scaled.warnings.iter().cloned());
     let mut model = Model::build(&scaled.description).map_err(|e| input(e.to_string()))?;
     setup.scaling_ms = lap();
+    // A motion trial whose landmarks were taken off after the static trial (the calibrated
+    // anatomical systems technique): the static trial's points the model does not name
+    // that the motion trial has too (technical clusters) are attached to the segments
+    // nearest them in the static pose, where none of that segment's own markers is seen in
+    // the motion trial, and track it. Segments that keep their markers get their other
+    // points attached by their motion instead (below): a static pose cannot tell a marker
+    // from a point another program computed (Plug-in Gait's head and hand origins, HC,
+    // LHO, in cp_static).
+    if let (true, Some((st, straj))) = (settings.extra_markers, &static_traj) {
+        let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+        let in_static = map_labels(
+            &straj.labels,
+            &straj.descriptions,
+            &st.subject.label_prefixes,
+            &names,
+            &settings.mapping,
+        );
+        let in_trial = map_labels(
+            &traj.labels,
+            &traj.descriptions,
+            &trial.subject.label_prefixes,
+            &names,
+            &settings.mapping,
+        );
+        let static_markers: Vec<(usize, usize)> = in_static
+            .mapped
+            .iter()
+            .filter_map(|m| model.marker(&m.model).map(|i| (i, m.index)))
+            .collect();
+        // The segments whose markers in the static trial are none of them seen in this one.
+        let mut bare = vec![false; model.nbody];
+        for m in &in_static.mapped {
+            if let Some(k) = model.marker(&m.model) {
+                bare[model.marker_body[k]] = true;
+            }
+        }
+        for m in &in_static.mapped {
+            let seen = in_trial
+                .index_of(&m.model)
+                .is_some_and(|i| (0..traj.frames).any(|f| traj.is_valid(f, i)));
+            if let (true, Some(k)) = (seen, model.marker(&m.model)) {
+                bare[model.marker_body[k]] = false;
+            }
+        }
+        let trial_extras: Vec<String> = if bare.iter().any(|&b| b) {
+            extra_marker_candidates(trial, &traj, &in_trial)
+                .into_iter()
+                .map(|(n, _)| n)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let extras: Vec<(String, usize)> = extra_marker_candidates(st, straj, &in_static)
+            .into_iter()
+            .filter(|(n, _)| trial_extras.contains(n))
+            .collect();
+        if !extras.is_empty() {
+            let (desc, attached, left) = crate::model::scale::attach_static_markers(
+                &scaled.description,
+                &scaled.static_qpos,
+                straj,
+                &static_markers,
+                &extras,
+                &bare,
+            )
+            .map_err(|e| input(e.to_string()))?;
+            if !attached.is_empty() {
+                model = Model::build(&desc).map_err(|e| input(e.to_string()))?;
+                scaled.description = desc;
+                let list: Vec<String> = attached
+                    .iter()
+                    .map(|a| format!("{} ({}, {:.0} mm)", a.name, a.body, a.spread_mm))
+                    .collect();
+                warnings.push(format!(
+                    "{} marker(s) of the static trial the model does not name, in the trial too, were attached to the segments nearest them in the static pose (their distance to that segment): {}",
+                    attached.len(),
+                    list.join(", ")
+                ));
+                scaled.attached.extend(attached);
+            }
+            let left: Vec<&(String, String)> = left
+                .iter()
+                .filter(|(_, why)| !why.contains("its own markers"))
+                .collect();
+            if !left.is_empty() {
+                let list: Vec<String> =
+                    left.iter().map(|(n, why)| format!("{n} ({why})")).collect();
+                warnings.push(format!(
+                    "marker(s) of the static trial the model does not name were not attached in its pose: {}",
+                    list.join(", ")
+                ));
+            }
+        }
+    }
     let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
     let mapping = map_labels(
         &traj.labels,
@@ -1238,7 +1333,7 @@ fn prepare(
                     moving.join(", ")
                 ));
             }
-            scaled.attached = attached;
+            scaled.attached.extend(attached);
         }
     }
     setup.extra_markers_ms = lap();
@@ -1571,11 +1666,20 @@ fn simulate(
     data.gravity = Vector3::from(traj.gravity);
     let frame_targets = |f: usize| frame_targets(&tracked, &traj, f);
     data.qpos.copy_from_slice(&scaled.static_qpos);
+    // The root from the pelvis landmarks, else from a rigid fit of the markers on the pelvis
+    // (a cluster, in a trial whose landmarks were taken off).
     let pelvis_at = |f: usize| {
         root_pose_from_pelvis(|n| {
             let m = mapping.mapped.iter().find(|x| x.model == n)?;
             traj.is_valid(f, m.index)
                 .then(|| Vector3::from(traj.pos[f * n_pts + m.index]))
+        })
+        .or_else(|| {
+            crate::model::scale::root_pose_from_root_markers(&model, |m| {
+                let &(_, p, _) = tracked.iter().find(|t| t.0 == m)?;
+                traj.is_valid(f, p)
+                    .then(|| Vector3::from(traj.pos[f * n_pts + p]))
+            })
         })
     };
     if let Some((p, q)) = pelvis_at(first) {
