@@ -964,7 +964,7 @@ fn landmarks_hint(traj: &Trajectories, mapping: &Mapping, prefixes: &[String]) -
         && unmapped.iter().filter(|l| numbered(l)).count() * 10 >= unmapped.len() * 7
     {
         hint.push_str(
-            " They look like technical clusters, a segment code and a number: scaling needs anatomical landmarks (Plug-in Gait's or another set's pelvis, knee and ankle markers, in the trial or its static trial), and cluster-only marker sets are not supported yet.",
+            " They look like technical clusters, a segment code and a number: scaling needs anatomical landmarks (Plug-in Gait's or another set's pelvis, knee and ankle markers, in the trial or its static trial): a trial of clusters alone is tracked with a static trial that has the landmarks and the same clusters (--static; in the page, open both files together).",
         );
     }
     hint.push_str(" A landmark under another name can be mapped with --map LASI=<label> (in the page: the label overrides).");
