@@ -2093,26 +2093,8 @@ pub fn attach_extra_markers(
         }
     }
     // Each body's reach: its origin, its children's origins and its markers (body frame).
-    let mut ends: Vec<Vec<V3>> = children
-        .iter()
-        .map(|c| c.iter().map(|&b| model.body_pos[b]).collect())
-        .collect();
-    for (m, &b) in model.marker_body.iter().enumerate() {
-        ends[b].push(model.marker_pos[m]);
-    }
-    let reach = |b: usize, r: &V3| -> f64 {
-        let mut d = r.norm();
-        for e in &ends[b] {
-            let len2 = e.norm_squared();
-            let s = if len2 > 0.0 {
-                (r.dot(e) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            d = d.min((r - e * s).norm());
-        }
-        d
-    };
+    let reach = SegmentReach::of(&model);
+    let reach = |b: usize, r: &V3| reach.distance(b, r);
     for (name, p) in extras {
         if model.marker(name).is_some() || out.markers.iter().any(|m| m.name == *name) {
             left.push((name.clone(), "the model has a marker of that name".into()));
@@ -2231,6 +2213,42 @@ pub fn attach_extra_markers(
     Ok((out, attached, left))
 }
 
+/// Each body's reach, in its frame: the lines from its origin to its children's origins and
+/// to its markers.
+struct SegmentReach {
+    ends: Vec<Vec<V3>>,
+}
+
+impl SegmentReach {
+    fn of(model: &Model) -> SegmentReach {
+        let mut ends: Vec<Vec<V3>> = vec![Vec::new(); model.nbody];
+        for b in 0..model.nbody {
+            if let Some(p) = model.body_parent[b] {
+                ends[p].push(model.body_pos[b]);
+            }
+        }
+        for (m, &b) in model.marker_body.iter().enumerate() {
+            ends[b].push(model.marker_pos[m]);
+        }
+        SegmentReach { ends }
+    }
+
+    /// How far `r` (body `b`'s frame) lies from the body's reach (m).
+    fn distance(&self, b: usize, r: &V3) -> f64 {
+        let mut d = r.norm();
+        for e in &self.ends[b] {
+            let len2 = e.norm_squared();
+            let s = if len2 > 0.0 {
+                (r.dot(e) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            d = d.min((r - e * s).norm());
+        }
+        d
+    }
+}
+
 /// The static trial's points that the model does not name (technical clusters, kept on in
 /// the motion trial where its landmarks are taken off: the calibrated anatomical systems
 /// technique), attached to the segment nearest each in the static pose `pose` (the scaled
@@ -2263,28 +2281,8 @@ pub fn attach_static_markers(
     for &(m, _) in markers {
         carries[model.marker_body[m]] = true;
     }
-    let mut ends: Vec<Vec<V3>> = vec![Vec::new(); model.nbody];
-    for b in 0..model.nbody {
-        if let Some(p) = model.body_parent[b] {
-            ends[p].push(model.body_pos[b]);
-        }
-    }
-    for (m, &b) in model.marker_body.iter().enumerate() {
-        ends[b].push(model.marker_pos[m]);
-    }
-    let reach = |b: usize, r: &V3| -> f64 {
-        let mut d = r.norm();
-        for e in &ends[b] {
-            let len2 = e.norm_squared();
-            let s = if len2 > 0.0 {
-                (r.dot(e) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            d = d.min((r - e * s).norm());
-        }
-        d
-    };
+    let reach = SegmentReach::of(&model);
+    let reach = |b: usize, r: &V3| reach.distance(b, r);
     let n = traj.count();
     for (name, p) in extras {
         if model.marker(name).is_some() || out.markers.iter().any(|m| m.name == *name) {
