@@ -547,13 +547,24 @@ mod cli {
         if let (Some(x), Some(y)) = (&s.x_screen, &s.y_screen) {
             line(format!("screen axes: X_SCREEN {x}, Y_SCREEN {y}"));
         }
-        for (label, valid) in s.labels.iter().zip(&s.valid_frames) {
+        for (k, (label, valid)) in s.labels.iter().zip(&s.valid_frames).enumerate() {
             let gaps = if *valid < s.frames {
                 format!("  ({} invalid frames)", s.frames - valid)
             } else {
                 String::new()
             };
-            line(format!("  {label}{gaps}"));
+            // POINT:DESCRIPTIONS, which the mapping reads where a label names no marker.
+            let described = match c.points.descriptions.get(k).map(|d| d.trim()) {
+                Some(d)
+                    if d.chars().any(|c| c.is_alphanumeric())
+                        && d != label.trim()
+                        && !d.eq_ignore_ascii_case("unknown") =>
+                {
+                    format!("  \"{d}\"")
+                }
+                _ => String::new(),
+            };
+            line(format!("  {label}{described}{gaps}"));
         }
         line(format!(
             "analog: {} channels at {} Hz",

@@ -103,6 +103,27 @@ fn inspect_text_names_what_a_person_needs() {
     );
     assert!(text.contains("LFHD  (30 invalid frames)"), "{text}");
     assert!(text.contains("subject: BELT_C, 47.5 kg, 1.505 m"), "{text}");
+    // Each point's description beside its label (fp_type4's labels say little, its
+    // descriptions what the mapping reads); placeholders ("*", Plug-in Gait's "Unknown") not.
+    let out = markerspace(&["inspect", &shared("fp_type4.c3d")]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("\n  H  \"Sacrum\"  (51 invalid frames)"),
+        "{text}"
+    );
+    assert!(text.contains("\n  RF  \"Right thigh wand\"\n"), "{text}");
+    assert!(
+        text.contains("Plug-in Gait markers: 13 of 40 mapped"),
+        "{text}"
+    );
+    for file in ["s02_pc_real.c3d", "gait_pig_dec.c3d"] {
+        let out = markerspace(&["inspect", &shared(file)]);
+        let text = String::from_utf8(out.stdout).unwrap();
+        assert!(
+            !text.contains("\"*\"") && !text.contains("\"Unknown\""),
+            "{text}"
+        );
+    }
     // fp_type3's RASI misses one frame while the sacrum and both trochanters stay rigid with
     // it: the gap is filled from them, and the text says so (JSON: `filled_from_neighbours`).
     let out = markerspace(&["inspect", &shared("fp_type3.c3d")]);
