@@ -1169,7 +1169,7 @@ fn scale(
                 let leg = legs.iter().sum::<f64>() / legs.len() as f64;
                 leg / (t.thigh.length + t.shank.length) * t.stature
             })
-            .filter(|h| (0.8..2.3).contains(h))
+            .filter(|h| (0.5..2.5).contains(h))
     };
     let (height_m, height_source) = match (opts.height_m, c3d.subject.height_m) {
         (Some(h), _) => (h, "user"),
