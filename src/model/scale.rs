@@ -2198,19 +2198,41 @@ pub fn attach_extra_markers(
             ));
             continue;
         }
-        out.markers.push(super::MarkerDesc {
-            name: name.clone(),
-            body: model.body_name[b].clone(),
-            pos: [mean.x, mean.y, mean.z],
-        });
-        attached.push(Attachment {
-            name: name.clone(),
-            point: *p,
-            body: model.body_name[b].clone(),
+        attach(
+            &mut out,
+            &mut attached,
+            name,
+            *p,
+            &model.body_name[b],
+            mean,
             spread_mm,
-        });
+        );
     }
     Ok((out, attached, left))
+}
+
+/// Adds marker `name` (trajectory point `point`) to `out` on `body` at `pos` (body frame),
+/// and its attachment to `attached`.
+fn attach(
+    out: &mut ModelDescription,
+    attached: &mut Vec<Attachment>,
+    name: &str,
+    point: usize,
+    body: &str,
+    pos: V3,
+    spread_mm: f64,
+) {
+    out.markers.push(super::MarkerDesc {
+        name: name.to_string(),
+        body: body.to_string(),
+        pos: [pos.x, pos.y, pos.z],
+    });
+    attached.push(Attachment {
+        name: name.to_string(),
+        point,
+        body: body.to_string(),
+        spread_mm,
+    });
 }
 
 /// Each body's reach, in its frame: the lines from its origin to its children's origins and
@@ -2342,17 +2364,15 @@ pub fn attach_static_markers(
                 continue;
             }
         }
-        out.markers.push(super::MarkerDesc {
-            name: name.clone(),
-            body: model.body_name[b].clone(),
-            pos: [local.x, local.y, local.z],
-        });
-        attached.push(Attachment {
-            name: name.clone(),
-            point: *p,
-            body: model.body_name[b].clone(),
-            spread_mm: d * 1000.0,
-        });
+        attach(
+            &mut out,
+            &mut attached,
+            name,
+            *p,
+            &model.body_name[b],
+            local,
+            d * 1000.0,
+        );
     }
     Ok((out, attached, left))
 }
