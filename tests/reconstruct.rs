@@ -1530,26 +1530,19 @@ fn markers_the_model_does_not_name_are_attached_to_the_segments_that_carry_them(
     );
 }
 
-/// The calibrated anatomical systems technique (CAST): the static trial has the landmarks
-/// and technical clusters (three markers on a plate on the sacrum, each thigh and each
-/// shank); the motion trial keeps the clusters, the feet's and the upper body's markers, its
-/// pelvis and leg landmarks taken off. The clusters are attached in the static pose to the
-/// segments nearest them, the root is posed from the sacral cluster by a rigid fit, and the
-/// legs are tracked by the clusters: every leg angle within 2° RMS of the truth, where
-/// without the clusters the legs have only their heel and toe markers.
-#[test]
-fn a_trial_without_landmarks_is_tracked_by_clusters_attached_in_the_static_pose() {
-    use markerspace::dynamics::{kinematics, Data};
-    use markerspace::model::Model;
+/// Technical clusters on the synthetic model (name, body, place in the body frame): three
+/// points on a plate on the sacrum (`PV1`…), each thigh (`LTH1`…) and each shank (`LSK1`…),
+/// 4–5 cm about a marker of the segment and 1 cm off the skin, and with `feet` on each
+/// foot's dorsum (`LFT1`…) too.
+fn leg_clusters(
+    truth: &markerspace::model::Model,
+    feet: bool,
+) -> Vec<(String, usize, nalgebra::Vector3<f64>)> {
     use nalgebra::Vector3;
-    let (s, trial, st) = synthetic(Motion::Gait, 0.0);
-    let truth = Model::build(&s.model).unwrap();
     let local = |name: &str| {
         let m = truth.marker(name).unwrap();
         (truth.marker_body[m], truth.marker_pos[m])
     };
-    // Each cluster: three points on a plate 4–5 cm about a marker of the segment, pushed
-    // 1 cm off the skin (its place in the body frame).
     let mut clusters: Vec<(String, usize, Vector3<f64>)> = Vec::new();
     let (b, l) = local("LPSI");
     let (_, r) = local("RPSI");
@@ -1575,19 +1568,277 @@ fn a_trial_without_landmarks_is_tracked_by_clusters_attached_in_the_static_pose(
                 ));
             }
         }
-    }
-    let world = |data: &Data, b: usize, p: &Vector3<f64>| {
-        let w = data.xpos[b] + data.xrot[b] * p;
-        [0, 1, 2].map(|a| (w[a] * 1000.0) as f32)
-    };
-    let with_clusters = |c: &c3d::C3d, pose: &dyn Fn(usize) -> Data| {
-        let mut out = c.clone();
-        let poses: Vec<Data> = (0..c.points.frames).map(pose).collect();
-        for (name, b, p) in &clusters {
-            out.points = common::with_point(&out.points, name, |f| world(&poses[f], *b, p));
+        if feet {
+            // On the dorsum, between the heel and the toe marker, 5 cm up.
+            let (b, hee) = local(&format!("{side}HEE"));
+            let (_, toe) = local(&format!("{side}TOE"));
+            let mid = (hee + toe) / 2.0 + Vector3::new(0.0, 0.05, 0.0);
+            for (k, d) in [[0.04, 0.0, 0.0], [-0.02, 0.0, 0.03], [-0.02, 0.01, -0.03]]
+                .iter()
+                .enumerate()
+            {
+                clusters.push((format!("{side}FT{}", k + 1), b, mid + Vector3::from(*d)));
+            }
         }
-        out
+    }
+    clusters
+}
+
+/// `c` with the points of `clusters` added, each frame's placed by `pose` (mm), with
+/// Gaussian noise of `noise_mm` per coordinate (a fixed seed).
+fn add_clusters(
+    c: &c3d::C3d,
+    clusters: &[(String, usize, nalgebra::Vector3<f64>)],
+    pose: &dyn Fn(usize) -> markerspace::dynamics::Data,
+    noise_mm: f64,
+) -> c3d::C3d {
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
     };
+    let mut normal = move || {
+        let (u, v) = (uniform().max(1e-300), uniform());
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    };
+    let mut out = c.clone();
+    let poses: Vec<_> = (0..c.points.frames).map(pose).collect();
+    for (name, b, p) in clusters {
+        let at: Vec<[f32; 3]> = poses
+            .iter()
+            .map(|data| {
+                let w = data.xpos[*b] + data.xrot[*b] * p;
+                [0, 1, 2].map(|a| (w[a] * 1000.0 + noise_mm * normal()) as f32)
+            })
+            .collect();
+        out.points = common::with_point(&out.points, name, |f| at[f]);
+    }
+    out
+}
+
+/// A trial of technical clusters alone (pelvis, thighs, shanks, feet) and no static trial:
+/// the clusters' segments are told by their labels, the hips', knees' and ankles' centres
+/// found from their motion (SCoRE), and the model scaled to a static pose made of one of
+/// the trial's frames. The gait's hip separation is set from the height (its thighs barely
+/// abduct); the knee and hip flexion follow the truth's within the pelvis's unknown tilt.
+#[test]
+fn a_trial_of_clusters_alone_is_scaled_from_the_joint_centres_their_motion_gives() {
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::Model;
+    let (s, trial, _) = synthetic(Motion::Gait, 1.0);
+    let truth = Model::build(&s.model).unwrap();
+    let clusters = leg_clusters(&truth, true);
+    let with = add_clusters(
+        &trial,
+        &clusters,
+        &|f| {
+            let mut data = Data::new(&truth);
+            data.qpos.copy_from_slice(&s.truth.qpos[f]);
+            kinematics(&truth, &mut data);
+            data
+        },
+        1.0,
+    );
+    // Only the clusters: every landmark taken off.
+    let n0 = trial.points.labels.len();
+    let keep: Vec<usize> = (n0..with.points.labels.len()).collect();
+    let mut only = with.clone();
+    only.points = with.points.select(&keep);
+    let r = run(&only, None, &Settings::default()).unwrap();
+    let note = note(&r, "no landmarks and no static trial");
+    println!("{note}");
+    assert!(
+        note.contains(&format!("the {} cluster markers", clusters.len())),
+        "{note}"
+    );
+    assert_eq!(r.summary.scaled_from, "clusters");
+    for (name, b, _) in &clusters {
+        assert!(
+            r.summary.markers.contains_key(name.as_str()),
+            "{name} not tracked"
+        );
+        let body = &truth.body_name[*b];
+        let att = r
+            .summary
+            .warnings
+            .iter()
+            .any(|w| w.contains(&format!("{name} ({body},")));
+        assert!(
+            att,
+            "{name} not attached to {body}: {:?}",
+            r.summary.warnings
+        );
+    }
+    println!(
+        "markers {:.2} / {:.2} mm",
+        r.summary.rms_mm, r.summary.max_mm
+    );
+    // 1.03 / 10.2 mm, the largest at the trial's last frame (the low-pass's end: 5 mm three
+    // frames before it).
+    assert!(
+        r.summary.rms_mm < 2.0 && r.summary.max_mm < 12.0,
+        "{} {}",
+        r.summary.rms_mm,
+        r.summary.max_mm
+    );
+    // Each angle against the truth's: correlation, and RMS once their means agree.
+    use markerspace::export::{joint_angles, JointAngleRows};
+    let (names, ours) = joint_angles(&r);
+    let mut rows = JointAngleRows::new(r.trajectories.up);
+    let first = (r.summary.first_frame - only.points.first_frame) as usize;
+    let theirs: Vec<Vec<f64>> = s.truth.qpos[first..first + ours.len()]
+        .iter()
+        .map(|q| rows.next(&truth, q).to_vec())
+        .collect();
+    assert_eq!(rows.names(), &names[..]);
+    for (dof, bound) in [
+        ("knee_angle_l", 2.0),
+        ("knee_angle_r", 2.0),
+        ("hip_flexion_l", 2.0),
+        ("hip_flexion_r", 2.0),
+        ("ankle_angle_l", 3.0),
+        ("ankle_angle_r", 3.0),
+    ] {
+        let k = names.iter().position(|n| n == dof).unwrap();
+        let a: Vec<f64> = ours.iter().map(|row| row[k]).collect();
+        let b: Vec<f64> = theirs.iter().map(|row| row[k]).collect();
+        let (ma, mb) = (mean(&a), mean(&b));
+        let rms = (a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - ma - y + mb).powi(2))
+            .sum::<f64>()
+            / a.len() as f64)
+            .sqrt();
+        let corr = correlation(&a, &b);
+        println!(
+            "{dof}: r {corr:.4}, offset {:.2}°, {rms:.2}° RMS about it",
+            ma - mb
+        );
+        assert!(
+            corr > 0.99 && rms < bound,
+            "{dof}: r {corr}, {rms}°, offset {}",
+            ma - mb
+        );
+        // The knees' zero is the legs' geometry (the hip, knee and ankle centres); the hips'
+        // and ankles' depend on the pelvis's tilt and the feet's pose at the chosen frame
+        // (about 9° and up to 6° here).
+        if dof.starts_with("knee") {
+            assert!((ma - mb).abs() < 2.0, "{dof}: offset {}", ma - mb);
+        }
+    }
+}
+
+/// The shared trials of clusters alone (c3d.org's AMASS samples, eb015* and s02_*, no
+/// static trial): scaled from their clusters and tracked without divergence, each encoding
+/// of the same data (Intel, DEC, MIPS; int16 and float) to the same result, and each knee's
+/// flexion taking up the thigh and shank clusters' own relative rotation, measured from the
+/// knee's straightest frame (a knee axis found wrong would put it into the knee's other two
+/// rotations). eb015's left knee turns only 30° in all (a stiff knee), its right 53°.
+#[test]
+fn the_shared_trials_of_clusters_alone_are_scaled_from_their_clusters() {
+    use markerspace::export::joint_angles;
+    use markerspace::model::clusters::{cluster_poses, Clusters};
+    for (files, rms_bound) in [
+        (["eb015pi", "eb015si", "eb015vr"], 8.0),
+        (["s02_pc_int", "s02_sgi_real", "s02_dec_real"], 6.0),
+    ] {
+        let runs: Vec<_> = files
+            .iter()
+            .map(|f| {
+                let t = common::read_shared_c3d(&format!("{f}.c3d"));
+                run(&t, None, &Settings::default()).unwrap_or_else(|e| panic!("{f}: {e}"))
+            })
+            .collect();
+        for (f, r) in files.iter().zip(&runs) {
+            let sm = &r.summary;
+            println!(
+                "{f}: {:.2} / {:.2} mm, {} markers",
+                sm.rms_mm,
+                sm.max_mm,
+                sm.markers.len()
+            );
+            assert_eq!(sm.scaled_from, "clusters", "{f}");
+            assert!(sm.markers.len() >= 21, "{f}: {}", sm.markers.len());
+            assert!(sm.rms_mm < rms_bound, "{f}: {}", sm.rms_mm);
+            let n = note(r, "no landmarks and no static trial");
+            assert!(n.contains("set ") && n.contains(" mm apart"), "{n}");
+            let (a, b) = (&runs[0].summary, sm);
+            assert!(
+                (a.rms_mm - b.rms_mm).abs() < 0.1,
+                "{f}: {} against {}",
+                b.rms_mm,
+                a.rms_mm
+            );
+        }
+        let r = &runs[0];
+        let (names, rows) = joint_angles(r);
+        let traj = &r.trajectories;
+        let cl = Clusters::of(&traj.labels, &[]);
+        for (s, dof) in ["knee_angle_l", "knee_angle_r"].iter().enumerate() {
+            let k = names.iter().position(|n| n == dof).unwrap();
+            let knee: Vec<f64> = rows.iter().map(|row| row[k]).collect();
+            let straightest = (0..knee.len())
+                .min_by(|&a, &b| knee[a].total_cmp(&knee[b]))
+                .unwrap();
+            let excursion = knee.iter().fold(f64::MIN, |m, &v| m.max(v)) - knee[straightest];
+            let th = cluster_poses(traj, &cl.thigh[s]).unwrap();
+            let sk = cluster_poses(traj, &cl.shank[s]).unwrap();
+            let rel = |f: usize| Some(th.pose[f]?.0.transpose() * sk.pose[f]?.0);
+            let Some(r0) = rel(straightest) else {
+                panic!("{dof}: clusters unseen at frame {straightest}")
+            };
+            let turned = (0..knee.len())
+                .filter_map(|f| rel(f))
+                .map(|m| {
+                    nalgebra::Rotation3::from_matrix_unchecked(m * r0.transpose())
+                        .angle()
+                        .to_degrees()
+                })
+                .fold(0.0f64, f64::max);
+            println!(
+                "{} {dof}: flexes {excursion:.1}°, the clusters turn {turned:.1}°",
+                files[0]
+            );
+            assert!(
+                (excursion - turned).abs() < 0.15 * turned + 3.0,
+                "{} {dof}: flexes {excursion:.1}°, the clusters turn {turned:.1}°",
+                files[0]
+            );
+        }
+    }
+}
+
+fn mean(x: &[f64]) -> f64 {
+    x.iter().sum::<f64>() / x.len() as f64
+}
+
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let (ma, mb) = (mean(a), mean(b));
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+    cov / (va * vb).sqrt()
+}
+
+/// The calibrated anatomical systems technique (CAST): the static trial has the landmarks
+/// and technical clusters (three markers on a plate on the sacrum, each thigh and each
+/// shank); the motion trial keeps the clusters, the feet's and the upper body's markers, its
+/// pelvis and leg landmarks taken off. The clusters are attached in the static pose to the
+/// segments nearest them, the root is posed from the sacral cluster by a rigid fit, and the
+/// legs are tracked by the clusters: every leg angle within 2° RMS of the truth, where
+/// without the clusters the legs have only their heel and toe markers.
+#[test]
+fn a_trial_without_landmarks_is_tracked_by_clusters_attached_in_the_static_pose() {
+    use markerspace::dynamics::{kinematics, Data};
+    use markerspace::model::Model;
+    let (s, trial, st) = synthetic(Motion::Gait, 0.0);
+    let truth = Model::build(&s.model).unwrap();
+    let clusters = leg_clusters(&truth, false);
+    let with_clusters =
+        |c: &c3d::C3d, pose: &dyn Fn(usize) -> Data| add_clusters(c, &clusters, pose, 0.0);
     let (still, _) = common::truth_static_pose(&truth, &st);
     let st = with_clusters(&st, &|_| still.clone());
     let mut trial = with_clusters(&trial, &|f| {

@@ -9,6 +9,7 @@
 //! and qvel ω in the child frame; a hinge one angle (rad). Every joint sits at its child body's
 //! origin, and body frames are parallel to their parent's when all joints are at zero.
 
+pub mod clusters;
 pub mod default;
 pub mod deleva;
 pub mod mjcf;

@@ -964,7 +964,7 @@ fn landmarks_hint(traj: &Trajectories, mapping: &Mapping, prefixes: &[String]) -
         && unmapped.iter().filter(|l| numbered(l)).count() * 10 >= unmapped.len() * 7
     {
         hint.push_str(
-            " They look like technical clusters, a segment code and a number: scaling needs anatomical landmarks (Plug-in Gait's or another set's pelvis, knee and ankle markers, in the trial or its static trial): a trial of clusters alone is tracked with a static trial that has the landmarks and the same clusters (--static; in the page, open both files together).",
+            " They look like technical clusters, a segment code and a number: scaling needs anatomical landmarks (Plug-in Gait's or another set's pelvis, knee and ankle markers, in the trial or its static trial), or clusters whose codes name their segments (PV pelvis, TH thigh, SK shank, FT foot, after a side letter: PV1, LTH2, RSK3, LFT1), whose motion gives the joint centres; a trial of clusters alone is also tracked with a static trial that has the landmarks and the same clusters (--static; in the page, open both files together).",
         );
     }
     hint.push_str(" A landmark under another name can be mapped with --map LASI=<label> (in the page: the label overrides).");
@@ -2281,7 +2281,9 @@ impl SegmentReach {
 /// [`ATTACH_REACH_M`], where the next segment's is at least twice as far and 2 cm farther
 /// (a point beside a joint is left out). Only bodies that carry one of `markers` compete,
 /// and a point goes only to a body `to[b]` allows (left out otherwise, "its own markers").
-/// `spread_mm` of each attachment is its distance to the segment (mm).
+/// A point `named` gives a body (a cluster told by its label, [`super::clusters`]) goes to
+/// that body, nearest or not. `spread_mm` of each attachment is its distance to the segment
+/// (mm).
 pub fn attach_static_markers(
     desc: &ModelDescription,
     pose: &[f64],
@@ -2289,6 +2291,7 @@ pub fn attach_static_markers(
     markers: &[(usize, usize)],
     extras: &[(String, usize)],
     to: &[bool],
+    named: &[(String, &str)],
 ) -> Result<Attached, ScaleError> {
     let model = Model::build(desc).map_err(|e| ScaleError(e.to_string()))?;
     let mut out = desc.clone();
@@ -2320,6 +2323,24 @@ pub fn attach_static_markers(
             continue;
         }
         let mean = seen.iter().fold(V3::zeros(), |a, x| a + x) / seen.len() as f64;
+        let told = named
+            .iter()
+            .find(|(n, _)| n == name)
+            .and_then(|(_, b)| model.body(b));
+        if let Some(b) = told {
+            let local = data.xrot[b].transpose() * (mean - data.xpos[b]);
+            let d = reach(b, &local);
+            attach(
+                &mut out,
+                &mut attached,
+                name,
+                *p,
+                &model.body_name[b],
+                local,
+                d * 1000.0,
+            );
+            continue;
+        }
         let mut near: Vec<(f64, usize, V3)> = (0..model.nbody)
             .filter(|&b| carries[b])
             .map(|b| {

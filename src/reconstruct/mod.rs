@@ -496,7 +496,8 @@ pub struct Summary {
     pub sex: Sex,
     /// See `sex`.
     pub sex_source: &'static str,
-    /// Where the scaling came from: `static` or `trial`.
+    /// Where the scaling came from: `static`, `trial`, or `clusters` (a static pose made of
+    /// the trial's clusters, [`crate::model::clusters::virtual_static`]).
     pub scaled_from: &'static str,
     /// The marker placement refined on this trial (`None` when turned off).
     pub placement_refinement: Option<Refinement>,
@@ -1093,6 +1094,31 @@ fn prepare(
         mapping: settings.mapping.clone(),
         spine: settings.spine,
     };
+    // A trial of technical clusters alone, with no static trial and no landmarks: a static
+    // pose made of one of its frames, with landmarks placed about the joint centres the
+    // clusters' motion gives (`model::clusters`).
+    let from_clusters = match static_trial {
+        None if clusters_stand_in(trial, &traj, settings) => {
+            let v = crate::model::clusters::virtual_static(
+                trial,
+                &traj,
+                settings.height_m.or(trial.subject.height_m),
+            ).map_err(|e| {
+                input(format!(
+                    "the trial has no landmarks to scale the model (LASI, RASI, knee and ankle markers) and no static trial, and its clusters could not stand in for them: {e}. A static trial with the landmarks and the same clusters would track it (--static; in the page, open both files together)"
+                ))
+            })?;
+            warnings.push(v.note.clone());
+            Some(v)
+        }
+        _ => None,
+    };
+    let static_trial = static_trial.or(from_clusters.as_ref().map(|v| &v.c3d));
+    let static_name = if from_clusters.is_some() {
+        "the clusters' static pose"
+    } else {
+        "static trial"
+    };
     let (mut scaled, scaled_from, static_traj) = match static_trial {
         Some(st) => {
             let ToCondition {
@@ -1100,7 +1126,7 @@ fn prepare(
                 warnings: swaps,
                 ..
             } = points_to_condition(st, settings)?;
-            warnings.extend(swaps.into_iter().map(|w| format!("static trial: {w}")));
+            warnings.extend(swaps.into_iter().map(|w| format!("{static_name}: {w}")));
             // A static trial has no bursts: its markers keep their cut-offs (the
             // time-varying low-pass would only cost time).
             let mut static_spec = ConditionSpec::default();
@@ -1108,7 +1134,7 @@ fn prepare(
                 f.time_varying = false;
             }
             let (straj, _) = condition_points(&points, &st.subject.label_prefixes, &static_spec)
-                .map_err(|e| input(format!("static trial: {e}")))?;
+                .map_err(|e| input(format!("{static_name}: {e}")))?;
             // The subject's mass and height as the static trial's file gives them, else as
             // the motion trial's (a lab may store them with the trial only).
             let subject = crate::c3d::Subject {
@@ -1133,12 +1159,20 @@ fn prepare(
                 &opts,
                 (trial, &traj),
             )
-            .map_err(|e| input(format!("static trial: {e}")))?;
+            .map_err(|e| input(format!("{static_name}: {e}")))?;
             // The standing foot is the subtalar's zero (a trial without a static one may
             // start in motion, so only here).
             crate::model::scale::zero_at_static(&mut scaled)
-                .map_err(|e| input(format!("static trial: {e}")))?;
-            (scaled, "static", Some((st, straj)))
+                .map_err(|e| input(format!("{static_name}: {e}")))?;
+            (
+                scaled,
+                if from_clusters.is_some() {
+                    "clusters"
+                } else {
+                    "static"
+                },
+                Some((st, straj)),
+            )
         }
         None => {
             // Without a static trial the subject may already be moving: average only 50 ms
@@ -1234,6 +1268,7 @@ fn prepare(
                 &static_markers,
                 &extras,
                 &bare,
+                from_clusters.as_ref().map_or(&[][..], |v| &v.bodies[..]),
             )
             .map_err(|e| input(e.to_string()))?;
             if !attached.is_empty() {
@@ -3199,6 +3234,33 @@ fn checked_points<'a>(
 
 /// The first window of `frames` frames in which the most valid samples of all points are
 /// seen: where a trial without a static trial is scaled.
+/// Whether a trial without a static one is scaled from its clusters: its labels map no
+/// LASI or RASI that is ever seen, and they name a pelvis cluster and both thighs'
+/// ([`crate::model::clusters::Clusters::usable`]).
+fn clusters_stand_in(trial: &C3d, traj: &Trajectories, settings: &Settings) -> bool {
+    let generic = crate::model::default::generic(settings.variant, &Default::default());
+    let Ok(model) = Model::build(&generic) else {
+        return false;
+    };
+    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+    let mapping = map_labels(
+        &traj.labels,
+        &traj.descriptions,
+        &trial.subject.label_prefixes,
+        &names,
+        &settings.mapping,
+    );
+    let seen = |n: &str| {
+        mapping
+            .index_of(n)
+            .is_some_and(|i| (0..traj.frames).any(|f| traj.is_valid(f, i)))
+    };
+    !(seen("LASI") && seen("RASI"))
+        && settings.extra_markers
+        && crate::model::clusters::Clusters::of(&traj.labels, &trial.subject.label_prefixes)
+            .usable()
+}
+
 fn scaling_window(traj: &Trajectories, frames: usize) -> usize {
     let n = traj.count();
     let seen: Vec<usize> = (0..traj.frames)
