@@ -1791,7 +1791,7 @@ fn the_shared_trials_of_clusters_alone_are_scaled_from_their_clusters() {
                 panic!("{dof}: clusters unseen at frame {straightest}")
             };
             let turned = (0..knee.len())
-                .filter_map(|f| rel(f))
+                .filter_map(rel)
                 .map(|m| {
                     nalgebra::Rotation3::from_matrix_unchecked(m * r0.transpose())
                         .angle()
