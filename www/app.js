@@ -303,7 +303,7 @@ function showTrial() {
     if (k.startsWith('warnings')) dd.title = i.warnings.join('\n');
     dl.append(dt, dd);
   }
-  $('static-name').textContent = st ? `static: ${st.name}` : 'no static trial (scaled to the first 50 ms)';
+  $('static-name').textContent = st ? `static: ${st.name}` : 'no static trial (scaled to its first 50 ms, or to a pose made from its clusters)';
   $('swap').hidden = state.c3d.length !== 2;
   showSession();
   document.getElementById('mass').placeholder = i.mass_kg ? `${i.mass_kg.toFixed(1)} (file)` : 'from file';
@@ -642,6 +642,9 @@ function showResults(res) {
   $('summary-max-mm').textContent = fmt(s.max_mm, 1);
   $('summary-over').textContent = `${s.frames_over_20mm} / ${s.frames_over_40mm}`;
   $('summary-speed').textContent = s.realtime_factor ? `${s.realtime_factor.toFixed(1)}× real time` : '';
+  // A trial of clusters alone was scaled to a pose its clusters' motion gave, not to its
+  // first frames.
+  if (s.scaled_from === 'clusters') $('static-name').textContent = 'no static trial: scaled to a static pose made from its clusters (joint centres from their motion; see the notes)';
   // Ground reactions applied (saved results from before they were recorded have none).
   const contacts = s.ground_reactions || [];
   const residual = s.root_residual?.force_rms_percent_weight;

@@ -333,6 +333,22 @@ describe('the browser app', () => {
     await page.close();
   });
 
+  test('a trial of clusters alone, without a static trial, is scaled from its clusters', { timeout: 180_000, skip: !existsSync(`${shared}/eb015pi.c3d`) && 'no ../shared/c3d' }, async () => {
+    const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
+    await page.evaluate(() => window.markerspace.ready());
+    await page.getByTestId('file-input').setInputFiles([`${shared}/eb015pi.c3d`]);
+    const rms = await summaryRms(page);
+    assert.ok(rms > 0 && rms < 10, `RMS ${rms} mm`);
+    const texts = await page.getByTestId('run-warnings').locator('li').allTextContents();
+    assert.ok(texts.some((t) => /^no landmarks and no static trial: the 26 cluster markers were told by their labels/.test(t)), texts.join(' | '));
+    const rows = await markerRows(page);
+    assert.equal(rows.length, 26, rows.map((r) => r[0]).join());
+    assert.match(await page.getByTestId('static-name').textContent(), /scaled to a static pose made from its clusters/);
+    await page.screenshot({ path: `${shots}/app-clusters-alone.png` });
+    assert.deepEqual(problems, []);
+    await page.close();
+  });
+
   // The native CLI that `npm test` builds before these tests (cargo test), for a synthetic
   // gait with a hidden shank.
   const cli = `${root}target/debug/markerspace`;
