@@ -3143,7 +3143,7 @@ fn a_foot_seen_only_after_the_start_is_posed_as_where_it_appears() {
 /// off by the shank's instead: README "Not yet met".
 #[test]
 fn a_foot_appearing_in_swing_arrives_moving_with_its_markers() {
-    let (s, mut trial, st) = synthetic(Motion::Gait, 0.0);
+    let (s, trial, st) = synthetic(Motion::Gait, 0.0);
     let names = ["RHEE", "RTOE"];
     let n = trial.points.labels.len();
     let toe = trial
@@ -3167,23 +3167,29 @@ fn a_foot_appearing_in_swing_arrives_moving_with_its_markers() {
         .unwrap();
     // The file's coordinates are in mm.
     let v_late = speed(late) as f64 * s.truth.rate / 1000.0;
-    hide_points(&mut trial, &names, 0..late);
-    let r = run(&trial, Some(&st), &Settings::default()).unwrap();
-    note(&r, "at the start no marker on");
-    for name in names {
-        let m = r.model.marker_name.iter().position(|x| x == name).unwrap();
-        let t = r.tracked.iter().position(|t| t.0 == m).unwrap();
-        let e: Vec<f64> = (late..late + 12).map(|f| r.errors[f][t]).collect();
-        let worst = e.iter().fold(0.0f64, |a, &b| a.max(b));
-        println!(
-            "{name} appears at frame {late} moving {v_late:.2} m/s: {:.1} mm at worst after",
-            1e3 * worst
-        );
-        assert!(
-            worst < 0.0015,
-            "{name}: {:.1} mm after it appears",
-            1e3 * worst
-        );
+    // Both at once, and the toe a frame after the heel.
+    for stagger in [0, 1] {
+        let mut trial = trial.clone();
+        hide_points(&mut trial, &names[..1], 0..late);
+        hide_points(&mut trial, &names[1..], 0..late + stagger);
+        let r = run(&trial, Some(&st), &Settings::default()).unwrap();
+        note(&r, "at the start no marker on");
+        for name in names {
+            let m = r.model.marker_name.iter().position(|x| x == name).unwrap();
+            let t = r.tracked.iter().position(|t| t.0 == m).unwrap();
+            let from = late + stagger;
+            let e: Vec<f64> = (from..from + 12).map(|f| r.errors[f][t]).collect();
+            let worst = e.iter().fold(0.0f64, |a, &b| a.max(b));
+            println!(
+                "{name} appears at frame {late} (+{stagger}) moving {v_late:.2} m/s: {:.1} mm at worst after",
+                1e3 * worst
+            );
+            assert!(
+                worst < 0.0015,
+                "{name} (+{stagger}): {:.1} mm after it appears",
+                1e3 * worst
+            );
+        }
     }
 }
 

@@ -2525,7 +2525,18 @@ fn pose_unseen_at_start(
         let qg = data.qpos.clone();
         let mut vg = vec![0.0; model.nv];
         if unseen.iter().any(|u| u.1 == g) && g + 1 < traj.frames {
-            solve_pose(model, data, &frame_targets(tracked, traj, g + 1), 100, 1e-6);
+            // The velocity from the markers seen at both frames: one appearing at the next
+            // would read as a jump (s02's right foot cluster appears a marker a frame: its
+            // RFT1 was 64 mm off three frames after the foot appeared, 23 mm now).
+            let both: Vec<Target> = frame_targets(tracked, traj, g + 1)
+                .into_iter()
+                .filter(|t| {
+                    tracked
+                        .iter()
+                        .any(|&(m, p, _)| m == t.marker && traj.is_valid(g, p))
+                })
+                .collect();
+            solve_pose(model, data, &both, 100, 1e-6);
             crate::control::configuration_difference(model, &data.qpos, &qg, &mut vg);
             vg.iter_mut().for_each(|v| *v *= traj.rate);
             if !vg.iter().all(|v| v.is_finite()) {
