@@ -1741,9 +1741,12 @@ fn a_trial_of_clusters_alone_is_scaled_from_the_joint_centres_their_motion_gives
 fn the_shared_trials_of_clusters_alone_are_scaled_from_their_clusters() {
     use markerspace::export::joint_angles;
     use markerspace::model::clusters::{cluster_poses, Clusters};
-    for (files, rms_bound) in [
-        (["eb015pi", "eb015si", "eb015vr"], 8.0),
-        (["s02_pc_int", "s02_sgi_real", "s02_dec_real"], 6.0),
+    // eb015's max is its pelvis cluster's PV3 (72.9 mm): that cluster is 7.0 mm RMS from
+    // rigid (30 mm and more at worst), and at PV3's worst frame the model's best pose is as
+    // far off (summary.json's rigid_floor and worst_frame).
+    for (files, rms_bound, max_bound) in [
+        (["eb015pi", "eb015si", "eb015vr"], 8.0, 80.0),
+        (["s02_pc_int", "s02_sgi_real", "s02_dec_real"], 5.0, 25.0),
     ] {
         let runs: Vec<_> = files
             .iter()
@@ -1763,6 +1766,7 @@ fn the_shared_trials_of_clusters_alone_are_scaled_from_their_clusters() {
             assert_eq!(sm.scaled_from, "clusters", "{f}");
             assert!(sm.markers.len() >= 21, "{f}: {}", sm.markers.len());
             assert!(sm.rms_mm < rms_bound, "{f}: {}", sm.rms_mm);
+            assert!(sm.max_mm < max_bound, "{f}: {}", sm.max_mm);
             let n = note(r, "no landmarks and no static trial");
             assert!(n.contains("set ") && n.contains(" mm apart"), "{n}");
             let (a, b) = (&runs[0].summary, sm);
