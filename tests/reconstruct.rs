@@ -1777,6 +1777,17 @@ fn the_shared_trials_of_clusters_alone_are_scaled_from_their_clusters() {
                 a.rms_mm
             );
         }
+        // Given a static trial of clusters alone (here, another of the same files), it is set
+        // aside and said.
+        let t = common::read_shared_c3d(&format!("{}.c3d", files[0]));
+        let st = common::read_shared_c3d(&format!("{}.c3d", files[1]));
+        let with_static = run(&t, Some(&st), &Settings::default()).unwrap();
+        note(
+            &with_static,
+            "the static trial has no pelvis landmarks (LASI, RASI) either",
+        );
+        assert_eq!(with_static.summary.scaled_from, "clusters");
+        assert!((with_static.summary.rms_mm - runs[0].summary.rms_mm).abs() < 1e-9);
         let r = &runs[0];
         let (names, rows) = joint_angles(r);
         let traj = &r.trajectories;

@@ -1097,6 +1097,8 @@ fn prepare(
     // A trial of technical clusters alone, with no static trial and no landmarks: a static
     // pose made of one of its frames, with landmarks placed about the joint centres the
     // clusters' motion gives (`model::clusters`).
+    // A static trial of clusters alone adds nothing to them: it is set aside, and said.
+    let bare_static = static_trial.is_some_and(|st| !has_pelvis_landmarks(st, settings));
     let from_clusters = match static_trial {
         None if clusters_stand_in(trial, &traj, settings) => {
             let v = crate::model::clusters::virtual_static(
@@ -1111,9 +1113,34 @@ fn prepare(
             warnings.push(v.note.clone());
             Some(v)
         }
+        Some(_) if bare_static && clusters_stand_in(trial, &traj, settings) => {
+            let v = crate::model::clusters::virtual_static(
+                trial,
+                &traj,
+                settings.height_m.or(trial.subject.height_m),
+            )
+            .map_err(|e| {
+                input(format!(
+                    "neither the trial nor its static trial has landmarks to scale the model (LASI, RASI, knee and ankle markers), and the trial's clusters could not stand in for them: {e}"
+                ))
+            })?;
+            warnings.push(
+                "the static trial has no pelvis landmarks (LASI, RASI) either: it is not used, and the trial's clusters scale the model (next note)"
+                    .into(),
+            );
+            warnings.push(
+                v.note
+                    .replacen("no landmarks and no static trial", "no landmarks", 1),
+            );
+            Some(v)
+        }
         _ => None,
     };
-    let static_trial = static_trial.or(from_clusters.as_ref().map(|v| &v.c3d));
+    let static_trial = if from_clusters.is_some() {
+        from_clusters.as_ref().map(|v| &v.c3d)
+    } else {
+        static_trial
+    };
     let static_name = if from_clusters.is_some() {
         "the clusters' static pose"
     } else {
@@ -3248,6 +3275,28 @@ fn checked_points<'a>(
 /// Whether a trial without a static one is scaled from its clusters: its labels map no
 /// LASI or RASI that is ever seen, and they name a pelvis cluster and both thighs'
 /// ([`crate::model::clusters::Clusters::usable`]).
+/// Whether `c3d`'s labels map LASI and RASI (with the settings' overrides) to points with a
+/// valid sample.
+fn has_pelvis_landmarks(c3d: &C3d, settings: &Settings) -> bool {
+    let generic = crate::model::default::generic(settings.variant, &Default::default());
+    let Ok(model) = Model::build(&generic) else {
+        return true;
+    };
+    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
+    let mapping = map_labels(
+        &c3d.points.labels,
+        &c3d.points.descriptions,
+        &c3d.subject.label_prefixes,
+        &names,
+        &settings.mapping,
+    );
+    ["LASI", "RASI"].iter().all(|n| {
+        mapping
+            .index_of(n)
+            .is_some_and(|i| c3d.points.valid_frames(i) > 0)
+    })
+}
+
 fn clusters_stand_in(trial: &C3d, traj: &Trajectories, settings: &Settings) -> bool {
     let generic = crate::model::default::generic(settings.variant, &Default::default());
     let Ok(model) = Model::build(&generic) else {
