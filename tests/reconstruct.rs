@@ -1630,6 +1630,24 @@ fn a_trial_of_clusters_alone_is_scaled_from_the_joint_centres_their_motion_gives
     let (s, trial, _) = synthetic(Motion::Gait, 1.0);
     let truth = Model::build(&s.model).unwrap();
     let clusters = leg_clusters(&truth, true);
+    // Standing still, the clusters' noise (1 mm) would place the joint centres anywhere: the
+    // run stops, naming the thigh that turns too little.
+    let (_, _, st) = synthetic(Motion::Gait, 0.0);
+    let (still, _) = common::truth_static_pose(&truth, &st);
+    let standing = add_clusters(&st, &clusters, &|_| still.clone(), 1.0);
+    let n0 = st.points.labels.len();
+    let mut only = standing.clone();
+    only.points = standing
+        .points
+        .select(&(n0..standing.points.labels.len()).collect::<Vec<_>>());
+    let e = run(&only, None, &Settings::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("clusters could not stand in for them: the left thigh turns at most")
+            && e.contains("too little to find its hip centre"),
+        "{e}"
+    );
     let with = add_clusters(
         &trial,
         &clusters,

@@ -238,6 +238,9 @@ pub struct JointCentre {
     /// The smallest of the motion's determined directions, relative to the largest (how
     /// well the motion pins the centre down; small: the segments barely turned).
     pub conditioning: f64,
+    /// How far the child turns from its orientation (relative to the parent) at the frame
+    /// solved at, at most over the trial (deg).
+    pub turn_deg: f64,
 }
 
 impl JointCentre {
@@ -350,32 +353,42 @@ pub fn score_centre(
         parent,
         child,
         rms_mm: (sq / count.max(1) as f64).sqrt() * 1000.0,
-        axis: rotation_axis(p, c, f0),
+        axis: rotation_axis(p, c, f0).map(|(a, _)| a),
         conditioning,
+        turn_deg: rotation_axis(p, c, f0).map_or(0.0, |(_, t)| t),
     })
 }
 
 /// The axis the child cluster turns about most, relative to the parent (in the parent's
 /// frame): the principal direction of the rotation vectors taking the relative orientation
 /// at `f0` to each frame's. A knee's is its flexion axis, an ankle's its plantar- and
-/// dorsiflexion's. `None` where they barely turn.
-pub fn rotation_axis(p: &ClusterPoses, c: &ClusterPoses, f0: usize) -> Option<V3> {
+/// dorsiflexion's. With it, the largest of those rotations (deg). `None` where they barely
+/// turn.
+pub fn rotation_axis(p: &ClusterPoses, c: &ClusterPoses, f0: usize) -> Option<(V3, f64)> {
     let (rp0, _) = p.pose.get(f0).copied().flatten()?;
     let (rc0, _) = c.pose.get(f0).copied().flatten()?;
     let rel0 = rp0.transpose() * rc0;
     let mut s = Matrix3::<f64>::zeros();
+    let mut most = 0.0f64;
     for (a, b) in p.pose.iter().zip(&c.pose) {
         if let (Some((rp, _)), Some((rc, _))) = (a, b) {
             let turn =
                 nalgebra::Rotation3::from_matrix_unchecked(rp.transpose() * rc * rel0.transpose());
             let w = turn.scaled_axis();
+            most = most.max(w.norm());
             s += w * w.transpose();
         }
     }
     let eig = SymmetricEigen::new(s);
     let k = eig.eigenvalues.imax();
-    (eig.eigenvalues[k] > 1e-6).then(|| eig.eigenvectors.column(k).into_owned())
+    (eig.eigenvalues[k] > 1e-6)
+        .then(|| (eig.eigenvectors.column(k).into_owned(), most.to_degrees()))
 }
+
+/// A joint whose child cluster turns less than this far (deg) from its orientation at the
+/// solved frame, relative to the parent, is not found from the motion (a still trial's
+/// noise would place it anywhere; a walking hip turns 30–45°, an ankle 20–30°).
+pub const MIN_TURN_DEG: f64 = 10.0;
 
 /// A static trial made from the clusters' motion ([`virtual_static`]), and what it took.
 #[derive(Debug, Clone)]
@@ -474,13 +487,15 @@ pub fn virtual_static(
                 f0,
                 prior,
                 Some((lateral, h[s].dot(&lateral))),
-            );
+            )
+            .filter(|j| j.turn_deg >= MIN_TURN_DEG);
             let (Some(k), Some(ft)) = (knee[s], &foot[s]) else {
                 continue;
             };
             let kc = k.at(&thigh[s], sk, f0).unwrap_or(h[s]);
             let prior = (centroid(sk, f0).unwrap_or(kc) + centroid(ft, f0).unwrap_or(kc)) / 2.0;
-            ankle[s] = score_centre(sk, ft, f0, prior, Some((lateral, kc.dot(&lateral))));
+            ankle[s] = score_centre(sk, ft, f0, prior, Some((lateral, kc.dot(&lateral))))
+                .filter(|j| j.turn_deg >= MIN_TURN_DEG);
         }
         (knee, ankle)
     };
@@ -490,9 +505,16 @@ pub fn virtual_static(
             let tc = centroid(&thigh[s], f0).unwrap_or(pc);
             // A start part of the way from the sacrum to the thigh cluster.
             let prior = pc + (tc - pc) * 0.4;
-            score_centre(&pelvis, &thigh[s], f0, prior, fix).ok_or_else(|| {
+            let j = score_centre(&pelvis, &thigh[s], f0, prior, fix).ok_or_else(|| {
                 format!("the {} thigh turns too little about the pelvis (or too few frames see both) to find its hip centre", side[s])
-            })
+            })?;
+            if j.turn_deg < MIN_TURN_DEG {
+                return Err(format!(
+                    "the {} thigh turns at most {:.0}° about the pelvis over the trial: too little to find its hip centre from the motion (walking turns it 30–45°)",
+                    side[s], j.turn_deg
+                ));
+            }
+            Ok(j)
         };
         let mut hip = [hip_at(0, None)?, hip_at(1, None)?];
         let centre = |hip: &[JointCentre; 2]| {
@@ -661,6 +683,23 @@ pub fn virtual_static(
     if !knees.is_empty() {
         found.push(format!("knees {} mm", knees.join(" / ")));
     }
+    let missed: Vec<String> = (0..2)
+        .flat_map(|s| {
+            let knee =
+                (shank[s].is_some() && legs.knee[s].is_none()).then(|| format!("{} knee", side[s]));
+            let ankle = (foot[s].is_some() && legs.knee[s].is_some() && legs.ankle[s].is_none())
+                .then(|| format!("{} ankle", side[s]));
+            [knee, ankle].into_iter().flatten()
+        })
+        .collect();
+    let missed = if missed.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; the {} not found (turning under {MIN_TURN_DEG:.0}° or seen too little: those segments scaled from the height)",
+            missed.join(", ")
+        )
+    };
     if !ankles.is_empty() {
         found.push(format!("ankles {} mm", ankles.join(" / ")));
     }
@@ -708,7 +747,7 @@ pub fn virtual_static(
     let mut c3d = C3d::new(pts, Analog::none(traj.rate));
     c3d.subject = trial.subject.clone();
     let note = format!(
-        "no landmarks and no static trial: the {} cluster markers were told by their labels ({}), the hips', knees' and ankles' centres found from the clusters' motion (SCoRE; the two segments' estimates of each agree within {} RMS), and the model scaled to a static pose made of frame {} (the legs straightest){apart}, with the pelvis taken as level there (a Plug-in Gait pelvis tilts about 10° forward: hip flexion reads that much lower) and the feet's zero their pose there",
+        "no landmarks and no static trial: the {} cluster markers were told by their labels ({}), the hips', knees' and ankles' centres found from the clusters' motion (SCoRE; the two segments' estimates of each agree within {} RMS), and the model scaled to a static pose made of frame {} (the legs straightest){missed}{apart}, with the pelvis taken as level there (a Plug-in Gait pelvis tilts about 10° forward: hip flexion reads that much lower) and the feet's zero their pose there",
         bodies.len(),
         describe(&cl, &traj.labels),
         found.join(", "),
