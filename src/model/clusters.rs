@@ -727,7 +727,8 @@ pub fn virtual_static(
             }
         }
     }
-    let frames = ((0.2 * traj.rate).round() as usize).max(10);
+    // 0.2 s of the pose (10 to 100 frames, whatever the rate claims).
+    let frames = ((0.2 * traj.rate).round() as usize).clamp(10, 100);
     let labels: Vec<String> = points.iter().map(|(l, _)| l.clone()).collect();
     let one: Vec<[f32; 3]> = points
         .iter()
