@@ -349,13 +349,14 @@ pub fn score_centre(
             count += 1;
         }
     }
+    let turn = rotation_axis(p, c, f0);
     Some(JointCentre {
         parent,
         child,
         rms_mm: (sq / count.max(1) as f64).sqrt() * 1000.0,
-        axis: rotation_axis(p, c, f0).map(|(a, _)| a),
+        axis: turn.map(|(a, _)| a),
         conditioning,
-        turn_deg: rotation_axis(p, c, f0).map_or(0.0, |(_, t)| t),
+        turn_deg: turn.map_or(0.0, |(_, t)| t),
     })
 }
 
