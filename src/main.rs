@@ -690,6 +690,17 @@ mod cli {
                 map.mapped.len(),
                 mapping::PLUG_IN_GAIT.len()
             );
+            // A trial of clusters alone: what `reconstruct` will scale from.
+            let clusters = markerspace::model::clusters::Clusters::of(
+                &c.points.labels,
+                &c.subject.label_prefixes,
+            );
+            if map.index_of("LASI").is_none() && clusters.usable() {
+                println!(
+                    "technical clusters: {} (no pelvis landmarks: reconstruct scales the model from the clusters' motion)",
+                    markerspace::model::clusters::describe(&clusters, &c.points.labels)
+                );
+            }
             if let Some(text) = markerspace::signal::residual::describe_choices(&pairs) {
                 println!("residual analysis: {text} ({} points)", pairs.len());
             }

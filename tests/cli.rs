@@ -123,6 +123,12 @@ fn inspect_text_names_what_a_person_needs() {
             !text.contains("\"*\"") && !text.contains("\"Unknown\""),
             "{text}"
         );
+        // A trial of clusters alone says what the model will be scaled from.
+        assert_eq!(
+            text.contains("\ntechnical clusters: pelvis RPV1–RPV3, left thigh LTH1–LTH3,"),
+            file.starts_with("s02"),
+            "{text}"
+        );
     }
     // fp_type3's RASI misses one frame while the sacrum and both trochanters stay rigid with
     // it: the gap is filled from them, and the text says so (JSON: `filled_from_neighbours`).

@@ -763,8 +763,8 @@ pub fn virtual_static(
     })
 }
 
-/// `pelvis PV1–PV4, left thigh LTH1–LTH4, …`.
-fn describe(cl: &Clusters, labels: &[String]) -> String {
+/// `pelvis PV1–PV4, left thigh LTH1–LTH4, …` (`labels` the ones the clusters index).
+pub fn describe(cl: &Clusters, labels: &[String]) -> String {
     let span = |pts: &[usize]| match (pts.first(), pts.last()) {
         (Some(&a), Some(&b)) if a != b => format!("{}–{}", labels[a], labels[b]),
         (Some(&a), _) => labels[a].clone(),
