@@ -1305,11 +1305,19 @@ fn prepare(
                     .iter()
                     .map(|a| format!("{} ({}, {:.0} mm)", a.name, a.body, a.spread_mm))
                     .collect();
-                warnings.push(format!(
-                    "{} marker(s) of the static trial the model does not name, in the trial too, were attached to the segments nearest them in the static pose (their distance to that segment): {}",
-                    attached.len(),
-                    list.join(", ")
-                ));
+                warnings.push(if from_clusters.is_some() {
+                    format!(
+                        "{} cluster marker(s) were attached to the segments their labels name, where they sit in the static pose made from the clusters (their distance to that segment): {}",
+                        attached.len(),
+                        list.join(", ")
+                    )
+                } else {
+                    format!(
+                        "{} marker(s) of the static trial the model does not name, in the trial too, were attached to the segments nearest them in the static pose (their distance to that segment): {}",
+                        attached.len(),
+                        list.join(", ")
+                    )
+                });
                 scaled.attached.extend(attached);
             }
             let left: Vec<&(String, String)> = left
