@@ -2323,68 +2323,63 @@ pub fn attach_static_markers(
             continue;
         }
         let mean = seen.iter().fold(V3::zeros(), |a, x| a + x) / seen.len() as f64;
+        let local_in = |b: usize| data.xrot[b].transpose() * (mean - data.xpos[b]);
         let told = named
             .iter()
             .find(|(n, _)| n == name)
             .and_then(|(_, b)| model.body(b));
-        if let Some(b) = told {
-            let local = data.xrot[b].transpose() * (mean - data.xpos[b]);
-            let d = reach(b, &local);
-            attach(
-                &mut out,
-                &mut attached,
-                name,
-                *p,
-                &model.body_name[b],
-                local,
-                d * 1000.0,
-            );
-            continue;
-        }
-        let mut near: Vec<(f64, usize, V3)> = (0..model.nbody)
-            .filter(|&b| carries[b])
-            .map(|b| {
-                let local = data.xrot[b].transpose() * (mean - data.xpos[b]);
-                (reach(b, &local), b, local)
-            })
-            .collect();
-        near.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let Some(&(d, b, local)) = near.first() else {
-            left.push((name.clone(), "no segment to attach it to".into()));
-            continue;
-        };
-        if d > ATTACH_REACH_M {
-            left.push((
-                name.clone(),
-                format!(
+        // The segment named for it, or the nearest one, if that is clear.
+        let nearest = || -> Result<(f64, usize, V3), String> {
+            let mut near: Vec<(f64, usize, V3)> = (0..model.nbody)
+                .filter(|&b| carries[b])
+                .map(|b| {
+                    let local = local_in(b);
+                    (reach(b, &local), b, local)
+                })
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let Some(&(d, b, local)) = near.first() else {
+                return Err("no segment to attach it to".into());
+            };
+            if d > ATTACH_REACH_M {
+                return Err(format!(
                     "{:.0} mm from the nearest segment in the static pose",
                     d * 1000.0
-                ),
-            ));
-            continue;
-        }
-        if !to.get(b).copied().unwrap_or(false) {
-            left.push((
-                name.clone(),
-                format!("{} is tracked by its own markers", model.body_name[b]),
-            ));
-            continue;
-        }
-        if let Some(&(d2, c, _)) = near.get(1) {
-            if d2 < 2.0 * d || d2 < d + 0.02 {
-                left.push((
-                    name.clone(),
-                    format!(
+                ));
+            }
+            if !to.get(b).copied().unwrap_or(false) {
+                return Err(format!(
+                    "{} is tracked by its own markers",
+                    model.body_name[b]
+                ));
+            }
+            if let Some(&(d2, c, _)) = near.get(1) {
+                if d2 < 2.0 * d || d2 < d + 0.02 {
+                    return Err(format!(
                         "{} or {}: {:.0} and {:.0} mm from them in the static pose",
                         model.body_name[b],
                         model.body_name[c],
                         d * 1000.0,
                         d2 * 1000.0
-                    ),
-                ));
+                    ));
+                }
+            }
+            Ok((d, b, local))
+        };
+        let placed = match told {
+            Some(b) => {
+                let local = local_in(b);
+                Ok((reach(b, &local), b, local))
+            }
+            None => nearest(),
+        };
+        let (d, b, local) = match placed {
+            Ok(x) => x,
+            Err(why) => {
+                left.push((name.clone(), why));
                 continue;
             }
-        }
+        };
         attach(
             &mut out,
             &mut attached,

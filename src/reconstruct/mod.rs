@@ -1099,31 +1099,26 @@ fn prepare(
     // clusters' motion gives (`model::clusters`).
     // A static trial of clusters alone adds nothing to them: it is set aside, and said.
     let bare_static = static_trial.is_some_and(|st| !has_pelvis_landmarks(st, settings));
-    let from_clusters = match static_trial {
-        None if clusters_stand_in(trial, &traj, settings) => {
-            let v = crate::model::clusters::virtual_static(
-                trial,
-                &traj,
-                settings.height_m.or(trial.subject.height_m),
-            ).map_err(|e| {
-                input(format!(
-                    "the trial has no landmarks to scale the model (LASI, RASI, knee and ankle markers) and no static trial, and its clusters could not stand in for them: {e}. A static trial with the landmarks and the same clusters would track it (--static; in the page, open both files together)"
-                ))
-            })?;
-            warnings.push(v.note.clone());
-            Some(v)
-        }
-        Some(_) if bare_static && clusters_stand_in(trial, &traj, settings) => {
-            let v = crate::model::clusters::virtual_static(
-                trial,
-                &traj,
-                settings.height_m.or(trial.subject.height_m),
-            )
-            .map_err(|e| {
-                input(format!(
+    let from_clusters = if (static_trial.is_none() || bare_static)
+        && clusters_stand_in(trial, &traj, settings)
+    {
+        let v = crate::model::clusters::virtual_static(
+            trial,
+            &traj,
+            settings.height_m.or(trial.subject.height_m),
+        )
+        .map_err(|e| {
+            input(if bare_static {
+                format!(
                     "neither the trial nor its static trial has landmarks to scale the model (LASI, RASI, knee and ankle markers), and the trial's clusters could not stand in for them: {e}"
-                ))
-            })?;
+                )
+            } else {
+                format!(
+                    "the trial has no landmarks to scale the model (LASI, RASI, knee and ankle markers) and no static trial, and its clusters could not stand in for them: {e}. A static trial with the landmarks and the same clusters would track it (--static; in the page, open both files together)"
+                )
+            })
+        })?;
+        if bare_static {
             warnings.push(
                 "the static trial has no pelvis landmarks (LASI, RASI) either: it is not used, and the trial's clusters scale the model (next note)"
                     .into(),
@@ -1132,9 +1127,12 @@ fn prepare(
                 v.note
                     .replacen("no landmarks and no static trial", "no landmarks", 1),
             );
-            Some(v)
+        } else {
+            warnings.push(v.note.clone());
         }
-        _ => None,
+        Some(v)
+    } else {
+        None
     };
     let static_trial = if from_clusters.is_some() {
         from_clusters.as_ref().map(|v| &v.c3d)
