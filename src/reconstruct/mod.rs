@@ -1098,10 +1098,10 @@ fn prepare(
     // pose made of one of its frames, with landmarks placed about the joint centres the
     // clusters' motion gives (`model::clusters`).
     // A static trial of clusters alone adds nothing to them: it is set aside, and said.
-    let bare_static = static_trial.is_some_and(|st| !has_pelvis_landmarks(st, settings));
-    let from_clusters = if (static_trial.is_none() || bare_static)
-        && clusters_stand_in(trial, &traj, settings)
-    {
+    let stand_in = clusters_stand_in(trial, &traj, settings);
+    let bare_static =
+        stand_in && static_trial.is_some_and(|st| !has_pelvis_landmarks(st, settings));
+    let from_clusters = if stand_in && (static_trial.is_none() || bare_static) {
         let v = crate::model::clusters::virtual_static(
             trial,
             &traj,
@@ -3278,9 +3278,9 @@ fn checked_points<'a>(
 
 /// The first window of `frames` frames in which the most valid samples of all points are
 /// seen: where a trial without a static trial is scaled.
-/// Whether a trial without a static one is scaled from its clusters: its labels map no
-/// LASI or RASI that is ever seen, and they name a pelvis cluster and both thighs'
-/// ([`crate::model::clusters::Clusters::usable`]).
+/// Whether a trial without a static one is scaled from its clusters: its labels name a
+/// pelvis cluster and both thighs' ([`crate::model::clusters::Clusters::usable`]), and map
+/// no LASI or RASI that is ever seen.
 /// Whether `c3d`'s labels map LASI and RASI (with the settings' overrides) to points with a
 /// valid sample.
 fn has_pelvis_landmarks(c3d: &C3d, settings: &Settings) -> bool {
@@ -3304,6 +3304,12 @@ fn has_pelvis_landmarks(c3d: &C3d, settings: &Settings) -> bool {
 }
 
 fn clusters_stand_in(trial: &C3d, traj: &Trajectories, settings: &Settings) -> bool {
+    if !settings.extra_markers
+        || !crate::model::clusters::Clusters::of(&traj.labels, &trial.subject.label_prefixes)
+            .usable()
+    {
+        return false;
+    }
     let generic = crate::model::default::generic(settings.variant, &Default::default());
     let Ok(model) = Model::build(&generic) else {
         return false;
@@ -3322,9 +3328,6 @@ fn clusters_stand_in(trial: &C3d, traj: &Trajectories, settings: &Settings) -> b
             .is_some_and(|i| (0..traj.frames).any(|f| traj.is_valid(f, i)))
     };
     !(seen("LASI") && seen("RASI"))
-        && settings.extra_markers
-        && crate::model::clusters::Clusters::of(&traj.labels, &trial.subject.label_prefixes)
-            .usable()
 }
 
 fn scaling_window(traj: &Trajectories, frames: usize) -> usize {
