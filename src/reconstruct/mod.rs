@@ -3276,60 +3276,58 @@ fn checked_points<'a>(
     }
 }
 
-/// The first window of `frames` frames in which the most valid samples of all points are
-/// seen: where a trial without a static trial is scaled.
-/// Whether a trial without a static one is scaled from its clusters: its labels name a
-/// pelvis cluster and both thighs' ([`crate::model::clusters::Clusters::usable`]), and map
-/// no LASI or RASI that is ever seen.
 /// Whether `c3d`'s labels map LASI and RASI (with the settings' overrides) to points with a
 /// valid sample.
 fn has_pelvis_landmarks(c3d: &C3d, settings: &Settings) -> bool {
+    let p = &c3d.points;
+    pelvis_landmarks_seen(
+        &p.labels,
+        &p.descriptions,
+        &c3d.subject.label_prefixes,
+        settings,
+        |i| p.valid_frames(i) > 0,
+    )
+}
+
+/// Whether `labels` (with `descriptions`, `prefixes` and the settings' overrides) map LASI
+/// and RASI to points `seen` says have a valid sample (true where no model can be built to
+/// tell).
+fn pelvis_landmarks_seen(
+    labels: &[String],
+    descriptions: &[String],
+    prefixes: &[String],
+    settings: &Settings,
+    seen: impl Fn(usize) -> bool,
+) -> bool {
     let generic = crate::model::default::generic(settings.variant, &Default::default());
     let Ok(model) = Model::build(&generic) else {
         return true;
     };
     let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
-    let mapping = map_labels(
-        &c3d.points.labels,
-        &c3d.points.descriptions,
-        &c3d.subject.label_prefixes,
-        &names,
-        &settings.mapping,
-    );
-    ["LASI", "RASI"].iter().all(|n| {
-        mapping
-            .index_of(n)
-            .is_some_and(|i| c3d.points.valid_frames(i) > 0)
-    })
+    let mapping = map_labels(labels, descriptions, prefixes, &names, &settings.mapping);
+    ["LASI", "RASI"]
+        .iter()
+        .all(|n| mapping.index_of(n).is_some_and(&seen))
 }
 
+/// Whether a trial without a static one is scaled from its clusters: its labels name a
+/// pelvis cluster and both thighs' ([`crate::model::clusters::Clusters::usable`]), and map
+/// no LASI or RASI that is ever seen.
 fn clusters_stand_in(trial: &C3d, traj: &Trajectories, settings: &Settings) -> bool {
-    if !settings.extra_markers
-        || !crate::model::clusters::Clusters::of(&traj.labels, &trial.subject.label_prefixes)
+    settings.extra_markers
+        && crate::model::clusters::Clusters::of(&traj.labels, &trial.subject.label_prefixes)
             .usable()
-    {
-        return false;
-    }
-    let generic = crate::model::default::generic(settings.variant, &Default::default());
-    let Ok(model) = Model::build(&generic) else {
-        return false;
-    };
-    let names: Vec<&str> = model.marker_name.iter().map(String::as_str).collect();
-    let mapping = map_labels(
-        &traj.labels,
-        &traj.descriptions,
-        &trial.subject.label_prefixes,
-        &names,
-        &settings.mapping,
-    );
-    let seen = |n: &str| {
-        mapping
-            .index_of(n)
-            .is_some_and(|i| (0..traj.frames).any(|f| traj.is_valid(f, i)))
-    };
-    !(seen("LASI") && seen("RASI"))
+        && !pelvis_landmarks_seen(
+            &traj.labels,
+            &traj.descriptions,
+            &trial.subject.label_prefixes,
+            settings,
+            |i| (0..traj.frames).any(|f| traj.is_valid(f, i)),
+        )
 }
 
+/// The first window of `frames` frames in which the most valid samples of all points are
+/// seen: where a trial without a static trial is scaled.
 fn scaling_window(traj: &Trajectories, frames: usize) -> usize {
     let n = traj.count();
     let seen: Vec<usize> = (0..traj.frames)
