@@ -724,3 +724,46 @@ fn unobserved_ball_joints_are_held_and_the_fast_law_equals_the_dense_one() {
         }
     }
 }
+
+/// The error loop ë = −kp e − kv ė stepped as the simulation steps it (semi-implicit Euler:
+/// ė first, then e with the new ė) shrinks just below `Gains::stable_step` and grows just
+/// above it, for critically damped, over- and under-damped gains; the defaults' (2500,
+/// critically damped) is 16.6 ms, past one step per frame at 50 Hz.
+#[test]
+fn the_stable_step_is_where_the_stepped_error_loop_stops_shrinking() {
+    use markerspace::control::Gains;
+    let grows = |g: Gains, h: f64| {
+        let (mut e, mut v) = (1.0f64, 0.0f64);
+        for _ in 0..20_000 {
+            v += h * (-g.kp * e - g.kv * v);
+            e += h * v;
+            if e.is_nan() || e.abs() >= 1e3 {
+                return true;
+            }
+        }
+        e.abs() > 1e-3
+    };
+    for g in [
+        Gains::critical(2500.0),
+        Gains::critical(5.0),
+        Gains {
+            kp: 400.0,
+            kv: 40.0,
+        },
+        Gains {
+            kp: 2500.0,
+            kv: 20.0,
+        },
+        Gains {
+            kp: 100.0,
+            kv: 300.0,
+        },
+    ] {
+        let h = g.stable_step();
+        assert!(!grows(g, 0.99 * h), "{g:?}: {h} s");
+        assert!(grows(g, 1.01 * h), "{g:?}: {h} s");
+    }
+    let h = ControlSettings::default().stable_step();
+    assert!((h - 0.016569).abs() < 1e-5, "{h}");
+    assert!(h < 1.0 / 50.0);
+}

@@ -1759,12 +1759,27 @@ fn a_trial_of_clusters_alone_is_scaled_from_the_joint_centres_their_motion_gives
 fn the_shared_trials_of_clusters_alone_are_scaled_from_their_clusters() {
     use markerspace::export::joint_angles;
     use markerspace::model::clusters::{cluster_poses, Clusters};
-    // eb015's max is its pelvis cluster's PV3 (72.9 mm): that cluster is 7.0 mm RMS from
-    // rigid (30 mm and more at worst), and at PV3's worst frame the model's best pose is as
-    // far off (summary.json's rigid_floor and worst_frame).
-    for (files, rms_bound, max_bound) in [
-        (["eb015pi", "eb015si", "eb015vr"], 8.0, 80.0),
-        (["s02_pc_int", "s02_sgi_real", "s02_dec_real"], 5.0, 25.0),
+    // eb015 has markers that leave their clusters and come back: PV3 (its distance to PV1
+    // goes from 304 to 423 mm and back over frames 160–177), RSK1 (frames 139–167) and LFT3
+    // (frames 1–43, 21 mm from LFT1 where it is 68 mm after). Left in, PV3 made the max
+    // 72.9 mm; they are dropped, and named. s02's clusters keep every sample.
+    for (files, rms_bound, max_bound, off) in [
+        (
+            ["eb015pi", "eb015si", "eb015vr"],
+            10.0,
+            25.0,
+            &[
+                "PV3 frame(s)",
+                "RSK1 frame(s) 139–167",
+                "LFT3 frame(s) 1–43",
+            ][..],
+        ),
+        (
+            ["s02_pc_int", "s02_sgi_real", "s02_dec_real"],
+            5.0,
+            25.0,
+            &[][..],
+        ),
     ] {
         let runs: Vec<_> = files
             .iter()
@@ -1785,6 +1800,20 @@ fn the_shared_trials_of_clusters_alone_are_scaled_from_their_clusters() {
             assert!(sm.markers.len() >= 21, "{f}: {}", sm.markers.len());
             assert!(sm.rms_mm < rms_bound, "{f}: {}", sm.rms_mm);
             assert!(sm.max_mm < max_bound, "{f}: {}", sm.max_mm);
+            for m in sm.markers.values() {
+                assert!(m.rms_mm < 10.0 && m.max_mm < 25.0, "{f}: {m:?}");
+            }
+            let dropped = sm
+                .warnings
+                .iter()
+                .find(|w| w.starts_with("samples far from where their cluster's other markers"));
+            match dropped {
+                Some(w) => assert!(
+                    off.iter().all(|o| w.contains(o)) && !off.is_empty(),
+                    "{f}: {w}"
+                ),
+                None => assert!(off.is_empty(), "{f}: {:?}", sm.warnings),
+            }
             let n = note(r, "no landmarks and no static trial");
             assert!(n.contains("set ") && n.contains(" mm apart"), "{n}");
             let (a, b) = (&runs[0].summary, sm);
@@ -2355,6 +2384,75 @@ fn a_capture_at_a_low_rate_gets_a_ceiling_it_can_filter_at() {
         e.contains("below the Nyquist frequency, 15 Hz at 30 Hz"),
         "{e}"
     );
+}
+
+/// `trial` with every `k`-th frame kept, at `rate` Hz.
+fn every_kth_frame(trial: &c3d::C3d, k: usize, rate: f64) -> c3d::C3d {
+    fn pick<T: Copy>(v: &[T], keep: &[usize], n: usize) -> Vec<T> {
+        keep.iter()
+            .flat_map(|&f| v[f * n..(f + 1) * n].to_vec())
+            .collect()
+    }
+    let mut low = trial.clone();
+    let p = &mut low.points;
+    let n = p.labels.len();
+    let keep: Vec<usize> = (0..p.frames).step_by(k).collect();
+    if p.cameras.len() == p.frames * n {
+        p.cameras = pick(&p.cameras, &keep, n);
+    }
+    p.xyz = pick(&p.xyz, &keep, n);
+    p.residual = pick(&p.residual, &keep, n);
+    p.frames = keep.len();
+    p.rate = rate;
+    c3d::read(&c3d::write(&low).unwrap()).unwrap()
+}
+
+/// At 40 Hz a frame lasts 25 ms, past the 16.6 ms at which the default gains' loops stay
+/// stable when stepped once (`Gains::stable_step`): however slow the markers, each frame
+/// takes three steps (12.4 ms at most, `STABLE_SHARE`), and the gait is tracked. Fixed at
+/// one step per frame it diverges, and so it does at 60 Hz (16.7 ms), the error saying why.
+#[test]
+fn a_capture_at_a_low_rate_takes_steps_short_enough_to_stay_stable() {
+    use markerspace::reconstruct::STABLE_SHARE;
+    let (_, trial, st) = synthetic(Motion::Gait, 0.0);
+    let low = every_kth_frame(&trial, 3, 40.0);
+    let r = run(&low, Some(&st), &Settings::default()).unwrap();
+    let sm = &r.summary;
+    let stable = Settings::default().control.stable_step();
+    let least = (1.0 / (40.0 * STABLE_SHARE * stable)).ceil() as usize;
+    assert_eq!(least, 3);
+    println!(
+        "40 Hz gait: {:.2} / {:.2} mm, {} steps over {} frames",
+        sm.rms_mm, sm.max_mm, sm.step_cost.steps, sm.frames
+    );
+    assert!(
+        sm.step_cost.steps >= least * (sm.frames - 1),
+        "{}",
+        sm.step_cost.steps
+    );
+    assert!(
+        sm.rms_mm < 3.0 && sm.max_mm < 10.0,
+        "{} / {}",
+        sm.rms_mm,
+        sm.max_mm
+    );
+    assert!(!sm
+        .warnings
+        .iter()
+        .any(|w| w.contains("control step(s) per frame")));
+    let once = Settings {
+        substeps: Some(1),
+        ..Settings::default()
+    };
+    // Both diverge, and the error says why (had they not, the summary's warning would).
+    for (k, rate, step) in [(3, 40.0, "25.0"), (2, 60.0, "16.7")] {
+        let e = run(&every_kth_frame(&trial, k, rate), Some(&st), &once)
+            .unwrap_err()
+            .to_string();
+        let why =
+            format!("1 control step(s) per frame take {step} ms each, longer than the 16.6 ms");
+        assert!(e.contains("diverged") && e.contains(&why), "{e}");
+    }
 }
 
 /// A lower-body marker set (the synthetic gait with every marker above the pelvis removed,

@@ -77,6 +77,21 @@ impl Gains {
         }
     }
 
+    /// The longest step at which semi-implicit Euler (q̇ first, then q with the new q̇: the
+    /// simulation's integrator) keeps this loop, ė̈ = −kp e − kv ė, from growing: its
+    /// one-step matrix has determinant 1 − kv·h and trace 2 − kp·h² − kv·h, stable while
+    /// kv·h < 2 and kp·h² + 2 kv·h < 4 (s). Critically damped at kp = 2500 that is 16.6 ms,
+    /// a 60 Hz frame: one step per frame there is on the edge, at 50 Hz past it.
+    pub fn stable_step(&self) -> f64 {
+        let by_damping = if self.kv > 0.0 {
+            2.0 / self.kv
+        } else {
+            f64::INFINITY
+        };
+        let by_both = (-self.kv + (self.kv * self.kv + 4.0 * self.kp).sqrt()) / self.kp;
+        by_damping.min(by_both)
+    }
+
     /// Gains per level, comma-separated (`2500,1600,900:40`; the last is reused for deeper
     /// levels).
     pub fn parse_levels(text: &str) -> Result<Vec<Gains>, String> {
@@ -135,6 +150,20 @@ fn yes() -> bool {
 
 fn default_refresh_m() -> f64 {
     0.02
+}
+
+impl ControlSettings {
+    /// The longest stable step of all its loops ([`Gains::stable_step`]): the levels', the
+    /// posture's and, where it is on, the joint-limit task's (s).
+    pub fn stable_step(&self) -> f64 {
+        let limits = self.limit_margin.map(|_| self.limit_gains);
+        self.levels
+            .iter()
+            .chain(std::iter::once(&self.posture))
+            .chain(limits.as_ref())
+            .map(Gains::stable_step)
+            .fold(f64::INFINITY, f64::min)
+    }
 }
 
 impl Default for ControlSettings {

@@ -119,6 +119,17 @@ impl Clusters {
         })
     }
 
+    /// Every cluster of three or more points: what a rigid fit can check.
+    pub fn rigid_sets(&self) -> Vec<Vec<usize>> {
+        std::iter::once(&self.pelvis)
+            .chain(&self.thigh)
+            .chain(&self.shank)
+            .chain(&self.foot)
+            .filter(|c| c.len() >= 3)
+            .cloned()
+            .collect()
+    }
+
     /// Enough to scale a lower body: a pelvis and both thighs, three points each.
     pub fn usable(&self) -> bool {
         self.pelvis.len() >= 3 && self.thigh.iter().all(|t| t.len() >= 3)

@@ -29,7 +29,9 @@ const REFINE_PRIOR: f64 = 1.0;
 const REFINE_WARN_MM: f64 = 15.0;
 use crate::model::Model;
 use crate::signal::mapping::map_labels;
-use crate::signal::rigid::repair_by_segment_distances;
+use crate::signal::rigid::{
+    drop_samples_off_their_cluster, off_cluster_warnings, repair_by_segment_distances,
+};
 use crate::signal::{condition_points, condition_segments, ConditionSpec, Trajectories};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -888,6 +890,27 @@ pub struct FrameView<'a> {
 /// The most control steps per frame (`Settings::substeps` and the automatic count).
 pub const MAX_SUBSTEPS: usize = 64;
 
+/// A warning where `settings` fix the control steps per frame at a count whose step (at
+/// `rate` frames/s) is longer than the gains' loops stay stable at
+/// ([`crate::control::ControlSettings::stable_step`]).
+fn unstable_step(settings: &Settings, rate: f64) -> Option<String> {
+    let n = settings.substeps?;
+    let (step, stable) = (1.0 / (rate * n as f64), settings.control.stable_step());
+    (step > stable).then(|| {
+        format!(
+            "{n} control step(s) per frame take {:.1} ms each, longer than the {:.1} ms at which the gains' loops stay stable: the motion may oscillate frame against frame and grow (leave the count automatic, or raise it)",
+            step * 1000.0,
+            stable * 1000.0
+        )
+    })
+}
+
+/// The automatic step is at most this share of the longest at which the gains' loops stay
+/// stable ([`crate::control::ControlSettings::stable_step`]): a margin for the coupled,
+/// nonlinear loop the nominal one stands for. At the default gains, 12.4 ms: one step per
+/// frame at 100 Hz and above, two at 50 and 60 Hz.
+pub const STABLE_SHARE: f64 = 0.75;
+
 /// Platform-weighed masses outside this range (kg) are not used.
 const PLATFORM_MASS_RANGE: std::ops::Range<f64> = 20.0..250.0;
 /// A given mass that differs from the platforms' by more than this fraction is warned of.
@@ -1715,13 +1738,24 @@ fn simulate(
             .fold(0.0f64, f64::max)
     };
     let frame_speed: Vec<f64> = (0..traj.frames).map(speed).collect();
+    // However slow the markers, a step stays within STABLE_SHARE of the longest the gains'
+    // loops stay stable at: a 50 Hz trial's one step per frame (20 ms) made a still foot's
+    // ankle oscillate, frame against frame, growing.
+    let stable_substeps =
+        (1.0 / (traj.rate * STABLE_SHARE * settings.control.stable_step())).ceil();
+    let stable_substeps = if stable_substeps.is_finite() {
+        (stable_substeps as usize).clamp(1, MAX_SUBSTEPS)
+    } else {
+        1
+    };
     let substeps_of: Vec<usize> = (0..traj.frames)
         .map(|f| {
             let v = frame_speed[f].max(frame_speed[(f + 1).min(traj.frames - 1)]);
             settings
                 .substeps
                 .unwrap_or_else(|| {
-                    ((v / traj.rate) / (settings.max_step_mm / 1000.0)).ceil() as usize
+                    (((v / traj.rate) / (settings.max_step_mm / 1000.0)).ceil() as usize)
+                        .max(stable_substeps)
                 })
                 .clamp(1, MAX_SUBSTEPS)
         })
@@ -2069,6 +2103,10 @@ fn simulate(
                     if let Some(held) = held_at_limits(&model, &data.qpos, &settings.control) {
                         reason.push_str(&held);
                     }
+                    if let Some(w) = unstable_step(settings, traj.rate) {
+                        reason.push_str("; ");
+                        reason.push_str(&w);
+                    }
                     // When the state blew up, this frame's errors say nothing: name the
                     // markers that were worst at the frame before.
                     let errs = if bad_state && f > first {
@@ -2208,6 +2246,7 @@ fn simulate(
     );
     summary.mass_from_platforms = platform_mass;
     summary.unmeasured = unmeasured;
+    summary.warnings.extend(unstable_step(settings, traj.rate));
     let t_first = first as f64 / traj.rate;
     summary.events = cycles::trial_events(
         &trial.events,
@@ -3264,16 +3303,24 @@ fn checked_points<'a>(
         // Conditioning names the problem.
         return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
     };
-    if segments.is_empty() {
-        return Ok((Cow::Borrowed(&c3d.points), Vec::new()));
-    }
-    match repair_by_segment_distances(&c3d.points, to_m, segments) {
-        Some((points, report)) => {
-            let warnings = report.warnings(&points.labels, points.first_frame);
-            Ok((Cow::Owned(points), warnings))
+    let mut points = Cow::Borrowed(&c3d.points);
+    let mut warnings = Vec::new();
+    if !segments.is_empty() {
+        if let Some((repaired, report)) = repair_by_segment_distances(&points, to_m, segments) {
+            warnings = report.warnings(&repaired.labels, repaired.first_frame);
+            points = Cow::Owned(repaired);
         }
-        None => Ok((Cow::Borrowed(&c3d.points), Vec::new())),
     }
+    // Technical clusters, told by their labels, are rigid by design: a sample far off its
+    // cluster's shape is an artefact.
+    let clusters =
+        crate::model::clusters::Clusters::of(&points.labels, &c3d.subject.label_prefixes)
+            .rigid_sets();
+    if let Some((kept, off)) = drop_samples_off_their_cluster(&points, to_m, &clusters) {
+        warnings.extend(off_cluster_warnings(&off, &kept.labels, kept.first_frame));
+        points = Cow::Owned(kept);
+    }
+    Ok((points, warnings))
 }
 
 /// Whether `c3d`'s labels map LASI and RASI (with the settings' overrides) to points with a

@@ -535,6 +535,321 @@ pub fn rotation_toward(
 /// Steps of [`rotation_toward`] at most.
 const ROTATION_STEPS: usize = 50;
 
+/// A marker's departure from where its cluster's other markers put it, at and above which it
+/// is off its cluster (m), however rigid the cluster ([`drop_samples_off_their_cluster`]).
+pub const OFF_CLUSTER_M: f64 = 0.02;
+/// ... and at and above this many times the cluster's typical departure (the median over its
+/// markers and frames), so that a skin-mounted set that deforms by a centimetre or two
+/// keeps its samples.
+pub const OFF_CLUSTER_TYPICAL: f64 = 5.0;
+
+/// Samples dropped by [`drop_samples_off_their_cluster`], per point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OffCluster {
+    /// The point (file index).
+    pub point: usize,
+    /// Runs of frames dropped (0-based start, length).
+    pub runs: Vec<(usize, usize)>,
+    /// Its largest departure over them (m).
+    pub max_m: f64,
+    /// The departure at and above which its cluster's markers were dropped (m).
+    pub threshold_m: f64,
+}
+
+/// Warnings naming what [`drop_samples_off_their_cluster`] dropped (`first_frame`: the
+/// file's first frame number).
+pub fn off_cluster_warnings(
+    off: &[OffCluster],
+    labels: &[String],
+    first_frame: u32,
+) -> Vec<String> {
+    if off.is_empty() {
+        return Vec::new();
+    }
+    let frame = |s: usize| first_frame as usize + s;
+    let list: Vec<String> = off
+        .iter()
+        .map(|o| {
+            let runs: Vec<String> = o
+                .runs
+                .iter()
+                .map(|&(s, l)| match l {
+                    1 => format!("{}", frame(s)),
+                    _ => format!("{}–{}", frame(s), frame(s + l - 1)),
+                })
+                .collect();
+            format!(
+                "{} frame(s) {} (up to {:.0} mm off, threshold {:.0} mm)",
+                labels[o.point],
+                runs.join(", "),
+                o.max_m * 1000.0,
+                o.threshold_m * 1000.0
+            )
+        })
+        .collect();
+    vec![format!(
+        "samples far from where their cluster's other markers put them (the others keeping their shape: a ghost, a mislabel or a knocked marker) are left out: {}",
+        list.join("; ")
+    )]
+}
+
+type V3 = nalgebra::Vector3<f64>;
+
+/// How far `x` (a marker's sample) is from where the `mates` (their samples `at` and their
+/// places `shape_*` in the cluster's reference shape) put it, the marker's place being
+/// `own`: by the mates' rigid fit ([`procrustes`]) where three or more of them span a plane,
+/// else on the circle two of them leave it (its distance along their line and from it), or
+/// with one mate, how far its distance to it is from the shape's (a lower bound).
+fn departure(own: V3, x: V3, mates: &[(V3, V3)]) -> Option<f64> {
+    match mates {
+        [] => return None,
+        [(s, w)] => return Some(((x - w).norm() - (own - s).norm()).abs()),
+        _ => {}
+    }
+    if mates.len() >= 3 {
+        let cs = mates.iter().map(|m| m.0).sum::<V3>() / mates.len() as f64;
+        let cw = mates.iter().map(|m| m.1).sum::<V3>() / mates.len() as f64;
+        let s: Vec<V3> = mates.iter().map(|m| m.0 - cs).collect();
+        let w: Vec<V3> = mates.iter().map(|m| m.1 - cw).collect();
+        let mut cov = nalgebra::Matrix3::zeros();
+        for v in &s {
+            cov += v * v.transpose();
+        }
+        let mut spread = nalgebra::SymmetricEigen::new(cov).eigenvalues;
+        spread.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
+        if spread[1] >= 0.005f64.powi(2) {
+            let r = procrustes(&s, &w);
+            return Some((r * (own - cs) + cw - x).norm());
+        }
+    }
+    // The two mates farthest apart.
+    let (mut a, mut b, mut far) = (0, 1, -1.0);
+    for i in 0..mates.len() {
+        for j in i + 1..mates.len() {
+            let d = (mates[i].0 - mates[j].0).norm();
+            if d > far {
+                (a, b, far) = (i, j, d);
+            }
+        }
+    }
+    let line = |p: V3, q: V3, y: V3| -> Option<(f64, f64)> {
+        let u = (q - p).try_normalize(1e-9)?;
+        let along = (y - p).dot(&u);
+        Some((along, ((y - p) - along * u).norm()))
+    };
+    let (sa, sr) = line(mates[a].0, mates[b].0, own)?;
+    let (wa, wr) = line(mates[a].1, mates[b].1, x)?;
+    Some((wa - sa).hypot(wr - sr))
+}
+
+/// Samples of markers on rigid clusters (`clusters`: point indices of each, three or more)
+/// that are far from where the cluster's other markers put them while those keep their
+/// shape, made invalid (residual −1); `to_m` converts the file's units to metres.
+///
+/// [`repair_by_segment_distances`] finds jumps; a ghost or a mislabel that drifts away from
+/// its cluster over a few frames and back (eb015's PV3, 100 mm over 0.2 s) never jumps. Per
+/// cluster: the reference distances are each pair's median over the trial, the reference
+/// shape the frame whose distances are closest to them. Per frame the markers are peeled:
+/// the one whose removal leaves the others' distances closest to the reference is off when
+/// its departure from them ([`departure`]) is at and above the threshold and more than
+/// twice the others' own deviation; then the next, while three or more remain. The
+/// threshold is [`OFF_CLUSTER_M`] or [`OFF_CLUSTER_TYPICAL`] times the cluster's median
+/// departure (from a first pass at [`OFF_CLUSTER_M`]), the larger; each run dropped then
+/// widens while the marker stays at half the threshold or more (judged by its distance where
+/// only one other marker is seen), so that an excursion goes whole. `None` when nothing is
+/// dropped.
+pub fn drop_samples_off_their_cluster(
+    points: &Points,
+    to_m: f64,
+    clusters: &[Vec<usize>],
+) -> Option<(Points, Vec<OffCluster>)> {
+    let n = points.count();
+    let frames = points.frames;
+    let pos = |f: usize, i: usize| -> Option<V3> {
+        let k = f * n + i;
+        gaps::is_valid(points.xyz[k], points.residual[k])
+            .then(|| V3::from(points.xyz[k].map(|v| f64::from(v) * to_m)))
+    };
+    let mut dropped: Vec<OffCluster> = Vec::new();
+    for c in clusters {
+        let m = c.len();
+        if m < 3 || c.iter().any(|&i| i >= n) {
+            continue;
+        }
+        let x: Vec<Option<V3>> = (0..frames)
+            .flat_map(|f| c.iter().map(move |&i| (f, i)))
+            .map(|(f, i)| pos(f, i))
+            .collect();
+        let at = |f: usize, k: usize| x[f * m + k];
+        // Each pair's median distance.
+        let mut reference = vec![f64::NAN; m * m];
+        let mut d = Vec::with_capacity(frames);
+        for a in 0..m {
+            for b in a + 1..m {
+                d.clear();
+                d.extend((0..frames).filter_map(|f| Some((at(f, a)? - at(f, b)?).norm())));
+                if d.len() < FLOOR_MIN_FRAMES {
+                    continue;
+                }
+                d.sort_by(f64::total_cmp);
+                reference[a * m + b] = d[d.len() / 2];
+                reference[b * m + a] = d[d.len() / 2];
+            }
+        }
+        let deviation = |f: usize, a: usize, b: usize| -> Option<f64> {
+            let r = reference[a * m + b];
+            (r.is_finite()).then_some(((at(f, a)? - at(f, b)?).norm() - r).abs())
+        };
+        // The reference shape: the frame, all seen, whose distances are closest to the medians.
+        let Some(f0) = (0..frames)
+            .filter(|&f| (0..m).all(|k| at(f, k).is_some()))
+            .filter_map(|f| {
+                let mut sum = 0.0;
+                for a in 0..m {
+                    for b in a + 1..m {
+                        sum += deviation(f, a, b)?;
+                    }
+                }
+                Some((sum, f))
+            })
+            .min_by(|p, q| p.0.total_cmp(&q.0))
+            .map(|p| p.1)
+        else {
+            continue;
+        };
+        let shape: Vec<V3> = (0..m).map(|k| at(f0, k).unwrap_or_default()).collect();
+        // One frame's peeling at `threshold`: the markers found off (with their departures)
+        // and the others' departures from each other.
+        let mut mates: Vec<(V3, V3)> = Vec::with_capacity(m);
+        let mut peel =
+            |f: usize, threshold: f64, off: &mut Vec<(usize, f64)>, kept: &mut Vec<f64>| {
+                off.clear();
+                kept.clear();
+                let mut live: Vec<usize> = (0..m).filter(|&k| at(f, k).is_some()).collect();
+                let mut mates_of = |k: usize, live: &[usize]| -> Option<f64> {
+                    mates.clear();
+                    mates.extend(
+                        live.iter()
+                            .filter(|&&j| j != k)
+                            .filter_map(|&j| Some((shape[j], at(f, j)?))),
+                    );
+                    departure(shape[k], at(f, k)?, &mates)
+                };
+                while live.len() >= 3 {
+                    // The removal leaving the others closest to their reference distances.
+                    let mut best: Option<(f64, usize)> = None;
+                    for &k in &live {
+                        let mut worst = 0.0f64;
+                        for (p, &a) in live.iter().enumerate() {
+                            for &b in &live[p + 1..] {
+                                if a != k && b != k {
+                                    worst = worst.max(deviation(f, a, b).unwrap_or(0.0));
+                                }
+                            }
+                        }
+                        if best.is_none_or(|(w, _)| worst < w) {
+                            best = Some((worst, k));
+                        }
+                    }
+                    let Some((others, k)) = best else { break };
+                    match mates_of(k, &live) {
+                        Some(dep) if dep >= threshold && others * 2.0 < dep => {
+                            off.push((k, dep));
+                            live.retain(|&j| j != k);
+                        }
+                        _ => break,
+                    }
+                }
+                for &k in &live {
+                    if let Some(dep) = mates_of(k, &live) {
+                        kept.push(dep);
+                    }
+                }
+            };
+        let (mut off, mut kept) = (Vec::new(), Vec::new());
+        let mut typical = Vec::with_capacity(frames * m);
+        for f in 0..frames {
+            peel(f, OFF_CLUSTER_M, &mut off, &mut kept);
+            typical.extend_from_slice(&kept);
+        }
+        if typical.is_empty() {
+            continue;
+        }
+        typical.sort_by(f64::total_cmp);
+        let threshold = OFF_CLUSTER_M.max(OFF_CLUSTER_TYPICAL * typical[typical.len() / 2]);
+        // Per frame and marker: dropped, and the departure from the others kept.
+        let mut is_off = vec![false; frames * m];
+        let mut max_off = vec![0.0f64; m];
+        for f in 0..frames {
+            peel(f, threshold, &mut off, &mut kept);
+            for &(k, dep) in &off {
+                is_off[f * m + k] = true;
+                max_off[k] = max_off[k].max(dep);
+            }
+        }
+        if !is_off.iter().any(|&o| o) {
+            continue;
+        }
+        // Widen each run while the marker stays at half the threshold or more from the others
+        // (those not off at that frame).
+        let departure_at = |f: usize, k: usize, is_off: &[bool]| -> Option<f64> {
+            let mates: Vec<(V3, V3)> = (0..m)
+                .filter(|&j| j != k && !is_off[f * m + j])
+                .filter_map(|j| Some((shape[j], at(f, j)?)))
+                .collect();
+            departure(shape[k], at(f, k)?, &mates)
+        };
+        for k in 0..m {
+            let core: Vec<usize> = (0..frames).filter(|&f| is_off[f * m + k]).collect();
+            for &f in &core {
+                for step in [-1isize, 1] {
+                    let mut g = f as isize + step;
+                    while g >= 0 && (g as usize) < frames && !is_off[g as usize * m + k] {
+                        match departure_at(g as usize, k, &is_off) {
+                            Some(dep) if dep >= threshold / 2.0 => {
+                                is_off[g as usize * m + k] = true;
+                                max_off[k] = max_off[k].max(dep);
+                            }
+                            _ => break,
+                        }
+                        g += step;
+                    }
+                }
+            }
+        }
+        for (k, &i) in c.iter().enumerate() {
+            let mut runs: Vec<(usize, usize)> = Vec::new();
+            for f in (0..frames).filter(|&f| is_off[f * m + k]) {
+                match runs.last_mut() {
+                    Some(r) if r.0 + r.1 == f => r.1 += 1,
+                    _ => runs.push((f, 1)),
+                }
+            }
+            if !runs.is_empty() {
+                dropped.push(OffCluster {
+                    point: i,
+                    runs,
+                    max_m: max_off[k],
+                    threshold_m: threshold,
+                });
+            }
+        }
+    }
+    if dropped.is_empty() {
+        return None;
+    }
+    let mut out = points.clone();
+    for o in &dropped {
+        for &(s, l) in &o.runs {
+            for f in s..s + l {
+                out.residual[f * n + o.point] = -1.0;
+            }
+        }
+    }
+    dropped.sort_by_key(|o| (o.runs[0].0, o.point));
+    Some((out, dropped))
+}
+
 /// How closely any rigid segment can carry one set of markers ([`rigid_floor`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RigidFloor {
@@ -961,5 +1276,139 @@ mod floor_tests {
         }
         assert!(rigid_floor(&t, &[0, 1, 2, 3], 0..50).is_none());
         assert_eq!(rigid_floor(&t, &[0, 1, 2], 0..50).unwrap().fitted.len(), 50);
+    }
+
+    /// A four-marker cluster (points 0–3) and a three-marker one (4–6), 100–160 mm across,
+    /// walking and turning at 100 Hz (mm), with ±1 mm of deterministic noise; `bump(f, k)`
+    /// adds to point k's x at frame f (mm).
+    fn clusters(frames: usize, bump: impl Fn(usize, usize) -> [f64; 3]) -> Points {
+        let shapes: [&[[f64; 3]]; 2] = [
+            &[
+                [0.0, 0.0, 0.0],
+                [120.0, 0.0, 10.0],
+                [20.0, 110.0, -15.0],
+                [130.0, 100.0, 40.0],
+            ],
+            &[[0.0, 0.0, 0.0], [160.0, 0.0, 0.0], [50.0, 90.0, 20.0]],
+        ];
+        let mut xyz = Vec::new();
+        for f in 0..frames {
+            let t = f as f64 / 100.0;
+            let a = 0.8 * (2.0 * t).sin();
+            let (c, si) = (a.cos(), a.sin());
+            let mut k = 0;
+            for (side, shape) in shapes.iter().enumerate() {
+                for s in shape.iter() {
+                    let noise = |axis: usize| ((f * 7 + k * 13 + axis * 29) as f64 * 0.7).sin();
+                    let b = bump(f, k);
+                    let (sx, sy, sz) = (s[0] + b[0], s[1] + b[1], s[2] + b[2]);
+                    let x = 1200.0 * t + c * sx - si * sy + noise(0);
+                    let y = 600.0 * side as f64 + si * sx + c * sy + noise(1);
+                    xyz.push([x as f32, y as f32, (900.0 + sz + noise(2)) as f32]);
+                    k += 1;
+                }
+            }
+        }
+        let labels = ["PV1", "PV2", "PV3", "PV4", "LTH1", "LTH2", "LTH3"]
+            .map(String::from)
+            .to_vec();
+        let residual = vec![1.0; xyz.len()];
+        Points::from_samples(labels, "mm", 100.0, frames, xyz, residual)
+    }
+
+    fn cluster_sets() -> Vec<Vec<usize>> {
+        vec![vec![0, 1, 2, 3], vec![4, 5, 6]]
+    }
+
+    /// A smooth bump of `height` mm over frames `from..to`.
+    fn excursion(f: usize, from: usize, to: usize, height: f64) -> f64 {
+        if (from..to).contains(&f) {
+            height * (std::f64::consts::PI * (f - from) as f64 / (to - from) as f64).sin()
+        } else {
+            0.0
+        }
+    }
+
+    #[test]
+    fn rigid_clusters_and_clusters_deforming_by_a_centimetre_keep_every_sample() {
+        let still = clusters(300, |_, _| [0.0; 3]);
+        assert!(drop_samples_off_their_cluster(&still, 1e-3, &cluster_sets()).is_none());
+        // Each marker wanders smoothly by up to 8 mm, each its own way (skin under a
+        // skin-mounted set).
+        let soft = clusters(300, |f, k| {
+            let w = 1.0 + 0.37 * k as f64;
+            [
+                8.0 * (w * f as f64 / 30.0).sin(),
+                6.0 * (w * f as f64 / 23.0).cos(),
+                0.0,
+            ]
+        });
+        assert!(drop_samples_off_their_cluster(&soft, 1e-3, &cluster_sets()).is_none());
+    }
+
+    #[test]
+    fn a_marker_that_drifts_off_its_cluster_and_back_is_dropped_over_its_excursion() {
+        // PV2 drifts 80 mm away over frames 100–140 and back (a ghost taking its label);
+        // LTH3, on a three-marker cluster, 50 mm over frames 200–230.
+        let p = clusters(300, |f, k| match k {
+            1 => [
+                excursion(f, 100, 140, 80.0),
+                0.0,
+                excursion(f, 100, 140, 30.0),
+            ],
+            // Away from the line through the other two: a move along the circle about it
+            // would not show in a three-marker cluster.
+            6 => [0.0, excursion(f, 200, 230, 50.0), 0.0],
+            _ => [0.0; 3],
+        });
+        let (kept, off) = drop_samples_off_their_cluster(&p, 1e-3, &cluster_sets()).unwrap();
+        assert_eq!(
+            off.iter().map(|o| o.point).collect::<Vec<_>>(),
+            vec![1, 6],
+            "{off:?}"
+        );
+        for (o, (from, to, height)) in off.iter().zip([(100, 140, 85.4), (200, 230, 50.0)]) {
+            assert_eq!(o.runs.len(), 1, "{o:?}");
+            let (s, l) = o.runs[0];
+            // The run lies within the excursion and covers where it is at a fifth of its
+            // height or more (the threshold is 20 mm; the run widens down to 10).
+            let fifth = (to - from) as f64 * (0.2f64.asin() / std::f64::consts::PI);
+            assert!(s >= from && s + l <= to, "{o:?}");
+            assert!(s as f64 <= from as f64 + fifth + 1.0, "{o:?}");
+            assert!((s + l) as f64 >= to as f64 - fifth - 1.0, "{o:?}");
+            assert!((o.max_m * 1000.0 - height).abs() < 4.0, "{o:?}");
+            assert!((o.threshold_m - OFF_CLUSTER_M).abs() < 1e-12, "{o:?}");
+            for f in 0..300 {
+                let dropped = (s..s + l).contains(&f);
+                assert_eq!(kept.residual[f * 7 + o.point] < 0.0, dropped, "frame {f}");
+            }
+        }
+        // Nothing else changed.
+        for k in [0, 2, 3, 4, 5] {
+            assert!(
+                (0..300).all(|f| kept.residual[f * 7 + k] >= 0.0),
+                "point {k}"
+            );
+        }
+        let w = off_cluster_warnings(&off, &kept.labels, 1);
+        assert!(w[0].contains("PV2 frame(s) 1"), "{w:?}");
+        assert!(w[0].contains("LTH3 frame(s) 2"), "{w:?}");
+    }
+
+    #[test]
+    fn an_excursion_is_followed_where_only_one_other_marker_is_seen() {
+        // LTH3 is off over frames 0–60 (50 mm, easing back by frame 60); LTH1 is missing
+        // until frame 30, so frames 0–29 can be judged by the distance to LTH2 alone.
+        let mut p = clusters(200, |f, k| match k {
+            6 if f < 60 => [0.0, 50.0 * (1.0 - (f as f64 / 60.0).powi(2)), 0.0],
+            _ => [0.0; 3],
+        });
+        for f in 0..30 {
+            p.residual[f * 7 + 4] = -1.0;
+        }
+        let (_, off) = drop_samples_off_their_cluster(&p, 1e-3, &cluster_sets()).unwrap();
+        assert_eq!(off.len(), 1, "{off:?}");
+        assert_eq!(off[0].point, 6);
+        assert_eq!(off[0].runs[0].0, 0, "{off:?}");
     }
 }
