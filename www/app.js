@@ -286,7 +286,9 @@ function showTrial() {
   $('trial-name').textContent = `trial: ${t.name}${st ? ` (+ static ${st.name})` : ''}`;
   const facts = [
     ['rate', `${s.point_rate} Hz, ${s.frames} frames (${s.duration_s.toFixed(2)} s)`],
-    ['markers', `${i.mapped.length} mapped, ${i.missing.length} of the model's missing${i.missing.length ? `: ${i.missing.slice(0, 8).join(' ')}${i.missing.length > 8 ? ' …' : ''}` : ''}`],
+    i.clusters
+      ? ['markers', `technical clusters, no landmarks: ${i.clusters}`]
+      : ['markers', `${i.mapped.length} mapped, ${i.missing.length} of the model's missing${i.missing.length ? `: ${i.missing.slice(0, 8).join(' ')}${i.missing.length > 8 ? ' …' : ''}` : ''}`],
     ['gaps', `${i.gaps_filled} filled${i.gaps_from_neighbours ? ` (${i.gaps_from_neighbours} from rigid neighbours)` : ''}, ${i.gaps_left} left`],
     ['up axis', `${i.up_axis.axis} (${i.up_axis.source})`],
     ['subject', `${i.mass_kg ? `${i.mass_kg.toFixed(1)} kg` : 'mass not in file'}, ${i.height_m ? `${i.height_m.toFixed(2)} m` : 'height not in file'}, ${i.sex ? i.sex : 'sex not in file'}`],

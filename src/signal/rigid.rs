@@ -543,6 +543,11 @@ pub const OFF_CLUSTER_M: f64 = 0.02;
 /// keeps its samples.
 pub const OFF_CLUSTER_TYPICAL: f64 = 5.0;
 
+/// Clusters of more markers than this are not checked: technical clusters have three to six,
+/// and the peeling's cost grows with the cube of the count (a file labelling a hundred
+/// points `RTH1`…`RTH99` would take hours).
+pub const MAX_CLUSTER: usize = 12;
+
 /// Samples dropped by [`drop_samples_off_their_cluster`], per point.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OffCluster {
@@ -673,7 +678,7 @@ pub fn drop_samples_off_their_cluster(
     let mut dropped: Vec<OffCluster> = Vec::new();
     for c in clusters {
         let m = c.len();
-        if m < 3 || c.iter().any(|&i| i >= n) {
+        if !(3..=MAX_CLUSTER).contains(&m) || c.iter().any(|&i| i >= n) {
             continue;
         }
         let x: Vec<Option<V3>> = (0..frames)
@@ -1393,6 +1398,19 @@ mod floor_tests {
         let w = off_cluster_warnings(&off, &kept.labels, 1);
         assert!(w[0].contains("PV2 frame(s) 1"), "{w:?}");
         assert!(w[0].contains("LTH3 frame(s) 2"), "{w:?}");
+    }
+
+    #[test]
+    fn a_set_too_large_for_a_cluster_is_not_checked() {
+        // Forty points under one cluster's labels, one of them far off: left alone (the
+        // check's cost grows with the cube of a cluster's size).
+        let p = clusters(50, |f, k| {
+            [if k == 1 { 100.0 * f as f64 } else { 0.0 }, 0.0, 0.0]
+        });
+        let big: Vec<usize> = (0..7).cycle().take(40).collect();
+        assert!(drop_samples_off_their_cluster(&p, 1e-3, &[big]).is_none());
+        let (_, off) = drop_samples_off_their_cluster(&p, 1e-3, &cluster_sets()).unwrap();
+        assert_eq!(off[0].point, 1);
     }
 
     #[test]

@@ -141,6 +141,10 @@ struct Opened {
     missing: Vec<String>,
     /// Labels that map to no model marker.
     unmapped: Vec<String>,
+    /// Where the file has no pelvis landmarks but technical clusters enough to scale from,
+    /// the clusters by segment (`model::clusters::describe`): what the reconstruction scales
+    /// the model from.
+    clusters: Option<String>,
     /// Gaps filled / left, over all mapped markers, and of those filled, how many from the
     /// marker's rigid neighbours (the rest by the spline).
     gaps_filled: usize,
@@ -193,11 +197,21 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
     drop(points);
     // A mapped point's index among the conditioned ones (every mapped point is kept).
     let conditioned = |i: usize| keep.as_ref().map_or(Some(i), |k| k.binary_search(&i).ok());
-    let mut speeds: Vec<f64> = in_file
-        .mapped
+    let clusters =
+        crate::model::clusters::Clusters::of(&c3d.points.labels, &c3d.subject.label_prefixes);
+    let scaled_by_clusters = in_file.index_of("LASI").is_none() && clusters.usable();
+    // The points whose motion tells a static trial: the mapped markers, or where the
+    // clusters stand in for them, the clusters' (a trial of clusters alone maps nothing,
+    // and with no motion measured it looked static).
+    let moving: Vec<usize> = if scaled_by_clusters {
+        clusters.rigid_sets().concat()
+    } else {
+        in_file.mapped.iter().map(|m| m.index).collect()
+    };
+    let mut speeds: Vec<f64> = moving
         .iter()
-        .filter_map(|m| {
-            let i = conditioned(m.index)?;
+        .filter_map(|&index| {
+            let i = conditioned(index)?;
             let n = traj.count();
             let (mut path, mut valid) = (0.0, 0usize);
             for f in 1..traj.frames {
@@ -215,7 +229,10 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
     let motion = speeds.get(speeds.len() / 2).copied().unwrap_or(0.0);
     let lower = name.to_lowercase();
     let named_static = lower.contains("static") || lower.contains("cal");
-    let in_map = |label: &str| in_file.mapped.iter().any(|m| m.label == label);
+    let in_map = |label: &str| {
+        in_file.mapped.iter().any(|m| m.label == label)
+            || moving.iter().any(|&i| c3d.points.labels[i] == label)
+    };
     let (mut filled, mut left, mut from_neighbours) = (0, 0, 0);
     for m in &report.markers {
         if in_map(&m.label) {
@@ -235,6 +252,8 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
             .collect(),
         missing: in_file.missing.clone(),
         unmapped: in_file.unmapped.clone(),
+        clusters: scaled_by_clusters
+            .then(|| crate::model::clusters::describe(&clusters, &c3d.points.labels)),
         gaps_filled: filled,
         gaps_left: left,
         gaps_from_neighbours: from_neighbours,

@@ -337,10 +337,18 @@ describe('the browser app', () => {
     const { page, problems } = await openPage(browser, `${server.url}?nodemo`);
     await page.evaluate(() => window.markerspace.ready());
     await page.getByTestId('file-input').setInputFiles([`${shared}/eb015pi.c3d`]);
+    // The trial panel names the clusters; the trial moves (measured on its clusters: with no
+    // marker mapped by name it once looked static, and the page said so).
+    await page.waitForFunction(() => /technical clusters, no landmarks: pelvis PV1–pv4, left thigh LTH1–LTH4/.test(document.querySelector('[data-testid="trial-facts"]').textContent), null, { timeout: 30_000 });
     const rms = await summaryRms(page);
     assert.ok(rms > 0 && rms < 10, `RMS ${rms} mm`);
+    const max = Number(await page.getByTestId('summary-max-mm').textContent());
+    assert.ok(max > 0 && max < 25, `max ${max} mm`);
+    assert.equal(await page.getByTestId('error').isHidden(), true, await page.getByTestId('error-text').textContent());
     const texts = await page.getByTestId('run-warnings').locator('li').allTextContents();
     assert.ok(texts.some((t) => /^no landmarks and no static trial: the 26 cluster markers were told by their labels/.test(t)), texts.join(' | '));
+    // PV3's excursion off the pelvis cluster (a ghost under its label) is left out, and said.
+    assert.ok(texts.some((t) => /^samples far from where their cluster's other markers put them .* PV3 frame\(s\) /.test(t)), texts.join(' | '));
     const rows = await markerRows(page);
     assert.equal(rows.length, 26, rows.map((r) => r[0]).join());
     assert.match(await page.getByTestId('static-name').textContent(), /scaled to a static pose made from its clusters/);
