@@ -548,6 +548,9 @@ pub const OFF_CLUSTER_TYPICAL: f64 = 5.0;
 /// points `RTH1`…`RTH99` would take hours).
 pub const MAX_CLUSTER: usize = 12;
 
+/// The cluster's typical departure is the median over at most this many frames.
+const TYPICAL_FRAMES: usize = 200;
+
 /// Samples dropped by [`drop_samples_off_their_cluster`], per point.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OffCluster {
@@ -611,27 +614,11 @@ fn departure(own: V3, x: V3, mates: &[(V3, V3)]) -> Option<f64> {
         [(s, w)] => return Some(((x - w).norm() - (own - s).norm()).abs()),
         _ => {}
     }
-    if mates.len() >= 3 {
-        let cs = mates.iter().map(|m| m.0).sum::<V3>() / mates.len() as f64;
-        let cw = mates.iter().map(|m| m.1).sum::<V3>() / mates.len() as f64;
-        let s: Vec<V3> = mates.iter().map(|m| m.0 - cs).collect();
-        let w: Vec<V3> = mates.iter().map(|m| m.1 - cw).collect();
-        let mut cov = nalgebra::Matrix3::zeros();
-        for v in &s {
-            cov += v * v.transpose();
-        }
-        let mut spread = nalgebra::SymmetricEigen::new(cov).eigenvalues;
-        spread.as_mut_slice().sort_by(|a, b| b.total_cmp(a));
-        if spread[1] >= 0.005f64.powi(2) {
-            let r = procrustes(&s, &w);
-            return Some((r * (own - cs) + cw - x).norm());
-        }
-    }
-    // The two mates farthest apart.
+    // The two mates farthest apart, and the line through them.
     let (mut a, mut b, mut far) = (0, 1, -1.0);
     for i in 0..mates.len() {
         for j in i + 1..mates.len() {
-            let d = (mates[i].0 - mates[j].0).norm();
+            let d = (mates[i].0 - mates[j].0).norm_squared();
             if d > far {
                 (a, b, far) = (i, j, d);
             }
@@ -642,7 +629,30 @@ fn departure(own: V3, x: V3, mates: &[(V3, V3)]) -> Option<f64> {
         let along = (y - p).dot(&u);
         Some((along, ((y - p) - along * u).norm()))
     };
-    let (sa, sr) = line(mates[a].0, mates[b].0, own)?;
+    // A rigid fit where another mate lies 5 mm or more off that line (they span a plane).
+    let (p, q) = (mates[a].0, mates[b].0);
+    let spans = mates
+        .iter()
+        .any(|m| line(p, q, m.0).is_some_and(|(_, off)| off >= 0.005));
+    if spans {
+        let k = mates.len() as f64;
+        let cs = mates.iter().map(|m| m.0).sum::<V3>() / k;
+        let cw = mates.iter().map(|m| m.1).sum::<V3>() / k;
+        let mut h = nalgebra::Matrix3::zeros();
+        for m in mates {
+            h += (m.1 - cw) * (m.0 - cs).transpose();
+        }
+        let svd = h.svd(true, true);
+        let r = match (svd.u, svd.v_t) {
+            (Some(u), Some(vt)) => {
+                let d = (u * vt).determinant().signum();
+                u * nalgebra::Matrix3::from_diagonal(&V3::new(1.0, 1.0, d)) * vt
+            }
+            _ => return None,
+        };
+        return Some((r * (own - cs) + cw - x).norm());
+    }
+    let (sa, sr) = line(p, q, own)?;
     let (wa, wr) = line(mates[a].1, mates[b].1, x)?;
     Some((wa - sa).hypot(wr - sr))
 }
@@ -772,8 +782,10 @@ pub fn drop_samples_off_their_cluster(
                 }
             };
         let (mut off, mut kept) = (Vec::new(), Vec::new());
-        let mut typical = Vec::with_capacity(frames * m);
-        for f in 0..frames {
+        // The typical departure, a median: from at most TYPICAL_FRAMES frames, evenly spaced.
+        let every = frames.div_ceil(TYPICAL_FRAMES).max(1);
+        let mut typical = Vec::with_capacity(TYPICAL_FRAMES * m);
+        for f in (0..frames).step_by(every) {
             peel(f, OFF_CLUSTER_M, &mut off, &mut kept);
             typical.extend_from_slice(&kept);
         }
@@ -797,11 +809,13 @@ pub fn drop_samples_off_their_cluster(
         }
         // Widen each run while the marker stays at half the threshold or more from the others
         // (those not off at that frame).
-        let departure_at = |f: usize, k: usize, is_off: &[bool]| -> Option<f64> {
-            let mates: Vec<(V3, V3)> = (0..m)
-                .filter(|&j| j != k && !is_off[f * m + j])
-                .filter_map(|j| Some((shape[j], at(f, j)?)))
-                .collect();
+        let mut departure_at = |f: usize, k: usize, is_off: &[bool]| -> Option<f64> {
+            mates.clear();
+            mates.extend(
+                (0..m)
+                    .filter(|&j| j != k && !is_off[f * m + j])
+                    .filter_map(|j| Some((shape[j], at(f, j)?))),
+            );
             departure(shape[k], at(f, k)?, &mates)
         };
         for k in 0..m {
