@@ -701,6 +701,19 @@ mod cli {
                     markerspace::model::clusters::describe(&clusters, &c.points.labels)
                 );
             }
+            // What reconstruct leaves out of the clusters (a ghost or mislabel drifting off).
+            if let Ok(to_m) = c.points.unit_to_metres() {
+                use markerspace::signal::rigid::{
+                    drop_samples_off_their_cluster, off_cluster_warnings,
+                };
+                if let Some((_, off)) =
+                    drop_samples_off_their_cluster(&c.points, to_m, &clusters.rigid_sets())
+                {
+                    for w in off_cluster_warnings(&off, &c.points.labels, c.points.first_frame) {
+                        println!("{w}");
+                    }
+                }
+            }
             if let Some(text) = markerspace::signal::residual::describe_choices(&pairs) {
                 println!("residual analysis: {text} ({} points)", pairs.len());
             }

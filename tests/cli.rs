@@ -116,11 +116,23 @@ fn inspect_text_names_what_a_person_needs() {
         text.contains("Plug-in Gait markers: 13 of 40 mapped"),
         "{text}"
     );
+    // eb015's markers that leave their clusters are named before any reconstruction.
+    let out = markerspace(&["inspect", &shared("eb015pi.c3d")]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("\nsamples far from where their cluster's other markers put them")
+            && text.contains("RSK1 frame(s) 139–167 (up to 74 mm off, threshold 20 mm)"),
+        "{text}"
+    );
     for file in ["s02_pc_real.c3d", "gait_pig_dec.c3d"] {
         let out = markerspace(&["inspect", &shared(file)]);
         let text = String::from_utf8(out.stdout).unwrap();
         assert!(
             !text.contains("\"*\"") && !text.contains("\"Unknown\""),
+            "{text}"
+        );
+        assert!(
+            !text.contains("samples far from where their cluster"),
             "{text}"
         );
         // A trial of clusters alone says what the model will be scaled from.
