@@ -1814,6 +1814,29 @@ fn the_shared_trials_of_clusters_alone_are_scaled_from_their_clusters() {
                 ),
                 None => assert!(off.is_empty(), "{f}: {:?}", sm.warnings),
             }
+            // The frames left out, per marker (file numbering), as the warning names them.
+            let left_out: Vec<(&String, &Vec<[u32; 2]>)> = sm
+                .markers
+                .values()
+                .filter(|m| !m.left_out_runs.is_empty())
+                .map(|m| (&m.label, &m.left_out_runs))
+                .collect();
+            if off.is_empty() {
+                assert!(left_out.is_empty(), "{f}: {left_out:?}");
+            } else {
+                let runs = |label: &str| {
+                    left_out
+                        .iter()
+                        .find(|(l, _)| l.as_str() == label)
+                        .map(|(_, r)| (*r).clone())
+                        .unwrap_or_default()
+                };
+                assert!(runs("RSK1").contains(&[139, 167]), "{f}: {left_out:?}");
+                assert!(
+                    runs("PV3").iter().any(|r| r[0] <= 165 && r[1] >= 172),
+                    "{f}: {left_out:?}"
+                );
+            }
             let n = note(r, "no landmarks and no static trial");
             assert!(n.contains("set ") && n.contains(" mm apart"), "{n}");
             let (a, b) = (&runs[0].summary, sm);

@@ -840,6 +840,7 @@ mod tests {
             state: vec![crate::signal::SampleState::Measured; 2],
             cutoff_hz: vec![None; 2],
             raised: vec![None; 2],
+            left_out: Vec::new(),
             up: [0.0, 0.0, 1.0],
             gravity: [0.0, 0.0, -9.81],
         };

@@ -183,6 +183,11 @@ pub struct MarkerStats {
     /// a plot or a reopened result draws them apart.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub filled_runs: Vec<[u32; 2]>,
+    /// Runs of frames (first and last, the file's numbering) over the reconstruction where
+    /// the file has a sample that the checks left out as inconsistent with its segment or
+    /// cluster (the summary's warnings say why): neither tracked nor counted.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub left_out_runs: Vec<[u32; 2]>,
     /// The low-pass cut-off its trajectory was filtered at (Hz; per marker with residual
     /// analysis); absent where unfiltered.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -1097,14 +1102,17 @@ fn prepare(
         points: trial_points,
         warnings: swap_warnings,
         pooled,
+        left_out,
     } = points_to_condition(trial, settings)?;
-    let (traj, report) = condition_segments(
+    let (mut traj, report) = condition_segments(
         &trial_points,
         &trial.subject.label_prefixes,
         &settings.condition,
         &pooled,
     )
     .map_err(|e| input(e.to_string()))?;
+    traj.left_out = left_out;
+    let traj = traj;
     drop(trial_points);
     setup.conditioning_ms = lap();
     warnings.extend(report.warnings.iter().cloned());
@@ -3172,9 +3180,16 @@ fn points_to_condition<'a>(
     );
     let segments = segment_points(&model, &mapping);
     let (mut points, warnings) = checked_points(c3d, settings, &segments)?;
+    let mut left_out = left_out_runs(&c3d.points, &points);
     let mut pooled = pooled_points(&model, &mapping, segments);
     if let Some(keep) = marker_points(c3d, &points, &mapping) {
         points = std::borrow::Cow::Owned(points.select(&keep));
+        if !left_out.is_empty() {
+            left_out = keep
+                .iter()
+                .map(|&i| std::mem::take(&mut left_out[i]))
+                .collect();
+        }
         // Renumbered into the points kept (every mapped point is).
         for g in &mut pooled {
             g.retain_mut(|i| match keep.binary_search(i) {
@@ -3191,6 +3206,7 @@ fn points_to_condition<'a>(
         points,
         warnings,
         pooled,
+        left_out,
     })
 }
 
@@ -3202,6 +3218,42 @@ struct ToCondition<'a> {
     points: std::borrow::Cow<'a, crate::c3d::Points>,
     warnings: Vec<String>,
     pooled: Vec<Vec<usize>>,
+    /// Per point of `points`, the runs the checks left out ([`Trajectories::left_out`]).
+    left_out: Vec<Vec<(usize, usize)>>,
+}
+
+/// Per point, the runs of frames (0-based start, length) where `raw` has a valid sample and
+/// `checked` (the same points after the checks) does not; empty when nothing was left out.
+fn left_out_runs(
+    raw: &crate::c3d::Points,
+    checked: &crate::c3d::Points,
+) -> Vec<Vec<(usize, usize)>> {
+    use crate::signal::gaps::is_valid;
+    let n = raw.count();
+    if checked.count() != n || checked.frames != raw.frames || std::ptr::eq(raw, checked) {
+        return Vec::new();
+    }
+    let mut runs = vec![Vec::new(); n];
+    let mut any = false;
+    for (i, r) in runs.iter_mut().enumerate() {
+        for f in 0..raw.frames {
+            let k = f * n + i;
+            if is_valid(raw.xyz[k], raw.residual[k])
+                && !is_valid(checked.xyz[k], checked.residual[k])
+            {
+                any = true;
+                match r.last_mut() {
+                    Some((s, l)) if *s + *l == f => *l += 1,
+                    _ => r.push((f, 1)),
+                }
+            }
+        }
+    }
+    if any {
+        runs
+    } else {
+        Vec::new()
+    }
 }
 
 /// Per body of `model` with two or more markers that `mapping` maps, those markers' point
@@ -3563,6 +3615,17 @@ fn summarise(
                 filled_max_mm: (!filled.is_empty())
                     .then(|| filled.iter().copied().fold(0.0, f64::max) * 1000.0),
                 filled_runs,
+                left_out_runs: traj
+                    .left_out
+                    .get(p)
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|&(s, l)| {
+                        let (a, b) = (s.max(first), (s + l).min(traj.frames));
+                        (a < b)
+                            .then(|| [traj.first_frame + a as u32, traj.first_frame + b as u32 - 1])
+                    })
+                    .collect(),
                 cutoff_hz: traj.cutoff_hz.get(p).copied().flatten(),
                 raised: traj.raised.get(p).copied().flatten(),
                 worst_frame: None,

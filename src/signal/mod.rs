@@ -230,6 +230,11 @@ pub struct Trajectories {
     pub cutoff_hz: Vec<Option<f64>>,
     /// Per point, where the time-varying low-pass raised its cut-off; `None` where it did not.
     pub raised: Vec<Option<Raised>>,
+    /// Per point, runs of frames (0-based start, length) where the file has a sample that
+    /// the checks before conditioning left out (a label swap's stray samples, a marker off
+    /// its cluster: `reconstruct`'s); empty where none, or where conditioning was given the
+    /// points as they are.
+    pub left_out: Vec<Vec<(usize, usize)>>,
     /// Unit vector of the lab's up axis.
     pub up: [f64; 3],
     /// Gravity in the lab (m/s², along −up).
@@ -875,6 +880,7 @@ pub fn condition_segments(
         state,
         cutoff_hz: cutoffs,
         raised,
+        left_out: Vec::new(),
         up: up_vec,
         gravity: up_vec.map(|u| -GRAVITY * u),
     };

@@ -1159,6 +1159,7 @@ mod floor_tests {
             pos,
             cutoff_hz: vec![None; n],
             raised: vec![None; n],
+            left_out: Vec::new(),
             up: [0.0, 0.0, 1.0],
             gravity: [0.0, 0.0, -9.81],
         }
