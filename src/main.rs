@@ -695,7 +695,7 @@ mod cli {
                 &c.points.labels,
                 &c.subject.label_prefixes,
             );
-            if map.index_of("LASI").is_none() && clusters.usable() {
+            if markerspace::reconstruct::scales_from_clusters(&c, &clusters) {
                 println!(
                     "technical clusters: {} (no pelvis landmarks: reconstruct scales the model from the clusters' motion)",
                     markerspace::model::clusters::describe(&clusters, &c.points.labels)

@@ -155,15 +155,11 @@ fn rigid_fit(from: &[V3], to: &[V3]) -> (Matrix3<f64>, V3) {
     let ct = to.iter().sum::<V3>() / n;
     let mut h = Matrix3::zeros();
     for (a, b) in from.iter().zip(to) {
-        h += (a - cf) * (b - ct).transpose();
+        h += (b - ct) * (a - cf).transpose();
     }
-    let svd = h.svd(true, true);
-    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+    let Some(r) = crate::signal::rigid::procrustes_of(&h) else {
         return (Matrix3::identity(), ct - cf);
     };
-    let v = vt.transpose();
-    let d = (v * u.transpose()).determinant().signum();
-    let r = v * Matrix3::from_diagonal(&V3::new(1.0, 1.0, d)) * u.transpose();
     (r, ct - r * cf)
 }
 

@@ -3233,26 +3233,22 @@ fn left_out_runs(
     if checked.count() != n || checked.frames != raw.frames || std::ptr::eq(raw, checked) {
         return Vec::new();
     }
-    let mut runs = vec![Vec::new(); n];
-    let mut any = false;
-    for (i, r) in runs.iter_mut().enumerate() {
-        for f in 0..raw.frames {
-            let k = f * n + i;
-            if is_valid(raw.xyz[k], raw.residual[k])
-                && !is_valid(checked.xyz[k], checked.residual[k])
-            {
-                any = true;
-                match r.last_mut() {
-                    Some((s, l)) if *s + *l == f => *l += 1,
-                    _ => r.push((f, 1)),
-                }
-            }
-        }
-    }
-    if any {
-        runs
-    } else {
+    let runs: Vec<Vec<(usize, usize)>> = (0..n)
+        .map(|i| {
+            let left: Vec<bool> = (0..raw.frames)
+                .map(|f| {
+                    let k = f * n + i;
+                    is_valid(raw.xyz[k], raw.residual[k])
+                        && !is_valid(checked.xyz[k], checked.residual[k])
+                })
+                .collect();
+            crate::signal::gaps::valid_runs(&left)
+        })
+        .collect();
+    if runs.iter().all(Vec::is_empty) {
         Vec::new()
+    } else {
+        runs
     }
 }
 
@@ -3407,6 +3403,13 @@ fn pelvis_landmarks_seen(
     ["LASI", "RASI"]
         .iter()
         .all(|n| mapping.index_of(n).is_some_and(&seen))
+}
+
+/// Whether `clusters` (those `c3d`'s labels name) would scale the model: a pelvis cluster
+/// and both thighs', and no LASI and RASI ever seen in the file (what `inspect` and the page
+/// show; [`clusters_stand_in`] decides the same on the conditioned trajectories).
+pub fn scales_from_clusters(c3d: &C3d, clusters: &crate::model::clusters::Clusters) -> bool {
+    clusters.usable() && !has_pelvis_landmarks(c3d, &Settings::default())
 }
 
 /// Whether a trial without a static one is scaled from its clusters: its labels name a

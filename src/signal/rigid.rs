@@ -476,15 +476,17 @@ pub fn procrustes(
     s: &[nalgebra::Vector3<f64>],
     b: &[nalgebra::Vector3<f64>],
 ) -> nalgebra::Matrix3<f64> {
+    procrustes_of(&cross_covariance(s, b)).unwrap_or_else(nalgebra::Matrix3::identity)
+}
+
+/// The rotation R maximising tr(Rᵀ h) for a cross-covariance h = Σ b sᵀ (of centred
+/// points): [`procrustes`]'s, by the SVD; `None` where the SVD fails.
+pub fn procrustes_of(h: &nalgebra::Matrix3<f64>) -> Option<nalgebra::Matrix3<f64>> {
     use nalgebra::{Matrix3, Vector3};
-    let svd = cross_covariance(s, b).svd(true, true);
-    match (svd.u, svd.v_t) {
-        (Some(u), Some(vt)) => {
-            let d = (u * vt).determinant().signum();
-            u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt
-        }
-        _ => Matrix3::identity(),
-    }
+    let svd = h.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    let d = (u * vt).determinant().signum();
+    Some(u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt)
 }
 
 /// Σ b_k s_kᵀ, whose rotation [`procrustes`] and [`rotation_toward`] find.
@@ -642,14 +644,7 @@ fn departure(own: V3, x: V3, mates: &[(V3, V3)]) -> Option<f64> {
         for m in mates {
             h += (m.1 - cw) * (m.0 - cs).transpose();
         }
-        let svd = h.svd(true, true);
-        let r = match (svd.u, svd.v_t) {
-            (Some(u), Some(vt)) => {
-                let d = (u * vt).determinant().signum();
-                u * nalgebra::Matrix3::from_diagonal(&V3::new(1.0, 1.0, d)) * vt
-            }
-            _ => return None,
-        };
+        let r = procrustes_of(&h)?;
         return Some((r * (own - cs) + cw - x).norm());
     }
     let (sa, sr) = line(p, q, own)?;
@@ -837,13 +832,8 @@ pub fn drop_samples_off_their_cluster(
             }
         }
         for (k, &i) in c.iter().enumerate() {
-            let mut runs: Vec<(usize, usize)> = Vec::new();
-            for f in (0..frames).filter(|&f| is_off[f * m + k]) {
-                match runs.last_mut() {
-                    Some(r) if r.0 + r.1 == f => r.1 += 1,
-                    _ => runs.push((f, 1)),
-                }
-            }
+            let off_k: Vec<bool> = (0..frames).map(|f| is_off[f * m + k]).collect();
+            let runs = gaps::valid_runs(&off_k);
             if !runs.is_empty() {
                 dropped.push(OffCluster {
                     point: i,

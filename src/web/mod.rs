@@ -199,7 +199,7 @@ pub fn open_c3d(bytes: &[u8], name: &str) -> Result<JsValue, JsError> {
     let conditioned = |i: usize| keep.as_ref().map_or(Some(i), |k| k.binary_search(&i).ok());
     let clusters =
         crate::model::clusters::Clusters::of(&c3d.points.labels, &c3d.subject.label_prefixes);
-    let scaled_by_clusters = in_file.index_of("LASI").is_none() && clusters.usable();
+    let scaled_by_clusters = crate::reconstruct::scales_from_clusters(&c3d, &clusters);
     // The points whose motion tells a static trial: the mapped markers, or where the
     // clusters stand in for them, the clusters' (a trial of clusters alone maps nothing,
     // and with no motion measured it looked static).
